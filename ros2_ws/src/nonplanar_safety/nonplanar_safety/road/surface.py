@@ -1,0 +1,231 @@
+"""Parametric road surfaces x(s, y) and the differential geometry derived from them.
+
+This module is the one place where the geometry of the nonplanar road model
+(Fork, Tseng, Borrelli, "Models for ground vehicle control on nonplanar
+surfaces", VSD 2023; summarised in ``../shared/paper``) is derived from the
+partial derivatives of a surface. Every consumer (operating limits, EBD,
+simulator, road-map node) calls :func:`geometry` and never recomputes normals,
+fundamental forms or Jacobians itself.
+
+Conventions (all SI):
+
+* World frame: ``map``, ENU, z up, gravity ``(0, 0, -g)``.
+* ``s`` [m] is the arc-length-like coordinate along the reference line,
+  ``y`` [m] the lateral coordinate, positive to the left looking along +s.
+* The unit normal is ``e_n = (x_s x x_y) / |x_s x x_y|``; with ``y`` to the
+  left this points up (away from the ground) on any drivable road.
+* ``theta_s`` [rad] is the heading of the body x axis relative to the
+  direction of ``x_s``, positive counter-clockwise about ``e_n``.
+* Body frame (ISO 8855): ``e1`` forward, ``e2`` left, ``e3 = e_n`` up.
+* ``n`` [m] is the offset of the point of interest (usually the centre of mass)
+  along ``e_n``.
+
+Shapes: ``s`` and ``y`` are broadcast together to a shape ``S``; vectors have
+shape ``S + (3,)``, 2x2 forms ``S + (2, 2)``.
+"""
+
+from __future__ import annotations
+
+import abc
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = [
+    'GRAVITY',
+    'SurfacePartials',
+    'SurfaceGeometry',
+    'Surface',
+    'PlaneSurface',
+    'geometry',
+    'rotation_2d',
+]
+
+#: Standard gravity [m/s^2].
+GRAVITY = 9.80665
+
+
+def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return np.einsum('...i,...i->...', a, b)
+
+
+def rotation_2d(angle: np.ndarray) -> np.ndarray:
+    """Rotation matrices R(angle) = [[c, -s], [s, c]], shape ``angle.shape + (2, 2)``."""
+    c, s = np.cos(angle), np.sin(angle)
+    return np.stack([np.stack([c, -s], axis=-1), np.stack([s, c], axis=-1)], axis=-2)
+
+
+@dataclass(frozen=True)
+class SurfacePartials:
+    """Position and analytic partial derivatives of x(s, y); each array ``S + (3,)`` [m, 1, 1/m]."""
+
+    x: np.ndarray
+    xs: np.ndarray
+    xy: np.ndarray
+    xss: np.ndarray
+    xsy: np.ndarray
+    xyy: np.ndarray
+
+
+class Surface(abc.ABC):
+    """A parametric road surface. Subclasses provide :meth:`partials` analytically."""
+
+    #: Valid range of ``s`` [m].
+    s_min: float = -np.inf
+    s_max: float = np.inf
+
+    @abc.abstractmethod
+    def partials(self, s: np.ndarray, y: np.ndarray) -> SurfacePartials:
+        """Return x and its first and second partials at broadcast ``(s, y)``."""
+
+    def position(self, s, y) -> np.ndarray:
+        """x(s, y), shape ``S + (3,)`` [m]."""
+        return self.partials(s, y).x
+
+    def geometry(self, s, y) -> SurfaceGeometry:
+        """Derived geometry at ``(s, y)``; see :func:`geometry`."""
+        return geometry(self.partials(np.asarray(s, float), np.asarray(y, float)))
+
+
+@dataclass(frozen=True)
+class SurfaceGeometry:
+    """Geometry derived once from :class:`SurfacePartials` (see module docstring for shapes).
+
+    Attributes:
+        p: the partials it was derived from.
+        normal: unit normal e_n, ``S + (3,)``.
+        es: unit tangent along x_s, ``S + (3,)``.
+        ep: unit tangent e_n x e_s (perpendicular to x_s, to the left), ``S + (3,)``.
+        first_form: I = [[xs.xs, xs.xy], [xy.xs, xy.xy]], ``S + (2, 2)`` [1].
+        second_form: II = [[xss.n, xsy.n], [xsy.n, xyy.n]], ``S + (2, 2)`` [1/m].
+        theta_p: skew angle -asin(xs.xy / (|xs| |xy|)), ``S`` [rad].
+        Q: [[|xs|, 0], [-sin(theta_p)|xy|, cos(theta_p)|xy|]], ``S + (2, 2)``.
+        heading_rate_s, heading_rate_y: rate at which the direction of x_s turns
+            about e_n per unit s and per unit y, so that
+            ``theta_s_dot = w3 - heading_rate_s * s_dot - heading_rate_y * y_dot``
+            [rad/m].
+    """
+
+    p: SurfacePartials
+    normal: np.ndarray
+    es: np.ndarray
+    ep: np.ndarray
+    first_form: np.ndarray
+    second_form: np.ndarray
+    theta_p: np.ndarray
+    Q: np.ndarray
+    heading_rate_s: np.ndarray
+    heading_rate_y: np.ndarray
+
+    def J(self, theta_s) -> np.ndarray:
+        """Jacobian J = [[xs.e1, xs.e2], [xy.e1, xy.e2]] = Q R(theta_s), ``S + (2, 2)``."""
+        return self.Q @ rotation_2d(np.asarray(theta_s, float))
+
+    def body_frame(self, theta_s) -> np.ndarray:
+        """Body axes for heading ``theta_s``: columns e1, e2, e3 in world coordinates, ``S + (3, 3)``.
+
+        The matrix maps body-frame components to world components (R^{gb}).
+        """
+        th = np.asarray(theta_s, float)[..., None]
+        e1 = np.cos(th) * self.es + np.sin(th) * self.ep
+        e2 = np.cross(self.normal, e1)
+        return np.stack([e1, e2, self.normal], axis=-1)
+
+    def metric(self, n) -> np.ndarray:
+        """I - n II, the metric of the offset surface x + n e_n, ``S + (2, 2)``."""
+        n = np.asarray(n, float)[..., None, None]
+        return self.first_form - n * self.second_form
+
+    def surface_rates(self, theta_s, n, v_body) -> np.ndarray:
+        """[s_dot, y_dot] = (I - n II)^-1 J [v1, v2] (paper eq. 1a), ``S + (2,)``.
+
+        ``v_body``: body-frame tangential velocity [v1, v2], ``S + (2,)`` [m/s].
+        """
+        Jv = np.einsum('...ij,...j->...i', self.J(theta_s), np.asarray(v_body, float))
+        return np.linalg.solve(self.metric(n), Jv[..., None])[..., 0]
+
+    def rotation_map(self, theta_s, n) -> np.ndarray:
+        """M = J^-1 II (I - n II)^-1 J such that [-w2, w1] = M [v1, v2] (paper eq. 1b), ``S + (2, 2)``.
+
+        The same matrix maps [v1_dot, v2_dot] to the approximation of [-w2_dot, w1_dot]
+        used for the angular accelerations (paper eq. 10).
+        """
+        J = self.J(theta_s)
+        inner = self.second_form @ np.linalg.inv(self.metric(n))
+        return np.linalg.solve(J, inner @ J)
+
+
+def geometry(p: SurfacePartials) -> SurfaceGeometry:
+    """Derive normal, fundamental forms, skew angle, Q and heading rates from ``p``.
+
+    Deviation from the printed paper: eq. (2) of the paper writes the y term of
+    theta_s_dot with x_yy. The rate at which the direction of x_s turns when
+    moving in y is (x_sy x x_s).e_n / (x_s.x_s) (differentiate e_s = x_s/|x_s|
+    along y), so x_sy is used here. The two agree only where x_sy is parallel
+    to x_s (e.g. a straight road); on a curved lane x_yy is typically zero
+    while x_sy is not.
+    """
+    cross = np.cross(p.xs, p.xy)
+    normal = cross / np.linalg.norm(cross, axis=-1, keepdims=True)
+    xs_norm = np.linalg.norm(p.xs, axis=-1)
+    xy_norm = np.linalg.norm(p.xy, axis=-1)
+    es = p.xs / xs_norm[..., None]
+    ep = np.cross(normal, es)
+
+    E, F, G = _dot(p.xs, p.xs), _dot(p.xs, p.xy), _dot(p.xy, p.xy)
+    L, M, N = _dot(p.xss, normal), _dot(p.xsy, normal), _dot(p.xyy, normal)
+    first = np.stack([np.stack([E, F], -1), np.stack([F, G], -1)], -2)
+    second = np.stack([np.stack([L, M], -1), np.stack([M, N], -1)], -2)
+
+    sin_p = np.clip(F / (xs_norm * xy_norm), -1.0, 1.0)
+    theta_p = -np.arcsin(sin_p)
+    zeros = np.zeros_like(xs_norm)
+    Q = np.stack(
+        [
+            np.stack([xs_norm, zeros], -1),
+            np.stack([-np.sin(theta_p) * xy_norm, np.cos(theta_p) * xy_norm], -1),
+        ],
+        -2,
+    )
+    heading_rate_s = _dot(np.cross(p.xss, p.xs), normal) / E
+    heading_rate_y = _dot(np.cross(p.xsy, p.xs), normal) / E
+    return SurfaceGeometry(
+        p=p,
+        normal=normal,
+        es=es,
+        ep=ep,
+        first_form=first,
+        second_form=second,
+        theta_p=theta_p,
+        Q=Q,
+        heading_rate_s=heading_rate_s,
+        heading_rate_y=heading_rate_y,
+    )
+
+
+class PlaneSurface(Surface):
+    """An inclined plane: x = origin + s * u + y * w, for tests and the planar road model.
+
+    ``u`` and ``w`` need not be unit or orthogonal (a skewed parameterisation is allowed).
+    """
+
+    def __init__(self, origin=(0.0, 0.0, 0.0), u=(1.0, 0.0, 0.0), w=(0.0, 1.0, 0.0)):
+        self.origin = np.asarray(origin, float)
+        self.u = np.asarray(u, float)
+        self.w = np.asarray(w, float)
+        if np.linalg.norm(np.cross(self.u, self.w)) <= 0.0:
+            raise ValueError('PlaneSurface: u and w must not be parallel')
+
+    def partials(self, s, y) -> SurfacePartials:
+        s, y = np.broadcast_arrays(np.asarray(s, float), np.asarray(y, float))
+        shape = s.shape + (3,)
+        x = self.origin + s[..., None] * self.u + y[..., None] * self.w
+        zero = np.zeros(shape)
+        return SurfacePartials(
+            x=x,
+            xs=np.broadcast_to(self.u, shape).copy(),
+            xy=np.broadcast_to(self.w, shape).copy(),
+            xss=zero,
+            xsy=zero.copy(),
+            xyy=zero.copy(),
+        )
