@@ -8,9 +8,10 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 
@@ -81,7 +82,7 @@ class VehicleParams:
             if getattr(self, name) < 0.0:
                 raise VehicleParamsError(f'vehicle parameter {name!r} must be >= 0, got {getattr(self, name)}')
         if not 0.0 < self.mu <= 3.0:
-            raise VehicleParamsError(f'vehicle parameter \'mu\' must be in (0, 3], got {self.mu}')
+            raise VehicleParamsError(f"vehicle parameter 'mu' must be in (0, 3], got {self.mu}")
 
     @property
     def wheelbase(self) -> float:
