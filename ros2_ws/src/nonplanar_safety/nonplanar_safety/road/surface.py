@@ -101,7 +101,7 @@ class SurfaceGeometry:
         theta_p: skew angle -asin(xs.xy / (|xs| |xy|)), ``S`` [rad].
         Q: [[|xs|, 0], [-sin(theta_p)|xy|, cos(theta_p)|xy|]], ``S + (2, 2)``.
         heading_rate_s, heading_rate_y: rate at which the direction of x_s turns
-            about e_n per unit s and per unit y, so that
+            (counter-clockwise) about e_n per unit s and per unit y, so that
             ``theta_s_dot = w3 - heading_rate_s * s_dot - heading_rate_y * y_dot``
             [rad/m].
     """
@@ -158,10 +158,14 @@ class SurfaceGeometry:
 def geometry(p: SurfacePartials) -> SurfaceGeometry:
     """Derive normal, fundamental forms, skew angle, Q and heading rates from ``p``.
 
-    Deviation from the printed paper: eq. (2) of the paper writes the y term of
-    theta_s_dot with x_yy. The rate at which the direction of x_s turns when
-    moving in y is (x_sy x x_s).e_n / (x_s.x_s) (differentiate e_s = x_s/|x_s|
-    along y), so x_sy is used here. The two agree only where x_sy is parallel
+    The heading rates are the rates at which the direction of x_s turns about e_n,
+    (x_s x x_ss).e_n / (x_s.x_s) per unit s and (x_s x x_sy).e_n / (x_s.x_s) per
+    unit y (differentiate e_s = x_s/|x_s|); on a flat left curve of curvature kappa,
+    heading_rate_s = +kappa. Then theta_s_dot = w3 - heading_rate_s s_dot - heading_rate_y y_dot,
+    which is paper eq. (2) with the sign folded into the cross product.
+
+    Deviation from the printed paper: eq. (2) writes the y term of theta_s_dot
+    with x_yy. Differentiating e_s along y gives x_sy, so x_sy is used here. The two agree only where x_sy is parallel
     to x_s (e.g. a straight road); on a curved lane x_yy is typically zero
     while x_sy is not.
     """
@@ -187,8 +191,8 @@ def geometry(p: SurfacePartials) -> SurfaceGeometry:
         ],
         -2,
     )
-    heading_rate_s = _dot(np.cross(p.xss, p.xs), normal) / E
-    heading_rate_y = _dot(np.cross(p.xsy, p.xs), normal) / E
+    heading_rate_s = _dot(np.cross(p.xs, p.xss), normal) / E
+    heading_rate_y = _dot(np.cross(p.xs, p.xsy), normal) / E
     return SurfaceGeometry(
         p=p,
         normal=normal,
