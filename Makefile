@@ -1,0 +1,33 @@
+# nonplanar-safety: the two commands a new user needs are `make demo` and `make test`.
+SHELL := /bin/bash
+.SHELLFLAGS := -eo pipefail -c
+ROOT := $(abspath .)
+OVERLAY := source $(ROOT)/ros2_ws/install/setup.bash
+# Tests and demos stay on loopback, on a domain of their own unless the caller picks one.
+export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
+ifndef ROS_DOMAIN_ID
+ROS_DOMAIN_ID := $(shell echo $$(( ($$$$ % 90) + 5 )))
+endif
+export ROS_DOMAIN_ID
+
+.PHONY: setup test lint pytest demo bench clean
+
+setup:
+	@bash tools/setup.sh
+
+lint: setup
+	@$(OVERLAY) && ruff check . && ruff format --check .
+
+pytest: setup
+	@$(OVERLAY) && python -m pytest tests
+
+test: lint pytest
+
+demo: setup
+	@$(OVERLAY) && python tools/demo.py
+
+bench: setup
+	@$(OVERLAY) && mkdir -p out/bench && python bench/run_all.py
+
+clean:
+	rm -rf ros2_ws/build ros2_ws/install ros2_ws/log out

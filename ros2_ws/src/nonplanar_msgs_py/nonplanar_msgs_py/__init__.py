@@ -1,0 +1,44 @@
+"""nonplanar-safety topic contract: topic names, types, QoS, frames, units and codecs.
+
+Import :mod:`nonplanar_msgs_py.contract` for the table of topics and
+:mod:`nonplanar_msgs_py.codecs` for the typed codecs (all raise :class:`CodecError`).
+"""
+
+from .codecs import (
+    BrakeCorrection,
+    BrakePedal,
+    ClockTime,
+    CodecError,
+    DiagnosticEntry,
+    DiagnosticReport,
+    ImuSample,
+    OdometryState,
+    RoadPatch,
+    SpeedProfile,
+    SteeringCommand,
+    WheelBrakeCommand,
+    WheelGroundTruth,
+)
+from .contract import BODY_FRAME, LATCHED_QOS, MAP_FRAME, STREAM_QOS, TOPICS, topic
+
+__all__ = [
+    'BODY_FRAME',
+    'LATCHED_QOS',
+    'MAP_FRAME',
+    'STREAM_QOS',
+    'TOPICS',
+    'BrakeCorrection',
+    'BrakePedal',
+    'ClockTime',
+    'CodecError',
+    'DiagnosticEntry',
+    'DiagnosticReport',
+    'ImuSample',
+    'OdometryState',
+    'RoadPatch',
+    'SpeedProfile',
+    'SteeringCommand',
+    'WheelBrakeCommand',
+    'WheelGroundTruth',
+    'topic',
+]

@@ -1,0 +1,741 @@
+"""Typed, validating codecs between plain Python data and the contract's ROS messages.
+
+Each codec is a frozen dataclass with ``to_msg()`` and ``from_msg(msg)``. Construction
+validates, so a codec value is always well formed; ``from_msg`` therefore rejects any
+malformed message. Every failure raises :class:`CodecError` (a ``ValueError``) whose
+message names the codec and the field: NaN/Inf, wrong array sizes, wrong PointCloud2
+field layout, unknown schema version, empty frame_id, wrong joint names.
+
+Stamps are integer nanoseconds (exact round trip through ``builtin_interfaces/Time``);
+floats are float64 end to end, so ``from_msg(x.to_msg())`` equals ``x`` exactly.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from nav_msgs.msg import Odometry
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import Imu, JointState, PointCloud2, PointField
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+
+from .contract import BODY_FRAME, MAP_FRAME
+
+__all__ = [
+    'CodecError',
+    'RoadPatch',
+    'ROAD_PATCH_SCHEMA_VERSION',
+    'ROAD_PATCH_FIELDS',
+    'OdometryState',
+    'ImuSample',
+    'BrakePedal',
+    'SteeringCommand',
+    'BrakeCorrection',
+    'WheelBrakeCommand',
+    'WheelGroundTruth',
+    'SpeedProfile',
+    'DiagnosticEntry',
+    'DiagnosticReport',
+    'ClockTime',
+    'WHEEL_NAMES',
+    'stamp_to_msg',
+    'stamp_from_msg',
+]
+
+#: Wheel order of every per-wheel message (same as nonplanar_safety.vehicle.WHEEL_NAMES).
+WHEEL_NAMES = ('fl', 'fr', 'rl', 'rr')
+_NS_PER_S = 1_000_000_000
+
+
+class CodecError(ValueError):
+    """A message or value that violates the topic contract. The message names codec and field."""
+
+
+# ----------------------------------------------------------------------------- helpers
+
+
+def stamp_to_msg(stamp_ns: int) -> Time:
+    """Integer nanoseconds -> builtin_interfaces/Time (exact)."""
+    sec, nanosec = divmod(int(stamp_ns), _NS_PER_S)
+    return Time(sec=sec, nanosec=nanosec)
+
+
+def stamp_from_msg(stamp: Time) -> int:
+    """builtin_interfaces/Time -> integer nanoseconds (exact)."""
+    return int(stamp.sec) * _NS_PER_S + int(stamp.nanosec)
+
+
+def _check_stamp(codec: str, stamp_ns) -> int:
+    if isinstance(stamp_ns, bool) or not isinstance(stamp_ns, (int, np.integer)):
+        raise CodecError(f'{codec}.stamp_ns: expected integer nanoseconds, got {stamp_ns!r}')
+    if stamp_ns < 0:
+        raise CodecError(f'{codec}.stamp_ns: must be >= 0, got {stamp_ns}')
+    return int(stamp_ns)
+
+
+def _check_frame(codec: str, name: str, frame_id) -> str:
+    if not isinstance(frame_id, str) or not frame_id.strip():
+        raise CodecError(f'{codec}.{name}: frame id must be a non-empty string, got {frame_id!r}')
+    return frame_id
+
+
+def _array(codec: str, name: str, value, shape: tuple) -> np.ndarray:
+    """float64 copy of ``value`` with the given shape (None = any size on that axis), all finite."""
+    try:
+        arr = np.array(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise CodecError(f'{codec}.{name}: not a numeric array ({exc})') from None
+    if arr.ndim != len(shape) or any(w is not None and g != w for g, w in zip(arr.shape, shape, strict=True)):
+        want = tuple('N' if w is None else w for w in shape)
+        raise CodecError(f'{codec}.{name}: expected shape {want}, got {arr.shape}')
+    if not np.all(np.isfinite(arr)):
+        raise CodecError(f'{codec}.{name}: contains NaN or Inf')
+    arr.setflags(write=False)
+    return arr
+
+
+def _scalar(codec: str, name: str, value, lo=-math.inf, hi=math.inf) -> float:
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise CodecError(f'{codec}.{name}: expected a number, got {value!r}') from None
+    if not math.isfinite(x):
+        raise CodecError(f'{codec}.{name}: must be finite, got {x}')
+    if not lo <= x <= hi:
+        raise CodecError(f'{codec}.{name}: must be in [{lo}, {hi}], got {x}')
+    return x
+
+
+class _Codec:
+    """Shared equality for codecs holding numpy arrays (exact, field by field)."""
+
+    def __eq__(self, other):
+        if type(other) is not type(self):
+            return NotImplemented
+        for f in dataclasses.fields(self):
+            a, b = getattr(self, f.name), getattr(other, f.name)
+            if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+                if a is None or b is None or not np.array_equal(a, b):
+                    return False
+            elif a != b:
+                return False
+        return True
+
+    __hash__ = None
+
+
+def _set(obj, **values):
+    for k, v in values.items():
+        object.__setattr__(obj, k, v)
+
+
+# ----------------------------------------------------------------------------- road patch
+
+ROAD_PATCH_SCHEMA_VERSION = 1
+_VECTOR_FIELDS = ('xs', 'xy', 'xss', 'xsy', 'xyy')
+#: PointCloud2 field names, in order, all FLOAT64 little-endian, count 1.
+ROAD_PATCH_FIELDS = (
+    ('x', 'y', 'z', 'coord_s', 'coord_y')
+    + tuple(f'{v}_{c}' for v in _VECTOR_FIELDS for c in 'xyz')
+    + ('schema_version',)
+)
+
+
+@dataclass(frozen=True, eq=False)
+class RoadPatch(_Codec):
+    """Road surface samples on a rectilinear (s, y) grid.
+
+    Attributes:
+        s: (ns,) strictly increasing [m]; y: (ny,) strictly increasing [m]; ns, ny >= 2.
+        x: (ns, ny, 3) surface position in ``frame_id`` [m].
+        xs, xy: (ns, ny, 3) first partials [1]; xss, xsy, xyy: (ns, ny, 3) second partials [1/m].
+    The PointCloud2 is organized with height = ns (rows along s) and width = ny.
+    """
+
+    stamp_ns: int
+    s: np.ndarray
+    y: np.ndarray
+    x: np.ndarray
+    xs: np.ndarray
+    xy: np.ndarray
+    xss: np.ndarray
+    xsy: np.ndarray
+    xyy: np.ndarray
+    frame_id: str = MAP_FRAME
+    schema_version: int = ROAD_PATCH_SCHEMA_VERSION
+
+    def __post_init__(self):
+        c = 'RoadPatch'
+        _set(self, stamp_ns=_check_stamp(c, self.stamp_ns), frame_id=_check_frame(c, 'frame_id', self.frame_id))
+        if self.schema_version != ROAD_PATCH_SCHEMA_VERSION:
+            raise CodecError(
+                f'{c}.schema_version: unknown schema version {self.schema_version!r} '
+                f'(this build reads {ROAD_PATCH_SCHEMA_VERSION})'
+            )
+        s = _array(c, 's', self.s, (None,))
+        y = _array(c, 'y', self.y, (None,))
+        if s.size < 2 or y.size < 2:
+            raise CodecError(f'{c}: grid must be at least 2 x 2, got {s.size} x {y.size}')
+        for name, axis in (('s', s), ('y', y)):
+            if not np.all(np.diff(axis) > 0):
+                raise CodecError(f'{c}.{name}: must be strictly increasing')
+        _set(self, s=s, y=y)
+        for name in ('x', *_VECTOR_FIELDS):
+            _set(self, **{name: _array(c, name, getattr(self, name), (s.size, y.size, 3))})
+
+    def to_msg(self) -> PointCloud2:
+        ns, ny = self.s.size, self.y.size
+        S, Y = np.meshgrid(self.s, self.y, indexing='ij')
+        cols = [self.x[..., 0], self.x[..., 1], self.x[..., 2], S, Y]
+        for v in _VECTOR_FIELDS:
+            arr = getattr(self, v)
+            cols += [arr[..., 0], arr[..., 1], arr[..., 2]]
+        cols.append(np.full((ns, ny), float(self.schema_version)))
+        data = np.ascontiguousarray(np.stack(cols, axis=-1), dtype='<f8')
+        msg = PointCloud2()
+        msg.header.stamp = stamp_to_msg(self.stamp_ns)
+        msg.header.frame_id = self.frame_id
+        msg.height, msg.width = ns, ny
+        msg.fields = [
+            PointField(name=n, offset=8 * i, datatype=PointField.FLOAT64, count=1)
+            for i, n in enumerate(ROAD_PATCH_FIELDS)
+        ]
+        msg.is_bigendian = False
+        msg.point_step = 8 * len(ROAD_PATCH_FIELDS)
+        msg.row_step = msg.point_step * ny
+        msg.is_dense = True
+        msg.data = data.tobytes()
+        return msg
+
+    @classmethod
+    def from_msg(cls, msg: PointCloud2) -> RoadPatch:
+        c = 'RoadPatch'
+        names = tuple(f.name for f in msg.fields)
+        if names != ROAD_PATCH_FIELDS:
+            raise CodecError(
+                f'{c}: wrong PointCloud2 field layout: fields {list(names)}, expected {list(ROAD_PATCH_FIELDS)}'
+            )
+        for i, f in enumerate(msg.fields):
+            if f.datatype != PointField.FLOAT64 or f.count != 1 or f.offset != 8 * i:
+                raise CodecError(
+                    f'{c}: wrong PointCloud2 field layout: field {f.name!r} has datatype {f.datatype}, '
+                    f'count {f.count}, offset {f.offset}; expected FLOAT64 (8), 1, {8 * i}'
+                )
+        if msg.is_bigendian:
+            raise CodecError(f'{c}: wrong PointCloud2 layout: big-endian data is not supported')
+        k = len(ROAD_PATCH_FIELDS)
+        if msg.point_step != 8 * k or msg.row_step != msg.point_step * msg.width:
+            raise CodecError(
+                f'{c}: wrong PointCloud2 layout: point_step {msg.point_step}, row_step {msg.row_step} '
+                f'(expected {8 * k}, {8 * k * msg.width})'
+            )
+        if msg.height < 2 or msg.width < 2:
+            raise CodecError(
+                f'{c}: PointCloud2 must be an organized grid of at least 2 x 2, got {msg.height} x {msg.width}'
+            )
+        if len(msg.data) != msg.row_step * msg.height:
+            raise CodecError(f'{c}.data: {len(msg.data)} bytes, expected {msg.row_step * msg.height}')
+        grid = np.frombuffer(bytes(msg.data), dtype='<f8').reshape(msg.height, msg.width, k)
+        version = grid[..., -1]
+        if not np.all(version == version.flat[0]):
+            raise CodecError(f'{c}.schema_version: differs between points')
+        v0 = float(version.flat[0])
+        if not (math.isfinite(v0) and v0 == int(v0)):
+            raise CodecError(f'{c}.schema_version: not an integer ({v0})')
+        S, Y = grid[..., 3], grid[..., 4]
+        if not (np.all(S == S[:, :1]) and np.all(Y == Y[:1, :])):
+            raise CodecError(f'{c}: coord_s / coord_y do not form a rectilinear (s, y) grid')
+        vec = {v: grid[..., 5 + 3 * i : 8 + 3 * i] for i, v in enumerate(_VECTOR_FIELDS)}
+        return cls(
+            stamp_ns=stamp_from_msg(msg.header.stamp),
+            frame_id=msg.header.frame_id,
+            schema_version=int(v0),
+            s=S[:, 0],
+            y=Y[0, :],
+            x=grid[..., 0:3],
+            **vec,
+        )
+
+
+# ----------------------------------------------------------------------------- odometry / imu
+
+
+@dataclass(frozen=True, eq=False)
+class OdometryState(_Codec):
+    """Pose of ``child_frame_id`` in ``frame_id`` and twist in ``child_frame_id``.
+
+    position (3,) [m]; orientation (4,) quaternion x, y, z, w (unit, tolerance 1e-6);
+    linear_velocity (3,) [m/s] and angular_velocity (3,) [rad/s] in the body frame (ISO axes);
+    pose_covariance, twist_covariance (36,) row-major 6x6.
+    """
+
+    stamp_ns: int
+    position: np.ndarray
+    orientation: np.ndarray
+    linear_velocity: np.ndarray
+    angular_velocity: np.ndarray
+    frame_id: str = MAP_FRAME
+    child_frame_id: str = BODY_FRAME
+    pose_covariance: np.ndarray = field(default_factory=lambda: np.zeros(36))
+    twist_covariance: np.ndarray = field(default_factory=lambda: np.zeros(36))
+
+    def __post_init__(self):
+        c = 'OdometryState'
+        _set(
+            self,
+            stamp_ns=_check_stamp(c, self.stamp_ns),
+            frame_id=_check_frame(c, 'frame_id', self.frame_id),
+            child_frame_id=_check_frame(c, 'child_frame_id', self.child_frame_id),
+        )
+        for name, shape in (
+            ('position', (3,)),
+            ('orientation', (4,)),
+            ('linear_velocity', (3,)),
+            ('angular_velocity', (3,)),
+            ('pose_covariance', (36,)),
+            ('twist_covariance', (36,)),
+        ):
+            _set(self, **{name: _array(c, name, getattr(self, name), shape)})
+        if abs(np.linalg.norm(self.orientation) - 1.0) > 1e-6:
+            raise CodecError(
+                f'{c}.orientation: quaternion must be unit length, |q| = {np.linalg.norm(self.orientation)}'
+            )
+
+    def to_msg(self) -> Odometry:
+        msg = Odometry()
+        msg.header.stamp = stamp_to_msg(self.stamp_ns)
+        msg.header.frame_id = self.frame_id
+        msg.child_frame_id = self.child_frame_id
+        p, q = msg.pose.pose.position, msg.pose.pose.orientation
+        p.x, p.y, p.z = (float(v) for v in self.position)
+        q.x, q.y, q.z, q.w = (float(v) for v in self.orientation)
+        lin, ang = msg.twist.twist.linear, msg.twist.twist.angular
+        lin.x, lin.y, lin.z = (float(v) for v in self.linear_velocity)
+        ang.x, ang.y, ang.z = (float(v) for v in self.angular_velocity)
+        msg.pose.covariance = self.pose_covariance.copy()
+        msg.twist.covariance = self.twist_covariance.copy()
+        return msg
+
+    @classmethod
+    def from_msg(cls, msg: Odometry) -> OdometryState:
+        p, q = msg.pose.pose.position, msg.pose.pose.orientation
+        lin, ang = msg.twist.twist.linear, msg.twist.twist.angular
+        return cls(
+            stamp_ns=stamp_from_msg(msg.header.stamp),
+            frame_id=msg.header.frame_id,
+            child_frame_id=msg.child_frame_id,
+            position=(p.x, p.y, p.z),
+            orientation=(q.x, q.y, q.z, q.w),
+            linear_velocity=(lin.x, lin.y, lin.z),
+            angular_velocity=(ang.x, ang.y, ang.z),
+            pose_covariance=np.asarray(msg.pose.covariance),
+            twist_covariance=np.asarray(msg.twist.covariance),
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class ImuSample(_Codec):
+    """Accelerometer and gyro in the body frame.
+
+    linear_acceleration (3,) [m/s^2]: proper acceleration (specific force), as a real
+    accelerometer reports: (0, 0, +g) at rest on flat ground. angular_velocity (3,) [rad/s].
+    orientation (4,) x, y, z, w or None when not estimated (encoded with
+    orientation_covariance[0] = -1, as sensor_msgs/Imu specifies).
+    """
+
+    stamp_ns: int
+    angular_velocity: np.ndarray
+    linear_acceleration: np.ndarray
+    frame_id: str = BODY_FRAME
+    orientation: np.ndarray | None = None
+    angular_velocity_covariance: np.ndarray = field(default_factory=lambda: np.zeros(9))
+    linear_acceleration_covariance: np.ndarray = field(default_factory=lambda: np.zeros(9))
+
+    def __post_init__(self):
+        c = 'ImuSample'
+        _set(self, stamp_ns=_check_stamp(c, self.stamp_ns), frame_id=_check_frame(c, 'frame_id', self.frame_id))
+        for name, shape in (
+            ('angular_velocity', (3,)),
+            ('linear_acceleration', (3,)),
+            ('angular_velocity_covariance', (9,)),
+            ('linear_acceleration_covariance', (9,)),
+        ):
+            _set(self, **{name: _array(c, name, getattr(self, name), shape)})
+        if self.orientation is not None:
+            _set(self, orientation=_array(c, 'orientation', self.orientation, (4,)))
+            if abs(np.linalg.norm(self.orientation) - 1.0) > 1e-6:
+                raise CodecError(f'{c}.orientation: quaternion must be unit length')
+
+    def to_msg(self) -> Imu:
+        msg = Imu()
+        msg.header.stamp = stamp_to_msg(self.stamp_ns)
+        msg.header.frame_id = self.frame_id
+        a, w = msg.linear_acceleration, msg.angular_velocity
+        a.x, a.y, a.z = (float(v) for v in self.linear_acceleration)
+        w.x, w.y, w.z = (float(v) for v in self.angular_velocity)
+        if self.orientation is None:
+            cov = np.zeros(9)
+            cov[0] = -1.0
+            msg.orientation_covariance = cov
+        else:
+            o = msg.orientation
+            o.x, o.y, o.z, o.w = (float(v) for v in self.orientation)
+        msg.angular_velocity_covariance = self.angular_velocity_covariance.copy()
+        msg.linear_acceleration_covariance = self.linear_acceleration_covariance.copy()
+        return msg
+
+    @classmethod
+    def from_msg(cls, msg: Imu) -> ImuSample:
+        a, w, o = msg.linear_acceleration, msg.angular_velocity, msg.orientation
+        has_orientation = float(msg.orientation_covariance[0]) != -1.0
+        return cls(
+            stamp_ns=stamp_from_msg(msg.header.stamp),
+            frame_id=msg.header.frame_id,
+            linear_acceleration=(a.x, a.y, a.z),
+            angular_velocity=(w.x, w.y, w.z),
+            orientation=(o.x, o.y, o.z, o.w) if has_orientation else None,
+            angular_velocity_covariance=np.asarray(msg.angular_velocity_covariance),
+            linear_acceleration_covariance=np.asarray(msg.linear_acceleration_covariance),
+        )
+
+
+# ----------------------------------------------------------------------------- named JointState codecs
+
+
+def _joint_state(stamp_ns, frame_id, names, position=(), velocity=(), effort=()) -> JointState:
+    msg = JointState()
+    msg.header.stamp = stamp_to_msg(stamp_ns)
+    msg.header.frame_id = frame_id
+    msg.name = list(names)
+    msg.position = [float(v) for v in position]
+    msg.velocity = [float(v) for v in velocity]
+    msg.effort = [float(v) for v in effort]
+    return msg
+
+
+def _joint_arrays(codec: str, msg: JointState, names: tuple, required: tuple) -> dict[str, np.ndarray]:
+    """Check names and sizes; return the required arrays (position/velocity/effort) by name."""
+    if tuple(msg.name) != names:
+        raise CodecError(f'{codec}.name: expected {list(names)}, got {list(msg.name)}')
+    out = {}
+    for attr in ('position', 'velocity', 'effort'):
+        values = list(getattr(msg, attr))
+        if attr in required:
+            if len(values) != len(names):
+                raise CodecError(f'{codec}.{attr}: expected {len(names)} values, got {len(values)}')
+            out[attr] = values
+        elif values and len(values) != len(names):
+            raise CodecError(f'{codec}.{attr}: expected 0 or {len(names)} values, got {len(values)}')
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class BrakePedal(_Codec):
+    """Driver's brake pedal: travel in [0, 1] and nominal longitudinal force ``force`` = B [N] (<= 0 brakes)."""
+
+    stamp_ns: int
+    force: float
+    travel: float = 0.0
+    frame_id: str = BODY_FRAME
+    NAMES = ('brake_pedal',)
+
+    def __post_init__(self):
+        c = 'BrakePedal'
+        _set(
+            self,
+            stamp_ns=_check_stamp(c, self.stamp_ns),
+            frame_id=_check_frame(c, 'frame_id', self.frame_id),
+            force=_scalar(c, 'force', self.force, hi=0.0),
+            travel=_scalar(c, 'travel', self.travel, 0.0, 1.0),
+        )
+
+    def to_msg(self) -> JointState:
+        return _joint_state(self.stamp_ns, self.frame_id, self.NAMES, position=[self.travel], effort=[self.force])
+
+    @classmethod
+    def from_msg(cls, msg: JointState) -> BrakePedal:
+        v = _joint_arrays('BrakePedal', msg, cls.NAMES, ('position', 'effort'))
+        return cls(
+            stamp_ns=stamp_from_msg(msg.header.stamp),
+            frame_id=msg.header.frame_id,
+            travel=v['position'][0],
+            force=v['effort'][0],
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class SteeringCommand(_Codec):
+    """Road-wheel steering angle [rad], left positive, |angle| <= 1 rad."""
+
+    stamp_ns: int
+    angle: float
+    frame_id: str = BODY_FRAME
+    NAMES = ('steering',)
+
+    def __post_init__(self):
+        c = 'SteeringCommand'
+        _set(
+            self,
+            stamp_ns=_check_stamp(c, self.stamp_ns),
+            frame_id=_check_frame(c, 'frame_id', self.frame_id),
+            angle=_scalar(c, 'angle', self.angle, -1.0, 1.0),
+        )
+
+    def to_msg(self) -> JointState:
+        return _joint_state(self.stamp_ns, self.frame_id, self.NAMES, position=[self.angle])
+
+    @classmethod
+    def from_msg(cls, msg: JointState) -> SteeringCommand:
+        v = _joint_arrays('SteeringCommand', msg, cls.NAMES, ('position',))
+        return cls(stamp_ns=stamp_from_msg(msg.header.stamp), frame_id=msg.header.frame_id, angle=v['position'][0])
+
+
+@dataclass(frozen=True, eq=False)
+class BrakeCorrection(_Codec):
+    """Safety node output [N]: stage-0 correction F1 - B, target longitudinal tire force F1, nominal B."""
+
+    stamp_ns: int
+    f1_minus_b: float
+    f1_target: float
+    b_nominal: float
+    frame_id: str = BODY_FRAME
+    NAMES = ('f1_minus_b', 'f1_target', 'b_nominal')
+
+    def __post_init__(self):
+        c = 'BrakeCorrection'
+        _set(
+            self,
+            stamp_ns=_check_stamp(c, self.stamp_ns),
+            frame_id=_check_frame(c, 'frame_id', self.frame_id),
+            f1_minus_b=_scalar(c, 'f1_minus_b', self.f1_minus_b),
+            f1_target=_scalar(c, 'f1_target', self.f1_target),
+            b_nominal=_scalar(c, 'b_nominal', self.b_nominal),
+        )
+
+    def to_msg(self) -> JointState:
+        return _joint_state(
+            self.stamp_ns, self.frame_id, self.NAMES, effort=[self.f1_minus_b, self.f1_target, self.b_nominal]
+        )
+
+    @classmethod
+    def from_msg(cls, msg: JointState) -> BrakeCorrection:
+        e = _joint_arrays('BrakeCorrection', msg, cls.NAMES, ('effort',))['effort']
+        return cls(
+            stamp_ns=stamp_from_msg(msg.header.stamp),
+            frame_id=msg.header.frame_id,
+            f1_minus_b=e[0],
+            f1_target=e[1],
+            b_nominal=e[2],
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class WheelBrakeCommand(_Codec):
+    """Per-wheel brake torque (4,) [N m] >= 0, order fl, fr, rl, rr."""
+
+    stamp_ns: int
+    torque: np.ndarray
+    frame_id: str = BODY_FRAME
+
+    def __post_init__(self):
+        c = 'WheelBrakeCommand'
+        _set(
+            self,
+            stamp_ns=_check_stamp(c, self.stamp_ns),
+            frame_id=_check_frame(c, 'frame_id', self.frame_id),
+            torque=_array(c, 'torque', self.torque, (4,)),
+        )
+        if np.any(self.torque < 0):
+            raise CodecError(f'{c}.torque: brake torques must be >= 0, got {self.torque.tolist()}')
+
+    def to_msg(self) -> JointState:
+        return _joint_state(self.stamp_ns, self.frame_id, WHEEL_NAMES, effort=self.torque)
+
+    @classmethod
+    def from_msg(cls, msg: JointState) -> WheelBrakeCommand:
+        e = _joint_arrays('WheelBrakeCommand', msg, WHEEL_NAMES, ('effort',))['effort']
+        return cls(stamp_ns=stamp_from_msg(msg.header.stamp), frame_id=msg.header.frame_id, torque=e)
+
+
+@dataclass(frozen=True, eq=False)
+class WheelGroundTruth(_Codec):
+    """Simulator truth per wheel (4,): longitudinal slip [1], spin rate [rad/s], normal load [N] >= 0."""
+
+    stamp_ns: int
+    slip: np.ndarray
+    spin: np.ndarray
+    load: np.ndarray
+    frame_id: str = BODY_FRAME
+
+    def __post_init__(self):
+        c = 'WheelGroundTruth'
+        _set(self, stamp_ns=_check_stamp(c, self.stamp_ns), frame_id=_check_frame(c, 'frame_id', self.frame_id))
+        for name in ('slip', 'spin', 'load'):
+            _set(self, **{name: _array(c, name, getattr(self, name), (4,))})
+        if np.any(self.load < 0):
+            raise CodecError(f'{c}.load: normal loads must be >= 0')
+
+    def to_msg(self) -> JointState:
+        return _joint_state(
+            self.stamp_ns, self.frame_id, WHEEL_NAMES, position=self.slip, velocity=self.spin, effort=self.load
+        )
+
+    @classmethod
+    def from_msg(cls, msg: JointState) -> WheelGroundTruth:
+        v = _joint_arrays('WheelGroundTruth', msg, WHEEL_NAMES, ('position', 'velocity', 'effort'))
+        return cls(
+            stamp_ns=stamp_from_msg(msg.header.stamp),
+            frame_id=msg.header.frame_id,
+            slip=v['position'],
+            spin=v['velocity'],
+            load=v['effort'],
+        )
+
+
+# ----------------------------------------------------------------------------- speed profile
+
+_PROFILE_ROWS = ('l', 's', 'v', 'v_dot', 'f1_minus_b')
+_PROFILE_LABEL = ','.join(_PROFILE_ROWS)
+
+
+@dataclass(frozen=True, eq=False)
+class SpeedProfile(_Codec):
+    """Planned profile over N stages: l, s [m], v [m/s], v_dot [m/s^2], f1_minus_b [N], each (N,).
+
+    Encoded as Float64MultiArray, row-major 5 x N, dims labelled 'l,s,v,v_dot,f1_minus_b' and 'stage'
+    (Foxglove plots ``/safety/speed_profile.data[...]``).
+    """
+
+    l: np.ndarray
+    s: np.ndarray
+    v: np.ndarray
+    v_dot: np.ndarray
+    f1_minus_b: np.ndarray
+
+    def __post_init__(self):
+        c = 'SpeedProfile'
+        n = np.asarray(self.l).shape[0] if np.ndim(self.l) == 1 else -1
+        if n < 1:
+            raise CodecError(f'{c}.l: expected a non-empty 1-D array')
+        for name in _PROFILE_ROWS:
+            _set(self, **{name: _array(c, name, getattr(self, name), (n,))})
+
+    def to_msg(self) -> Float64MultiArray:
+        n = self.l.size
+        msg = Float64MultiArray()
+        msg.layout.dim = [
+            MultiArrayDimension(label=_PROFILE_LABEL, size=len(_PROFILE_ROWS), stride=len(_PROFILE_ROWS) * n),
+            MultiArrayDimension(label='stage', size=n, stride=n),
+        ]
+        msg.layout.data_offset = 0
+        msg.data = np.concatenate([getattr(self, r) for r in _PROFILE_ROWS]).tolist()
+        return msg
+
+    @classmethod
+    def from_msg(cls, msg: Float64MultiArray) -> SpeedProfile:
+        c = 'SpeedProfile'
+        dims = msg.layout.dim
+        if len(dims) != 2 or dims[0].label != _PROFILE_LABEL or dims[1].label != 'stage':
+            raise CodecError(f'{c}.layout: expected dims [{_PROFILE_LABEL!r}, "stage"], got {[d.label for d in dims]}')
+        n = int(dims[1].size)
+        if dims[0].size != len(_PROFILE_ROWS) or msg.layout.data_offset != 0 or len(msg.data) != len(_PROFILE_ROWS) * n:
+            raise CodecError(f'{c}.data: expected {len(_PROFILE_ROWS)} x {n} values, got {len(msg.data)}')
+        rows = np.asarray(msg.data, dtype=np.float64).reshape(len(_PROFILE_ROWS), n)
+        return cls(**{r: rows[i] for i, r in enumerate(_PROFILE_ROWS)})
+
+
+# ----------------------------------------------------------------------------- diagnostics / clock
+
+_LEVELS = {0: 'OK', 1: 'WARN', 2: 'ERROR', 3: 'STALE'}
+
+
+@dataclass(frozen=True)
+class DiagnosticEntry:
+    """One named status: level 0 OK, 1 WARN, 2 ERROR, 3 STALE; values as (key, text) pairs."""
+
+    name: str
+    level: int
+    message: str
+    hardware_id: str = ''
+    values: tuple[tuple[str, str], ...] = ()
+
+    OK, WARN, ERROR, STALE = 0, 1, 2, 3
+
+    def __post_init__(self):
+        c = 'DiagnosticEntry'
+        if not isinstance(self.name, str) or not self.name:
+            raise CodecError(f'{c}.name: must be a non-empty string')
+        if self.level not in _LEVELS:
+            raise CodecError(f'{c}.level: must be one of {_LEVELS}, got {self.level!r}')
+        try:
+            values = tuple((str(k), str(v)) for k, v in self.values)
+        except (TypeError, ValueError):
+            raise CodecError(f'{c}.values: expected (key, value) pairs') from None
+        object.__setattr__(self, 'values', values)
+
+    def value(self, key: str) -> str:
+        return dict(self.values)[key]
+
+
+@dataclass(frozen=True)
+class DiagnosticReport:
+    """A diagnostic_msgs/DiagnosticArray."""
+
+    stamp_ns: int
+    statuses: tuple[DiagnosticEntry, ...]
+
+    def __post_init__(self):
+        _set(self, stamp_ns=_check_stamp('DiagnosticReport', self.stamp_ns), statuses=tuple(self.statuses))
+
+    def to_msg(self) -> DiagnosticArray:
+        msg = DiagnosticArray()
+        msg.header.stamp = stamp_to_msg(self.stamp_ns)
+        msg.status = [
+            DiagnosticStatus(
+                level=bytes([e.level]),
+                name=e.name,
+                message=e.message,
+                hardware_id=e.hardware_id,
+                values=[KeyValue(key=k, value=v) for k, v in e.values],
+            )
+            for e in self.statuses
+        ]
+        return msg
+
+    @classmethod
+    def from_msg(cls, msg: DiagnosticArray) -> DiagnosticReport:
+        entries = []
+        for st in msg.status:
+            level = st.level[0] if isinstance(st.level, (bytes, bytearray)) else int(st.level)
+            entries.append(
+                DiagnosticEntry(
+                    name=st.name,
+                    level=level,
+                    message=st.message,
+                    hardware_id=st.hardware_id,
+                    values=tuple((kv.key, kv.value) for kv in st.values),
+                )
+            )
+        return cls(stamp_ns=stamp_from_msg(msg.header.stamp), statuses=tuple(entries))
+
+
+@dataclass(frozen=True)
+class ClockTime:
+    """rosgraph_msgs/Clock as integer nanoseconds."""
+
+    stamp_ns: int
+
+    def __post_init__(self):
+        _set(self, stamp_ns=_check_stamp('ClockTime', self.stamp_ns))
+
+    def to_msg(self) -> Clock:
+        return Clock(clock=stamp_to_msg(self.stamp_ns))
+
+    @classmethod
+    def from_msg(cls, msg: Clock) -> ClockTime:
+        return cls(stamp_ns=stamp_from_msg(msg.clock))

@@ -1,0 +1,198 @@
+"""The topic contract: names, types, QoS profiles, frames and units, in one place.
+
+Every topic uses a standard common_interfaces type so that rosbag2, Foxglove, RViz and
+``ros2 topic echo`` read it without this workspace. Topic names are relative (they follow
+the node's namespace and remapping), except the ROS-wide ``/clock`` and ``/diagnostics``.
+The codec for each topic is in :mod:`nonplanar_msgs_py.codecs`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from diagnostic_msgs.msg import DiagnosticArray
+from nav_msgs.msg import Odometry
+from rclpy.qos import (
+    DurabilityPolicy,
+    HistoryPolicy,
+    QoSProfile,
+    ReliabilityPolicy,
+)
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import Imu, JointState, PointCloud2
+from std_msgs.msg import Float64MultiArray
+
+__all__ = [
+    'MAP_FRAME',
+    'BODY_FRAME',
+    'STREAM_QOS',
+    'LATCHED_QOS',
+    'CLOCK_QOS',
+    'TopicSpec',
+    'TOPICS',
+    'topic',
+]
+
+#: World frame: ENU, z up, gravity (0, 0, -g).
+MAP_FRAME = 'map'
+#: Body frame at the centre of mass, ISO 8855 axes: x forward, y left, z up (road normal).
+BODY_FRAME = 'base_link'
+
+#: Control and sensor streams. Reliable so that lockstep simulation and recording lose
+#: nothing; a best-effort subscriber (RViz, ``qos_profile_sensor_data``) is still compatible.
+STREAM_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=10,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+
+#: State published once and kept for late joiners (the whole road for visualization).
+LATCHED_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+
+#: /clock as rclpy's time source subscribes to it.
+CLOCK_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+
+
+@dataclass(frozen=True)
+class TopicSpec:
+    """One topic of the contract."""
+
+    key: str
+    name: str
+    msg_type: type
+    qos: QoSProfile
+    frame: str
+    units: str
+    description: str
+
+
+TOPICS: dict[str, TopicSpec] = {
+    spec.key: spec
+    for spec in (
+        TopicSpec(
+            'road_patch',
+            'road/patch',
+            PointCloud2,
+            STREAM_QOS,
+            MAP_FRAME,
+            'm, 1, 1/m',
+            'Organized grid over (s, y) ahead of the vehicle: surface position x, y, z and the partials '
+            'x_s, x_y, x_ss, x_sy, x_yy at each node, plus the (s, y) coordinates (codec RoadPatch).',
+        ),
+        TopicSpec(
+            'road_map',
+            'road/map',
+            PointCloud2,
+            LATCHED_QOS,
+            MAP_FRAME,
+            'm, 1, 1/m',
+            'The whole road in the RoadPatch layout, published once, transient-local (visualization).',
+        ),
+        TopicSpec(
+            'odom',
+            'odom',
+            Odometry,
+            STREAM_QOS,
+            f'{MAP_FRAME} -> {BODY_FRAME}',
+            'm, m/s, rad/s',
+            'Pose of base_link in map; twist in base_link (ISO axes) (codec OdometryState).',
+        ),
+        TopicSpec(
+            'imu',
+            'imu',
+            Imu,
+            STREAM_QOS,
+            BODY_FRAME,
+            'm/s^2, rad/s',
+            'linear_acceleration = proper acceleration (specific force, reads +g up at rest), '
+            'angular_velocity = gyro, both in base_link (codec ImuSample).',
+        ),
+        TopicSpec(
+            'brake_pedal',
+            'driver/brake_pedal',
+            JointState,
+            STREAM_QOS,
+            BODY_FRAME,
+            '1, N',
+            "Driver's brake pedal: name ['brake_pedal'], position = pedal travel [0, 1], "
+            'effort = nominal longitudinal force B [N], <= 0 when braking (codec BrakePedal).',
+        ),
+        TopicSpec(
+            'steering',
+            'driver/steering',
+            JointState,
+            STREAM_QOS,
+            BODY_FRAME,
+            'rad',
+            "Driver's road-wheel steering angle: name ['steering'], position [rad], left positive "
+            '(codec SteeringCommand).',
+        ),
+        TopicSpec(
+            'brake_correction',
+            'safety/brake_correction',
+            JointState,
+            STREAM_QOS,
+            BODY_FRAME,
+            'N',
+            "Safety node output: names ['f1_minus_b', 'f1_target', 'b_nominal'], effort [N]: the stage-0 "
+            'correction F1 - B, the target longitudinal tire force F1 and the nominal B (codec BrakeCorrection).',
+        ),
+        TopicSpec(
+            'speed_profile',
+            'safety/speed_profile',
+            Float64MultiArray,
+            STREAM_QOS,
+            '',
+            'm, m, m/s, m/s^2, N',
+            "Planned profile: layout dims ['field', 'stage'], rows l, s, v, v_dot, f1_minus_b (codec SpeedProfile).",
+        ),
+        TopicSpec(
+            'wheel_brake_command',
+            'ebd/brake_command',
+            JointState,
+            STREAM_QOS,
+            BODY_FRAME,
+            'N m',
+            "Per-wheel brake torque: names ['fl', 'fr', 'rl', 'rr'], effort [N m] >= 0 (codec WheelBrakeCommand).",
+        ),
+        TopicSpec(
+            'sim_wheels',
+            'sim/wheels',
+            JointState,
+            STREAM_QOS,
+            BODY_FRAME,
+            '1, rad/s, N',
+            "Simulator ground truth per wheel: names ['fl', 'fr', 'rl', 'rr'], position = longitudinal slip, "
+            'velocity = wheel spin rate, effort = normal load (codec WheelGroundTruth).',
+        ),
+        TopicSpec(
+            'diagnostics',
+            '/diagnostics',
+            DiagnosticArray,
+            STREAM_QOS,
+            '',
+            '',
+            'Per-node status (solver status, solve time, binding constraint, input ages) (codec DiagnosticReport).',
+        ),
+        TopicSpec('clock', '/clock', Clock, CLOCK_QOS, '', 's', 'Simulation time from the simulator.'),
+    )
+}
+
+
+def topic(key: str) -> TopicSpec:
+    """The :class:`TopicSpec` for ``key``; ``KeyError`` names the known keys."""
+    try:
+        return TOPICS[key]
+    except KeyError:
+        raise KeyError(f'unknown topic key {key!r}; known: {", ".join(TOPICS)}') from None

@@ -1,0 +1,24 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>nonplanar_sim_bridge</name>
+  <version>0.1.0</version>
+  <description>Vehicle simulator on nonplanar road surfaces (two-track, suspension, Pacejka tires, brake actuators, driver model) and its ROS 2 nodes.</description>
+  <maintainer email="maintainers@nonplanar-safety.dev">nonplanar-safety maintainers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>nonplanar_safety</exec_depend>
+  <exec_depend>nonplanar_msgs_py</exec_depend>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>nav_msgs</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

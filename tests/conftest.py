@@ -1,0 +1,27 @@
+"""Shared pytest setup: loopback-only discovery, a private rclpy Context per test."""
+
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+
+import pytest
+
+# Tests never leave the loopback interface (see README, "Isolation").
+os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+# Make tests/rostest_util.py importable from every test folder.
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+
+@pytest.fixture
+def ros_context():
+    """A private, initialised rclpy Context, shut down after the test (rclpy's own test style)."""
+    import rclpy
+
+    context = rclpy.context.Context()
+    rclpy.init(context=context)
+    try:
+        yield context
+    finally:
+        context.try_shutdown()

@@ -1,0 +1,260 @@
+"""Topic contract: every codec round-trips exactly through real rclpy pub/sub, and malformed input is rejected."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from rostest_util import spin_until
+
+from nonplanar_msgs_py import (
+    TOPICS,
+    BrakeCorrection,
+    BrakePedal,
+    ClockTime,
+    CodecError,
+    DiagnosticEntry,
+    DiagnosticReport,
+    ImuSample,
+    OdometryState,
+    RoadPatch,
+    SpeedProfile,
+    SteeringCommand,
+    WheelBrakeCommand,
+    WheelGroundTruth,
+)
+from nonplanar_msgs_py.codecs import ROAD_PATCH_FIELDS
+
+RNG = np.random.default_rng(42)
+
+
+def _patch(ns=4, ny=3, **kw):
+    args = dict(
+        stamp_ns=1_700_000_000_123_456_789,
+        s=np.linspace(10.0, 13.0, ns),
+        y=np.linspace(-1.0, 1.0, ny),
+        **{k: RNG.normal(size=(ns, ny, 3)) for k in ('x', 'xs', 'xy', 'xss', 'xsy', 'xyy')},
+    )
+    args.update(kw)
+    return RoadPatch(**args)
+
+
+def _quat():
+    q = RNG.normal(size=4)
+    return q / np.linalg.norm(q)
+
+
+# One example value per topic of the contract (keys must cover TOPICS).
+EXAMPLES = {
+    'road_patch': _patch(),
+    'road_map': _patch(ns=6, ny=2),
+    'odom': OdometryState(
+        stamp_ns=42,
+        position=RNG.normal(size=3) * 100,
+        orientation=_quat(),
+        linear_velocity=RNG.normal(size=3),
+        angular_velocity=RNG.normal(size=3),
+        pose_covariance=RNG.normal(size=36),
+    ),
+    'imu': ImuSample(stamp_ns=43, angular_velocity=RNG.normal(size=3), linear_acceleration=(0.1, -0.2, 9.81)),
+    'brake_pedal': BrakePedal(stamp_ns=44, force=-1234.5, travel=0.25),
+    'steering': SteeringCommand(stamp_ns=45, angle=-0.0123),
+    'brake_correction': BrakeCorrection(stamp_ns=46, f1_minus_b=-812.25, f1_target=-812.25, b_nominal=0.0),
+    'speed_profile': SpeedProfile(*(RNG.normal(size=7) for _ in range(5))),
+    'wheel_brake_command': WheelBrakeCommand(stamp_ns=47, torque=(100.0, 100.5, 50.25, 0.0)),
+    'sim_wheels': WheelGroundTruth(
+        stamp_ns=48, slip=RNG.normal(size=4), spin=RNG.normal(size=4), load=(4e3, 4e3, 3e3, 1.0)
+    ),
+    'diagnostics': DiagnosticReport(
+        stamp_ns=49,
+        statuses=(
+            DiagnosticEntry('safety_node: solver', DiagnosticEntry.OK, 'optimal', values=(('solve_ms', '0.8'),)),
+            DiagnosticEntry('safety_node: inputs', DiagnosticEntry.ERROR, 'odom stale', hardware_id='ego'),
+        ),
+    ),
+    'clock': ClockTime(stamp_ns=12_345_678_901),
+}
+
+
+def test_examples_cover_the_contract():
+    assert set(EXAMPLES) == set(TOPICS)
+
+
+def test_every_codec_round_trips_through_rclpy_pubsub(ros_context):
+    """Publish each example on its contract topic and QoS; what arrives decodes to the same value, exactly."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    node = rclpy.create_node('codec_roundtrip', namespace='/ego', context=ros_context)
+    executor = SingleThreadedExecutor(context=ros_context)
+    executor.add_node(node)
+    received = {}
+    try:
+        pubs = {}
+        for key, spec in TOPICS.items():
+
+            def cb(msg, key=key):
+                received.setdefault(key, msg)
+
+            node.create_subscription(spec.msg_type, spec.name, cb, spec.qos)
+            pubs[key] = node.create_publisher(spec.msg_type, spec.name, spec.qos)
+        assert spin_until(
+            executor, lambda: all(p.get_subscription_count() > 0 for p in pubs.values()), timeout_s=10.0
+        ), 'publishers never matched their subscriptions'
+        for key, pub in pubs.items():
+            pub.publish(EXAMPLES[key].to_msg())
+        assert spin_until(executor, lambda: len(received) == len(TOPICS), timeout_s=10.0), (
+            f'missing: {set(TOPICS) - set(received)}'
+        )
+        for key, msg in received.items():
+            value = EXAMPLES[key]
+            assert type(value).from_msg(msg) == value, key
+    finally:
+        executor.remove_node(node)
+        node.destroy_node()
+        executor.shutdown()
+
+
+def test_relative_topic_names_follow_the_namespace():
+    for spec in TOPICS.values():
+        if spec.key in ('diagnostics', 'clock'):
+            assert spec.name.startswith('/')
+        else:
+            assert not spec.name.startswith('/'), spec.name
+
+
+# ----------------------------------------------------------------------------- malformed input
+
+
+@pytest.mark.parametrize('bad', [np.nan, np.inf, -np.inf])
+def test_nan_and_inf_are_rejected_in_every_array_codec(bad):
+    x = RNG.normal(size=(4, 3, 3))
+    x[1, 2, 0] = bad
+    with pytest.raises(CodecError, match=r'RoadPatch\.x: contains NaN or Inf'):
+        _patch(x=x)
+    with pytest.raises(CodecError, match=r'OdometryState\.linear_velocity: contains NaN'):
+        OdometryState(1, (0, 0, 0), (0, 0, 0, 1), (bad, 0, 0), (0, 0, 0))
+    with pytest.raises(CodecError, match=r'ImuSample\.linear_acceleration'):
+        ImuSample(1, (0, 0, 0), (0, bad, 9.8))
+    with pytest.raises(CodecError, match=r'BrakeCorrection\.f1_target: must be finite'):
+        BrakeCorrection(1, 0.0, bad, 0.0)
+    with pytest.raises(CodecError, match=r'WheelBrakeCommand\.torque'):
+        WheelBrakeCommand(1, (0, 0, bad, 0))
+
+
+def test_nan_inside_a_received_message_is_rejected():
+    msg = EXAMPLES['odom'].to_msg()
+    msg.twist.twist.angular.z = float('nan')
+    with pytest.raises(CodecError, match='angular_velocity'):
+        OdometryState.from_msg(msg)
+    msg = EXAMPLES['road_patch'].to_msg()
+    raw = bytearray(msg.data)
+    raw[8 * 2 : 8 * 3] = np.array([np.nan]).tobytes()  # z of the first point
+    msg.data = bytes(raw)
+    with pytest.raises(CodecError, match='RoadPatch.x'):
+        RoadPatch.from_msg(msg)
+
+
+def test_wrong_array_sizes_are_rejected():
+    with pytest.raises(CodecError, match=r'RoadPatch\.xs: expected shape \(4, 3, 3\), got \(4, 2, 3\)'):
+        _patch(xs=np.zeros((4, 2, 3)))
+    with pytest.raises(CodecError, match=r'WheelBrakeCommand\.torque: expected shape \(4,\)'):
+        WheelBrakeCommand(1, (1.0, 2.0, 3.0))
+    msg = EXAMPLES['wheel_brake_command'].to_msg()
+    msg.effort = [1.0, 2.0, 3.0]
+    with pytest.raises(CodecError, match=r'WheelBrakeCommand\.effort: expected 4 values, got 3'):
+        WheelBrakeCommand.from_msg(msg)
+    msg = EXAMPLES['speed_profile'].to_msg()
+    msg.data = list(msg.data)[:-1]
+    with pytest.raises(CodecError, match=r'SpeedProfile\.data'):
+        SpeedProfile.from_msg(msg)
+    with pytest.raises(CodecError, match=r'RoadPatch: grid must be at least 2 x 2'):
+        _patch(ns=1)
+
+
+def test_wrong_joint_names_are_rejected():
+    msg = EXAMPLES['wheel_brake_command'].to_msg()
+    msg.name = ['fr', 'fl', 'rl', 'rr']
+    with pytest.raises(CodecError, match=r"WheelBrakeCommand\.name: expected \['fl', 'fr', 'rl', 'rr'\]"):
+        WheelBrakeCommand.from_msg(msg)
+
+
+def test_wrong_pointcloud_layout_is_rejected():
+    good = EXAMPLES['road_patch'].to_msg()
+
+    msg = EXAMPLES['road_patch'].to_msg()
+    msg.fields = list(msg.fields)[:-1]
+    with pytest.raises(CodecError, match='wrong PointCloud2 field layout: fields'):
+        RoadPatch.from_msg(msg)
+
+    msg = EXAMPLES['road_patch'].to_msg()
+    msg.fields[3].datatype = 7  # FLOAT32
+    with pytest.raises(CodecError, match="field 'coord_s' has datatype 7"):
+        RoadPatch.from_msg(msg)
+
+    msg = EXAMPLES['road_patch'].to_msg()
+    msg.data = bytes(msg.data)[:-8]
+    with pytest.raises(CodecError, match=r'RoadPatch\.data: \d+ bytes, expected'):
+        RoadPatch.from_msg(msg)
+
+    msg = EXAMPLES['road_patch'].to_msg()
+    msg.height, msg.width = good.height * good.width, 1
+    msg.row_step = msg.point_step
+    with pytest.raises(CodecError, match='organized grid of at least 2 x 2'):
+        RoadPatch.from_msg(msg)
+
+    msg = EXAMPLES['road_patch'].to_msg()
+    msg.is_bigendian = True
+    with pytest.raises(CodecError, match='big-endian'):
+        RoadPatch.from_msg(msg)
+
+    # Swap two rows' s coordinates: no longer a rectilinear grid.
+    grid = np.frombuffer(bytes(good.data), dtype='<f8').reshape(good.height, good.width, len(ROAD_PATCH_FIELDS)).copy()
+    grid[0, 1, 3] += 0.5
+    msg = EXAMPLES['road_patch'].to_msg()
+    msg.data = grid.tobytes()
+    with pytest.raises(CodecError, match='rectilinear'):
+        RoadPatch.from_msg(msg)
+
+
+def test_unknown_schema_version_is_rejected():
+    with pytest.raises(CodecError, match='unknown schema version 2'):
+        _patch(schema_version=2)
+    good = EXAMPLES['road_patch'].to_msg()
+    grid = np.frombuffer(bytes(good.data), dtype='<f8').reshape(good.height, good.width, -1).copy()
+    grid[..., -1] = 7.0
+    good.data = grid.tobytes()
+    with pytest.raises(CodecError, match='unknown schema version 7'):
+        RoadPatch.from_msg(good)
+
+
+def test_empty_frame_id_is_rejected():
+    for key in ('road_patch', 'odom', 'imu', 'brake_pedal', 'brake_correction', 'wheel_brake_command'):
+        msg = EXAMPLES[key].to_msg()
+        msg.header.frame_id = ''
+        with pytest.raises(CodecError, match='frame_id: frame id must be a non-empty string'):
+            type(EXAMPLES[key]).from_msg(msg)
+    msg = EXAMPLES['odom'].to_msg()
+    msg.child_frame_id = ''
+    with pytest.raises(CodecError, match='child_frame_id'):
+        OdometryState.from_msg(msg)
+
+
+def test_physical_ranges_are_enforced():
+    with pytest.raises(CodecError, match=r'BrakePedal\.force: must be in'):
+        BrakePedal(1, force=+10.0)  # a pedal never pushes the car forward
+    with pytest.raises(CodecError, match=r'BrakePedal\.travel'):
+        BrakePedal(1, force=0.0, travel=1.5)
+    with pytest.raises(CodecError, match='torques must be >= 0'):
+        WheelBrakeCommand(1, (1.0, -1.0, 0.0, 0.0))
+    with pytest.raises(CodecError, match='unit length'):
+        OdometryState(1, (0, 0, 0), (0, 0, 0, 2.0), (0, 0, 0), (0, 0, 0))
+    with pytest.raises(CodecError, match='stamp_ns'):
+        ClockTime(-1)
+    with pytest.raises(CodecError, match=r'DiagnosticEntry\.level'):
+        DiagnosticEntry('x', 9, 'bad level')
+
+
+def test_imu_without_orientation_uses_the_documented_covariance_flag():
+    msg = EXAMPLES['imu'].to_msg()
+    assert msg.orientation_covariance[0] == -1.0
+    assert ImuSample.from_msg(msg).orientation is None
