@@ -11,6 +11,7 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name + '/hook', ['hook/executables_on_path.dsv']),
         ('share/' + package_name + '/config', glob('config/*.yaml')),
         ('share/' + package_name + '/config/roads', glob('config/roads/*.yaml')),
         ('share/' + package_name + '/launch', glob('launch/*.launch.py')),

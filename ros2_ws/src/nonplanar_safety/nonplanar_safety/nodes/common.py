@@ -1,0 +1,163 @@
+"""Shared ROS plumbing for the nodes: declared, validated parameters, diagnostics and main().
+
+Every node describes its parameters once as a tuple of :class:`ParamSpec`. They are declared
+with a ``ParameterDescriptor`` (description, range, read-only), and one set-parameters
+callback validates a whole candidate configuration (range checks plus the node's own
+``build`` function, e.g. constructing a frozen ``VehicleParams``). An invalid value is
+refused with the reason and the node keeps its previous valid configuration.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import rclpy
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    SetParametersResult,
+)
+from rclpy.executors import ExternalShutdownException
+from rclpy.parameter import Parameter
+
+from nonplanar_msgs_py import TOPICS, DiagnosticEntry, DiagnosticReport
+
+__all__ = ['ParamSpec', 'ParameterSet', 'run_node', 'publish_diagnostics', 'DiagnosticEntry']
+
+_log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """One ROS parameter: name, default (fixes the type), description, optional range/choices."""
+
+    name: str
+    default: Any
+    description: str
+    lo: float | None = None
+    hi: float | None = None
+    choices: tuple[str, ...] | None = None
+    read_only: bool = False
+
+    def descriptor(self) -> ParameterDescriptor:
+        d = ParameterDescriptor(name=self.name, description=self.description, read_only=self.read_only)
+        if self.choices:
+            d.additional_constraints = 'one of: ' + ', '.join(self.choices)
+        if self.lo is not None or self.hi is not None:
+            lo = self.lo if self.lo is not None else -1e300
+            hi = self.hi if self.hi is not None else 1e300
+            if isinstance(self.default, bool):
+                pass
+            elif isinstance(self.default, int):
+                d.integer_range = [
+                    IntegerRange(from_value=int(max(lo, -(2**62))), to_value=int(min(hi, 2**62)), step=1)
+                ]
+            elif isinstance(self.default, float):
+                d.floating_point_range = [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]
+        return d
+
+    def check(self, value: Any) -> str | None:
+        """Reason the value is invalid, or None."""
+        if self.choices is not None and value not in self.choices:
+            return f'{self.name}: {value!r} is not one of {", ".join(self.choices)}'
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            if value != value:  # NaN
+                return f'{self.name}: must be a number, got NaN'
+            if self.lo is not None and value < self.lo:
+                return f'{self.name}: {value} is below the minimum {self.lo}'
+            if self.hi is not None and value > self.hi:
+                return f'{self.name}: {value} is above the maximum {self.hi}'
+        return None
+
+
+class ParameterSet:
+    """Declares ``specs`` on ``node`` and keeps ``config = build(values)`` valid.
+
+    ``build(values: dict) -> config`` must raise ``ValueError`` (or a subclass) with a clear
+    message for an invalid combination. ``on_change(config)`` runs after an accepted update.
+    """
+
+    def __init__(
+        self,
+        node,
+        specs: Sequence[ParamSpec],
+        build: Callable[[dict[str, Any]], Any],
+        on_change: Callable[[Any], None] | None = None,
+    ):
+        self._node = node
+        self._specs = {s.name: s for s in specs}
+        self._build = build
+        self._on_change = on_change
+        for spec in specs:
+            node.declare_parameter(spec.name, spec.default, spec.descriptor())
+        self.values = {name: node.get_parameter(name).value for name in self._specs}
+        problems = [r for name, v in self.values.items() if (r := self._specs[name].check(v))]
+        if problems:
+            raise ValueError('invalid parameters: ' + '; '.join(problems))
+        self.config = build(dict(self.values))
+        node.add_on_set_parameters_callback(self._on_set)
+        node.add_post_set_parameters_callback(self._post_set)
+        self._pending = None
+
+    def _on_set(self, params: list[Parameter]) -> SetParametersResult:
+        candidate = dict(self.values)
+        for p in params:
+            spec = self._specs.get(p.name)
+            if spec is None:
+                continue  # e.g. use_sim_time: handled by rclpy
+            if p.type_ == Parameter.Type.NOT_SET:
+                return SetParametersResult(successful=False, reason=f'{p.name}: cannot be undeclared')
+            reason = spec.check(p.value)
+            if reason:
+                return SetParametersResult(successful=False, reason=reason)
+            candidate[p.name] = p.value
+        try:
+            config = self._build(dict(candidate))
+        except (ValueError, TypeError, KeyError) as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        self._pending = (candidate, config)
+        return SetParametersResult(successful=True)
+
+    def _post_set(self, params: list[Parameter]) -> None:
+        if self._pending is None:
+            return
+        self.values, self.config = self._pending
+        self._pending = None
+        if self._on_change is not None:
+            self._on_change(self.config)
+
+
+def publish_diagnostics(publisher, stamp_ns: int, entries: Sequence[DiagnosticEntry]) -> None:
+    """Publish one /diagnostics array."""
+    publisher.publish(DiagnosticReport(stamp_ns=stamp_ns, statuses=tuple(entries)).to_msg())
+
+
+def diagnostics_publisher(node):
+    spec = TOPICS['diagnostics']
+    return node.create_publisher(spec.msg_type, spec.name, spec.qos)
+
+
+def run_node(factory: Callable[[], Any], args: list[str] | None = None, after_create=None) -> int:
+    """Jazzy-style main: init, create, spin; KeyboardInterrupt / external shutdown end cleanly."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = factory()
+        if after_create is not None:
+            after_create(node)
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ValueError as exc:  # invalid parameters at start-up: a clear message, not a traceback
+        _log.error('%s', exc)
+        print(f'error: {exc}', flush=True)
+        return 2
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0

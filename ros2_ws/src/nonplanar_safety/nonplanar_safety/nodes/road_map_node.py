@@ -1,0 +1,183 @@
+"""road_map_node: publishes the road surface patch ahead of the vehicle, and the whole road once.
+
+Subscribes ``odom`` to know where "ahead" is (warm-started localization on the surface).
+Publishes ``road/patch`` (RoadPatch codec) at ``rate_hz`` and ``road/map`` (the whole road,
+transient-local) once. Before the first odometry, and while odometry is stale or off the
+road, the patch starts at the last known station (the road start at first) and a WARN
+diagnostic says why.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from rclpy.node import Node
+from scipy.spatial.transform import Rotation
+
+from nonplanar_msgs_py import TOPICS, CodecError, DiagnosticEntry, OdometryState, RoadPatch
+
+from ..road import Localizer, OffRoadError, Road, RoadError, load_road, sample_patch
+from ..road.patch import PatchSamples
+from .common import ParameterSet, ParamSpec, diagnostics_publisher, publish_diagnostics, run_node
+
+PARAMS = (
+    ParamSpec('road', 'uturn', 'Built-in road name (straight, flat_turn, banked_turn, crest, uturn) or road YAML path'),
+    ParamSpec('road_params', '', "Road parameter overrides 'key=value' separated by spaces, e.g. 'radius=30'"),
+    ParamSpec('lookahead', 150.0, 'Patch length ahead of the vehicle [m]', lo=2.0, hi=2000.0),
+    ParamSpec('lookbehind', 10.0, 'Patch start behind the vehicle [m] (so that the patch covers it)', lo=0.0, hi=100.0),
+    ParamSpec('resolution_s', 1.0, 'Patch station spacing ds [m]', lo=0.05, hi=20.0),
+    ParamSpec('resolution_y', 0.5, 'Patch lateral spacing dy [m]', lo=0.05, hi=5.0),
+    ParamSpec('half_width', 6.0, 'Patch lateral half width [m]', lo=0.1, hi=50.0),
+    ParamSpec('map_resolution_s', 2.0, 'Station spacing of the whole-road message on road/map [m]', lo=0.1, hi=50.0),
+    ParamSpec('rate_hz', 10.0, 'Patch publish rate [Hz]', lo=0.1, hi=200.0),
+    ParamSpec('odom_timeout', 0.5, 'Odometry older than this is stale [s]', lo=0.01, hi=60.0),
+    ParamSpec('frame_id', 'map', 'World frame of the patch', read_only=True),
+)
+
+
+@dataclass(frozen=True)
+class RoadMapConfig:
+    road: Road
+    lookahead: float
+    lookbehind: float
+    ds: float
+    dy: float
+    half_width: float
+    map_ds: float
+    rate_hz: float
+    odom_timeout: float
+    frame_id: str
+
+
+def build_config(v: dict) -> RoadMapConfig:
+    road = load_road(v['road'], v['road_params'].split() if v['road_params'].strip() else None)
+    return RoadMapConfig(
+        road=road,
+        lookahead=v['lookahead'],
+        lookbehind=v['lookbehind'],
+        ds=v['resolution_s'],
+        dy=v['resolution_y'],
+        half_width=v['half_width'],
+        map_ds=v['map_resolution_s'],
+        rate_hz=v['rate_hz'],
+        odom_timeout=v['odom_timeout'],
+        frame_id=v['frame_id'],
+    )
+
+
+def patch_to_codec(samples: PatchSamples, stamp_ns: int, frame_id: str) -> RoadPatch:
+    return RoadPatch(
+        stamp_ns=stamp_ns,
+        frame_id=frame_id,
+        s=samples.s,
+        y=samples.y,
+        x=samples.x,
+        xs=samples.xs,
+        xy=samples.xy,
+        xss=samples.xss,
+        xsy=samples.xsy,
+        xyy=samples.xyy,
+    )
+
+
+def codec_to_samples(patch: RoadPatch) -> PatchSamples:
+    return PatchSamples(
+        s=patch.s, y=patch.y, x=patch.x, xs=patch.xs, xy=patch.xy, xss=patch.xss, xsy=patch.xsy, xyy=patch.xyy
+    )
+
+
+class RoadMapNode(Node):
+    def __init__(self, **kwargs):
+        super().__init__('road_map_node', **kwargs)
+        self.params = ParameterSet(self, PARAMS, build_config, on_change=self._reconfigure)
+        self._diag_pub = diagnostics_publisher(self)
+        self._patch_pub = self.create_publisher(
+            TOPICS['road_patch'].msg_type, TOPICS['road_patch'].name, TOPICS['road_patch'].qos
+        )
+        self._map_pub = self.create_publisher(
+            TOPICS['road_map'].msg_type, TOPICS['road_map'].name, TOPICS['road_map'].qos
+        )
+        spec = TOPICS['odom']
+        self.create_subscription(spec.msg_type, spec.name, self._on_odom, spec.qos)
+        self._timer = None
+        self._reconfigure(self.params.config)
+
+    # ------------------------------------------------------------------ configuration
+    def _reconfigure(self, cfg: RoadMapConfig) -> None:
+        self.cfg = cfg
+        self._localizer = Localizer(cfg.road, half_width=cfg.road.half_width)
+        self._s = cfg.road.s_min
+        self._odom_stamp_ns: int | None = None
+        self._odom_problem = 'no odometry received yet'
+        if self._timer is not None:
+            self.destroy_timer(self._timer)
+        self._timer = self.create_timer(1.0 / cfg.rate_hz, self._publish_patch)
+        whole = sample_patch(
+            cfg.road, cfg.road.s_min, cfg.road.s_max - cfg.road.s_min, cfg.map_ds, cfg.half_width, cfg.dy
+        )
+        self._map_pub.publish(patch_to_codec(whole, self._now_ns(), cfg.frame_id).to_msg())
+        self.get_logger().info(
+            f'road {cfg.road.name!r}: s in [{cfg.road.s_min:.1f}, {cfg.road.s_max:.1f}] m, '
+            f'patch {cfg.lookahead:.0f} m ahead at {cfg.rate_hz:.1f} Hz'
+        )
+
+    def _now_ns(self) -> int:
+        return self.get_clock().now().nanoseconds
+
+    # ------------------------------------------------------------------ callbacks
+    def _on_odom(self, msg) -> None:
+        try:
+            odom = OdometryState.from_msg(msg)
+            pose = self._localizer.update(odom.position, Rotation.from_quat(odom.orientation).as_matrix())
+        except CodecError as exc:
+            self._odom_problem = f'invalid odometry ignored: {exc}'
+            return
+        except OffRoadError as exc:
+            self._localizer.reset()
+            self._odom_problem = f'vehicle is off the road: {exc}'
+            return
+        self._s = pose.s
+        self._odom_stamp_ns = odom.stamp_ns
+        self._odom_problem = ''
+
+    def _publish_patch(self) -> None:
+        cfg, now = self.cfg, self._now_ns()
+        problem = self._odom_problem
+        if not problem and self._odom_stamp_ns is not None and (now - self._odom_stamp_ns) * 1e-9 > cfg.odom_timeout:
+            problem = f'odometry stale ({(now - self._odom_stamp_ns) * 1e-9:.2f} s > {cfg.odom_timeout} s)'
+        start = float(np.clip(self._s - cfg.lookbehind, cfg.road.s_min, cfg.road.s_max - 2 * cfg.ds))
+        try:
+            samples = sample_patch(cfg.road, start, cfg.lookahead + cfg.lookbehind, cfg.ds, cfg.half_width, cfg.dy)
+        except RoadError as exc:
+            publish_diagnostics(
+                self._diag_pub, now, [DiagnosticEntry('road_map_node: patch', DiagnosticEntry.ERROR, str(exc))]
+            )
+            return
+        self._patch_pub.publish(patch_to_codec(samples, now, cfg.frame_id).to_msg())
+        level = DiagnosticEntry.WARN if problem else DiagnosticEntry.OK
+        publish_diagnostics(
+            self._diag_pub,
+            now,
+            [
+                DiagnosticEntry(
+                    'road_map_node: patch',
+                    level,
+                    problem or 'following odometry',
+                    values=(
+                        ('road', cfg.road.name),
+                        ('s_vehicle_m', f'{self._s:.2f}'),
+                        ('patch_s_start_m', f'{samples.s[0]:.2f}'),
+                        ('patch_s_end_m', f'{samples.s[-1]:.2f}'),
+                    ),
+                )
+            ],
+        )
+
+
+def main(args=None) -> int:
+    return run_node(RoadMapNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

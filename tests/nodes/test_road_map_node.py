@@ -1,0 +1,106 @@
+"""road_map_node in-process: shipped YAML loads, patches follow a moving odometry source, bad values are refused."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from rclpy.parameter import Parameter
+from rostest_util import spin_until
+from scipy.spatial.transform import Rotation
+
+from nonplanar_msgs_py import TOPICS, OdometryState, RoadPatch
+from nonplanar_safety.road import load_road
+
+CONFIG = Path(__file__).resolve().parents[2] / 'ros2_ws/src/nonplanar_safety/config/road_map_node.yaml'
+
+
+def _odom_at(road, s, stamp_ns):
+    g = road.geometry(np.array([s]), np.array([0.0]))
+    R = g.body_frame(np.array([0.0]))[0]
+    x = g.p.x[0] + road_com_offset(g)
+    return OdometryState(
+        stamp_ns=stamp_ns,
+        position=x,
+        orientation=Rotation.from_matrix(R).as_quat(),
+        linear_velocity=(15.0, 0.0, 0.0),
+        angular_velocity=(0.0, 0.0, 0.0),
+    ).to_msg()
+
+
+def road_com_offset(g):
+    return 0.55 * g.normal[0]  # CoM 0.55 m above the surface, along the normal
+
+
+@pytest.fixture
+def node_and_executor():
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    from nonplanar_safety.nodes.road_map_node import RoadMapNode
+
+    context = rclpy.context.Context()
+    rclpy.init(args=['--ros-args', '--params-file', str(CONFIG), '-p', 'rate_hz:=50.0'], context=context)
+    node = RoadMapNode(context=context, namespace='/ego')
+    helper = rclpy.create_node('road_map_test_peer', namespace='/ego', context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    executor.add_node(helper)
+    try:
+        yield node, helper, executor
+    finally:
+        executor.shutdown()
+        helper.destroy_node()
+        node.destroy_node()
+        context.try_shutdown()
+
+
+def test_shipped_yaml_is_loaded(node_and_executor):
+    node, _, _ = node_and_executor
+    assert node.get_parameter('road').value == 'uturn'
+    assert node.get_parameter('lookahead').value == 150.0
+    assert node.get_parameter('rate_hz').value == 50.0  # command-line override wins over the file
+
+
+def test_patches_follow_a_moving_odometry_source(node_and_executor):
+    node, peer, executor = node_and_executor
+    road = load_road('uturn')
+    patches, maps = [], []
+    spec = TOPICS['road_patch']
+    peer.create_subscription(spec.msg_type, spec.name, lambda m: patches.append(RoadPatch.from_msg(m)), spec.qos)
+    mspec = TOPICS['road_map']
+    peer.create_subscription(mspec.msg_type, mspec.name, lambda m: maps.append(RoadPatch.from_msg(m)), mspec.qos)
+    odom_pub = peer.create_publisher(TOPICS['odom'].msg_type, TOPICS['odom'].name, TOPICS['odom'].qos)
+    assert spin_until(executor, lambda: odom_pub.get_subscription_count() > 0 and patches and maps, 10.0)
+
+    # The whole road arrived once on the latched topic (late joiner), covering the road.
+    assert maps[0].s[0] == pytest.approx(road.s_min) and maps[0].s[-1] == pytest.approx(road.s_max, abs=2.0)
+
+    lookbehind = node.get_parameter('lookbehind').value
+    for s_vehicle in (5.0, 40.0, 80.0, 120.0):
+        patches.clear()
+        stamp = node.get_clock().now().nanoseconds
+        odom_pub.publish(_odom_at(road, s_vehicle, stamp))
+
+        def follows(s_vehicle=s_vehicle):
+            return bool(patches) and abs(patches[-1].s[0] - max(road.s_min, s_vehicle - lookbehind)) < 1e-6
+
+        assert spin_until(executor, follows, 10.0), f'patch did not follow odometry to s={s_vehicle}'
+        p = patches[-1]
+        # The patch geometry is the road's geometry at its nodes (float64 end to end).
+        np.testing.assert_allclose(p.x, road.partials(*np.meshgrid(p.s, p.y, indexing='ij')).x, atol=1e-9)
+        assert p.frame_id == 'map'
+
+
+def test_invalid_parameter_is_refused_and_previous_config_kept(node_and_executor):
+    node, _, _ = node_and_executor
+    before = node.params.config
+    result = node.set_parameters([Parameter('road', value='no_such_road')])[0]
+    assert not result.successful and 'no_such_road' in result.reason
+    result = node.set_parameters([Parameter('rate_hz', value=-1.0)])[0]
+    assert not result.successful
+    assert node.params.config is before
+    result = node.set_parameters([Parameter('road_params', value='radius=40')])[0]
+    assert result.successful, result.reason
+    assert node.params.config is not before

@@ -1,0 +1,107 @@
+"""Static checks of docker/ (no Docker engine on these machines): what can be checked without building."""
+
+from __future__ import annotations
+
+import ast
+import re
+import shlex
+from pathlib import Path
+
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+DOCKERFILE = ROOT / 'docker' / 'Dockerfile'
+
+
+def _pins(path: Path) -> dict[str, str]:
+    pins = {}
+    for line in path.read_text().splitlines():
+        line = line.split('#', 1)[0].strip()
+        if not line or line.startswith('-'):
+            continue
+        m = re.fullmatch(r'([A-Za-z0-9_.\-]+)(\[[^\]]*\])?==([^\s;]+)', line)
+        assert m, f'{path.name}: not an exact pin: {line!r}'
+        pins[m.group(1).lower().replace('_', '-')] = m.group(3)
+    return pins
+
+
+def _instructions():
+    text = DOCKERFILE.read_text().replace('\\\n', ' ')
+    for line in text.splitlines():
+        line = line.strip()
+        if line and not line.startswith('#'):
+            op, _, rest = line.partition(' ')
+            yield op.upper(), rest.strip()
+
+
+def test_base_image_is_the_official_ros_jazzy():
+    froms = [rest for op, rest in _instructions() if op == 'FROM']
+    assert froms == ['ros:jazzy']
+
+
+def test_every_copy_source_exists():
+    copies = [rest for op, rest in _instructions() if op == 'COPY']
+    assert copies, 'no COPY in the Dockerfile'
+    for rest in copies:
+        *sources, _dest = shlex.split(rest)
+        for src in sources:
+            assert not src.startswith('--'), f'unexpected COPY flag {src}'
+            assert (ROOT / src).exists(), f'COPY source {src} does not exist'
+
+
+def test_every_requirement_file_pins_exactly_what_the_lock_pins():
+    lock = _pins(ROOT / 'requirements' / 'lock.txt')
+    files = [*sorted((ROOT / 'requirements').glob('*.txt')), ROOT / 'docker' / 'requirements-image.txt']
+    for path in files:
+        if path.name in ('lock.txt', 'pip.txt'):
+            continue
+        for name, version in _pins(path).items():
+            assert name in lock, f'{path.name}: {name} is not in requirements/lock.txt'
+            assert lock[name] == version, f'{path.name}: {name}=={version} but lock pins {lock[name]}'
+
+
+def test_image_installs_the_pinned_image_requirements_without_touching_apt_numpy():
+    runs = ' '.join(rest for op, rest in _instructions() if op == 'RUN')
+    assert 'docker/requirements-image.txt' in runs
+    assert '--no-deps' in runs
+    assert 'numpy' not in _pins(ROOT / 'docker' / 'requirements-image.txt')
+
+
+def test_entrypoint_sources_ros_then_the_workspace_overlay():
+    workdir = [rest for op, rest in _instructions() if op == 'WORKDIR'][-1]
+    entry = (ROOT / 'docker' / 'entrypoint.sh').read_text()
+    ros = entry.index('source /opt/ros/jazzy/setup.bash')
+    overlay = entry.index(f'source {workdir}/ros2_ws/install/setup.bash')
+    assert ros < overlay
+    assert 'exec "$@"' in entry
+    build = ' '.join(rest for op, rest in _instructions() if op == 'RUN' and 'colcon build' in rest)
+    assert 'source /opt/ros/jazzy/setup.bash' in build and 'cd ros2_ws' in build
+    assert any(op == 'ENTRYPOINT' and '/entrypoint.sh' in rest for op, rest in _instructions())
+
+
+def _entry_points(pkg: str) -> set[str]:
+    tree = ast.parse((ROOT / 'ros2_ws' / 'src' / pkg / 'setup.py').read_text())
+    names = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Constant) and isinstance(node.value, str) and ' = ' in node.value:
+            names.add(node.value.split(' = ')[0].strip())
+    return names
+
+
+def test_compose_runs_declared_executables_with_shipped_parameter_files_on_one_domain():
+    compose = yaml.safe_load((ROOT / 'docker' / 'compose.yaml').read_text())
+    services = compose['services']
+    assert len(services) >= 5
+    domains = set()
+    for name, svc in services.items():
+        domains.add(str(svc['environment']['ROS_DOMAIN_ID']))
+        argv = shlex.split(svc['command'])
+        assert argv[:2] == ['ros2', 'run'], name
+        pkg, exe = argv[2], argv[3]
+        assert exe in _entry_points(pkg), f'{name}: {pkg} declares no executable {exe}'
+        for i, arg in enumerate(argv):
+            if arg == '--params-file':
+                m = re.fullmatch(r'.*/install/([^/]+)/share/\1/(config/.+)', argv[i + 1])
+                assert m, argv[i + 1]
+                assert (ROOT / 'ros2_ws' / 'src' / m.group(1) / m.group(2)).is_file(), argv[i + 1]
+    assert len(domains) == 1

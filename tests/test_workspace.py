@@ -1,0 +1,128 @@
+"""The built workspace as a new user meets it: a fresh shell, `source ros2_ws/install/setup.bash`, and go."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+from pathlib import Path
+
+import pytest
+from rostest_util import fresh_domain_id, spin_until
+
+ROOT = Path(__file__).resolve().parents[1]
+SETUP = ROOT / 'ros2_ws' / 'install' / 'setup.bash'
+PACKAGES = ('nonplanar_msgs_py', 'nonplanar_safety', 'nonplanar_sim_bridge')
+EXECUTABLES = {
+    'nonplanar_safety': ('safety_node', 'road_map_node', 'ebd_node', 'nonplanar-road', 'nonplanar-envelope'),
+    'nonplanar_sim_bridge': ('sim_node', 'driver_node'),
+}
+
+
+def _fresh_shell(script: str, extra_env: dict[str, str] | None = None, **kw) -> subprocess.CompletedProcess:
+    """Run ``script`` after sourcing the overlay in a shell with a minimal environment (no venv, no ROS)."""
+    env = {'HOME': os.environ.get('HOME', '/tmp'), 'PATH': '/usr/local/bin:/usr/bin:/bin', **(extra_env or {})}
+    return subprocess.run(
+        ['bash', '--norc', '--noprofile', '-c', f'source {SETUP} && {script}'],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=60,
+        **kw,
+    )
+
+
+def test_package_manifests_are_valid_ament_python_format_3():
+    from catkin_pkg.package import parse_package
+
+    for pkg in PACKAGES:
+        manifest = parse_package(str(ROOT / 'ros2_ws' / 'src' / pkg / 'package.xml'))
+        manifest.validate()
+        assert manifest.package_format == 3
+        assert manifest.get_build_type() == 'ament_python'
+        assert manifest.exec_depends, f'{pkg} declares no run dependencies'
+
+
+def test_fresh_shell_finds_packages_std_msgs_executables_and_rclpy():
+    script = (
+        'python -c "import rclpy, numpy, osqp, clarabel, mcap_ros2; '
+        'from ament_index_python.packages import get_package_share_directory as g; '
+        "print(*[g(p) for p in ('std_msgs', 'nonplanar_msgs_py', 'nonplanar_safety', 'nonplanar_sim_bridge')])\""
+        ' && command -v ' + ' '.join(e for exes in EXECUTABLES.values() for e in exes)
+    )
+    out = _fresh_shell(script)
+    assert out.returncode == 0, out.stderr
+    lines = out.stdout.split()
+    shares = lines[:4]
+    assert shares[0].endswith('share/std_msgs')
+    for pkg, share in zip(PACKAGES, shares[1:], strict=True):
+        assert Path(share).is_dir() and share.endswith(f'share/{pkg}')
+    for pkg, exes in EXECUTABLES.items():
+        for exe in exes:
+            assert any(p.endswith(f'lib/{pkg}/{exe}') for p in lines[4:]), f'{exe} not on PATH'
+
+
+def test_cli_runs_from_a_fresh_shell():
+    out = _fresh_shell('nonplanar-road check no_such_file.yaml')
+    assert out.returncode != 0
+    assert 'no_such_file.yaml' in (out.stdout + out.stderr)
+    assert 'Traceback' not in out.stderr
+
+
+@pytest.mark.multiprocess
+def test_installed_executable_starts_with_namespace_and_shipped_params(ros_context_on_domain):
+    """road_map_node from a fresh shell: `--ros-args -r __ns:=/ego --params-file <installed yaml>`."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    context, domain = ros_context_on_domain
+    params = ROOT / 'ros2_ws/install/nonplanar_safety/share/nonplanar_safety/config/road_map_node.yaml'
+    assert params.is_file()
+    env = {'ROS_DOMAIN_ID': str(domain), 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'}
+    cmd = f'exec road_map_node --ros-args -r __ns:=/ego --params-file {params}'
+    full_env = {'HOME': os.environ.get('HOME', '/tmp'), 'PATH': '/usr/local/bin:/usr/bin:/bin', **env}
+    proc = subprocess.Popen(
+        ['bash', '--norc', '--noprofile', '-c', f'source {SETUP} && {cmd}'],
+        env=full_env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    node = rclpy.create_node('workspace_probe', context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    try:
+        found = spin_until(
+            executor,
+            lambda: (
+                ('road_map_node', '/ego') in node.get_node_names_and_namespaces()
+                and any(name == '/ego/road/patch' for name, _ in node.get_topic_names_and_types())
+            ),
+            timeout_s=20.0,
+        )
+        assert found, 'road_map_node did not appear as /ego/road_map_node publishing /ego/road/patch'
+        assert proc.poll() is None, 'node exited early'
+    finally:
+        proc.send_signal(signal.SIGINT)
+        try:
+            output, _ = proc.communicate(timeout=15)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            output, _ = proc.communicate()
+        executor.shutdown()
+        node.destroy_node()
+    assert proc.returncode == 0, output
+    assert "road 'uturn'" in output
+
+
+@pytest.fixture
+def ros_context_on_domain():
+    import rclpy
+
+    domain = fresh_domain_id()
+    context = rclpy.context.Context()
+    rclpy.init(context=context, domain_id=domain)
+    try:
+        yield context, domain
+    finally:
+        context.try_shutdown()
