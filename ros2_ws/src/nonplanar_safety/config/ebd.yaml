@@ -1,0 +1,24 @@
+# ebd_node parameters (ROS 2 parameter file). The EBD core's parameters sit under `ebd`
+# (ROS names `ebd.<field>`); field names, units and meaning: nonplanar_safety/ebd_params.py
+# (EbdParams, one description per field). Node-level parameters (topics, timeouts) go beside `ebd`.
+# tests/core/test_ebd.py checks that every field here is a valid EbdParams field.
+ebd_node:
+  ros__parameters:
+    ebd:
+      rolling_radius: 0.31                 # [m] effective rolling radius
+      torque_limits: [3000.0, 3000.0, 1500.0, 1500.0]  # [N m] fl, fr, rl, rr actuator limits
+      gyro_derivative_time_constant: 0.04  # [s] low-pass on the finite-difference gyro derivative
+      max_sample_gap: 0.25                 # [s] larger IMU gaps reset the derivative filter
+      rear_not_above_front: true           # UN R13 / 71/320/EEC Annex II adhesion-utilisation rule
+      rear_utilisation_margin: 0.05        # [1] preferred rear utilisation = 0.95 x front
+      weight_force: 1.0                    # [1] QP weight, total force error
+      weight_yaw_moment: 1.0               # [1] QP weight, yaw moment error
+      weight_regularisation: 0.001         # [1] QP weight, deviation from the preferred split
+      saturation_force_tolerance: 10.0     # [N]
+      saturation_moment_tolerance: 10.0    # [N m]
+      osqp_eps_abs: 1.0e-9
+      osqp_eps_rel: 1.0e-9
+      osqp_max_iter: 10000
+      osqp_time_limit: 0.0                 # [s] 0 disables
+      osqp_polishing: false
+      osqp_warm_starting: true

@@ -1,0 +1,673 @@
+"""Electronic brakeforce distribution (EBD) from accelerometer data: ROS-free core.
+
+Two parts, after the EBD paragraph of the paper (../shared/paper, section "Simulation Environment"):
+
+1. :class:`WheelLoadEstimator` - the four wheel normal loads from the IMU.
+2. :class:`BrakeAllocator` - a target total brake force and yaw moment distributed over the four
+   wheels as a QP solved with OSQP.
+
+:class:`ElectronicBrakeforceDistribution` chains the two for a node.
+
+Wheel-load estimation
+---------------------
+An accelerometer measures proper acceleration (specific force), ``a = a_coord - g_vec``; with
+Newton ``m a_coord = F_nongrav + m g_vec`` this is ``a = F_nongrav / m``: the accelerometer sees
+every force but gravity. (The paper prints ``a_proper = a_coord - g = F^b/m - g``; that holds
+with ``F^b`` the *total* force including gravity, so both readings agree: ``m a = F_nongrav``.)
+The non-gravity force is tire force plus aero, so the net tire force in body axes is::
+
+    F_tire = m a - F_aero(v),   F_aero = (-c_d v|v|, 0, -c_l v^2)   (no lateral speed)
+
+(drag opposing the motion, downforce along -e3; ``c_d``, ``c_l`` are
+``VehicleParams.drag_coefficient`` / ``lift_coefficient``). The Euler equations of the rigid
+body (paper eq. 6; gravity has no moment about the CoM, aero is assumed to act at the CoM)
+give the roll and pitch moments of the tire forces about the CoM::
+
+    K1 = I1 w1_dot + (I3 - I2) w2 w3,      K2 = I2 w2_dot + (I1 - I3) w3 w1
+
+and removing the moments of the tangential tire forces acting at the contact patches, a
+height ``h`` below the CoM (paper eq. 11): ``K1N = K1 - F2 h``, ``K2N = K2 + F1 h``.
+:func:`nonplanar_safety.vehicle.wheel_loads` (the one load-transfer model shared with the
+safety constraints) then gives the four normal loads from ``(F3, K1N, K2N)``.
+
+Assumptions (each one is a modelling error source):
+
+* rigid body, principal axes of inertia along the body axes (no products of inertia);
+* no suspension travel: the body frame stays the road-tangent frame (ISO: x forward, y left,
+  z along the surface normal) and ``h`` = ``VehicleParams.com_height`` is constant;
+* the IMU sits at the centre of mass with its axes along the body axes (no lever-arm or
+  mounting-angle compensation), outputs specific force [m/s^2] and angular rate [rad/s];
+* aero: drag opposing the body velocity and downforce along -e3 (:func:`aero_force`), acting at
+  the CoM (no aero moments, no wind); ``v`` is the signed longitudinal speed [m/s], the lateral
+  speed is optional (default 0: drag along body x only);
+* the gyro derivative ``w_dot`` comes from a first-order low-pass (time constant
+  ``EbdParams.gyro_derivative_time_constant``) on the finite difference of successive rates.
+  On the first sample, after a filter reset, the derivative is taken as zero (steady-rate
+  assumption) and ``LoadEstimate.derivative_valid`` is False. A reset happens when the time
+  stamp does not increase (``dt <= 0``: time going backwards, e.g. a bag loop or sim reset, or a
+  duplicate stamp) or jumps by more than ``EbdParams.max_sample_gap``.
+
+Estimated loads may come out negative (a lifting wheel, or sensor noise); ``LoadEstimate.loads``
+keeps the raw values, ``LoadEstimate.contact_loads`` clips them at zero for the allocator and
+``wheel_lift`` flags it.
+
+Brake allocation
+----------------
+Sign convention (as the planner's F1): a brake force is *negative* along body x. ``F_x,i <= 0``;
+the brake torque reported per wheel is ``T_i = -F_x,i r >= 0`` (N m; JointState effort convention:
+brake torque positive). The yaw moment of the longitudinal forces is
+``M_z = sum_i F_x,i (-y_i)`` with ``y = +t`` for left, ``-t`` for right wheels: braking the right
+wheels (``F < 0`` at ``y < 0``) gives ``M_z < 0``, i.e. yaws the car to the right (clockwise seen
+from above), like a tracked vehicle braking its right track. (The task brief said "braking the
+right wheels yaws left"; the cross product says right, and that is what is implemented and
+tested.) Only the part of the yaw moment produced by brake forces is controlled here.
+
+Per-wheel limits, with ``N_i`` the (clipped) loads: the measured lateral tire force ``F2`` is
+shared in proportion to load, ``F_y,i = F2 N_i / sum(N)``, and the longitudinal force must stay
+inside what the friction circle leaves: ``|F_x,i| <= sqrt((mu N_i)^2 - F_y,i^2)`` (zero when the
+lateral share alone exceeds ``mu N_i``: ``lateral_saturated``); and within the actuator:
+``|F_x,i| <= torque_limit_i / r``.
+
+EBD rule (UN R13 / 71/320/EEC Annex II: the rear axle's adhesion utilisation curve shall not lie
+above the front's): ``-(F_rl + F_rr)/N_r <= -(F_fl + F_fr)/N_f``, imposed in the linear form
+``N_f (F_rl + F_rr) - N_r (F_fl + F_fr) >= 0`` (scaled by ``1/(N_f + N_r)``), which stays
+defined when an axle is unloaded (then it is vacuous: an unloaded axle has no friction budget
+anyway, and the other axle may use its own). Because the lateral force is shared in proportion
+to load, the lateral utilisation ``F_y,i/N_i`` is the same on every wheel, so this longitudinal
+rule is the same as the rule on combined utilisation.
+
+QP (variables ``f = F_x / (m g)``, moments normalised by ``m g t_ref`` with ``t_ref`` the mean
+half track, so that everything is O(1) for OSQP)::
+
+    min  w_F (1'f - f_target)^2 + w_M (a'f - m_target)^2 + w_r |Pi (f - f_prop)|^2
+    s.t. -limit_i/(m g) <= f_i <= 0,   rule row >= 0
+
+with ``a_i = -y_i / t_ref``, ``Pi`` the projector onto the complement of ``span{1, a}`` (of
+``span{1}`` if ``w_M = 0``) and ``f_prop`` the preferred split of ``min(f_target, 0)``: within
+an axle in proportion to load, and the rear axle's utilisation ``(1 - rear_utilisation_margin)``
+times the front's (margin 0.05 by default: the ideal, load-proportional EBD split moved slightly
+inside the rule, so that a load-estimate error does not put the rear above the front, and so
+that the optimum does not sit exactly on the
+rule's boundary, where OSQP converged slowly in tests). The regularisation only fixes the two
+directions that change neither total force nor yaw moment, so the solution is unique (``P``
+positive definite) and, whenever the preferred split itself fits the limits, the target is tracked
+exactly (no regularisation bias). When reaching the target needs a split far from the preferred
+one (some wheel at its limit), the regularisation costs a little force, of order
+``weight_regularisation / weight_force`` times the departure: 0.6 N of 8.8 kN in the
+weak-front-actuator test, 1 N or less against an LP of the best achievable force in the low-mu
+tests, well inside ``saturation_force_tolerance``. Where the target is unreachable the weighted
+least-squares optimum is the best achievable compromise (``saturated=True``, with the achieved and
+requested values). ``P`` and the sparsity of ``A`` are fixed at construction; each call updates
+``q``, ``l``, ``u`` and the rule row's values, and OSQP warm starts from the previous solution.
+Polishing is off by default: in osqp 1.1.3 it prints a line to stdout on every solve with no
+active constraint (osqp/osqp#785); tight tolerances (1e-9 in the normalised units, about 1e-5 N)
+give the accuracy instead (measured: within 0.02 N of a Clarabel solve of the same QP).
+
+After a solve the forces are clipped to each wheel's box (removing solver-tolerance violations,
+so no wheel ever exceeds its limit) and the rule is re-imposed by scaling the rear axle down if
+needed. If OSQP does not report ``SOLVED`` (max iterations, time limit, inaccurate, infeasible,
+an exception), the documented fallback split is used and ``status`` is ``FALLBACK``: every wheel
+at the same utilisation ``F_i = f_target N_i / sum(N)`` (the load-proportional, ideal EBD split),
+clipped to each wheel's limit, then the rear axle scaled down if a clipped front axle would leave
+it above the front's utilisation; the yaw target is ignored in the fallback. The next solve then
+starts cold (zero primal and dual iterates), not from the failed iterate.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import osqp
+import scipy.sparse as sp
+
+from nonplanar_safety.ebd_params import EbdParams, EbdParamsError
+from nonplanar_safety.road.surface import GRAVITY
+from nonplanar_safety.vehicle import FL, FR, RL, RR, WHEEL_NAMES, VehicleParams, wheel_loads
+
+__all__ = [
+    'AllocationStatus',
+    'BrakeAllocation',
+    'BrakeAllocator',
+    'EbdInputError',
+    'EbdOutput',
+    'EbdParams',
+    'EbdParamsError',
+    'ElectronicBrakeforceDistribution',
+    'LoadEstimate',
+    'WheelLoadEstimator',
+    'aero_force',
+    'estimate_wheel_loads',
+    'wheel_positions',
+]
+
+#: Indices into body-frame 3-vectors.
+X, Y, Z = range(3)
+FRONT = (FL, FR)
+REAR = (RL, RR)
+
+
+class EbdInputError(ValueError):
+    """Raised for invalid EBD input (NaN/Inf, wrong shape, negative load, mu out of range); names the field."""
+
+
+def _vector(name: str, value, size: int) -> np.ndarray:
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise EbdInputError(f'{name} must be numeric, got {value!r}') from exc
+    if arr.shape != (size,):
+        raise EbdInputError(f'{name} must have shape ({size},), got {arr.shape}')
+    if not np.all(np.isfinite(arr)):
+        raise EbdInputError(f'{name} must be finite, got {arr.tolist()}')
+    return arr
+
+
+def _scalar(name: str, value) -> float:
+    if isinstance(value, bool):
+        raise EbdInputError(f'{name} must be a number, got {value!r}')
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise EbdInputError(f'{name} must be a number, got {value!r}') from exc
+    if arr.shape != ():
+        raise EbdInputError(f'{name} must be a scalar, got shape {arr.shape}')
+    x = float(arr)
+    if not math.isfinite(x):
+        raise EbdInputError(f'{name} must be finite, got {x}')
+    return x
+
+
+def wheel_positions(vehicle: VehicleParams) -> np.ndarray:
+    """Contact-patch positions relative to the CoM in body axes, shape (4, 3) [m], order fl, fr, rl, rr."""
+    lf, lr, tf, tr, h = (
+        vehicle.l_front,
+        vehicle.l_rear,
+        vehicle.half_track_front,
+        vehicle.half_track_rear,
+        vehicle.com_height,
+    )
+    pos = np.empty((4, 3))
+    pos[FL] = (lf, tf, -h)
+    pos[FR] = (lf, -tf, -h)
+    pos[RL] = (-lr, tr, -h)
+    pos[RR] = (-lr, -tr, -h)
+    return pos
+
+
+def aero_force(vehicle: VehicleParams, speed: float, lateral_speed: float = 0.0) -> np.ndarray:
+    """Aero force on the body in body axes, shape (3,) [N].
+
+    With body velocity ``(v1, v2) = (speed, lateral_speed)`` [m/s]: drag ``-c_d |v| (v1, v2, 0)``
+    opposing the velocity, downforce ``-c_l |v|^2`` along e3 (the model of the operating limits and
+    of the simulator). With ``lateral_speed = 0`` the drag is ``-c_d v|v|`` along body x.
+    """
+    mag = math.hypot(speed, lateral_speed)
+    cd = vehicle.drag_coefficient * mag
+    return np.array([-cd * speed, -cd * lateral_speed, -vehicle.lift_coefficient * mag * mag])
+
+
+# ----------------------------------------------------------------------------- load estimation
+
+
+@dataclass(frozen=True)
+class LoadEstimate:
+    """Wheel loads estimated from one IMU sample (body axes, SI).
+
+    ``tire_force`` (3,) [N] net tire force (F1, F2, F3); ``roll_moment``/``pitch_moment`` [N m] the
+    Euler moments K1, K2; ``roll_moment_normal``/``pitch_moment_normal`` [N m] K1N, K2N;
+    ``loads`` (4,) [N] raw normal loads fl, fr, rl, rr (may be negative); ``contact_loads`` (4,)
+    [N] the same clipped at 0; ``gyro_rate`` (3,) [rad/s^2] the filtered derivative used.
+    """
+
+    t: float
+    tire_force: np.ndarray
+    roll_moment: float
+    pitch_moment: float
+    roll_moment_normal: float
+    pitch_moment_normal: float
+    loads: np.ndarray
+    contact_loads: np.ndarray
+    gyro_rate: np.ndarray
+    derivative_valid: bool = True
+    filter_reset: str = ''  #: '' or why the derivative filter was reset on this sample
+
+    @property
+    def wheel_lift(self) -> bool:
+        """True when at least one raw load is negative (wheel off the ground per the model)."""
+        return bool(np.any(self.loads < 0.0))
+
+    @property
+    def lateral_force(self) -> float:
+        """F2 [N], the measured net lateral tire force."""
+        return float(self.tire_force[Y])
+
+    def as_dict(self) -> dict[str, object]:
+        """Flat, JSON-friendly view (for diagnostics): loads per wheel [N], F1..F3 [N], K1N, K2N [N m], flags."""
+        out: dict[str, object] = {f'load_{w}': float(self.loads[k]) for k, w in enumerate(WHEEL_NAMES)}
+        out.update({f'F{i + 1}': float(self.tire_force[i]) for i in range(3)})
+        out.update(
+            K1N=self.roll_moment_normal,
+            K2N=self.pitch_moment_normal,
+            wheel_lift=self.wheel_lift,
+            derivative_valid=self.derivative_valid,
+            filter_reset=self.filter_reset,
+        )
+        return out
+
+
+def estimate_wheel_loads(
+    vehicle: VehicleParams, accel, gyro, gyro_rate, speed: float, t: float = 0.0, lateral_speed: float = 0.0
+) -> LoadEstimate:
+    """Stateless estimate: loads from specific force ``accel`` (3,) [m/s^2], rate ``gyro`` (3,) [rad/s],
+    rate derivative ``gyro_rate`` (3,) [rad/s^2], signed speed and lateral speed [m/s] (for aero).
+    See the module docstring.
+
+    Raises :class:`EbdInputError` on NaN/Inf or wrong shapes.
+    """
+    a = _vector('accel', accel, 3)
+    w = _vector('gyro', gyro, 3)
+    wd = _vector('gyro_rate', gyro_rate, 3)
+    v = _scalar('speed', speed)
+    v2 = _scalar('lateral_speed', lateral_speed)
+    m, h = vehicle.mass, vehicle.com_height
+    I1, I2, I3 = vehicle.inertia_roll, vehicle.inertia_pitch, vehicle.inertia_yaw
+    F = m * a - aero_force(vehicle, v, v2)
+    K1 = I1 * wd[X] + (I3 - I2) * w[Y] * w[Z]
+    K2 = I2 * wd[Y] + (I1 - I3) * w[Z] * w[X]
+    K1N = K1 - F[Y] * h
+    K2N = K2 + F[X] * h
+    loads = wheel_loads(vehicle, F[Z], K1N, K2N)
+    return LoadEstimate(
+        t=float(t),
+        tire_force=F,
+        roll_moment=float(K1),
+        pitch_moment=float(K2),
+        roll_moment_normal=float(K1N),
+        pitch_moment_normal=float(K2N),
+        loads=loads,
+        contact_loads=np.maximum(loads, 0.0),
+        gyro_rate=wd,
+    )
+
+
+class WheelLoadEstimator:
+    """Stateful estimator: holds the gyro-derivative filter. Call :meth:`update` per IMU sample."""
+
+    def __init__(self, vehicle: VehicleParams, params: EbdParams | None = None):
+        self.vehicle = vehicle
+        self.params = params if params is not None else EbdParams()
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the filter state; the next sample is treated as the first."""
+        self._t: float | None = None
+        self._w = np.zeros(3)
+        self._wd = np.zeros(3)
+        self._have_derivative = False
+
+    def update(self, t: float, accel, gyro, speed: float, lateral_speed: float = 0.0) -> LoadEstimate:
+        """One IMU sample at time ``t`` [s]: specific force (3,) [m/s^2], rate (3,) [rad/s], speed [m/s]
+        (and optionally the lateral speed [m/s], for the aero drag).
+
+        Inputs are validated before the filter state changes: a bad sample raises
+        :class:`EbdInputError` and leaves the estimator as it was.
+        """
+        t = _scalar('t', t)
+        w = _vector('gyro', gyro, 3)
+        _vector('accel', accel, 3)
+        _scalar('speed', speed)
+        _scalar('lateral_speed', lateral_speed)
+        reason = ''
+        if self._t is None:
+            reason = 'first sample'
+        else:
+            dt = t - self._t
+            if dt < 0.0:
+                reason = f'time went backwards by {-dt:.6g} s'
+            elif dt == 0.0:
+                reason = 'duplicate time stamp'
+            elif dt > self.params.max_sample_gap:
+                reason = f'sample gap {dt:.6g} s > max_sample_gap'
+        if reason:
+            self._wd = np.zeros(3)
+            self._have_derivative = False
+        else:
+            dt = t - self._t
+            tau = self.params.gyro_derivative_time_constant
+            alpha = 1.0 if tau == 0.0 else -math.expm1(-dt / tau)
+            self._wd = self._wd + alpha * ((w - self._w) / dt - self._wd)
+            self._have_derivative = True
+        self._t, self._w = t, w
+        est = estimate_wheel_loads(self.vehicle, accel, w, self._wd, speed, t, lateral_speed)
+        return dataclasses.replace(est, derivative_valid=self._have_derivative, filter_reset=reason)
+
+
+# ----------------------------------------------------------------------------- allocation
+
+
+class AllocationStatus(enum.Enum):
+    OPTIMAL = 'optimal'  #: OSQP solved; forces are the QP optimum (clipped to the boxes)
+    FALLBACK = 'fallback'  #: OSQP failed; forces are the documented load-proportional fallback split
+
+
+@dataclass(frozen=True)
+class BrakeAllocation:
+    """Result of one allocation. Arrays have shape (4,), order fl, fr, rl, rr.
+
+    ``forces`` [N] (<= 0, braking negative), ``torques`` [N m] (>= 0), ``limits`` [N] each wheel's
+    max brake force magnitude, ``friction_limits`` / ``actuator_limits`` [N] its two parts,
+    ``lateral_shares`` [N] the lateral force assigned to each wheel, ``at_limit`` (bool) wheels at
+    their limit. Forces [N], moments [N m], times [s].
+    """
+
+    forces: np.ndarray
+    torques: np.ndarray
+    limits: np.ndarray
+    friction_limits: np.ndarray
+    actuator_limits: np.ndarray
+    lateral_shares: np.ndarray
+    at_limit: np.ndarray
+    force_requested: float
+    force_achieved: float
+    yaw_moment_requested: float
+    yaw_moment_achieved: float
+    utilisation_front: float  #: -(F_fl + F_fr) / (mu N_f), 0 if the axle is unloaded
+    utilisation_rear: float
+    saturated: bool
+    lateral_saturated: bool  #: the lateral force alone uses all adherence (|F2| >= mu sum N)
+    status: AllocationStatus
+    solver_status: str  #: OSQP status text, or the exception text
+    solver_status_val: int  #: osqp.SolverStatus value, -1 if the solver raised
+    solver_iterations: int
+    solve_time: float  #: OSQP run time [s]
+    total_time: float  #: wall time of the whole allocate() call [s]
+
+    def as_dict(self) -> dict[str, object]:
+        """Flat, JSON-friendly view (for diagnostics)."""
+        out: dict[str, object] = {}
+        for name in ('forces', 'torques', 'limits'):
+            for k, wheel in enumerate(WHEEL_NAMES):
+                out[f'{name}_{wheel}'] = float(getattr(self, name)[k])
+        for name in (
+            'force_requested',
+            'force_achieved',
+            'yaw_moment_requested',
+            'yaw_moment_achieved',
+            'utilisation_front',
+            'utilisation_rear',
+            'saturated',
+            'lateral_saturated',
+            'solver_status',
+            'solver_iterations',
+            'solve_time',
+            'total_time',
+        ):
+            out[name] = getattr(self, name)
+        out['status'] = self.status.value
+        return out
+
+
+class BrakeAllocator:
+    """Distributes a brake force and yaw moment over the four wheels (QP with OSQP, fixed sparsity)."""
+
+    def __init__(self, vehicle: VehicleParams, params: EbdParams | None = None):
+        self.vehicle = vehicle
+        self.params = p = params if params is not None else EbdParams()
+        self._force_scale = vehicle.mass * GRAVITY  # [N]
+        t_ref = 0.5 * (vehicle.half_track_front + vehicle.half_track_rear)
+        self._moment_scale = self._force_scale * t_ref  # [N m]
+        pos = wheel_positions(vehicle)
+        self._moment_arm = -pos[:, Y]  # [m]: M_z = arm @ F
+        a = self._moment_arm / t_ref
+        ones = np.ones(4)
+        # Regularise only the directions the tracking terms leave free (yaw too if it is not tracked).
+        proj = np.eye(4) - np.outer(ones, ones) / 4.0
+        if p.weight_yaw_moment > 0.0:
+            proj -= np.outer(a, a) / (a @ a)
+        self._a = a
+        self._proj = proj
+        H = p.weight_force * np.outer(ones, ones) + p.weight_yaw_moment * np.outer(a, a)
+        H = H + p.weight_regularisation * proj
+        self._P = sp.triu(sp.csc_matrix(2.0 * H), format='csc')
+        self._actuator_limits = np.asarray(p.torque_limits) / p.rolling_radius
+        # A: 4 identity rows (boxes) + optionally the rule row; CSC with explicit entries in every column.
+        self._rule = p.rear_not_above_front
+        nrows = 5 if self._rule else 4
+        if self._rule:
+            indptr = np.arange(0, 9, 2)
+            indices = np.array([0, 4, 1, 4, 2, 4, 3, 4])  # column j: box row j, rule row 4
+            data = np.tile([1.0, 0.0], 4)
+        else:
+            indptr, indices, data = np.arange(5), np.arange(4), np.ones(4)
+        self._A = sp.csc_matrix((data, indices, indptr), shape=(nrows, 4))
+        self._A_data = self._A.data.copy()
+        self._rule_idx = np.arange(1, 8, 2)
+        self._l = np.zeros(nrows)
+        self._u = np.zeros(nrows)
+        if self._rule:
+            self._u[4] = np.inf
+        self._solver = osqp.OSQP()
+        self._solver.setup(
+            self._P,
+            np.zeros(4),
+            self._A,
+            np.full(nrows, -1.0),
+            self._u.copy(),
+            verbose=False,
+            eps_abs=p.osqp_eps_abs,
+            eps_rel=p.osqp_eps_rel,
+            max_iter=p.osqp_max_iter,
+            time_limit=p.osqp_time_limit if p.osqp_time_limit > 0.0 else 1e10,  # OSQP's own 'no limit'
+            polishing=p.osqp_polishing,
+            warm_starting=p.osqp_warm_starting,
+        )
+
+    # -- pieces usable on their own (diagnostics, tests)
+
+    def wheel_limits(self, loads, lateral_force: float = 0.0, mu: float | None = None):
+        """Per-wheel limits for (validated) loads (4,) [N] and lateral force F2 [N].
+
+        Returns ``(limits, friction_limits, lateral_shares, lateral_saturated)``: arrays (4,) [N]
+        and a bool. See the module docstring for the load-proportional lateral share.
+        """
+        N = self._check_loads(loads)
+        F2 = _scalar('lateral_force', lateral_force)
+        mu = self._check_mu(mu)
+        total = float(N.sum())
+        if total > 0.0:
+            shares = F2 * N / total
+            ratio = F2 / total
+        else:
+            shares, ratio = np.zeros(4), 0.0
+        lateral_saturated = total <= 0.0 or abs(ratio) >= mu
+        friction = N * math.sqrt(max(mu * mu - ratio * ratio, 0.0))
+        return np.minimum(friction, self._actuator_limits), friction, shares, lateral_saturated
+
+    def yaw_moment(self, forces) -> float:
+        """Yaw moment [N m] of longitudinal wheel forces (4,) [N]: sum F_i (-y_i)."""
+        return float(self._moment_arm @ np.asarray(forces, float))
+
+    def allocate(
+        self,
+        force_target: float,
+        loads,
+        lateral_force: float = 0.0,
+        yaw_moment_target: float = 0.0,
+        mu: float | None = None,
+    ) -> BrakeAllocation:
+        """Distribute ``force_target`` [N] (braking negative) and ``yaw_moment_target`` [N m].
+
+        ``loads`` (4,) [N] normal loads fl, fr, rl, rr (>= 0, e.g. ``LoadEstimate.contact_loads``),
+        ``lateral_force`` [N] the measured F2, ``mu`` the adherence (default ``vehicle.mu``).
+        A positive ``force_target`` cannot be produced by brakes: the result is zero force, flagged
+        saturated. Raises :class:`EbdInputError` on bad input.
+        """
+        wall0 = time.perf_counter()
+        F_t = _scalar('force_target', force_target)
+        M_t = _scalar('yaw_moment_target', yaw_moment_target)
+        N = self._check_loads(loads)
+        limits, friction, shares, lat_sat = self.wheel_limits(N, lateral_force, mu)
+        mu_v = self._check_mu(mu)
+        S, SM = self._force_scale, self._moment_scale
+        f_t, m_t = F_t / S, M_t / SM
+        f_prop = self._preferred_split(min(f_t, 0.0), N)
+        p = self.params
+        q = -2.0 * (p.weight_force * f_t * np.ones(4) + p.weight_yaw_moment * m_t * self._a)
+        q -= 2.0 * p.weight_regularisation * (self._proj @ f_prop)
+        self._l[:4] = -limits / S
+        if self._rule:
+            Nf, Nr = N[FL] + N[FR], N[RL] + N[RR]
+            row = np.array([-Nr, -Nr, Nf, Nf]) / (Nf + Nr) if Nf + Nr > 0.0 else np.zeros(4)
+            self._A_data[self._rule_idx] = row
+        status, status_text, status_val, iters, solve_time = AllocationStatus.FALLBACK, '', -1, 0, 0.0
+        x = None
+        try:
+            kwargs = {'q': q, 'l': self._l, 'u': self._u}
+            if self._rule:
+                kwargs['Ax'] = self._A_data
+            self._solver.update(**kwargs)
+            res = self._solver.solve(raise_error=False)
+            info = res.info
+            status_text, status_val, iters = str(info.status), int(info.status_val), int(info.iter)
+            solve_time = float(info.run_time)
+            if status_val == osqp.SolverStatus.OSQP_SOLVED and res.x is not None and np.all(np.isfinite(res.x)):
+                x = np.asarray(res.x, float) * S
+                status = AllocationStatus.OPTIMAL
+        except (osqp.OSQPException, ValueError) as exc:  # solver raised: treat as failed solve
+            status_text = f'exception: {exc!r}'
+        if x is None:
+            forces = self._fallback(F_t, N, limits)
+            self._reset_warm_start()
+        else:
+            forces = self._enforce_rule(np.clip(x, -limits, 0.0), N)
+        F_a = float(forces.sum())
+        M_a = self.yaw_moment(forces)
+        saturated = abs(F_a - F_t) > p.saturation_force_tolerance or abs(M_a - M_t) > p.saturation_moment_tolerance
+        Nf, Nr = N[FL] + N[FR], N[RL] + N[RR]
+        u_f = -(forces[FL] + forces[FR]) / (mu_v * Nf) if Nf > 0.0 else 0.0
+        u_r = -(forces[RL] + forces[RR]) / (mu_v * Nr) if Nr > 0.0 else 0.0
+        tol = 1e-6 * S
+        return BrakeAllocation(
+            forces=forces,
+            torques=np.abs(forces) * p.rolling_radius,
+            limits=limits,
+            friction_limits=friction,
+            actuator_limits=self._actuator_limits.copy(),
+            lateral_shares=shares,
+            at_limit=forces <= -limits + tol,
+            force_requested=F_t,
+            force_achieved=F_a,
+            yaw_moment_requested=M_t,
+            yaw_moment_achieved=M_a,
+            utilisation_front=float(u_f),
+            utilisation_rear=float(u_r),
+            saturated=bool(saturated),
+            lateral_saturated=bool(lat_sat),
+            status=status,
+            solver_status=status_text,
+            solver_status_val=status_val,
+            solver_iterations=iters,
+            solve_time=solve_time,
+            total_time=time.perf_counter() - wall0,
+        )
+
+    def fallback_split(self, force_target: float, loads, lateral_force: float = 0.0, mu: float | None = None):
+        """The documented fallback forces (4,) [N] (also used when OSQP fails)."""
+        limits = self.wheel_limits(loads, lateral_force, mu)[0]
+        return self._fallback(_scalar('force_target', force_target), self._check_loads(loads), limits)
+
+    # -- internals
+
+    def _reset_warm_start(self) -> None:
+        """After a failed solve, do not warm start the next one from the failed iterate."""
+        try:
+            self._solver.warm_start(x=np.zeros(4), y=np.zeros(self._A.shape[0]))
+        except (osqp.OSQPException, ValueError):  # pragma: no cover - the next solve reports any problem
+            pass
+
+    def _preferred_split(self, f: float, N: np.ndarray) -> np.ndarray:
+        """Regularisation target: ``f`` split with each axle's wheels in proportion to load and the rear
+        axle's utilisation ``(1 - rear_utilisation_margin)`` times the front's (load-proportional if 0)."""
+        k = 1.0 - self.params.rear_utilisation_margin
+        weights = N.copy()
+        weights[list(REAR)] *= k
+        total = float(weights.sum())
+        return f * weights / total if total > 0.0 else np.zeros(4)
+
+    def _fallback(self, F_t: float, N: np.ndarray, limits: np.ndarray) -> np.ndarray:
+        total = float(N.sum())
+        if F_t >= 0.0 or total <= 0.0:
+            return np.zeros(4)
+        forces = np.maximum(F_t * N / total, -limits)
+        return self._enforce_rule(forces, N)
+
+    def _enforce_rule(self, forces: np.ndarray, N: np.ndarray) -> np.ndarray:
+        """Scale the rear axle down so that its utilisation does not exceed the front's (if the rule is on)."""
+        if not self._rule:
+            return forces
+        Nf, Nr = N[FL] + N[FR], N[RL] + N[RR]
+        rear = -(forces[RL] + forces[RR])
+        if rear <= 0.0 or Nr <= 0.0 or Nf <= 0.0:  # unloaded axle: the rule's linear form is vacuous
+            return forces
+        u_f = -(forces[FL] + forces[FR]) / Nf
+        u_r = rear / Nr
+        if u_r <= u_f * (1.0 + 1e-9):
+            return forces
+        out = forces.copy()
+        out[list(REAR)] *= u_f / u_r
+        return out
+
+    def _check_loads(self, loads) -> np.ndarray:
+        N = _vector('loads', loads, 4)
+        if np.any(N < 0.0):
+            bad = ', '.join(f'{WHEEL_NAMES[k]}={N[k]:.6g}' for k in np.flatnonzero(N < 0.0))
+            raise EbdInputError(f'loads must be >= 0 (clip estimates first, see LoadEstimate.contact_loads): {bad}')
+        return N
+
+    def _check_mu(self, mu) -> float:
+        if mu is None:
+            return self.vehicle.mu
+        mu = _scalar('mu', mu)
+        if not 0.0 < mu <= 3.0:
+            raise EbdInputError(f'mu must be in (0, 3], got {mu}')
+        return mu
+
+
+# ----------------------------------------------------------------------------- both together
+
+
+@dataclass(frozen=True)
+class EbdOutput:
+    estimate: LoadEstimate
+    allocation: BrakeAllocation
+
+
+class ElectronicBrakeforceDistribution:
+    """Estimator + allocator for one vehicle: what the ebd_node calls per IMU sample."""
+
+    def __init__(self, vehicle: VehicleParams, params: EbdParams | None = None):
+        self.vehicle = vehicle
+        self.params = params if params is not None else EbdParams()
+        self.estimator = WheelLoadEstimator(vehicle, self.params)
+        self.allocator = BrakeAllocator(vehicle, self.params)
+
+    def step(
+        self,
+        t: float,
+        accel,
+        gyro,
+        speed: float,
+        force_target: float,
+        yaw_moment_target: float = 0.0,
+        mu: float | None = None,
+        lateral_speed: float = 0.0,
+    ) -> EbdOutput:
+        """Estimate loads from the IMU sample at ``t`` [s] and allocate ``force_target`` [N] (braking < 0)."""
+        est = self.estimator.update(t, accel, gyro, speed, lateral_speed)
+        alloc = self.allocator.allocate(force_target, est.contact_loads, est.lateral_force, yaw_moment_target, mu)
+        return EbdOutput(est, alloc)

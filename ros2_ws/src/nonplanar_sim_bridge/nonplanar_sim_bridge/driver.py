@@ -1,0 +1,192 @@
+"""Driver model: PI lane-keeping steering with curvature feedforward, brake pedal profiles, speed hold.
+
+Brake pedal convention: the driver outputs a brake-force demand ``B`` [N] along body x,
+NEGATIVE for braking, the same sign convention as the safety planner's longitudinal tire
+force F1 (``B`` is the nominal F1 it compares against). ``B = 0`` is coasting. The EBD
+turns B into per-wheel torques; :func:`brake_torques_from_force` is a simple stand-in
+(split by static load fraction) for running the simulator without the EBD.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+from nonplanar_safety.road.surface import GRAVITY
+from nonplanar_safety.vehicle import VehicleParams, wheel_loads
+
+from .params import SimParams, SimParamsError, _check_number, _from_mapping
+
+__all__ = [
+    'BRAKE_PROFILES',
+    'DriverParams',
+    'DriverCommand',
+    'Driver',
+    'brake_torques_from_force',
+    'drive_torques_from_force',
+]
+
+#: Brake pedal profiles: no braking; a step to ``brake_force`` at ``brake_delay`` (the paper's
+#: delayed driver, impulsive application); ``brake_force`` from t = 0.
+BRAKE_PROFILES = ('none', 'impulsive', 'constant')
+
+
+@dataclass(frozen=True)
+class DriverParams:
+    """Driver gains and pedal profile (SI).
+
+    Steering (road-wheel angle): delta = L kappa(s + v t_preview) - k_y (y - y_ref)
+    - k_i integral(y - y_ref) dt - k_theta theta_s, clipped to +-steer_max.
+    ``brake_force`` [N] is negative for braking; alternatively ``brake_decel`` [m/s^2] (> 0)
+    sets it to -m * brake_decel when non-zero.
+    """
+
+    k_y: float = 0.12  #: [rad/m]
+    k_i: float = 0.02  #: [rad/(m s)]
+    k_theta: float = 0.9  #: [rad/rad]
+    preview_time: float = 0.3  #: curvature feedforward preview [s]
+    integral_limit: float = 5.0  #: anti-windup bound on the integral [m s]
+    steer_max: float = 0.6  #: [rad]
+    brake_profile: str = 'none'
+    brake_force: float = 0.0  #: [N], <= 0
+    brake_decel: float = 0.0  #: [m/s^2], >= 0; overrides brake_force when > 0
+    brake_delay: float = 0.0  #: [s] for the impulsive profile
+    brake_duration: float = 0.0  #: [s] impulsive profile releases after this long; 0: held to the end
+    speed_hold: bool = False  #: hold ``speed_target`` with a drive-torque P controller (no braking)
+    speed_target: float = 0.0  #: [m/s]
+    speed_kp: float = 2000.0  #: drive force per speed error [N/(m/s)]
+
+    def __post_init__(self):
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if f.name == 'brake_profile':
+                if value not in BRAKE_PROFILES:
+                    raise SimParamsError(
+                        f'driver parameter brake_profile must be one of {BRAKE_PROFILES}, got {value!r}'
+                    )
+            elif f.name == 'speed_hold':
+                if not isinstance(value, bool):
+                    raise SimParamsError(f"driver parameter 'speed_hold' must be a bool, got {value!r}")
+            else:
+                object.__setattr__(self, f.name, _check_number('driver', f.name, value))
+        if self.brake_force > 0.0:
+            raise SimParamsError(
+                f"driver parameter 'brake_force' must be <= 0 (negative = braking), got {self.brake_force}"
+            )
+        for name in (
+            'brake_decel',
+            'brake_delay',
+            'brake_duration',
+            'preview_time',
+            'integral_limit',
+            'speed_target',
+            'speed_kp',
+        ):
+            if getattr(self, name) < 0.0:
+                raise SimParamsError(f'driver parameter {name!r} must be >= 0, got {getattr(self, name)}')
+        if self.steer_max <= 0.0:
+            raise SimParamsError("driver parameter 'steer_max' must be > 0")
+
+    @classmethod
+    def from_mapping(cls, data: Mapping[str, Any] | None, **overrides: Any) -> DriverParams:
+        return _from_mapping(cls, 'driver', data, overrides)
+
+    def replace(self, **overrides: Any) -> DriverParams:
+        return _from_mapping(type(self), 'driver', dataclasses.asdict(self), overrides)
+
+
+@dataclass(frozen=True)
+class DriverCommand:
+    """steer: road-wheel angle [rad]; brake_force: B [N] (<= 0, braking); drive_force [N] (>= 0)."""
+
+    steer: float
+    brake_force: float
+    drive_force: float
+
+
+class Driver:
+    """Stateful driver model; call :meth:`update` once per control period.
+
+    Args:
+        params: gains and pedal profile. vehicle: for the wheelbase and mass.
+    """
+
+    def __init__(self, params: DriverParams, vehicle: VehicleParams):
+        self.params = params
+        self.vehicle = vehicle
+        self._integral = 0.0
+        force = -vehicle.mass * params.brake_decel if params.brake_decel > 0.0 else params.brake_force
+        self._brake = force
+
+    def brake_force(self, t: float) -> float:
+        """Pedal brake-force demand B(t) [N] (<= 0)."""
+        p = self.params
+        if p.brake_profile == 'none':
+            return 0.0
+        if p.brake_profile == 'constant':
+            return self._brake
+        if t < p.brake_delay:
+            return 0.0
+        if p.brake_duration > 0.0 and t >= p.brake_delay + p.brake_duration:
+            return 0.0
+        return self._brake
+
+    def update(
+        self,
+        t: float,
+        dt: float,
+        y: float,
+        theta_s: float,
+        speed: float,
+        curvature_preview: float = 0.0,
+        y_ref: float = 0.0,
+    ) -> DriverCommand:
+        """One driver step.
+
+        Args:
+            t, dt: time and period [s]. y: lateral offset [m]; theta_s: heading error [rad];
+            speed [m/s]; curvature_preview: road curvature [1/m] at s + speed * preview_time
+            (the caller evaluates it, e.g. ``road.curvature``); y_ref: lane-centre offset [m].
+        """
+        for name, value in (
+            ('t', t),
+            ('dt', dt),
+            ('y', y),
+            ('theta_s', theta_s),
+            ('speed', speed),
+            ('curvature_preview', curvature_preview),
+        ):
+            if not math.isfinite(value):
+                raise SimParamsError(f'driver input {name!r} must be finite, got {value!r}')
+        p = self.params
+        err = y - y_ref
+        self._integral = min(max(self._integral + err * dt, -p.integral_limit), p.integral_limit)
+        steer = self.vehicle.wheelbase * curvature_preview - p.k_y * err - p.k_i * self._integral - p.k_theta * theta_s
+        steer = min(max(steer, -p.steer_max), p.steer_max)
+        drive = 0.0
+        if p.speed_hold:
+            drive = max(0.0, p.speed_kp * (p.speed_target - speed))
+        return DriverCommand(steer=steer, brake_force=self.brake_force(t), drive_force=drive)
+
+
+def brake_torques_from_force(brake_force: float, vehicle: VehicleParams, sim: SimParams) -> list:
+    """Per-wheel brake torques [N m] (fl, fr, rl, rr) for a total brake force ``brake_force`` [N]
+    (<= 0 brakes; > 0 gives zero torque), split by the static load fraction of each wheel
+    (``vehicle.wheel_loads`` at rest on flat ground). A stand-in for the EBD."""
+    if not math.isfinite(brake_force):
+        raise SimParamsError(f'brake_force must be finite, got {brake_force!r}')
+    if brake_force >= 0.0:
+        return [0.0] * 4
+    static = wheel_loads(vehicle, vehicle.mass * GRAVITY, 0.0, 0.0)
+    frac = static / static.sum()
+    return [float(-brake_force * f * sim.wheel_radius) for f in frac]
+
+
+def drive_torques_from_force(drive_force: float, sim: SimParams, rear_only: bool = True) -> list:
+    """Per-wheel drive torques [N m] for a total drive force [N] (rear-wheel drive by default)."""
+    if rear_only:
+        return [0.0, 0.0, 0.5 * drive_force * sim.wheel_radius, 0.5 * drive_force * sim.wheel_radius]
+    return [0.25 * drive_force * sim.wheel_radius] * 4

@@ -1,0 +1,113 @@
+"""Loss-of-control detection, the driver model, and the paper's u-turn case end to end."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from nonplanar_safety.road.surface import GRAVITY
+from nonplanar_safety.vehicle import VehicleParams, wheel_loads
+from nonplanar_sim_bridge.driver import Driver, DriverParams, brake_torques_from_force
+from nonplanar_sim_bridge.loc import LocParams, LossOfControlDetector
+from nonplanar_sim_bridge.params import SimParams, SimParamsError
+from nonplanar_sim_bridge.scenario import load_config, run_scenario
+
+LOADS = (4000.0,) * 4
+
+
+def test_detector_lane_departure_threshold():
+    det = LossOfControlDetector(LocParams(vehicle_half_width=0.9, lane_margin=0.1), lane_width=3.5)
+    det.update(0.0, 0.94, 0.0, 10.0, 0.0, 0.0, 0.0, LOADS)  # limit 1.75 - 0.9 + 0.1 = 0.95
+    assert not det.lost
+    det.update(0.1, -0.96, 0.0, 10.0, 0.0, 0.0, 0.0, LOADS)
+    assert [(e.kind, e.t) for e in det.events] == [('lane_departure', 0.1)]
+
+
+def test_detector_sideslip_spin_and_lift():
+    det = LossOfControlDetector(LocParams())
+    beta = math.radians(9.0)
+    det.update(0.0, 0.0, 0.0, 10 * math.cos(beta), 10 * math.sin(beta), 0.4, 0.04, LOADS)
+    assert not det.lost  # 9 deg < 10 deg; yaw-rate excess 0.4 - 0.4 = 0
+    beta = math.radians(11.0)
+    det.update(0.5, 0.0, 0.0, 10 * math.cos(beta), -10 * math.sin(beta), 0.4, 0.04, LOADS)
+    assert det.events[-1].kind == 'sideslip' and det.events[-1].t == 0.5
+    det.update(0.6, 0.0, 0.0, 10.0, 0.0, 1.1, 0.04, LOADS)  # excess 0.7 > 0.6 rad/s
+    assert det.events[-1].kind == 'spin' and det.events[-1].detail == 'yaw_rate'
+    det2 = LossOfControlDetector(LocParams())
+    det2.update(0.0, 0.0, math.radians(46.0), 0.5, 0.0, 0.0, 0.0, LOADS)  # heading error, any speed
+    assert det2.events[0].kind == 'spin' and det2.events[0].detail == 'heading'
+    det3 = LossOfControlDetector(LocParams(lift_time=0.05))
+    t = 0.0
+    while t < 0.04:
+        det3.update(t, 0.0, 0.0, 10.0, 0.0, 0.0, 0.0, (4000.0, 10.0, 4000.0, 4000.0))
+        t += 0.001
+    assert not det3.lost  # shorter than lift_time
+    det3.update(0.2, 0.0, 0.0, 10.0, 0.0, 0.0, 0.0, LOADS)  # reset by a loaded sample
+    for k in range(60):
+        det3.update(0.3 + 0.001 * k, 0.0, 0.0, 10.0, 0.0, 0.0, 0.0, (4000.0, 10.0, 4000.0, 4000.0))
+    assert det3.events[0].kind == 'wheel_lift' and det3.events[0].detail == 'fr'
+    assert det3.events[0].t == pytest.approx(0.35, abs=1.5e-3)
+
+
+def test_driver_brake_profiles_and_sign():
+    veh = VehicleParams()
+    none = Driver(DriverParams(), veh)
+    assert none.brake_force(5.0) == 0.0
+    imp = Driver(DriverParams(brake_profile='impulsive', brake_decel=6.0, brake_delay=1.0, brake_duration=2.0), veh)
+    assert imp.brake_force(0.99) == 0.0
+    assert imp.brake_force(1.0) == pytest.approx(-6.0 * veh.mass)
+    assert imp.brake_force(3.0) == 0.0
+    const = Driver(DriverParams(brake_profile='constant', brake_force=-3000.0), veh)
+    assert const.brake_force(0.0) == -3000.0
+    with pytest.raises(SimParamsError, match='brake_force'):
+        DriverParams(brake_force=100.0)
+    with pytest.raises(SimParamsError, match='brake_profile'):
+        DriverParams(brake_profile='sometimes')
+    with pytest.raises(SimParamsError, match='theta_s'):
+        none.update(0.0, 0.01, 0.0, float('nan'), 10.0)
+
+
+def test_driver_steering_signs_and_feedforward():
+    veh = VehicleParams()
+    d = Driver(DriverParams(k_i=0.0), veh)
+    assert d.update(0.0, 0.01, 0.5, 0.0, 10.0).steer < 0.0  # left of centre -> steer right
+    assert d.update(0.0, 0.01, 0.0, 0.2, 10.0).steer < 0.0  # pointing left -> steer right
+    assert d.update(0.0, 0.01, 0.0, 0.0, 10.0, curvature_preview=0.04).steer == pytest.approx(veh.wheelbase * 0.04)
+
+
+def test_default_brake_split_by_static_load():
+    veh, sp = VehicleParams(), SimParams()
+    tq = brake_torques_from_force(-6000.0, veh, sp)
+    static = wheel_loads(veh, veh.mass * GRAVITY, 0.0, 0.0)
+    assert sum(tq) == pytest.approx(6000.0 * sp.wheel_radius)
+    assert tq[0] / tq[2] == pytest.approx(static[0] / static[2])
+    assert brake_torques_from_force(500.0, veh, sp) == [0.0] * 4
+
+
+@pytest.fixture(scope='module')
+def uturn():
+    road_mod = pytest.importorskip('nonplanar_safety.road')
+    return road_mod.load_road('uturn', {'radius': 25})
+
+
+def test_uturn_unbraked_20_mps_loses_control_and_slow_car_does_not(uturn):
+    # The paper's case: R 25 m, 30 % off-camber. Steady friction limit on the bank
+    # v^2/R <= g (mu cos(phi) - sin(phi)) / (cos(phi) + mu sin(phi)) gives ~11.5 m/s; at 20 m/s the
+    # unbraked PI lane keeper must lose control, at 11 m/s it must not.
+    vehicle, sim, driver, loc = load_config()
+    fast = run_scenario(uturn, vehicle, sim, driver, 20.0, 8.0, loc)
+    assert fast.lost_control
+    assert fast.events[0].t > 2.5  # on the turn (reached after ~58 m), not on the straight
+    slow = run_scenario(uturn, vehicle, sim, driver, 11.0, 10.0, loc)
+    assert not slow.lost_control
+    assert max(abs(slow.y)) < 0.5
+
+
+def test_uturn_immediate_driver_brake_keeps_control(uturn):
+    # Driver brakes at 6 m/s^2 from t = 0 for 1.6 s (20 -> ~10.5 m/s before the turn): no loss of control.
+    vehicle, sim, driver, loc = load_config()
+    drv = driver.replace(brake_profile='impulsive', brake_decel=6.0, brake_delay=0.0, brake_duration=1.6)
+    res = run_scenario(uturn, vehicle, sim, drv, 20.0, 8.0, loc)
+    assert not res.lost_control
+    assert res.speed[res.s > 60.0].max() < 12.0
