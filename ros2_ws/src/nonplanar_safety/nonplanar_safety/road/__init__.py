@@ -1,0 +1,44 @@
+"""Road surfaces: the surface geometry core, OpenDRIVE-like roads, localization and patches.
+
+Sign conventions: see :mod:`nonplanar_safety.road.road` (module docstring), the one place they are documented.
+"""
+
+from .errors import OffRoadError, RoadError
+from .localize import Localizer, SurfacePose
+from .patch import (
+    DEFAULT_PATCH_DS,
+    DEFAULT_PATCH_DY,
+    DEFAULT_PATCH_HALF_WIDTH,
+    DEFAULT_PATCH_LENGTH,
+    PatchSamples,
+    PatchSurface,
+    sample_patch,
+)
+from .road import BUILTIN_ROADS, Road, builtin_road_defaults, load_road, parse_road_params
+from .surface import GRAVITY, PlaneSurface, Surface, SurfaceGeometry, SurfacePartials, geometry, rotation_2d
+
+__all__ = [
+    'BUILTIN_ROADS',
+    'DEFAULT_PATCH_DS',
+    'DEFAULT_PATCH_DY',
+    'DEFAULT_PATCH_HALF_WIDTH',
+    'DEFAULT_PATCH_LENGTH',
+    'GRAVITY',
+    'Localizer',
+    'OffRoadError',
+    'PatchSamples',
+    'PatchSurface',
+    'PlaneSurface',
+    'Road',
+    'RoadError',
+    'Surface',
+    'SurfaceGeometry',
+    'SurfacePartials',
+    'SurfacePose',
+    'builtin_road_defaults',
+    'geometry',
+    'load_road',
+    'parse_road_params',
+    'rotation_2d',
+    'sample_patch',
+]

@@ -49,6 +49,13 @@ def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.einsum('...i,...i->...', a, b)
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b over the last axis (same arithmetic as np.cross, without its per-call overhead of ~10 us)."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+
+
 def rotation_2d(angle: np.ndarray) -> np.ndarray:
     """Rotation matrices R(angle) = [[c, -s], [s, c]], shape ``angle.shape + (2, 2)``."""
     c, s = np.cos(angle), np.sin(angle)
@@ -128,7 +135,7 @@ class SurfaceGeometry:
         """
         th = np.asarray(theta_s, float)[..., None]
         e1 = np.cos(th) * self.es + np.sin(th) * self.ep
-        e2 = np.cross(self.normal, e1)
+        e2 = _cross(self.normal, e1)
         return np.stack([e1, e2, self.normal], axis=-1)
 
     def metric(self, n) -> np.ndarray:
@@ -169,12 +176,12 @@ def geometry(p: SurfacePartials) -> SurfaceGeometry:
     to x_s (e.g. a straight road); on a curved lane x_yy is typically zero
     while x_sy is not.
     """
-    cross = np.cross(p.xs, p.xy)
+    cross = _cross(p.xs, p.xy)
     normal = cross / np.linalg.norm(cross, axis=-1, keepdims=True)
     xs_norm = np.linalg.norm(p.xs, axis=-1)
     xy_norm = np.linalg.norm(p.xy, axis=-1)
     es = p.xs / xs_norm[..., None]
-    ep = np.cross(normal, es)
+    ep = _cross(normal, es)
 
     E, F, G = _dot(p.xs, p.xs), _dot(p.xs, p.xy), _dot(p.xy, p.xy)
     L, M, N = _dot(p.xss, normal), _dot(p.xsy, normal), _dot(p.xyy, normal)
@@ -191,8 +198,8 @@ def geometry(p: SurfacePartials) -> SurfaceGeometry:
         ],
         -2,
     )
-    heading_rate_s = _dot(np.cross(p.xs, p.xss), normal) / E
-    heading_rate_y = _dot(np.cross(p.xs, p.xsy), normal) / E
+    heading_rate_s = _dot(_cross(p.xs, p.xss), normal) / E
+    heading_rate_y = _dot(_cross(p.xs, p.xsy), normal) / E
     return SurfaceGeometry(
         p=p,
         normal=normal,

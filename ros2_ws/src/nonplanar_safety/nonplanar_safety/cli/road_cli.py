@@ -1,0 +1,125 @@
+"""``nonplanar-road``: inspect road definitions.
+
+Usage::
+
+    nonplanar-road show ROAD [--road-param k=v ...] --png FILE   # plan view + lane edges, elevation, bank
+    nonplanar-road check FILE                                   # validate a road YAML file
+    nonplanar-road list                                         # built-in roads and their parameters
+
+ROAD is a built-in name (``straight``, ``flat_turn``, ``banked_turn``, ``crest``, ``uturn``) or a road
+YAML file. Sign conventions: :mod:`nonplanar_safety.road.road`. Exit status 0 on success, 1 on a road
+error (message on stderr, no traceback), 2 on a usage error.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from nonplanar_safety.road import BUILTIN_ROADS, Road, RoadError, load_road
+
+__all__ = ['main', 'plot_road']
+
+
+def plot_road(road: Road, png: str | Path, ds: float = 0.5) -> Path:
+    """Plot the plan view (reference line, lane edges, road edges), elevation and bank along s to ``png``."""
+    import matplotlib
+
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    n = max(2, int(np.ceil((road.s_max - road.s_min) / ds)) + 1)
+    s = np.linspace(road.s_min, road.s_max, n)
+    y_r, y_l = road.lane_edges(s)
+    fig, axes = plt.subplots(1, 3, figsize=(16, 5))
+    ax = axes[0]
+    for yv, style, label in (
+        (np.zeros(n), 'k-.', 'reference line'),
+        (y_r, 'b-', 'lane edges'),
+        (y_l, 'b-', None),
+        (np.full(n, -road.half_width), 'k-', 'road edges'),
+        (np.full(n, road.half_width), 'k-', None),
+    ):
+        x = road.position(s, yv)
+        ax.plot(x[:, 0], x[:, 1], style, lw=1.0, label=label)
+    x0 = road.position(np.array([road.s_min]), np.array([road.lane_offset]))[0]
+    ax.plot(x0[0], x0[1], 'go', label='start (s = 0)')
+    ax.set_aspect('equal')
+    ax.set_xlabel('x [m]')
+    ax.set_ylabel('y [m]')
+    ax.set_title(f'{road.name}: plan view')
+    ax.legend(loc='best', fontsize=8)
+    ax.grid(True, alpha=0.3)
+    ax = axes[1]
+    ax.plot(s, road.elevation(s), 'k-', label='reference line')
+    for yv, label in ((y_r, 'lane right edge'), (y_l, 'lane left edge')):
+        ax.plot(s, road.position(s, yv)[:, 2], '--', lw=1.0, label=label)
+    ax.set_xlabel('s [m]')
+    ax.set_ylabel('z [m]')
+    ax.set_title('elevation')
+    ax.legend(loc='best', fontsize=8)
+    ax.grid(True, alpha=0.3)
+    ax = axes[2]
+    ax.plot(s, np.degrees(road.superelevation(s)), 'r-', label='bank [deg] (+: left edge up)')
+    ax.plot(s, road.curvature(s) * 1000.0, 'b--', label='curvature [1/km] (+: left)')
+    ax.set_xlabel('s [m]')
+    ax.set_title('superelevation and plan curvature')
+    ax.legend(loc='best', fontsize=8)
+    ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    out = Path(png)
+    fig.savefig(out, dpi=100)
+    plt.close(fig)
+    return out
+
+
+def _parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog='nonplanar-road', description='Inspect nonplanar road definitions.')
+    sub = ap.add_subparsers(dest='command', required=True)
+    sh = sub.add_parser('show', help='plot a road to a PNG')
+    sh.add_argument('road', help='built-in road name or road YAML file')
+    sh.add_argument('--road-param', action='append', default=[], metavar='K=V', help='built-in road parameter')
+    sh.add_argument('--png', required=True, help='output PNG file')
+    ck = sub.add_parser('check', help='validate a road YAML file')
+    ck.add_argument('file', help='road YAML file')
+    sub.add_parser('list', help='list built-in roads and their default parameters')
+    return ap
+
+
+def _summary(road: Road) -> str:
+    kinds = ', '.join(e.kind for e in road.plan.elements)
+    return (
+        f'{road.name}: length {road.s_max:.3f} m, {len(road.plan.elements)} plan elements ({kinds}), '
+        f'lane width {road.lane_width} m, half width {road.half_width} m'
+    )
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point; returns the exit status."""
+    args = _parser().parse_args(argv)
+    try:
+        if args.command == 'list':
+            for name, (defaults, _) in BUILTIN_ROADS.items():
+                print(f'{name}: ' + ' '.join(f'{k}={v:g}' for k, v in defaults.items()))
+            return 0
+        if args.command == 'check':
+            road = Road.from_yaml(args.file)
+            print(f'OK {args.file}: {_summary(road)}')
+            return 0
+        road = load_road(args.road, args.road_param)
+        out = plot_road(road, args.png)
+        print(f'wrote {out} ({_summary(road)})')
+        return 0
+    except RoadError as exc:
+        print(f'nonplanar-road: error: {exc}', file=sys.stderr)
+        return 1
+    except OSError as exc:
+        print(f'nonplanar-road: error: {exc}', file=sys.stderr)
+        return 1
+
+
+if __name__ == '__main__':
+    sys.exit(main())

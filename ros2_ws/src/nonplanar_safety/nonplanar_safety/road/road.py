@@ -1,0 +1,728 @@
+"""Road surfaces defined like one ASAM OpenDRIVE road: YAML format, built-in roads, and :class:`Road`.
+
+SIGN CONVENTIONS (the one place they are documented; every other road module refers here)
+=========================================================================================
+
+World frame ``map``: ENU, z up, gravity ``(0, 0, -g)``. All quantities SI (m, rad, 1/m).
+
+* ``s`` [m]: **plan-view** arc length of the reference line (as in OpenDRIVE), from ``s_min = 0`` to
+  ``s_max`` = sum of the element lengths. On slopes, banks and lateral offsets ``|x_s| != 1``; the
+  surface geometry (``Q``, ``I``) accounts for that.
+* ``y`` [m]: lateral coordinate (OpenDRIVE ``t``), positive to the LEFT looking along +s, measured
+  along the banked cross-section (so ``|x_y| = 1`` without a cross-section shape).
+* ``heading`` / ``hdg`` [rad]: plan-view direction of the reference line, counter-clockwise from the
+  world x axis.
+* ``curvature`` [1/m]: plan-view curvature ``d heading / ds``; POSITIVE = LEFT turn. Spirals
+  (clothoids) have curvature linear in s from ``curvStart`` to ``curvEnd``.
+* ``elevation`` z(s) [m]: height of the reference line, cubic records ``a + b ds + c ds^2 + d ds^3``
+  with ``ds = s - s_record`` (OpenDRIVE ``elevationProfile``).
+* ``superelevation`` phi(s) [rad] (bank angle), cubic records like the elevation (OpenDRIVE
+  ``lateralProfile/superelevation``): POSITIVE phi rolls the cross-section about the reference line so
+  that the LEFT edge RISES, looking along +s.
+* ``shape`` h(y) [m] (OpenDRIVE ``lateralProfile/shape``, one section for the whole road): height of
+  the cross-section above the banked cross-section line, along its up direction, as piecewise cubics
+  ``a + b dt + c dt^2 + d dt^3`` with ``dt = y - t_record``. A crowned road has ``h = -c y^2`` (c > 0).
+* Built-in ``cross_slope`` = tan(|bank|) with POSITIVE = ON-CAMBER (tilted toward the turn centre,
+  e.g. ``phi < 0`` on a left turn) and NEGATIVE = OFF-CAMBER (tilted away from the centre). Hence
+  ``phi = -sign(turn) * atan(cross_slope)``; the U-turn (left, cross_slope -0.30) has ``phi = +0.2915``.
+* Vertical curvature: a crest (hill top) has ``z'' < 0`` and ``II_ss = x_ss . e_n = -1/R`` at the apex.
+
+Surface (the OpenDRIVE cross-section construction, written as a closed-form map)::
+
+    x(s, y) = c(s) + y a(s) + h(y) b(s)
+    c(s) = (x_plan(s), y_plan(s), z(s))
+    t(s) = (cos psi, sin psi, 0)          horizontal tangent, psi = heading
+    l(s) = (-sin psi, cos psi, 0)         horizontal left normal
+    a(s) = cos phi l + sin phi z_hat      banked lateral direction
+    b(s) = -sin phi l + cos phi z_hat     banked cross-section up direction
+
+Equivalently ``x = c(s) + Y l(s) + Z z_hat`` with the horizontal and vertical offsets
+``Y = y cos(phi) - h sin(phi)``, ``Z = y sin(phi) + h cos(phi)``, whose s-derivatives are
+``Y' = -phi' Z``, ``Z' = phi' Y``. With ``t' = k l``, ``l' = -k t`` (k = curvature, k' = dk/ds) the
+partials are, exactly, in the basis (t, l, z_hat)::
+
+    x_s  = (1 - k Y,              -phi' Z,                          z' + phi' Y)
+    x_ss = (2 k phi' Z - k' Y,    k - phi'' Z - (phi'^2 + k^2) Y,   z'' + phi'' Y - phi'^2 Z)
+    x_y  = (0,                    Y_y,                              Z_y)
+    x_sy = (-k Y_y,               -phi' Z_y,                        phi' Y_y)
+    x_yy = (0,                    -h'' sin(phi),                    h'' cos(phi))
+
+with ``Y_y = cos(phi) - h' sin(phi)``, ``Z_y = sin(phi) + h' cos(phi)``.
+The normal ``x_s x x_y`` points up (``t x l = z_hat``). The surface is only C1 in s where the
+curvature, the slope or the bank rate jump (element / record boundaries, e.g. line -> arc): x_ss is
+one-sided there (right-continuous), which is intrinsic to the OpenDRIVE description.
+
+Outside ``[s_min, s_max]`` the first / last plan element and profile records continue analytically
+(so patches and plots near the ends are defined); the localizer raises :class:`OffRoadError` there.
+
+YAML format (top-level keys; unknown keys are errors)::
+
+    name: demo                    # optional, default: file stem
+    lane_width: 3.5               # [m] driving lane width, default 3.5
+    lane_offset: 0.0              # [m] y of the driving lane centre, default 0
+    half_width: 6.0               # [m] |y| limit of the drivable surface, default 6
+    planView:                     # OpenDRIVE <planView>: list of geometry records
+      - {type: line, length: 30, x: 0, y: 0, hdg: 0}        # x, y, hdg, s optional on every element:
+      - {type: spiral, length: 20, curvStart: 0, curvEnd: 0.025}   # if given they must match the
+      - {type: arc, length: 40, curvature: 0.025}                  # end of the previous element
+    elevationProfile:             # OpenDRIVE <elevation s a b c d>; b, c, d default 0; first s = 0
+      - {s: 0, a: 0, b: 0.02}
+    lateralProfile:
+      superelevation:             # OpenDRIVE <superelevation s a b c d> [rad]
+        - {s: 0, a: 0}
+      shape:                      # OpenDRIVE <shape t a b c d> (single section, constant in s)
+        - {t: -6, a: -0.144, b: 0.048, c: -0.004}
+
+Mapping from OpenDRIVE (.xodr, for a later importer): ``<geometry s x y hdg length>`` with ``<line/>``,
+``<arc curvature>``, ``<spiral curvStart curvEnd>`` -> ``planView`` items (``type``, same attribute
+names); ``<elevation s a b c d>`` -> ``elevationProfile``; ``<superelevation s a b c d>`` and
+``<shape s t a b c d>`` -> ``lateralProfile`` (only ONE shape section, i.e. one s, is supported; its
+``t`` records map 1:1); the driving lane's width and its centre offset -> ``lane_width``,
+``lane_offset`` (lane width constant along s); ``paramPoly3`` / ``poly3`` geometries and ``laneOffset``
+records are not supported.
+
+Continuity enforced: plan-view position (1e-3 m) and heading (1e-3 rad) between elements, and the
+value (C0, 1e-4 m / 1e-4 rad) of elevation, superelevation and shape between records. Profile records
+must be sorted by strictly increasing s (t), start at s = 0 (first t <= -half_width is not required:
+the first shape record extends to -infinity) and lie inside the road.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .errors import RoadError
+from .planview import ELEMENT_TYPES, PlanElement, PlanView
+from .surface import Surface, SurfacePartials
+
+__all__ = [
+    'Road',
+    'Poly3Profile',
+    'load_road',
+    'parse_road_params',
+    'BUILTIN_ROADS',
+    'builtin_road_defaults',
+]
+
+_POS_TOL = 1e-3  # [m] plan-view position continuity
+_HDG_TOL = 1e-3  # [rad] plan-view heading continuity
+_PROFILE_TOL = 1e-4  # [m] or [rad] profile value continuity
+
+
+# --------------------------------------------------------------------------------------------------
+# piecewise cubic profiles
+# --------------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Poly3Profile:
+    """Piecewise cubic ``f(u) = a + b du + c du^2 + d du^3``, ``du = u - start``, records sorted by start.
+
+    ``start`` ``(n,)``; ``coeffs`` ``(n, 4)`` = (a, b, c, d). Below the first start the first record
+    extends, above the last start the last record continues. An empty profile is identically zero.
+    """
+
+    start: np.ndarray
+    coeffs: np.ndarray
+
+    @staticmethod
+    def zero() -> Poly3Profile:
+        return Poly3Profile(np.zeros(1), np.zeros((1, 4)))
+
+    @property
+    def is_zero(self) -> bool:
+        return not np.any(self.coeffs)
+
+    def evaluate(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(f, f', f'') at 1-D ``u``."""
+        if len(self.start) == 1:
+            a, b, c, d = self.coeffs[0]
+            du = u - self.start[0]
+        else:
+            # searchsorted - 1 <= n - 1 always; only the lower end needs clamping
+            i = np.maximum(np.searchsorted(self.start, u, side='right') - 1, 0)
+            co = self.coeffs[i]
+            a, b, c, d = co[:, 0], co[:, 1], co[:, 2], co[:, 3]
+            du = u - self.start[i]
+        f = a + du * (b + du * (c + du * d))
+        f1 = b + du * (2.0 * c + 3.0 * d * du)
+        f2 = 2.0 * c + 6.0 * d * du
+        return f, f1, f2
+
+    def end_value(self, i: int) -> float:
+        """Value of record ``i`` at the start of record ``i + 1``."""
+        du = self.start[i + 1] - self.start[i]
+        a, b, c, d = self.coeffs[i]
+        return float(a + du * (b + du * (c + du * d)))
+
+
+# --------------------------------------------------------------------------------------------------
+# validation helpers (every error names the field)
+# --------------------------------------------------------------------------------------------------
+def _num(rec: Mapping, key: str, where: str, default: float | None = None) -> float:
+    if key not in rec or rec[key] is None:
+        if default is None:
+            raise RoadError(f'{where}.{key}: missing required field')
+        return float(default)
+    v = rec[key]
+    if isinstance(v, bool) or not isinstance(v, int | float):
+        raise RoadError(f'{where}.{key}: expected a number, got {type(v).__name__} {v!r}')
+    v = float(v)
+    if not math.isfinite(v):
+        raise RoadError(f'{where}.{key}: expected a finite number, got {v}')
+    return v
+
+
+def _check_keys(rec: Any, allowed: set[str], where: str) -> Mapping:
+    if not isinstance(rec, Mapping):
+        raise RoadError(f'{where}: expected a mapping, got {type(rec).__name__}')
+    unknown = sorted(str(k) for k in rec if k not in allowed)
+    if unknown:
+        raise RoadError(f'{where}.{unknown[0]}: unknown field (allowed: {", ".join(sorted(allowed))})')
+    return rec
+
+
+def _list(rec: Mapping, key: str, where: str, required: bool) -> list:
+    if key not in rec or rec[key] is None:
+        if required:
+            raise RoadError(f'{where}{key}: missing required field')
+        return []
+    v = rec[key]
+    if not isinstance(v, list):
+        raise RoadError(f'{where}{key}: expected a list, got {type(v).__name__}')
+    return v
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def _parse_plan_view(items: list) -> list[PlanElement]:
+    if not items:
+        raise RoadError('planView: expected at least one element')
+    elements: list[PlanElement] = []
+    common = {'type', 'length', 's', 'x', 'y', 'hdg'}
+    for i, raw in enumerate(items):
+        where = f'planView[{i}]'
+        if not isinstance(raw, Mapping):
+            raise RoadError(f'{where}: expected a mapping, got {type(raw).__name__}')
+        if 'type' not in raw:
+            raise RoadError(f'{where}.type: missing required field (one of {", ".join(ELEMENT_TYPES)})')
+        kind = raw['type']
+        if kind not in ELEMENT_TYPES:
+            raise RoadError(f'{where}.type: unknown element type {kind!r} (expected one of {", ".join(ELEMENT_TYPES)})')
+        extra = {'line': set(), 'arc': {'curvature'}, 'spiral': {'curvStart', 'curvEnd'}}[kind]
+        _check_keys(raw, common | extra, where)
+        length = _num(raw, 'length', where)
+        if length <= 0.0:
+            raise RoadError(f'{where}.length: must be > 0, got {length}')
+        if kind == 'line':
+            k0 = k1 = 0.0
+        elif kind == 'arc':
+            k0 = k1 = _num(raw, 'curvature', where)
+        else:
+            k0, k1 = _num(raw, 'curvStart', where), _num(raw, 'curvEnd', where)
+        if i == 0:
+            s0 = _num(raw, 's', where, 0.0)
+            if s0 != 0.0:
+                raise RoadError(f'{where}.s: the first element must start at s = 0, got {s0}')
+            x0, y0, h0 = _num(raw, 'x', where, 0.0), _num(raw, 'y', where, 0.0), _num(raw, 'hdg', where, 0.0)
+        else:
+            prev = elements[-1]
+            s0 = prev.s0 + prev.length
+            x0, y0, h0 = prev.end_pose()
+            if 's' in raw and abs(_num(raw, 's', where) - s0) > _POS_TOL:
+                raise RoadError(f'{where}.s: discontinuous plan view: {raw["s"]} != end of previous element {s0:.6f}')
+            for key, val in (('x', x0), ('y', y0)):
+                if key in raw and abs(_num(raw, key, where) - val) > _POS_TOL:
+                    raise RoadError(
+                        f'{where}.{key}: discontinuous plan view: {raw[key]} != end of previous element {val:.6f}'
+                    )
+            if 'hdg' in raw and abs(_wrap(_num(raw, 'hdg', where) - h0)) > _HDG_TOL:
+                raise RoadError(
+                    f'{where}.hdg: discontinuous plan view: {raw["hdg"]} != end heading of previous element {h0:.6f}'
+                )
+        elements.append(PlanElement(kind, s0, length, x0, y0, h0, k0, k1))
+    return elements
+
+
+def _parse_profile(items: list, where: str, key: str, lo: float, hi: float) -> Poly3Profile:
+    """Parse OpenDRIVE-style cubic records; ``key`` is the start field ('s' or 't')."""
+    if not items:
+        return Poly3Profile.zero()
+    starts, coeffs = [], []
+    for i, raw in enumerate(items):
+        w = f'{where}[{i}]'
+        _check_keys(raw, {key, 'a', 'b', 'c', 'd'}, w)
+        st = _num(raw, key, w)
+        if i == 0 and key == 's' and st != 0.0:
+            raise RoadError(f'{w}.s: the first record must start at s = 0, got {st}')
+        if starts and st <= starts[-1]:
+            raise RoadError(f'{w}.{key}: records must be sorted by strictly increasing {key} ({st} <= {starts[-1]})')
+        if not lo - 1e-9 <= st < hi:
+            raise RoadError(f'{w}.{key}: {st} outside the road [{lo}, {hi})')
+        starts.append(st)
+        coeffs.append([_num(raw, 'a', w), _num(raw, 'b', w, 0.0), _num(raw, 'c', w, 0.0), _num(raw, 'd', w, 0.0)])
+    prof = Poly3Profile(np.array(starts), np.array(coeffs))
+    for i in range(len(starts) - 1):
+        end = prof.end_value(i)
+        if abs(end - coeffs[i + 1][0]) > _PROFILE_TOL:
+            raise RoadError(
+                f'{where}[{i + 1}].a: discontinuous profile: {coeffs[i + 1][0]} != end of previous record {end:.6f}'
+            )
+    return prof
+
+
+_TOP_KEYS = {'name', 'lane_width', 'lane_offset', 'half_width', 'planView', 'elevationProfile', 'lateralProfile'}
+
+
+# --------------------------------------------------------------------------------------------------
+# the road
+# --------------------------------------------------------------------------------------------------
+class Road(Surface):
+    """One road built from an OpenDRIVE-like definition (see the module docstring for all conventions).
+
+    Construct with :meth:`from_mapping`, :meth:`from_yaml` or :func:`load_road`.
+
+    Attributes:
+        name: road name.
+        s_min, s_max: valid range of s [m] (``s_min = 0``).
+        lane_width: driving lane width [m].
+        lane_offset: y of the driving lane centre [m] (0 for the built-ins).
+        half_width: |y| limit of the drivable surface [m].
+        plan: the :class:`~nonplanar_safety.road.planview.PlanView`.
+        elevation_profile, superelevation_profile, shape_profile: :class:`Poly3Profile`.
+        definition: the normalised definition mapping (round-trips through :meth:`from_mapping`).
+    """
+
+    def __init__(
+        self,
+        name: str,
+        plan: PlanView,
+        elevation: Poly3Profile,
+        superelevation: Poly3Profile,
+        shape: Poly3Profile,
+        lane_width: float,
+        lane_offset: float,
+        half_width: float,
+        definition: Mapping | None = None,
+    ):
+        self.name = name
+        self.plan = plan
+        self.elevation_profile = elevation
+        self.superelevation_profile = superelevation
+        self.shape_profile = shape
+        self.lane_width = float(lane_width)
+        self.lane_offset = float(lane_offset)
+        self.half_width = float(half_width)
+        self.s_min = 0.0
+        self.s_max = float(plan.s_end)
+        self.definition = dict(definition) if definition is not None else {}
+        self._zero_elevation = elevation.is_zero
+        self._zero_bank = superelevation.is_zero
+        self._zero_shape = shape.is_zero
+        self._flat = self._zero_elevation and self._zero_bank and self._zero_shape
+
+    # ---------------------------------------------------------------- construction
+    @classmethod
+    def from_mapping(cls, data: Any, default_name: str = 'road') -> Road:
+        """Validate an OpenDRIVE-like definition mapping (the YAML document) and build the road.
+
+        Raises:
+            RoadError: naming the field, for any malformed content.
+        """
+        data = _check_keys(data, _TOP_KEYS, 'road')
+        name = data.get('name', default_name)
+        if not isinstance(name, str) or not name:
+            raise RoadError(f'name: expected a non-empty string, got {name!r}')
+        lane_width = _num(data, 'lane_width', 'road', 3.5)
+        lane_offset = _num(data, 'lane_offset', 'road', 0.0)
+        half_width = _num(data, 'half_width', 'road', 6.0)
+        if lane_width <= 0.0:
+            raise RoadError(f'lane_width: must be > 0, got {lane_width}')
+        if half_width <= 0.0:
+            raise RoadError(f'half_width: must be > 0, got {half_width}')
+        if abs(lane_offset) + 0.5 * lane_width > half_width + 1e-9:
+            raise RoadError(f'lane_offset: the lane (offset {lane_offset}, width {lane_width}) exceeds half_width')
+        elements = _parse_plan_view(_list(data, 'planView', '', required=True))
+        kmax = max(max(abs(e.curv_start), abs(e.curv_end)) for e in elements)
+        if kmax * half_width >= 0.95:
+            raise RoadError(
+                f'half_width: {half_width} m is too wide for the tightest curvature {kmax:.4g} 1/m '
+                '(the surface would fold over itself; need half_width * |curvature| < 0.95)'
+            )
+        plan = PlanView(elements)
+        s_end = plan.s_end
+        elev = _parse_profile(_list(data, 'elevationProfile', '', False), 'elevationProfile', 's', 0.0, s_end)
+        lateral = data.get('lateralProfile') or {}
+        lateral = _check_keys(lateral, {'superelevation', 'shape'}, 'lateralProfile')
+        sup = _parse_profile(
+            _list(lateral, 'superelevation', 'lateralProfile.', False),
+            'lateralProfile.superelevation',
+            's',
+            0.0,
+            s_end,
+        )
+        shape = _parse_profile(
+            _list(lateral, 'shape', 'lateralProfile.', False), 'lateralProfile.shape', 't', -np.inf, half_width
+        )
+        # bank must stay well below vertical
+        probe = np.linspace(0.0, s_end, max(2, int(s_end) + 1))
+        phi_max = float(np.max(np.abs(sup.evaluate(probe)[0])))
+        if phi_max >= 1.2:
+            raise RoadError(f'lateralProfile.superelevation: bank angle reaches {phi_max:.3f} rad (limit 1.2 rad)')
+        definition = {
+            'name': name,
+            'lane_width': lane_width,
+            'lane_offset': lane_offset,
+            'half_width': half_width,
+            'planView': [dict(r) for r in data['planView']],
+            'elevationProfile': [dict(r) for r in data.get('elevationProfile') or []],
+            'lateralProfile': {k: [dict(r) for r in v or []] for k, v in lateral.items()},
+        }
+        return cls(name, plan, elev, sup, shape, lane_width, lane_offset, half_width, definition)
+
+    @classmethod
+    def from_yaml(cls, path: str | Path) -> Road:
+        """Load and validate a road YAML file. Raises :class:`RoadError` (also for unreadable / bad YAML)."""
+        import yaml
+
+        p = Path(path)
+        try:
+            text = p.read_text()
+        except OSError as exc:
+            raise RoadError(f'{p}: cannot read road file ({exc.strerror})') from None
+        try:
+            data = yaml.safe_load(text)
+        except yaml.YAMLError as exc:
+            mark = getattr(exc, 'problem_mark', None)
+            at = f' at line {mark.line + 1}, column {mark.column + 1}' if mark is not None else ''
+            raise RoadError(f'{p}: bad YAML{at}: {getattr(exc, "problem", None) or exc}') from None
+        if data is None:
+            raise RoadError(f'{p}: empty road file')
+        try:
+            return cls.from_mapping(data, default_name=p.stem)
+        except RoadError as exc:
+            raise RoadError(f'{p}: {exc}') from None
+
+    # ---------------------------------------------------------------- 1-D road quantities
+    def heading(self, s) -> np.ndarray:
+        """Plan-view heading [rad] at ``s``."""
+        s = np.asarray(s, float)
+        return self.plan.evaluate(s.reshape(-1)).heading.reshape(s.shape)
+
+    def curvature(self, s) -> np.ndarray:
+        """Plan-view curvature of the reference line [1/m], left positive."""
+        s = np.asarray(s, float)
+        return self.plan.evaluate(s.reshape(-1)).curvature.reshape(s.shape)
+
+    def elevation(self, s) -> np.ndarray:
+        """Elevation z of the reference line [m]."""
+        s = np.asarray(s, float)
+        return self.elevation_profile.evaluate(s.reshape(-1))[0].reshape(s.shape)
+
+    def superelevation(self, s) -> np.ndarray:
+        """Bank angle phi [rad], OpenDRIVE sign (positive: left edge rises looking along s)."""
+        s = np.asarray(s, float)
+        return self.superelevation_profile.evaluate(s.reshape(-1))[0].reshape(s.shape)
+
+    def lane_center_y(self, s) -> np.ndarray:
+        """y of the driving lane centre [m] at ``s``."""
+        return np.full(np.shape(s), self.lane_offset)
+
+    def lane_edges(self, s) -> tuple[np.ndarray, np.ndarray]:
+        """(y_right, y_left) [m] of the driving lane at ``s``."""
+        c = self.lane_center_y(s)
+        return c - 0.5 * self.lane_width, c + 0.5 * self.lane_width
+
+    @property
+    def breakpoints(self) -> np.ndarray:
+        """Sorted s [m] where x_ss may jump (plan elements, elevation and superelevation records)."""
+        pts = np.concatenate(
+            [self.plan.breakpoints, self.elevation_profile.start, self.superelevation_profile.start, [self.s_max]]
+        )
+        return np.unique(pts[(pts >= self.s_min) & (pts <= self.s_max)])
+
+    @property
+    def lateral_breakpoints(self) -> np.ndarray:
+        """y [m] where x_yy may jump (shape record starts)."""
+        return self.shape_profile.start[1:].copy() if not self.shape_profile.is_zero else np.zeros(0)
+
+    def planar(self) -> Road:
+        """Same plan view and lanes on flat ground (z = 0, no bank, no shape): the planar road model."""
+        d = dict(self.definition)
+        d['name'] = self.name + '_planar'
+        d['elevationProfile'] = []
+        d['lateralProfile'] = {}
+        zero = Poly3Profile.zero()
+        return Road(
+            d['name'], self.plan, zero, zero, zero, self.lane_width, self.lane_offset, self.half_width, definition=d
+        )
+
+    # ---------------------------------------------------------------- the surface
+    def partials(self, s, y) -> SurfacePartials:
+        """x(s, y) and its analytic partials (formulas in the module docstring), arrays ``S + (3,)``.
+
+        Raises:
+            RoadError: if ``s`` or ``y`` contain NaN or infinity.
+        """
+        s = np.asarray(s, float)
+        y = np.asarray(y, float)
+        if s.shape != y.shape:
+            s, y = np.broadcast_arrays(s, y)
+        shape = s.shape
+        s1 = s.reshape(-1)
+        y1 = y.reshape(-1)
+        if not (np.isfinite(s1).all() and np.isfinite(y1).all()):
+            raise RoadError(f'{self.name}: partials(s, y) got non-finite coordinates')
+        pv = self.plan.evaluate(s1)
+        cp, sp = np.cos(pv.heading), np.sin(pv.heading)
+        k, kp = pv.curvature, pv.curvature_rate
+        # x = c(s) + Y l + Z z_hat with Y = y cos(phi) - h sin(phi), Z = y sin(phi) + h cos(phi);
+        # every partial is alpha t + beta l + gamma z_hat (see the module docstring)
+        if self._flat:
+            z = z1 = z2 = f1 = f2 = h2 = 0.0
+            cf, sf = 1.0, 0.0
+            Y, Z, Yy, Zy = y1, 0.0, 1.0, 0.0
+        else:
+            z, z1, z2 = (0.0, 0.0, 0.0) if self._zero_elevation else self.elevation_profile.evaluate(s1)
+            h, h1, h2 = (0.0, 0.0, 0.0) if self._zero_shape else self.shape_profile.evaluate(y1)
+            if self._zero_bank:
+                f1 = f2 = 0.0
+                cf, sf = 1.0, 0.0
+            else:
+                phi, f1, f2 = self.superelevation_profile.evaluate(s1)
+                cf, sf = np.cos(phi), np.sin(phi)
+            Y, Z = y1 * cf - h * sf, y1 * sf + h * cf
+            Yy, Zy = cf - h1 * sf, sf + h1 * cf
+        n = s1.shape[0]
+        # rows: xs, xy, xss, xsy, xyy in the (t, l, z_hat) basis
+        al = np.empty((5, n))
+        be = np.empty((5, n))
+        ga = np.empty((5, n))
+        al[0], be[0], ga[0] = 1.0 - k * Y, -f1 * Z, z1 + f1 * Y
+        al[1], be[1], ga[1] = 0.0, Yy, Zy
+        al[2], be[2], ga[2] = 2.0 * k * f1 * Z - kp * Y, k - f2 * Z - (f1 * f1 + k * k) * Y, z2 + f2 * Y - f1 * f1 * Z
+        al[3], be[3], ga[3] = -k * Yy, -f1 * Zy, f1 * Yy
+        al[4], be[4], ga[4] = 0.0, -h2 * sf, h2 * cf
+        v = np.empty((6, n, 3))
+        v[0, :, 0] = pv.x - Y * sp
+        v[0, :, 1] = pv.y + Y * cp
+        v[0, :, 2] = z + Z
+        v[1:, :, 0] = al * cp - be * sp
+        v[1:, :, 1] = al * sp + be * cp
+        v[1:, :, 2] = ga
+        out = shape + (3,)
+        v = v.reshape((6,) + out)
+        return SurfacePartials(x=v[0], xs=v[1], xy=v[2], xss=v[3], xsy=v[4], xyy=v[5])
+
+    def __repr__(self) -> str:
+        return f'Road({self.name!r}, s_max={self.s_max:.3f} m, {len(self.plan.elements)} plan elements)'
+
+
+# --------------------------------------------------------------------------------------------------
+# built-in parametric roads
+# --------------------------------------------------------------------------------------------------
+_COMMON_DEFAULTS = {'lane_width': 3.5, 'half_width': 6.0}
+
+
+def _turn_plan(radius: float, angle_deg: float, spiral_length: float, lead_in: float, lead_out: float) -> list[dict]:
+    """Line, clothoid entry, arc, clothoid exit, line. ``angle_deg`` is the TOTAL heading change."""
+    if radius <= 0.0:
+        raise RoadError(f'radius: must be > 0, got {radius}')
+    if angle_deg == 0.0:
+        raise RoadError('angle_deg: must be nonzero (positive = left turn)')
+    if spiral_length < 0.0:
+        raise RoadError(f'spiral_length: must be >= 0, got {spiral_length}')
+    for key, v in (('lead_in', lead_in), ('lead_out', lead_out)):
+        if v <= 0.0:
+            raise RoadError(f'{key}: must be > 0, got {v}')
+    sign = 1.0 if angle_deg > 0 else -1.0
+    k = sign / radius
+    total = math.radians(abs(angle_deg))
+    arc_angle = total - spiral_length / radius  # each clothoid turns by L / (2R)
+    if arc_angle < -1e-12:
+        raise RoadError(
+            f'spiral_length: {spiral_length} m of clothoids turn by {math.degrees(spiral_length / radius):.2f} deg, '
+            f'more than angle_deg = {angle_deg}'
+        )
+    plan: list[dict] = [{'type': 'line', 'length': lead_in, 'x': 0.0, 'y': 0.0, 'hdg': 0.0}]
+    if spiral_length > 0.0:
+        plan.append({'type': 'spiral', 'length': spiral_length, 'curvStart': 0.0, 'curvEnd': k})
+    if arc_angle > 1e-12:
+        plan.append({'type': 'arc', 'length': radius * arc_angle, 'curvature': k})
+    if spiral_length > 0.0:
+        plan.append({'type': 'spiral', 'length': spiral_length, 'curvStart': k, 'curvEnd': 0.0})
+    plan.append({'type': 'line', 'length': lead_out})
+    return plan
+
+
+def _bank_records(phi: float, lead_in: float, turn_length: float, blend: float, s_end: float) -> list[dict]:
+    """Superelevation: 0, C1 cubic blend 0 -> phi over the last ``blend`` m of the lead-in straight, phi on
+    the whole turn, cubic blend phi -> 0 over the first ``blend`` m of the lead-out straight."""
+    if phi == 0.0:
+        return []
+    c, d = 3.0 * phi / blend**2, -2.0 * phi / blend**3  # smoothstep: phi (3u^2 - 2u^3), u = ds / blend
+    s1 = lead_in - blend
+    s2 = lead_in + turn_length
+    recs = [{'s': 0.0, 'a': 0.0}] if s1 > 0.0 else []
+    recs += [
+        {'s': max(s1, 0.0), 'a': 0.0, 'b': 0.0, 'c': c, 'd': d},
+        {'s': lead_in, 'a': phi},
+        {'s': s2, 'a': phi, 'b': 0.0, 'c': -c, 'd': -d},
+    ]
+    if s2 + blend < s_end - 1e-9:
+        recs.append({'s': s2 + blend, 'a': 0.0})
+    return recs
+
+
+def _turn_road(name, p, cross_slope: float) -> dict:
+    plan = _turn_plan(p['radius'], p['angle_deg'], p['spiral_length'], p['lead_in'], p['lead_out'])
+    mapping: dict = {'name': name, 'lane_width': p['lane_width'], 'half_width': p['half_width'], 'planView': plan}
+    if cross_slope != 0.0:
+        blend = p['bank_blend']
+        if not 0.0 < blend <= min(p['lead_in'], p['lead_out']):
+            raise RoadError(f'bank_blend: must be in (0, min(lead_in, lead_out)], got {blend}')
+        phi = -math.copysign(1.0, p['angle_deg']) * math.atan(cross_slope)
+        turn_length = sum(e['length'] for e in plan[1:-1])
+        s_end = sum(e['length'] for e in plan)
+        mapping['lateralProfile'] = {'superelevation': _bank_records(phi, p['lead_in'], turn_length, blend, s_end)}
+    return mapping
+
+
+def _straight(p) -> dict:
+    if p['length'] <= 0.0:
+        raise RoadError(f'length: must be > 0, got {p["length"]}')
+    return {
+        'name': 'straight',
+        'lane_width': p['lane_width'],
+        'half_width': p['half_width'],
+        'planView': [{'type': 'line', 'length': p['length']}],
+    }
+
+
+def _crest(p) -> dict:
+    R, L = p['radius'], p['length']
+    if R <= 0.0:
+        raise RoadError(f'radius: must be > 0, got {R}')
+    if L <= 0.0:
+        raise RoadError(f'length: must be > 0, got {L}')
+    # parabolic vertical curve (road-design standard) z = (L/2)/R s - s^2/(2R): apex at L/2, z'' = -1/R
+    return {
+        'name': 'crest',
+        'lane_width': p['lane_width'],
+        'half_width': p['half_width'],
+        'planView': [{'type': 'line', 'length': L}],
+        'elevationProfile': [{'s': 0.0, 'a': 0.0, 'b': 0.5 * L / R, 'c': -0.5 / R, 'd': 0.0}],
+    }
+
+
+def _uturn(p) -> dict:
+    q = dict(p, lead_in=p['straight_before'], lead_out=p['straight_after'])
+    m = _turn_road('uturn', q, p['cross_slope'])
+    return m
+
+
+_TURN = {'radius': 50.0, 'angle_deg': 90.0, 'spiral_length': 10.0, 'lead_in': 30.0, 'lead_out': 30.0}
+
+#: name -> (defaults, builder(params) -> definition mapping). Documented parameters:
+#:   straight: length [m]
+#:   flat_turn: radius [m] of the arc, angle_deg = total heading change (+ left), spiral_length [m] of each
+#:       clothoid (entry and exit; 0 = plain arc), lead_in / lead_out [m] straights
+#:   banked_turn: as flat_turn + cross_slope = tan(bank) (+ on-camber), bank_blend [m] (C1 cubic ramp of the
+#:       bank on the straights; full bank on the whole turn incl. clothoids)
+#:   crest: radius [m] vertical radius at the apex (parabolic vertical curve), length [m]; apex at length/2
+#:   uturn: radius 25 m, angle_deg 180, cross_slope -0.30 (off-camber), straight_before 60 m, straight_after
+#:       40 m, bank_blend 20 m, spiral_length 0 (plain arc: the circular part is exactly radius x 180 deg and the
+#:       straights are antiparallel, the paper's U-turn; set spiral_length > 0 for clothoid entry/exit, which
+#:       then shortens the circular part since angle_deg is the total heading change)
+#: all: lane_width [m] (3.5), half_width [m] (6). The reference line is the lane centre (lane_offset 0).
+BUILTIN_ROADS: dict[str, tuple[dict[str, float], Callable[[dict], dict]]] = {
+    'straight': ({'length': 100.0, **_COMMON_DEFAULTS}, _straight),
+    'flat_turn': ({**_TURN, **_COMMON_DEFAULTS}, lambda p: _turn_road('flat_turn', p, 0.0)),
+    'banked_turn': (
+        {**_TURN, 'lead_in': 40.0, 'lead_out': 40.0, 'cross_slope': 0.10, 'bank_blend': 20.0, **_COMMON_DEFAULTS},
+        lambda p: _turn_road('banked_turn', p, p['cross_slope']),
+    ),
+    'crest': ({'radius': 150.0, 'length': 80.0, **_COMMON_DEFAULTS}, _crest),
+    'uturn': (
+        {
+            'radius': 25.0,
+            'angle_deg': 180.0,
+            'cross_slope': -0.30,
+            'straight_before': 60.0,
+            'straight_after': 40.0,
+            'bank_blend': 20.0,
+            'spiral_length': 0.0,
+            **_COMMON_DEFAULTS,
+        },
+        _uturn,
+    ),
+}
+
+
+def builtin_road_defaults(name: str) -> dict[str, float]:
+    """Default parameters of built-in road ``name``."""
+    if name not in BUILTIN_ROADS:
+        raise RoadError(f'unknown built-in road {name!r} (known: {", ".join(BUILTIN_ROADS)})')
+    return dict(BUILTIN_ROADS[name][0])
+
+
+def parse_road_params(params: Mapping[str, Any] | list[str] | None) -> dict[str, float]:
+    """Parse road parameters: a mapping key -> number / numeric string, or a list of ``'key=value'`` strings."""
+    if params is None:
+        return {}
+    items: list[tuple[str, Any]]
+    if isinstance(params, Mapping):
+        items = list(params.items())
+    else:
+        items = []
+        for entry in params:
+            if not isinstance(entry, str) or '=' not in entry:
+                raise RoadError(f'road parameter {entry!r}: expected key=value')
+            k, v = entry.split('=', 1)
+            items.append((k.strip(), v.strip()))
+    out: dict[str, float] = {}
+    for k, v in items:
+        try:
+            if isinstance(v, bool):
+                raise ValueError
+            f = float(v)
+        except (TypeError, ValueError):
+            raise RoadError(f'road parameter {k}: expected a number, got {v!r}') from None
+        if not math.isfinite(f):
+            raise RoadError(f'road parameter {k}: expected a finite number, got {v!r}')
+        out[str(k)] = f
+    return out
+
+
+def load_road(name_or_path: str | Path, params: Mapping[str, Any] | list[str] | None = None) -> Road:
+    """A built-in road by name (with parameter overrides) or a road YAML file by path.
+
+    Args:
+        name_or_path: one of :data:`BUILTIN_ROADS` or a path to a ``.yaml`` road file.
+        params: overrides for a built-in road, key -> float or numeric string (or ``'k=v'`` strings).
+
+    Raises:
+        RoadError: unknown road, unknown / non-numeric parameter (named), invalid parameter values,
+            malformed file (field named), or parameters given for a file road.
+    """
+    parsed = parse_road_params(params)
+    key = str(name_or_path)
+    if key in BUILTIN_ROADS:
+        defaults, build = BUILTIN_ROADS[key]
+        unknown = sorted(set(parsed) - set(defaults))
+        if unknown:
+            raise RoadError(f'road parameter {unknown[0]}: unknown for road {key!r} (known: {", ".join(defaults)})')
+        p = {**defaults, **parsed}
+        return Road.from_mapping(build(p), default_name=key)
+    path = Path(key)
+    if path.suffix in ('.yaml', '.yml') or path.exists():
+        if parsed:
+            raise RoadError(f'road parameter {next(iter(parsed))}: parameters apply to built-in roads only, not {key}')
+        return Road.from_yaml(path)
+    raise RoadError(f'unknown road {key!r}: not a built-in ({", ".join(BUILTIN_ROADS)}) and no such file')
