@@ -1,0 +1,203 @@
+"""``nonplanar-envelope``: steady-state safe-speed envelope and predictive braking profile of a road.
+
+Usage::
+
+    nonplanar-envelope --road ROAD [--road-param k=v ...] [--mu MU] [--vehicle FILE]
+                       [--vehicle-param k=v ...] [--road-model nonplanar|planar]
+                       [--v0 V --stages N --horizon L] [--ds DS] [--json] [--png FILE]
+
+Per station along the lane (every ``--ds`` m of s, lane centre, lane-following motion), the
+steady-state maximum safe speed (v_dot = 0; the largest speed at which the friction cone
+and all four wheel loads hold, closed form from the affine coefficients, capped at
+100 m/s when nothing binds) and the binding constraint ('friction', the wheel that lifts
+first, or 'none'). With ``--v0`` also the predictive braking profile from the start of the
+road for a coasting driver (B = 0), from the SOCP of :mod:`nonplanar_safety.planner`.
+
+JSON output (``--json``), one object::
+
+    {"road": str, "road_model": str, "mu": float, "v_cap": float,
+     "stations": {"s": [m], "v_max": [m/s], "binding": [str]},
+     "profile": {"l": [m], "s": [m], "v": [m/s], "v_dot": [m/s^2], "F1_minus_B": [N],
+                 "status": str, "message": str} or null (without --v0)}
+
+Exit codes: 0 success (a flagged profile, e.g. status 'soft_fallback', is still a result),
+2 bad input (unknown road or parameter, malformed vehicle file, invalid numbers), with a
+one-line message on stderr.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections.abc import Sequence
+
+import numpy as np
+
+from ..limits import LimitsError, select_surface, stage_coefficients, steady_state_limit
+from ..planner import BrakingPlanner, PlannerInputError
+from ..road import RoadError, load_road
+from ..stages import StageConfig, StageError
+from ..vehicle import VehicleParams, VehicleParamsError
+
+__all__ = ['main', 'V_CAP']
+
+PROG = 'nonplanar-envelope'
+#: Speed reported where no constraint binds [m/s].
+V_CAP = 100.0
+
+
+class _UsageError(Exception):
+    pass
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog=PROG, description='Safe-speed envelope and predictive braking profile.')
+    p.add_argument('--road', required=True, help='built-in road name or road YAML file')
+    p.add_argument('--road-param', action='append', default=[], metavar='K=V', help='built-in road parameter')
+    p.add_argument('--mu', type=float, default=None, help='road adherence (overrides the vehicle file)')
+    p.add_argument('--vehicle', default=None, metavar='FILE', help='vehicle YAML (VehicleParams fields)')
+    p.add_argument('--vehicle-param', action='append', default=[], metavar='K=V', help='vehicle parameter override')
+    p.add_argument('--road-model', choices=('nonplanar', 'planar'), default='nonplanar')
+    p.add_argument('--v0', type=float, default=None, help='initial speed [m/s] for the braking profile')
+    p.add_argument('--stages', type=int, default=100, help='number of planner stages (default 100)')
+    p.add_argument('--horizon', type=float, default=120.0, help='planner horizon along s [m] (default 120)')
+    p.add_argument('--ds', type=float, default=1.0, help='station spacing [m] (default 1)')
+    p.add_argument('--json', action='store_true', help='print JSON instead of a table')
+    p.add_argument('--png', default=None, metavar='FILE', help='also plot envelope and profile to FILE')
+    return p
+
+
+def _parse_kv(entries: Sequence[str], what: str) -> dict[str, float]:
+    out = {}
+    for entry in entries:
+        if '=' not in entry:
+            raise _UsageError(f'{what} {entry!r}: expected key=value')
+        k, v = (x.strip() for x in entry.split('=', 1))
+        try:
+            out[k] = float(v)
+        except ValueError:
+            raise _UsageError(f'{what} {k}: expected a number, got {v!r}') from None
+    return out
+
+
+def _vehicle(args) -> VehicleParams:
+    overrides = _parse_kv(args.vehicle_param, 'vehicle parameter')
+    if args.mu is not None:
+        overrides['mu'] = args.mu
+    if args.vehicle is not None:
+        return VehicleParams.from_yaml(args.vehicle, **overrides)
+    return VehicleParams().replace(**overrides)
+
+
+def compute(args) -> dict:
+    """Envelope (and profile with ``args.v0``) as the JSON-ready dict described in the module docstring."""
+    for name in ('ds', 'horizon', 'v0', 'mu'):
+        value = getattr(args, name)
+        if value is not None and not math.isfinite(value):
+            raise _UsageError(f'--{name} must be finite, got {value}')
+    if args.ds <= 0.0:
+        raise _UsageError(f'--ds must be > 0, got {args.ds}')
+    vehicle = _vehicle(args)
+    road = load_road(args.road, args.road_param)
+    surface = select_surface(road, args.road_model)
+    s = np.arange(road.s_min, road.s_max + 1e-9, args.ds)
+    y = np.asarray(road.lane_center_y(s), float) * np.ones_like(s)
+    coeffs = stage_coefficients(surface, vehicle, s, y)
+    v_max, binding = steady_state_limit(coeffs, v_cap=V_CAP)
+    out = {
+        'road': road.name,
+        'road_model': args.road_model,
+        'mu': vehicle.mu,
+        'v_cap': V_CAP,
+        'stations': {'s': s.tolist(), 'v_max': v_max.tolist(), 'binding': list(binding)},
+        'profile': None,
+    }
+    if args.v0 is not None:
+        if args.v0 < 0.0:
+            raise _UsageError(f'--v0 must be >= 0, got {args.v0}')
+        config = StageConfig(horizon=args.horizon, n_stages=args.stages)
+        planner = BrakingPlanner(vehicle, config, road_model=args.road_model)
+        s0 = float(road.s_min)
+        result = planner.plan(road, s0, float(road.lane_center_y(s0)), 0.0, args.v0, 0.0)
+        out['profile'] = {
+            'l': result.l.tolist(),
+            's': result.s.tolist(),
+            'v': result.v.tolist(),
+            'v_dot': result.v_dot.tolist(),
+            'F1_minus_B': result.F1_minus_B.tolist(),
+            'status': result.status.value,
+            'message': result.message,
+        }
+    return out
+
+
+def _print_table(out: dict, stream) -> None:
+    st = out['stations']
+    s, v, b = np.asarray(st['s']), np.asarray(st['v_max']), st['binding']
+    print(f'road {out["road"]} ({out["road_model"]} model), mu = {out["mu"]:g}', file=stream)
+    i = int(np.argmin(v))
+    print(f'minimum steady-state safe speed {v[i]:.2f} m/s at s = {s[i]:.1f} m ({b[i]})', file=stream)
+    print(f'{"s [m]":>8} {"v_max [m/s]":>12}  binding', file=stream)
+    step = max(1, len(s) // 40)
+    for k in range(0, len(s), step):
+        print(f'{s[k]:8.1f} {v[k]:12.2f}  {b[k]}', file=stream)
+    prof = out['profile']
+    if prof is not None:
+        print(f'braking profile: status {prof["status"]} {prof["message"]}', file=stream)
+        print(f'{"l [m]":>8} {"s [m]":>8} {"v [m/s]":>8} {"v_dot":>8} {"F1-B [N]":>10}', file=stream)
+        n = len(prof['l'])
+        for k in range(0, n, max(1, n // 25)):
+            print(
+                f'{prof["l"][k]:8.1f} {prof["s"][k]:8.1f} {prof["v"][k]:8.2f} '
+                f'{prof["v_dot"][k]:8.2f} {prof["F1_minus_B"][k]:10.0f}',
+                file=stream,
+            )
+
+
+def _plot(out: dict, path: str) -> None:
+    import matplotlib
+
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(8, 4))
+    st = out['stations']
+    ax.plot(st['s'], np.minimum(st['v_max'], 1.5 * max(min(st['v_max']), 1.0) + 10.0), label='steady-state v_max')
+    if out['profile'] is not None:
+        ax.plot(out['profile']['s'], out['profile']['v'], label='braking profile (B = 0)')
+    ax.set_xlabel('s [m]')
+    ax.set_ylabel('speed [m/s]')
+    ax.set_title(f'{out["road"]} ({out["road_model"]}), mu = {out["mu"]:g}')
+    ax.grid(True)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the CLI; returns the exit code (0 ok, 2 bad input)."""
+    parser = _parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # argparse prints its own message
+        return int(exc.code) if isinstance(exc.code, int) else 2
+    try:
+        out = compute(args)
+        if args.png:
+            _plot(out, args.png)
+    except (_UsageError, RoadError, VehicleParamsError, StageError, LimitsError, PlannerInputError, OSError) as exc:
+        print(f'{PROG}: error: {exc}', file=sys.stderr)
+        return 2
+    if args.json:
+        json.dump(out, sys.stdout)
+        sys.stdout.write('\n')
+    else:
+        _print_table(out, sys.stdout)
+    return 0
+
+
+if __name__ == '__main__':  # pragma: no cover
+    sys.exit(main())

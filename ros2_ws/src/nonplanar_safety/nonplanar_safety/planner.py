@@ -1,0 +1,652 @@
+"""Predictive braking on a nonplanar road: the SOCP of the paper (eq. 14), solved with Clarabel.
+
+Decision variables per stage k = 0..N-1: v^2_k and v_dot_k (paper), plus the epigraph
+helper t_k >= |F1_k - B_k| of the intervention. Constraints:
+
+* friction cone ||(F1_k, F2_k)|| <= mu F3_k (second-order cone),
+* wheel loads N_i,k >= 0 (four per stage),
+* speed continuity v^2_{k+1} = v^2_k + (v_dot_k + v_dot_{k+1}) (l_{k+1} - l_k),
+* v^2_0 = v0^2, v^2_k >= 0.
+
+Objective: sum_k w_k t_k + (epsilon / 2) sum_k w_k ((F1_k - B_k) / (m g))^2 (see below).
+
+Forces are along body x, in the body frame of :mod:`nonplanar_safety.limits`: F1 > 0
+drives forward, braking is F1 < 0; B (the driver's nominal longitudinal tire force,
+e.g. the pedal request, negative when braking, 0 when coasting) has the same sign
+convention. ``F1 - B < 0`` means "brake harder than the driver by that much".
+
+Deviations from the printed paper, and why:
+
+* Speed continuity (eq. 13): d(v^2)/dl = 2 v v_dot / v = 2 v_dot (dl = v dt), so the
+  trapezoid rule gives v^2_{k+1} = v^2_k + (v_dot_k + v_dot_{k+1}) (l_{k+1} - l_k); the printed
+  factor 1/2 halves the deceleration (constant deceleration a must give v^2 = v0^2 - 2 a l,
+  tested). l is the distance travelled by the centre of mass (dl/dt = v, the speed used
+  in the limits), not the reference-line s (see :func:`nonplanar_safety.stages.path_length`).
+* Objective: sum_k w_k |F1_k - B_k| with trapezoid weights w_k = (l_{k+1} - l_{k-1}) / (2 dl_mean)
+  (1/2 at both end stages, 1 inside for uniform spacing), the consistent discretisation of
+  the integral of |F1 - B| dl that the trapezoid continuity implies. With the printed
+  unweighted sum, braking at stage 0 changes v^2 half as much as braking at an inner
+  stage for the same cost, so the optimum never brakes at stage 0 unless forced: the
+  applied command (stage 0) would stay at zero until the last moment and then jump.
+* Tie-break (the L1 optimum is not unique: any monotone deceleration profile that
+  arrives at the limit costs the same). We add (epsilon / 2) sum_k w_k (F1_k - B_k)^2 / (m g)^2
+  with a small epsilon (``PlannerSettings.tie_break_weight``). Among the L1-optimal
+  profiles this selects the one with the least integral of squared intervention: the
+  braking is spread uniformly (constant deceleration) from now until the constraint that
+  requires it. Reasons: (1) the solution is unique (strictly convex in u = F1 - B, and u determines
+  v_dot stage by stage), (2) it is time consistent: after following the plan for one
+  step, the re-planned constant deceleration is the same, so the receding-horizon
+  command does not jitter (tested; this also needs the stages on a fixed road grid, see
+  :mod:`nonplanar_safety.stages`), (3) it keeps the peak deceleration, hence the
+  friction used for braking, as low as possible, leaving reserve for steering, and it
+  is comfortable. Since the quadratic's gradient vanishes at u = 0, stages where the
+  driver's command is safe keep a zero correction: the "intervene only when necessary"
+  property of the L1 objective is kept. The price is that braking starts as soon as the
+  limiting feature enters the horizon (the horizon length sets how early).
+* Infeasible start (already faster than the road allows, or too close to a limit to
+  brake in time): the hard problem above is solved every cycle; when Clarabel reports it
+  (almost) primal infeasible, a second problem, built once with the same data plus
+  slacks sigma_k >= 0 on each stage's cone and loads (||(F1, F2)|| <= mu F3 + sigma_k,
+  N_i + sigma_k >= 0) and the penalty ``slack_weight`` * sum_k sigma_k (per m g, default 100,
+  scaled up for spacings below 1 m), is solved in the same cycle. Its optimum is the
+  braking profile of least total constraint violation, i.e. the best achievable braking,
+  flagged :attr:`PlanStatus.SOFT_FALLBACK` with the largest violation in ``max_slack``.
+  (Solving the soft problem every cycle would also work, as an exact penalty, but the
+  slacks cost ~20 % more interior-point iterations in the common feasible case.)
+
+Solver: Clarabel, problem data in CSC matrices whose sparsity depends only on N (3N
+variables and 11N rows for the hard problem, 4N and 12N with slacks), built once in
+:class:`BrakingPlanner`; each cycle only the data (A values, b, q, P values) are
+updated with ``DefaultSolver.update`` (presolve and chordal decomposition are disabled
+so that updates are allowed) and re-solved. Scaling: v^2 is in units of (10 m/s)^2,
+v_dot in g, forces in m g.
+
+Failure handling: Clarabel statuses ``Solved``/``AlmostSolved`` give OPTIMAL (or
+SOFT_FALLBACK); ``MaxTime`` gives TIME_LIMIT; anything else SOLVER_FAILED. In the last two
+cases the result carries the *maximum-braking fallback*: the stage-0 target F1 is the
+largest braking force the friction cone allows at v0 with v_dot = 0,
+-sqrt((mu F3)^2 - F2^2), and the profile is the constant deceleration that force gives
+on a flat road (an approximation: only the command is meant to be applied).
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+import time
+from dataclasses import dataclass, field
+
+import clarabel
+import numpy as np
+import scipy.sparse as sp
+
+from .limits import (
+    BINDING_FRICTION,
+    BINDING_NONE,
+    CONST,
+    F1,
+    F2,
+    F3,
+    ROAD_MODELS,
+    V2,
+    VDOT,
+    StageCoefficients,
+    select_surface,
+)
+from .limits import stage_coefficients as _stage_coefficients
+from .road.surface import GRAVITY, Surface
+from .stages import StageConfig, Stages, build_stages, path_length
+from .vehicle import WHEEL_NAMES, VehicleParams
+
+__all__ = [
+    'PlanStatus',
+    'PlannerInputError',
+    'PlannerSettings',
+    'PlanTimings',
+    'PlanResult',
+    'BrakingPlanner',
+]
+
+#: Scale of v^2 in the solver [m^2/s^2].
+_V2_SCALE = 100.0
+#: Variable blocks (each N long): v^2, v_dot, epigraph t >= |F1 - B|, slack sigma (soft problem only).
+_Q, _D, _T, _S = range(4)
+_N_WHEELS = len(WHEEL_NAMES)
+_INFEASIBLE = (clarabel.SolverStatus.PrimalInfeasible, clarabel.SolverStatus.AlmostPrimalInfeasible)
+
+
+class PlanStatus(enum.Enum):
+    """Outcome of one planning cycle."""
+
+    OPTIMAL = 'optimal'  #: solved, all safety constraints hold
+    SOFT_FALLBACK = 'soft_fallback'  #: infeasible start: best achievable braking (slacks > 0)
+    TIME_LIMIT = 'time_limit'  #: solver time limit hit: maximum-braking fallback
+    SOLVER_FAILED = 'solver_failed'  #: numerical failure: maximum-braking fallback
+
+
+class PlannerInputError(ValueError):
+    """Invalid planner input (NaN, wrong shapes, negative speed); the message names the field."""
+
+
+@dataclass(frozen=True)
+class PlannerSettings:
+    """Solver and formulation settings.
+
+    Attributes:
+        tie_break_weight: epsilon of the quadratic tie-break (per (m g)^2), > 0 and < 1.
+        slack_weight: exact-penalty weight of the constraint slacks (per m g and per stage; multiplied by
+            max(1, 1 m / mean stage spacing) because the constraint multipliers grow like 1 / spacing), > 0.
+        slack_tolerance: largest slack [m g] still reported as OPTIMAL.
+        binding_tolerance: constraint margin [m g] below which a constraint is reported binding.
+        time_limit: Clarabel time limit per solve [s].
+        max_iter: Clarabel iteration limit.
+    """
+
+    tie_break_weight: float = 0.05
+    slack_weight: float = 100.0
+    slack_tolerance: float = 1e-5
+    binding_tolerance: float = 2e-3
+    time_limit: float = 0.05
+    max_iter: int = 100
+
+    def __post_init__(self):
+        for name in ('tie_break_weight', 'slack_weight', 'slack_tolerance', 'binding_tolerance', 'time_limit'):
+            value = getattr(self, name)
+            if not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0.0:
+                raise PlannerInputError(f'planner setting {name!r} must be a finite number > 0, got {value!r}')
+        if self.tie_break_weight >= 1.0:
+            raise PlannerInputError(f"planner setting 'tie_break_weight' must be < 1, got {self.tie_break_weight}")
+        if not isinstance(self.max_iter, int) or self.max_iter < 1:
+            raise PlannerInputError(f"planner setting 'max_iter' must be an integer >= 1, got {self.max_iter!r}")
+
+
+@dataclass(frozen=True)
+class PlanTimings:
+    """Wall-clock seconds of the parts of one cycle (``build`` is the one-time solver construction)."""
+
+    build: float
+    stages: float
+    coefficients: float
+    assembly: float
+    solve: float
+
+    @property
+    def cycle(self) -> float:
+        """stages + coefficients + assembly + solve [s]."""
+        return self.stages + self.coefficients + self.assembly + self.solve
+
+
+@dataclass(frozen=True)
+class PlanResult:
+    """Result of one planning cycle; arrays have shape (N,).
+
+    Attributes:
+        status: see :class:`PlanStatus`.
+        l: distance of each stage from the vehicle (centre of mass path) [m].
+        s: reference-line coordinate of each stage [m].
+        v: planned speed [m/s]; v_dot: planned d|v|/dt [m/s^2].
+        F1: planned longitudinal tire force [N]; F1_minus_B: intervention F1 - B [N] (< 0: brake more).
+        correction: F1_minus_B[0] [N], the command to apply now.
+        target_force: F1[0] [N].
+        binding: per stage 'friction', the name of a wheel whose load is ~0, or 'none'.
+        max_slack: largest constraint slack [N] (0 when all safety constraints hold).
+        solver_status: Clarabel status name; iterations: Clarabel iterations.
+        timings: see :class:`PlanTimings`.
+        message: human-readable diagnostic ('' when OPTIMAL).
+    """
+
+    status: PlanStatus
+    l: np.ndarray
+    s: np.ndarray
+    v: np.ndarray
+    v_dot: np.ndarray
+    F1: np.ndarray
+    F1_minus_B: np.ndarray
+    correction: float
+    target_force: float
+    binding: tuple[str, ...]
+    max_slack: float
+    solver_status: str
+    iterations: int
+    timings: PlanTimings
+    message: str = field(default='')
+
+    @property
+    def ok(self) -> bool:
+        """True when the plan satisfies every safety constraint (status OPTIMAL)."""
+        return self.status is PlanStatus.OPTIMAL
+
+
+def _check_finite_array(name: str, value, n: int) -> np.ndarray:
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim == 0:
+        arr = np.full(n, float(arr))
+    if arr.shape != (n,):
+        raise PlannerInputError(f'{name} must be a scalar or have shape ({n},), got {arr.shape}')
+    if not np.all(np.isfinite(arr)):
+        raise PlannerInputError(f'{name} contains NaN or inf')
+    return arr
+
+
+class _Socp:
+    """One Clarabel problem of fixed sparsity for N stages: the hard problem, or with slacks (``soft``).
+
+    Variables (blocks of N): v^2 (scaled), v_dot (scaled), t >= |F1 - B| and, when soft, sigma.
+    Rows (Clarabel form A x + s = b, s in K): zero cone [v^2_0; continuity (N-1)]; nonnegative cone
+    [t - (F1 - B) (N); t + (F1 - B) (N); loads (+ sigma) (4N); v^2 (N); (sigma (N))]; one 3-D
+    second-order cone per stage (mu F3 (+ sigma), F1, F2). All in scaled units (module docstring).
+    """
+
+    def __init__(self, n: int, soft: bool, weight: float, settings: PlannerSettings):
+        self.n, self.soft, self.weight, self.settings = n, soft, weight, settings
+        self.n_blocks = 4 if soft else 3
+        self._build_structure()
+
+    def _build_structure(self) -> None:
+        n, soft = self.n, self.soft
+        k = np.arange(n)
+        km = np.arange(n - 1)
+        self.n_vars = self.n_blocks * n
+        self.n_zero = n
+        self.n_nonneg = (2 + _N_WHEELS + 1 + int(soft)) * n
+        self.nn0 = self.n_zero
+        self.soc0 = self.n_zero + self.n_nonneg
+        self.n_rows = self.soc0 + 3 * n
+        Q, D, T = (b * n + k for b in (_Q, _D, _T))
+        S = _S * n + k
+        rows, cols, self.slices = [], [], {}
+        count = [0]
+
+        def add(name, r, c):
+            r, c = np.broadcast_arrays(np.asarray(r), np.asarray(c))
+            rows.append(r.ravel())
+            cols.append(c.ravel())
+            self.slices[name] = slice(count[0], count[0] + r.size)
+            count[0] += r.size
+
+        add('q0', 0, Q[0])  # v^2_0 = v0^2
+        rc = 1 + km  # continuity
+        add('cont_next', rc, Q[km + 1])
+        add('cont_prev', rc, Q[km])
+        add('cont_d0', rc, D[km])
+        add('cont_d1', rc, D[km + 1])
+        rp, rm = self.nn0 + k, self.nn0 + n + k  # t - (F1 - B) >= 0, t + (F1 - B) >= 0
+        add('epi_p_q', rp, Q)
+        add('epi_p_d', rp, D)
+        add('epi_p_t', rp, T)
+        add('epi_m_q', rm, Q)
+        add('epi_m_d', rm, D)
+        add('epi_m_t', rm, T)
+        rl = self.nn0 + 2 * n + _N_WHEELS * k[:, None] + np.arange(_N_WHEELS)  # loads (+ sigma) >= 0
+        add('load_q', rl, Q[:, None])
+        add('load_d', rl, D[:, None])
+        if soft:
+            add('load_s', rl, S[:, None])
+        add('q_nonneg', self.nn0 + (2 + _N_WHEELS) * n + k, Q)  # v^2 >= 0
+        if soft:
+            add('s_nonneg', self.nn0 + (3 + _N_WHEELS) * n + k, S)  # sigma >= 0
+        rs = self.soc0 + 3 * k  # (mu F3 (+ sigma), F1, F2) in SOC
+        add('soc0_q', rs, Q)
+        add('soc0_d', rs, D)
+        if soft:
+            add('soc0_s', rs, S)
+        add('soc1_q', rs + 1, Q)
+        add('soc1_d', rs + 1, D)
+        add('soc2_q', rs + 2, Q)
+        add('soc2_d', rs + 2, D)
+        rows, cols = np.concatenate(rows), np.concatenate(cols)
+        self.A, self.perm = _csc_with_permutation(rows, cols, (self.n_rows, self.n_vars))
+        self.a_vals = np.empty(rows.size)
+        sl, a = self.slices, self.a_vals
+        for name, value in (
+            ('q0', 1.0),
+            ('cont_next', 1.0),
+            ('cont_prev', -1.0),
+            ('epi_p_t', -1.0),
+            ('epi_m_t', -1.0),
+            ('q_nonneg', -1.0),
+            ('load_s', -1.0),
+            ('s_nonneg', -1.0),
+            ('soc0_s', -1.0),
+        ):
+            if name in sl:
+                a[sl[name]] = value  # constant entries, set once
+        # P (upper triangle): the tie-break (eps/2) w (F1 - B)^2 couples v^2_k and v_dot_k of each stage.
+        self.P, self.p_perm = _csc_with_permutation(
+            np.concatenate([Q, Q, D]), np.concatenate([Q, D, D]), (self.n_vars, self.n_vars)
+        )
+        self.p_vals = np.empty(3 * n)
+        self.cones = [
+            clarabel.ZeroConeT(self.n_zero),
+            clarabel.NonnegativeConeT(self.n_nonneg),
+            *[clarabel.SecondOrderConeT(3) for _ in range(n)],
+        ]
+        self.b = np.zeros(self.n_rows)
+        self.q = np.zeros(self.n_vars)
+
+    def new_solver(self, mass: float, mu: float) -> None:
+        """Construct the Clarabel solver once, with neutral data (flat road at rest)."""
+        n = self.n
+        F = np.zeros((n, 3, 3))
+        F[:, F1, VDOT] = mass
+        F[:, F3, CONST] = self.weight
+        loads = np.zeros((n, _N_WHEELS, 3))
+        loads[:, :, CONST] = self.weight / _N_WHEELS
+        dummy = StageCoefficients(F=F, K_N=np.zeros((n, 2, 3)), loads=loads, rates=np.ones((n, 2)), mu=mu, weight=1.0)
+        self.fill(dummy, np.linspace(0.0, 1.0, n), 0.0, np.zeros(n))
+        self.A.data[:] = self.a_vals[self.perm]
+        self.P.data[:] = self.p_vals[self.p_perm]
+        self.solver = clarabel.DefaultSolver(
+            self.P, self.q, self.A, self.b, self.cones, _clarabel_settings(self.settings)
+        )
+        if not self.solver.is_data_update_allowed():  # pragma: no cover - depends on clarabel settings
+            raise RuntimeError('clarabel: data updates are not allowed with these settings')
+
+    def fill(self, coeffs: StageCoefficients, l: np.ndarray, v0: float, B: np.ndarray) -> None:
+        """Write this cycle's A values (structure order), b, q and P values."""
+        n, W = self.n, self.weight
+        mu = coeffs.mu
+        sl, a = self.slices, self.a_vals
+        scale_q = _V2_SCALE / W
+        scale_d = GRAVITY / W
+        aF = coeffs.F[:, :, V2] * scale_q  # (N, 3) per scaled v^2
+        bF = coeffs.F[:, :, VDOT] * scale_d  # (N, 3) per scaled v_dot
+        cF = coeffs.F[:, :, CONST] / W
+        dl = np.diff(l)
+        cont = GRAVITY * dl / _V2_SCALE
+        a[sl['cont_d0']] = -cont
+        a[sl['cont_d1']] = -cont
+        a[sl['epi_p_q']] = aF[:, F1]
+        a[sl['epi_p_d']] = bF[:, F1]
+        a[sl['epi_m_q']] = -aF[:, F1]
+        a[sl['epi_m_d']] = -bF[:, F1]
+        a[sl['load_q']] = (coeffs.loads[:, :, V2] * -scale_q).ravel()
+        a[sl['load_d']] = (coeffs.loads[:, :, VDOT] * -scale_d).ravel()
+        a[sl['soc0_q']] = -mu * aF[:, F3]
+        a[sl['soc0_d']] = -mu * bF[:, F3]
+        a[sl['soc1_q']] = -aF[:, F1]
+        a[sl['soc1_d']] = -bF[:, F1]
+        a[sl['soc2_q']] = -aF[:, F2]
+        a[sl['soc2_d']] = -bF[:, F2]
+        cu = cF[:, F1] - B / W  # F1 - B = aF1 q + bF1 d + cu (scaled)
+        b = self.b
+        b[0] = v0 * v0 / _V2_SCALE
+        nn0 = self.nn0
+        b[nn0 : nn0 + n] = -cu
+        b[nn0 + n : nn0 + 2 * n] = cu
+        b[nn0 + 2 * n : nn0 + (2 + _N_WHEELS) * n] = (coeffs.loads[:, :, CONST] / W).ravel()
+        b[self.soc0 :: 3] = mu * cF[:, F3]
+        b[self.soc0 + 1 :: 3] = cF[:, F1]
+        b[self.soc0 + 2 :: 3] = cF[:, F2]
+        mean_dl = l[-1] / (n - 1) if l[-1] > 0.0 else 1.0
+        w = np.zeros(n)
+        w[:-1] += 0.5 * dl / mean_dl
+        w[1:] += 0.5 * dl / mean_dl
+        ew = self.settings.tie_break_weight * w
+        q = self.q
+        q[_Q * n : (_Q + 1) * n] = ew * cu * aF[:, F1]
+        q[_D * n : (_D + 1) * n] = ew * cu * bF[:, F1]
+        q[_T * n : (_T + 1) * n] = w
+        if self.soft:
+            q[_S * n : (_S + 1) * n] = self.settings.slack_weight * max(1.0, 1.0 / mean_dl)
+        self.p_vals[:] = np.concatenate([ew * aF[:, F1] ** 2, ew * aF[:, F1] * bF[:, F1], ew * bF[:, F1] ** 2])
+
+    def solve(self, coeffs, l, v0, B):
+        """Fill, update and solve; returns (solution, assembly seconds, solve seconds)."""
+        t0 = time.perf_counter()
+        self.fill(coeffs, l, v0, B)
+        self.solver.update(A=self.a_vals[self.perm], b=self.b, q=self.q, P=self.p_vals[self.p_perm])
+        t1 = time.perf_counter()
+        sol = self.solver.solve()
+        return sol, t1 - t0, time.perf_counter() - t1
+
+    def slack(self, x: np.ndarray) -> np.ndarray:
+        n = self.n
+        return np.maximum(x[_S * n : (_S + 1) * n], 0.0) if self.soft else np.zeros(n)
+
+
+def _csc_with_permutation(rows, cols, shape) -> tuple[sp.csc_matrix, np.ndarray]:
+    """CSC matrix of the structure and the permutation taking values in (rows, cols) order to CSC order."""
+    nnz = rows.size
+    ids = sp.csc_matrix((np.arange(1, nnz + 1, dtype=float), (rows, cols)), shape=shape)
+    ids.sort_indices()
+    if ids.nnz != nnz:  # pragma: no cover - structural bug guard
+        raise RuntimeError('planner: duplicate entries in the problem structure')
+    return ids, (ids.data - 1.0).astype(np.intp)
+
+
+def _clarabel_settings(settings: PlannerSettings) -> clarabel.DefaultSettings:
+    st = clarabel.DefaultSettings()
+    st.verbose = False
+    st.presolve_enable = False  # data updates need presolve, chordal decomposition and dropzeros off
+    st.chordal_decomposition_enable = False
+    st.input_sparse_dropzeros = False
+    # Measured on this problem (N = 100, U-turn): Ruiz equilibration doubles the iteration count
+    # (the problem is already scaled: v^2 in (10 m/s)^2, v_dot in g, forces in m g) and iterative
+    # refinement doubles the time per iteration without changing the solution beyond 1e-7.
+    st.equilibrate_enable = False
+    st.iterative_refinement_enable = False
+    st.direct_solve_method = 'qdldl'
+    st.time_limit = float(settings.time_limit)
+    st.max_iter = int(settings.max_iter)
+    return st
+
+
+class BrakingPlanner:
+    """The predictive-braking SOCP for a fixed number of stages, built once and re-solved each cycle.
+
+    Args:
+        vehicle: vehicle parameters (mu included).
+        stage_config: stage layout (horizon, N, lane following mode).
+        settings: solver settings.
+        road_model: 'nonplanar' (the road's surface) or 'planar' (``road.planar()``, the
+            paper's comparison) for :meth:`plan`.
+
+    Typical use per cycle: ``result = planner.plan(road, s0, y0, theta_s, v0, driver_force)``.
+    """
+
+    def __init__(
+        self,
+        vehicle: VehicleParams,
+        stage_config: StageConfig | None = None,
+        settings: PlannerSettings | None = None,
+        road_model: str = 'nonplanar',
+    ):
+        t0 = time.perf_counter()
+        self.vehicle = vehicle
+        self.stage_config = stage_config if stage_config is not None else StageConfig()
+        self.settings = settings if settings is not None else PlannerSettings()
+        if road_model not in ROAD_MODELS:
+            raise PlannerInputError(f'road_model must be one of {ROAD_MODELS}, got {road_model!r}')
+        self.road_model = road_model
+        self._surface_cache: tuple[int, Surface] | None = None
+        self.n = n = self.stage_config.n_stages
+        self._weight = vehicle.mass * GRAVITY
+        # The hard problem is solved every cycle; the soft one (same data, plus slacks) only when the
+        # hard one is infeasible. Both are built once here.
+        self._hard = _Socp(n, False, self._weight, self.settings)
+        self._soft = _Socp(n, True, self._weight, self.settings)
+        self._hard.new_solver(vehicle.mass, vehicle.mu)
+        self._soft.new_solver(vehicle.mass, vehicle.mu)
+        self.build_time = time.perf_counter() - t0
+
+    # ----------------------------------------------------------------- API
+    def _surface(self, road: Surface) -> Surface:
+        if self.road_model == 'nonplanar':
+            return road
+        if self._surface_cache is None or self._surface_cache[0] != id(road):
+            self._surface_cache = (id(road), select_surface(road, self.road_model))
+        return self._surface_cache[1]
+
+    def plan(self, road: Surface, s0: float, y0: float, theta_s: float, v0: float, driver_force=0.0) -> PlanResult:
+        """One full cycle: stages from the state, coefficients, assembly and solve.
+
+        Args:
+            road: the road surface (the planar model is derived from it when
+                ``road_model='planar'``).
+            s0, y0 [m], theta_s [rad]: vehicle pose on the road; v0 [m/s] >= 0: speed.
+            driver_force: B, the driver's nominal F1 [N] (scalar or (N,)); 0 = coasting.
+
+        Raises:
+            PlannerInputError, StageError, LimitsError: invalid input.
+        """
+        self._check_v0(v0)
+        t0 = time.perf_counter()
+        stages = build_stages(road, s0, y0, theta_s, self.stage_config)
+        t1 = time.perf_counter()
+        coeffs = _stage_coefficients(
+            self._surface(road),
+            self.vehicle,
+            stages.s,
+            stages.y,
+            stages.theta_s,
+            stages.beta,
+            stages.kappa_s,
+            stages.kappa_beta,
+        )
+        t2 = time.perf_counter()
+        return self.solve(stages, coeffs, v0, driver_force, _stage_time=t1 - t0, _coeff_time=t2 - t1)
+
+    @staticmethod
+    def _check_v0(v0) -> float:
+        try:
+            v0 = float(v0)
+        except (TypeError, ValueError) as exc:
+            raise PlannerInputError(f'v0 must be a number, got {v0!r}') from exc
+        if not math.isfinite(v0) or v0 < 0.0:
+            raise PlannerInputError(f'v0 must be finite and >= 0 [m/s], got {v0!r}')
+        return v0
+
+    def solve(
+        self,
+        stages: Stages,
+        coeffs: StageCoefficients,
+        v0: float,
+        driver_force=0.0,
+        *,
+        _stage_time: float = 0.0,
+        _coeff_time: float = 0.0,
+    ) -> PlanResult:
+        """Update the problem data for these stages and coefficients and solve (see module docstring).
+
+        Raises:
+            PlannerInputError: v0 < 0 or non-finite, driver force non-finite or mis-shaped,
+                or stages/coefficients not of length N, or a non-finite coefficient.
+        """
+        n = self.n
+        v0 = self._check_v0(v0)
+        if coeffs.n_stages != n or stages.n_stages != n:
+            raise PlannerInputError(
+                f'stages/coefficients must have N = {n} stages, got {stages.n_stages} and {coeffs.n_stages}'
+            )
+        B = _check_finite_array('driver_force', driver_force, n)
+        for name in ('F', 'loads', 'rates'):
+            if not np.all(np.isfinite(getattr(coeffs, name))):
+                raise PlannerInputError(f'coefficients.{name} contains NaN or inf')
+        if np.any(coeffs.rates[:, 0] <= 0.0):
+            raise PlannerInputError('coefficients.rates: the stages must advance along s (s_dot / v > 0)')
+        s = np.asarray(stages.s, float)
+        if np.any(np.diff(s) < 0.0):
+            raise PlannerInputError('stages.s must be non-decreasing')
+        t0 = time.perf_counter()
+        l = path_length(s, coeffs.rates[:, 0])
+        t_path = time.perf_counter() - t0
+        problem = self._hard
+        sol, t_asm, t_solve = problem.solve(coeffs, l, v0, B)
+        iterations = int(sol.iterations)
+        if sol.status in _INFEASIBLE:
+            problem = self._soft
+            sol, t_asm2, t_solve2 = problem.solve(coeffs, l, v0, B)
+            t_asm, t_solve, iterations = t_asm + t_asm2, t_solve + t_solve2, iterations + int(sol.iterations)
+        timings = PlanTimings(
+            build=self.build_time,
+            stages=_stage_time,
+            coefficients=_coeff_time,
+            assembly=t_path + t_asm,
+            solve=t_solve,
+        )
+        status_name = str(sol.status).split('.')[-1]
+        if sol.status in (clarabel.SolverStatus.Solved, clarabel.SolverStatus.AlmostSolved):
+            return self._result(problem, sol, coeffs, s, l, v0, B, timings, status_name, iterations)
+        status = PlanStatus.TIME_LIMIT if sol.status == clarabel.SolverStatus.MaxTime else PlanStatus.SOLVER_FAILED
+        return self._fallback(status, coeffs, s, l, v0, B, timings, status_name, iterations)
+
+    # ----------------------------------------------------------------- results
+    def _result(self, problem, sol, coeffs, s, l, v0, B, timings, status_name, iterations) -> PlanResult:
+        n, W = self.n, self._weight
+        x = np.asarray(sol.x)
+        q = np.maximum(x[_Q * n : (_Q + 1) * n] * _V2_SCALE, 0.0)
+        q[0] = v0 * v0
+        d = x[_D * n : (_D + 1) * n] * GRAVITY
+        slack = problem.slack(x)
+        basis = np.stack([q, d, np.ones(n)], -1)
+        forces = np.einsum('kij,kj->ki', coeffs.F, basis)
+        loads = np.einsum('kij,kj->ki', coeffs.loads, basis)
+        binding = self._binding(coeffs.mu, forces, loads)
+        max_slack = float(slack.max()) if n else 0.0
+        soft = max_slack > self.settings.slack_tolerance
+        status = PlanStatus.SOFT_FALLBACK if soft else PlanStatus.OPTIMAL
+        message = ''
+        if soft:
+            worst = int(np.argmax(slack))
+            message = (
+                f'infeasible start: safety constraints violated by up to {max_slack * W:.0f} N '
+                f'(stage {worst}, l = {l[worst]:.1f} m); best achievable braking returned'
+            )
+        elif problem.soft:
+            message = 'hard problem reported infeasible; the soft solution violates no constraint beyond tolerance'
+        elif status_name != 'Solved':
+            message = f'clarabel status {status_name} (reduced accuracy)'
+        F1v = forces[:, F1]
+        return PlanResult(
+            status=status,
+            l=l,
+            s=s.copy(),
+            v=np.sqrt(q),
+            v_dot=d,
+            F1=F1v,
+            F1_minus_B=F1v - B,
+            correction=float(F1v[0] - B[0]),
+            target_force=float(F1v[0]),
+            binding=binding,
+            max_slack=max_slack * W,
+            solver_status=status_name,
+            iterations=iterations,
+            timings=timings,
+            message=message,
+        )
+
+    def _binding(self, mu: float, forces: np.ndarray, loads: np.ndarray) -> tuple[str, ...]:
+        tol = self.settings.binding_tolerance * self._weight
+        friction_margin = mu * forces[:, F3] - np.hypot(forces[:, F1], forces[:, F2])
+        wheel = np.argmin(loads, axis=1)
+        min_load = loads[np.arange(loads.shape[0]), wheel]
+        return tuple(
+            BINDING_FRICTION if fm <= tol else (WHEEL_NAMES[w] if ml <= tol else BINDING_NONE)
+            for fm, w, ml in zip(friction_margin, wheel, min_load, strict=True)
+        )
+
+    def _fallback(self, status, coeffs, s, l, v0, B, timings, status_name, iterations) -> PlanResult:
+        n, m = self.n, self.vehicle.mass
+        f0 = coeffs.F[0, :, V2] * v0 * v0 + coeffs.F[0, :, CONST]
+        f1_max = -math.sqrt(max((coeffs.mu * f0[F3]) ** 2 - f0[F2] ** 2, 0.0))
+        decel = -f1_max / m
+        q = np.maximum(v0 * v0 - 2.0 * decel * l, 0.0)
+        F1v = np.full(n, f1_max)
+        return PlanResult(
+            status=status,
+            l=l,
+            s=s.copy(),
+            v=np.sqrt(q),
+            v_dot=np.where(q > 0.0, -decel, 0.0),
+            F1=F1v,
+            F1_minus_B=F1v - B,
+            correction=float(f1_max - B[0]),
+            target_force=float(f1_max),
+            binding=(BINDING_NONE,) * n,
+            max_slack=float('nan'),
+            solver_status=status_name,
+            iterations=iterations,
+            timings=timings,
+            message=f'clarabel status {status_name}: maximum-braking fallback (F1 = {f1_max:.0f} N)',
+        )

@@ -1,0 +1,107 @@
+"""The nonplanar-envelope CLI, run in-process (main(argv)) with captured stdout/stderr.
+
+Tolerances: the profile is compared to the envelope with 2e-3 m/s (solver accuracy ~1e-6 m/s);
+"enters the turn at the turn's limit" means within 2e-3 m/s of the steady-state limit.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from nonplanar_safety.cli.envelope_cli import main
+from nonplanar_safety.road import GRAVITY as g
+
+V_TOL = 2e-3  # [m/s]
+
+
+def _run(capsys, *argv):
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_uturn_profile_starts_at_v0_stays_below_envelope_and_enters_turn_at_limit(capsys):
+    code, out, _ = _run(capsys, '--road', 'uturn', '--v0', '20', '--json')
+    assert code == 0
+    data = json.loads(out)
+    st, prof = data['stations'], data['profile']
+    assert set(st) == {'s', 'v_max', 'binding'}
+    assert {'l', 's', 'v', 'v_dot', 'F1_minus_B'} <= set(prof)
+    s, v_max = np.array(st['s']), np.array(st['v_max'])
+    ps, pv = np.array(prof['s']), np.array(prof['v'])
+    assert prof['status'] == 'optimal'
+    assert pv[0] == pytest.approx(20.0, abs=1e-9)
+    # Never above the envelope, read at the station at or before each stage (the U-turn's envelope is
+    # piecewise constant: 100 m/s (cap) on the straights, the turn limit from the arc start s = 60 m on,
+    # with a station exactly at 60 m).
+    env = v_max[np.searchsorted(s, ps, side='right') - 1]
+    assert np.all(pv <= env + V_TOL)
+    turn = v_max < 50.0
+    v_turn = v_max[turn].min()
+    s_entry = s[turn][0]
+    assert v_turn == pytest.approx(11.526, abs=1e-3)  # off-camber closed form, see test_limits
+    assert st['binding'][int(np.argmax(turn))] == 'friction'
+    first_in_turn = np.argmax(ps >= s_entry)
+    assert pv[first_in_turn] == pytest.approx(v_turn, abs=V_TOL)
+    assert np.all(np.array(prof['F1_minus_B'])[ps < s_entry - 2.0] < 0.0)  # intervention before the turn
+
+
+def test_planar_model_reports_flat_limit(capsys):
+    code, out, _ = _run(capsys, '--road', 'uturn', '--road-model', 'planar', '--json')
+    assert code == 0
+    data = json.loads(out)
+    assert data['profile'] is None
+    assert min(data['stations']['v_max']) == pytest.approx(math.sqrt(g * 25.0), abs=1e-6)
+
+
+def test_mu_and_vehicle_file_and_params(capsys, tmp_path):
+    """Flat turn: v_max = sqrt(mu g R); mu from --mu overrides the file's value."""
+    path = tmp_path / 'car.yaml'
+    path.write_text('vehicle:\n  mass: 1200.0\n  mu: 0.5\n')
+    args = ['--road', 'flat_turn', '--road-param', 'radius=40', '--road-param', 'spiral_length=0', '--json']
+    code, out, _ = _run(capsys, *args, '--vehicle', str(path))
+    assert code == 0
+    assert min(json.loads(out)['stations']['v_max']) == pytest.approx(math.sqrt(0.5 * g * 40), rel=1e-9)
+    code, out, _ = _run(capsys, *args, '--vehicle', str(path), '--mu', '0.8', '--vehicle-param', 'com_height=0.5')
+    assert code == 0
+    data = json.loads(out)
+    assert data['mu'] == 0.8
+    assert min(data['stations']['v_max']) == pytest.approx(math.sqrt(0.8 * g * 40), rel=1e-9)
+
+
+def test_text_table_and_png(capsys, tmp_path):
+    png = tmp_path / 'env.png'
+    code, out, _ = _run(capsys, '--road', 'uturn', '--v0', '15', '--stages', '40', '--png', str(png))
+    assert code == 0
+    assert 'minimum steady-state safe speed 11.53 m/s' in out
+    assert 'braking profile: status optimal' in out
+    assert png.stat().st_size > 1000
+
+
+@pytest.mark.parametrize(
+    'argv, needle',
+    [
+        (['--road', 'nowhere'], 'unknown road'),
+        (['--road', 'uturn', '--road-param', 'radius=abc'], 'radius'),
+        (['--road', 'uturn', '--road-param', 'radius'], 'key=value'),
+        (['--road', 'uturn', '--vehicle-param', 'mass=-3'], 'mass'),
+        (['--road', 'uturn', '--vehicle-param', 'wings=2'], 'wings'),
+        (['--road', 'uturn', '--vehicle', '/nonexistent/car.yaml'], 'vehicle file'),
+        (['--road', 'uturn', '--mu', 'nan'], 'mu'),
+        (['--road', 'uturn', '--v0', '-1'], 'v0'),
+        (['--road', 'uturn', '--v0', '10', '--stages', '1'], 'n_stages'),
+        (['--road', 'uturn', '--v0', '10', '--horizon', '-5'], 'horizon'),
+        (['--road', 'uturn', '--ds', '0'], 'ds'),
+        (['--road', 'uturn', '--road-model', 'curved'], 'road-model'),
+        (['--v0', '10'], 'road'),
+    ],
+)
+def test_bad_input_exits_2_with_message(capsys, argv, needle):
+    code, out, err = _run(capsys, *argv)
+    assert code == 2
+    assert out == ''
+    assert needle in err
