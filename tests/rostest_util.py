@@ -19,3 +19,72 @@ def spin_until(executor, predicate, timeout_s: float = 10.0, step_s: float = 0.0
 def fresh_domain_id() -> int:
     """A ROS domain id for one multi-process test run (0-101 are valid with Fast DDS; keep 5-94)."""
     return 5 + (os.getpid() * 7 + time.monotonic_ns() // 1_000_000) % 90
+
+
+class NodeHarness:
+    """A node under test plus a peer node that publishes every contract topic and records outputs.
+
+    ``outputs``: contract keys whose messages the peer collects (decoded with ``codecs[key]``).
+    Time is driven through /clock when the node uses sim time (``advance``).
+    """
+
+    def __init__(self, context, node, outputs: dict, inputs=(), namespace='/ego', timeout_s=10.0):
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+
+        from nonplanar_msgs_py import TOPICS, ClockTime
+
+        self._clock_codec = ClockTime
+        self.node = node
+        self.peer = rclpy.create_node('test_peer', namespace=namespace, context=context)
+        self.executor = SingleThreadedExecutor(context=context)
+        self.executor.add_node(node)
+        self.executor.add_node(self.peer)
+        self.pubs = {k: self.peer.create_publisher(s.msg_type, s.name, s.qos) for k, s in TOPICS.items()}
+        self.received = {k: [] for k in outputs}
+        for key, codec in outputs.items():
+            spec = TOPICS[key]
+            self.peer.create_subscription(
+                spec.msg_type, spec.name, lambda m, k=key, c=codec: self.received[k].append(c.from_msg(m)), spec.qos
+            )
+        self.t_ns = 1_000_000_000
+        ok = spin_until(
+            self.executor,
+            lambda: (
+                all(self.pubs[k].get_subscription_count() > 0 for k in inputs)
+                and all(self.peer.count_publishers(self.peer.resolve_topic_name(TOPICS[k].name)) > 0 for k in outputs)
+            ),
+            timeout_s,
+        )
+        assert ok, 'node under test did not match the test peer'
+
+    def publish(self, key, value):
+        self.pubs[key].publish(value.to_msg() if hasattr(value, 'to_msg') else value)
+
+    def drain(self, n=25):
+        """spin_once runs one callback at a time: run up to ``n`` pending callbacks."""
+        for _ in range(n):
+            self.executor.spin_once(timeout_sec=0.0)
+
+    def advance(self, seconds, step=0.01, each_step=None):
+        """Advance /clock in ``step`` increments; ``each_step(t_ns)`` publishes inputs; drains each step."""
+        for _ in range(round(seconds / step)):
+            self.t_ns += round(step * 1e9)
+            self.pubs['clock'].publish(self._clock_codec(self.t_ns).to_msg())
+            if each_step is not None:
+                each_step(self.t_ns)
+            target = self.t_ns
+            spin_until(self.executor, lambda target=target: self.node.get_clock().now().nanoseconds >= target, 5.0)
+            self.drain()
+
+    def last_status(self, name):
+        for report in reversed(self.received.get('diagnostics', [])):
+            for st in report.statuses:
+                if st.name == name:
+                    return st
+        return None
+
+    def close(self):
+        self.executor.shutdown()
+        self.peer.destroy_node()
+        self.node.destroy_node()

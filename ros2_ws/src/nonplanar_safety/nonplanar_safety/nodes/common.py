@@ -161,3 +161,117 @@ def run_node(factory: Callable[[], Any], args: list[str] | None = None, after_cr
             node.destroy_node()
         rclpy.try_shutdown()
     return 0
+
+
+# ----------------------------------------------------------------------------- shared vehicle parameters
+
+_VEHICLE_DESCRIPTIONS = {
+    'mass': 'Vehicle mass [kg]',
+    'inertia_roll': 'Roll inertia I1 about body x [kg m^2]',
+    'inertia_pitch': 'Pitch inertia I2 about body y [kg m^2]',
+    'inertia_yaw': 'Yaw inertia I3 about body z [kg m^2]',
+    'l_front': 'Centre of mass to front axle [m]',
+    'l_rear': 'Centre of mass to rear axle [m]',
+    'half_track_front': 'Half track width, front [m]',
+    'half_track_rear': 'Half track width, rear [m]',
+    'com_height': 'Centre-of-mass height above the road [m]',
+    'drag_coefficient': 'Aerodynamic drag F = c v^2 [N s^2/m^2]; 0 disables',
+    'lift_coefficient': 'Aerodynamic downforce F = c v^2 [N s^2/m^2]; 0 disables',
+    'mu': 'Road adherence (friction coefficient) [1]',
+}
+
+
+def shipped_config(package: str, name: str) -> str:
+    """Path of ``config/<name>`` installed with ``package``."""
+    from ament_index_python.packages import get_package_share_directory
+
+    return f'{get_package_share_directory(package)}/config/{name}'
+
+
+def vehicle_param_specs(prefix: str = 'vehicle.') -> tuple[ParamSpec, ...]:
+    """One ParamSpec per VehicleParams field; defaults from the shipped config/vehicle.yaml.
+
+    ``mu`` is declared without the prefix (it is the road's adherence, set per scenario).
+    """
+    from ..vehicle import VehicleParams
+
+    defaults = VehicleParams.from_yaml(shipped_config('nonplanar_safety', 'vehicle.yaml'))
+    specs = []
+    for name in VehicleParams.field_names():
+        lo, hi = 1e-6, None
+        if name in ('com_height', 'drag_coefficient'):
+            lo = 0.0
+        elif name == 'lift_coefficient':
+            lo = None
+        elif name == 'mu':
+            lo, hi = 0.01, 3.0
+        full = ('' if name == 'mu' else prefix) + name
+        specs.append(ParamSpec(full, getattr(defaults, name), _VEHICLE_DESCRIPTIONS[name], lo, hi))
+    return tuple(specs)
+
+
+def vehicle_from_values(values: dict[str, Any], prefix: str = 'vehicle.'):
+    """VehicleParams from declared parameter values (raises VehicleParamsError, a ValueError)."""
+    from ..vehicle import VehicleParams
+
+    return VehicleParams(
+        **{n: values[('' if n == 'mu' else prefix) + n] for n in VehicleParams.field_names()},
+    )
+
+
+# ----------------------------------------------------------------------------- input monitoring
+
+
+class InputMonitor:
+    """Latest valid sample of one input topic, with its age, staleness and rejections.
+
+    ``decode(msg)`` must raise ``CodecError`` (or another ``ValueError``) for a malformed
+    message; a rejected message never replaces the last valid one. Ages use the message
+    stamp against the node clock (sim time works); a stamp in the future by more than
+    ``timeout`` (time went backwards: bag loop, sim reset) resets the input.
+    """
+
+    def __init__(self, name: str, decode: Callable[[Any], Any], timeout: float, stamp_of=None):
+        self.name = name
+        self._decode = decode
+        self.timeout = float(timeout)
+        self._stamp_of = stamp_of or (lambda v: v.stamp_ns)
+        self.value = None
+        self.stamp_ns: int | None = None
+        self.received = 0
+        self.rejected = 0
+        self.last_error = ''
+
+    def on_msg(self, msg) -> None:
+        try:
+            value = self._decode(msg)
+        except ValueError as exc:
+            self.rejected += 1
+            self.last_error = str(exc)
+            return
+        self.value = value
+        self.stamp_ns = int(self._stamp_of(value))
+        self.received += 1
+        self.last_error = ''
+
+    def reset(self) -> None:
+        self.value = None
+        self.stamp_ns = None
+
+    def age(self, now_ns: int) -> float | None:
+        """Seconds since the last valid sample's stamp, or None if there is none."""
+        return None if self.stamp_ns is None else (now_ns - self.stamp_ns) * 1e-9
+
+    def problem(self, now_ns: int) -> str:
+        """'' when fresh and valid, otherwise why not (missing, stale, from the future, rejected)."""
+        age = self.age(now_ns)
+        if age is not None and age < -self.timeout:
+            self.reset()
+            return f'{self.name}: stamp {-age:.2f} s in the future (time went backwards), input reset'
+        if self.last_error:
+            return f'{self.name}: invalid message rejected ({self.last_error})'
+        if age is None:
+            return f'{self.name}: no valid message received yet'
+        if age > self.timeout:
+            return f'{self.name}: stale ({age:.2f} s > {self.timeout:.2f} s)'
+        return ''

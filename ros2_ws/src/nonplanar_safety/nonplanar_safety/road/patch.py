@@ -50,7 +50,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import RoadError
-from .surface import Surface, SurfacePartials
+from .surface import HorizontalProjection, Surface, SurfacePartials
 
 __all__ = [
     'PatchSamples',
@@ -215,6 +215,10 @@ class PatchSurface(Surface):
         self._C = C
         self._hs = np.diff(s)
         self._hy = np.diff(y)
+
+    def planar(self) -> HorizontalProjection:
+        """The planar road model of this patch (see :class:`~nonplanar_safety.road.surface.HorizontalProjection`)."""
+        return HorizontalProjection(self)
 
     def partials(self, s, y) -> SurfacePartials:
         """Interpolated x and its exact partials (of the interpolant), arrays ``S + (3,)``."""

@@ -37,6 +37,7 @@ __all__ = [
     'SurfaceGeometry',
     'Surface',
     'PlaneSurface',
+    'HorizontalProjection',
     'geometry',
     'rotation_2d',
 ]
@@ -240,3 +241,30 @@ class PlaneSurface(Surface):
             xsy=zero.copy(),
             xyy=zero.copy(),
         )
+
+
+class HorizontalProjection(Surface):
+    """The planar road model of any surface: its horizontal projection (z = 0, gravity straight down).
+
+    x_p(s, y) = P x(s, y) with P = diag(1, 1, 0); every partial is projected the same way, so the
+    partials stay analytic. On the reference line (y = 0) this is exactly the road's plan view
+    (OpenDRIVE's s is the plan-view arc length), so plan-view curvature and heading are kept while
+    elevation, bank and cross-section shape are dropped: the paper's planar comparison. Off the
+    reference line the lateral coordinate is foreshortened by cos(bank) (a 4 % difference at a 30 %
+    cross slope), unlike ``Road.planar()``, which re-lays y flat; the two agree at y = 0.
+    Used for surfaces that only exist as samples (a received road patch).
+    """
+
+    _P = np.array([1.0, 1.0, 0.0])
+
+    def __init__(self, surface: Surface):
+        self.surface = surface
+        self.s_min = surface.s_min
+        self.s_max = surface.s_max
+        if hasattr(surface, 'half_width'):
+            self.half_width = surface.half_width
+
+    def partials(self, s, y) -> SurfacePartials:
+        p = self.surface.partials(s, y)
+        P = self._P
+        return SurfacePartials(x=p.x * P, xs=p.xs * P, xy=p.xy * P, xss=p.xss * P, xsy=p.xsy * P, xyy=p.xyy * P)

@@ -1,0 +1,15 @@
+# safety_node parameters (declared with descriptors in nodes/safety_node.py).
+# Vehicle parameters default to config/vehicle.yaml; override here as vehicle.<field>, e.g. vehicle.mass.
+/**/safety_node:
+  ros__parameters:
+    rate_hz: 20.0
+    horizon: 120.0
+    stages: 100
+    road_model: nonplanar
+    follow: lane
+    mu: 1.0
+    odom_timeout: 0.2
+    imu_timeout: 0.2
+    pedal_timeout: 0.5
+    patch_timeout: 1.0
+    solver_time_limit: 0.05

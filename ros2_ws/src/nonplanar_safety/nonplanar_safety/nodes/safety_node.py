@@ -1,0 +1,267 @@
+"""safety_node: predictive braking for the road ahead (managed node, autostarts by default).
+
+Inputs: ``odom`` (pose and body twist), ``imu`` (monitored), ``driver/brake_pedal`` (B),
+``road/patch`` (surface ahead). Every ``1 / rate_hz`` seconds of node-clock time it
+localizes the vehicle on the received patch, builds the stages along the lane, solves
+the SOCP (:class:`~nonplanar_safety.planner.BrakingPlanner`) and publishes
+``safety/brake_correction`` (F1 - B at stage 0, the target F1 and B),
+``safety/speed_profile`` and ``/diagnostics``.
+
+Safe behaviour (documented in README, "Faults and behaviour"):
+
+* odometry or road patch missing, stale, invalid, or the vehicle outside the patch:
+  no intervention is possible with confidence -> publish a zero correction (F1 target = B,
+  the driver keeps full authority; a stale correction is never held) and an ERROR diagnostic;
+* pedal missing or stale: plan with B = 0 (coasting, the conservative assumption for a
+  speed limiter) and an ERROR diagnostic;
+* IMU missing or stale: planning continues (the planner needs pose and speed only); ERROR
+  diagnostic, because the EBD downstream depends on it;
+* infeasible start: the planner's best achievable braking (soft fallback), WARN diagnostic;
+* solver failure or time limit: the planner's maximum-braking fallback, ERROR diagnostic;
+* time going backwards: inputs stamped in the future are discarded (reset), then as above.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
+from scipy.spatial.transform import Rotation
+
+from nonplanar_msgs_py import (
+    TOPICS,
+    BrakeCorrection,
+    BrakePedal,
+    DiagnosticEntry,
+    ImuSample,
+    OdometryState,
+    RoadPatch,
+    SpeedProfile,
+)
+
+from ..limits import ROAD_MODELS
+from ..planner import BrakingPlanner, PlannerSettings, PlanStatus
+from ..road import Localizer, PatchSurface, RoadError
+from ..stages import FOLLOW_MODES, StageConfig
+from .common import (
+    InputMonitor,
+    ParameterSet,
+    ParamSpec,
+    publish_diagnostics,
+    run_node,
+    vehicle_from_values,
+    vehicle_param_specs,
+)
+from .road_map_node import codec_to_samples
+
+NODE_PARAMS = (
+    ParamSpec('rate_hz', 20.0, 'Planning rate [Hz] (node clock: sim time works)', lo=0.5, hi=500.0),
+    ParamSpec('horizon', 120.0, 'Planning horizon along the road [m]', lo=1.0, hi=2000.0),
+    ParamSpec('stages', 100, 'Number of stages N of the SOCP', lo=2, hi=2000),
+    ParamSpec('road_model', 'nonplanar', 'Road model of the constraints', choices=ROAD_MODELS),
+    ParamSpec('follow', 'lane', 'Stages along the lane centre or the current lateral offset', choices=FOLLOW_MODES),
+    ParamSpec('odom_timeout', 0.2, 'Odometry older than this is stale [s]', lo=0.001, hi=60.0),
+    ParamSpec('imu_timeout', 0.2, 'IMU older than this is stale [s]', lo=0.001, hi=60.0),
+    ParamSpec('pedal_timeout', 0.5, 'Brake pedal older than this is stale [s]', lo=0.001, hi=60.0),
+    ParamSpec('patch_timeout', 1.0, 'Road patch older than this is stale [s]', lo=0.001, hi=600.0),
+    ParamSpec('solver_time_limit', 0.05, 'Clarabel time limit per solve [s]', lo=1e-4, hi=10.0),
+    ParamSpec('autostart', True, 'Configure and activate at start-up (managed node)', read_only=True),
+)
+
+
+@dataclass(frozen=True)
+class SafetyConfig:
+    vehicle: object
+    stage_config: StageConfig
+    settings: PlannerSettings
+    road_model: str
+    rate_hz: float
+    timeouts: dict
+
+
+def build_config(v: dict) -> SafetyConfig:
+    return SafetyConfig(
+        vehicle=vehicle_from_values(v),
+        stage_config=StageConfig(horizon=v['horizon'], n_stages=v['stages'], follow=v['follow']),
+        settings=PlannerSettings(time_limit=v['solver_time_limit']),
+        road_model=v['road_model'],
+        rate_hz=v['rate_hz'],
+        timeouts={k: v[f'{k}_timeout'] for k in ('odom', 'imu', 'pedal', 'patch')},
+    )
+
+
+class SafetyNode(LifecycleNode):
+    def __init__(self, **kwargs):
+        super().__init__('safety_node', **kwargs)
+        self.params = ParameterSet(self, NODE_PARAMS + vehicle_param_specs(), build_config, self._on_config)
+        self._timer = None
+        self._pubs = {}
+        self.last_result = None
+        self.last_correction: BrakeCorrection | None = None
+        self._apply(self.params.config)
+
+    # ------------------------------------------------------------------ configuration
+    def _apply(self, cfg: SafetyConfig) -> None:
+        self.cfg = cfg
+        self.planner = BrakingPlanner(cfg.vehicle, cfg.stage_config, cfg.settings, cfg.road_model)
+        self.inputs = {
+            'odom': InputMonitor('odom', OdometryState.from_msg, cfg.timeouts['odom']),
+            'imu': InputMonitor('imu', ImuSample.from_msg, cfg.timeouts['imu']),
+            'pedal': InputMonitor('brake_pedal', BrakePedal.from_msg, cfg.timeouts['pedal']),
+            'patch': InputMonitor('road_patch', self._decode_patch, cfg.timeouts['patch'], stamp_of=lambda v: v[0]),
+        }
+
+    def _on_config(self, cfg: SafetyConfig) -> None:
+        old_inputs = getattr(self, 'inputs', {})
+        self._apply(cfg)
+        for key, monitor in self.inputs.items():  # keep the latest samples across a reconfiguration
+            if key in old_inputs:
+                monitor.value, monitor.stamp_ns = old_inputs[key].value, old_inputs[key].stamp_ns
+        if self._timer is not None:
+            self._start_timer()
+
+    @staticmethod
+    def _decode_patch(msg):
+        patch = RoadPatch.from_msg(msg)
+        surface = PatchSurface(codec_to_samples(patch))
+        return patch.stamp_ns, surface, Localizer(surface, half_width=surface.half_width)
+
+    def _start_timer(self) -> None:
+        if self._timer is not None:
+            self.destroy_timer(self._timer)
+        self._timer = self.create_timer(1.0 / self.cfg.rate_hz, self.cycle)
+
+    # ------------------------------------------------------------------ lifecycle
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        for key in ('brake_correction', 'speed_profile', 'diagnostics'):
+            spec = TOPICS[key]
+            self._pubs[key] = self.create_lifecycle_publisher(spec.msg_type, spec.name, spec.qos)
+        self._subs = []
+        for key, topic in (('odom', 'odom'), ('imu', 'imu'), ('pedal', 'brake_pedal'), ('patch', 'road_patch')):
+            spec = TOPICS[topic]
+            self._subs.append(
+                self.create_subscription(spec.msg_type, spec.name, lambda m, k=key: self.inputs[k].on_msg(m), spec.qos)
+            )
+        self.get_logger().info(
+            f'configured: N={self.cfg.stage_config.n_stages}, horizon={self.cfg.stage_config.horizon} m, '
+            f'road_model={self.cfg.road_model}, mu={self.cfg.vehicle.mu}'
+        )
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._start_timer()
+        return super().on_activate(state)
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        if self._timer is not None:
+            self.destroy_timer(self._timer)
+            self._timer = None
+        return super().on_deactivate(state)
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        for pub in self._pubs.values():
+            self.destroy_lifecycle_publisher(pub)
+        for sub in self._subs:
+            self.destroy_subscription(sub)
+        self._pubs, self._subs = {}, []
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        return TransitionCallbackReturn.SUCCESS
+
+    # ------------------------------------------------------------------ the cycle
+    def cycle(self) -> None:
+        """One planning cycle at the node-clock time now (also callable directly in tests)."""
+        now = self.get_clock().now().nanoseconds
+        problems = {k: m.problem(now) for k, m in self.inputs.items()}
+        pedal = self.inputs['pedal'].value
+        B = pedal.force if (pedal is not None and not problems['pedal']) else 0.0
+        entries = [
+            DiagnosticEntry(
+                'safety_node: inputs',
+                DiagnosticEntry.ERROR if any(problems.values()) else DiagnosticEntry.OK,
+                '; '.join(p for p in problems.values() if p) or 'all inputs fresh',
+                values=tuple(
+                    (f'{m.name}_age_s', 'none' if m.age(now) is None else f'{m.age(now):.3f}')
+                    for m in self.inputs.values()
+                )
+                + tuple((f'{m.name}_rejected', str(m.rejected)) for m in self.inputs.values()),
+            )
+        ]
+        if problems['odom'] or problems['patch']:
+            self._publish_correction(now, 0.0, B)
+            entries.append(
+                DiagnosticEntry(
+                    'safety_node: planner',
+                    DiagnosticEntry.ERROR,
+                    'no plan (odometry or road patch unavailable): zero correction, driver keeps authority',
+                )
+            )
+            self._publish_diag(now, entries)
+            return
+        odom: OdometryState = self.inputs['odom'].value
+        _, surface, localizer = self.inputs['patch'].value
+        try:
+            pose = localizer.update(odom.position, Rotation.from_quat(odom.orientation).as_matrix())
+            v0 = float(np.hypot(odom.linear_velocity[0], odom.linear_velocity[1]))
+            result = self.planner.plan(surface, pose.s, pose.y, pose.theta_s, v0, B)
+        except (RoadError, ValueError) as exc:
+            self._publish_correction(now, 0.0, B)
+            entries.append(
+                DiagnosticEntry('safety_node: planner', DiagnosticEntry.ERROR, f'no plan: {exc}; zero correction')
+            )
+            self._publish_diag(now, entries)
+            return
+        self.last_result = result
+        self._publish_correction(now, result.correction, B)
+        if 'speed_profile' in self._pubs:
+            profile = SpeedProfile(l=result.l, s=result.s, v=result.v, v_dot=result.v_dot, f1_minus_b=result.F1_minus_B)
+            self._pubs['speed_profile'].publish(profile.to_msg())
+        level = {
+            PlanStatus.OPTIMAL: DiagnosticEntry.OK,
+            PlanStatus.SOFT_FALLBACK: DiagnosticEntry.WARN,
+        }.get(result.status, DiagnosticEntry.ERROR)
+        binding = next((b for b in result.binding if b != 'none'), 'none')
+        entries.append(
+            DiagnosticEntry(
+                'safety_node: planner',
+                level,
+                result.message or result.status.value,
+                values=(
+                    ('status', result.status.value),
+                    ('solver_status', result.solver_status),
+                    ('solve_ms', f'{result.timings.solve * 1e3:.3f}'),
+                    ('cycle_ms', f'{result.timings.cycle * 1e3:.3f}'),
+                    ('binding', binding),
+                    ('correction_N', f'{result.correction:.1f}'),
+                    ('s_m', f'{pose.s:.2f}'),
+                    ('v_mps', f'{v0:.2f}'),
+                ),
+            )
+        )
+        self._publish_diag(now, entries)
+
+    def _publish_correction(self, now: int, correction: float, B: float) -> None:
+        msg = BrakeCorrection(stamp_ns=now, f1_minus_b=correction, f1_target=B + correction, b_nominal=B)
+        self.last_correction = msg
+        if 'brake_correction' in self._pubs:
+            self._pubs['brake_correction'].publish(msg.to_msg())
+
+    def _publish_diag(self, now: int, entries) -> None:
+        if 'diagnostics' in self._pubs:
+            publish_diagnostics(self._pubs['diagnostics'], now, entries)
+
+
+def _autostart(node: SafetyNode) -> None:
+    if node.get_parameter('autostart').value:
+        node.trigger_configure()
+        node.trigger_activate()
+
+
+def main(args=None) -> int:
+    return run_node(SafetyNode, args, after_create=_autostart)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

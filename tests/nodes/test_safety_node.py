@@ -1,0 +1,206 @@
+"""safety_node in-process, on sim time: corrections at the configured rate, safe behaviour on stale input."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from rclpy.parameter import Parameter
+from rostest_util import spin_until
+from scipy.spatial.transform import Rotation
+
+from nonplanar_msgs_py import (
+    TOPICS,
+    BrakeCorrection,
+    BrakePedal,
+    ClockTime,
+    DiagnosticReport,
+    ImuSample,
+    OdometryState,
+    SpeedProfile,
+)
+from nonplanar_safety.nodes.road_map_node import patch_to_codec
+from nonplanar_safety.road import load_road, sample_patch
+
+CONFIG = Path(__file__).resolve().parents[2] / 'ros2_ws/src/nonplanar_safety/config/safety_node.yaml'
+RATE_HZ = 20.0
+PATCH_DS = 1.0
+
+
+class Harness:
+    """The node under test plus a peer node that plays odometry, IMU, pedal, patch and /clock."""
+
+    def __init__(self, context):
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+
+        from nonplanar_safety.nodes.safety_node import SafetyNode
+
+        self.node = SafetyNode(context=context, namespace='/ego')
+        self.node.trigger_configure()
+        self.node.trigger_activate()
+        self.peer = rclpy.create_node('safety_test_peer', namespace='/ego', context=context)
+        self.executor = SingleThreadedExecutor(context=context)
+        self.executor.add_node(self.node)
+        self.executor.add_node(self.peer)
+        self.pubs = {k: self.peer.create_publisher(TOPICS[k].msg_type, TOPICS[k].name, TOPICS[k].qos) for k in TOPICS}
+        self.corrections, self.profiles, self.diags = [], [], []
+        for key, sink, codec in (
+            ('brake_correction', self.corrections, BrakeCorrection),
+            ('speed_profile', self.profiles, SpeedProfile),
+            ('diagnostics', self.diags, DiagnosticReport),
+        ):
+            spec = TOPICS[key]
+            self.peer.create_subscription(
+                spec.msg_type, spec.name, lambda m, s=sink, c=codec: s.append(c.from_msg(m)), spec.qos
+            )
+        self.road = load_road('uturn')
+        samples = sample_patch(self.road, 0.0, 160.0, ds=PATCH_DS, half_width=3.0, dy=1.0)
+        self.patch_msg = patch_to_codec(samples, 0, 'map').to_msg()
+        self.t_ns = 1_000_000_000
+        self.steps = 0
+        ok = spin_until(
+            self.executor,
+            lambda: (
+                all(self.pubs[k].get_subscription_count() > 0 for k in ('odom', 'imu', 'brake_pedal', 'road_patch'))
+                and self.pubs['clock'].get_subscription_count() > 0
+                and all(pub.get_subscription_count() > 0 for pub in self.node._pubs.values())
+            ),
+            10.0,
+        )
+        assert ok, 'safety_node inputs/outputs did not match the test peer'
+        # A 0.7 MB patch takes tens of ms of wall time through DDS: wait for the first one.
+        self.clock()
+        self.feed()
+        assert spin_until(self.executor, lambda: self.node.inputs['patch'].received > 0, 10.0), 'no patch'
+
+    def clock(self):
+        self.pubs['clock'].publish(ClockTime(self.t_ns).to_msg())
+
+    def feed(self, s=20.0, v=20.0, with_patch=True, with_imu=True, with_pedal=True, with_odom=True):
+        road, t = self.road, self.t_ns
+        if with_patch and self.steps % 20 == 0:  # the patch at 5 Hz of sim time
+            self.patch_msg.header.stamp.sec, self.patch_msg.header.stamp.nanosec = divmod(t, 1_000_000_000)
+            self.pubs['road_patch'].publish(self.patch_msg)
+        self.steps += 1
+        g = road.geometry(np.array([s]), np.array([0.0]))
+        R = g.body_frame(np.array([0.0]))[0]
+        if with_odom:
+            self.pubs['odom'].publish(
+                OdometryState(
+                    stamp_ns=t,
+                    position=g.p.x[0] + 0.55 * g.normal[0],
+                    orientation=Rotation.from_matrix(R).as_quat(),
+                    linear_velocity=(v, 0.0, 0.0),
+                    angular_velocity=(0.0, 0.0, 0.0),
+                ).to_msg()
+            )
+        if with_imu:
+            self.pubs['imu'].publish(ImuSample(t, (0.0, 0.0, 0.0), (0.0, 0.0, 9.81)).to_msg())
+        if with_pedal:
+            self.pubs['brake_pedal'].publish(BrakePedal(t, force=0.0).to_msg())
+
+    def advance(self, seconds, step=0.01, **feed):
+        """Advance sim time in ``step`` increments, feeding inputs each step, spinning until delivered."""
+        for _ in range(round(seconds / step)):
+            self.t_ns += round(step * 1e9)
+            self.clock()
+            self.feed(**feed)
+            target = self.t_ns
+            spin_until(self.executor, lambda target=target: self.node.get_clock().now().nanoseconds >= target, 5.0)
+            # Drain the work of this step (inputs, timer, outputs): spin_once runs one callback at a time.
+            for _ in range(25):
+                self.executor.spin_once(timeout_sec=0.0)
+
+    def close(self):
+        self.executor.shutdown()
+        self.peer.destroy_node()
+        self.node.destroy_node()
+
+
+@pytest.fixture
+def harness():
+    import rclpy
+
+    context = rclpy.context.Context()
+    rclpy.init(
+        args=['--ros-args', '--params-file', str(CONFIG), '-p', 'use_sim_time:=true', '-p', f'rate_hz:={RATE_HZ}'],
+        context=context,
+    )
+    h = Harness(context)
+    try:
+        yield h
+    finally:
+        h.close()
+        context.try_shutdown()
+
+
+def _last_status(diags, name):
+    for report in reversed(diags):
+        for st in report.statuses:
+            if st.name == name:
+                return st
+    return None
+
+
+def test_shipped_yaml_is_loaded(harness):
+    node = harness.node
+    assert node.get_parameter('stages').value == 100
+    assert node.get_parameter('road_model').value == 'nonplanar'
+    assert node.get_parameter('vehicle.mass').value == 1500.0  # default from config/vehicle.yaml
+    assert node.get_parameter('use_sim_time').value is True
+
+
+def test_corrections_at_the_configured_rate_and_braking_before_the_turn(harness):
+    harness.advance(0.2)  # inputs arrive, clock runs
+    harness.corrections.clear()
+    harness.advance(1.0)
+    n = len(harness.corrections)
+    # One correction per timer period of sim time: 20 in 1 s, +-1 for the phase of the first period.
+    assert abs(n - RATE_HZ) <= 1, n
+    stamps = np.array([c.stamp_ns for c in harness.corrections]) * 1e-9
+    np.testing.assert_allclose(np.diff(stamps), 1.0 / RATE_HZ, atol=0.011)  # within one 10 ms clock step
+    last = harness.corrections[-1]
+    # 20 m/s towards a 25 m, 30 % off-camber U-turn: the planner must brake now (F1 - B < 0).
+    why = [_last_status(harness.diags, f'safety_node: {n}').message for n in ('inputs', 'planner')]
+    assert last.f1_minus_b < -100.0, (last, why)
+    assert last.f1_target == pytest.approx(last.b_nominal + last.f1_minus_b)
+    assert harness.profiles and harness.profiles[-1].v[0] == pytest.approx(20.0, abs=1e-6)
+    planner = _last_status(harness.diags, 'safety_node: planner')
+    assert planner.level == 0 and planner.value('status') == 'optimal'
+    assert float(planner.value('solve_ms')) > 0.0
+
+
+def test_stale_odometry_gives_error_diagnostic_and_zero_correction_then_recovers(harness):
+    harness.advance(0.3)
+    assert harness.corrections[-1].f1_minus_b < -100.0
+    harness.advance(0.5, with_odom=False)  # odometry stops: stale after 0.2 s
+    inputs = _last_status(harness.diags, 'safety_node: inputs')
+    assert inputs.level == 2 and 'odom: stale' in inputs.message
+    assert _last_status(harness.diags, 'safety_node: planner').level == 2
+    assert harness.corrections[-1].f1_minus_b == 0.0  # never a stale correction held
+    harness.advance(0.3)  # odometry comes back
+    assert _last_status(harness.diags, 'safety_node: inputs').level == 0
+    assert harness.corrections[-1].f1_minus_b < -100.0
+
+
+def test_stale_pedal_plans_with_coasting_and_reports_error(harness):
+    harness.advance(0.2)
+    harness.advance(0.8, with_pedal=False)
+    inputs = _last_status(harness.diags, 'safety_node: inputs')
+    assert inputs.level == 2 and 'brake_pedal: stale' in inputs.message
+    assert harness.corrections[-1].b_nominal == 0.0
+    assert harness.corrections[-1].f1_minus_b < -100.0  # still protected
+
+
+def test_invalid_parameters_are_refused_and_previous_config_kept(harness):
+    node = harness.node
+    before = node.params.config
+    for name, value in (('vehicle.mass', -5.0), ('mu', 7.0), ('stages', 0), ('road_model', 'flat')):
+        result = node.set_parameters([Parameter(name, value=value)])[0]
+        assert not result.successful, name
+        assert result.reason
+    assert node.params.config is before
+    assert node.set_parameters([Parameter('mu', value=0.8)])[0].successful
+    assert node.cfg.vehicle.mu == 0.8
