@@ -25,7 +25,7 @@ services:
     <<: *node
     command: >-
       ros2 run nonplanar_safety ebd_node --ros-args -r __ns:=/ego -p use_sim_time:=true
-      --params-file /opt/nonplanar_safety/ros2_ws/install/nonplanar_safety/share/nonplanar_safety/config/ebd_node.yaml
+      --params-file /opt/nonplanar_safety/ros2_ws/install/nonplanar_safety/share/nonplanar_safety/config/ebd.yaml
   sim:
     <<: *node
     command: >-

@@ -30,6 +30,9 @@ setup(
             'ebd_node = nonplanar_safety.nodes.ebd_node:main',
             'nonplanar-road = nonplanar_safety.cli.road_cli:main',
             'nonplanar-envelope = nonplanar_safety.cli.envelope_cli:main',
+            'recorder_node = nonplanar_safety.recording.recorder:main',
+            'nonplanar-record = nonplanar_safety.recording.recorder:main',
+            'nonplanar-replay = nonplanar_safety.recording.replay:main',
         ],
     },
 )

@@ -2,8 +2,14 @@
 # (ROS names `ebd.<field>`); field names, units and meaning: nonplanar_safety/ebd_params.py
 # (EbdParams, one description per field). Node-level parameters (topics, timeouts) go beside `ebd`.
 # tests/core/test_ebd.py checks that every field here is a valid EbdParams field.
-ebd_node:
+/**/ebd_node:
   ros__parameters:
+    yaw_moment_target: 0.0                 # [N m]
+    correction_timeout: 0.2                # [s]
+    pedal_timeout: 0.5                     # [s]
+    odom_timeout: 0.2                      # [s]
+    imu_timeout: 0.05                      # [s] static-load watchdog
+    mu: 1.0
     ebd:
       rolling_radius: 0.31                 # [m] effective rolling radius
       torque_limits: [3000.0, 3000.0, 1500.0, 1500.0]  # [N m] fl, fr, rl, rr actuator limits

@@ -1,0 +1,217 @@
+"""ebd_node: electronic brakeforce distribution from accelerometer data.
+
+On every IMU sample it estimates the four wheel loads (:class:`~nonplanar_safety.ebd.WheelLoadEstimator`)
+and distributes the target longitudinal force, B (pedal) + F1 - B (safety correction), over the
+wheels with OSQP (:class:`~nonplanar_safety.ebd.BrakeAllocator`). It publishes
+``ebd/brake_command`` (per-wheel brake torque, stamped with the IMU stamp, which is what the
+lockstep simulator waits for) and ``/diagnostics`` (estimated loads, saturation, solver status).
+
+Safe behaviour with stale or invalid inputs (README, "Faults and behaviour"):
+
+* safety correction missing or stale: target = the driver's B alone (the driver's brake always
+  passes through), WARN diagnostic;
+* pedal missing or stale: B = 0, the safety correction alone; WARN diagnostic;
+* IMU invalid: the sample is dropped (no command from it), ERROR diagnostic; IMU stale: a
+  watchdog timer publishes commands split over the *static* loads (no load-transfer estimate)
+  and an ERROR diagnostic, so the brakes never hold an old command;
+* odometry missing or stale: speed taken as 0 (no aero correction of the estimate), WARN.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from rclpy.node import Node
+
+from nonplanar_msgs_py import (
+    TOPICS,
+    BrakeCorrection,
+    BrakePedal,
+    DiagnosticEntry,
+    ImuSample,
+    OdometryState,
+    WheelBrakeCommand,
+)
+
+from ..ebd import EbdInputError, ElectronicBrakeforceDistribution
+from ..ebd_params import EbdParams
+from ..road.surface import GRAVITY
+from ..vehicle import WHEEL_NAMES
+from .common import (
+    InputMonitor,
+    ParameterSet,
+    ParamSpec,
+    diagnostics_publisher,
+    publish_diagnostics,
+    run_node,
+    vehicle_from_values,
+    vehicle_param_specs,
+)
+
+NODE_PARAMS = (
+    ParamSpec('yaw_moment_target', 0.0, 'Target yaw moment from the brakes [N m] (0: straight-line balance)'),
+    ParamSpec('correction_timeout', 0.2, 'Safety correction older than this is stale [s]', lo=0.001, hi=60.0),
+    ParamSpec('pedal_timeout', 0.5, 'Brake pedal older than this is stale [s]', lo=0.001, hi=60.0),
+    ParamSpec('odom_timeout', 0.2, 'Odometry older than this is stale [s]', lo=0.001, hi=60.0),
+    ParamSpec('imu_timeout', 0.05, 'IMU older than this triggers the static-load watchdog [s]', lo=0.001, hi=60.0),
+)
+
+
+def _ebd_specs() -> tuple[ParamSpec, ...]:
+    defaults, docs = EbdParams(), EbdParams.descriptions()
+    specs = []
+    for name in EbdParams.field_names():
+        value = getattr(defaults, name)
+        if isinstance(value, tuple):
+            value = [float(v) for v in value]
+        specs.append(ParamSpec(f'ebd.{name}', value, docs[name]))
+    return tuple(specs)
+
+
+@dataclass(frozen=True)
+class EbdNodeConfig:
+    vehicle: object
+    ebd: EbdParams
+    yaw_moment_target: float
+    timeouts: dict
+
+
+def build_config(v: dict) -> EbdNodeConfig:
+    ebd_values = {n: v[f'ebd.{n}'] for n in EbdParams.field_names()}
+    ebd_values['torque_limits'] = tuple(ebd_values['torque_limits'])
+    return EbdNodeConfig(
+        vehicle=vehicle_from_values(v),
+        ebd=EbdParams.from_mapping(ebd_values),
+        yaw_moment_target=v['yaw_moment_target'],
+        timeouts={k: v[f'{k}_timeout'] for k in ('correction', 'pedal', 'odom', 'imu')},
+    )
+
+
+class EbdNode(Node):
+    def __init__(self, **kwargs):
+        super().__init__('ebd_node', **kwargs)
+        self.params = ParameterSet(self, NODE_PARAMS + vehicle_param_specs() + _ebd_specs(), build_config, self._apply)
+        self._cmd_pub = self.create_publisher(
+            TOPICS['wheel_brake_command'].msg_type,
+            TOPICS['wheel_brake_command'].name,
+            TOPICS['wheel_brake_command'].qos,
+        )
+        self._diag_pub = diagnostics_publisher(self)
+        self.last_output = None
+        self.last_command: WheelBrakeCommand | None = None
+        self._apply(self.params.config)
+        for key, topic in (('correction', 'brake_correction'), ('pedal', 'brake_pedal'), ('odom', 'odom')):
+            spec = TOPICS[topic]
+            self.create_subscription(spec.msg_type, spec.name, lambda m, k=key: self.inputs[k].on_msg(m), spec.qos)
+        spec = TOPICS['imu']
+        self.create_subscription(spec.msg_type, spec.name, self._on_imu, spec.qos)
+        self._watchdog = self.create_timer(self.cfg.timeouts['imu'], self._on_watchdog)
+
+    def _apply(self, cfg: EbdNodeConfig) -> None:
+        self.cfg = cfg
+        self.ebd = ElectronicBrakeforceDistribution(cfg.vehicle, cfg.ebd)
+        old = getattr(self, 'inputs', {})
+        self.inputs = {
+            'correction': InputMonitor('safety_correction', BrakeCorrection.from_msg, cfg.timeouts['correction']),
+            'pedal': InputMonitor('brake_pedal', BrakePedal.from_msg, cfg.timeouts['pedal']),
+            'odom': InputMonitor('odom', OdometryState.from_msg, cfg.timeouts['odom']),
+            'imu': InputMonitor('imu', ImuSample.from_msg, cfg.timeouts['imu']),
+        }
+        for key, monitor in self.inputs.items():
+            if key in old:
+                monitor.value, monitor.stamp_ns = old[key].value, old[key].stamp_ns
+
+    # ------------------------------------------------------------------ inputs
+    def _targets(self, now_ns: int) -> tuple[float, float, float, list[str]]:
+        """(force target [N], speed, lateral speed [m/s], problems) from pedal, correction and odometry."""
+        problems = []
+        pedal, corr, odom = (self.inputs[k] for k in ('pedal', 'correction', 'odom'))
+        B = 0.0
+        if p := pedal.problem(now_ns):
+            problems.append(p + ' -> B = 0')
+        else:
+            B = pedal.value.force
+        correction = 0.0
+        if p := corr.problem(now_ns):
+            problems.append(p + ' -> driver brake only')
+        else:
+            correction = corr.value.f1_minus_b
+        speed, lateral = 0.0, 0.0
+        if p := odom.problem(now_ns):
+            problems.append(p + ' -> speed 0 (no aero term)')
+        else:
+            speed, lateral = float(odom.value.linear_velocity[0]), float(odom.value.linear_velocity[1])
+        return B + correction, speed, lateral, problems
+
+    def _on_imu(self, msg) -> None:
+        imu = self.inputs['imu']
+        imu.on_msg(msg)
+        now = self.get_clock().now().nanoseconds
+        if imu.last_error:
+            self._diag(now, DiagnosticEntry.ERROR, f'IMU sample rejected: {imu.last_error}', [])
+            return
+        sample: ImuSample = imu.value
+        self._step(now, sample.stamp_ns, sample.linear_acceleration, sample.angular_velocity, static=False)
+
+    def _on_watchdog(self) -> None:
+        now = self.get_clock().now().nanoseconds
+        problem = self.inputs['imu'].problem(now)
+        if problem:
+            # No fresh accelerometer data: distribute over the static loads (at rest on flat ground).
+            self.ebd.estimator.reset()
+            self._step(now, now, np.array([0.0, 0.0, GRAVITY]), np.zeros(3), static=True, problem=problem)
+
+    def _step(self, now, stamp_ns, accel, gyro, static: bool, problem: str = '') -> None:
+        target, speed, lateral, problems = self._targets(now)
+        target = min(target, 0.0)  # brakes only; a positive request means "no braking"
+        try:
+            out = self.ebd.step(
+                stamp_ns * 1e-9, accel, gyro, speed, target, self.cfg.yaw_moment_target, lateral_speed=lateral
+            )
+        except EbdInputError as exc:
+            self._diag(now, DiagnosticEntry.ERROR, f'EBD input rejected: {exc}', problems)
+            return
+        self.last_output = out
+        cmd = WheelBrakeCommand(stamp_ns=stamp_ns, torque=np.maximum(out.allocation.torques, 0.0))
+        self.last_command = cmd
+        self._cmd_pub.publish(cmd.to_msg())
+        level = DiagnosticEntry.OK
+        if problems:
+            level = DiagnosticEntry.WARN
+        if static:
+            level = DiagnosticEntry.ERROR
+            problems = [problem + ' -> static-load split', *problems]
+        alloc, est = out.allocation, out.estimate
+        if alloc.status.name != 'OPTIMAL':
+            level = DiagnosticEntry.ERROR
+            problems.append(f'OSQP {alloc.solver_status}: fallback split')
+        values = [(f'load_{w}_N', f'{est.contact_loads[i]:.1f}') for i, w in enumerate(WHEEL_NAMES)]
+        values += [(f'torque_{w}_Nm', f'{alloc.torques[i]:.1f}') for i, w in enumerate(WHEEL_NAMES)]
+        values += [
+            ('force_requested_N', f'{alloc.force_requested:.1f}'),
+            ('force_achieved_N', f'{alloc.force_achieved:.1f}'),
+            ('saturated', str(alloc.saturated)),
+            ('wheel_lift', str(bool(est.wheel_lift))),
+            ('solver_status', alloc.solver_status),
+            ('solve_ms', f'{alloc.solve_time * 1e3:.3f}'),
+        ]
+        message = '; '.join(problems) or ('saturated: best achievable force' if alloc.saturated else 'ok')
+        if alloc.saturated and level == DiagnosticEntry.OK:
+            level = DiagnosticEntry.WARN
+        publish_diagnostics(
+            self._diag_pub, now, [DiagnosticEntry('ebd_node: allocation', level, message, values=tuple(values))]
+        )
+
+    def _diag(self, now, level, message, problems) -> None:
+        publish_diagnostics(
+            self._diag_pub, now, [DiagnosticEntry('ebd_node: allocation', level, '; '.join([message, *problems]))]
+        )
+
+
+def main(args=None) -> int:
+    return run_node(EbdNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,125 @@
+"""ebd_node in-process on sim time: load transfer in the command, correction added, stale/invalid IMU."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from rclpy.parameter import Parameter
+from rostest_util import NodeHarness
+from sensor_msgs.msg import Imu
+
+from nonplanar_msgs_py import BrakeCorrection, BrakePedal, DiagnosticReport, ImuSample, OdometryState, WheelBrakeCommand
+from nonplanar_safety.vehicle import VehicleParams
+
+CONFIG = Path(__file__).resolve().parents[2] / 'ros2_ws/src/nonplanar_safety/config/ebd.yaml'
+G = 9.80665
+
+
+@pytest.fixture
+def harness():
+    import rclpy
+
+    from nonplanar_safety.nodes.ebd_node import EbdNode
+
+    context = rclpy.context.Context()
+    rclpy.init(args=['--ros-args', '--params-file', str(CONFIG), '-p', 'use_sim_time:=true'], context=context)
+    node = EbdNode(context=context, namespace='/ego')
+    h = NodeHarness(
+        context,
+        node,
+        outputs={'wheel_brake_command': WheelBrakeCommand, 'diagnostics': DiagnosticReport},
+        inputs=('imu', 'brake_pedal', 'brake_correction', 'odom', 'clock'),
+    )
+    try:
+        yield h
+    finally:
+        h.close()
+        context.try_shutdown()
+
+
+def _feeder(h, decel=0.0, pedal=0.0, correction=None, imu=True):
+    def feed(t):
+        if imu:
+            h.publish('imu', ImuSample(t, (0.0, 0.0, 0.0), (-decel, 0.0, G)))
+        h.publish('brake_pedal', BrakePedal(t, force=pedal))
+        h.publish('odom', OdometryState(t, (0, 0, 0), (0, 0, 0, 1), (15.0, 0, 0), (0, 0, 0)))
+        if correction is not None:
+            h.publish('brake_correction', BrakeCorrection(t, correction, pedal + correction, pedal))
+
+    return feed
+
+
+def test_shipped_yaml_is_loaded(harness):
+    node = harness.node
+    assert node.get_parameter('ebd.rolling_radius').value == 0.31
+    assert list(node.get_parameter('ebd.torque_limits').value) == [3000.0, 3000.0, 1500.0, 1500.0]
+    assert node.get_parameter('imu_timeout').value == 0.05
+
+
+def test_straight_braking_command_follows_the_load_transfer(harness):
+    vp = VehicleParams()
+    decel = 5.0
+    force = -vp.mass * decel  # the driver asks for exactly the deceleration the IMU measures
+    harness.advance(0.3, each_step=_feeder(harness, decel=decel, pedal=force, correction=0.0))
+    cmd = harness.received['wheel_brake_command'][-1]
+    r = harness.node.cfg.ebd.rolling_radius
+    # The total brake force equals the request (OSQP tolerance 1e-9, rounding of torques: 1 N).
+    assert cmd.torque.sum() / r == pytest.approx(-force, abs=1.0)
+    # Load moved forward by m a h / L; the front axle brakes more than the rear.
+    est = harness.node.last_output.estimate
+    shift = vp.mass * decel * vp.com_height / vp.wheelbase
+    static_front = vp.mass * G * vp.l_rear / vp.wheelbase
+    assert est.contact_loads[:2].sum() == pytest.approx(static_front + shift, rel=1e-6)
+    assert cmd.torque[0] > cmd.torque[2] and cmd.torque[1] > cmd.torque[3]
+    assert cmd.stamp_ns == harness.t_ns  # stamped with the IMU sample it answers
+    status = harness.last_status('ebd_node: allocation')
+    assert status.level == 0, status.message
+
+
+def test_safety_correction_is_added_to_the_pedal(harness):
+    harness.advance(0.2, each_step=_feeder(harness, pedal=-1000.0, correction=-2500.0))
+    cmd = harness.received['wheel_brake_command'][-1]
+    assert cmd.torque.sum() / harness.node.cfg.ebd.rolling_radius == pytest.approx(3500.0, abs=1.0)
+
+
+def test_stale_imu_triggers_static_split_with_error_then_recovers(harness):
+    harness.advance(0.2, each_step=_feeder(harness, decel=3.0, pedal=-4000.0, correction=0.0))
+    harness.received['wheel_brake_command'].clear()
+    harness.advance(0.3, each_step=_feeder(harness, pedal=-4000.0, correction=0.0, imu=False))
+    status = harness.last_status('ebd_node: allocation')
+    assert status.level == 2 and 'imu: stale' in status.message and 'static-load split' in status.message
+    cmds = harness.received['wheel_brake_command']
+    assert len(cmds) >= 4  # the watchdog keeps commanding (never holds an old command)
+    vp = VehicleParams()
+    front_share = cmds[-1].torque[:2].sum() / cmds[-1].torque.sum()
+    # Static loads: the front share of the adherence-proportional split is l_r / L (rear rule margin 5 %).
+    assert front_share == pytest.approx(vp.l_rear / vp.wheelbase, abs=0.05)
+    harness.advance(0.1, each_step=_feeder(harness, decel=3.0, pedal=-4000.0, correction=0.0))
+    assert harness.last_status('ebd_node: allocation').level == 0
+
+
+def test_nan_imu_is_rejected_with_error_and_the_node_keeps_running(harness):
+    harness.advance(0.1, each_step=_feeder(harness, pedal=-1000.0, correction=0.0))
+    bad = Imu()
+    bad.header.frame_id = 'base_link'
+    bad.header.stamp.sec = harness.t_ns // 10**9
+    bad.linear_acceleration.z = math.nan
+    harness.publish('imu', bad)
+    harness.drain()
+    status = harness.last_status('ebd_node: allocation')
+    assert status.level == 2 and 'linear_acceleration' in status.message
+    harness.advance(0.1, each_step=_feeder(harness, pedal=-1000.0, correction=0.0))
+    assert harness.last_status('ebd_node: allocation').level == 0
+    assert np.isfinite(harness.received['wheel_brake_command'][-1].torque).all()
+
+
+def test_invalid_parameters_are_refused(harness):
+    node = harness.node
+    before = node.params.config
+    for name, value in (('ebd.rolling_radius', -0.3), ('mu', 9.0), ('vehicle.mass', -1.0)):
+        result = node.set_parameters([Parameter(name, value=value)])[0]
+        assert not result.successful and result.reason, name
+    assert node.params.config is before
