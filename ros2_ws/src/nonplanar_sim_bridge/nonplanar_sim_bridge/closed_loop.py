@@ -1,0 +1,187 @@
+"""The whole active-safety loop without ROS: simulator, driver, road patch, safety planner and EBD.
+
+The same cores the nodes call, wired in one Python loop at the node rates (sim 1 kHz, driver and
+EBD 100 Hz on the IMU, safety planner 20 Hz, road patch 10 Hz). The safety system sees what its
+node sees: a sampled road patch (PatchSurface) and the pose localized on it from the simulated
+odometry, and the EBD estimates the wheel loads from the simulated accelerometer and gyro. It
+is the reference the ROS graph is compared with, and how the paper's cases are tested quickly.
+
+The simulated vehicle comes from the simulator's config/sim.yaml (it includes aero drag); the
+safety system and the EBD use their own model, nonplanar_safety's config/vehicle.yaml: the
+controller's model is not the plant.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from nonplanar_safety.ebd import ElectronicBrakeforceDistribution
+from nonplanar_safety.ebd_params import EbdParams
+from nonplanar_safety.planner import BrakingPlanner
+from nonplanar_safety.road import Localizer, PatchSurface, Road, sample_patch
+from nonplanar_safety.stages import StageConfig
+from nonplanar_safety.vehicle import VehicleParams
+
+from .driver import Driver, DriverParams
+from .loc import LocParams, LossOfControlEvent
+from .model import Inputs, Simulator, State
+from .params import SimParams
+
+__all__ = ['CaseConfig', 'CaseResult', 'LoopRates', 'run_case']
+
+
+@dataclass(frozen=True)
+class LoopRates:
+    """Periods of the loop's parts [s] (the nodes' default rates)."""
+
+    control: float = 0.01  #: driver, IMU and EBD
+    planner: float = 0.05  #: safety node
+    patch: float = 0.1  #: road-map node
+    patch_length: float = 150.0  #: [m] ahead
+    patch_behind: float = 10.0  #: [m]
+    log: float = 0.02
+
+
+@dataclass(frozen=True)
+class CaseConfig:
+    """One scenario: initial speed, driver braking, safety system on/off and its road model."""
+
+    name: str
+    speed: float = 20.0  #: initial speed [m/s]
+    duration: float = 12.0  #: [s]
+    safety: bool = False
+    road_model: str = 'nonplanar'
+    driver: dict = field(default_factory=dict)  #: DriverParams overrides (brake_profile, brake_delay, ...)
+    stop_after_loss: float = 1.0  #: [s] of simulation kept after the first loss of control
+
+
+@dataclass(frozen=True)
+class CaseResult:
+    """Histories (each (K,)) at the log period and the summary the demo reports."""
+
+    name: str
+    t: np.ndarray
+    s: np.ndarray
+    y: np.ndarray
+    speed: np.ndarray
+    sideslip: np.ndarray
+    min_load: np.ndarray
+    intervention: np.ndarray  #: F1 - B commanded by the safety system [N] (0 when off)
+    driver_force: np.ndarray  #: B [N]
+    position: np.ndarray  #: (K, 3) world CoM [m]
+    events: tuple[LossOfControlEvent, ...]
+    wall_time: float
+
+    def summary(self) -> dict:
+        first = min(self.events, key=lambda e: e.t) if self.events else None
+        return {
+            'loss_of_control': first is not None,
+            'loss_of_control_time_s': None if first is None else round(first.t, 3),
+            'loss_of_control_kind': None if first is None else first.kind,
+            'events': [{'t': round(e.t, 3), 'kind': e.kind} for e in sorted(self.events, key=lambda e: e.t)],
+            'max_abs_lateral_offset_m': round(float(np.max(np.abs(self.y))), 3),
+            'max_abs_sideslip_deg': round(float(np.degrees(np.max(np.abs(self.sideslip)))), 2),
+            'min_wheel_load_N': round(float(np.min(self.min_load)), 1),
+            'min_speed_mps': round(float(np.min(self.speed)), 2),
+            'max_intervention_N': round(float(np.max(-self.intervention)), 1),
+            'duration_s': round(float(self.t[-1]), 2),
+            'wall_time_s': round(self.wall_time, 2),
+        }
+
+
+def run_case(
+    road: Road,
+    case: CaseConfig,
+    plant: VehicleParams,
+    sim_params: SimParams,
+    driver_params: DriverParams,
+    loc_params: LocParams,
+    model: VehicleParams,
+    ebd_params: EbdParams | None = None,
+    stage_config: StageConfig | None = None,
+    rates: LoopRates | None = None,
+) -> CaseResult:
+    """Run one case from a free-rolling start at ``case.speed`` at the road start."""
+    rates = rates or LoopRates()
+    dt = sim_params.dt
+    sim = Simulator(
+        road, plant, sim_params, State.rolling(speed=case.speed, wheel_radius=sim_params.wheel_radius), loc_params
+    )
+    driver = Driver(driver_params.replace(**case.driver), plant)
+    ebd = ElectronicBrakeforceDistribution(model, ebd_params or EbdParams())
+    planner = BrakingPlanner(model, stage_config or StageConfig(), road_model=case.road_model) if case.safety else None
+    n_ctrl, n_plan = round(rates.control / dt), round(rates.planner / dt)
+    n_patch, n_log = round(rates.patch / dt), round(rates.log / dt)
+    s_end = road.s_max - 1.0
+    patch = localizer = None
+    correction = 0.0
+    inputs = Inputs()
+    rows, t_loss = [], None
+    wall0 = time.perf_counter()
+    for k in range(round(case.duration / dt)):
+        st = sim.state
+        if k % n_ctrl == 0:
+            o = sim.outputs()
+            v = math.hypot(st.v1, st.v2)
+            if planner is not None:
+                if k % n_patch == 0:
+                    start = max(road.s_min, min(st.s - rates.patch_behind, road.s_max - 2.0))
+                    patch = PatchSurface(sample_patch(road, start, rates.patch_length + rates.patch_behind))
+                    localizer = Localizer(patch, half_width=patch.half_width)
+                if k % n_plan == 0:
+                    pose = localizer.update(o.position, o.R_world_body)
+                    B_now = driver.brake_force(st.t)
+                    correction = planner.plan(patch, pose.s, pose.y, pose.theta_s, v, B_now).correction
+            kappa = float(road.curvature(min(st.s + v * driver_params.preview_time, s_end)))
+            cmd = driver.update(st.t, rates.control, st.y, st.theta_s, v, kappa)
+            out = ebd.step(
+                st.t,
+                o.proper_acceleration_body,
+                o.angular_rate_body,
+                float(o.velocity_body[0]),
+                min(cmd.brake_force + correction, 0.0),
+                lateral_speed=float(o.velocity_body[1]),
+            )
+            inputs = Inputs(steer=cmd.steer, brake_torque=tuple(out.allocation.torques))
+            B = cmd.brake_force
+        if k % n_log == 0:
+            o = sim.outputs()
+            rows.append(
+                (
+                    st.t,
+                    st.s,
+                    st.y,
+                    math.hypot(st.v1, st.v2),
+                    math.atan2(st.v2, max(abs(st.v1), 1e-3)),
+                    float(o.wheel_loads.min()),
+                    correction,
+                    B,
+                    *o.position,
+                )
+            )
+        sim.step(dt, inputs)
+        if sim.events and t_loss is None:
+            t_loss = sim.state.t
+        if t_loss is not None and sim.state.t - t_loss >= case.stop_after_loss:
+            break
+        if sim.state.s >= s_end or math.hypot(sim.state.v1, sim.state.v2) < 0.5:
+            break
+    a = np.array(rows)
+    return CaseResult(
+        name=case.name,
+        t=a[:, 0],
+        s=a[:, 1],
+        y=a[:, 2],
+        speed=a[:, 3],
+        sideslip=a[:, 4],
+        min_load=a[:, 5],
+        intervention=a[:, 6],
+        driver_force=a[:, 7],
+        position=a[:, 8:11],
+        events=tuple(sim.events),
+        wall_time=time.perf_counter() - wall0,
+    )
