@@ -26,6 +26,8 @@ setup(
         'console_scripts': [
             'sim_node = nonplanar_sim_bridge.nodes.sim_node:main',
             'driver_node = nonplanar_sim_bridge.nodes.driver_node:main',
+            'nonplanar-launch = nonplanar_sim_bridge.launcher:main',
+            'nonplanar-demo = nonplanar_sim_bridge.demo:main',
         ],
     },
 )

@@ -1,0 +1,100 @@
+"""The node graph, described once: used by launch/*.launch.py (real ROS) and by nonplanar-launch (PyPI).
+
+A :class:`NodeSpec` names the package, executable, node name, the shipped parameter file and
+per-run parameter overrides; ``factory`` is the node class for the one-process mode. This module
+is plain data (no rclpy import), so a launch file can import it in a real ROS install.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+__all__ = ['NodeSpec', 'demo_graph', 'GRAPH_NODES']
+
+
+@dataclass(frozen=True)
+class NodeSpec:
+    """One node of the graph."""
+
+    package: str
+    executable: str
+    name: str
+    params_file: str  #: file name in <package share>/config/
+    factory: str  #: 'module:Class' for the one-process mode
+    parameters: dict[str, Any] = field(default_factory=dict)  #: overrides on top of the file
+    use_sim_time: bool = True  #: all but the simulator (the time source)
+    managed: bool = False  #: lifecycle node: configure + activate after creation
+
+    def with_parameters(self, **params) -> NodeSpec:
+        return replace(self, parameters={**self.parameters, **params})
+
+
+#: Every node of the product, with its shipped parameter file.
+GRAPH_NODES: dict[str, NodeSpec] = {
+    'sim': NodeSpec(
+        'nonplanar_sim_bridge',
+        'sim_node',
+        'sim_node',
+        'sim_node.yaml',
+        'nonplanar_sim_bridge.nodes.sim_node:SimNode',
+        use_sim_time=False,
+    ),
+    'driver': NodeSpec(
+        'nonplanar_sim_bridge',
+        'driver_node',
+        'driver_node',
+        'driver_node.yaml',
+        'nonplanar_sim_bridge.nodes.driver_node:DriverNode',
+    ),
+    'road_map': NodeSpec(
+        'nonplanar_safety',
+        'road_map_node',
+        'road_map_node',
+        'road_map_node.yaml',
+        'nonplanar_safety.nodes.road_map_node:RoadMapNode',
+    ),
+    'safety': NodeSpec(
+        'nonplanar_safety',
+        'safety_node',
+        'safety_node',
+        'safety_node.yaml',
+        'nonplanar_safety.nodes.safety_node:SafetyNode',
+        managed=True,
+    ),
+    'ebd': NodeSpec('nonplanar_safety', 'ebd_node', 'ebd_node', 'ebd.yaml', 'nonplanar_safety.nodes.ebd_node:EbdNode'),
+}
+
+
+def demo_graph(
+    road: str = 'uturn',
+    road_params: str = '',
+    safety: bool = True,
+    road_model: str = 'nonplanar',
+    speed: float = 20.0,
+    duration: float = 12.0,
+    driver: dict[str, Any] | None = None,
+) -> list[NodeSpec]:
+    """The closed-loop graph of the demo: simulator in lockstep, driver, road map, EBD, safety (optional).
+
+    All nodes get the same road. The simulator waits each period for the driver's steering and the
+    EBD's brake command, so runs are deterministic and run faster than real time.
+    """
+    same_road = {'road': road, 'road_params': road_params}
+    nodes = [
+        GRAPH_NODES['sim'].with_parameters(
+            **same_road,
+            mode='lockstep',
+            initial_speed=float(speed),
+            duration=float(duration),
+            lockstep_wait_for_brake=True,
+        ),
+        GRAPH_NODES['driver'].with_parameters(**same_road, **(driver or {})),
+        GRAPH_NODES['ebd'],
+    ]
+    if safety:
+        nodes += [
+            GRAPH_NODES['road_map'].with_parameters(**same_road),
+            GRAPH_NODES['safety'].with_parameters(road_model=road_model),
+        ]
+    return nodes
