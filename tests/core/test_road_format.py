@@ -68,7 +68,7 @@ def test_explicit_continuous_positions_accepted(tmp_path):
         (('planView', 1, 'curvature'), ..., r'planView\[1\]\.curvature: missing required field'),
         (('planView', 0, 'length'), ..., r'planView\[0\]\.length: missing required field'),
         (('planView', 0, 'length'), -3.0, r'planView\[0\]\.length: must be > 0'),
-        (('planView', 2, 'type'), 'poly3', r"planView\[2\]\.type: unknown element type 'poly3'"),
+        (('planView', 2, 'type'), 'clothoid', r"planView\[2\]\.type: unknown element type 'clothoid'"),
         (('planView', 2, 'type'), ..., r'planView\[2\]\.type: missing required field'),
         (('planView', 2, 'x'), 55.0, r'planView\[2\]\.x: discontinuous plan view'),
         (('planView', 1, 'hdg'), 0.5, r'planView\[1\]\.hdg: discontinuous plan view'),

@@ -3,12 +3,15 @@
 Usage::
 
     nonplanar-road show ROAD [--road-param k=v ...] --png FILE   # plan view + lane edges, elevation, bank
-    nonplanar-road check FILE                                   # validate a road YAML file
+    nonplanar-road show MAP.xodr --road-id 1 --lane -1 --png FILE
+    nonplanar-road check FILE                                   # validate a road YAML or .xodr file
+    nonplanar-road check MAP.xodr [--road-id 1,2] [--lane -1]   # .xodr: every road unless --road-id
     nonplanar-road list                                         # built-in roads and their parameters
 
-ROAD is a built-in name (``straight``, ``flat_turn``, ``banked_turn``, ``crest``, ``uturn``) or a road
-YAML file. Sign conventions: :mod:`nonplanar_safety.road.road`. Exit status 0 on success, 1 on a road
-error (message on stderr, no traceback), 2 on a usage error.
+ROAD is a built-in name (``straight``, ``flat_turn``, ``banked_turn``, ``crest``, ``uturn``), a road
+YAML file or an OpenDRIVE ``.xodr`` file (``--road-id`` a road id or route ``1,2,3``, ``--lane`` a lane id;
+see :mod:`nonplanar_safety.road.opendrive`). Sign conventions: :mod:`nonplanar_safety.road.road`.
+Exit status 0 on success, 1 on a road error (message on stderr, no traceback), 2 on a usage error.
 """
 
 from __future__ import annotations
@@ -19,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from nonplanar_safety.road import BUILTIN_ROADS, Road, RoadError, load_road
+from nonplanar_safety.road import BUILTIN_ROADS, Road, RoadError, is_xodr, road_from_args
 
 __all__ = ['main', 'plot_road']
 
@@ -80,11 +83,14 @@ def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog='nonplanar-road', description='Inspect nonplanar road definitions.')
     sub = ap.add_subparsers(dest='command', required=True)
     sh = sub.add_parser('show', help='plot a road to a PNG')
-    sh.add_argument('road', help='built-in road name or road YAML file')
+    sh.add_argument('road', help='built-in road name, road YAML file or OpenDRIVE .xodr file')
     sh.add_argument('--road-param', action='append', default=[], metavar='K=V', help='built-in road parameter')
     sh.add_argument('--png', required=True, help='output PNG file')
-    ck = sub.add_parser('check', help='validate a road YAML file')
-    ck.add_argument('file', help='road YAML file')
+    ck = sub.add_parser('check', help='validate a road YAML or OpenDRIVE .xodr file')
+    ck.add_argument('file', help='road YAML file or .xodr file')
+    for p in (sh, ck):
+        p.add_argument('--road-id', default=None, help='.xodr: road id or route of road ids (comma-separated)')
+        p.add_argument('--lane', default=None, help='.xodr: lane id (negative = right of the reference line)')
     sub.add_parser('list', help='list built-in roads and their default parameters')
     return ap
 
@@ -97,6 +103,24 @@ def _summary(road: Road) -> str:
     )
 
 
+def _check_xodr(args) -> int:
+    """Import the chosen road (route) or, without --road-id, every road of the file; 1 if any fails."""
+    from nonplanar_safety.road.opendrive import xodr_road_ids
+
+    routes = [args.road_id] if args.road_id is not None else xodr_road_ids(args.file)
+    if not routes:
+        raise RoadError(f'{args.file}: no <road> element')
+    failed = 0
+    for rid in routes:
+        try:
+            road = road_from_args(args.file, rid, args.lane)
+            print(f'OK {args.file} road {rid}: {_summary(road)}')
+        except RoadError as exc:
+            failed += 1
+            print(f'nonplanar-road: error: {exc}', file=sys.stderr)
+    return 1 if failed else 0
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the exit status."""
     args = _parser().parse_args(argv)
@@ -106,10 +130,14 @@ def main(argv: list[str] | None = None) -> int:
                 print(f'{name}: ' + ' '.join(f'{k}={v:g}' for k, v in defaults.items()))
             return 0
         if args.command == 'check':
+            if is_xodr(args.file):
+                return _check_xodr(args)
+            if args.road_id is not None or args.lane is not None:
+                raise RoadError('--road-id / --lane: apply to .xodr files only')
             road = Road.from_yaml(args.file)
             print(f'OK {args.file}: {_summary(road)}')
             return 0
-        road = load_road(args.road, args.road_param)
+        road = road_from_args(args.road, args.road_id, args.lane, args.road_param)
         out = plot_road(road, args.png)
         print(f'wrote {out} ({_summary(road)})')
         return 0

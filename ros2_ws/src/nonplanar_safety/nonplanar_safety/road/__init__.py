@@ -14,7 +14,7 @@ from .patch import (
     PatchSurface,
     sample_patch,
 )
-from .road import BUILTIN_ROADS, Road, builtin_road_defaults, load_road, parse_road_params
+from .road import BUILTIN_ROADS, Road, builtin_road_defaults, is_xodr, load_road, parse_road_params, road_from_args
 from .surface import GRAVITY, PlaneSurface, Surface, SurfaceGeometry, SurfacePartials, geometry, rotation_2d
 
 __all__ = [
@@ -37,8 +37,10 @@ __all__ = [
     'SurfacePose',
     'builtin_road_defaults',
     'geometry',
+    'is_xodr',
     'load_road',
     'parse_road_params',
+    'road_from_args',
     'rotation_2d',
     'sample_patch',
 ]

@@ -7,12 +7,15 @@ World frame ``map``: ENU, z up, gravity ``(0, 0, -g)``. All quantities SI (m, ra
 
 * ``s`` [m]: **plan-view** arc length of the reference line (as in OpenDRIVE), from ``s_min = 0`` to
   ``s_max`` = sum of the element lengths. On slopes, banks and lateral offsets ``|x_s| != 1``; the
-  surface geometry (``Q``, ``I``) accounts for that.
+  surface geometry (``Q``, ``I``) accounts for that. On ``poly3`` / ``paramPoly3`` elements ``s`` is the
+  OpenDRIVE s mapped linearly to the curve parameter, so there the plan-view speed
+  ``sigma = |d(x_plan, y_plan)/ds|`` is close to but not exactly 1 (:mod:`~nonplanar_safety.road.planview`).
 * ``y`` [m]: lateral coordinate (OpenDRIVE ``t``), positive to the LEFT looking along +s, measured
   along the banked cross-section (so ``|x_y| = 1`` without a cross-section shape).
 * ``heading`` / ``hdg`` [rad]: plan-view direction of the reference line, counter-clockwise from the
   world x axis.
-* ``curvature`` [1/m]: plan-view curvature ``d heading / ds``; POSITIVE = LEFT turn. Spirals
+* ``curvature`` [1/m]: plan-view curvature ``d heading / ds``; POSITIVE = LEFT turn (on polynomial
+  elements ``d heading / ds`` = sigma x the geometric curvature). Spirals
   (clothoids) have curvature linear in s from ``curvStart`` to ``curvEnd``.
 * ``elevation`` z(s) [m]: height of the reference line, cubic records ``a + b ds + c ds^2 + d ds^3``
   with ``ds = s - s_record`` (OpenDRIVE ``elevationProfile``).
@@ -38,11 +41,11 @@ Surface (the OpenDRIVE cross-section construction, written as a closed-form map)
 
 Equivalently ``x = c(s) + Y l(s) + Z z_hat`` with the horizontal and vertical offsets
 ``Y = y cos(phi) - h sin(phi)``, ``Z = y sin(phi) + h cos(phi)``, whose s-derivatives are
-``Y' = -phi' Z``, ``Z' = phi' Y``. With ``t' = k l``, ``l' = -k t`` (k = curvature, k' = dk/ds) the
-partials are, exactly, in the basis (t, l, z_hat)::
+``Y' = -phi' Z``, ``Z' = phi' Y``. With ``c_plan' = sigma t`` (sigma = 1 except on polynomial elements),
+``t' = k l``, ``l' = -k t`` (k = curvature, k' = dk/ds) the partials are, exactly, in the basis (t, l, z_hat)::
 
-    x_s  = (1 - k Y,              -phi' Z,                          z' + phi' Y)
-    x_ss = (2 k phi' Z - k' Y,    k - phi'' Z - (phi'^2 + k^2) Y,   z'' + phi'' Y - phi'^2 Z)
+    x_s  = (sigma - k Y,                    -phi' Z,                              z' + phi' Y)
+    x_ss = (sigma' + 2 k phi' Z - k' Y,     sigma k - phi'' Z - (phi'^2 + k^2) Y, z'' + phi'' Y - phi'^2 Z)
     x_y  = (0,                    Y_y,                              Z_y)
     x_sy = (-k Y_y,               -phi' Z_y,                        phi' Y_y)
     x_yy = (0,                    -h'' sin(phi),                    h'' cos(phi))
@@ -60,11 +63,16 @@ YAML format (top-level keys; unknown keys are errors)::
     name: demo                    # optional, default: file stem
     lane_width: 3.5               # [m] driving lane width, default 3.5
     lane_offset: 0.0              # [m] y of the driving lane centre, default 0
+    # instead of lane_width / lane_offset (both or neither; used by the OpenDRIVE importer):
+    # lane_center_profile: [{s: 0, a: -1.75, b: 0, c: 0, d: 0}]   # y(s) of the lane centre, cubic records
+    # lane_width_profile: [{s: 0, a: 3.5}]                        # lane width w(s), cubic records
     half_width: 6.0               # [m] |y| limit of the drivable surface, default 6
     planView:                     # OpenDRIVE <planView>: list of geometry records
       - {type: line, length: 30, x: 0, y: 0, hdg: 0}        # x, y, hdg, s optional on every element:
       - {type: spiral, length: 20, curvStart: 0, curvEnd: 0.025}   # if given they must match the
       - {type: arc, length: 40, curvature: 0.025}                  # end of the previous element
+      # also {type: poly3, length, a, b, c, d} and
+      # {type: paramPoly3, length, aU, bU, cU, dU, aV, bV, cV, dV, pRange: arcLength | normalized}
     elevationProfile:             # OpenDRIVE <elevation s a b c d>; b, c, d default 0; first s = 0
       - {s: 0, a: 0, b: 0.02}
     lateralProfile:
@@ -73,13 +81,13 @@ YAML format (top-level keys; unknown keys are errors)::
       shape:                      # OpenDRIVE <shape t a b c d> (single section, constant in s)
         - {t: -6, a: -0.144, b: 0.048, c: -0.004}
 
-Mapping from OpenDRIVE (.xodr, for a later importer): ``<geometry s x y hdg length>`` with ``<line/>``,
-``<arc curvature>``, ``<spiral curvStart curvEnd>`` -> ``planView`` items (``type``, same attribute
+Mapping from OpenDRIVE (.xodr, implemented by :mod:`nonplanar_safety.road.opendrive`):
+``<geometry s x y hdg length>`` with ``<line/>``, ``<arc curvature>``, ``<spiral curvStart curvEnd>``,
+``<poly3 a b c d>``, ``<paramPoly3 aU .. dV pRange>`` -> ``planView`` items (``type``, same attribute
 names); ``<elevation s a b c d>`` -> ``elevationProfile``; ``<superelevation s a b c d>`` and
 ``<shape s t a b c d>`` -> ``lateralProfile`` (only ONE shape section, i.e. one s, is supported; its
-``t`` records map 1:1); the driving lane's width and its centre offset -> ``lane_width``,
-``lane_offset`` (lane width constant along s); ``paramPoly3`` / ``poly3`` geometries and ``laneOffset``
-records are not supported.
+``t`` records map 1:1); ``laneOffset`` + the lane widths of the chosen lane's section(s) ->
+``lane_center_profile`` / ``lane_width_profile`` (y stays the lateral coordinate of the reference line).
 
 Continuity enforced: plan-view position (1e-3 m) and heading (1e-3 rad) between elements, and the
 value (C0, 1e-4 m / 1e-4 rad) of elevation, superelevation and shape between records. Profile records
@@ -98,7 +106,7 @@ from typing import Any
 import numpy as np
 
 from .errors import RoadError
-from .planview import ELEMENT_TYPES, PlanElement, PlanView
+from .planview import ELEMENT_TYPES, PlanElement, PlanView, poly3_parameter_scale
 from .surface import Surface, SurfacePartials
 
 __all__ = [
@@ -106,6 +114,8 @@ __all__ = [
     'Poly3Profile',
     'load_road',
     'parse_road_params',
+    'road_from_args',
+    'is_xodr',
     'BUILTIN_ROADS',
     'builtin_road_defaults',
 ]
@@ -215,17 +225,28 @@ def _parse_plan_view(items: list) -> list[PlanElement]:
         kind = raw['type']
         if kind not in ELEMENT_TYPES:
             raise RoadError(f'{where}.type: unknown element type {kind!r} (expected one of {", ".join(ELEMENT_TYPES)})')
-        extra = {'line': set(), 'arc': {'curvature'}, 'spiral': {'curvStart', 'curvEnd'}}[kind]
+        extra = {
+            'line': set(),
+            'arc': {'curvature'},
+            'spiral': {'curvStart', 'curvEnd'},
+            'poly3': {'a', 'b', 'c', 'd'},
+            'paramPoly3': {'aU', 'bU', 'cU', 'dU', 'aV', 'bV', 'cV', 'dV', 'pRange'},
+        }[kind]
         _check_keys(raw, common | extra, where)
         length = _num(raw, 'length', where)
         if length <= 0.0:
             raise RoadError(f'{where}.length: must be > 0, got {length}')
+        coeffs: tuple[float, ...] = ()
+        p_scale = 1.0
         if kind == 'line':
             k0 = k1 = 0.0
         elif kind == 'arc':
             k0 = k1 = _num(raw, 'curvature', where)
-        else:
+        elif kind == 'spiral':
             k0, k1 = _num(raw, 'curvStart', where), _num(raw, 'curvEnd', where)
+        else:
+            coeffs, p_scale = _poly_coeffs(raw, kind, length, where)
+            k0 = k1 = 0.0
         if i == 0:
             s0 = _num(raw, 's', where, 0.0)
             if s0 != 0.0:
@@ -246,8 +267,41 @@ def _parse_plan_view(items: list) -> list[PlanElement]:
                 raise RoadError(
                     f'{where}.hdg: discontinuous plan view: {raw["hdg"]} != end heading of previous element {h0:.6f}'
                 )
-        elements.append(PlanElement(kind, s0, length, x0, y0, h0, k0, k1))
+        elem = PlanElement(kind, s0, length, x0, y0, h0, k0, k1, coeffs, p_scale)
+        if coeffs:
+            pv = PlanView([elem]).evaluate(np.array([s0, s0 + length]))
+            elem = PlanElement(kind, s0, length, x0, y0, h0, *map(float, pv.curvature), coeffs, p_scale)
+        elements.append(elem)
     return elements
+
+
+def _poly_coeffs(raw: Mapping, kind: str, length: float, where: str) -> tuple[tuple[float, ...], float]:
+    """(aU..dV, p_scale) of a poly3 / paramPoly3 record (planview module docstring), validated."""
+    if kind == 'poly3':
+        a, b, c, d = (_num(raw, k, where, 0.0) for k in 'abcd')
+        coeffs = (0.0, 1.0, 0.0, 0.0, a, b, c, d)
+        p_scale = poly3_parameter_scale(b, c, d, length)
+        p_end = p_scale * length
+    else:
+        coeffs = tuple(_num(raw, k, where, 0.0) for k in ('aU', 'bU', 'cU', 'dU', 'aV', 'bV', 'cV', 'dV'))
+        p_range = raw.get('pRange', 'normalized')  # OpenDRIVE default
+        if p_range not in ('arcLength', 'normalized'):
+            raise RoadError(f"{where}.pRange: expected 'arcLength' or 'normalized', got {p_range!r}")
+        p_scale = 1.0 if p_range == 'arcLength' else 1.0 / length
+        p_end = 1.0 if p_range == 'normalized' else length
+    # r'(p) must not vanish on [0, p_end] (heading undefined there): check densely
+    p = np.linspace(0.0, p_end, 257)
+    _, bu, cu, du, _, bv, cv, dv = coeffs
+    speed = np.hypot(bu + p * (2.0 * cu + 3.0 * du * p), bv + p * (2.0 * cv + 3.0 * dv * p)) * p_scale
+    if speed.min() < 1e-3:
+        raise RoadError(f'{where}: degenerate {kind}: |d(x, y)/ds| = {speed.min():.3g} (curve has a cusp or stops)')
+    if kind == 'paramPoly3' and (abs(coeffs[0]) > _POS_TOL or abs(coeffs[4]) > _POS_TOL):
+        raise RoadError(
+            f'{where}.aU: paramPoly3 must start at its element origin (aU = aV = 0), got {coeffs[0]}, {coeffs[4]}'
+        )
+    if kind == 'poly3' and abs(coeffs[4]) > _POS_TOL:
+        raise RoadError(f'{where}.a: poly3 must start at its element origin (a = 0), got {coeffs[4]}')
+    return coeffs, p_scale
 
 
 def _parse_profile(items: list, where: str, key: str, lo: float, hi: float) -> Poly3Profile:
@@ -277,7 +331,17 @@ def _parse_profile(items: list, where: str, key: str, lo: float, hi: float) -> P
     return prof
 
 
-_TOP_KEYS = {'name', 'lane_width', 'lane_offset', 'half_width', 'planView', 'elevationProfile', 'lateralProfile'}
+_TOP_KEYS = {
+    'name',
+    'lane_width',
+    'lane_offset',
+    'half_width',
+    'planView',
+    'elevationProfile',
+    'lateralProfile',
+    'lane_center_profile',
+    'lane_width_profile',
+}
 
 
 # --------------------------------------------------------------------------------------------------
@@ -292,7 +356,11 @@ class Road(Surface):
         name: road name.
         s_min, s_max: valid range of s [m] (``s_min = 0``).
         lane_width: driving lane width [m].
-        lane_offset: y of the driving lane centre [m] (0 for the built-ins).
+        lane_offset: y of the driving lane centre [m] (0 for the built-ins); with a ``lane_center_profile``
+            its value at s = 0.
+        lane_center_profile, lane_width_profile: :class:`Poly3Profile` of the lane centre y(s) [m] and
+            lane width w(s) [m] when they vary along s (OpenDRIVE import), else None; ``lane_width`` is
+            then the MINIMUM width over the road (conservative for scalar consumers).
         half_width: |y| limit of the drivable surface [m].
         plan: the :class:`~nonplanar_safety.road.planview.PlanView`.
         elevation_profile, superelevation_profile, shape_profile: :class:`Poly3Profile`.
@@ -310,6 +378,8 @@ class Road(Surface):
         lane_offset: float,
         half_width: float,
         definition: Mapping | None = None,
+        lane_center: Poly3Profile | None = None,
+        lane_width_profile: Poly3Profile | None = None,
     ):
         self.name = name
         self.plan = plan
@@ -322,6 +392,8 @@ class Road(Surface):
         self.s_min = 0.0
         self.s_max = float(plan.s_end)
         self.definition = dict(definition) if definition is not None else {}
+        self.lane_center_profile = lane_center
+        self.lane_width_profile = lane_width_profile
         self._zero_elevation = elevation.is_zero
         self._zero_bank = superelevation.is_zero
         self._zero_shape = shape.is_zero
@@ -346,10 +418,33 @@ class Road(Surface):
             raise RoadError(f'lane_width: must be > 0, got {lane_width}')
         if half_width <= 0.0:
             raise RoadError(f'half_width: must be > 0, got {half_width}')
-        if abs(lane_offset) + 0.5 * lane_width > half_width + 1e-9:
-            raise RoadError(f'lane_offset: the lane (offset {lane_offset}, width {lane_width}) exceeds half_width')
         elements = _parse_plan_view(_list(data, 'planView', '', required=True))
-        kmax = max(max(abs(e.curv_start), abs(e.curv_end)) for e in elements)
+        s_plan = elements[-1].s0 + elements[-1].length
+        center_items = _list(data, 'lane_center_profile', '', False)
+        width_items = _list(data, 'lane_width_profile', '', False)
+        center = width = None
+        if not (center_items or width_items):
+            if abs(lane_offset) + 0.5 * lane_width > half_width + 1e-9:
+                raise RoadError(f'lane_offset: the lane (offset {lane_offset}, width {lane_width}) exceeds half_width')
+        else:
+            if 'lane_offset' in data or 'lane_width' in data:
+                key = 'lane_offset' if 'lane_offset' in data else 'lane_width'
+                raise RoadError(f'{key}: give either lane_offset/lane_width or lane_center_profile/lane_width_profile')
+            if not (center_items and width_items):
+                raise RoadError('lane_center_profile: lane_center_profile and lane_width_profile go together')
+            center = _parse_profile(center_items, 'lane_center_profile', 's', 0.0, s_plan)
+            width = _parse_profile(width_items, 'lane_width_profile', 's', 0.0, s_plan)
+            probe = np.linspace(0.0, s_plan, max(2, int(4 * s_plan) + 1))
+            wv = width.evaluate(probe)[0]
+            if wv.min() <= 0.0:
+                i = int(np.argmin(wv))
+                raise RoadError(f'lane_width_profile: lane width {wv[i]:.4g} m <= 0 at s = {probe[i]:.3f}')
+            cv = center.evaluate(probe)[0]
+            reach = float(np.max(np.abs(cv) + 0.5 * wv))
+            if reach > half_width + 1e-9:
+                raise RoadError(f'lane_center_profile: the lane reaches |y| = {reach:.4g} m > half_width {half_width}')
+            lane_width, lane_offset = float(wv.min()), float(cv[0])
+        kmax = max(e.max_abs_curvature for e in elements)
         if kmax * half_width >= 0.95:
             raise RoadError(
                 f'half_width: {half_width} m is too wide for the tightest curvature {kmax:.4g} 1/m '
@@ -384,7 +479,11 @@ class Road(Surface):
             'elevationProfile': [dict(r) for r in data.get('elevationProfile') or []],
             'lateralProfile': {k: [dict(r) for r in v or []] for k, v in lateral.items()},
         }
-        return cls(name, plan, elev, sup, shape, lane_width, lane_offset, half_width, definition)
+        if center is not None:
+            del definition['lane_width'], definition['lane_offset']
+            definition['lane_center_profile'] = [dict(r) for r in center_items]
+            definition['lane_width_profile'] = [dict(r) for r in width_items]
+        return cls(name, plan, elev, sup, shape, lane_width, lane_offset, half_width, definition, center, width)
 
     @classmethod
     def from_yaml(cls, path: str | Path) -> Road:
@@ -431,13 +530,24 @@ class Road(Surface):
         return self.superelevation_profile.evaluate(s.reshape(-1))[0].reshape(s.shape)
 
     def lane_center_y(self, s) -> np.ndarray:
-        """y of the driving lane centre [m] at ``s``."""
-        return np.full(np.shape(s), self.lane_offset)
+        """y of the driving lane centre [m] at ``s`` (same shape as ``s``)."""
+        if self.lane_center_profile is None:
+            return np.full(np.shape(s), self.lane_offset)
+        s = np.asarray(s, float)
+        return self.lane_center_profile.evaluate(s.reshape(-1))[0].reshape(s.shape)
+
+    def lane_width_at(self, s) -> np.ndarray:
+        """Width of the driving lane [m] at ``s`` (same shape as ``s``)."""
+        if self.lane_width_profile is None:
+            return np.full(np.shape(s), self.lane_width)
+        s = np.asarray(s, float)
+        return self.lane_width_profile.evaluate(s.reshape(-1))[0].reshape(s.shape)
 
     def lane_edges(self, s) -> tuple[np.ndarray, np.ndarray]:
         """(y_right, y_left) [m] of the driving lane at ``s``."""
         c = self.lane_center_y(s)
-        return c - 0.5 * self.lane_width, c + 0.5 * self.lane_width
+        w = self.lane_width_at(s)
+        return c - 0.5 * w, c + 0.5 * w
 
     @property
     def breakpoints(self) -> np.ndarray:
@@ -460,7 +570,17 @@ class Road(Surface):
         d['lateralProfile'] = {}
         zero = Poly3Profile.zero()
         return Road(
-            d['name'], self.plan, zero, zero, zero, self.lane_width, self.lane_offset, self.half_width, definition=d
+            d['name'],
+            self.plan,
+            zero,
+            zero,
+            zero,
+            self.lane_width,
+            self.lane_offset,
+            self.half_width,
+            definition=d,
+            lane_center=self.lane_center_profile,
+            lane_width_profile=self.lane_width_profile,
         )
 
     # ---------------------------------------------------------------- the surface
@@ -482,6 +602,7 @@ class Road(Surface):
         pv = self.plan.evaluate(s1)
         cp, sp = np.cos(pv.heading), np.sin(pv.heading)
         k, kp = pv.curvature, pv.curvature_rate
+        sig, sig1 = pv.speed, pv.speed_rate  # plan-view speed |c'(s)| (1 except on poly3 / paramPoly3)
         # x = c(s) + Y l + Z z_hat with Y = y cos(phi) - h sin(phi), Z = y sin(phi) + h cos(phi);
         # every partial is alpha t + beta l + gamma z_hat (see the module docstring)
         if self._flat:
@@ -504,9 +625,11 @@ class Road(Surface):
         al = np.empty((5, n))
         be = np.empty((5, n))
         ga = np.empty((5, n))
-        al[0], be[0], ga[0] = 1.0 - k * Y, -f1 * Z, z1 + f1 * Y
+        al[0], be[0], ga[0] = sig - k * Y, -f1 * Z, z1 + f1 * Y
         al[1], be[1], ga[1] = 0.0, Yy, Zy
-        al[2], be[2], ga[2] = 2.0 * k * f1 * Z - kp * Y, k - f2 * Z - (f1 * f1 + k * k) * Y, z2 + f2 * Y - f1 * f1 * Z
+        al[2] = sig1 + 2.0 * k * f1 * Z - kp * Y
+        be[2] = sig * k - f2 * Z - (f1 * f1 + k * k) * Y
+        ga[2] = z2 + f2 * Y - f1 * f1 * Z
         al[3], be[3], ga[3] = -k * Yy, -f1 * Zy, f1 * Yy
         al[4], be[4], ga[4] = 0.0, -h2 * sf, h2 * cf
         v = np.empty((6, n, 3))
@@ -700,19 +823,68 @@ def parse_road_params(params: Mapping[str, Any] | list[str] | None) -> dict[str,
     return out
 
 
-def load_road(name_or_path: str | Path, params: Mapping[str, Any] | list[str] | None = None) -> Road:
-    """A built-in road by name (with parameter overrides) or a road YAML file by path.
+def _raw_params(params: Mapping[str, Any] | list[str] | None) -> dict[str, Any]:
+    """``params`` as a dict of raw (unparsed) values; ``'k=v'`` strings split."""
+    if params is None:
+        return {}
+    if isinstance(params, Mapping):
+        return {str(k): v for k, v in params.items()}
+    out = {}
+    for entry in params:
+        if not isinstance(entry, str) or '=' not in entry:
+            raise RoadError(f'road parameter {entry!r}: expected key=value')
+        k, v = entry.split('=', 1)
+        out[k.strip()] = v.strip()
+    return out
+
+
+def is_xodr(name_or_path: str | Path) -> bool:
+    """True if ``name_or_path`` names an OpenDRIVE file (suffix ``.xodr``, any case)."""
+    return Path(str(name_or_path)).suffix.lower() == '.xodr'
+
+
+def load_road(
+    name_or_path: str | Path,
+    params: Mapping[str, Any] | list[str] | None = None,
+    *,
+    road_id: Any = None,
+    lane: Any = None,
+) -> Road:
+    """A built-in road by name (with parameter overrides), a road YAML file, or a road of an OpenDRIVE file.
 
     Args:
-        name_or_path: one of :data:`BUILTIN_ROADS` or a path to a ``.yaml`` road file.
-        params: overrides for a built-in road, key -> float or numeric string (or ``'k=v'`` strings).
+        name_or_path: one of :data:`BUILTIN_ROADS`, a path to a ``.yaml`` road file or to an ``.xodr`` file.
+        params: overrides for a built-in road, key -> float or numeric string (or ``'k=v'`` strings). For an
+            ``.xodr`` file: ``road_id`` (string id, or a route ``'1,2,3'``), ``lane`` (lane id, e.g. ``'-1'``)
+            and ``half_width`` [m] (see :func:`nonplanar_safety.road.opendrive.xodr_definition`); ids are
+            kept as strings (not parsed to float).
+        road_id, lane: the same for an ``.xodr`` file as keyword arguments (they win over ``params``);
+            an error for other roads.
 
     Raises:
         RoadError: unknown road, unknown / non-numeric parameter (named), invalid parameter values,
-            malformed file (field named), or parameters given for a file road.
+            malformed file (field / element named), or parameters given for a YAML file road.
     """
-    parsed = parse_road_params(params)
     key = str(name_or_path)
+    if is_xodr(key):
+        from .opendrive import XODR_PARAMS, load_xodr
+
+        raw = _raw_params(params)
+        unknown = sorted(set(raw) - set(XODR_PARAMS))
+        if unknown:
+            raise RoadError(
+                f'road parameter {unknown[0]}: unknown for an OpenDRIVE file (known: {", ".join(XODR_PARAMS)})'
+            )
+        hw = parse_road_params({'half_width': raw['half_width']})['half_width'] if 'half_width' in raw else None
+        return load_xodr(
+            key,
+            road_id if road_id is not None else raw.get('road_id'),
+            lane if lane is not None else raw.get('lane'),
+            half_width=hw,
+        )
+    if road_id is not None or lane is not None:
+        raise RoadError(f'road_id / lane: apply to OpenDRIVE (.xodr) files only, not {key!r}')
+    parsed = parse_road_params(params)
     if key in BUILTIN_ROADS:
         defaults, build = BUILTIN_ROADS[key]
         unknown = sorted(set(parsed) - set(defaults))
@@ -726,3 +898,19 @@ def load_road(name_or_path: str | Path, params: Mapping[str, Any] | list[str] | 
             raise RoadError(f'road parameter {next(iter(parsed))}: parameters apply to built-in roads only, not {key}')
         return Road.from_yaml(path)
     raise RoadError(f'unknown road {key!r}: not a built-in ({", ".join(BUILTIN_ROADS)}) and no such file')
+
+
+def road_from_args(
+    road: str | Path,
+    road_id: Any = None,
+    lane: Any = None,
+    params: Mapping[str, Any] | list[str] | None = None,
+) -> Road:
+    """The road of command-line / node arguments (``--road``, ``--road-id``, ``--lane``, ``--road-param``).
+
+    ``road_id`` / ``lane`` given as None or ``''`` mean "not given" (ROS string parameters default to '').
+    Same errors as :func:`load_road`.
+    """
+    road_id = None if road_id is None or (isinstance(road_id, str) and not road_id.strip()) else road_id
+    lane = None if lane is None or (isinstance(lane, str) and not lane.strip()) else lane
+    return load_road(road, params, road_id=road_id, lane=lane)
