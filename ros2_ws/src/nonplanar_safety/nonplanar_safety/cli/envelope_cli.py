@@ -37,7 +37,7 @@ import numpy as np
 
 from ..limits import LimitsError, select_surface, stage_coefficients, steady_state_limit
 from ..planner import BrakingPlanner, PlannerInputError
-from ..road import RoadError, load_road
+from ..road import RoadError, road_from_args
 from ..stages import StageConfig, StageError
 from ..vehicle import VehicleParams, VehicleParamsError
 
@@ -54,7 +54,9 @@ class _UsageError(Exception):
 
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog=PROG, description='Safe-speed envelope and predictive braking profile.')
-    p.add_argument('--road', required=True, help='built-in road name or road YAML file')
+    p.add_argument('--road', required=True, help='built-in road name, road YAML file or OpenDRIVE .xodr file')
+    p.add_argument('--road-id', default=None, help="OpenDRIVE: road id or route '1,2,3'")
+    p.add_argument('--lane', default=None, help='OpenDRIVE: lane id whose centre is followed, e.g. -1')
     p.add_argument('--road-param', action='append', default=[], metavar='K=V', help='built-in road parameter')
     p.add_argument('--mu', type=float, default=None, help='road adherence (overrides the vehicle file)')
     p.add_argument('--vehicle', default=None, metavar='FILE', help='vehicle YAML (VehicleParams fields)')
@@ -100,7 +102,7 @@ def compute(args) -> dict:
     if args.ds <= 0.0:
         raise _UsageError(f'--ds must be > 0, got {args.ds}')
     vehicle = _vehicle(args)
-    road = load_road(args.road, args.road_param)
+    road = road_from_args(args.road, args.road_id, args.lane, args.road_param)
     surface = select_surface(road, args.road_model)
     s = np.arange(road.s_min, road.s_max + 1e-9, args.ds)
     y = np.asarray(road.lane_center_y(s), float) * np.ones_like(s)

@@ -17,13 +17,15 @@ from scipy.spatial.transform import Rotation
 
 from nonplanar_msgs_py import TOPICS, CodecError, DiagnosticEntry, OdometryState, RoadPatch
 
-from ..road import Localizer, OffRoadError, Road, RoadError, load_road, sample_patch
+from ..road import Localizer, OffRoadError, Road, RoadError, road_from_args, sample_patch
 from ..road.patch import PatchSamples
 from .common import ParameterSet, ParamSpec, diagnostics_publisher, publish_diagnostics, run_node
 
 PARAMS = (
     ParamSpec('road', 'uturn', 'Built-in road name (straight, flat_turn, banked_turn, crest, uturn) or road YAML path'),
     ParamSpec('road_params', '', "Road parameter overrides 'key=value' separated by spaces, e.g. 'radius=30'"),
+    ParamSpec('road_id', '', "OpenDRIVE (.xodr) road: road id, or a route of ids '1,2,3' ('' = not an .xodr)"),
+    ParamSpec('lane', '', "OpenDRIVE (.xodr) road: lane id whose centre is followed, e.g. '-1'"),
     ParamSpec('lookahead', 150.0, 'Patch length ahead of the vehicle [m]', lo=2.0, hi=2000.0),
     ParamSpec('lookbehind', 10.0, 'Patch start behind the vehicle [m] (so that the patch covers it)', lo=0.0, hi=100.0),
     ParamSpec('resolution_s', 1.0, 'Patch station spacing ds [m]', lo=0.05, hi=20.0),
@@ -51,7 +53,8 @@ class RoadMapConfig:
 
 
 def build_config(v: dict) -> RoadMapConfig:
-    road = load_road(v['road'], v['road_params'].split() if v['road_params'].strip() else None)
+    params = v['road_params'].split() if v['road_params'].strip() else None
+    road = road_from_args(v['road'], v['road_id'], v['lane'], params)
     return RoadMapConfig(
         road=road,
         lookahead=v['lookahead'],
