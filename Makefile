@@ -9,6 +9,8 @@ ifndef ROS_DOMAIN_ID
 ROS_DOMAIN_ID := $(shell echo $$(( ($$$$ % 90) + 5 )))
 endif
 export ROS_DOMAIN_ID
+# Large road patches need 16 MiB shared-memory segments (see the profile's comment).
+export FASTRTPS_DEFAULT_PROFILES_FILE ?= $(ROOT)/ros2_ws/src/nonplanar_msgs_py/config/fastdds_localhost.xml
 
 .PHONY: setup test lint pytest demo bench clean
 

@@ -8,6 +8,7 @@ x-node: &node
   environment:
     ROS_DOMAIN_ID: "42"
     ROS_AUTOMATIC_DISCOVERY_RANGE: SUBNET
+    FASTRTPS_DEFAULT_PROFILES_FILE: /opt/nonplanar_safety/ros2_ws/install/nonplanar_msgs_py/share/nonplanar_msgs_py/config/fastdds_network.xml
   networks: [ros]
 
 services:

@@ -10,6 +10,11 @@ import pytest
 
 # Tests never leave the loopback interface (see README, "Isolation").
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+# 16 MiB shared-memory segments for the large road patches (see the profile's comment).
+os.environ.setdefault(
+    'FASTRTPS_DEFAULT_PROFILES_FILE',
+    str(Path(__file__).resolve().parents[1] / 'ros2_ws/src/nonplanar_msgs_py/config/fastdds_localhost.xml'),
+)
 # Make tests/rostest_util.py importable from every test folder.
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 

@@ -105,3 +105,7 @@ def test_compose_runs_declared_executables_with_shipped_parameter_files_on_one_d
                 assert m, argv[i + 1]
                 assert (ROOT / 'ros2_ws' / 'src' / m.group(1) / m.group(2)).is_file(), argv[i + 1]
     assert len(domains) == 1
+    profiles = {svc['environment']['FASTRTPS_DEFAULT_PROFILES_FILE'] for svc in services.values()}
+    for profile in profiles:
+        m = re.fullmatch(r'.*/install/([^/]+)/share/\1/(config/.+)', profile)
+        assert m and (ROOT / 'ros2_ws' / 'src' / m.group(1) / m.group(2)).is_file(), profile

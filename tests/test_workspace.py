@@ -14,8 +14,16 @@ ROOT = Path(__file__).resolve().parents[1]
 SETUP = ROOT / 'ros2_ws' / 'install' / 'setup.bash'
 PACKAGES = ('nonplanar_msgs_py', 'nonplanar_safety', 'nonplanar_sim_bridge')
 EXECUTABLES = {
-    'nonplanar_safety': ('safety_node', 'road_map_node', 'ebd_node', 'nonplanar-road', 'nonplanar-envelope'),
-    'nonplanar_sim_bridge': ('sim_node', 'driver_node'),
+    'nonplanar_safety': (
+        'safety_node',
+        'road_map_node',
+        'ebd_node',
+        'recorder_node',
+        'nonplanar-road',
+        'nonplanar-envelope',
+        'nonplanar-record',
+    ),
+    'nonplanar_sim_bridge': ('sim_node', 'driver_node', 'nonplanar-launch'),
 }
 
 

@@ -24,7 +24,16 @@ from dataclasses import dataclass
 
 from .graph import NodeSpec, demo_graph
 
-__all__ = ['InProcessGraph', 'start_processes', 'stop_processes', 'ros_arg_value', 'main']
+__all__ = ['InProcessGraph', 'start_processes', 'stop_processes', 'ros_arg_value', 'use_localhost_dds', 'main']
+
+
+def use_localhost_dds() -> None:
+    """Loopback discovery and the project's Fast DDS profile (16 MiB SHM), unless the caller chose."""
+    from ament_index_python.packages import get_package_share_directory
+
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    profile = os.path.join(get_package_share_directory('nonplanar_msgs_py'), 'config', 'fastdds_localhost.xml')
+    os.environ.setdefault('FASTRTPS_DEFAULT_PROFILES_FILE', profile)
 
 
 def _share_config(spec: NodeSpec) -> str:
@@ -154,7 +163,7 @@ def main(argv=None) -> int:
     specs = demo_graph(args.road, args.road_params, not args.no_safety, args.road_model, args.speed, args.duration)
     if args.processes:  # the simulator process ends the run when its duration is reached
         specs = [s.with_parameters(exit_on_done=True) if s.name == 'sim_node' else s for s in specs]
-    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    use_localhost_dds()
     if args.processes:
         procs = start_processes(specs, args.namespace)
         try:

@@ -1,0 +1,38 @@
+<?xml version="1.0" encoding="UTF-8" ?>
+<!--
+  Fast DDS profile for nonplanar-safety graphs across containers or machines (docker/compose.yaml).
+  Select it with FASTRTPS_DEFAULT_PROFILES_FILE (make, the tests and nonplanar-launch do).
+  * Shared-memory segments of 16 MiB instead of 512 KiB: a road patch (0.3-0.7 MB) no longer
+    overflows the segment, which made Fast DDS drop the small messages queued behind it
+    (0.2-3 % of odom/imu lost at the demo rate, for every subscriber, not only the recorder).
+  * UDP on every interface, and a writer heartbeat of 50 ms instead of 3 s, so that a reliable
+    writer repairs a lost sample within one control period instead of seconds.
+-->
+<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <transport_descriptors>
+    <transport_descriptor>
+      <transport_id>shm_large</transport_id>
+      <type>SHM</type>
+      <segment_size>16777216</segment_size>
+      <port_queue_capacity>4096</port_queue_capacity>
+    </transport_descriptor>
+    <transport_descriptor>
+      <transport_id>udp_any</transport_id>
+      <type>UDPv4</type>
+    </transport_descriptor>
+  </transport_descriptors>
+  <participant profile_name="nonplanar_large_shm" is_default_profile="true">
+    <rtps>
+      <userTransports>
+        <transport_id>shm_large</transport_id>
+        <transport_id>udp_any</transport_id>
+      </userTransports>
+      <useBuiltinTransports>false</useBuiltinTransports>
+    </rtps>
+  </participant>
+  <data_writer profile_name="nonplanar_writer" is_default_profile="true">
+    <times>
+      <heartbeatPeriod><sec>0</sec><nanosec>50000000</nanosec></heartbeatPeriod>
+    </times>
+  </data_writer>
+</profiles>
