@@ -15,10 +15,14 @@ from nonplanar_msgs_py import (
     DiagnosticEntry,
     DiagnosticReport,
     ImuSample,
+    LossOfControlEntry,
+    LossOfControlReport,
     OdometryState,
     RoadPatch,
     SpeedProfile,
     SteeringCommand,
+    TireForces,
+    VehicleGroundTruth,
     WheelBrakeCommand,
     WheelGroundTruth,
 )
@@ -63,6 +67,27 @@ EXAMPLES = {
     'wheel_brake_command': WheelBrakeCommand(stamp_ns=47, torque=(100.0, 100.5, 50.25, 0.0)),
     'sim_wheels': WheelGroundTruth(
         stamp_ns=48, slip=RNG.normal(size=4), spin=RNG.normal(size=4), load=(4e3, 4e3, 3e3, 1.0)
+    ),
+    'sim_tire_forces': TireForces(
+        stamp_ns=50, fx=RNG.normal(size=4) * 1e3, fy=RNG.normal(size=4) * 1e3, fz=(4e3, 4.1e3, 3e3, 0.0)
+    ),
+    'sim_state': VehicleGroundTruth(
+        stamp_ns=51,
+        s=12.5,
+        y=-0.3,
+        theta_s=0.02,
+        sideslip=-0.01,
+        speed=19.5,
+        yaw_rate=0.4,
+        steer=0.05,
+        slip_angle=RNG.normal(size=4) * 0.05,
+    ),
+    'sim_events': LossOfControlReport(
+        stamp_ns=52,
+        events=(
+            LossOfControlEntry(1_234_000_000, 'sideslip', -0.2, ''),
+            LossOfControlEntry(2_000_000, 'wheel_lift', 12.5, 'fl'),
+        ),
     ),
     'diagnostics': DiagnosticReport(
         stamp_ns=49,
@@ -258,3 +283,28 @@ def test_imu_without_orientation_uses_the_documented_covariance_flag():
     msg = EXAMPLES['imu'].to_msg()
     assert msg.orientation_covariance[0] == -1.0
     assert ImuSample.from_msg(msg).orientation is None
+
+
+def test_simulator_ground_truth_codecs_reject_malformed_input():
+    with pytest.raises(CodecError, match=r'TireForces\.fz: normal loads must be >= 0'):
+        TireForces(1, (0, 0, 0, 0), (0, 0, 0, 0), (1.0, 1.0, -1.0, 1.0))
+    with pytest.raises(CodecError, match=r'TireForces\.fy: expected shape \(4,\)'):
+        TireForces(1, (0, 0, 0, 0), (0, 0, 0), (0, 0, 0, 0))
+    msg = EXAMPLES['sim_tire_forces'].to_msg()
+    msg.effort = msg.effort[:-1]
+    with pytest.raises(CodecError, match=r'TireForces\.effort: expected 12 values'):
+        TireForces.from_msg(msg)
+    msg = EXAMPLES['sim_state'].to_msg()
+    msg.position[2] = float('nan')
+    with pytest.raises(CodecError, match=r'VehicleGroundTruth\.theta_s: must be finite'):
+        VehicleGroundTruth.from_msg(msg)
+    with pytest.raises(CodecError, match=r'LossOfControlEntry\.kind'):
+        LossOfControlEntry(0, 'crash', 1.0)
+    msg = EXAMPLES['sim_events'].to_msg()
+    msg.status[0].name = 'safety_node: solver'
+    with pytest.raises(CodecError, match=r'LossOfControlReport\.status\.name'):
+        LossOfControlReport.from_msg(msg)
+    msg = EXAMPLES['sim_events'].to_msg()
+    msg.status[1].values[0].value = 'soon'
+    with pytest.raises(CodecError, match=r'LossOfControlReport\.status\.values'):
+        LossOfControlReport.from_msg(msg)

@@ -38,6 +38,13 @@ __all__ = [
     'BrakeCorrection',
     'WheelBrakeCommand',
     'WheelGroundTruth',
+    'TireForces',
+    'TIRE_FORCE_NAMES',
+    'VehicleGroundTruth',
+    'VEHICLE_TRUTH_NAMES',
+    'LossOfControlEntry',
+    'LossOfControlReport',
+    'LOSS_OF_CONTROL_KINDS',
     'SpeedProfile',
     'DiagnosticEntry',
     'DiagnosticReport',
@@ -595,6 +602,185 @@ class WheelGroundTruth(_Codec):
             spin=v['velocity'],
             load=v['effort'],
         )
+
+
+#: Joint names of :class:`TireForces`: force component, then wheel (fx_fl ... fz_rr).
+TIRE_FORCE_NAMES = tuple(f'{c}_{w}' for c in ('fx', 'fy', 'fz') for w in WHEEL_NAMES)
+
+
+@dataclass(frozen=True, eq=False)
+class TireForces(_Codec):
+    """Simulator truth: tire force per wheel in base_link [N], each (4,) in wheel order fl, fr, rl, rr.
+
+    fx, fy: force of the road on the tire along body x and y (steering already applied), fz: normal
+    load (>= 0). Encoded as JointState with names ``TIRE_FORCE_NAMES`` and effort = the 12 values.
+    """
+
+    stamp_ns: int
+    fx: np.ndarray
+    fy: np.ndarray
+    fz: np.ndarray
+    frame_id: str = BODY_FRAME
+
+    def __post_init__(self):
+        c = 'TireForces'
+        _set(self, stamp_ns=_check_stamp(c, self.stamp_ns), frame_id=_check_frame(c, 'frame_id', self.frame_id))
+        for name in ('fx', 'fy', 'fz'):
+            _set(self, **{name: _array(c, name, getattr(self, name), (4,))})
+        if np.any(self.fz < 0):
+            raise CodecError(f'{c}.fz: normal loads must be >= 0, got {self.fz.tolist()}')
+
+    def to_msg(self) -> JointState:
+        return _joint_state(
+            self.stamp_ns, self.frame_id, TIRE_FORCE_NAMES, effort=np.concatenate([self.fx, self.fy, self.fz])
+        )
+
+    @classmethod
+    def from_msg(cls, msg: JointState) -> TireForces:
+        e = _joint_arrays('TireForces', msg, TIRE_FORCE_NAMES, ('effort',))['effort']
+        return cls(
+            stamp_ns=stamp_from_msg(msg.header.stamp), frame_id=msg.header.frame_id, fx=e[0:4], fy=e[4:8], fz=e[8:12]
+        )
+
+
+#: Joint names of :class:`VehicleGroundTruth`, in order (position = value).
+VEHICLE_TRUTH_NAMES = (
+    's',
+    'y',
+    'theta_s',
+    'sideslip',
+    'speed',
+    'yaw_rate',
+    'steer',
+    'alpha_fl',
+    'alpha_fr',
+    'alpha_rl',
+    'alpha_rr',
+)
+
+
+@dataclass(frozen=True, eq=False)
+class VehicleGroundTruth(_Codec):
+    """Simulator truth of the vehicle state on the road.
+
+    s [m] station, y [m] lateral offset (left positive), theta_s [rad] heading relative to x_s; sideslip
+    [rad] = atan2(v_y, v_x) at the CoM; speed [m/s]; yaw_rate [rad/s] (body z); steer [rad] actual road-wheel
+    angle; slip_angle (4,) [rad] per wheel. JointState with names ``VEHICLE_TRUTH_NAMES``, position = values.
+    """
+
+    stamp_ns: int
+    s: float
+    y: float
+    theta_s: float
+    sideslip: float
+    speed: float
+    yaw_rate: float
+    steer: float
+    slip_angle: np.ndarray
+    frame_id: str = MAP_FRAME
+
+    _SCALARS = ('s', 'y', 'theta_s', 'sideslip', 'speed', 'yaw_rate', 'steer')
+
+    def __post_init__(self):
+        c = 'VehicleGroundTruth'
+        _set(self, stamp_ns=_check_stamp(c, self.stamp_ns), frame_id=_check_frame(c, 'frame_id', self.frame_id))
+        for name in self._SCALARS:
+            _set(self, **{name: _scalar(c, name, getattr(self, name), lo=0.0 if name == 'speed' else -math.inf)})
+        _set(self, slip_angle=_array(c, 'slip_angle', self.slip_angle, (4,)))
+
+    def to_msg(self) -> JointState:
+        values = [getattr(self, n) for n in self._SCALARS] + self.slip_angle.tolist()
+        return _joint_state(self.stamp_ns, self.frame_id, VEHICLE_TRUTH_NAMES, position=values)
+
+    @classmethod
+    def from_msg(cls, msg: JointState) -> VehicleGroundTruth:
+        p = _joint_arrays('VehicleGroundTruth', msg, VEHICLE_TRUTH_NAMES, ('position',))['position']
+        n = len(cls._SCALARS)
+        return cls(
+            stamp_ns=stamp_from_msg(msg.header.stamp),
+            frame_id=msg.header.frame_id,
+            **dict(zip(cls._SCALARS, p[:n], strict=True)),
+            slip_angle=p[n:],
+        )
+
+
+#: Loss-of-control kinds the simulator reports (same as nonplanar_sim_bridge.loc.LOC_KINDS).
+LOSS_OF_CONTROL_KINDS = ('lane_departure', 'sideslip', 'spin', 'wheel_lift')
+
+
+@dataclass(frozen=True)
+class LossOfControlEntry:
+    """One loss of control: sim time ``t_ns`` [ns] it happened, ``kind`` (LOSS_OF_CONTROL_KINDS), the offending
+    ``value`` (SI: m, rad, rad/s or N by kind) and ``detail`` (e.g. the wheel name)."""
+
+    t_ns: int
+    kind: str
+    value: float
+    detail: str = ''
+
+    def __post_init__(self):
+        c = 'LossOfControlEntry'
+        _set(self, t_ns=_check_stamp(c, self.t_ns), value=_scalar(c, 'value', self.value))
+        if self.kind not in LOSS_OF_CONTROL_KINDS:
+            raise CodecError(f'{c}.kind: must be one of {LOSS_OF_CONTROL_KINDS}, got {self.kind!r}')
+        if not isinstance(self.detail, str):
+            raise CodecError(f'{c}.detail: must be a string, got {self.detail!r}')
+
+
+_LOC_STATUS_PREFIX = 'loss_of_control: '
+
+
+@dataclass(frozen=True)
+class LossOfControlReport:
+    """All loss-of-control events of a run so far (latched on ``sim/events``), as a DiagnosticArray.
+
+    One ERROR status per event, named ``'loss_of_control: <kind>'``, hardware_id ``'sim'``, values
+    ``t_ns``, ``value``, ``detail``; an empty array means no loss of control yet.
+    """
+
+    stamp_ns: int
+    events: tuple[LossOfControlEntry, ...] = ()
+
+    def __post_init__(self):
+        c = 'LossOfControlReport'
+        _set(self, stamp_ns=_check_stamp(c, self.stamp_ns), events=tuple(self.events))
+        for e in self.events:
+            if not isinstance(e, LossOfControlEntry):
+                raise CodecError(f'{c}.events: expected LossOfControlEntry items, got {type(e).__name__}')
+
+    def to_msg(self) -> DiagnosticArray:
+        msg = DiagnosticArray()
+        msg.header.stamp = stamp_to_msg(self.stamp_ns)
+        msg.status = [
+            DiagnosticStatus(
+                level=DiagnosticStatus.ERROR,
+                name=_LOC_STATUS_PREFIX + e.kind,
+                message=f'{e.kind} at t = {e.t_ns * 1e-9:.3f} s',
+                hardware_id='sim',
+                values=[
+                    KeyValue(key='t_ns', value=str(e.t_ns)),
+                    KeyValue(key='value', value=repr(float(e.value))),
+                    KeyValue(key='detail', value=e.detail),
+                ],
+            )
+            for e in self.events
+        ]
+        return msg
+
+    @classmethod
+    def from_msg(cls, msg: DiagnosticArray) -> LossOfControlReport:
+        c = 'LossOfControlReport'
+        events = []
+        for st in msg.status:
+            if not st.name.startswith(_LOC_STATUS_PREFIX):
+                raise CodecError(f'{c}.status.name: expected {_LOC_STATUS_PREFIX!r}<kind>, got {st.name!r}')
+            kv = {k.key: k.value for k in st.values}
+            try:
+                t_ns, value = int(kv['t_ns']), float(kv['value'])
+            except (KeyError, ValueError):
+                raise CodecError(f'{c}.status.values: need integer t_ns and numeric value, got {kv}') from None
+            events.append(LossOfControlEntry(t_ns, st.name[len(_LOC_STATUS_PREFIX) :], value, kv.get('detail', '')))
+        return cls(stamp_ns=stamp_from_msg(msg.header.stamp), events=tuple(events))
 
 
 # ----------------------------------------------------------------------------- speed profile

@@ -55,10 +55,11 @@ LATCHED_QOS = QoSProfile(
     durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
 
-#: /clock as rclpy's time source subscribes to it.
+#: /clock: reliable; the publisher keeps 10 samples so a lost one is repaired (rclpy's time source
+#: subscribes with depth 1 and only the newest matters to it, but a recorder wants every one).
 CLOCK_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
-    depth=1,
+    depth=10,
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.VOLATILE,
 )
@@ -175,6 +176,36 @@ TOPICS: dict[str, TopicSpec] = {
             '1, rad/s, N',
             "Simulator ground truth per wheel: names ['fl', 'fr', 'rl', 'rr'], position = longitudinal slip, "
             'velocity = wheel spin rate, effort = normal load (codec WheelGroundTruth).',
+        ),
+        TopicSpec(
+            'sim_tire_forces',
+            'sim/tire_forces',
+            JointState,
+            STREAM_QOS,
+            BODY_FRAME,
+            'N',
+            "Simulator ground truth: tire force per wheel in base_link, names ['fx_fl', ..., 'fx_rr', 'fy_fl', ..., "
+            "'fz_rr'], effort [N] (fz = normal load) (codec TireForces).",
+        ),
+        TopicSpec(
+            'sim_state',
+            'sim/state',
+            JointState,
+            STREAM_QOS,
+            MAP_FRAME,
+            'm, rad, m/s, rad/s',
+            "Simulator ground truth on the road: names ['s', 'y', 'theta_s', 'sideslip', 'speed', 'yaw_rate', 'steer', "
+            "'alpha_fl', ..., 'alpha_rr'], position = value (codec VehicleGroundTruth).",
+        ),
+        TopicSpec(
+            'sim_events',
+            'sim/events',
+            DiagnosticArray,
+            LATCHED_QOS,
+            '',
+            's, SI by kind',
+            'Simulator loss-of-control events so far (lane_departure, sideslip, spin, wheel_lift), each with its sim '
+            'time; re-published (latched) when one is added (codec LossOfControlReport).',
         ),
         TopicSpec(
             'diagnostics',

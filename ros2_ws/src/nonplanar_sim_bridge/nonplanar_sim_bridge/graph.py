@@ -74,11 +74,13 @@ def demo_graph(
     speed: float = 20.0,
     duration: float = 12.0,
     driver: dict[str, Any] | None = None,
+    overrides: dict[str, dict[str, Any]] | None = None,
 ) -> list[NodeSpec]:
     """The closed-loop graph of the demo: simulator in lockstep, driver, road map, EBD, safety (optional).
 
     All nodes get the same road. The simulator waits each period for the driver's steering and the
-    EBD's brake command, so runs are deterministic and run faster than real time.
+    EBD's brake command, so runs are deterministic and run faster than real time. ``overrides`` maps
+    node names (``sim_node``, ``road_map_node``, ...) to extra parameter values.
     """
     same_road = {'road': road, 'road_params': road_params}
     nodes = [
@@ -97,4 +99,8 @@ def demo_graph(
             GRAPH_NODES['road_map'].with_parameters(**same_road),
             GRAPH_NODES['safety'].with_parameters(road_model=road_model),
         ]
-    return nodes
+    extra = overrides or {}
+    unknown = set(extra) - {n.name for n in nodes}
+    if unknown:
+        raise ValueError(f'overrides for nodes not in the graph: {sorted(unknown)}')
+    return [n.with_parameters(**extra.get(n.name, {})) for n in nodes]

@@ -14,7 +14,9 @@ Safe behaviour with stale or invalid inputs (README, "Faults and behaviour"):
 * IMU invalid: the sample is dropped (no command from it), ERROR diagnostic; IMU stale: a
   watchdog timer publishes commands split over the *static* loads (no load-transfer estimate)
   and an ERROR diagnostic, so the brakes never hold an old command;
-* odometry missing or stale: speed taken as 0 (no aero correction of the estimate), WARN.
+* odometry missing or stale: speed taken as 0 (no aero correction of the estimate), WARN;
+* IMU time going backwards, a duplicate stamp or a gap > ``ebd.max_sample_gap``: the gyro-derivative
+  filter restarts (that sample's loads without the angular-acceleration term), WARN diagnostic.
 """
 
 from __future__ import annotations
@@ -176,13 +178,16 @@ class EbdNode(Node):
         cmd = WheelBrakeCommand(stamp_ns=stamp_ns, torque=np.maximum(out.allocation.torques, 0.0))
         self.last_command = cmd
         self._cmd_pub.publish(cmd.to_msg())
+        alloc, est = out.allocation, out.estimate
+        if est.filter_reset and est.filter_reset != 'first sample':
+            # e.g. time went backwards (bag loop, sim reset) or an IMU gap: this sample has no gyro derivative.
+            problems.append(f'IMU derivative filter reset ({est.filter_reset})')
         level = DiagnosticEntry.OK
         if problems:
             level = DiagnosticEntry.WARN
         if static:
             level = DiagnosticEntry.ERROR
             problems = [problem + ' -> static-load split', *problems]
-        alloc, est = out.allocation, out.estimate
         if alloc.status.name != 'OPTIMAL':
             level = DiagnosticEntry.ERROR
             problems.append(f'OSQP {alloc.solver_status}: fallback split')
@@ -195,6 +200,12 @@ class EbdNode(Node):
             ('wheel_lift', str(bool(est.wheel_lift))),
             ('solver_status', alloc.solver_status),
             ('solve_ms', f'{alloc.solve_time * 1e3:.3f}'),
+            # What this cycle used, exactly, so that nonplanar-replay --check can recompute it.
+            ('source', 'static' if static else 'imu'),
+            ('imu_stamp_ns', str(stamp_ns)),
+            ('target_N', repr(float(target))),
+            ('speed_mps', repr(float(speed))),
+            ('lateral_speed_mps', repr(float(lateral))),
         ]
         message = '; '.join(problems) or ('saturated: best achievable force' if alloc.saturated else 'ok')
         if alloc.saturated and level == DiagnosticEntry.OK:

@@ -4,7 +4,9 @@ Subscribes ``odom`` to know where "ahead" is (warm-started localization on the s
 Publishes ``road/patch`` (RoadPatch codec) at ``rate_hz`` and ``road/map`` (the whole road,
 transient-local) once. Before the first odometry, and while odometry is stale or off the
 road, the patch starts at the last known station (the road start at first) and a WARN
-diagnostic says why.
+diagnostic says why. Invalid odometry (NaN/Inf, non-unit quaternion) is ignored (WARN); odometry
+stamped in the future by more than ``odom_timeout`` (time went backwards: bag loop, sim reset) is
+discarded (WARN) until fresh odometry arrives.
 """
 
 from __future__ import annotations
@@ -147,8 +149,16 @@ class RoadMapNode(Node):
     def _publish_patch(self) -> None:
         cfg, now = self.cfg, self._now_ns()
         problem = self._odom_problem
-        if not problem and self._odom_stamp_ns is not None and (now - self._odom_stamp_ns) * 1e-9 > cfg.odom_timeout:
-            problem = f'odometry stale ({(now - self._odom_stamp_ns) * 1e-9:.2f} s > {cfg.odom_timeout} s)'
+        age = None if self._odom_stamp_ns is None else (now - self._odom_stamp_ns) * 1e-9
+        if not problem and age is not None and age < -cfg.odom_timeout:
+            # Time went backwards (bag loop, sim reset): an odometry stamp from the future would never go stale.
+            self._odom_stamp_ns = None
+            self._localizer.reset()
+            problem = self._odom_problem = (
+                f'odometry stamped {-age:.2f} s in the future (time went backwards): odometry reset'
+            )
+        elif not problem and age is not None and age > cfg.odom_timeout:
+            problem = f'odometry stale ({age:.2f} s > {cfg.odom_timeout} s)'
         start = float(np.clip(self._s - cfg.lookbehind, cfg.road.s_min, cfg.road.s_max - 2 * cfg.ds))
         try:
             samples = sample_patch(cfg.road, start, cfg.lookahead + cfg.lookbehind, cfg.ds, cfg.half_width, cfg.dy)

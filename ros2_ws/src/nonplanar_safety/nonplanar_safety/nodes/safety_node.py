@@ -17,12 +17,16 @@ Safe behaviour (documented in README, "Faults and behaviour"):
 * IMU missing or stale: planning continues (the planner needs pose and speed only); ERROR
   diagnostic, because the EBD downstream depends on it;
 * infeasible start: the planner's best achievable braking (soft fallback), WARN diagnostic;
-* solver failure or time limit: the planner's maximum-braking fallback, ERROR diagnostic;
+* solver failure or time limit: the planner's maximum-braking fallback, ERROR diagnostic; the
+  planner raising an exception: zero correction and ERROR diagnostic (the node keeps running);
+* heading more than 90 degrees from the road direction (odometry heading flip, wrong way): the
+  lane-following plan does not apply -> zero correction and an ERROR diagnostic;
 * time going backwards: inputs stamped in the future are discarded (reset), then as above.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -54,6 +58,10 @@ from .common import (
     vehicle_param_specs,
 )
 from .road_map_node import codec_to_samples
+
+#: Largest |theta_s| [rad] (heading relative to the road direction x_s) for which the lane-following plan
+#: applies; beyond it the vehicle faces against the lane (odometry heading flip, wrong-way driving).
+MAX_HEADING = 0.5 * math.pi
 
 NODE_PARAMS = (
     ParamSpec('rate_hz', 20.0, 'Planning rate [Hz] (node clock: sim time works)', lo=0.5, hi=500.0),
@@ -204,12 +212,29 @@ class SafetyNode(LifecycleNode):
         _, surface, localizer = self.inputs['patch'].value
         try:
             pose = localizer.update(odom.position, Rotation.from_quat(odom.orientation).as_matrix())
+            if abs(pose.theta_s) > MAX_HEADING:
+                raise RoadError(
+                    f'heading {pose.theta_s:+.2f} rad from the road direction (|theta_s| > pi/2: driving against '
+                    'the lane); the lane-following plan does not apply'
+                )
             v0 = float(np.hypot(odom.linear_velocity[0], odom.linear_velocity[1]))
             result = self.planner.plan(surface, pose.s, pose.y, pose.theta_s, v0, B)
         except (RoadError, ValueError) as exc:
             self._publish_correction(now, 0.0, B)
             entries.append(
                 DiagnosticEntry('safety_node: planner', DiagnosticEntry.ERROR, f'no plan: {exc}; zero correction')
+            )
+            self._publish_diag(now, entries)
+            return
+        except Exception as exc:  # a solver crash must not stop the node: fail-safe zero correction, ERROR
+            self.get_logger().error(f'planner raised {type(exc).__name__}: {exc}')
+            self._publish_correction(now, 0.0, B)
+            entries.append(
+                DiagnosticEntry(
+                    'safety_node: planner',
+                    DiagnosticEntry.ERROR,
+                    f'no plan: planner raised {type(exc).__name__}: {exc}; zero correction',
+                )
             )
             self._publish_diag(now, entries)
             return
@@ -237,6 +262,11 @@ class SafetyNode(LifecycleNode):
                     ('correction_N', f'{result.correction:.1f}'),
                     ('s_m', f'{pose.s:.2f}'),
                     ('v_mps', f'{v0:.2f}'),
+                    # What this cycle used, exactly, so that nonplanar-replay --check can recompute it.
+                    ('road_model', self.cfg.road_model),
+                    ('odom_stamp_ns', str(odom.stamp_ns)),
+                    ('patch_stamp_ns', str(self.inputs['patch'].stamp_ns)),
+                    ('b_nominal_N', repr(float(B))),
                 ),
             )
         )

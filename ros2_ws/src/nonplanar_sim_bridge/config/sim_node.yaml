@@ -1,0 +1,30 @@
+# sim_node parameters (declared with descriptors in nonplanar_sim_bridge/nodes/sim_node.py).
+# The vehicle, tire, suspension, brake and loss-of-control parameters come from sim_config
+# ('' = this package's config/sim.yaml). sim_node is the time source: it runs on the system
+# clock (never set use_sim_time) and stamps everything with the simulation time.
+/**/sim_node:
+  ros__parameters:
+    road: uturn                  # built-in name or road YAML path; the driver/safety nodes must use the same
+    road_params: ''              # e.g. 'radius=30 cross_slope=-0.2'
+    sim_config: ''
+    mu: 1.0
+    initial_speed: 20.0          # [m/s]
+    initial_s: 0.0               # [m]
+    initial_y: 0.0               # [m]
+    mode: lockstep               # realtime | lockstep
+    dt: 0.001                    # [s] physics step (1 kHz)
+    publish_rate_hz: 100.0       # odom/imu/ground truth/clock; its period is the lockstep control period
+    publish_clock: true
+    imu_accel_noise_std: 0.0     # [m/s^2]
+    imu_gyro_noise_std: 0.0      # [rad/s]
+    imu_accel_bias: [0.0, 0.0, 0.0]
+    imu_gyro_bias: [0.0, 0.0, 0.0]
+    imu_seed: 0
+    lockstep_timeout: 0.5        # [s wall] advance anyway (WARN) after this long without an answer
+    lockstep_wait_for_brake: false   # true when an ebd_node answers every period
+    lockstep_startup_timeout: 10.0   # [s wall] wait for the driver before the first step
+    lockstep_start_subscribers: 1    # ... and for this many odom subscribers (driver, safety, recorder)
+    brake_command_timeout: 0.1   # [s sim] EBD command / pedal older than this is not used
+    duration: 0.0                # [s sim] 0 = forever
+    exit_on_done: false
+    diagnostics_period: 1.0      # [s sim]

@@ -1,0 +1,298 @@
+"""make demo: the paper's cases on the 30 % off-camber U-turn, as a ROS graph, recorded to MCAP.
+
+Each case runs the closed-loop graph of :func:`.graph.demo_graph` (sim_node in lockstep, driver_node,
+ebd_node, and with the safety system road_map_node + safety_node) in one process on one executor,
+with an in-process :class:`~nonplanar_safety.recording.recorder.Recorder` writing every topic to
+``out/demo/<case>.mcap``. The summary is computed from the recorded bag (the bag is the record):
+
+1. ``delayed_driver``: no safety system; the driver brakes (full emergency braking, 8 m/s^2 demand,
+   slip-controlled) after a 2.5 s delay: the perception-reaction time that road design uses
+   (AASHTO's stopping-sight-distance value), not a value chosen to make the case fail or pass;
+2. ``safety_nonplanar``: safety system with the nonplanar road model, no driver braking;
+3. ``safety_planar``: the same with the planar road model (the paper's comparison);
+4. ``delay_sweep_<d>s``: no safety system, the same driver with delays 0 to 2.5 s, showing from
+   which delay the unassisted driver loses control.
+
+Writes ``out/demo/summary.json``, ``out/demo/trajectories.png`` and prints a table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .graph import demo_graph
+from .launcher import InProcessGraph, use_localhost_dds
+
+__all__ = ['DemoCase', 'CASES', 'SWEEP_DELAYS', 'run_demo_case', 'summarize_bag', 'main']
+
+#: The driver's emergency brake demand [m/s^2] and the reaction time of case 1 [s].
+BRAKE_DECEL = 8.0
+DELAYED_DRIVER_DELAY = 2.5
+SWEEP_DELAYS = (0.0, 0.5, 1.0, 1.5, 2.0, 2.5)
+
+
+@dataclass(frozen=True)
+class DemoCase:
+    name: str
+    title: str
+    safety: bool
+    road_model: str = 'nonplanar'
+    driver: dict = field(default_factory=dict)
+
+
+def _braking_driver(delay: float) -> dict:
+    return {'brake_profile': 'impulsive', 'brake_decel': BRAKE_DECEL, 'brake_delay': delay, 'brake_duration': 0.0}
+
+
+CASES = (
+    DemoCase(
+        'delayed_driver',
+        f'no safety system, driver brakes after {DELAYED_DRIVER_DELAY} s',
+        False,
+        driver=_braking_driver(DELAYED_DRIVER_DELAY),
+    ),
+    DemoCase('safety_nonplanar', 'safety system, nonplanar model, no driver braking', True),
+    DemoCase('safety_planar', 'safety system, planar model, no driver braking', True, road_model='planar'),
+)
+
+
+def sweep_cases(delays=SWEEP_DELAYS) -> tuple[DemoCase, ...]:
+    return tuple(
+        DemoCase(
+            f'delay_sweep_{d:.1f}s',
+            f'no safety system, driver brakes after {d:.1f} s',
+            False,
+            driver=_braking_driver(d),
+        )
+        for d in delays
+    )
+
+
+def run_demo_case(
+    case: DemoCase,
+    out_dir: Path,
+    road: str = 'uturn',
+    speed: float = 20.0,
+    duration: float = 12.0,
+    timeout_s: float = 600.0,
+    progress=None,
+    overrides: dict | None = None,
+    topics=None,
+    compression: str = 'none',
+) -> Path:
+    """Run one case as an in-process graph with a recorder; returns the bag path.
+
+    ``overrides``: per-node parameter overrides (see :func:`.graph.demo_graph`); ``topics``: contract keys
+    to record (default all); ``compression``: 'none' or 'zstd'.
+    """
+    import rclpy
+    from rclpy.parameter import Parameter
+
+    from nonplanar_safety.recording.recorder import Recorder
+
+    specs = demo_graph(
+        road=road,
+        safety=case.safety,
+        road_model=case.road_model,
+        speed=speed,
+        duration=duration,
+        driver=case.driver,
+        overrides=overrides,
+    )
+    bag = out_dir / f'{case.name}.mcap'
+    bag.unlink(missing_ok=True)
+    with InProcessGraph(specs) as graph:
+        rec_node = rclpy.create_node(
+            'recorder',
+            namespace=graph.namespace,
+            context=graph.context,
+            parameter_overrides=[Parameter('use_sim_time', value=True)],
+        )
+        recorder = Recorder(str(bag), node=rec_node, topics=topics, compression=compression)
+        graph.add_node(rec_node)
+        sim = graph.nodes['sim_node']
+
+        # Stop 1 s of sim time after the first loss of control: what follows is the crash, not the case.
+        def finished():
+            if sim.status in ('done', 'diverged'):
+                return True
+            events = sim.sim.events
+            return bool(events) and sim.t_ns * 1e-9 - min(e.t for e in events) > 1.0
+
+        last = [time.monotonic()]
+
+        def done():
+            if progress is not None and time.monotonic() - last[0] > 1.0:
+                last[0] = time.monotonic()
+                progress(sim.t_ns * 1e-9)
+            return finished()
+
+        ok = graph.spin_until(done, timeout_s=timeout_s)
+        graph.executor.remove_node(rec_node)
+        recorder.close()
+        graph.nodes.pop('recorder', None)
+        rec_node.destroy_node()
+        if not ok:
+            raise TimeoutError(f'{case.name}: not finished after {timeout_s} s of wall time')
+    return bag
+
+
+def summarize_bag(bag: Path, namespace: str = '/ego') -> dict:
+    """The demo's per-case figures, from the recorded topics."""
+    from nonplanar_msgs_py import BrakeCorrection, LossOfControlReport, VehicleGroundTruth, WheelGroundTruth
+    from nonplanar_safety.recording.bag import read_contract
+
+    data = read_contract(
+        bag,
+        {
+            'sim_state': VehicleGroundTruth,
+            'sim_wheels': WheelGroundTruth,
+            'sim_events': LossOfControlReport,
+            'brake_correction': BrakeCorrection,
+        },
+        namespace=namespace,
+    )
+    states = [v for _, v in data['sim_state']]
+    if not states:
+        raise RuntimeError(f'{bag}: no sim/state recorded')
+    events = data['sim_events'][-1][1].events if data['sim_events'] else ()
+    first = min(events, key=lambda e: e.t_ns) if events else None
+    corrections = [v.f1_minus_b for _, v in data['brake_correction']]
+    return {
+        'loss_of_control': first is not None,
+        'loss_of_control_time_s': None if first is None else round(first.t_ns * 1e-9, 3),
+        'loss_of_control_kind': None if first is None else first.kind,
+        'events': [{'t_s': round(e.t_ns * 1e-9, 3), 'kind': e.kind, 'detail': e.detail} for e in events],
+        'max_abs_lateral_offset_m': round(max(abs(s.y) for s in states), 3),
+        'max_abs_sideslip_deg': round(math.degrees(max(abs(s.sideslip) for s in states)), 2),
+        'min_wheel_load_N': round(float(min(w.load.min() for _, w in data['sim_wheels'])), 1),
+        'min_speed_mps': round(min(s.speed for s in states), 2),
+        'max_intervention_N': round(max([0.0] + [-c for c in corrections]), 1),
+        'final_s_m': round(states[-1].s, 1),
+        'sim_time_s': round(states[-1].stamp_ns * 1e-9, 2),
+    }
+
+
+def _trajectory(bag: Path, namespace: str = '/ego'):
+    from nonplanar_msgs_py import OdometryState
+    from nonplanar_safety.recording.bag import read_contract
+
+    odom = [v for _, v in read_contract(bag, {'odom': OdometryState}, namespace=namespace)['odom']]
+    xy = np.array([o.position[:2] for o in odom])
+    v = np.array([math.hypot(*o.linear_velocity[:2]) for o in odom])
+    return xy, v
+
+
+def plot_trajectories(out: Path, road_name: str, runs: list[tuple[DemoCase, Path, dict]]) -> None:
+    """Top view of the road with lane edges and each run's trajectory coloured by speed (cf. the paper's Fig. 3)."""
+    import matplotlib
+
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    from matplotlib.collections import LineCollection
+
+    from nonplanar_safety.road import load_road
+
+    road = load_road(road_name)
+    s = np.linspace(road.s_min, road.s_max, 600)
+    right, left = road.lane_edges(s)
+    edges = [road.position(s, np.broadcast_to(e, s.shape))[:, :2] for e in (right, left)]
+    main = [r for r in runs if not r[0].name.startswith('delay_sweep')]
+    sweep = [r for r in runs if r[0].name.startswith('delay_sweep')]
+    panels = [*[[r] for r in main], sweep] if sweep else [[r] for r in main]
+    fig, axes = plt.subplots(1, len(panels), figsize=(5 * len(panels), 5.2), squeeze=False, layout='constrained')
+    norm = plt.Normalize(0.0, 22.0)
+    for ax, group in zip(axes[0], panels, strict=True):
+        for e in edges:
+            ax.plot(e[:, 0], e[:, 1], color='0.3', lw=1.0)
+        for _case, bag, summary in group:
+            xy, v = _trajectory(bag)
+            seg = np.stack([xy[:-1], xy[1:]], axis=1)
+            lc = LineCollection(seg, cmap='viridis', norm=norm, lw=2.0)
+            lc.set_array(v[:-1])
+            ax.add_collection(lc)
+            if summary['loss_of_control']:
+                ax.plot(*xy[-1], 'rx', ms=8)
+        title = group[0][0].title if len(group) == 1 else 'unassisted driver, delay sweep'
+        verdict = '' if len(group) > 1 else (' - LOSS OF CONTROL' if group[0][2]['loss_of_control'] else ' - in lane')
+        ax.set_title(title + verdict, fontsize=9)
+        ax.set_aspect('equal')
+        ax.set_xlabel('x [m]')
+        ax.set_ylabel('y [m]')
+        ax.autoscale_view()
+    fig.colorbar(plt.cm.ScalarMappable(norm=norm, cmap='viridis'), ax=axes[0].tolist(), label='speed [m/s]')
+    fig.suptitle(f'{road_name}: trajectories from the bottom left, coloured by speed (x: loss of control)')
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description="Run the paper's cases as a recorded ROS graph.")
+    parser.add_argument('--out', default='out/demo', help='output folder')
+    parser.add_argument('--road', default='uturn')
+    parser.add_argument('--speed', type=float, default=20.0)
+    parser.add_argument('--duration', type=float, default=12.0, help='simulated seconds per case')
+    parser.add_argument('--cases', nargs='*', default=None, help='run only these case names')
+    parser.add_argument('--no-sweep', action='store_true')
+    args = parser.parse_args(argv)
+    use_localhost_dds()
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    cases = CASES + (() if args.no_sweep else sweep_cases())
+    if args.cases:
+        cases = tuple(c for c in cases if c.name in args.cases)
+    runs, summary = [], {}
+    t0 = time.monotonic()
+    for i, case in enumerate(cases, 1):
+        print(f'[{i}/{len(cases)}] {case.name}: {case.title}', flush=True)
+        started = time.monotonic()
+        bag = run_demo_case(
+            case,
+            out,
+            args.road,
+            args.speed,
+            args.duration,
+            progress=lambda t: print(f'    sim time {t:5.1f} s', flush=True),
+        )
+        result = summarize_bag(bag)
+        result['wall_time_s'] = round(time.monotonic() - started, 1)
+        result['bag'] = str(bag)
+        summary[case.name] = result
+        runs.append((case, bag, result))
+        verdict = f'LOSS OF CONTROL ({result["loss_of_control_kind"]})' if result['loss_of_control'] else 'kept control'
+        print(f'    -> {verdict}, {result["wall_time_s"]} s wall', flush=True)
+    (out / 'summary.json').write_text(json.dumps(summary, indent=2))
+    plot_trajectories(out / 'trajectories.png', args.road, runs)
+    columns = ('case', 'loss of control', 'max|y| m', 'max|beta| deg', 'min load N', 'min v m/s', 'max corr N')
+    widths = (24, 22, 9, 13, 10, 9, 10)
+    header = ' '.join(
+        f'{c:<{w}s}' if i == 0 else f'{c:>{w}s}' for i, (c, w) in enumerate(zip(columns, widths, strict=True))
+    )
+    print('\n' + header)
+    for name, r in summary.items():
+        loc = f'{r["loss_of_control_kind"]} @ {r["loss_of_control_time_s"]:.2f} s' if r['loss_of_control'] else 'no'
+        print(
+            f'{name:24s} {loc:>22s} {r["max_abs_lateral_offset_m"]:9.2f} {r["max_abs_sideslip_deg"]:13.1f} '
+            f'{r["min_wheel_load_N"]:10.0f} {r["min_speed_mps"]:9.2f} {r["max_intervention_N"]:10.0f}'
+        )
+    lost = [d for d in SWEEP_DELAYS if summary.get(f'delay_sweep_{d:.1f}s', {}).get('loss_of_control')]
+    if any(n.startswith('delay_sweep') for n in summary):
+        print(
+            f'\nunassisted driver loses control from a delay of {min(lost):.1f} s'
+            if lost
+            else '\nunassisted driver kept control at every delay of the sweep'
+        )
+    print(f'\nwrote {out}/summary.json, {out}/trajectories.png and one .mcap per case ({time.monotonic() - t0:.0f} s)')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,586 @@
+"""sim_node: the vehicle simulator as a ROS node, and the time source of the graph.
+
+Publishes (contract topics): ``odom`` (pose of the CoM in map, twist in base_link), ``imu`` (proper
+acceleration and gyro in base_link, plus configurable Gaussian noise and constant bias, seeded: runs
+repeat exactly), ``/clock`` (the simulation time), and ground truth for evaluation: ``sim/wheels``
+(slip, spin, load), ``sim/tire_forces``, ``sim/state`` (s, y, theta_s, sideslip, ... on the road) and
+``sim/events`` (latched: every loss of control so far with its sim time). All stamps are sim time.
+The node itself runs on the system clock (``use_sim_time`` must stay false: it *is* the time source).
+
+Subscribes ``driver/steering``, ``driver/brake_pedal`` and ``ebd/brake_command``. Brake torque per wheel:
+the EBD's command while it is fresh (age <= ``brake_command_timeout`` in sim time); otherwise (no EBD
+running, or it stopped) the pedal force split by static load (:func:`brake_torques_from_force`), so the
+simulator runs without the EBD; with neither, no braking. Steering holds the last valid command (0
+before the first). There is no drive-torque input: the car coasts (drag and rolling slow it).
+
+Modes:
+* ``realtime``: a wall-rate timer advances sim time at the real-time rate, one output period per tick
+  (catching up at most ``MAX_CATCH_UP`` periods; if it falls further behind it re-bases and reports WARN).
+* ``lockstep``: publish the outputs for sim time t, wait until a steering command (and, with
+  ``lockstep_wait_for_brake``, a brake command) stamped >= t has arrived, then advance the physics by
+  one output period (1 / publish_rate_hz, e.g. 10 steps of 1 ms). If the answer does not come within
+  ``lockstep_timeout`` (wall) it advances anyway with a WARN diagnostic: it never hangs. Before the first
+  step it waits (at most ``lockstep_startup_timeout``) until a steering publisher is matched, so a run
+  does not start before its driver exists (and ``lockstep_start_subscribers`` odom subscribers: e.g. a
+  recorder). With an EBD in the loop set ``lockstep_wait_for_brake``: otherwise a period may start with
+  the EBD's previous command, depending on arrival order. Given the same inputs the run is deterministic.
+
+Fail-safe: invalid input messages (NaN, wrong sizes, names) are rejected by the codecs, never reach the
+physics, and give a WARN diagnostic; if the physics diverges (``SimDivergedError``) the node stops
+stepping, reports ERROR and stays alive (its outputs stop, which every consumer detects as stale).
+With ``duration`` > 0 it stops stepping at that sim time, re-publishes ``sim/events`` (latched, stamped
+with the final time) and exits if ``exit_on_done``.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from rclpy.duration import Duration
+from rclpy.exceptions import InvalidParameterValueException
+from rclpy.node import Node
+
+from nonplanar_msgs_py import (
+    TOPICS,
+    BrakePedal,
+    ClockTime,
+    DiagnosticEntry,
+    ImuSample,
+    LossOfControlEntry,
+    LossOfControlReport,
+    OdometryState,
+    SteeringCommand,
+    TireForces,
+    VehicleGroundTruth,
+    WheelBrakeCommand,
+    WheelGroundTruth,
+)
+from nonplanar_safety.nodes.common import (
+    InputMonitor,
+    ParameterSet,
+    ParamSpec,
+    diagnostics_publisher,
+    publish_diagnostics,
+    run_node,
+)
+from nonplanar_safety.road import Road, load_road
+from nonplanar_safety.vehicle import VehicleParams
+
+from ..driver import brake_torques_from_force
+from ..loc import LocParams
+from ..model import Inputs, SimError, Simulator, State
+from ..params import SimParams
+from ..scenario import load_config
+
+MODES = ('realtime', 'lockstep')
+#: realtime mode: largest number of output periods one timer tick may catch up.
+MAX_CATCH_UP = 5
+_NS = 1_000_000_000
+
+PARAMS = (
+    ParamSpec(
+        'road',
+        'uturn',
+        'Built-in road name (straight, flat_turn, banked_turn, crest, uturn) or road YAML path',
+        read_only=True,
+    ),
+    ParamSpec('road_params', '', "Road parameter overrides 'key=value' separated by spaces", read_only=True),
+    ParamSpec(
+        'sim_config',
+        '',
+        "Simulator YAML (vehicle, sim, tire, loc sections); '' = the package's config/sim.yaml",
+        read_only=True,
+    ),
+    ParamSpec('mu', 1.0, 'Road adherence (overrides vehicle.mu of sim_config) [1]', 0.01, 3.0, read_only=True),
+    ParamSpec(
+        'initial_speed', 20.0, 'Initial speed along body x, wheels free rolling [m/s]', 0.0, 100.0, read_only=True
+    ),
+    ParamSpec('initial_s', 0.0, 'Initial station on the road [m]', 0.0, None, read_only=True),
+    ParamSpec('initial_y', 0.0, 'Initial lateral offset, left positive [m]', -50.0, 50.0, read_only=True),
+    ParamSpec('mode', 'lockstep', 'realtime | lockstep', choices=MODES, read_only=True),
+    ParamSpec('dt', 0.001, 'Physics integration step [s] (0 < dt <= 0.002)', 1e-5, 0.002, read_only=True),
+    ParamSpec(
+        'publish_rate_hz',
+        100.0,
+        'Rate of odom/imu/ground truth/clock in sim time [Hz]; its period (a multiple of dt) is the lockstep period',
+        1.0,
+        1000.0,
+        read_only=True,
+    ),
+    ParamSpec('publish_clock', True, 'Publish /clock (the simulation time)'),
+    ParamSpec('imu_accel_noise_std', 0.0, 'Accelerometer white noise std per axis [m/s^2]', 0.0, 10.0),
+    ParamSpec('imu_gyro_noise_std', 0.0, 'Gyro white noise std per axis [rad/s]', 0.0, 1.0),
+    ParamSpec('imu_accel_bias', [0.0, 0.0, 0.0], 'Accelerometer constant bias x, y, z in base_link [m/s^2]'),
+    ParamSpec('imu_gyro_bias', [0.0, 0.0, 0.0], 'Gyro constant bias x, y, z in base_link [rad/s]'),
+    ParamSpec('imu_seed', 0, 'Seed of the IMU noise generator (deterministic runs)', 0, 2**31 - 1, read_only=True),
+    ParamSpec(
+        'lockstep_timeout',
+        0.5,
+        'Lockstep: advance anyway (WARN) after this long without an answer [s wall]',
+        1e-3,
+        60.0,
+    ),
+    ParamSpec('lockstep_wait_for_brake', False, 'Lockstep: also wait for an ebd/brake_command stamped >= t'),
+    ParamSpec(
+        'lockstep_startup_timeout',
+        10.0,
+        'Lockstep: wait at most this long for a steering publisher before the first step [s wall]',
+        0.0,
+        600.0,
+    ),
+    ParamSpec(
+        'lockstep_start_subscribers',
+        1,
+        'Lockstep: before the first step also wait for this many odom subscribers (driver, safety, recorder ...)',
+        0,
+        100,
+    ),
+    ParamSpec(
+        'brake_command_timeout',
+        0.1,
+        'EBD command / pedal older than this (sim time) is stale: EBD -> pedal split -> no braking [s]',
+        1e-3,
+        10.0,
+    ),
+    ParamSpec('duration', 0.0, 'Stop stepping at this sim time [s]; 0 = run forever', 0.0, None),
+    ParamSpec('exit_on_done', False, 'Exit the process when duration is reached'),
+    ParamSpec('diagnostics_period', 1.0, 'Diagnostics publication period [s sim time]', 0.01, 60.0),
+)
+
+
+@dataclass(frozen=True)
+class SimNodeConfig:
+    """Validated sim_node configuration (SI)."""
+
+    road: Road
+    vehicle: VehicleParams
+    sim: SimParams
+    loc: LocParams
+    initial_speed: float
+    initial_s: float
+    initial_y: float
+    mode: str
+    dt: float
+    steps_per_period: int
+    publish_clock: bool
+    accel_std: float
+    gyro_std: float
+    accel_bias: tuple
+    gyro_bias: tuple
+    seed: int
+    lockstep_timeout: float
+    wait_for_brake: bool
+    startup_timeout: float
+    start_subscribers: int
+    brake_timeout: float
+    duration: float
+    exit_on_done: bool
+    diagnostics_period: float
+
+
+@functools.lru_cache(maxsize=4)
+def _road(name: str, params: str) -> Road:
+    return load_road(name, params.split() if params.strip() else None)
+
+
+@functools.lru_cache(maxsize=4)
+def _sim_files(path: str):
+    return load_config(path or None)
+
+
+def _vec3(name: str, value) -> tuple:
+    vals = tuple(float(v) for v in value)
+    if len(vals) != 3 or not all(math.isfinite(v) for v in vals):
+        raise ValueError(f'{name}: expected 3 finite numbers (x, y, z), got {list(value)}')
+    return vals
+
+
+def build_config(v: dict) -> SimNodeConfig:
+    """SimNodeConfig from parameter values; raises ValueError (RoadError, SimParamsError, ...) naming the field."""
+    road = _road(v['road'], v['road_params'])
+    vehicle, sim, _driver, loc = _sim_files(v['sim_config'])
+    vehicle = vehicle.replace(mu=v['mu'])
+    dt = float(v['dt'])
+    sim = sim.replace(dt=dt)
+    period = 1.0 / v['publish_rate_hz']
+    n = round(period / dt)
+    if n < 1 or abs(n * dt - period) > 1e-9 * max(1.0, period):
+        raise ValueError(f'publish_rate_hz: the period {period:g} s must be a whole multiple of dt = {dt:g} s')
+    if round(dt * _NS) * n != round(period * _NS):
+        raise ValueError(f'dt: {dt:g} s must be a whole number of nanoseconds per output period')
+    if not road.s_min <= v['initial_s'] < road.s_max:
+        raise ValueError(f'initial_s: {v["initial_s"]} m is outside the road [{road.s_min}, {road.s_max})')
+    if abs(v['initial_y']) >= road.half_width:
+        raise ValueError(f'initial_y: |{v["initial_y"]}| m is beyond the road half width {road.half_width} m')
+    return SimNodeConfig(
+        road=road,
+        vehicle=vehicle,
+        sim=sim,
+        loc=loc,
+        initial_speed=float(v['initial_speed']),
+        initial_s=float(v['initial_s']),
+        initial_y=float(v['initial_y']),
+        mode=v['mode'],
+        dt=dt,
+        steps_per_period=n,
+        publish_clock=bool(v['publish_clock']),
+        accel_std=float(v['imu_accel_noise_std']),
+        gyro_std=float(v['imu_gyro_noise_std']),
+        accel_bias=_vec3('imu_accel_bias', v['imu_accel_bias']),
+        gyro_bias=_vec3('imu_gyro_bias', v['imu_gyro_bias']),
+        seed=int(v['imu_seed']),
+        lockstep_timeout=float(v['lockstep_timeout']),
+        wait_for_brake=bool(v['lockstep_wait_for_brake']),
+        startup_timeout=float(v['lockstep_startup_timeout']),
+        start_subscribers=int(v['lockstep_start_subscribers']),
+        brake_timeout=float(v['brake_command_timeout']),
+        duration=float(v['duration']),
+        exit_on_done=bool(v['exit_on_done']),
+        diagnostics_period=float(v['diagnostics_period']),
+    )
+
+
+class SimNode(Node):
+    """The simulator node (see the module docstring). ``sim`` is the :class:`Simulator`; ``t_ns`` the sim time."""
+
+    def __init__(self, **kwargs):
+        super().__init__('sim_node', **kwargs)
+        if self.get_parameter('use_sim_time').value:
+            raise ValueError('use_sim_time: sim_node is the time source and runs on the system clock; set it false')
+        try:
+            self.params = ParameterSet(self, PARAMS, build_config, on_change=self._on_params)
+        except InvalidParameterValueException as exc:  # out of a descriptor's range at start-up
+            raise ValueError(str(exc)) from None
+        cfg = self.cfg = self.params.config
+        state = State.rolling(
+            s=cfg.initial_s, y=cfg.initial_y, speed=cfg.initial_speed, wheel_radius=cfg.sim.wheel_radius
+        )
+        self.sim = Simulator(cfg.road, cfg.vehicle, cfg.sim, state, cfg.loc)
+        self._rng = np.random.default_rng(cfg.seed)
+        self._dt_ns = round(cfg.dt * _NS)
+        self.steps = 0  # physics steps taken; sim time = steps * dt exactly
+        self.periods = 0
+        self.status = 'starting' if cfg.mode == 'lockstep' else 'running'
+        self.error = ''
+        self.lockstep_timeouts = 0
+        self.lockstep_answered = 0
+        self.brake_source = 'none'
+        self._last_diag_ns = -(1 << 62)
+        self._n_events = -1
+        self._behind = 0
+
+        self._diag_pub = diagnostics_publisher(self)
+        self._pubs = {}
+        for key in ('odom', 'imu', 'clock', 'sim_wheels', 'sim_tire_forces', 'sim_state', 'sim_events'):
+            spec = TOPICS[key]
+            self._pubs[key] = self.create_publisher(spec.msg_type, spec.name, spec.qos)
+        timeout = cfg.brake_timeout
+        self.inputs = {
+            'steering': InputMonitor('steering', SteeringCommand.from_msg, timeout),
+            'brake_pedal': InputMonitor('brake_pedal', BrakePedal.from_msg, timeout),
+            'wheel_brake_command': InputMonitor('ebd/brake_command', WheelBrakeCommand.from_msg, timeout),
+        }
+        self._subs = {}
+        for key, monitor in self.inputs.items():
+            spec = TOPICS[key]
+            self._subs[key] = self.create_subscription(
+                spec.msg_type, spec.name, lambda msg, m=monitor: self._on_input(m, msg), spec.qos
+            )
+        self._publish_events(force=True)
+        self._wall0 = self._run_wall0 = time.monotonic()  # node start; first step
+        self._waiting_since = self._wall0
+        if cfg.mode == 'realtime':
+            self._publish_outputs()
+            self._timer = self.create_timer(cfg.steps_per_period * cfg.dt, self._on_realtime_tick)
+        else:
+            self._timer = self.create_timer(min(0.02, cfg.lockstep_timeout / 4.0), self._on_lockstep_tick)
+        self.get_logger().info(
+            f'road {cfg.road.name!r}, {cfg.mode} mode, dt {cfg.dt * 1e3:g} ms, outputs every '
+            f'{cfg.steps_per_period} steps, v0 {cfg.initial_speed:g} m/s at s {cfg.initial_s:g} m'
+        )
+
+    # ------------------------------------------------------------------ properties
+    @property
+    def t_ns(self) -> int:
+        """Current sim time [ns] (exact: steps x dt)."""
+        return self.steps * self._dt_ns
+
+    def _on_params(self, cfg: SimNodeConfig) -> None:
+        self.cfg = cfg
+        for monitor in self.inputs.values():
+            monitor.timeout = cfg.brake_timeout
+
+    # ------------------------------------------------------------------ inputs
+    def _on_input(self, monitor: InputMonitor, msg) -> None:
+        rejected = monitor.rejected
+        monitor.on_msg(msg)
+        if monitor.rejected != rejected:
+            self.get_logger().warn(f'{monitor.name}: {monitor.last_error}', throttle_duration_sec=1.0)
+            self._publish_diagnostics()
+            return
+        if self.status == 'waiting' and self._answered():
+            self.lockstep_answered += 1
+            self._advance_and_publish()
+
+    def _answered(self) -> bool:
+        t = self.t_ns
+        steer = self.inputs['steering'].stamp_ns
+        if steer is None or steer < t:
+            return False
+        if self.cfg.wait_for_brake:
+            brake = self.inputs['wheel_brake_command'].stamp_ns
+            return brake is not None and brake >= t
+        return True
+
+    def _actuator_inputs(self) -> Inputs:
+        """Inputs for the next period from the latest valid commands (see the module docstring)."""
+        t, cfg = self.t_ns, self.cfg
+        ebd = self.inputs['wheel_brake_command']
+        pedal = self.inputs['brake_pedal']
+        steer = self.inputs['steering']
+        ebd_age, pedal_age = ebd.age(t), pedal.age(t)
+        if ebd.value is not None and ebd_age is not None and -cfg.brake_timeout <= ebd_age <= cfg.brake_timeout:
+            self.brake_source = 'ebd'
+            torque = tuple(float(x) for x in ebd.value.torque)
+        elif pedal.value is not None and pedal_age is not None and -cfg.brake_timeout <= pedal_age <= cfg.brake_timeout:
+            self.brake_source = 'pedal'
+            torque = tuple(brake_torques_from_force(pedal.value.force, cfg.vehicle, cfg.sim))
+        else:
+            self.brake_source = 'none'
+            torque = (0.0, 0.0, 0.0, 0.0)
+        angle = steer.value.angle if steer.value is not None else 0.0
+        return Inputs(steer=angle, brake_torque=torque)
+
+    # ------------------------------------------------------------------ stepping
+    def _done(self) -> bool:
+        return self.cfg.duration > 0.0 and self.t_ns >= round(self.cfg.duration * _NS)
+
+    def _advance(self) -> bool:
+        """Advance one output period; False if the run is over or the physics failed."""
+        if self.status in ('done', 'diverged'):
+            return False
+        if self._done():
+            self._finish()
+            return False
+        inputs = self._actuator_inputs()
+        cfg = self.cfg
+        try:
+            for _ in range(cfg.steps_per_period):
+                self.sim.step(cfg.dt, inputs)
+                self.steps += 1
+        except SimError as exc:
+            self.status = 'diverged'
+            self.error = str(exc)
+            self.get_logger().error(f'simulation stopped: {exc}')
+            self._publish_diagnostics()
+            return False
+        self.periods += 1
+        return True
+
+    def _advance_and_publish(self) -> None:
+        if self._advance():
+            self._publish_outputs()
+            if self.status not in ('done', 'diverged') and self._done():
+                self._finish()
+
+    def _finish(self) -> None:
+        if self.status != 'done':
+            self.status = 'done'
+            wall = time.monotonic() - self._run_wall0
+            self.get_logger().info(
+                f'duration reached at sim time {self.t_ns * 1e-9:.3f} s after {wall:.3f} s wall: '
+                f'real-time factor {self.t_ns * 1e-9 / max(wall, 1e-9):.2f} '
+                f'({self.lockstep_timeouts} lockstep timeouts)'
+            )
+            self._publish_diagnostics()
+            self._publish_events(force=True)  # latched, stamped with the final sim time
+        if self.cfg.exit_on_done:
+            # reliable topics: let the last samples reach their readers before the process goes (bounded)
+            for key in ('odom', 'sim_events', 'clock'):
+                self._pubs[key].wait_for_all_acked(Duration(seconds=1.0))
+            raise SystemExit(0)
+
+    def _on_lockstep_tick(self) -> None:
+        now = time.monotonic()
+        cfg = self.cfg
+        if self.status == 'starting':
+            ready = (
+                self._subs['steering'].get_publisher_count() > 0
+                and self._pubs['odom'].get_subscription_count() >= cfg.start_subscribers
+            )
+            if ready or now - self._wall0 > cfg.startup_timeout:
+                if not ready:
+                    self.get_logger().warn(
+                        'lockstep: no steering publisher / too few odom subscribers after the startup timeout; '
+                        'starting anyway'
+                    )
+                self.status = 'waiting'
+                self._run_wall0 = time.monotonic()
+                self._publish_outputs()
+            return
+        if self.status == 'waiting':
+            if self._answered():  # an answer that arrived while we were not waiting
+                self.lockstep_answered += 1
+                self._advance_and_publish()
+            elif now - self._waiting_since > cfg.lockstep_timeout:
+                self.lockstep_timeouts += 1
+                self.get_logger().warn(
+                    f'lockstep: no answer for t = {self.t_ns * 1e-9:.3f} s within {cfg.lockstep_timeout} s; advancing',
+                    throttle_duration_sec=2.0,
+                )
+                self._advance_and_publish()
+                self._publish_diagnostics()
+        elif self.status in ('done', 'diverged'):
+            if now - self._waiting_since > 1.0:  # keep reporting while stopped (wall time: sim time stands)
+                self._waiting_since = now
+                self._publish_diagnostics()
+
+    def _on_realtime_tick(self) -> None:
+        if self.status != 'running':
+            self._on_lockstep_tick()  # stopped: periodic diagnostics only
+            return
+        cfg = self.cfg
+        period = cfg.steps_per_period * cfg.dt
+        due = int((time.monotonic() - self._wall0) / period) - self._behind
+        todo = due - self.periods
+        if todo > MAX_CATCH_UP:
+            self._behind += todo - 1
+            self.get_logger().warn(
+                f'realtime: {todo} periods behind the wall clock; re-basing', throttle_duration_sec=2.0
+            )
+            todo = 1
+        for _ in range(max(todo, 0)):
+            self._advance_and_publish()
+            if self.status != 'running':
+                break
+
+    # ------------------------------------------------------------------ outputs
+    def _publish_outputs(self) -> None:
+        cfg, t = self.cfg, self.t_ns
+        out = self.sim.outputs()
+        # what the controllers answer first (odom: driver; imu: EBD), so they work while the rest goes out
+        self._pubs['odom'].publish(
+            OdometryState(
+                stamp_ns=t,
+                position=out.position,
+                orientation=out.quaternion,
+                linear_velocity=out.velocity_body,
+                angular_velocity=out.angular_rate_body,
+            ).to_msg()
+        )
+        acc = out.proper_acceleration_body + np.asarray(cfg.accel_bias)
+        gyro = out.angular_rate_body + np.asarray(cfg.gyro_bias)
+        if cfg.accel_std > 0.0:
+            acc = acc + self._rng.normal(0.0, cfg.accel_std, 3)
+        if cfg.gyro_std > 0.0:
+            gyro = gyro + self._rng.normal(0.0, cfg.gyro_std, 3)
+        self._pubs['imu'].publish(
+            ImuSample(
+                stamp_ns=t,
+                angular_velocity=gyro,
+                linear_acceleration=acc,
+                angular_velocity_covariance=np.diag([cfg.gyro_std**2] * 3).ravel(),
+                linear_acceleration_covariance=np.diag([cfg.accel_std**2] * 3).ravel(),
+            ).to_msg()
+        )
+        if cfg.publish_clock:
+            self._pubs['clock'].publish(ClockTime(t).to_msg())
+        # ground truth streams only when someone listens (recorder, evaluation): publishing costs ~0.1 ms each
+        if self._pubs['sim_wheels'].get_subscription_count() > 0:
+            self._pubs['sim_wheels'].publish(
+                WheelGroundTruth(stamp_ns=t, slip=out.slip_ratio, spin=out.wheel_speed, load=out.wheel_loads).to_msg()
+            )
+        if self._pubs['sim_tire_forces'].get_subscription_count() > 0:
+            f = out.tire_forces_body
+            self._pubs['sim_tire_forces'].publish(TireForces(t, f[:, 0], f[:, 1], f[:, 2]).to_msg())
+        if self._pubs['sim_state'].get_subscription_count() > 0:
+            self._publish_state(t, out)
+        self._publish_events()
+        if t - self._last_diag_ns >= round(cfg.diagnostics_period * _NS):
+            self._publish_diagnostics()
+        self._waiting_since = time.monotonic()
+
+    def _publish_state(self, t: int, out) -> None:
+        v1, v2 = float(out.velocity_body[0]), float(out.velocity_body[1])
+        self._pubs['sim_state'].publish(
+            VehicleGroundTruth(
+                stamp_ns=t,
+                s=out.s,
+                y=out.y,
+                theta_s=out.theta_s,
+                sideslip=math.atan2(v2, v1) if math.hypot(v1, v2) > 1e-6 else 0.0,
+                speed=math.hypot(v1, v2),
+                yaw_rate=float(out.angular_rate_body[2]),
+                steer=out.steer,
+                slip_angle=out.slip_angle,
+            ).to_msg()
+        )
+
+    def _publish_events(self, force: bool = False) -> None:
+        events = self.sim.events
+        if not force and len(events) == self._n_events:
+            return
+        for e in events[max(self._n_events, 0) :]:
+            self.get_logger().warn(f'loss of control: {e.kind} at t = {e.t:.3f} s (value {e.value:.3g} {e.detail})')
+        self._n_events = len(events)
+        entries = tuple(LossOfControlEntry(max(0, round(e.t * _NS)), e.kind, e.value, e.detail) for e in events)
+        self._pubs['sim_events'].publish(LossOfControlReport(self.t_ns, entries).to_msg())
+
+    def _publish_diagnostics(self) -> None:
+        t = self.t_ns
+        self._last_diag_ns = t
+        cfg = self.cfg
+        wall = time.monotonic() - self._run_wall0 if self.status != 'starting' else 0.0
+        if self.status == 'diverged':
+            level, message = DiagnosticEntry.ERROR, f'stopped: {self.error}'
+        elif self.status == 'done':
+            level, message = DiagnosticEntry.OK, f'done: duration {cfg.duration:g} s reached'
+        elif self.lockstep_timeouts:
+            level = DiagnosticEntry.WARN
+            message = f'lockstep: {self.lockstep_timeouts} periods advanced without an answer (timeout)'
+        elif self.status == 'starting':
+            level, message = DiagnosticEntry.WARN, 'lockstep: waiting for a steering publisher'
+        else:
+            level, message = DiagnosticEntry.OK, f'{cfg.mode}: running'
+        sim_entry = DiagnosticEntry(
+            'sim_node: simulator',
+            level,
+            message,
+            values=(
+                ('mode', cfg.mode),
+                ('status', self.status),
+                ('sim_time_s', f'{t * 1e-9:.3f}'),
+                ('wall_time_s', f'{wall:.3f}'),
+                ('real_time_factor', f'{t * 1e-9 / wall:.3f}' if wall > 0 else 'nan'),
+                ('lockstep_answered', str(self.lockstep_answered)),
+                ('lockstep_timeouts', str(self.lockstep_timeouts)),
+                ('brake_source', self.brake_source),
+                ('loss_of_control_events', str(len(self.sim.events))),
+            ),
+        )
+        problems = []
+        for key, monitor in self.inputs.items():
+            if monitor.last_error:
+                problems.append(f'{monitor.name}: invalid message rejected ({monitor.last_error})')
+            elif key == 'steering' and monitor.stamp_ns is None:
+                problems.append('steering: no valid message received yet (steering held at 0)')
+        input_entry = DiagnosticEntry(
+            'sim_node: inputs',
+            DiagnosticEntry.WARN if problems else DiagnosticEntry.OK,
+            '; '.join(problems) or 'ok',
+            values=tuple((f'{m.name}_rejected', str(m.rejected)) for m in self.inputs.values())
+            + tuple((f'{m.name}_received', str(m.received)) for m in self.inputs.values()),
+        )
+        publish_diagnostics(self._diag_pub, t, [sim_entry, input_entry])
+
+
+def main(args=None) -> int:
+    return run_node(SimNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

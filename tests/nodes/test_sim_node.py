@@ -1,0 +1,355 @@
+"""sim_node in-process: lockstep advances exactly one period per answer, consistent stamps, IMU at rest,
+invalid parameters and inputs, fail-safe on divergence. Bounded spins only (no fixed sleeps)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from rclpy.parameter import Parameter
+from rostest_util import spin_until
+
+from nonplanar_msgs_py import (
+    TOPICS,
+    ClockTime,
+    DiagnosticReport,
+    ImuSample,
+    LossOfControlReport,
+    OdometryState,
+    SteeringCommand,
+    TireForces,
+    VehicleGroundTruth,
+    WheelBrakeCommand,
+    WheelGroundTruth,
+)
+from nonplanar_safety.road import GRAVITY
+
+CONFIG = Path(__file__).resolve().parents[2] / 'ros2_ws/src/nonplanar_sim_bridge/config/sim_node.yaml'
+PERIOD_NS = 10_000_000  # 100 Hz outputs = the lockstep period
+OUTPUTS = {
+    'odom': OdometryState,
+    'imu': ImuSample,
+    'clock': ClockTime,
+    'sim_wheels': WheelGroundTruth,
+    'sim_tire_forces': TireForces,
+    'sim_state': VehicleGroundTruth,
+    'sim_events': LossOfControlReport,
+    'diagnostics': DiagnosticReport,
+}
+
+
+class Harness:
+    """SimNode plus a peer node that plays the driver (steering) and the EBD (brake command)."""
+
+    def __init__(self, context):
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+
+        from nonplanar_sim_bridge.nodes.sim_node import SimNode
+
+        self.node = SimNode(context=context, namespace='/ego')
+        self.peer = rclpy.create_node('sim_test_peer', namespace='/ego', context=context)
+        self.executor = SingleThreadedExecutor(context=context)
+        self.executor.add_node(self.node)
+        self.executor.add_node(self.peer)
+        self.got = {key: [] for key in OUTPUTS}
+        for key, codec in OUTPUTS.items():
+            spec = TOPICS[key]
+            self.peer.create_subscription(
+                spec.msg_type, spec.name, lambda m, k=key, c=codec: self.got[k].append(c.from_msg(m)), spec.qos
+            )
+        self.pubs = {
+            k: self.peer.create_publisher(TOPICS[k].msg_type, TOPICS[k].name, TOPICS[k].qos)
+            for k in ('steering', 'brake_pedal', 'wheel_brake_command')
+        }
+        ok = spin_until(
+            self.executor,
+            lambda: (
+                all(p.get_subscription_count() > 0 for p in self.pubs.values())
+                and all(p.get_subscription_count() > 0 for p in self.node._pubs.values())
+            ),
+            10.0,
+        )
+        assert ok, 'sim_node and the test peer did not match'
+        # lockstep starts once the steering publisher is seen: the first outputs are for t = 0
+        assert spin_until(self.executor, lambda: len(self.got['odom']) >= 1, 10.0), 'no odometry at t = 0'
+
+    def answer(self, angle=0.0, brake=None):
+        """Answer the latest odometry like a driver (and optionally an EBD); wait for the next odometry."""
+        n = len(self.got['odom'])
+        stamp = self.got['odom'][-1].stamp_ns
+        if brake is not None:
+            self.pubs['wheel_brake_command'].publish(brake)
+        self.pubs['steering'].publish(SteeringCommand(stamp, angle).to_msg())
+        keys = ('odom', 'imu', 'clock', 'sim_wheels', 'sim_tire_forces', 'sim_state')
+        return spin_until(self.executor, lambda: all(len(self.got[k]) > n for k in keys), 5.0)
+
+    def wait_status(self, name, predicate, timeout=5.0):
+        """Wait until the latest diagnostic status ``name`` satisfies ``predicate``; return it (or None)."""
+
+        def ok():
+            st = _last_status(self.got['diagnostics'], name)
+            return st is not None and predicate(st)
+
+        return _last_status(self.got['diagnostics'], name) if spin_until(self.executor, ok, timeout) else None
+
+    def drain(self, seconds=0.1):
+        """Spin for a bounded wall time (to show that nothing else arrives)."""
+        spin_until(self.executor, lambda: False, seconds)
+
+    def close(self):
+        self.executor.shutdown()
+        self.peer.destroy_node()
+        self.node.destroy_node()
+
+
+def _make(overrides):
+    import rclpy
+
+    context = rclpy.context.Context()
+    args = ['--ros-args', '--params-file', str(CONFIG)]
+    for k, v in overrides.items():
+        args += ['-p', f'{k}:={v}']
+    rclpy.init(args=args, context=context)
+    return context
+
+
+@pytest.fixture
+def make_harness():
+    made = []
+
+    def make(**overrides):
+        base = {'road': 'straight', 'initial_speed': 10.0, 'lockstep_timeout': 30.0}
+        context = _make({**base, **overrides})
+        h = Harness(context)
+        made.append((h, context))
+        return h
+
+    yield make
+    for h, context in made:
+        h.close()
+        context.try_shutdown()
+
+
+def _last_status(reports, name):
+    for report in reversed(reports):
+        for st in report.statuses:
+            if st.name == name:
+                return st
+    return None
+
+
+def test_shipped_yaml_is_loaded_and_use_sim_time_is_refused():
+    import rclpy
+
+    from nonplanar_sim_bridge.nodes.sim_node import SimNode
+
+    context = _make({})
+    try:
+        node = SimNode(context=context)
+        try:
+            assert node.get_parameter('mode').value == 'lockstep'
+            assert node.get_parameter('publish_rate_hz').value == 100.0
+            assert node.get_parameter('road').value == 'uturn'
+            assert node.get_parameter('use_sim_time').value is False
+            assert node.cfg.steps_per_period == 10
+            assert node.cfg.vehicle.mass == 1500.0  # from config/sim.yaml
+        finally:
+            node.destroy_node()
+    finally:
+        context.try_shutdown()
+    context = rclpy.context.Context()
+    rclpy.init(args=['--ros-args', '-p', 'use_sim_time:=true'], context=context)
+    try:
+        with pytest.raises(ValueError, match='use_sim_time'):
+            SimNode(context=context)
+    finally:
+        context.try_shutdown()
+
+
+@pytest.mark.parametrize(
+    ('name', 'value', 'match'),
+    [('dt', '-0.001', 'dt out of range'), ('mode', 'warp', 'not one of'), ('publish_rate_hz', '300.0', 'multiple')],
+)
+def test_invalid_start_parameters_are_refused(name, value, match):
+    from nonplanar_sim_bridge.nodes.sim_node import SimNode
+
+    context = _make({name: value})
+    try:
+        with pytest.raises(ValueError, match=match):
+            SimNode(context=context)
+    finally:
+        context.try_shutdown()
+
+
+def test_lockstep_advances_exactly_one_period_per_answer_with_consistent_stamps(make_harness):
+    h = make_harness()
+    node = h.node
+    assert h.got['odom'][0].stamp_ns == 0 and node.steps == 0
+    for k in range(1, 6):
+        assert h.answer(angle=0.0), f'no odometry after answer {k}'
+        # exactly one period (10 steps of 1 ms) per answer, and no more until the next answer
+        assert node.steps == 10 * k
+        assert h.got['odom'][-1].stamp_ns == k * PERIOD_NS
+    h.drain(0.15)
+    assert len(h.got['odom']) == 6 and node.steps == 50, 'advanced without an answer'
+    # an answer stamped before the current time is not an answer
+    h.pubs['steering'].publish(SteeringCommand(3 * PERIOD_NS, 0.0).to_msg())
+    h.drain(0.15)
+    assert len(h.got['odom']) == 6
+    stamps = [o.stamp_ns for o in h.got['odom']]
+    assert stamps == [k * PERIOD_NS for k in range(6)]
+    for key in ('imu', 'clock', 'sim_wheels', 'sim_tire_forces', 'sim_state'):
+        assert [m.stamp_ns for m in h.got[key]] == stamps, key
+    # coasting straight at 10 m/s: s advances ~0.1 m per period (drag: < 0.1 % slower over 50 ms)
+    states = h.got['sim_state']
+    np.testing.assert_allclose(np.diff([st.s for st in states]), 0.1, rtol=2e-3)
+    assert h.got['odom'][-1].position[0] == pytest.approx(0.5, rel=2e-3)
+    wheels = h.got['sim_wheels'][-1]
+    forces = h.got['sim_tire_forces'][-1]
+    np.testing.assert_allclose(wheels.load, forces.fz)  # the same truth on both topics
+    assert wheels.load.sum() == pytest.approx(1500.0 * GRAVITY, rel=1e-3)  # rolling on flat ground: loads = weight
+    np.testing.assert_allclose(wheels.spin, 10.0 / 0.31, rtol=2e-3)  # free rolling
+    assert h.got['sim_events'] and h.got['sim_events'][-1].events == ()  # latched, no loss of control
+    assert node.lockstep_timeouts == 0
+
+
+def test_lockstep_timeout_advances_with_a_warning(make_harness):
+    h = make_harness(lockstep_timeout=0.05)
+    assert spin_until(h.executor, lambda: len(h.got['odom']) >= 3, 5.0), 'did not advance after the timeout'
+    assert h.node.lockstep_timeouts >= 2
+    st = _last_status(h.got['diagnostics'], 'sim_node: simulator')
+    assert st.level == 1 and 'without an answer' in st.message
+
+
+def test_imu_at_rest_reads_plus_g_with_the_configured_noise(make_harness):
+    std = 0.05
+    h = make_harness(initial_speed=0.0, imu_accel_noise_std=std, imu_gyro_noise_std=0.001, imu_seed=7)
+    n = 40
+    for _ in range(n - 1):
+        assert h.answer()
+    acc = np.array([m.linear_acceleration for m in h.got['imu']])
+    gyro = np.array([m.angular_velocity for m in h.got['imu']])
+    assert acc.shape == (n, 3)
+    # mean of 40 samples: noise contributes std/sqrt(40) = 0.008 m/s^2; 5 sigma = 0.04 m/s^2; physics at
+    # rest on flat ground settles to the static loads (sum of spring forces = m g to < 1e-3 m/s^2)
+    np.testing.assert_allclose(acc.mean(axis=0), (0.0, 0.0, GRAVITY), atol=5 * std / np.sqrt(n))
+    np.testing.assert_allclose(gyro.mean(axis=0), 0.0, atol=5 * 0.001 / np.sqrt(n))
+    # the noise is there, with the configured spread (sample std within 30 % for 120 samples)
+    assert np.std(acc - acc.mean(axis=0)) == pytest.approx(std, rel=0.3)
+    assert h.got['imu'][0].linear_acceleration_covariance[0] == pytest.approx(std**2)
+    # the odometry at rest: level (body z up), no motion
+    odom = h.got['odom'][-1]
+    np.testing.assert_allclose(odom.linear_velocity, 0.0, atol=1e-6)
+    np.testing.assert_allclose(np.abs(odom.orientation), (0, 0, 0, 1), atol=1e-9)
+
+
+def test_imu_noise_is_deterministic_for_a_seed(make_harness):
+    runs = []
+    for _ in range(2):
+        h = make_harness(initial_speed=0.0, imu_accel_noise_std=0.1, imu_seed=3)
+        for _ in range(3):
+            assert h.answer()
+        runs.append(np.array([m.linear_acceleration for m in h.got['imu'][:4]]))
+    np.testing.assert_array_equal(runs[0], runs[1])
+
+
+def test_ebd_command_brakes_and_pedal_is_the_fallback(make_harness):
+    h = make_harness(initial_speed=15.0, brake_command_timeout=0.03)
+    node = h.node
+    for _ in range(10):
+        stamp = h.got['odom'][-1].stamp_ns
+        assert h.answer(brake=WheelBrakeCommand(stamp, (800.0, 800.0, 500.0, 500.0)).to_msg())
+    assert node.brake_source == 'ebd'
+    assert h.got['sim_state'][-1].speed < 15.0 - 0.1  # braked (coasting loses < 0.01 m/s in 0.1 s)
+    # no EBD any more: the pedal's force is split over the wheels
+    from nonplanar_msgs_py import BrakePedal
+
+    for _ in range(5):  # the last EBD command goes stale after 0.03 s
+        stamp = h.got['odom'][-1].stamp_ns
+        h.pubs['brake_pedal'].publish(BrakePedal(stamp, force=-3000.0, travel=0.2).to_msg())
+        assert h.answer()
+    assert node.brake_source == 'pedal'
+
+
+def test_nan_brake_command_is_rejected_with_a_diagnostic_and_the_run_continues(make_harness):
+    h = make_harness()
+    msg = WheelBrakeCommand(0, (100.0, 100.0, 100.0, 100.0)).to_msg()
+    msg.effort[2] = float('nan')
+    h.pubs['wheel_brake_command'].publish(msg)
+    assert spin_until(h.executor, lambda: h.node.inputs['wheel_brake_command'].rejected == 1, 5.0)
+    st = h.wait_status('sim_node: inputs', lambda st: 'invalid message rejected' in st.message)
+    assert st is not None and st.level == 1 and 'NaN' in st.message, st
+    msg = WheelBrakeCommand(0, (0.0,) * 4).to_msg()
+    msg.effort = msg.effort[:3]  # wrong size
+    h.pubs['wheel_brake_command'].publish(msg)
+    assert spin_until(h.executor, lambda: h.node.inputs['wheel_brake_command'].rejected == 2, 5.0)
+    assert h.answer(), 'the simulation stopped after an invalid input'
+    assert h.node.brake_source == 'none' and h.node.status == 'waiting'
+
+
+def test_runtime_parameters_validated_and_run_defining_ones_read_only(make_harness):
+    h = make_harness()
+    node = h.node
+    for name, value in (('lockstep_timeout', -1.0), ('imu_accel_bias', [0.0, 1.0]), ('mode', 'realtime')):
+        result = node.set_parameters([Parameter(name, value=value)])[0]
+        assert not result.successful, name
+    assert node.cfg.lockstep_timeout == 30.0 and node.cfg.mode == 'lockstep'
+    assert node.set_parameters([Parameter('imu_accel_bias', value=[0.0, 0.0, 0.5])])[0].successful
+    assert node.cfg.accel_bias == (0.0, 0.0, 0.5)
+
+
+def test_divergence_stops_stepping_with_an_error_and_the_node_stays_alive(make_harness):
+    from nonplanar_sim_bridge.model import SimDivergedError
+
+    h = make_harness()
+    assert h.answer()
+
+    def diverge(dt, inputs):
+        raise SimDivergedError('simulator state became non-finite at t = 0.0100 s')
+
+    h.node.sim.step = diverge
+    h.pubs['steering'].publish(SteeringCommand(h.got['odom'][-1].stamp_ns, 0.0).to_msg())
+    st = h.wait_status('sim_node: simulator', lambda st: st.level == 2)
+    assert st is not None and 'non-finite' in st.message and h.node.status == 'diverged'
+    n = len(h.got['odom'])
+    h.drain(0.1)
+    assert len(h.got['odom']) == n  # no outputs after the failure
+    assert h.node.context.ok()
+
+
+def test_duration_stops_the_run(make_harness):
+    h = make_harness(duration=0.03)
+    for _ in range(3):
+        assert h.answer()
+    assert h.node.status == 'done' and h.node.t_ns == 3 * PERIOD_NS
+    h.pubs['steering'].publish(SteeringCommand(3 * PERIOD_NS, 0.0).to_msg())
+    h.drain(0.1)
+    assert h.node.t_ns == 3 * PERIOD_NS
+
+
+def test_realtime_mode_advances_at_the_wall_rate_without_answers(make_harness):
+    import time
+
+    h = make_harness(mode='realtime')
+    node = h.node
+    t0_sim, t0_wall = node.t_ns, time.monotonic()
+    assert spin_until(h.executor, lambda: node.t_ns - t0_sim >= 200_000_000, 5.0), 'realtime mode did not advance'
+    wall = time.monotonic() - t0_wall
+    # never faster than real time: 0.2 s of sim time takes >= 0.2 s of wall time, less one period of phase
+    assert wall >= 0.2 - 0.011, wall
+    assert all(o.stamp_ns % PERIOD_NS == 0 for o in h.got['odom'])
+    assert node.lockstep_timeouts == 0 and node.status == 'running'
+
+
+def test_lockstep_is_deterministic_given_the_same_answers(make_harness):
+    runs = []
+    for _ in range(2):
+        h = make_harness(road='uturn', initial_speed=15.0)
+        for k in range(15):
+            assert h.answer(angle=0.02 * np.sin(0.5 * k))
+        runs.append(np.array([np.concatenate([o.position, o.orientation, o.linear_velocity]) for o in h.got['odom']]))
+    assert runs[0].shape == (16, 10)
+    np.testing.assert_array_equal(runs[0], runs[1])  # bit-identical: fixed step, no wall-clock dependence
+    assert np.ptp(runs[0][:, 0]) > 1.0  # and it did move (15 m/s for 0.15 s)

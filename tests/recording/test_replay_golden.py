@@ -1,0 +1,85 @@
+"""Replay regression on the golden bags of tests/data (re-bless with tools/make_golden_bags.py)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from rclpy.serialization import deserialize_message, serialize_message
+from sensor_msgs.msg import JointState
+
+from nonplanar_msgs_py import BrakeCorrection
+from nonplanar_safety.recording.bag import BagWriter, bag_info, read_raw
+from nonplanar_safety.recording.replay import check_bag, main
+
+DATA = Path(__file__).resolve().parents[1] / 'data'
+GOLDEN = sorted(DATA.glob('golden_*.mcap'))
+SAFETY_YAML = Path(__file__).resolve().parents[2] / 'ros2_ws/src/nonplanar_safety/config/safety_node.yaml'
+
+
+def test_there_are_golden_bags():
+    assert len(GOLDEN) >= 2, 'run tools/make_golden_bags.py'
+
+
+@pytest.mark.parametrize('bag', GOLDEN, ids=lambda p: p.stem)
+def test_golden_bag_replays_within_tolerance(bag, capsys):
+    assert main([str(bag), '--check']) == 0, capsys.readouterr().out
+    report = check_bag(bag)
+    # Enough of the drive is checked: 3 s at 20 Hz planning and 100 Hz EBD, minus start-up.
+    assert report.safety_cycles >= 40 and report.ebd_cycles >= 250
+    assert report.max_correction_error <= 1.0 and report.max_torque_error <= 0.5
+
+
+def _rewrite(src: Path, dst: Path, topic: str, change) -> None:
+    """Copy ``src`` to ``dst`` with ``change(i, msg)`` applied to the messages of ``topic``."""
+    info = bag_info(src)
+    writer = BagWriter(dst)
+    for name, t in info.topics.items():
+        writer.add_topic(name, t.msg_type, [])
+    msgs = sorted((m.log_time_ns, name, m) for name, ms in read_raw(src).items() for m in ms)
+    index = 0
+    for _, name, m in msgs:
+        data = m.data
+        if name == topic:
+            msg = deserialize_message(data, JointState)
+            data = serialize_message(change(index, msg))
+            index += 1
+        writer.write(name, data, m.log_time_ns, m.publish_time_ns)
+    writer.close()
+
+
+def test_a_perturbed_recording_fails_the_check_with_a_readable_report(tmp_path, capsys):
+    bag = GOLDEN[0]
+
+    def perturb(i, msg):
+        value = BrakeCorrection.from_msg(msg)
+        if i >= 30:  # from the 31st correction on, 20 N more braking than the core computes
+            value = BrakeCorrection(value.stamp_ns, value.f1_minus_b - 20.0, value.f1_target - 20.0, value.b_nominal)
+        return value.to_msg()
+
+    perturbed = tmp_path / 'perturbed.mcap'
+    _rewrite(bag, perturbed, '/ego/safety/brake_correction', perturb)
+    assert main([str(perturbed), '--check']) == 1
+    out = capsys.readouterr().out
+    assert 'MISMATCH' in out and 'correction' in out
+    report = check_bag(perturbed)
+    assert len(report.mismatches) > 10
+    assert report.mismatches[0].error == pytest.approx(20.0, abs=1e-6)
+
+
+def test_a_changed_safety_configuration_moves_the_output_beyond_tolerance(tmp_path):
+    # A 10 % lower adherence in the core (as a code change of the limits would): the check must catch it.
+    changed = tmp_path / 'safety_node.yaml'
+    changed.write_text(SAFETY_YAML.read_text().replace('mu: 1.0', 'mu: 0.9'))
+    assert 'mu: 0.9' in changed.read_text()
+    report = check_bag(GOLDEN[0], safety_params=changed)
+    assert not report.ok and any(m.what == 'correction' for m in report.mismatches)
+
+
+def test_bad_input_gives_exit_code_2_and_a_message(tmp_path, capsys):
+    assert main([str(tmp_path / 'missing.mcap'), '--check']) == 2
+    assert 'missing.mcap' in capsys.readouterr().err
+    garbage = tmp_path / 'garbage.mcap'
+    garbage.write_bytes(b'not an mcap file')
+    assert main([str(garbage), '--check']) == 2
+    assert 'Traceback' not in capsys.readouterr().err

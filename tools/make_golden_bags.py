@@ -1,0 +1,48 @@
+"""Re-bless the golden bags of tests/data on purpose: `python tools/make_golden_bags.py` (overlay sourced).
+
+Each golden bag is a short recorded drive of the closed-loop graph (sim_node in lockstep, driver,
+road map, safety, EBD) holding what `nonplanar-replay --check` needs: the inputs (odometry, IMU,
+pedal, road patch, /clock) and the outputs (safety correction, wheel command, diagnostics).
+tests/recording/test_replay_golden.py fails when a change moves the recomputed safety output
+beyond the tolerances of nonplanar-replay; after an intended change, run this script, look at
+`git diff --stat tests/data`, and commit the new bags with a message saying why the output moved.
+
+Small on purpose: a 3 s drive and a narrow, sparse patch (5 m wide, 1.25 m lateral spacing, 5 Hz).
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from nonplanar_sim_bridge.demo import DemoCase, run_demo_case
+from nonplanar_sim_bridge.launcher import use_localhost_dds
+
+ROOT = Path(__file__).resolve().parents[1]
+TOPICS = ['odom', 'imu', 'brake_pedal', 'road_patch', 'clock', 'brake_correction', 'wheel_brake_command', 'diagnostics']
+PATCH = {'lookahead': 130.0, 'half_width': 2.5, 'resolution_y': 1.25, 'rate_hz': 5.0}
+GOLDEN = (
+    (DemoCase('golden_uturn_nonplanar', 'approach of the U-turn, nonplanar model', True), 3.0),
+    (DemoCase('golden_uturn_planar', 'approach of the U-turn, planar model', True, road_model='planar'), 3.0),
+)
+
+
+def main() -> int:
+    use_localhost_dds()
+    out = ROOT / 'tests' / 'data'
+    out.mkdir(parents=True, exist_ok=True)
+    for case, duration in GOLDEN:
+        bag = run_demo_case(
+            case,
+            out,
+            duration=duration,
+            overrides={'road_map_node': PATCH},
+            topics=TOPICS,
+            compression='zstd',
+        )
+        print(f'{bag.relative_to(ROOT)}: {bag.stat().st_size / 1e6:.2f} MB')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
