@@ -26,7 +26,7 @@ pytest: setup
 test: lint pytest
 
 demo: setup
-	@$(OVERLAY) && python tools/demo.py
+	@$(OVERLAY) && nonplanar-demo --out out/demo
 
 bench: setup
 	@$(OVERLAY) && mkdir -p out/bench && python bench/run_all.py

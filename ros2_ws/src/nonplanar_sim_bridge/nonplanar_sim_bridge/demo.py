@@ -36,7 +36,7 @@ __all__ = ['DemoCase', 'CASES', 'SWEEP_DELAYS', 'run_demo_case', 'summarize_bag'
 #: The driver's emergency brake demand [m/s^2] and the reaction time of case 1 [s].
 BRAKE_DECEL = 8.0
 DELAYED_DRIVER_DELAY = 2.5
-SWEEP_DELAYS = (0.0, 0.5, 1.0, 1.5, 2.0, 2.5)
+SWEEP_DELAYS = (0.0, 0.5, 1.0, 1.5, 2.0, 2.25, 2.5)
 
 
 @dataclass(frozen=True)
@@ -67,8 +67,8 @@ CASES = (
 def sweep_cases(delays=SWEEP_DELAYS) -> tuple[DemoCase, ...]:
     return tuple(
         DemoCase(
-            f'delay_sweep_{d:.1f}s',
-            f'no safety system, driver brakes after {d:.1f} s',
+            f'delay_sweep_{d:.2f}s',
+            f'no safety system, driver brakes after {d:.2f} s',
             False,
             driver=_braking_driver(d),
         )
@@ -172,7 +172,8 @@ def summarize_bag(bag: Path, namespace: str = '/ego') -> dict:
         'loss_of_control_kind': None if first is None else first.kind,
         'events': [{'t_s': round(e.t_ns * 1e-9, 3), 'kind': e.kind, 'detail': e.detail} for e in events],
         'max_abs_lateral_offset_m': round(max(abs(s.y) for s in states), 3),
-        'max_abs_sideslip_deg': round(math.degrees(max(abs(s.sideslip) for s in states)), 2),
+        # Sideslip is undefined at standstill (a driver who stopped before the turn): moving states only.
+        'max_abs_sideslip_deg': round(math.degrees(max([0.0] + [abs(s.sideslip) for s in states if s.speed > 1.0])), 2),
         'min_wheel_load_N': round(float(min(w.load.min() for _, w in data['sim_wheels'])), 1),
         'min_speed_mps': round(min(s.speed for s in states), 2),
         'max_intervention_N': round(max([0.0] + [-c for c in corrections]), 1),
@@ -283,10 +284,10 @@ def main(argv=None) -> int:
             f'{name:24s} {loc:>22s} {r["max_abs_lateral_offset_m"]:9.2f} {r["max_abs_sideslip_deg"]:13.1f} '
             f'{r["min_wheel_load_N"]:10.0f} {r["min_speed_mps"]:9.2f} {r["max_intervention_N"]:10.0f}'
         )
-    lost = [d for d in SWEEP_DELAYS if summary.get(f'delay_sweep_{d:.1f}s', {}).get('loss_of_control')]
+    lost = [d for d in SWEEP_DELAYS if summary.get(f'delay_sweep_{d:.2f}s', {}).get('loss_of_control')]
     if any(n.startswith('delay_sweep') for n in summary):
         print(
-            f'\nunassisted driver loses control from a delay of {min(lost):.1f} s'
+            f'\nunassisted driver loses control from a delay of {min(lost):.2f} s'
             if lost
             else '\nunassisted driver kept control at every delay of the sweep'
         )
