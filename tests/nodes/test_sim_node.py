@@ -12,6 +12,7 @@ from rostest_util import spin_until
 
 from nonplanar_msgs_py import (
     TOPICS,
+    BrakePedal,
     ClockTime,
     DiagnosticReport,
     ImuSample,
@@ -75,12 +76,14 @@ class Harness:
         # lockstep starts once the steering publisher is seen: the first outputs are for t = 0
         assert spin_until(self.executor, lambda: len(self.got['odom']) >= 1, 10.0), 'no odometry at t = 0'
 
-    def answer(self, angle=0.0, brake=None):
-        """Answer the latest odometry like a driver (and optionally an EBD); wait for the next odometry."""
+    def answer(self, angle=0.0, brake=None, pedal=0.0):
+        """Answer the latest odometry like a driver (steering + pedal force ``pedal`` [N]) and optionally an
+        EBD (``brake``: a WheelBrakeCommand message); wait for the next outputs."""
         n = len(self.got['odom'])
         stamp = self.got['odom'][-1].stamp_ns
         if brake is not None:
             self.pubs['wheel_brake_command'].publish(brake)
+        self.pubs['brake_pedal'].publish(BrakePedal(stamp, force=pedal).to_msg())
         self.pubs['steering'].publish(SteeringCommand(stamp, angle).to_msg())
         keys = ('odom', 'imu', 'clock', 'sim_wheels', 'sim_tire_forces', 'sim_state')
         return spin_until(self.executor, lambda: all(len(self.got[k]) > n for k in keys), 5.0)
@@ -194,8 +197,11 @@ def test_lockstep_advances_exactly_one_period_per_answer_with_consistent_stamps(
         assert h.got['odom'][-1].stamp_ns == k * PERIOD_NS
     h.drain(0.15)
     assert len(h.got['odom']) == 6 and node.steps == 50, 'advanced without an answer'
-    # an answer stamped before the current time is not an answer
+    # an answer stamped before the current time is not an answer, nor is steering without the pedal
     h.pubs['steering'].publish(SteeringCommand(3 * PERIOD_NS, 0.0).to_msg())
+    h.pubs['brake_pedal'].publish(BrakePedal(3 * PERIOD_NS, force=0.0).to_msg())
+    h.drain(0.15)
+    h.pubs['steering'].publish(SteeringCommand(5 * PERIOD_NS, 0.0).to_msg())
     h.drain(0.15)
     assert len(h.got['odom']) == 6
     stamps = [o.stamp_ns for o in h.got['odom']]
@@ -264,12 +270,8 @@ def test_ebd_command_brakes_and_pedal_is_the_fallback(make_harness):
     assert node.brake_source == 'ebd'
     assert h.got['sim_state'][-1].speed < 15.0 - 0.1  # braked (coasting loses < 0.01 m/s in 0.1 s)
     # no EBD any more: the pedal's force is split over the wheels
-    from nonplanar_msgs_py import BrakePedal
-
     for _ in range(5):  # the last EBD command goes stale after 0.03 s
-        stamp = h.got['odom'][-1].stamp_ns
-        h.pubs['brake_pedal'].publish(BrakePedal(stamp, force=-3000.0, travel=0.2).to_msg())
-        assert h.answer()
+        assert h.answer(pedal=-3000.0)
     assert node.brake_source == 'pedal'
 
 
@@ -286,7 +288,8 @@ def test_nan_brake_command_is_rejected_with_a_diagnostic_and_the_run_continues(m
     h.pubs['wheel_brake_command'].publish(msg)
     assert spin_until(h.executor, lambda: h.node.inputs['wheel_brake_command'].rejected == 2, 5.0)
     assert h.answer(), 'the simulation stopped after an invalid input'
-    assert h.node.brake_source == 'none' and h.node.status == 'waiting'
+    # no valid EBD command ever: the brakes follow the pedal split
+    assert h.node.brake_source == 'pedal' and h.node.status == 'waiting'
 
 
 def test_runtime_parameters_validated_and_run_defining_ones_read_only(make_harness):
@@ -310,7 +313,9 @@ def test_divergence_stops_stepping_with_an_error_and_the_node_stays_alive(make_h
         raise SimDivergedError('simulator state became non-finite at t = 0.0100 s')
 
     h.node.sim.step = diverge
-    h.pubs['steering'].publish(SteeringCommand(h.got['odom'][-1].stamp_ns, 0.0).to_msg())
+    stamp = h.got['odom'][-1].stamp_ns
+    h.pubs['brake_pedal'].publish(BrakePedal(stamp, force=0.0).to_msg())
+    h.pubs['steering'].publish(SteeringCommand(stamp, 0.0).to_msg())
     st = h.wait_status('sim_node: simulator', lambda st: st.level == 2)
     assert st is not None and 'non-finite' in st.message and h.node.status == 'diverged'
     n = len(h.got['odom'])
@@ -324,6 +329,7 @@ def test_duration_stops_the_run(make_harness):
     for _ in range(3):
         assert h.answer()
     assert h.node.status == 'done' and h.node.t_ns == 3 * PERIOD_NS
+    h.pubs['brake_pedal'].publish(BrakePedal(3 * PERIOD_NS, force=0.0).to_msg())
     h.pubs['steering'].publish(SteeringCommand(3 * PERIOD_NS, 0.0).to_msg())
     h.drain(0.1)
     assert h.node.t_ns == 3 * PERIOD_NS

@@ -190,8 +190,8 @@ class DriverNode(Node):
             self._problem = ''
         travel = min(1.0, -brake / (self.cfg.vehicle.mass * GRAVITY))
         changed = problem_before != self._problem
-        self._pubs['steering'].publish(SteeringCommand(t_ns, self._steer).to_msg())
         self._pubs['brake_pedal'].publish(BrakePedal(t_ns, force=brake, travel=travel).to_msg())
+        self._pubs['steering'].publish(SteeringCommand(t_ns, self._steer).to_msg())
         self.commands += 1
         self._diagnostics(t_ns, force=changed)
 

@@ -16,8 +16,9 @@ before the first). There is no drive-torque input: the car coasts (drag and roll
 Modes:
 * ``realtime``: a wall-rate timer advances sim time at the real-time rate, one output period per tick
   (catching up at most ``MAX_CATCH_UP`` periods; if it falls further behind it re-bases and reports WARN).
-* ``lockstep``: publish the outputs for sim time t, wait until a steering command (and, with
-  ``lockstep_wait_for_brake``, a brake command) stamped >= t has arrived, then advance the physics by
+* ``lockstep``: publish the outputs for sim time t, wait until a steering command (and a pedal, when a
+  pedal publisher exists; and, with ``lockstep_wait_for_brake``, an EBD brake command) stamped >= t has
+  arrived, then advance the physics by
   one output period (1 / publish_rate_hz, e.g. 10 steps of 1 ms). If the answer does not come within
   ``lockstep_timeout`` (wall) it advances anyway with a WARN diagnostic: it never hangs. Before the first
   step it waits (at most ``lockstep_startup_timeout``) until a steering publisher is matched, so a run
@@ -331,6 +332,12 @@ class SimNode(Node):
         steer = self.inputs['steering'].stamp_ns
         if steer is None or steer < t:
             return False
+        # a driver that publishes a pedal answers with both: wait for it too, or the pedal used for this
+        # period would depend on which message the executor takes first
+        if self._subs['brake_pedal'].get_publisher_count() > 0:
+            pedal = self.inputs['brake_pedal'].stamp_ns
+            if pedal is None or pedal < t:
+                return False
         if self.cfg.wait_for_brake:
             brake = self.inputs['wheel_brake_command'].stamp_ns
             return brake is not None and brake >= t

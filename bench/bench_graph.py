@@ -1,0 +1,177 @@
+"""Benchmark of the full ROS graph in lockstep: real-time factor = sim time / wall time.
+
+Starts, as separate processes from a fresh shell on a domain of its own (loopback only), driver_node and,
+when they are installed, road_map_node, safety_node and ebd_node (on sim time), then sim_node in lockstep
+for ``--seconds`` of sim time (``exit_on_done``). With the EBD in the graph the simulator also waits for
+its brake command every period (``lockstep_wait_for_brake``). The wall time is the simulator's own, from
+its first step to the end (discovery excluded), parsed from its final log line. Writes
+``out/bench/graph.json`` and prints one line. Target: >= 2x real time.
+
+    python bench/bench_graph.py [--seconds S] [--speed V] [--road NAME] [--out PATH]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+SETUP = ROOT / 'ros2_ws' / 'install' / 'setup.bash'
+SIM_CONFIG = ROOT / 'ros2_ws/src/nonplanar_sim_bridge/config'
+SAFETY_CONFIG = ROOT / 'ros2_ws/src/nonplanar_safety/config'
+SAFETY_NODES = ROOT / 'ros2_ws/src/nonplanar_safety/nonplanar_safety/nodes'
+TARGET = 2.0
+_DONE = re.compile(
+    r'duration reached at sim time ([0-9.]+) s after ([0-9.]+) s wall: real-time factor ([0-9.]+) '
+    r'\((\d+) lockstep timeouts\)'
+)
+
+
+def _start(cmd: str, domain: int, log: Path) -> subprocess.Popen:
+    env = {
+        'HOME': os.environ.get('HOME', '/tmp'),
+        'PATH': '/usr/local/bin:/usr/bin:/bin',
+        'ROS_DOMAIN_ID': str(domain),
+        'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
+    }
+    fh = log.open('w')
+    return subprocess.Popen(
+        ['bash', '--norc', '--noprofile', '-c', f'source {SETUP} && exec {cmd}'],
+        env=env,
+        stdout=fh,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+
+
+def _reap(proc: subprocess.Popen, timeout: float) -> tuple[int | None, float]:
+    """Wait for ``proc``; (exit code, CPU seconds user + system) or (None, 0) on timeout."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        pid, status, usage = os.wait4(proc.pid, os.WNOHANG)
+        if pid == proc.pid:
+            proc.returncode = os.waitstatus_to_exitcode(status)
+            return proc.returncode, usage.ru_utime + usage.ru_stime
+        time.sleep(0.01)
+    return None, 0.0
+
+
+def _stop(proc: subprocess.Popen) -> tuple[int | None, float]:
+    """SIGINT, then (exit code, CPU seconds); kill after 15 s."""
+    if proc.returncode is None:
+        proc.send_signal(signal.SIGINT)
+    rc, cpu = _reap(proc, 15.0)
+    if rc is None:
+        proc.kill()
+        rc, cpu = _reap(proc, 5.0)
+    return rc, cpu
+
+
+def _params_file(directory: Path, node: str) -> str:
+    path = directory / f'{node}.yaml'
+    return f' --params-file {path}' if path.is_file() else ''
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--seconds', type=float, default=10.0, help='simulated seconds')
+    parser.add_argument('--speed', type=float, default=20.0, help='initial speed [m/s]')
+    parser.add_argument('--road', default='uturn')
+    parser.add_argument('--domain', type=int, default=None, help='ROS_DOMAIN_ID (default: derived from the pid)')
+    parser.add_argument(
+        '--no-wait-for-brake', action='store_true', help='do not wait for the EBD each period (it still brakes)'
+    )
+    parser.add_argument('--without', nargs='*', default=[], help='leave these nodes out (e.g. to profile)')
+    parser.add_argument('--out', default=str(ROOT / 'out' / 'bench' / 'graph.json'))
+    args = parser.parse_args(argv)
+    domain = args.domain if args.domain is not None else 5 + (os.getpid() * 7 + time.monotonic_ns() // 10**6) % 90
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    logs = out.parent / 'graph_logs'
+    logs.mkdir(exist_ok=True)
+
+    ns = '-r __ns:=/ego'
+    road = f'-p road:={args.road}'
+    nodes = {'driver_node': f'driver_node --ros-args {ns}{_params_file(SIM_CONFIG, "driver_node")} {road}'}
+    have_safety = (SAFETY_NODES / 'safety_node.py').is_file() and 'safety_node' not in args.without
+    have_ebd = (SAFETY_NODES / 'ebd_node.py').is_file() and 'ebd_node' not in args.without
+    wait_for_brake = have_ebd and not args.no_wait_for_brake
+    if have_safety:
+        for name in ('road_map_node', 'safety_node'):
+            nodes[name] = f'{name} --ros-args {ns}{_params_file(SAFETY_CONFIG, name)} -p use_sim_time:=true'
+        nodes['road_map_node'] += f' {road}'
+    if have_ebd:
+        nodes['ebd_node'] = f'ebd_node --ros-args {ns}{_params_file(SAFETY_CONFIG, "ebd_node")} -p use_sim_time:=true'
+    # every node of the graph subscribes odom: start once all are matched, so none misses t = 0
+    sim_cmd = (
+        f'sim_node --ros-args {ns}{_params_file(SIM_CONFIG, "sim_node")} {road} -p initial_speed:={args.speed} '
+        f'-p duration:={args.seconds} -p exit_on_done:=true -p mode:=lockstep '
+        f'-p lockstep_start_subscribers:={len(nodes)} '
+        f'-p lockstep_wait_for_brake:={"true" if wait_for_brake else "false"} '
+        '-p lockstep_startup_timeout:=30.0'
+    )
+    procs = {name: _start(cmd, domain, logs / f'{name}.log') for name, cmd in nodes.items()}
+    wall0 = time.monotonic()
+    sim = _start(sim_cmd, domain, logs / 'sim_node.log')
+    sim_rc, sim_cpu = _reap(sim, 60.0 + 20.0 * args.seconds)
+    if sim_rc is None:
+        _stop(sim)
+    total_wall = time.monotonic() - wall0
+    stopped = {name: _stop(p) for name, p in procs.items()}
+    rcs = {name: rc for name, (rc, _) in stopped.items()}
+    cpu = {'sim_node': sim_cpu, **{name: c for name, (_, c) in stopped.items()}}
+    sim_log = (logs / 'sim_node.log').read_text()
+    m = _DONE.search(sim_log)
+    if sim_rc != 0 or m is None:
+        print(f'bench_graph: sim_node failed (rc {sim_rc}); see {logs / "sim_node.log"}:\n{sim_log[-2000:]}')
+        return 1
+    sim_s, wall_s, rtf, timeouts = float(m.group(1)), float(m.group(2)), float(m.group(3)), int(m.group(4))
+    events = re.findall(r'loss of control: (\w+) at t = ([0-9.]+) s', sim_log)
+    result = {
+        'benchmark': 'graph_lockstep',
+        'nodes': ['sim_node', *nodes],
+        'road': args.road,
+        'initial_speed': args.speed,
+        'sim_seconds': sim_s,
+        'wall_seconds': wall_s,
+        'wall_seconds_with_startup': total_wall,
+        'real_time_factor': rtf,
+        'lockstep_timeouts': timeouts,
+        'lockstep_wait_for_brake': wait_for_brake,
+        'loss_of_control': [f'{k}@{t}s' for k, t in events],
+        'node_exit_codes': rcs,
+        'cpu_seconds_per_node': cpu,
+        'cpu_cores': os.cpu_count(),
+        'target_real_time_factor': TARGET,
+        'meets_target': rtf >= TARGET,
+        'python': platform.python_version(),
+        'machine': platform.machine(),
+    }
+    sim_json = out.parent / 'sim.json'  # bench_sim.py: the physics alone, for comparison
+    if sim_json.is_file():
+        try:
+            result['physics_only_real_time_factor'] = json.loads(sim_json.read_text())['uturn_20mps'][
+                'real_time_factor_1khz'
+            ]
+        except (KeyError, ValueError):
+            pass
+    out.write_text(json.dumps(result, indent=2))
+    print(
+        f'graph lockstep ({", ".join(result["nodes"])}): {sim_s:.1f} s sim in {wall_s:.2f} s wall = {rtf:.2f}x real '
+        f'time, {timeouts} lockstep timeouts, CPU {sum(cpu.values()):.1f} s on {os.cpu_count()} cores; '
+        f'target {TARGET:g}x -> {"OK" if result["meets_target"] else "MISSED"} '
+        f'({out})'
+    )
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
