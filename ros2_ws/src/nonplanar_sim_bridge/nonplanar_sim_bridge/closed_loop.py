@@ -73,6 +73,8 @@ class CaseResult:
     intervention: np.ndarray  #: F1 - B commanded by the safety system [N] (0 when off)
     driver_force: np.ndarray  #: B [N]
     position: np.ndarray  #: (K, 3) world CoM [m]
+    true_loads: np.ndarray  #: (K, 4) simulator wheel loads [N]
+    estimated_loads: np.ndarray  #: (K, 4) EBD estimate from the simulated IMU at the same instant [N]
     events: tuple[LossOfControlEvent, ...]
     wall_time: float
 
@@ -119,6 +121,7 @@ def run_case(
     s_end = road.s_max - 1.0
     patch = localizer = None
     correction = 0.0
+    est_loads = np.zeros(4)
     inputs = Inputs()
     rows, t_loss = [], None
     wall0 = time.perf_counter()
@@ -147,6 +150,7 @@ def run_case(
                 lateral_speed=float(o.velocity_body[1]),
             )
             inputs = Inputs(steer=cmd.steer, brake_torque=tuple(out.allocation.torques))
+            est_loads = out.estimate.contact_loads
             B = cmd.brake_force
         if k % n_log == 0:
             o = sim.outputs()
@@ -161,6 +165,8 @@ def run_case(
                     correction,
                     B,
                     *o.position,
+                    *o.wheel_loads,
+                    *est_loads,
                 )
             )
         sim.step(dt, inputs)
@@ -182,6 +188,8 @@ def run_case(
         intervention=a[:, 6],
         driver_force=a[:, 7],
         position=a[:, 8:11],
+        true_loads=a[:, 11:15],
+        estimated_loads=a[:, 15:19],
         events=tuple(sim.events),
         wall_time=time.perf_counter() - wall0,
     )
