@@ -42,5 +42,7 @@ def test_estimated_loads_track_the_simulators_true_loads(case):
     assert np.median(err) < 50.0, np.median(err)
     assert np.percentile(err, 95) < 250.0, np.percentile(err, 95)
     np.testing.assert_allclose(r.estimated_loads.sum(axis=1), r.true_loads.sum(axis=1), atol=1e-6)
-    # The estimate sees the load transfer, not just the static split: the loads move by kN during the run.
-    assert np.ptp(r.estimated_loads, axis=0).max() > 1000.0
+    # The estimate sees the load transfer, not just the static split: at least 80 % of the per-wheel
+    # longitudinal transfer of a 6 m/s^2 stop, m a h / (2 L) = 917 N, appears in the estimate.
+    vp = VehicleParams.from_yaml(VEHICLE)
+    assert np.ptp(r.estimated_loads, axis=0).max() > 0.8 * vp.mass * 6.0 * vp.com_height / (2 * vp.wheelbase)
