@@ -136,7 +136,8 @@ PARAMS = (
     ParamSpec(
         'lockstep_start_subscribers',
         1,
-        'Lockstep: before the first step also wait for this many odom subscribers (driver, safety, recorder ...)',
+        'Lockstep: before the first step wait for this many subscribers of odom and of /clock (driver, safety, '
+        'recorder ...)',
         0,
         100,
     ),
@@ -418,6 +419,8 @@ class SimNode(Node):
             ready = (
                 self._subs['steering'].get_publisher_count() > 0
                 and self._pubs['odom'].get_subscription_count() >= cfg.start_subscribers
+                # Every sim-time node subscribes /clock too; matched separately, so wait for both.
+                and (not cfg.publish_clock or self._pubs['clock'].get_subscription_count() >= cfg.start_subscribers)
             )
             if ready or now - self._wall0 > cfg.startup_timeout:
                 if not ready:
