@@ -9,6 +9,8 @@
     pedal_timeout: 0.5                     # [s]
     odom_timeout: 0.2                      # [s]
     imu_timeout: 0.05                      # [s] static-load watchdog
+    imu_max_accel: 100.0                   # [m/s^2] larger |a| samples are implausible: dropped
+    imu_max_rate: 10.0                     # [rad/s] larger |w| samples are implausible: dropped
     mu: 1.0
     ebd:
       rolling_radius: 0.31                 # [m] effective rolling radius

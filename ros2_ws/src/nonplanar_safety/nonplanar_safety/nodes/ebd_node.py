@@ -11,7 +11,8 @@ Safe behaviour with stale or invalid inputs (README, "Faults and behaviour"):
 * safety correction missing or stale: target = the driver's B alone (the driver's brake always
   passes through), WARN diagnostic;
 * pedal missing or stale: B = 0, the safety correction alone; WARN diagnostic;
-* IMU invalid: the sample is dropped (no command from it), ERROR diagnostic; IMU stale: a
+* IMU invalid (NaN/Inf, or implausible: |a| > ``imu_max_accel``, |w| > ``imu_max_rate``): the sample is
+  dropped (no command from it), ERROR diagnostic; IMU stale: a
   watchdog timer publishes commands split over the *static* loads (no load-transfer estimate)
   and an ERROR diagnostic, so the brakes never hold an old command;
 * odometry missing or stale: speed taken as 0 (no aero correction of the estimate), WARN;
@@ -57,6 +58,10 @@ NODE_PARAMS = (
     ParamSpec('pedal_timeout', 0.5, 'Brake pedal older than this is stale [s]', lo=0.001, hi=60.0),
     ParamSpec('odom_timeout', 0.2, 'Odometry older than this is stale [s]', lo=0.001, hi=60.0),
     ParamSpec('imu_timeout', 0.05, 'IMU older than this triggers the static-load watchdog [s]', lo=0.001, hi=60.0),
+    ParamSpec(
+        'imu_max_accel', 100.0, 'IMU specific force above this norm is implausible: sample rejected [m/s^2]', lo=1.0
+    ),
+    ParamSpec('imu_max_rate', 10.0, 'IMU angular rate above this norm is implausible: sample rejected [rad/s]', lo=0.1),
 )
 
 
@@ -77,6 +82,7 @@ class EbdNodeConfig:
     ebd: EbdParams
     yaw_moment_target: float
     timeouts: dict
+    imu_limits: tuple[float, float]
 
 
 def build_config(v: dict) -> EbdNodeConfig:
@@ -87,7 +93,22 @@ def build_config(v: dict) -> EbdNodeConfig:
         ebd=EbdParams.from_mapping(ebd_values),
         yaw_moment_target=v['yaw_moment_target'],
         timeouts={k: v[f'{k}_timeout'] for k in ('correction', 'pedal', 'odom', 'imu')},
+        imu_limits=(v['imu_max_accel'], v['imu_max_rate']),
     )
+
+
+def plausible_imu(sample: ImuSample, max_accel: float, max_rate: float) -> ImuSample:
+    """``sample`` if its specific force and rate norms are within the limits, else ValueError naming the field.
+
+    A finite but absurd sample (sensor glitch, bit flip) would otherwise enter the gyro-derivative filter and
+    corrupt the load estimate for the filter's time constant.
+    """
+    a, w = float(np.linalg.norm(sample.linear_acceleration)), float(np.linalg.norm(sample.angular_velocity))
+    if a > max_accel:
+        raise ValueError(f'ImuSample.linear_acceleration: implausible |a| = {a:.3g} m/s^2 > {max_accel:g}')
+    if w > max_rate:
+        raise ValueError(f'ImuSample.angular_velocity: implausible |w| = {w:.3g} rad/s > {max_rate:g}')
+    return sample
 
 
 class EbdNode(Node):
@@ -118,7 +139,9 @@ class EbdNode(Node):
             'correction': InputMonitor('safety_correction', BrakeCorrection.from_msg, cfg.timeouts['correction']),
             'pedal': InputMonitor('brake_pedal', BrakePedal.from_msg, cfg.timeouts['pedal']),
             'odom': InputMonitor('odom', OdometryState.from_msg, cfg.timeouts['odom']),
-            'imu': InputMonitor('imu', ImuSample.from_msg, cfg.timeouts['imu']),
+            'imu': InputMonitor(
+                'imu', lambda m: plausible_imu(ImuSample.from_msg(m), *cfg.imu_limits), cfg.timeouts['imu']
+            ),
         }
         for key, monitor in self.inputs.items():
             if key in old:
