@@ -308,3 +308,12 @@ def test_simulator_ground_truth_codecs_reject_malformed_input():
     msg.status[1].values[0].value = 'soon'
     with pytest.raises(CodecError, match=r'LossOfControlReport\.status\.values'):
         LossOfControlReport.from_msg(msg)
+
+
+def test_nan_in_the_imu_orientation_covariance_is_rejected():
+    msg = EXAMPLES['imu'].to_msg()
+    cov = list(msg.orientation_covariance)
+    cov[4] = float('nan')
+    msg.orientation_covariance = cov
+    with pytest.raises(CodecError, match=r'ImuSample\.orientation_covariance: contains NaN'):
+        ImuSample.from_msg(msg)

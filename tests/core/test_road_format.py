@@ -67,7 +67,7 @@ def test_explicit_continuous_positions_accepted(tmp_path):
         (('planView', 1, 'curvature'), 'sharp', r'planView\[1\]\.curvature: expected a number'),
         (('planView', 1, 'curvature'), ..., r'planView\[1\]\.curvature: missing required field'),
         (('planView', 0, 'length'), ..., r'planView\[0\]\.length: missing required field'),
-        (('planView', 0, 'length'), -3.0, r'planView\[0\]\.length: must be > 0'),
+        (('planView', 0, 'length'), -3.0, r'planView\[0\]\.length: must be >= 1e-06 m'),
         (('planView', 2, 'type'), 'clothoid', r"planView\[2\]\.type: unknown element type 'clothoid'"),
         (('planView', 2, 'type'), ..., r'planView\[2\]\.type: missing required field'),
         (('planView', 2, 'x'), 55.0, r'planView\[2\]\.x: discontinuous plan view'),
@@ -132,3 +132,11 @@ def test_builtin_params():
         load_road('uturn', {'bank_blend': 100})
     with pytest.raises(RoadError, match='half_width'):
         load_road('uturn', {'radius': 5})
+
+
+def test_degenerate_spiral_lengths_are_refused_instead_of_giving_nan():
+    # Found by hypothesis: a denormal clothoid length made the curvature rate overflow to NaN geometry.
+    from nonplanar_safety.road import RoadError, load_road
+
+    with pytest.raises(RoadError, match=r'length: must be >= 1e-06 m'):
+        load_road('banked_turn', {'spiral_length': 5e-324})

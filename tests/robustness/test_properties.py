@@ -321,13 +321,16 @@ def surfaces(draw):
         w = (-math.sin(a), math.cos(a), gy)
         return PlaneSurface(u=u, w=w), (0.0, 100.0)
     if kind == 'banked_turn':
+        radius = draw(st.floats(20.0, 200.0))
+        angle = draw(st.floats(30.0, 180.0))
+        # The two clothoids turn by spiral_length / radius together, which must stay below the total angle;
+        # lengths below 1e-6 m are refused by the road library (a denormal one used to give NaN geometry).
+        longest = min(20.0, 0.9 * radius * math.radians(angle))
         params = {
-            'radius': draw(st.floats(20.0, 200.0)),
-            'angle_deg': draw(st.floats(30.0, 180.0)) * draw(st.sampled_from([-1.0, 1.0])),
+            'radius': radius,
+            'angle_deg': angle * draw(st.sampled_from([-1.0, 1.0])),
             'cross_slope': draw(st.floats(-0.3, 0.3)),
-            # 0 (plain arc) or a real clothoid: a denormal length (5e-324) gives NaN geometry in road/planview.py
-            # (found by this test; reported, not this file's to fix), so lengths below 0.5 m are not drawn.
-            'spiral_length': draw(st.sampled_from([0.0]) | st.floats(0.5, 20.0)),
+            'spiral_length': draw(st.sampled_from([0.0]) | st.floats(0.5, longest)),
         }
         road = load_road('banked_turn', params)
     else:

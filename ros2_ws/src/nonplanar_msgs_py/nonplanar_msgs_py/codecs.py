@@ -399,7 +399,8 @@ class ImuSample(_Codec):
     @classmethod
     def from_msg(cls, msg: Imu) -> ImuSample:
         a, w, o = msg.linear_acceleration, msg.angular_velocity, msg.orientation
-        has_orientation = float(msg.orientation_covariance[0]) != -1.0
+        orientation_cov = _array('ImuSample', 'orientation_covariance', msg.orientation_covariance, (9,))
+        has_orientation = float(orientation_cov[0]) != -1.0
         return cls(
             stamp_ns=stamp_from_msg(msg.header.stamp),
             frame_id=msg.header.frame_id,

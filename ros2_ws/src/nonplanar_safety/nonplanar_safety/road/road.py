@@ -121,6 +121,7 @@ __all__ = [
 ]
 
 _POS_TOL = 1e-3  # [m] plan-view position continuity
+_MIN_ELEMENT_LENGTH = 1e-6  # [m] shortest plan-view element
 _HDG_TOL = 1e-3  # [rad] plan-view heading continuity
 _PROFILE_TOL = 1e-4  # [m] or [rad] profile value continuity
 
@@ -234,8 +235,9 @@ def _parse_plan_view(items: list) -> list[PlanElement]:
         }[kind]
         _check_keys(raw, common | extra, where)
         length = _num(raw, 'length', where)
-        if length <= 0.0:
-            raise RoadError(f'{where}.length: must be > 0, got {length}')
+        if not length >= _MIN_ELEMENT_LENGTH:
+            # Shorter elements (down to denormals) make a spiral's curvature rate overflow to inf/NaN.
+            raise RoadError(f'{where}.length: must be >= {_MIN_ELEMENT_LENGTH} m, got {length}')
         coeffs: tuple[float, ...] = ()
         p_scale = 1.0
         if kind == 'line':
