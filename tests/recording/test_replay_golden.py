@@ -83,3 +83,68 @@ def test_bad_input_gives_exit_code_2_and_a_message(tmp_path, capsys):
     garbage.write_bytes(b'not an mcap file')
     assert main([str(garbage), '--check']) == 2
     assert 'Traceback' not in capsys.readouterr().err
+
+
+@pytest.mark.multiprocess
+def test_republish_sends_the_recorded_inputs_into_live_subscribers(ros_context_on_fresh_domain):
+    """`nonplanar-replay BAG --rate R` in its own process; this process subscribes like a live node would."""
+    import os
+    import subprocess
+
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import QoSProfile
+    from rostest_util import spin_until
+
+    from nonplanar_msgs_py import TOPICS, OdometryState
+
+    context, domain = ros_context_on_fresh_domain
+    expected = {
+        name: len(msgs)
+        for name, msgs in read_raw(GOLDEN[0], ['/ego/odom', '/ego/imu', '/ego/road/patch', '/clock']).items()
+    }
+    node = rclpy.create_node('live_consumer', namespace='/ego', context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    got = {name: [] for name in expected}
+    for key in ('odom', 'imu', 'road_patch', 'clock'):
+        spec = TOPICS[key]
+        name = spec.name if spec.name.startswith('/') else f'/ego/{spec.name}'
+        # Contract reliability/durability with a deep history: this consumer must not drop what it is sent.
+        qos = QoSProfile(depth=1000, reliability=spec.qos.reliability, durability=spec.qos.durability)
+        node.create_subscription(spec.msg_type, spec.name, lambda m, n=name: got[n].append(m), qos)
+    env = {**os.environ, 'ROS_DOMAIN_ID': str(domain), 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'}
+    proc = subprocess.Popen(
+        ['nonplanar-replay', str(GOLDEN[0]), '--rate', '20'],
+        env=env,
+        text=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+    )
+    try:
+        done = spin_until(executor, lambda: all(len(got[n]) >= c for n, c in expected.items()), 60.0)
+        out, _ = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        executor.shutdown()
+        node.destroy_node()
+    assert proc.returncode == 0, out
+    assert done, {n: (len(got[n]), c) for n, c in expected.items()}
+    assert {n: len(v) for n, v in got.items()} == expected
+    first = OdometryState.from_msg(got['/ego/odom'][0])
+    assert first.linear_velocity[0] == pytest.approx(20.0, abs=0.1)  # the recorded drive starts at 20 m/s
+
+
+@pytest.fixture
+def ros_context_on_fresh_domain():
+    import rclpy
+    from rostest_util import fresh_domain_id
+
+    domain = fresh_domain_id()
+    context = rclpy.context.Context()
+    rclpy.init(context=context, domain_id=domain)
+    try:
+        yield context, domain
+    finally:
+        context.try_shutdown()

@@ -212,9 +212,14 @@ def check_bag(
     return CheckReport(n_safety, n_ebd, max_corr, max_torque, tuple(mismatches))
 
 
-def republish(bag: str | Path, rate: float, namespace: str = '/ego') -> int:
-    """Republish the recorded inputs (exact bytes) at ``rate`` x the recorded pace; returns the count."""
+def republish(bag: str | Path, rate: float, namespace: str = '/ego', wait_s: float = 5.0) -> int:
+    """Republish the recorded inputs (exact bytes) at ``rate`` x the recorded pace; returns the count.
+
+    Waits (at most ``wait_s`` of wall time) until every replayed topic has a subscriber, so that the
+    first messages are not lost to discovery; topics nobody subscribes are published anyway.
+    """
     import rclpy
+    from rclpy.duration import Duration
 
     from nonplanar_msgs_py import TOPICS
 
@@ -227,12 +232,17 @@ def republish(bag: str | Path, rate: float, namespace: str = '/ego') -> int:
     node = rclpy.create_node('replay')
     try:
         pubs = {n: node.create_publisher(TOPICS[k].msg_type, n, TOPICS[k].qos) for n, k in names.items()}
+        deadline = time.monotonic() + wait_s
+        while time.monotonic() < deadline and not all(p.get_subscription_count() > 0 for p in pubs.values()):
+            time.sleep(0.01)  # discovery runs in the DDS threads; this only polls the match
         t0_bag, t0_wall = stream[0][0], time.monotonic()
         for log_ns, name, data in stream:
             delay = (log_ns - t0_bag) * 1e-9 / rate - (time.monotonic() - t0_wall)
             if delay > 0:
                 time.sleep(delay)  # pacing a replay in wall time, as ros2 bag play does
             pubs[name].publish(data)
+        for pub in pubs.values():  # reliable delivery of the tail before this process goes away
+            pub.wait_for_all_acked(Duration(seconds=wait_s))
         return len(stream)
     finally:
         node.destroy_node()
@@ -265,6 +275,7 @@ def main(argv=None) -> int:
     p.add_argument('--check', action='store_true', help='recompute the outputs with the cores and compare')
     p.add_argument('--rate', type=float, default=1.0, help='republish pace (without --check), > 0')
     p.add_argument('--namespace', default='/ego', help='namespace the bag was recorded in')
+    p.add_argument('--wait', type=float, default=5.0, help='republish: wait this long [s] for subscribers')
     p.add_argument('--safety-params', default=None, help='safety_node parameter file (default: shipped)')
     p.add_argument('--ebd-params', default=None, help='ebd_node parameter file (default: shipped)')
     p.add_argument('--force-tol', type=float, default=DEFAULT_FORCE_TOL, help='[N]')
@@ -275,7 +286,7 @@ def main(argv=None) -> int:
     try:
         bag_info(args.bag)
         if not args.check:
-            print(f'republished {republish(args.bag, args.rate, args.namespace)} messages')
+            print(f'republished {republish(args.bag, args.rate, args.namespace, args.wait)} messages')
             return 0
         report = check_bag(
             args.bag, args.namespace, args.safety_params, args.ebd_params, args.force_tol, args.torque_tol
