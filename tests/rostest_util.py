@@ -42,17 +42,21 @@ class NodeHarness:
         self.executor.add_node(self.peer)
         self.pubs = {k: self.peer.create_publisher(s.msg_type, s.name, s.qos) for k, s in TOPICS.items()}
         self.received = {k: [] for k in outputs}
+        subs = []
         for key, codec in outputs.items():
             spec = TOPICS[key]
-            self.peer.create_subscription(
-                spec.msg_type, spec.name, lambda m, k=key, c=codec: self.received[k].append(c.from_msg(m)), spec.qos
+            subs.append(
+                self.peer.create_subscription(
+                    spec.msg_type, spec.name, lambda m, k=key, c=codec: self.received[k].append(c.from_msg(m)), spec.qos
+                )
             )
         self.t_ns = 1_000_000_000
         ok = spin_until(
             self.executor,
             lambda: (
                 all(self.pubs[k].get_subscription_count() > 0 for k in inputs)
-                and all(self.peer.count_publishers(self.peer.resolve_topic_name(TOPICS[k].name)) > 0 for k in outputs)
+                # the peer's readers matched the node's writers (what delivery needs), both directions
+                and all(sub.get_publisher_count() > 0 for sub in subs)
             ),
             timeout_s,
         )

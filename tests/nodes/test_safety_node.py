@@ -7,11 +7,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 from rclpy.parameter import Parameter
-from rostest_util import spin_until
+from rostest_util import NodeHarness, spin_until
 from scipy.spatial.transform import Rotation
 
 from nonplanar_msgs_py import (
-    TOPICS,
     BrakeCorrection,
     BrakePedal,
     ClockTime,
@@ -28,95 +27,66 @@ RATE_HZ = 20.0
 PATCH_DS = 1.0
 
 
-class Harness:
-    """The node under test plus a peer node that plays odometry, IMU, pedal, patch and /clock."""
+class Harness(NodeHarness):
+    """safety_node (configured, active) plus the shared peer that plays odometry, IMU, pedal, patch and /clock."""
 
     def __init__(self, context):
-        import rclpy
-        from rclpy.executors import SingleThreadedExecutor
-
         from nonplanar_safety.nodes.safety_node import SafetyNode
 
-        self.node = SafetyNode(context=context, namespace='/ego')
-        self.node.trigger_configure()
-        self.node.trigger_activate()
-        self.peer = rclpy.create_node('safety_test_peer', namespace='/ego', context=context)
-        self.executor = SingleThreadedExecutor(context=context)
-        self.executor.add_node(self.node)
-        self.executor.add_node(self.peer)
-        self.pubs = {k: self.peer.create_publisher(TOPICS[k].msg_type, TOPICS[k].name, TOPICS[k].qos) for k in TOPICS}
-        self.corrections, self.profiles, self.diags = [], [], []
-        for key, sink, codec in (
-            ('brake_correction', self.corrections, BrakeCorrection),
-            ('speed_profile', self.profiles, SpeedProfile),
-            ('diagnostics', self.diags, DiagnosticReport),
-        ):
-            spec = TOPICS[key]
-            self.peer.create_subscription(
-                spec.msg_type, spec.name, lambda m, s=sink, c=codec: s.append(c.from_msg(m)), spec.qos
-            )
+        node = SafetyNode(context=context, namespace='/ego')
+        node.trigger_configure()
+        node.trigger_activate()
+        super().__init__(
+            context,
+            node,
+            outputs={
+                'brake_correction': BrakeCorrection,
+                'speed_profile': SpeedProfile,
+                'diagnostics': DiagnosticReport,
+            },
+            inputs=('odom', 'imu', 'brake_pedal', 'road_patch', 'clock'),
+        )
+        self.corrections = self.received['brake_correction']
+        self.profiles = self.received['speed_profile']
+        self.diags = self.received['diagnostics']
         self.road = load_road('uturn')
         samples = sample_patch(self.road, 0.0, 160.0, ds=PATCH_DS, half_width=3.0, dy=1.0)
         self.patch_msg = patch_to_codec(samples, 0, 'map').to_msg()
-        self.t_ns = 1_000_000_000
         self.steps = 0
-        ok = spin_until(
-            self.executor,
-            lambda: (
-                all(self.pubs[k].get_subscription_count() > 0 for k in ('odom', 'imu', 'brake_pedal', 'road_patch'))
-                and self.pubs['clock'].get_subscription_count() > 0
-                and all(pub.get_subscription_count() > 0 for pub in self.node._pubs.values())
-            ),
-            10.0,
-        )
-        assert ok, 'safety_node inputs/outputs did not match the test peer'
-        # A 0.7 MB patch takes tens of ms of wall time through DDS: wait for the first one.
+        # A patch takes tens of ms of wall time through DDS: wait for the first one.
         self.clock()
-        self.feed()
+        self.feed(self.t_ns)
         assert spin_until(self.executor, lambda: self.node.inputs['patch'].received > 0, 10.0), 'no patch'
 
     def clock(self):
-        self.pubs['clock'].publish(ClockTime(self.t_ns).to_msg())
+        self.publish('clock', ClockTime(self.t_ns))
 
-    def feed(self, s=20.0, v=20.0, with_patch=True, with_imu=True, with_pedal=True, with_odom=True):
-        road, t = self.road, self.t_ns
+    def feed(self, t, s=20.0, v=20.0, with_patch=True, with_imu=True, with_pedal=True, with_odom=True):
         if with_patch and self.steps % 20 == 0:  # the patch at 5 Hz of sim time
             self.patch_msg.header.stamp.sec, self.patch_msg.header.stamp.nanosec = divmod(t, 1_000_000_000)
-            self.pubs['road_patch'].publish(self.patch_msg)
+            self.publish('road_patch', self.patch_msg)
         self.steps += 1
-        g = road.geometry(np.array([s]), np.array([0.0]))
+        g = self.road.geometry(np.array([s]), np.array([0.0]))
         R = g.body_frame(np.array([0.0]))[0]
         if with_odom:
-            self.pubs['odom'].publish(
+            self.publish(
+                'odom',
                 OdometryState(
                     stamp_ns=t,
                     position=g.p.x[0] + 0.55 * g.normal[0],
                     orientation=Rotation.from_matrix(R).as_quat(),
                     linear_velocity=(v, 0.0, 0.0),
                     angular_velocity=(0.0, 0.0, 0.0),
-                ).to_msg()
+                ),
             )
         if with_imu:
-            self.pubs['imu'].publish(ImuSample(t, (0.0, 0.0, 0.0), (0.0, 0.0, 9.81)).to_msg())
+            self.publish('imu', ImuSample(t, (0.0, 0.0, 0.0), (0.0, 0.0, 9.81)))
         if with_pedal:
-            self.pubs['brake_pedal'].publish(BrakePedal(t, force=0.0).to_msg())
+            self.publish('brake_pedal', BrakePedal(t, force=0.0))
 
     def advance(self, seconds, step=0.01, **feed):
-        """Advance sim time in ``step`` increments, feeding inputs each step, spinning until delivered."""
-        for _ in range(round(seconds / step)):
-            self.t_ns += round(step * 1e9)
-            self.clock()
-            self.feed(**feed)
-            target = self.t_ns
-            spin_until(self.executor, lambda target=target: self.node.get_clock().now().nanoseconds >= target, 5.0)
-            # Drain the work of this step (inputs, timer, outputs): spin_once runs one callback at a time.
-            for _ in range(25):
-                self.executor.spin_once(timeout_sec=0.0)
-
-    def close(self):
-        self.executor.shutdown()
-        self.peer.destroy_node()
-        self.node.destroy_node()
+        """Advance sim time in ``step`` increments, feeding inputs each step (see NodeHarness.advance)."""
+        super().advance(seconds, step, each_step=lambda t: self.feed(t, **feed))
 
 
 @pytest.fixture

@@ -113,8 +113,6 @@ _TEMPLATES = {
     'odom': OdometryState(1, (0, 0, 0), (0, 0, 0, 1), (15.0, 0, 0), (0, 0, 0)).to_msg(),
 }
 _KEY = {'imu': 'imu', 'brake_pedal': 'pedal', 'brake_correction': 'correction', 'odom': 'odom'}
-#: Fields the codecs do not decode (see tests/robustness/test_faults_safety_node.py): a bad value has no effect.
-UNUSED_FIELDS = ('orientation_covariance',)
 CASES = [(topic, p) for topic, msg in _TEMPLATES.items() for p in float_paths(msg)]
 
 
@@ -159,9 +157,6 @@ def test_non_finite_field_is_rejected_with_documented_fallback(shared, topic, pa
     for value in NON_FINITE:
         n_cmd = len(h.received['wheel_brake_command'])
         st = _deliver_then_imu(h, topic, _stamped(poked(_TEMPLATES[topic], path, value), h.t_ns))
-        if path.startswith(UNUSED_FIELDS):
-            assert st.level == 0, st.message
-            continue
         cmds = h.received['wheel_brake_command']
         assert 'rejected' in st.message and ('NaN or Inf' in st.message or 'finite' in st.message), st.message
         if topic == 'imu':  # the sample is dropped: ERROR and no command from it

@@ -195,9 +195,8 @@ FIELD_CASES = (
     + [('imu', 'imu', p) for p in float_paths(_IMU_MSG)]
     + [('brake_pedal', 'pedal', p) for p in float_paths(_PEDAL_MSG)]
 )
-#: Message fields the codecs do not decode (sensor_msgs/Imu orientation_covariance: ImuSample keeps only the
-#: 'no orientation' flag of element 0, which a NaN does not set); a bad value there must simply have no effect.
-UNUSED_FIELDS = ('orientation_covariance',)
+# Every float field is decoded and checked: ImuSample validates orientation_covariance too (it used to be
+# skipped, which this file found).
 _TEMPLATES = {'odom': _ODOM_MSG, 'imu': _IMU_MSG, 'brake_pedal': _PEDAL_MSG}
 
 
@@ -216,9 +215,6 @@ def test_non_finite_field_is_rejected_with_error_and_safe_output(shared, topic, 
     for value in NON_FINITE:
         _deliver(h, topic, key, _stamped(poked(_TEMPLATES[topic], path, value), h.t_ns))
         corr, inputs, planner = _cycle_now(h)
-        if path.startswith(UNUSED_FIELDS):  # not decoded: ignored, no effect on the plan
-            assert inputs.level == 0 and planner.level == 0 and corr.f1_minus_b < BRAKING_N, inputs.message
-            continue
         assert inputs.level == 2 and 'invalid message rejected' in inputs.message, inputs.message
         assert 'NaN or Inf' in inputs.message or 'finite' in inputs.message, inputs.message
         if key == 'odom':  # no pose: zero correction, the driver keeps authority
