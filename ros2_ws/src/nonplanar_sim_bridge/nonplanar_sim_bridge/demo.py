@@ -262,6 +262,7 @@ def main(argv=None) -> int:
             args.speed,
             args.duration,
             progress=lambda t: print(f'    sim time {t:5.1f} s', flush=True),
+            compression='zstd',  # the road patches make up most of a bag; zstd chunks keep out/demo small
         )
         result = summarize_bag(bag)
         result['wall_time_s'] = round(time.monotonic() - started, 1)
