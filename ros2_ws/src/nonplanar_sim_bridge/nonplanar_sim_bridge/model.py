@@ -59,8 +59,9 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
-from nonplanar_safety.road.surface import GRAVITY, Surface
+from nonplanar_safety.road.surface import GRAVITY, PointGeometry, Surface, geometry_from_partials
 from nonplanar_safety.vehicle import WHEEL_NAMES, VehicleParams, wheel_loads
 
 from .loc import LocParams, LossOfControlDetector, LossOfControlEvent
@@ -184,70 +185,6 @@ class SimOutputs:
     events: tuple
 
 
-@dataclass(frozen=True)
-class PointGeometry:
-    """Geometry at one surface point, plain floats (see ``surface.SurfaceGeometry`` for meanings).
-
-    x, normal, es, ep: 3-tuples; E, F, G and L, M, N: first/second fundamental form entries;
-    qa, qb, qc: Q = [[qa, 0], [qb, qc]]; heading_rate_s, heading_rate_y [rad/m].
-    """
-
-    x: tuple
-    normal: tuple
-    es: tuple
-    ep: tuple
-    E: float
-    F: float
-    G: float
-    L: float
-    M: float
-    N: float
-    qa: float
-    qb: float
-    qc: float
-    heading_rate_s: float
-    heading_rate_y: float
-
-
-def _cross(a, b):
-    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
-
-
-def _dot(a, b):
-    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-
-
-def geometry_from_partials(x, xs, xy, xss, xsy, xyy) -> PointGeometry:
-    """The quantities of ``surface.geometry`` from the partials at one point (3-sequences of floats).
-
-    Same formulas as ``nonplanar_safety.road.surface.geometry`` (Q: qb = -sin(theta_p)|x_y| =
-    F/|x_s|, qc = cos(theta_p)|x_y| = sqrt(G - F^2/E)).
-    """
-    c = _cross(xs, xy)
-    inv = 1.0 / math.sqrt(_dot(c, c))
-    nrm = (c[0] * inv, c[1] * inv, c[2] * inv)
-    E, F, G = _dot(xs, xs), _dot(xs, xy), _dot(xy, xy)
-    qa = math.sqrt(E)
-    es = (xs[0] / qa, xs[1] / qa, xs[2] / qa)
-    return PointGeometry(
-        x=tuple(x),
-        normal=nrm,
-        es=es,
-        ep=_cross(nrm, es),
-        E=E,
-        F=F,
-        G=G,
-        L=_dot(xss, nrm),
-        M=_dot(xsy, nrm),
-        N=_dot(xyy, nrm),
-        qa=qa,
-        qb=F / qa,
-        qc=math.sqrt(max(G - F * F / E, 0.0)),
-        heading_rate_s=_dot(_cross(xs, xss), nrm) / E,
-        heading_rate_y=_dot(_cross(xs, xsy), nrm) / E,
-    )
-
-
 def surface_partials(surface: Surface, s: float, y: float) -> tuple:
     """(x, xs, xy, xss, xsy, xyy) of ``surface`` at one point, each a list of 3 floats."""
     p = surface.partials(np.float64(s), np.float64(y))
@@ -276,25 +213,9 @@ def taylor_geometry(partials: tuple, ds: float, dy: float) -> PointGeometry:
 
 
 def rotation_to_quaternion(R: np.ndarray) -> np.ndarray:
-    """Unit quaternion (x, y, z, w) of a rotation matrix (3, 3) (Shepperd's method, w >= 0)."""
-    R = np.asarray(R, float)
-    tr = R[0, 0] + R[1, 1] + R[2, 2]
-    if tr > 0.0:
-        w = math.sqrt(1.0 + tr) * 2.0
-        q = [(R[2, 1] - R[1, 2]) / w, (R[0, 2] - R[2, 0]) / w, (R[1, 0] - R[0, 1]) / w, 0.25 * w]
-    elif R[0, 0] > R[1, 1] and R[0, 0] > R[2, 2]:
-        w = math.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2]) * 2.0
-        q = [0.25 * w, (R[0, 1] + R[1, 0]) / w, (R[0, 2] + R[2, 0]) / w, (R[2, 1] - R[1, 2]) / w]
-    elif R[1, 1] > R[2, 2]:
-        w = math.sqrt(1.0 + R[1, 1] - R[0, 0] - R[2, 2]) * 2.0
-        q = [(R[0, 1] + R[1, 0]) / w, 0.25 * w, (R[1, 2] + R[2, 1]) / w, (R[0, 2] - R[2, 0]) / w]
-    else:
-        w = math.sqrt(1.0 + R[2, 2] - R[0, 0] - R[1, 1]) * 2.0
-        q = [(R[0, 2] + R[2, 0]) / w, (R[1, 2] + R[2, 1]) / w, 0.25 * w, (R[1, 0] - R[0, 1]) / w]
-    q = np.array(q)
-    if q[3] < 0.0:
-        q = -q
-    return q / np.linalg.norm(q)
+    """Unit quaternion (x, y, z, w) of a rotation matrix (3, 3), w >= 0 (scipy's conversion)."""
+    q = Rotation.from_matrix(np.asarray(R, float)).as_quat()
+    return -q if q[3] < 0.0 else q
 
 
 def _finite4(name: str, values) -> list:

@@ -27,6 +27,7 @@ shape ``S + (3,)``, 2x2 forms ``S + (2, 2)``.
 from __future__ import annotations
 
 import abc
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -39,6 +40,8 @@ __all__ = [
     'PlaneSurface',
     'HorizontalProjection',
     'geometry',
+    'PointGeometry',
+    'geometry_from_partials',
     'rotation_2d',
 ]
 
@@ -268,3 +271,69 @@ class HorizontalProjection(Surface):
         p = self.surface.partials(s, y)
         P = self._P
         return SurfacePartials(x=p.x * P, xs=p.xs * P, xy=p.xy * P, xss=p.xss * P, xsy=p.xsy * P, xyy=p.xyy * P)
+
+
+@dataclass(frozen=True)
+class PointGeometry:
+    """Geometry at one surface point, plain floats (see ``surface.SurfaceGeometry`` for meanings).
+
+    x, normal, es, ep: 3-tuples; E, F, G and L, M, N: first/second fundamental form entries;
+    qa, qb, qc: Q = [[qa, 0], [qb, qc]]; heading_rate_s, heading_rate_y [rad/m].
+    """
+
+    x: tuple
+    normal: tuple
+    es: tuple
+    ep: tuple
+    E: float
+    F: float
+    G: float
+    L: float
+    M: float
+    N: float
+    qa: float
+    qb: float
+    qc: float
+    heading_rate_s: float
+    heading_rate_y: float
+
+
+def _cross3(a, b):
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def _dot3(a, b):
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def geometry_from_partials(x, xs, xy, xss, xsy, xyy) -> PointGeometry:
+    """:func:`geometry` at one point, in plain floats (3-sequences in, tuples out).
+
+    The same formulas as :func:`geometry` (Q: qb = -sin(theta_p)|x_y| = F/|x_s|,
+    qc = cos(theta_p)|x_y| = sqrt(G - F^2/E)), without numpy's per-call overhead: the simulator
+    evaluates it at 1 kHz, where one vectorised call for a single point costs ~0.2 ms.
+    tests/sim/test_sim_geometry.py checks it against :func:`geometry`.
+    """
+    c = _cross3(xs, xy)
+    inv = 1.0 / math.sqrt(_dot3(c, c))
+    nrm = (c[0] * inv, c[1] * inv, c[2] * inv)
+    E, F, G = _dot3(xs, xs), _dot3(xs, xy), _dot3(xy, xy)
+    qa = math.sqrt(E)
+    es = (xs[0] / qa, xs[1] / qa, xs[2] / qa)
+    return PointGeometry(
+        x=tuple(x),
+        normal=nrm,
+        es=es,
+        ep=_cross3(nrm, es),
+        E=E,
+        F=F,
+        G=G,
+        L=_dot3(xss, nrm),
+        M=_dot3(xsy, nrm),
+        N=_dot3(xyy, nrm),
+        qa=qa,
+        qb=F / qa,
+        qc=math.sqrt(max(G - F * F / E, 0.0)),
+        heading_rate_s=_dot3(_cross3(xs, xss), nrm) / E,
+        heading_rate_y=_dot3(_cross3(xs, xsy), nrm) / E,
+    )
