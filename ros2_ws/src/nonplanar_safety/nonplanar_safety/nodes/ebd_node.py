@@ -65,6 +65,11 @@ NODE_PARAMS = (
 )
 
 
+#: Every sample's diagnostic names the inputs it used; the loads, torques and solver figures are added on
+#: every FULL_DIAGNOSTICS_EVERY-th sample and on every sample that is not OK.
+FULL_DIAGNOSTICS_EVERY = 10
+
+
 def _ebd_specs() -> tuple[ParamSpec, ...]:
     defaults, docs = EbdParams(), EbdParams.descriptions()
     specs = []
@@ -123,6 +128,7 @@ class EbdNode(Node):
         self._diag_pub = diagnostics_publisher(self)
         self.last_output = None
         self.last_command: WheelBrakeCommand | None = None
+        self._samples = 0
         self._apply(self.params.config)
         for key, topic in (('correction', 'brake_correction'), ('pedal', 'brake_pedal'), ('odom', 'odom')):
             spec = TOPICS[topic]
@@ -214,22 +220,27 @@ class EbdNode(Node):
         if alloc.status.name != 'OPTIMAL':
             level = DiagnosticEntry.ERROR
             problems.append(f'OSQP {alloc.solver_status}: fallback split')
-        values = [(f'load_{w}_N', f'{est.contact_loads[i]:.1f}') for i, w in enumerate(WHEEL_NAMES)]
-        values += [(f'torque_{w}_Nm', f'{alloc.torques[i]:.1f}') for i, w in enumerate(WHEEL_NAMES)]
-        values += [
-            ('force_requested_N', f'{alloc.force_requested:.1f}'),
-            ('force_achieved_N', f'{alloc.force_achieved:.1f}'),
-            ('saturated', str(alloc.saturated)),
-            ('wheel_lift', str(bool(est.wheel_lift))),
-            ('solver_status', alloc.solver_status),
-            ('solve_ms', f'{alloc.solve_time * 1e3:.3f}'),
-            # What this cycle used, exactly, so that nonplanar-replay --check can recompute it.
+        # What this cycle used, exactly, so that nonplanar-replay --check can recompute it: every sample.
+        values = [
             ('source', 'static' if static else 'imu'),
             ('imu_stamp_ns', str(stamp_ns)),
             ('target_N', repr(float(target))),
             ('speed_mps', repr(float(speed))),
             ('lateral_speed_mps', repr(float(lateral))),
         ]
+        self._samples += 1
+        if level != DiagnosticEntry.OK or alloc.saturated or self._samples % FULL_DIAGNOSTICS_EVERY == 1:
+            # The full picture at 10 Hz (and whenever something is wrong): 100 Hz of it cost ~15 % of the node.
+            values += [(f'load_{w}_N', f'{est.contact_loads[i]:.1f}') for i, w in enumerate(WHEEL_NAMES)]
+            values += [(f'torque_{w}_Nm', f'{alloc.torques[i]:.1f}') for i, w in enumerate(WHEEL_NAMES)]
+            values += [
+                ('force_requested_N', f'{alloc.force_requested:.1f}'),
+                ('force_achieved_N', f'{alloc.force_achieved:.1f}'),
+                ('saturated', str(alloc.saturated)),
+                ('wheel_lift', str(bool(est.wheel_lift))),
+                ('solver_status', alloc.solver_status),
+                ('solve_ms', f'{alloc.solve_time * 1e3:.3f}'),
+            ]
         message = '; '.join(problems) or ('saturated: best achievable force' if alloc.saturated else 'ok')
         if alloc.saturated and level == DiagnosticEntry.OK:
             level = DiagnosticEntry.WARN

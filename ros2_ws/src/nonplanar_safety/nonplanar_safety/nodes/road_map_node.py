@@ -114,6 +114,7 @@ class RoadMapNode(Node):
         self._localizer = Localizer(cfg.road, half_width=cfg.road.half_width)
         self._s = cfg.road.s_min
         self._odom_stamp_ns: int | None = None
+        self._pending_odom: OdometryState | None = None
         self._odom_problem = 'no odometry received yet'
         if self._timer is not None:
             self.destroy_timer(self._timer)
@@ -132,12 +133,21 @@ class RoadMapNode(Node):
 
     # ------------------------------------------------------------------ callbacks
     def _on_odom(self, msg) -> None:
+        """Validate at once; localize only when a patch is due (10 Hz), not at the odometry rate."""
         try:
             odom = OdometryState.from_msg(msg)
-            pose = self._localizer.update(odom.position, Rotation.from_quat(odom.orientation).as_matrix())
         except CodecError as exc:
+            self._localize_pending()  # the valid odometry before it still counts
             self._odom_problem = f'invalid odometry ignored: {exc}'
             return
+        self._pending_odom = odom
+
+    def _localize_pending(self) -> None:
+        odom, self._pending_odom = self._pending_odom, None
+        if odom is None:
+            return
+        try:
+            pose = self._localizer.update(odom.position, Rotation.from_quat(odom.orientation).as_matrix())
         except OffRoadError as exc:
             self._localizer.reset()
             self._odom_problem = f'vehicle is off the road: {exc}'
@@ -148,6 +158,7 @@ class RoadMapNode(Node):
 
     def _publish_patch(self) -> None:
         cfg, now = self.cfg, self._now_ns()
+        self._localize_pending()
         problem = self._odom_problem
         age = None if self._odom_stamp_ns is None else (now - self._odom_stamp_ns) * 1e-9
         if not problem and age is not None and age < -cfg.odom_timeout:
