@@ -32,15 +32,26 @@ def test_every_package_with_nodes_ships_launch_files():
 def test_launch_file_parses_and_names_existing_executables_and_parameter_files(path):
     tree = ast.parse(path.read_text())
     assert any(isinstance(n, ast.FunctionDef) and n.name == 'generate_launch_description' for n in tree.body)
-    strings = [n.value for n in ast.walk(tree) if isinstance(n, ast.Constant) and isinstance(n.value, str)]
-    for call in (n for n in ast.walk(tree) if isinstance(n, ast.Call) and getattr(n.func, 'id', '') == 'Node'):
-        kw = {k.arg: k.value for k in call.keywords}
-        if isinstance(kw.get('package'), ast.Constant):
-            pkg, exe = kw['package'].value, kw['executable'].value
-            assert exe in _entry_points(pkg), f'{path.name}: {pkg} has no executable {exe}'
-    for s in strings:
-        if s.endswith('.yaml'):
-            assert (path.parent.parent / 'config' / s).is_file(), f'{path.name}: config/{s} missing'
+    calls = [n for n in ast.walk(tree) if isinstance(n, ast.Call)]
+    singles = [c for c in calls if getattr(c.func, 'id', '') == 'single_node_launch']
+    for call in singles:  # single_node_launch(package, executable, params_file, ...)
+        pkg, exe, params = (a.value for a in call.args[:3])
+        assert exe in _entry_points(pkg), f'{path.name}: {pkg} has no executable {exe}'
+        assert (SRC / pkg / 'config' / params).is_file(), f'{path.name}: {pkg}/config/{params} missing'
+    if path.name != 'demo.launch.py':
+        assert len(singles) == 1, path.name
+    else:  # the demo takes its nodes from the graph description (checked below)
+        assert 'demo_graph' in path.read_text()
+
+
+def test_single_node_launch_helper_builds_a_node_with_the_shipped_parameters():
+    src = (SRC / 'nonplanar_safety/nonplanar_safety/launch_support.py').read_text()
+    tree = ast.parse(src)
+    node_calls = [n for n in ast.walk(tree) if isinstance(n, ast.Call) and getattr(n.func, 'id', '') == 'Node']
+    assert len(node_calls) == 1
+    kwargs = {k.arg for k in node_calls[0].keywords}
+    assert {'package', 'executable', 'name', 'namespace', 'parameters'} <= kwargs
+    assert "get_package_share_directory(package), 'config', params_file" in src
 
 
 def test_graph_nodes_point_to_installed_executables_and_shipped_parameter_files():

@@ -1,31 +1,10 @@
 """Launch road_map_node alone in a real ROS 2 install.
 
-`ros2 launch nonplanar_safety road_map.launch.py [namespace:=ego] [params_file:=...]`.
+`ros2 launch nonplanar_safety road_map.launch.py [namespace:=ego] [params_file:=...] [use_sim_time:=...]`
 """
 
-import os
-
-from ament_index_python.packages import get_package_share_directory
-from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument
-from launch.substitutions import LaunchConfiguration
-from launch_ros.actions import Node
+from nonplanar_safety.launch_support import single_node_launch
 
 
 def generate_launch_description():
-    default_params = os.path.join(get_package_share_directory('nonplanar_safety'), 'config', 'road_map_node.yaml')
-    return LaunchDescription(
-        [
-            DeclareLaunchArgument('namespace', default_value='ego'),
-            DeclareLaunchArgument('params_file', default_value=default_params),
-            DeclareLaunchArgument('use_sim_time', default_value='true'),
-            Node(
-                package='nonplanar_safety',
-                executable='road_map_node',
-                name='road_map_node',
-                namespace=LaunchConfiguration('namespace'),
-                parameters=[LaunchConfiguration('params_file'), {'use_sim_time': LaunchConfiguration('use_sim_time')}],
-                output='screen',
-            ),
-        ]
-    )
+    return single_node_launch('nonplanar_safety', 'road_map_node', 'road_map_node.yaml')
