@@ -41,7 +41,14 @@ def _start(cmd: str, domain: int, log: Path) -> subprocess.Popen:
         'PATH': '/usr/local/bin:/usr/bin:/bin',
         'ROS_DOMAIN_ID': str(domain),
         'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
+        # The project's Fast DDS profile (16 MiB shared memory for the road patches), as make and the launcher use.
+        'FASTRTPS_DEFAULT_PROFILES_FILE': os.environ.get(
+            'FASTRTPS_DEFAULT_PROFILES_FILE', str(ROOT / 'ros2_ws/src/nonplanar_msgs_py/config/fastdds_localhost.xml')
+        ),
     }
+    for key in ('RMW_FASTRTPS_PUBLICATION_MODE',):  # pass through experiments with the middleware
+        if key in os.environ:
+            env[key] = os.environ[key]
     fh = log.open('w')
     return subprocess.Popen(
         ['bash', '--norc', '--noprofile', '-c', f'source {SETUP} && exec {cmd}'],
