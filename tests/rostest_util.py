@@ -40,7 +40,11 @@ class NodeHarness:
         self.executor = SingleThreadedExecutor(context=context)
         self.executor.add_node(node)
         self.executor.add_node(self.peer)
-        self.pubs = {k: self.peer.create_publisher(s.msg_type, s.name, s.qos) for k, s in TOPICS.items()}
+        # Publishers for every contract topic the node under test does not publish itself: a peer publisher on
+        # an output topic would also "match" the peer's own subscription and hide a missing match with the node.
+        self.pubs = {
+            k: self.peer.create_publisher(s.msg_type, s.name, s.qos) for k, s in TOPICS.items() if k not in outputs
+        }
         self.received = {k: [] for k in outputs}
         subs = []
         for key, codec in outputs.items():
@@ -80,6 +84,21 @@ class NodeHarness:
             target = self.t_ns
             spin_until(self.executor, lambda target=target: self.node.get_clock().now().nanoseconds >= target, 5.0)
             self.drain()
+
+    def replace_node(self, factory, idle_steps: int, step_s: float, each_step):
+        """Destroy the node under test, keep /clock and ``each_step(t_ns)`` going for ``idle_steps`` steps with
+        no node there (a crash / restart mid-run), then create ``factory()`` and spin it; returns it."""
+        context = self.node.context
+        self.executor.remove_node(self.node)
+        self.node.destroy_node()
+        for _ in range(idle_steps):
+            self.t_ns += round(step_s * 1e9)
+            self.pubs['clock'].publish(self._clock_codec(self.t_ns).to_msg())
+            each_step(self.t_ns)
+            self.drain(5)
+        self.node = factory(context)
+        self.executor.add_node(self.node)
+        return self.node
 
     def last_status(self, name):
         for report in reversed(self.received.get('diagnostics', [])):

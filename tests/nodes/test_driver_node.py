@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from rclpy.parameter import Parameter
-from rostest_util import fresh_domain_id, spin_until
+from rostest_util import NodeHarness, fresh_domain_id, spin_until
 from scipy.spatial.transform import Rotation
 
 from nonplanar_msgs_py import (
@@ -31,42 +31,16 @@ SETUP = ROOT / 'ros2_ws/install/setup.bash'
 MASS = 1500.0  # config/sim.yaml vehicle.mass
 
 
-class Harness:
+class Harness(NodeHarness):
     """DriverNode plus a peer that plays the simulator (odometry, /clock)."""
 
     def __init__(self, context):
-        import rclpy
-        from rclpy.executors import SingleThreadedExecutor
-
         from nonplanar_sim_bridge.nodes.driver_node import DriverNode
 
-        self.node = DriverNode(context=context, namespace='/ego')
-        self.peer = rclpy.create_node('driver_test_peer', namespace='/ego', context=context)
-        self.executor = SingleThreadedExecutor(context=context)
-        self.executor.add_node(self.node)
-        self.executor.add_node(self.peer)
-        self.got = {'steering': [], 'brake_pedal': [], 'diagnostics': []}
-        for key, codec in (
-            ('steering', SteeringCommand),
-            ('brake_pedal', BrakePedal),
-            ('diagnostics', DiagnosticReport),
-        ):
-            spec = TOPICS[key]
-            self.peer.create_subscription(
-                spec.msg_type, spec.name, lambda m, k=key, c=codec: self.got[k].append(c.from_msg(m)), spec.qos
-            )
-        self.pubs = {
-            k: self.peer.create_publisher(TOPICS[k].msg_type, TOPICS[k].name, TOPICS[k].qos) for k in ('odom', 'clock')
-        }
-        ok = spin_until(
-            self.executor,
-            lambda: (
-                all(p.get_subscription_count() > 0 for p in self.pubs.values())
-                and all(p.get_subscription_count() > 0 for p in self.node._pubs.values())
-            ),
-            10.0,
-        )
-        assert ok, 'driver_node and the test peer did not match'
+        node = DriverNode(context=context, namespace='/ego')
+        outputs = {'steering': SteeringCommand, 'brake_pedal': BrakePedal, 'diagnostics': DiagnosticReport}
+        super().__init__(context, node, outputs=outputs, inputs=('odom', 'clock'))
+        self.got = self.received
 
     def odom(self, t_ns, s=10.0, y=0.0, heading=0.0, speed=15.0):
         """Publish odometry on the straight road (reference line along world x) and wait for the answer."""
@@ -83,11 +57,6 @@ class Harness:
         return spin_until(
             self.executor, lambda: len(self.got['steering']) > n and len(self.got['brake_pedal']) > n, 5.0
         )
-
-    def close(self):
-        self.executor.shutdown()
-        self.peer.destroy_node()
-        self.node.destroy_node()
 
 
 def _context(overrides):

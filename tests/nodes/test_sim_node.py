@@ -8,10 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 from rclpy.parameter import Parameter
-from rostest_util import spin_until
+from rostest_util import NodeHarness, spin_until
 
 from nonplanar_msgs_py import (
-    TOPICS,
     BrakePedal,
     ClockTime,
     DiagnosticReport,
@@ -40,39 +39,15 @@ OUTPUTS = {
 }
 
 
-class Harness:
+class Harness(NodeHarness):
     """SimNode plus a peer node that plays the driver (steering) and the EBD (brake command)."""
 
     def __init__(self, context):
-        import rclpy
-        from rclpy.executors import SingleThreadedExecutor
-
         from nonplanar_sim_bridge.nodes.sim_node import SimNode
 
-        self.node = SimNode(context=context, namespace='/ego')
-        self.peer = rclpy.create_node('sim_test_peer', namespace='/ego', context=context)
-        self.executor = SingleThreadedExecutor(context=context)
-        self.executor.add_node(self.node)
-        self.executor.add_node(self.peer)
-        self.got = {key: [] for key in OUTPUTS}
-        for key, codec in OUTPUTS.items():
-            spec = TOPICS[key]
-            self.peer.create_subscription(
-                spec.msg_type, spec.name, lambda m, k=key, c=codec: self.got[k].append(c.from_msg(m)), spec.qos
-            )
-        self.pubs = {
-            k: self.peer.create_publisher(TOPICS[k].msg_type, TOPICS[k].name, TOPICS[k].qos)
-            for k in ('steering', 'brake_pedal', 'wheel_brake_command')
-        }
-        ok = spin_until(
-            self.executor,
-            lambda: (
-                all(p.get_subscription_count() > 0 for p in self.pubs.values())
-                and all(p.get_subscription_count() > 0 for p in self.node._pubs.values())
-            ),
-            10.0,
-        )
-        assert ok, 'sim_node and the test peer did not match'
+        node = SimNode(context=context, namespace='/ego')
+        super().__init__(context, node, outputs=OUTPUTS, inputs=('steering', 'brake_pedal', 'wheel_brake_command'))
+        self.got = self.received
         # lockstep starts once the steering publisher is seen: the first outputs are for t = 0
         assert spin_until(self.executor, lambda: len(self.got['odom']) >= 1, 10.0), 'no odometry at t = 0'
 
@@ -100,11 +75,6 @@ class Harness:
     def drain(self, seconds=0.1):
         """Spin for a bounded wall time (to show that nothing else arrives)."""
         spin_until(self.executor, lambda: False, seconds)
-
-    def close(self):
-        self.executor.shutdown()
-        self.peer.destroy_node()
-        self.node.destroy_node()
 
 
 def _make(overrides):

@@ -22,7 +22,6 @@ from rostest_util import NodeHarness, spin_until
 from nonplanar_msgs_py import (
     BrakeCorrection,
     BrakePedal,
-    ClockTime,
     DiagnosticReport,
     ImuSample,
     OdometryState,
@@ -288,17 +287,7 @@ def test_node_destroyed_and_recreated_while_peer_publishes(harness):
     from nonplanar_safety.nodes.ebd_node import EbdNode
 
     h = harness
-    context = h.node.context
-    h.executor.remove_node(h.node)
-    h.node.destroy_node()
-    for _ in range(10):
-        h.t_ns += 10_000_000
-        h.pubs['clock'].publish(ClockTime(h.t_ns).to_msg())
-        h.feed(h.t_ns)
-        h.drain(5)
-    node = EbdNode(context=context, namespace='/ego')
-    h.node = node
-    h.executor.add_node(node)
+    h.replace_node(lambda ctx: EbdNode(context=ctx, namespace='/ego'), 10, 0.01, h.feed)
     h.received['wheel_brake_command'].clear()
     assert spin_until(h.executor, lambda: h.pubs['imu'].get_subscription_count() > 0, 5.0)
     h.advance(0.1, each_step=h.feed)

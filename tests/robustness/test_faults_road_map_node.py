@@ -16,7 +16,7 @@ from fault_util import HUGE, NON_FINITE, float_paths, poked
 from rostest_util import NodeHarness, spin_until
 from scipy.spatial.transform import Rotation
 
-from nonplanar_msgs_py import ClockTime, DiagnosticReport, OdometryState, RoadPatch
+from nonplanar_msgs_py import DiagnosticReport, OdometryState, RoadPatch
 from nonplanar_safety.road import load_road
 
 CONFIG = Path(__file__).resolve().parents[2] / 'ros2_ws/src/nonplanar_safety/config/road_map_node.yaml'
@@ -210,16 +210,7 @@ def test_node_destroyed_and_recreated_while_peer_publishes(harness):
     from nonplanar_safety.nodes.road_map_node import RoadMapNode
 
     h = harness
-    context = h.node.context
-    h.executor.remove_node(h.node)
-    h.node.destroy_node()
-    for _ in range(5):
-        h.t_ns += 50_000_000
-        h.pubs['clock'].publish(ClockTime(h.t_ns).to_msg())
-        h.feed(h.t_ns)
-        h.drain(5)
-    h.node = RoadMapNode(context=context, namespace='/ego')
-    h.executor.add_node(h.node)
+    h.replace_node(lambda ctx: RoadMapNode(context=ctx, namespace='/ego'), 5, 0.05, h.feed)
     assert spin_until(h.executor, lambda: h.pubs['odom'].get_subscription_count() > 0, 5.0)
     h.advance(STEP * 4, each_step=h.feed)
     assert h.last_status(STATUS).level == 0 and _start(h) == pytest.approx(_expected_start(h, S0), abs=1e-3)

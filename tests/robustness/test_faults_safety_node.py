@@ -22,7 +22,6 @@ from scipy.spatial.transform import Rotation
 from nonplanar_msgs_py import (
     BrakeCorrection,
     BrakePedal,
-    ClockTime,
     DiagnosticReport,
     ImuSample,
     OdometryState,
@@ -465,19 +464,14 @@ def test_node_destroyed_and_recreated_while_peer_publishes(harness):
     from nonplanar_safety.nodes.safety_node import SafetyNode
 
     h = harness
-    context = h.node.context
-    h.executor.remove_node(h.node)
-    h.node.destroy_node()
-    for _ in range(10):  # the peer keeps publishing while no node is there
-        h.t_ns += 10_000_000
-        h.pubs['clock'].publish(ClockTime(h.t_ns).to_msg())
-        h.feed(h.t_ns)
-        h.drain(5)
-    node = SafetyNode(context=context, namespace='/ego')
-    node.trigger_configure()
-    node.trigger_activate()
-    h.node = node
-    h.executor.add_node(node)
+
+    def restart(ctx):  # the peer keeps publishing while no node is there
+        node = SafetyNode(context=ctx, namespace='/ego')
+        node.trigger_configure()
+        node.trigger_activate()
+        return node
+
+    node = h.replace_node(restart, 10, 0.01, h.feed)
     h.received['brake_correction'].clear()
     # The new node starts from nothing: until a patch arrives it publishes zero corrections only (no held state).
     h.feed.patch_on = False
