@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import logging
 import os
 import shutil
 import signal
@@ -23,6 +24,8 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 from .graph import NodeSpec, demo_graph
+
+_log = logging.getLogger(__name__)
 
 __all__ = ['InProcessGraph', 'start_processes', 'stop_processes', 'ros_arg_value', 'use_localhost_dds', 'main']
 
@@ -134,16 +137,36 @@ def start_processes(specs: Sequence[NodeSpec], namespace: str = '/ego', env=None
     return procs
 
 
-def stop_processes(procs: Sequence[subprocess.Popen], timeout_s: float = 10.0) -> list[int]:
-    """SIGINT every process, wait, then kill what is left; returns the exit codes."""
+def stop_processes(
+    procs: Sequence[subprocess.Popen], timeout_s: float = 10.0, term_timeout_s: float = 5.0
+) -> list[int]:
+    """Stop the processes as ``ros2 launch`` does; returns their exit codes, in order.
+
+    SIGINT to all, then, for each one still running after ``timeout_s``: SIGUSR1 (the nodes' ``run_node``
+    registers :mod:`faulthandler` on it, so the stack of every thread goes to the process's stderr: a hang in
+    shutdown is then diagnosable), SIGTERM (a clean shutdown too, through rclpy's handler), and SIGKILL after
+    ``term_timeout_s`` more. Escalations are logged as warnings.
+    """
     for p in procs:
         if p.poll() is None:
             p.send_signal(signal.SIGINT)
+    deadline = time.monotonic() + timeout_s
     codes = []
     for p in procs:
         try:
-            codes.append(p.wait(timeout=timeout_s))
+            codes.append(p.wait(timeout=max(0.0, deadline - time.monotonic())))
+            continue
         except subprocess.TimeoutExpired:
+            pass
+        name = os.path.basename(str(p.args[0])) if isinstance(p.args, list) else p.args
+        _log.warning('%s (pid %d) still running %.0f s after SIGINT: stack dump, then SIGTERM', name, p.pid, timeout_s)
+        for sig in (signal.SIGUSR1, signal.SIGTERM):
+            if p.poll() is None:
+                p.send_signal(sig)
+        try:
+            codes.append(p.wait(timeout=term_timeout_s))
+        except subprocess.TimeoutExpired:
+            _log.warning('pid %d still running %.0f s after SIGTERM: SIGKILL', p.pid, term_timeout_s)
             p.kill()
             codes.append(p.wait())
     return codes

@@ -9,7 +9,9 @@ refused with the reason and the node keeps its previous valid configuration.
 
 from __future__ import annotations
 
+import faulthandler
 import logging
+import signal
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -142,7 +144,13 @@ def diagnostics_publisher(node):
 
 
 def run_node(factory: Callable[[], Any], args: list[str] | None = None, after_create=None) -> int:
-    """Jazzy-style main: init, create, spin; KeyboardInterrupt / external shutdown end cleanly."""
+    """Jazzy-style main: init, create, spin; KeyboardInterrupt / external shutdown end cleanly.
+
+    SIGUSR1 dumps the stack of every thread to stderr (:mod:`faulthandler`) and the node goes on: how to see
+    where a node hangs (the project's launcher sends it before escalating a stop to SIGTERM).
+    """
+    if hasattr(signal, 'SIGUSR1'):
+        faulthandler.register(signal.SIGUSR1, all_threads=True)
     rclpy.init(args=args)
     node = None
     try:
