@@ -110,3 +110,32 @@ def test_node_main_dumps_stacks_on_sigusr1_and_keeps_running():
         if proc.poll() is None:
             proc.kill()
         proc.wait()
+
+
+def test_node_teardown_that_hangs_is_bounded():
+    """A node whose destroy_node never returns still ends after SIGINT: stacks dumped, exit code 1."""
+    script = textwrap.dedent(
+        """
+        import threading
+        import rclpy.node
+        from nonplanar_safety.nodes.common import run_node
+
+        class Stuck(rclpy.node.Node):
+            def destroy_node(self):
+                threading.Event().wait()  # never returns, as a middleware deadlock would
+
+        ready = lambda n: print('ready', flush=True)
+        raise SystemExit(run_node(lambda: Stuck('stuck_probe'), [], ready, teardown_timeout_s=0.5))
+        """
+    )
+    proc = subprocess.Popen([sys.executable, '-c', script], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert 'ready' in _read_until(proc, proc.stdout, 'ready', 30.0)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=20.0)
+        assert proc.returncode == 1
+        assert 'Timeout' in err and 'destroy_node' in err, err
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        proc.wait()

@@ -143,11 +143,25 @@ def diagnostics_publisher(node):
     return node.create_publisher(spec.msg_type, spec.name, spec.qos)
 
 
-def run_node(factory: Callable[[], Any], args: list[str] | None = None, after_create=None) -> int:
-    """Jazzy-style main: init, create, spin; KeyboardInterrupt / external shutdown end cleanly.
+#: Bound on destroy_node + shutdown once a node is told to stop [s] (see :func:`run_node`).
+TEARDOWN_TIMEOUT_S = 5.0
+
+
+def run_node(
+    factory: Callable[[], Any],
+    args: list[str] | None = None,
+    after_create=None,
+    teardown_timeout_s: float = TEARDOWN_TIMEOUT_S,
+) -> int:
+    """Jazzy-style main: init, create, spin; KeyboardInterrupt / external shutdown end cleanly (exit code 0).
 
     SIGUSR1 dumps the stack of every thread to stderr (:mod:`faulthandler`) and the node goes on: how to see
     where a node hangs (the project's launcher sends it before escalating a stop to SIGTERM).
+
+    Teardown is bounded: if ``destroy_node`` and the shutdown take longer than ``teardown_timeout_s`` (seen,
+    rarely, inside Fast DDS's node destruction when several processes of the graph stop at once),
+    faulthandler's watchdog thread, which needs no GIL, prints ``Timeout`` and every thread's stack to stderr
+    and ends the process with exit code 1. A node told to stop therefore always stops, and a hang is visible.
     """
     if hasattr(signal, 'SIGUSR1'):
         faulthandler.register(signal.SIGUSR1, all_threads=True)
@@ -165,9 +179,13 @@ def run_node(factory: Callable[[], Any], args: list[str] | None = None, after_cr
         print(f'error: {exc}', flush=True)
         return 2
     finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+        faulthandler.dump_traceback_later(teardown_timeout_s, exit=True)
+        try:
+            if node is not None:
+                node.destroy_node()
+            rclpy.try_shutdown()
+        finally:
+            faulthandler.cancel_dump_traceback_later()
     return 0
 
 
