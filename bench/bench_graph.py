@@ -82,6 +82,28 @@ def _stop(proc: subprocess.Popen) -> tuple[int | None, float]:
     return rc, cpu
 
 
+def _niceness(spec: list[str] | None) -> dict[str, int]:
+    """Niceness per executable: the graph's (GRAPH_NODES), or ``NODE=N`` pairs, or ``none``."""
+    if spec is None:
+        from nonplanar_sim_bridge.graph import GRAPH_NODES
+
+        return {s.executable: s.nice for s in GRAPH_NODES.values()}
+    if spec == ['none']:
+        return {}
+    return {k: int(v) for k, v in (item.split('=', 1) for item in spec)}
+
+
+def _planner_kept_rate(health: dict, have_safety: bool, sim_s: float) -> bool:
+    """The safety node kept its 20 Hz of sim time to the end: no gap over 2 periods, last stamp at the end.
+
+    The monitor may match after the simulator's first steps, so its first stamp, not t = 0, starts the count.
+    """
+    if not have_safety:
+        return True
+    gap, last = health.get('correction_max_gap_s'), health.get('correction_last_s')
+    return gap is not None and last is not None and gap <= 0.1 + 1e-6 and last >= sim_s - 0.1
+
+
 def _params_file(directory: Path, node: str) -> str:
     path = directory / f'{node}.yaml'
     return f' --params-file {path}' if path.is_file() else ''
@@ -98,6 +120,14 @@ def main(argv=None) -> int:
     )
     parser.add_argument('--without', nargs='*', default=[], help='leave these nodes out (e.g. to profile)')
     parser.add_argument('--out', default=str(ROOT / 'out' / 'bench' / 'graph.json'))
+    parser.add_argument(
+        '--nice',
+        nargs='*',
+        default=None,
+        metavar='NODE=N',
+        help="process niceness per node (default: the graph's, nonplanar_sim_bridge.graph.GRAPH_NODES); "
+        '"none" for all at 0',
+    )
     args = parser.parse_args(argv)
     domain = args.domain if args.domain is not None else 5 + (os.getpid() * 7 + time.monotonic_ns() // 10**6) % 90
     out = Path(args.out)
@@ -125,6 +155,17 @@ def main(argv=None) -> int:
         f'-p lockstep_wait_for_brake:={"true" if wait_for_brake else "false"} '
         '-p lockstep_startup_timeout:=30.0'
     )
+    nice = _niceness(args.nice)
+    for name in nodes:
+        if nice.get(name):
+            nodes[name] = f'nice -n {nice[name]} {nodes[name]}'
+    monitor_json = out.parent / 'graph_monitor.json'
+    monitor_json.unlink(missing_ok=True)
+    monitor = _start(
+        f'python {ROOT / "bench" / "graph_monitor.py"} {monitor_json}',
+        domain,
+        logs / 'monitor.log',  # overlay python
+    )
     procs = {name: _start(cmd, domain, logs / f'{name}.log') for name, cmd in nodes.items()}
     wall0 = time.monotonic()
     sim = _start(sim_cmd, domain, logs / 'sim_node.log')
@@ -133,6 +174,8 @@ def main(argv=None) -> int:
         _stop(sim)
     total_wall = time.monotonic() - wall0
     stopped = {name: _stop(p) for name, p in procs.items()}
+    _stop(monitor)
+    health = json.loads(monitor_json.read_text()) if monitor_json.is_file() else {}
     rcs = {name: rc for name, (rc, _) in stopped.items()}
     cpu = {'sim_node': sim_cpu, **{name: c for name, (_, c) in stopped.items()}}
     sim_log = (logs / 'sim_node.log').read_text()
@@ -158,7 +201,13 @@ def main(argv=None) -> int:
         'cpu_seconds_per_node': cpu,
         'cpu_cores': os.cpu_count(),
         'target_real_time_factor': TARGET,
-        'meets_target': rtf >= TARGET,
+        'niceness': {name: nice.get(name, 0) for name in ['sim_node', *nodes]},
+        # the planner keeps its rate (20 Hz of sim time: gaps of 50 ms) while the loop runs faster than real time
+        'safety_corrections': health.get('corrections'),
+        'safety_correction_max_gap_s': health.get('correction_max_gap_s'),
+        'diagnostics_above_ok': health.get('diagnostics_above_ok'),
+        'diagnostics_examples': health.get('diagnostics_examples'),
+        'meets_target': rtf >= TARGET and _planner_kept_rate(health, have_safety, sim_s),
         'python': platform.python_version(),
         'machine': platform.machine(),
     }
@@ -171,6 +220,11 @@ def main(argv=None) -> int:
         except (KeyError, ValueError):
             pass
     out.write_text(json.dumps(result, indent=2))
+    gap = result['safety_correction_max_gap_s']
+    print(
+        f'safety corrections: {result["safety_corrections"]}, largest gap {gap if gap is None else round(gap, 3)} s '
+        f'of sim time; diagnostics above OK: {result["diagnostics_above_ok"]}'
+    )
     print(
         f'graph lockstep ({", ".join(result["nodes"])}): {sim_s:.1f} s sim in {wall_s:.2f} s wall = {rtf:.2f}x real '
         f'time, {timeouts} lockstep timeouts, CPU {sum(cpu.values()):.1f} s on {os.cpu_count()} cores; '

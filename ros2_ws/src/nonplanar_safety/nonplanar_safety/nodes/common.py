@@ -23,12 +23,22 @@ from rcl_interfaces.msg import (
     ParameterDescriptor,
     SetParametersResult,
 )
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException
 from rclpy.parameter import Parameter
 
 from nonplanar_msgs_py import TOPICS, DiagnosticEntry, DiagnosticReport
 
-__all__ = ['ParamSpec', 'ParameterSet', 'run_node', 'publish_diagnostics', 'DiagnosticEntry']
+__all__ = [
+    'ParamSpec',
+    'ParameterSet',
+    'run_node',
+    'publish_diagnostics',
+    'DiagnosticEntry',
+    'contract_publisher',
+    'contract_subscription',
+    'LeanEventsMixin',
+]
 
 _log = logging.getLogger(__name__)
 
@@ -139,8 +149,64 @@ def publish_diagnostics(publisher, stamp_ns: int, entries: Sequence[DiagnosticEn
 
 
 def diagnostics_publisher(node):
-    spec = TOPICS['diagnostics']
+    return contract_publisher(node, 'diagnostics')
+
+
+# ----------------------------------------------------------------------------- middleware events
+#
+# rclpy's defaults give every publisher and subscription two event handlers (incompatible QoS, incompatible
+# type) that the executor adds to its wait set and polls on every wake-up. With the node's own topics plus
+# rclpy's /clock subscription and /parameter_events publisher that is 15-25 handlers per node, about a fifth
+# of a node's per-message cost (bench/bench_graph.py, whole graph on 2 cores: 1.46x -> 1.66x real time). The
+# contract fixes the types, so only the diagnostic that can really occur between our nodes and a third
+# party's is kept: a subscription whose QoS is incompatible with a publisher logs a warning (the input then
+# also shows as stale on /diagnostics, as any missing input does).
+
+
+def _publisher_events() -> PublisherEventCallbacks:
+    return PublisherEventCallbacks(use_default_callbacks=False)
+
+
+def _subscription_events(node, topic: str) -> SubscriptionEventCallbacks:
+    def incompatible_qos(event) -> None:
+        policy = getattr(event.last_policy_kind, 'name', str(event.last_policy_kind)).replace('RMW_QOS_POLICY_', '')
+        node.get_logger().warn(
+            f"incompatible QoS on '{topic}' (policy {policy}, {event.total_count} publisher(s) so far): "
+            'no messages will be received from it'
+        )
+
+    return SubscriptionEventCallbacks(incompatible_qos=incompatible_qos, use_default_callbacks=False)
+
+
+class LeanEventsMixin:
+    """Node mixin (first base): the event handlers above for every publisher and subscription it creates,
+    rclpy's own included (the /clock subscription of the time source, /parameter_events), unless the caller
+    passes ``event_callbacks``. ``class SimNode(LeanEventsMixin, Node)``."""
+
+    def create_publisher(self, msg_type, topic, qos_profile, *, event_callbacks=None, **kwargs):
+        events = event_callbacks if event_callbacks is not None else _publisher_events()
+        return super().create_publisher(msg_type, topic, qos_profile, event_callbacks=events, **kwargs)
+
+    def create_subscription(self, msg_type, topic, callback, qos_profile, *, event_callbacks=None, **kwargs):
+        if event_callbacks is None:
+            event_callbacks = _subscription_events(self, self.resolve_topic_name(topic))
+        return super().create_subscription(
+            msg_type, topic, callback, qos_profile, event_callbacks=event_callbacks, **kwargs
+        )
+
+
+def contract_publisher(node, key: str, lifecycle: bool = False):
+    """Publisher for the contract topic ``TOPICS[key]`` (its type, relative name and named QoS)."""
+    spec = TOPICS[key]
+    if lifecycle:  # LifecycleNode calls Node.create_publisher directly, past the mixin: pass the events here
+        return node.create_lifecycle_publisher(spec.msg_type, spec.name, spec.qos, event_callbacks=_publisher_events())
     return node.create_publisher(spec.msg_type, spec.name, spec.qos)
+
+
+def contract_subscription(node, key: str, callback: Callable[[Any], None]):
+    """Subscription to the contract topic ``TOPICS[key]``."""
+    spec = TOPICS[key]
+    return node.create_subscription(spec.msg_type, spec.name, callback, spec.qos)
 
 
 #: Bound on destroy_node + shutdown once a node is told to stop [s] (see :func:`run_node`).

@@ -28,7 +28,6 @@ import numpy as np
 from rclpy.node import Node
 
 from nonplanar_msgs_py import (
-    TOPICS,
     BrakeCorrection,
     BrakePedal,
     DiagnosticEntry,
@@ -43,8 +42,11 @@ from ..road.surface import GRAVITY
 from ..vehicle import WHEEL_NAMES
 from .common import (
     InputMonitor,
+    LeanEventsMixin,
     ParameterSet,
     ParamSpec,
+    contract_publisher,
+    contract_subscription,
     diagnostics_publisher,
     publish_diagnostics,
     run_node,
@@ -116,25 +118,19 @@ def plausible_imu(sample: ImuSample, max_accel: float, max_rate: float) -> ImuSa
     return sample
 
 
-class EbdNode(Node):
+class EbdNode(LeanEventsMixin, Node):
     def __init__(self, **kwargs):
         super().__init__('ebd_node', **kwargs)
         self.params = ParameterSet(self, NODE_PARAMS + vehicle_param_specs() + _ebd_specs(), build_config, self._apply)
-        self._cmd_pub = self.create_publisher(
-            TOPICS['wheel_brake_command'].msg_type,
-            TOPICS['wheel_brake_command'].name,
-            TOPICS['wheel_brake_command'].qos,
-        )
+        self._cmd_pub = contract_publisher(self, 'wheel_brake_command')
         self._diag_pub = diagnostics_publisher(self)
         self.last_output = None
         self.last_command: WheelBrakeCommand | None = None
         self._samples = 0
         self._apply(self.params.config)
         for key, topic in (('correction', 'brake_correction'), ('pedal', 'brake_pedal'), ('odom', 'odom')):
-            spec = TOPICS[topic]
-            self.create_subscription(spec.msg_type, spec.name, lambda m, k=key: self.inputs[k].on_msg(m), spec.qos)
-        spec = TOPICS['imu']
-        self.create_subscription(spec.msg_type, spec.name, self._on_imu, spec.qos)
+            contract_subscription(self, topic, lambda m, k=key: self.inputs[k].on_msg(m))
+        contract_subscription(self, 'imu', self._on_imu)
         self._watchdog = self.create_timer(self.cfg.timeouts['imu'], self._on_watchdog)
 
     def _apply(self, cfg: EbdNodeConfig) -> None:

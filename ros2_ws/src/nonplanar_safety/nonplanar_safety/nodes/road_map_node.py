@@ -17,11 +17,20 @@ import numpy as np
 from rclpy.node import Node
 from scipy.spatial.transform import Rotation
 
-from nonplanar_msgs_py import TOPICS, CodecError, DiagnosticEntry, OdometryState, RoadPatch
+from nonplanar_msgs_py import CodecError, DiagnosticEntry, OdometryState, RoadPatch
 
 from ..road import Localizer, OffRoadError, Road, RoadError, road_from_args, sample_patch
 from ..road.patch import PatchSamples
-from .common import ParameterSet, ParamSpec, diagnostics_publisher, publish_diagnostics, run_node
+from .common import (
+    LeanEventsMixin,
+    ParameterSet,
+    ParamSpec,
+    contract_publisher,
+    contract_subscription,
+    diagnostics_publisher,
+    publish_diagnostics,
+    run_node,
+)
 
 PARAMS = (
     ParamSpec('road', 'uturn', 'Built-in road name (straight, flat_turn, banked_turn, crest, uturn) or road YAML path'),
@@ -92,19 +101,14 @@ def codec_to_samples(patch: RoadPatch) -> PatchSamples:
     )
 
 
-class RoadMapNode(Node):
+class RoadMapNode(LeanEventsMixin, Node):
     def __init__(self, **kwargs):
         super().__init__('road_map_node', **kwargs)
         self.params = ParameterSet(self, PARAMS, build_config, on_change=self._reconfigure)
         self._diag_pub = diagnostics_publisher(self)
-        self._patch_pub = self.create_publisher(
-            TOPICS['road_patch'].msg_type, TOPICS['road_patch'].name, TOPICS['road_patch'].qos
-        )
-        self._map_pub = self.create_publisher(
-            TOPICS['road_map'].msg_type, TOPICS['road_map'].name, TOPICS['road_map'].qos
-        )
-        spec = TOPICS['odom']
-        self.create_subscription(spec.msg_type, spec.name, self._on_odom, spec.qos)
+        self._patch_pub = contract_publisher(self, 'road_patch')
+        self._map_pub = contract_publisher(self, 'road_map')
+        contract_subscription(self, 'odom', self._on_odom)
         self._timer = None
         self._reconfigure(self.params.config)
 

@@ -34,7 +34,6 @@ from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackRet
 from scipy.spatial.transform import Rotation
 
 from nonplanar_msgs_py import (
-    TOPICS,
     BrakeCorrection,
     BrakePedal,
     DiagnosticEntry,
@@ -50,8 +49,11 @@ from ..road import Localizer, PatchSurface, RoadError
 from ..stages import FOLLOW_MODES, StageConfig
 from .common import (
     InputMonitor,
+    LeanEventsMixin,
     ParameterSet,
     ParamSpec,
+    contract_publisher,
+    contract_subscription,
     publish_diagnostics,
     run_node,
     vehicle_from_values,
@@ -99,7 +101,7 @@ def build_config(v: dict) -> SafetyConfig:
     )
 
 
-class SafetyNode(LifecycleNode):
+class SafetyNode(LeanEventsMixin, LifecycleNode):
     def __init__(self, **kwargs):
         super().__init__('safety_node', **kwargs)
         self.params = ParameterSet(self, NODE_PARAMS + vehicle_param_specs(), build_config, self._on_config)
@@ -143,14 +145,10 @@ class SafetyNode(LifecycleNode):
     # ------------------------------------------------------------------ lifecycle
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         for key in ('brake_correction', 'speed_profile', 'diagnostics'):
-            spec = TOPICS[key]
-            self._pubs[key] = self.create_lifecycle_publisher(spec.msg_type, spec.name, spec.qos)
+            self._pubs[key] = contract_publisher(self, key, lifecycle=True)
         self._subs = []
         for key, topic in (('odom', 'odom'), ('imu', 'imu'), ('pedal', 'brake_pedal'), ('patch', 'road_patch')):
-            spec = TOPICS[topic]
-            self._subs.append(
-                self.create_subscription(spec.msg_type, spec.name, lambda m, k=key: self.inputs[k].on_msg(m), spec.qos)
-            )
+            self._subs.append(contract_subscription(self, topic, lambda m, k=key: self.inputs[k].on_msg(m)))
         self.get_logger().info(
             f'configured: N={self.cfg.stage_config.n_stages}, horizon={self.cfg.stage_config.horizon} m, '
             f'road_model={self.cfg.road_model}, mu={self.cfg.vehicle.mu}'

@@ -25,10 +25,13 @@ from rclpy.exceptions import InvalidParameterValueException
 from rclpy.node import Node
 from scipy.spatial.transform import Rotation
 
-from nonplanar_msgs_py import TOPICS, BrakePedal, CodecError, DiagnosticEntry, OdometryState, SteeringCommand
+from nonplanar_msgs_py import BrakePedal, CodecError, DiagnosticEntry, OdometryState, SteeringCommand
 from nonplanar_safety.nodes.common import (
+    LeanEventsMixin,
     ParameterSet,
     ParamSpec,
+    contract_publisher,
+    contract_subscription,
     diagnostics_publisher,
     publish_diagnostics,
     run_node,
@@ -119,7 +122,7 @@ def build_config(v: dict) -> DriverNodeConfig:
     )
 
 
-class DriverNode(Node):
+class DriverNode(LeanEventsMixin, Node):
     """See the module docstring. ``commands`` counts the answers sent."""
 
     def __init__(self, **kwargs):
@@ -129,12 +132,8 @@ class DriverNode(Node):
         except InvalidParameterValueException as exc:  # out of a descriptor's range at start-up
             raise ValueError(str(exc)) from None
         self._diag_pub = diagnostics_publisher(self)
-        self._pubs = {
-            key: self.create_publisher(TOPICS[key].msg_type, TOPICS[key].name, TOPICS[key].qos)
-            for key in ('steering', 'brake_pedal')
-        }
-        spec = TOPICS['odom']
-        self.create_subscription(spec.msg_type, spec.name, self._on_odom, spec.qos)
+        self._pubs = {key: contract_publisher(self, key) for key in ('steering', 'brake_pedal')}
+        contract_subscription(self, 'odom', self._on_odom)
         self.commands = 0
         self.rejected = 0
         self._configure(self.params.config)

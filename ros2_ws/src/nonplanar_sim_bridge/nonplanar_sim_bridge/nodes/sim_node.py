@@ -46,7 +46,6 @@ from rclpy.exceptions import InvalidParameterValueException
 from rclpy.node import Node
 
 from nonplanar_msgs_py import (
-    TOPICS,
     BrakePedal,
     ClockTime,
     DiagnosticEntry,
@@ -62,8 +61,11 @@ from nonplanar_msgs_py import (
 )
 from nonplanar_safety.nodes.common import (
     InputMonitor,
+    LeanEventsMixin,
     ParameterSet,
     ParamSpec,
+    contract_publisher,
+    contract_subscription,
     diagnostics_publisher,
     publish_diagnostics,
     run_node,
@@ -246,7 +248,7 @@ def build_config(v: dict) -> SimNodeConfig:
     )
 
 
-class SimNode(Node):
+class SimNode(LeanEventsMixin, Node):
     """The simulator node (see the module docstring). ``sim`` is the :class:`Simulator`; ``t_ns`` the sim time."""
 
     def __init__(self, **kwargs):
@@ -278,8 +280,7 @@ class SimNode(Node):
         self._diag_pub = diagnostics_publisher(self)
         self._pubs = {}
         for key in ('odom', 'imu', 'clock', 'sim_wheels', 'sim_tire_forces', 'sim_state', 'sim_events'):
-            spec = TOPICS[key]
-            self._pubs[key] = self.create_publisher(spec.msg_type, spec.name, spec.qos)
+            self._pubs[key] = contract_publisher(self, key)
         timeout = cfg.brake_timeout
         self.inputs = {
             'steering': InputMonitor('steering', SteeringCommand.from_msg, timeout),
@@ -288,10 +289,7 @@ class SimNode(Node):
         }
         self._subs = {}
         for key, monitor in self.inputs.items():
-            spec = TOPICS[key]
-            self._subs[key] = self.create_subscription(
-                spec.msg_type, spec.name, lambda msg, m=monitor: self._on_input(m, msg), spec.qos
-            )
+            self._subs[key] = contract_subscription(self, key, lambda msg, m=monitor: self._on_input(m, msg))
         self._publish_events(force=True)
         self._wall0 = self._run_wall0 = time.monotonic()  # node start; first step
         self._waiting_since = self._wall0
