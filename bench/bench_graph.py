@@ -5,7 +5,9 @@ when they are installed, road_map_node, safety_node and ebd_node (on sim time), 
 for ``--seconds`` of sim time (``exit_on_done``). With the EBD in the graph the simulator also waits for
 its brake command every period (``lockstep_wait_for_brake``). The wall time is the simulator's own, from
 its first step to the end (discovery excluded), parsed from its final log line. Writes
-``out/bench/graph.json`` and prints one line. Target: >= 2x real time.
+``out/bench/graph.json`` and prints two lines. Target: >= 2x real time, with the graph doing its job:
+bench/graph_monitor.py (started beside the nodes) checks that the safety node publishes its correction at
+20 Hz of sim time to the end (no gap over 100 ms) and collects every diagnostic above OK.
 
     python bench/bench_graph.py [--seconds S] [--speed V] [--road NAME] [--out PATH]
 """
@@ -82,14 +84,8 @@ def _stop(proc: subprocess.Popen) -> tuple[int | None, float]:
     return rc, cpu
 
 
-def _niceness(spec: list[str] | None) -> dict[str, int]:
-    """Niceness per executable: the graph's (GRAPH_NODES), or ``NODE=N`` pairs, or ``none``."""
-    if spec is None:
-        from nonplanar_sim_bridge.graph import GRAPH_NODES
-
-        return {s.executable: s.nice for s in GRAPH_NODES.values()}
-    if spec == ['none']:
-        return {}
+def _niceness(spec: list[str]) -> dict[str, int]:
+    """Niceness per executable from ``NODE=N`` pairs (default: none, every node at 0)."""
     return {k: int(v) for k, v in (item.split('=', 1) for item in spec)}
 
 
@@ -123,10 +119,10 @@ def main(argv=None) -> int:
     parser.add_argument(
         '--nice',
         nargs='*',
-        default=None,
+        default=[],
         metavar='NODE=N',
-        help="process niceness per node (default: the graph's, nonplanar_sim_bridge.graph.GRAPH_NODES); "
-        '"none" for all at 0',
+        help='process niceness per node, an experiment (e.g. road_map_node=10 safety_node=10): lower priority for '
+        'the 10-20 Hz nodes speeds the lockstep up but made the planner miss its rate here',
     )
     args = parser.parse_args(argv)
     domain = args.domain if args.domain is not None else 5 + (os.getpid() * 7 + time.monotonic_ns() // 10**6) % 90

@@ -25,15 +25,6 @@ class NodeSpec:
     parameters: dict[str, Any] = field(default_factory=dict)  #: overrides on top of the file
     use_sim_time: bool = True  #: all but the simulator (the time source)
     managed: bool = False  #: lifecycle node: configure + activate after creation
-    #: Scheduling niceness of the node's process (0: as started). Rate-monotonic: the 10-20 Hz nodes (road map,
-    #: planner) yield the cores to the 100 Hz loop (simulator, driver, EBD), whose latency is the lockstep's
-    #: critical path; bench_graph.py checks that the planner still keeps its rate.
-    nice: int = 0
-
-    @property
-    def command_prefix(self) -> list[str]:
-        """``['nice', '-n', N]`` for a process start (launch ``prefix``), or empty."""
-        return ['nice', '-n', str(self.nice)] if self.nice else []
 
     def with_parameters(self, **params) -> NodeSpec:
         return replace(self, parameters={**self.parameters, **params})
