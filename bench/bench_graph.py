@@ -5,9 +5,10 @@ when they are installed, road_map_node, safety_node and ebd_node (on sim time), 
 for ``--seconds`` of sim time (``exit_on_done``). With the EBD in the graph the simulator also waits for
 its brake command every period (``lockstep_wait_for_brake``). The wall time is the simulator's own, from
 its first step to the end (discovery excluded), parsed from its final log line. Writes
-``out/bench/graph.json`` and prints two lines. Target: >= 2x real time, with the graph doing its job:
-bench/graph_monitor.py (started beside the nodes) checks that the safety node publishes its correction at
-20 Hz of sim time to the end (no gap over 100 ms) and collects every diagnostic above OK.
+``out/bench/graph.json`` and prints two lines. Target: >= 2x real time, with the graph doing its job: no
+loss of control, and bench/graph_monitor.py (started beside the nodes) checks that the safety node
+publishes its correction at 20 Hz of sim time to the end (no gap over 100 ms) and collects every
+diagnostic above OK.
 
     python bench/bench_graph.py [--seconds S] [--speed V] [--road NAME] [--out PATH]
 """
@@ -203,7 +204,8 @@ def main(argv=None) -> int:
         'safety_correction_max_gap_s': health.get('correction_max_gap_s'),
         'diagnostics_above_ok': health.get('diagnostics_above_ok'),
         'diagnostics_examples': health.get('diagnostics_examples'),
-        'meets_target': rtf >= TARGET and _planner_kept_rate(health, have_safety, sim_s),
+        'first_braking_correction_s': health.get('first_braking_correction_s'),
+        'meets_target': rtf >= TARGET and _planner_kept_rate(health, have_safety, sim_s) and not events,
         'python': platform.python_version(),
         'machine': platform.machine(),
     }

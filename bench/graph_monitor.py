@@ -29,12 +29,16 @@ def main(argv=None) -> int:
     rclpy.init()
     node = Node('graph_monitor', namespace=args.namespace)
     stamps: list[int] = []
+    braking: list[int] = []  # stamps of corrections that brake (F1 - B below -100 N)
     problems: Counter = Counter()
     examples: dict[str, str] = {}
 
     def on_correction(msg) -> None:
         try:
-            stamps.append(BrakeCorrection.from_msg(msg).stamp_ns)
+            c = BrakeCorrection.from_msg(msg)
+            stamps.append(c.stamp_ns)
+            if c.f1_minus_b < -100.0:
+                braking.append(c.stamp_ns)
         except CodecError as exc:
             problems['monitor: invalid correction'] += 1
             examples.setdefault('monitor: invalid correction', str(exc))
@@ -64,6 +68,7 @@ def main(argv=None) -> int:
             'correction_first_s': stamps[0] * 1e-9 if stamps else None,
             'correction_last_s': stamps[-1] * 1e-9 if stamps else None,
             'correction_max_gap_s': max(gaps) if gaps else None,
+            'first_braking_correction_s': braking[0] * 1e-9 if braking else None,
             'diagnostics_above_ok': dict(problems),
             'diagnostics_examples': examples,
         }
