@@ -7,6 +7,13 @@
     (0.2-3 % of odom/imu lost at the demo rate, for every subscriber, not only the recorder).
   * UDP only on loopback, and a writer heartbeat of 50 ms instead of 3 s, so that a reliable
     writer repairs a lost sample within one control period instead of seconds.
+  * Participant announcements every 0.5 s instead of 3 s: a participant that missed another's
+    initial announcements (started while the other was still importing) otherwise discovered it
+    only 3-4 s later (bench_graph.py: a monitor process started first matched 3.1-3.7 s late in
+    most runs; with announcements every 0.5 s within 0.05-0.6 s in 13 of 13 runs). In the lockstep
+    graph a link matched that late (road_map -> safety, say) leaves the planner without its inputs
+    while the simulation already runs: 2 of ~14 runs lost the car in the U-turn before this change,
+    0 of 6 after.
   Across machines or containers use fastdds_network.xml.
 -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
@@ -30,6 +37,11 @@
         <transport_id>udp_loopback</transport_id>
       </userTransports>
       <useBuiltinTransports>false</useBuiltinTransports>
+      <builtin>
+        <discovery_config>
+          <leaseAnnouncement><sec>0</sec><nanosec>500000000</nanosec></leaseAnnouncement>
+        </discovery_config>
+      </builtin>
     </rtps>
   </participant>
   <data_writer profile_name="nonplanar_writer" is_default_profile="true">
