@@ -96,19 +96,27 @@ def test_installed_executable_starts_with_namespace_and_shipped_params(ros_conte
         stderr=subprocess.STDOUT,
         text=True,
     )
+    from nonplanar_msgs_py import TOPICS
+
     node = rclpy.create_node('workspace_probe', context=context)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
+    # the latched road map comes once the node is fully up (after its start-up log line): a SIGINT before
+    # that would end the node, correctly, before it said anything
+    spec = TOPICS['road_map']
+    maps = []
+    node.create_subscription(spec.msg_type, '/ego/road/map', maps.append, spec.qos)
     try:
         found = spin_until(
             executor,
             lambda: (
                 ('road_map_node', '/ego') in node.get_node_names_and_namespaces()
                 and any(name == '/ego/road/patch' for name, _ in node.get_topic_names_and_types())
+                and len(maps) > 0
             ),
             timeout_s=20.0,
         )
-        assert found, 'road_map_node did not appear as /ego/road_map_node publishing /ego/road/patch'
+        assert found, 'road_map_node did not appear as /ego/road_map_node publishing /ego/road/patch and map'
         assert proc.poll() is None, 'node exited early'
     finally:
         proc.send_signal(signal.SIGINT)

@@ -126,11 +126,11 @@ class RoadMapNode(LeanEventsMixin, Node):
         whole = sample_patch(
             cfg.road, cfg.road.s_min, cfg.road.s_max - cfg.road.s_min, cfg.map_ds, cfg.half_width, cfg.dy
         )
-        self._map_pub.publish(patch_to_codec(whole, self._now_ns(), cfg.frame_id).to_msg())
         self.get_logger().info(
             f'road {cfg.road.name!r}: s in [{cfg.road.s_min:.1f}, {cfg.road.s_max:.1f}] m, '
             f'patch {cfg.lookahead:.0f} m ahead at {cfg.rate_hz:.1f} Hz'
         )
+        self._map_pub.publish(patch_to_codec(whole, self._now_ns(), cfg.frame_id).to_msg())
 
     def _now_ns(self) -> int:
         return self.get_clock().now().nanoseconds
