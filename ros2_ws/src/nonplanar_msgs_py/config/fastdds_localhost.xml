@@ -12,7 +12,7 @@
     only 3-4 s later (bench_graph.py: a monitor process started first matched 3.1-3.7 s late in
     most runs; with announcements every 0.5 s within 0.05-0.6 s in 13 of 13 runs). In the lockstep
     graph a link matched that late (road_map -> safety, say) leaves the planner without its inputs
-    while the simulation already runs: 2 of ~14 runs lost the car in the U-turn before this change,
+    while the simulation already runs: 2 of about 27 runs lost the car in the U-turn before this change,
     0 of 6 after.
   Across machines or containers use fastdds_network.xml.
 -->
