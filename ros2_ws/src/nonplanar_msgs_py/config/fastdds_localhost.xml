@@ -10,10 +10,10 @@
   * Participant announcements every 0.5 s instead of 3 s: a participant that missed another's
     initial announcements (started while the other was still importing) otherwise discovered it
     only 3-4 s later (bench_graph.py: a monitor process started first matched 3.1-3.7 s late in
-    most runs; with announcements every 0.5 s within 0.05-0.6 s in 13 of 13 runs). In the lockstep
-    graph a link matched that late (road_map -> safety, say) leaves the planner without its inputs
+    most runs; with announcements every 0.5 s within 0.05-0.73 s in all of about 20). In the lockstep
+    graph a link matched that late (road_map -> safety, say) probably left the planner without inputs
     while the simulation already runs: 2 of about 27 runs lost the car in the U-turn before this change,
-    0 of 6 after.
+    0 of 15 after.
   Across machines or containers use fastdds_network.xml.
 -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
