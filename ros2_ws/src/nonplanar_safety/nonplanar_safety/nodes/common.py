@@ -157,7 +157,8 @@ def diagnostics_publisher(node):
 # rclpy's defaults give every publisher and subscription two event handlers (incompatible QoS, incompatible
 # type) that the executor adds to its wait set and polls on every wake-up. With the node's own topics plus
 # rclpy's /clock subscription and /parameter_events publisher that is 15-25 handlers per node, about a fifth
-# of a node's per-message cost (bench/bench_graph.py, whole graph on 2 cores: 1.46x -> 1.66x real time). The
+# of a node's per-message cost (microbenchmark, 5 subscriptions + 3 publishers: 136 -> 113 us of CPU per
+# message; the whole graph in bench/bench_graph.py: about -4 % CPU, real-time factor within the noise). The
 # contract fixes the types, so only the diagnostic that can really occur between our nodes and a third
 # party's is kept: a subscription whose QoS is incompatible with a publisher logs a warning (the input then
 # also shows as stale on /diagnostics, as any missing input does).
