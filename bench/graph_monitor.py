@@ -18,7 +18,8 @@ import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
-from nonplanar_msgs_py import TOPICS, BrakeCorrection, CodecError, DiagnosticReport
+from nonplanar_msgs_py import BrakeCorrection, CodecError, DiagnosticReport
+from nonplanar_safety.nodes.common import contract_subscription
 
 
 def main(argv=None) -> int:
@@ -54,8 +55,7 @@ def main(argv=None) -> int:
                 examples.setdefault(entry.name, entry.message)
 
     for key, cb in (('brake_correction', on_correction), ('diagnostics', on_diagnostics)):
-        spec = TOPICS[key]
-        node.create_subscription(spec.msg_type, spec.name, cb, spec.qos)
+        contract_subscription(node, key, cb)
     print('monitor ready', flush=True)
     try:
         rclpy.spin(node)

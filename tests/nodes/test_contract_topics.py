@@ -68,3 +68,22 @@ def test_contract_topics_connect_and_incompatible_qos_is_reported():
         node.destroy_node()
         peer.destroy_node()
         context.try_shutdown()
+
+
+def test_lifecycle_publishers_get_the_lean_events_too():
+    from rclpy.lifecycle import LifecycleNode
+
+    class _LifecycleProbe(LeanEventsMixin, LifecycleNode):
+        pass
+
+    context = rclpy.context.Context()
+    rclpy.init(context=context)
+    node = _LifecycleProbe('lifecycle_probe', namespace='/ego', context=context)
+    try:
+        pub = contract_publisher(node, 'brake_correction', lifecycle=True)
+        assert pub.topic_name == '/ego/safety/brake_correction'
+        assert type(pub).__name__ == 'LifecyclePublisher'
+        assert len(pub.event_handlers) == 0
+    finally:
+        node.destroy_node()
+        context.try_shutdown()

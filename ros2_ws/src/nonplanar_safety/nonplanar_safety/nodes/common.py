@@ -180,9 +180,9 @@ def _subscription_events(node, topic: str) -> SubscriptionEventCallbacks:
 
 
 class LeanEventsMixin:
-    """Node mixin (first base): the event handlers above for every publisher and subscription it creates,
-    rclpy's own included (the /clock subscription of the time source, /parameter_events), unless the caller
-    passes ``event_callbacks``. ``class SimNode(LeanEventsMixin, Node)``."""
+    """Node mixin (first base): the event handlers above for every publisher (lifecycle ones too) and
+    subscription it creates, rclpy's own included (the /clock subscription of the time source,
+    /parameter_events), unless the caller passes ``event_callbacks``. ``class SimNode(LeanEventsMixin, Node)``."""
 
     def create_publisher(self, msg_type, topic, qos_profile, *, event_callbacks=None, **kwargs):
         events = event_callbacks if event_callbacks is not None else _publisher_events()
@@ -195,13 +195,17 @@ class LeanEventsMixin:
             msg_type, topic, callback, qos_profile, event_callbacks=event_callbacks, **kwargs
         )
 
+    def create_lifecycle_publisher(self, msg_type, topic, qos_profile, *, event_callbacks=None, **kwargs):
+        """LifecycleNode's, with the same default: it calls ``Node.create_publisher`` directly, past the mixin."""
+        events = event_callbacks if event_callbacks is not None else _publisher_events()
+        return super().create_lifecycle_publisher(msg_type, topic, qos_profile, event_callbacks=events, **kwargs)
+
 
 def contract_publisher(node, key: str, lifecycle: bool = False):
     """Publisher for the contract topic ``TOPICS[key]`` (its type, relative name and named QoS)."""
     spec = TOPICS[key]
-    if lifecycle:  # LifecycleNode calls Node.create_publisher directly, past the mixin: pass the events here
-        return node.create_lifecycle_publisher(spec.msg_type, spec.name, spec.qos, event_callbacks=_publisher_events())
-    return node.create_publisher(spec.msg_type, spec.name, spec.qos)
+    create = node.create_lifecycle_publisher if lifecycle else node.create_publisher
+    return create(spec.msg_type, spec.name, spec.qos)
 
 
 def contract_subscription(node, key: str, callback: Callable[[Any], None]):
