@@ -9,6 +9,7 @@ CLI: ``python -m nonplanar_sim_bridge.scenario --road uturn --speed 20 --brake n
 from __future__ import annotations
 
 import argparse
+import functools
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -23,7 +24,15 @@ from .loc import LocParams, LossOfControlEvent
 from .model import Inputs, Simulator, State
 from .params import SimParams, load_sim_yaml
 
-__all__ = ['ScenarioResult', 'run_scenario', 'default_config_path', 'load_config', 'main']
+__all__ = [
+    'ScenarioResult',
+    'run_scenario',
+    'default_config_path',
+    'load_config',
+    'cached_config',
+    'cached_road',
+    'main',
+]
 
 
 @dataclass(frozen=True)
@@ -78,6 +87,22 @@ def load_config(path: str | Path | None = None):
     driver = DriverParams.from_mapping(data.get('driver') or {})
     loc = LocParams.from_mapping(data.get('loc') or {})
     return vehicle, sim, driver, loc
+
+
+@functools.lru_cache(maxsize=4)
+def cached_config(path: str = ''):
+    """:func:`load_config` of ``path`` ('' = the package's), memoised: the nodes rebuild their configuration on
+    every parameter update and should not re-read the file each time. Treat the result as read-only."""
+    return load_config(path or None)
+
+
+@functools.lru_cache(maxsize=4)
+def cached_road(name: str, params: str = ''):
+    """``load_road(name, params.split())`` (a built-in road's ``key=value`` overrides, space-separated),
+    memoised as :func:`cached_config` is."""
+    from nonplanar_safety.road import load_road
+
+    return load_road(name, params.split() if params.strip() else None)
 
 
 def run_scenario(

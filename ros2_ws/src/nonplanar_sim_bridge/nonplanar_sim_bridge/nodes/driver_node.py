@@ -17,7 +17,6 @@ Runs on sim time (``use_sim_time: true`` in config/driver_node.yaml).
 from __future__ import annotations
 
 import dataclasses
-import functools
 import math
 from dataclasses import dataclass
 
@@ -36,12 +35,12 @@ from nonplanar_safety.nodes.common import (
     publish_diagnostics,
     run_node,
 )
-from nonplanar_safety.road import Localizer, OffRoadError, Road, RoadError, load_road
+from nonplanar_safety.road import Localizer, OffRoadError, Road, RoadError
 from nonplanar_safety.road.surface import GRAVITY
 from nonplanar_safety.vehicle import VehicleParams
 
 from ..driver import BRAKE_PROFILES, Driver, DriverParams
-from ..scenario import load_config
+from ..scenario import cached_config, cached_road
 
 _NS = 1_000_000_000
 _D = DriverParams()
@@ -102,21 +101,11 @@ class DriverNodeConfig:
     diagnostics_period: float
 
 
-@functools.lru_cache(maxsize=4)
-def _road(name: str, params: str) -> Road:
-    return load_road(name, params.split() if params.strip() else None)
-
-
-@functools.lru_cache(maxsize=4)
-def _vehicle(path: str) -> VehicleParams:
-    return load_config(path or None)[0]
-
-
 def build_config(v: dict) -> DriverNodeConfig:
     """DriverNodeConfig from parameter values (ValueError naming the field when invalid)."""
     return DriverNodeConfig(
-        road=_road(v['road'], v['road_params']),
-        vehicle=_vehicle(v['sim_config']),
+        road=cached_road(v['road'], v['road_params']),
+        vehicle=cached_config(v['sim_config'])[0],
         driver=DriverParams(**{name: v[name] for name in _DRIVER_FIELDS}),
         diagnostics_period=float(v['diagnostics_period']),
     )

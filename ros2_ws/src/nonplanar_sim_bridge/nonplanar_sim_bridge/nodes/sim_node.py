@@ -35,7 +35,6 @@ with the final time) and exits if ``exit_on_done``.
 
 from __future__ import annotations
 
-import functools
 import math
 import time
 from dataclasses import dataclass
@@ -70,14 +69,14 @@ from nonplanar_safety.nodes.common import (
     publish_diagnostics,
     run_node,
 )
-from nonplanar_safety.road import Road, load_road
+from nonplanar_safety.road import Road
 from nonplanar_safety.vehicle import VehicleParams
 
 from ..driver import brake_torques_from_force
 from ..loc import LocParams
 from ..model import Inputs, SimError, Simulator, State
 from ..params import SimParams
-from ..scenario import load_config
+from ..scenario import cached_config, cached_road
 
 MODES = ('realtime', 'lockstep')
 #: realtime mode: largest number of output periods one timer tick may catch up.
@@ -186,16 +185,6 @@ class SimNodeConfig:
     diagnostics_period: float
 
 
-@functools.lru_cache(maxsize=4)
-def _road(name: str, params: str) -> Road:
-    return load_road(name, params.split() if params.strip() else None)
-
-
-@functools.lru_cache(maxsize=4)
-def _sim_files(path: str):
-    return load_config(path or None)
-
-
 def _vec3(name: str, value) -> tuple:
     vals = tuple(float(v) for v in value)
     if len(vals) != 3 or not all(math.isfinite(v) for v in vals):
@@ -205,8 +194,8 @@ def _vec3(name: str, value) -> tuple:
 
 def build_config(v: dict) -> SimNodeConfig:
     """SimNodeConfig from parameter values; raises ValueError (RoadError, SimParamsError, ...) naming the field."""
-    road = _road(v['road'], v['road_params'])
-    vehicle, sim, _driver, loc = _sim_files(v['sim_config'])
+    road = cached_road(v['road'], v['road_params'])
+    vehicle, sim, _driver, loc = cached_config(v['sim_config'])
     vehicle = vehicle.replace(mu=v['mu'])
     dt = float(v['dt'])
     sim = sim.replace(dt=dt)
