@@ -30,3 +30,18 @@ def ros_context():
         yield context
     finally:
         context.try_shutdown()
+
+
+@pytest.fixture
+def ros_context_on_fresh_domain():
+    """(Context, domain id): a private rclpy Context on a domain of its own, for tests that start processes."""
+    import rclpy
+    from rostest_util import fresh_domain_id
+
+    domain = fresh_domain_id()
+    context = rclpy.context.Context()
+    rclpy.init(context=context, domain_id=domain)
+    try:
+        yield context, domain
+    finally:
+        context.try_shutdown()

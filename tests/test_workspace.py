@@ -8,7 +8,7 @@ import subprocess
 from pathlib import Path
 
 import pytest
-from rostest_util import fresh_domain_id, spin_until
+from rostest_util import spin_until
 
 ROOT = Path(__file__).resolve().parents[1]
 SETUP = ROOT / 'ros2_ws' / 'install' / 'setup.bash'
@@ -78,12 +78,12 @@ def test_cli_runs_from_a_fresh_shell():
 
 
 @pytest.mark.multiprocess
-def test_installed_executable_starts_with_namespace_and_shipped_params(ros_context_on_domain):
+def test_installed_executable_starts_with_namespace_and_shipped_params(ros_context_on_fresh_domain):
     """road_map_node from a fresh shell: `--ros-args -r __ns:=/ego --params-file <installed yaml>`."""
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
 
-    context, domain = ros_context_on_domain
+    context, domain = ros_context_on_fresh_domain
     params = ROOT / 'ros2_ws/install/nonplanar_safety/share/nonplanar_safety/config/road_map_node.yaml'
     assert params.is_file()
     env = {'ROS_DOMAIN_ID': str(domain), 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'}
@@ -129,16 +129,3 @@ def test_installed_executable_starts_with_namespace_and_shipped_params(ros_conte
         node.destroy_node()
     assert proc.returncode == 0, output
     assert "road 'uturn'" in output
-
-
-@pytest.fixture
-def ros_context_on_domain():
-    import rclpy
-
-    domain = fresh_domain_id()
-    context = rclpy.context.Context()
-    rclpy.init(context=context, domain_id=domain)
-    try:
-        yield context, domain
-    finally:
-        context.try_shutdown()

@@ -134,17 +134,3 @@ def test_republish_sends_the_recorded_inputs_into_live_subscribers(ros_context_o
     assert {n: len(v) for n, v in got.items()} == expected
     first = OdometryState.from_msg(got['/ego/odom'][0])
     assert first.linear_velocity[0] == pytest.approx(20.0, abs=0.1)  # the recorded drive starts at 20 m/s
-
-
-@pytest.fixture
-def ros_context_on_fresh_domain():
-    import rclpy
-    from rostest_util import fresh_domain_id
-
-    domain = fresh_domain_id()
-    context = rclpy.context.Context()
-    rclpy.init(context=context, domain_id=domain)
-    try:
-        yield context, domain
-    finally:
-        context.try_shutdown()
