@@ -75,12 +75,16 @@ def _reap(proc: subprocess.Popen, timeout: float) -> tuple[int | None, float]:
 
 
 def _stop(proc: subprocess.Popen) -> tuple[int | None, float]:
-    """SIGINT, then (exit code, CPU seconds); kill after 15 s."""
+    """SIGINT, then (exit code, CPU seconds); kill after 15 s.
+
+    ``os.kill``, not ``Popen.send_signal``: that polls first and so reaps a process that already exited (a
+    node that failed at start-up), and ``_reap`` would then find no child and lose its CPU time and code.
+    """
     if proc.returncode is None:
-        proc.send_signal(signal.SIGINT)
+        os.kill(proc.pid, signal.SIGINT)  # an exited, unreaped child is a zombie: the signal is harmless
     rc, cpu = _reap(proc, 15.0)
     if rc is None:
-        proc.kill()
+        os.kill(proc.pid, signal.SIGKILL)
         rc, cpu = _reap(proc, 5.0)
     return rc, cpu
 
@@ -158,11 +162,8 @@ def main(argv=None) -> int:
             nodes[name] = f'nice -n {nice[name]} {nodes[name]}'
     monitor_json = out.parent / 'graph_monitor.json'
     monitor_json.unlink(missing_ok=True)
-    monitor = _start(
-        f'python {ROOT / "bench" / "graph_monitor.py"} {monitor_json}',
-        domain,
-        logs / 'monitor.log',  # overlay python
-    )
+    monitor_cmd = f'python {ROOT / "bench" / "graph_monitor.py"} {monitor_json}'  # the overlay's python
+    monitor = _start(monitor_cmd, domain, logs / 'monitor.log')
     procs = {name: _start(cmd, domain, logs / f'{name}.log') for name, cmd in nodes.items()}
     wall0 = time.monotonic()
     sim = _start(sim_cmd, domain, logs / 'sim_node.log')

@@ -1,0 +1,27 @@
+"""bench_graph's process handling: a node that already exited is reported, not a traceback."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'bench'))
+
+import bench_graph
+
+
+def test_stop_reports_a_process_that_exited_before_it_was_stopped():
+    proc = subprocess.Popen([sys.executable, '-c', 'raise SystemExit(3)'])
+    os.waitid(os.P_PID, proc.pid, os.WEXITED | os.WNOWAIT)  # exited, not reaped: a node failed at start-up
+    rc, cpu = bench_graph._stop(proc)
+    assert rc == 3
+    assert cpu > 0.0
+
+
+def test_stop_interrupts_a_running_process():
+    proc = subprocess.Popen([sys.executable, '-c', 'import time; time.sleep(60)'])
+    rc, _ = bench_graph._stop(proc)
+    assert rc == -signal.SIGINT
