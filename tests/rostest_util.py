@@ -1,9 +1,15 @@
-"""Helpers for ROS tests: bounded spinning, per-run domain ids. No fixed sleeps anywhere."""
+"""Helpers for ROS tests: bounded spinning, per-run domain ids, processes from a fresh shell. No fixed sleeps."""
 
 from __future__ import annotations
 
 import os
+import signal
+import subprocess
 import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+SETUP = ROOT / 'ros2_ws' / 'install' / 'setup.bash'
 
 
 def spin_until(executor, predicate, timeout_s: float = 10.0, step_s: float = 0.02) -> bool:
@@ -19,6 +25,43 @@ def spin_until(executor, predicate, timeout_s: float = 10.0, step_s: float = 0.0
 def fresh_domain_id() -> int:
     """A ROS domain id for one multi-process test run (0-101 are valid with Fast DDS; keep 5-94)."""
     return 5 + (os.getpid() * 7 + time.monotonic_ns() // 1_000_000) % 90
+
+
+def start_in_fresh_shell(cmd: str, domain: int, extra_env: dict[str, str] | None = None) -> subprocess.Popen:
+    """``exec CMD`` in a shell with a minimal environment that only sources the overlay, on ``domain``, loopback
+    only; stdout and stderr together in ``proc.stdout`` (text)."""
+    env = {
+        'HOME': os.environ.get('HOME', '/tmp'),
+        'PATH': '/usr/local/bin:/usr/bin:/bin',
+        'ROS_DOMAIN_ID': str(domain),
+        'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
+        **(extra_env or {}),
+    }
+    return subprocess.Popen(
+        ['bash', '--norc', '--noprofile', '-c', f'source {SETUP} && exec {cmd}'],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+
+
+def stop_process(proc: subprocess.Popen, sig=signal.SIGINT, timeout_s: float = 20.0) -> tuple[int, str]:
+    """Send ``sig``, wait (bounded) for exit; returns (exit code, output). Kills on timeout."""
+    if proc.poll() is None:
+        proc.send_signal(sig)
+    return wait_exit(proc, timeout_s, f' after {sig!r}')
+
+
+def wait_exit(proc: subprocess.Popen, timeout_s: float = 30.0, after: str = '') -> tuple[int, str]:
+    """Wait (bounded) for the process to exit; returns (exit code, output). Kills it and fails on timeout."""
+    try:
+        out, _ = proc.communicate(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        out, _ = proc.communicate()
+        raise AssertionError(f'process did not exit within {timeout_s} s{after}:\n{out}') from None
+    return proc.returncode, out
 
 
 class NodeHarness:

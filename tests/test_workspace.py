@@ -3,12 +3,11 @@
 from __future__ import annotations
 
 import os
-import signal
 import subprocess
 from pathlib import Path
 
 import pytest
-from rostest_util import spin_until
+from rostest_util import spin_until, start_in_fresh_shell, stop_process
 
 ROOT = Path(__file__).resolve().parents[1]
 SETUP = ROOT / 'ros2_ws' / 'install' / 'setup.bash'
@@ -86,16 +85,7 @@ def test_installed_executable_starts_with_namespace_and_shipped_params(ros_conte
     context, domain = ros_context_on_fresh_domain
     params = ROOT / 'ros2_ws/install/nonplanar_safety/share/nonplanar_safety/config/road_map_node.yaml'
     assert params.is_file()
-    env = {'ROS_DOMAIN_ID': str(domain), 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'}
-    cmd = f'exec road_map_node --ros-args -r __ns:=/ego --params-file {params}'
-    full_env = {'HOME': os.environ.get('HOME', '/tmp'), 'PATH': '/usr/local/bin:/usr/bin:/bin', **env}
-    proc = subprocess.Popen(
-        ['bash', '--norc', '--noprofile', '-c', f'source {SETUP} && {cmd}'],
-        env=full_env,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-    )
+    proc = start_in_fresh_shell(f'road_map_node --ros-args -r __ns:=/ego --params-file {params}', domain)
     from nonplanar_msgs_py import TOPICS
 
     node = rclpy.create_node('workspace_probe', context=context)
@@ -119,13 +109,10 @@ def test_installed_executable_starts_with_namespace_and_shipped_params(ros_conte
         assert found, 'road_map_node did not appear as /ego/road_map_node publishing /ego/road/patch and map'
         assert proc.poll() is None, 'node exited early'
     finally:
-        proc.send_signal(signal.SIGINT)
         try:
-            output, _ = proc.communicate(timeout=15)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            output, _ = proc.communicate()
-        executor.shutdown()
-        node.destroy_node()
-    assert proc.returncode == 0, output
+            code, output = stop_process(proc, timeout_s=15)
+        finally:
+            executor.shutdown()
+            node.destroy_node()
+    assert code == 0, output
     assert "road 'uturn'" in output

@@ -3,15 +3,12 @@ sign, pedal profiles, invalid parameters and odometry; and the multi-process loc
 
 from __future__ import annotations
 
-import os
-import signal
-import subprocess
 from pathlib import Path
 
 import numpy as np
 import pytest
 from rclpy.parameter import Parameter
-from rostest_util import NodeHarness, fresh_domain_id, spin_until
+from rostest_util import NodeHarness, fresh_domain_id, spin_until, start_in_fresh_shell, stop_process
 from scipy.spatial.transform import Rotation
 
 from nonplanar_msgs_py import (
@@ -27,7 +24,6 @@ from nonplanar_safety.road import GRAVITY
 
 ROOT = Path(__file__).resolve().parents[2]
 CONFIG_DIR = ROOT / 'ros2_ws/src/nonplanar_sim_bridge/config'
-SETUP = ROOT / 'ros2_ws/install/setup.bash'
 MASS = 1500.0  # config/sim.yaml vehicle.mass
 
 
@@ -152,33 +148,6 @@ def test_invalid_odometry_is_ignored_with_a_warning(make_harness):
 # ----------------------------------------------------------------------------- multi-process
 
 
-def _start(cmd: str, domain: int) -> subprocess.Popen:
-    env = {
-        'HOME': os.environ.get('HOME', '/tmp'),
-        'PATH': '/usr/local/bin:/usr/bin:/bin',
-        'ROS_DOMAIN_ID': str(domain),
-        'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
-    }
-    return subprocess.Popen(
-        ['bash', '--norc', '--noprofile', '-c', f'source {SETUP} && exec {cmd}'],
-        env=env,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-    )
-
-
-def _stop(proc: subprocess.Popen) -> tuple[int, str]:
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-    try:
-        out, _ = proc.communicate(timeout=15)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        out, _ = proc.communicate()
-    return proc.returncode, out
-
-
 @pytest.mark.multiprocess
 def test_sim_and_driver_processes_run_in_lockstep():
     """sim_node + driver_node from fresh shells, lockstep, 2 s of sim time at 20 m/s into the U-turn, from 40 m.
@@ -202,18 +171,19 @@ def test_sim_and_driver_processes_run_in_lockstep():
             spec.msg_type, spec.name, lambda m, k=key, c=codec: got[k].append(c.from_msg(m)), spec.qos
         )
     ns = '-r __ns:=/ego'
-    driver = _start(f'driver_node --ros-args {ns} --params-file {CONFIG_DIR / "driver_node.yaml"}', domain)
+    driver_cmd = f'driver_node --ros-args {ns} --params-file {CONFIG_DIR / "driver_node.yaml"}'
+    driver = start_in_fresh_shell(driver_cmd, domain)
     sim = None
     try:
         assert spin_until(executor, lambda: subs['steering'].get_publisher_count() > 0, 20.0), 'no driver_node'
         # the sim starts stepping once it sees the driver and two odom subscribers (the driver and this probe)
-        sim = _start(
+        sim = start_in_fresh_shell(
             f'sim_node --ros-args {ns} --params-file {CONFIG_DIR / "sim_node.yaml"} -p duration:=2.0 '
             '-p initial_s:=40.0 -p exit_on_done:=true -p lockstep_timeout:=2.0 -p lockstep_start_subscribers:=2',
             domain,
         )
         done = spin_until(executor, lambda: sim.poll() is not None, timeout_s=40.0)
-        sim_rc, sim_out = _stop(sim)
+        sim_rc, sim_out = stop_process(sim, timeout_s=15)
         assert done, f'sim_node did not finish 2 s of sim time in 40 s:\n{sim_out}'
         assert sim_rc == 0, sim_out
         assert 'duration reached at sim time 2.000 s' in sim_out
@@ -233,12 +203,14 @@ def test_sim_and_driver_processes_run_in_lockstep():
         assert all(s % 10_000_000 == 0 for s in stamps) and all(np.diff(stamps) > 0)
         assert got['steering'] and got['steering'][-1].stamp_ns >= got['odom'][0].stamp_ns
     finally:
-        if sim is not None and sim.poll() is None:
-            _stop(sim)
-        drv_rc, drv_out = _stop(driver)
-        executor.shutdown()
-        node.destroy_node()
-        context.try_shutdown()
+        try:
+            if sim is not None and sim.poll() is None:
+                stop_process(sim, timeout_s=15)
+            drv_rc, drv_out = stop_process(driver, timeout_s=15)
+        finally:
+            executor.shutdown()
+            node.destroy_node()
+            context.try_shutdown()
     assert drv_rc == 0, drv_out
 
 

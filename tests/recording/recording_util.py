@@ -2,15 +2,13 @@
 
 from __future__ import annotations
 
-import os
-import signal
 import subprocess
 import time
-from pathlib import Path
 
 import numpy as np
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
+from rostest_util import start_in_fresh_shell
 
 from nonplanar_msgs_py import (
     TOPICS,
@@ -27,9 +25,6 @@ from nonplanar_msgs_py import (
     WheelBrakeCommand,
     WheelGroundTruth,
 )
-
-ROOT = Path(__file__).resolve().parents[2]
-SETUP = ROOT / 'ros2_ws' / 'install' / 'setup.bash'
 
 #: Contract keys exercised by the recorder tests, with their codec class.
 CODECS = {
@@ -224,45 +219,7 @@ FASTDDS_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
 
 def start_recorder(args: list[str], domain: int, extra_env: dict[str, str] | None = None) -> subprocess.Popen:
     """``nonplanar-record ARGS`` from a fresh shell (only the sourced overlay), on ``domain``, loopback only."""
-    env = {
-        'HOME': os.environ.get('HOME', '/tmp'),
-        'PATH': '/usr/local/bin:/usr/bin:/bin',
-        'ROS_DOMAIN_ID': str(domain),
-        'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
-        **(extra_env or {}),
-    }
-    cmd = 'exec nonplanar-record ' + ' '.join(args)
-    return subprocess.Popen(
-        ['bash', '--norc', '--noprofile', '-c', f'source {SETUP} && {cmd}'],
-        env=env,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-    )
-
-
-def stop_process(proc: subprocess.Popen, sig=signal.SIGINT, timeout_s: float = 20.0) -> tuple[int, str]:
-    """Send ``sig``, wait (bounded) for exit; returns (exit code, output). Kills on timeout."""
-    if proc.poll() is None:
-        proc.send_signal(sig)
-    try:
-        out, _ = proc.communicate(timeout=timeout_s)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        out, _ = proc.communicate()
-        raise AssertionError(f'process did not exit within {timeout_s} s after {sig!r}:\n{out}') from None
-    return proc.returncode, out
-
-
-def wait_exit(proc: subprocess.Popen, timeout_s: float = 30.0) -> tuple[int, str]:
-    """Wait (bounded) for a process that exits on its own; returns (exit code, output)."""
-    try:
-        out, _ = proc.communicate(timeout=timeout_s)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        out, _ = proc.communicate()
-        raise AssertionError(f'process did not exit within {timeout_s} s:\n{out}') from None
-    return proc.returncode, out
+    return start_in_fresh_shell('nonplanar-record ' + ' '.join(args), domain, extra_env)
 
 
 def wait_for(predicate, timeout_s: float, step_s: float = 0.02) -> bool:

@@ -19,8 +19,8 @@ from mcap.reader import make_reader
 from mcap.records import Chunk, Message
 from mcap.stream_reader import StreamReader, breakup_chunk
 from rclpy.serialization import deserialize_message
-from recording_util import FASTDDS_PROFILE, SETUP, start_recorder, stop_process, wait_exit, wait_for
-from rostest_util import fresh_domain_id
+from recording_util import FASTDDS_PROFILE, start_recorder, wait_for
+from rostest_util import SETUP, fresh_domain_id, stop_process, wait_exit
 
 from nonplanar_msgs_py import (
     TOPICS,
