@@ -1,16 +1,22 @@
-"""Benchmark of the full ROS graph in lockstep: real-time factor = sim time / wall time.
+"""Benchmark of the full ROS graph in lockstep: real-time factor = sim time / wall time, in two layouts.
 
-Starts, as separate processes from a fresh shell on a domain of its own (loopback only), driver_node and,
-when they are installed, road_map_node, safety_node and ebd_node (on sim time), then sim_node in lockstep
-for ``--seconds`` of sim time (``exit_on_done``). With the EBD in the graph the simulator also waits for
-its brake command every period (``lockstep_wait_for_brake``). The wall time is the simulator's own, from
-its first step to the end (discovery excluded), parsed from its final log line. Writes
-``out/bench/graph.json`` and prints two lines. Target: >= 2x real time, with the graph doing its job: no
-loss of control, and bench/graph_monitor.py (started beside the nodes) checks that the safety node
+Both layouts run the same five nodes on a domain of their own (loopback only), from a fresh shell with the
+overlay sourced: sim_node in lockstep for ``--seconds`` of sim time (``exit_on_done``), driver_node,
+road_map_node, safety_node and ebd_node on sim time. They run one after the other in the same invocation, so
+their ratio is measured on the same machine state:
+
+* ``processes``: one process per node (the installed executables), the baseline;
+* ``composed``: two ``graph_container`` processes, as ``nonplanar-launch --compose`` starts them: the lockstep
+  loop (sim_node, driver_node, ebd_node) in one, the planner side (road_map_node, safety_node) in the other.
+
+With the EBD in the graph the simulator also waits for its brake command every period
+(``lockstep_wait_for_brake``). The wall time is the simulator's own, from its first step to the end
+(discovery excluded), parsed from its final log line. Target: >= 2x real time, with the graph doing its
+job: no loss of control, and bench/graph_monitor.py (started beside the nodes) checks that the safety node
 publishes its correction at 20 Hz of sim time to the end (no gap over 100 ms) and collects every
-diagnostic above OK.
+diagnostic above OK. Writes ``out/bench/graph.json`` and prints two lines per layout.
 
-    python bench/bench_graph.py [--seconds S] [--speed V] [--road NAME] [--out PATH]
+    python bench/bench_graph.py [--layout both|processes|composed] [--seconds S] [--speed V] [--road NAME]
 """
 
 from __future__ import annotations
@@ -110,34 +116,8 @@ def _params_file(directory: Path, node: str) -> str:
     return f' --params-file {path}' if path.is_file() else ''
 
 
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument('--seconds', type=float, default=10.0, help='simulated seconds')
-    parser.add_argument('--speed', type=float, default=20.0, help='initial speed [m/s]')
-    parser.add_argument('--road', default='uturn')
-    parser.add_argument('--domain', type=int, default=None, help='ROS_DOMAIN_ID (default: derived from the pid)')
-    parser.add_argument(
-        '--no-wait-for-brake', action='store_true', help='do not wait for the EBD each period (it still brakes)'
-    )
-    parser.add_argument('--without', nargs='*', default=[], help='leave these nodes out (e.g. to profile)')
-    parser.add_argument('--out', default=str(ROOT / 'out' / 'bench' / 'graph.json'))
-    parser.add_argument(
-        '--nice',
-        nargs='*',
-        default=[],
-        metavar='NODE=N',
-        help='process niceness per node, an experiment (e.g. road_map_node=10 safety_node=10): lower priority for '
-        'the 10-20 Hz nodes speeds the lockstep up but made the planner miss its rate here',
-    )
-    args = parser.parse_args(argv)
-    domain = args.domain if args.domain is not None else 5 + (os.getpid() * 7 + time.monotonic_ns() // 10**6) % 90
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    logs = out.parent / 'graph_logs'
-    logs.mkdir(exist_ok=True)
-
-    ns = '-r __ns:=/ego'
-    road = f'-p road:={args.road}'
+def _processes_layout(args, ns: str, road: str) -> tuple[dict[str, str], str, bool]:
+    """(commands of the nodes but the simulator, the simulator's command, wait for the EBD) of one process per node."""
     nodes = {'driver_node': f'driver_node --ros-args {ns}{_params_file(SIM_CONFIG, "driver_node")} {road}'}
     have_safety = (SAFETY_NODES / 'safety_node.py').is_file() and 'safety_node' not in args.without
     have_ebd = (SAFETY_NODES / 'ebd_node.py').is_file() and 'ebd_node' not in args.without
@@ -160,13 +140,42 @@ def main(argv=None) -> int:
     for name in nodes:
         if nice.get(name):
             nodes[name] = f'nice -n {nice[name]} {nodes[name]}'
-    monitor_json = out.parent / 'graph_monitor.json'
+    if nice.get('sim_node'):
+        sim_cmd = f'nice -n {nice["sim_node"]} {sim_cmd}'
+    return nodes, sim_cmd, wait_for_brake
+
+
+def _composed_layout(args) -> tuple[dict[str, str], str, bool]:
+    """The same graph in two graph_container processes (the sim's container ends the run)."""
+    graph = f'--namespace /ego --road {args.road} --speed {args.speed} --duration {args.seconds}'
+    startup = '--ros-args -p lockstep_startup_timeout:=30.0'  # only the simulator declares it
+    return (
+        {'planner_container': f'graph_container road_map_node safety_node {graph}'},
+        (f'graph_container sim_node driver_node ebd_node {graph} {startup}'),
+        True,
+    )
+
+
+def run_layout(layout: str, args, out_dir: Path) -> dict | None:
+    """Run the graph once in ``layout``; its result, or None (after printing why) if the simulator failed."""
+    domain = args.domain if args.domain is not None else 5 + (os.getpid() * 7 + time.monotonic_ns() // 10**6) % 90
+    logs = out_dir / f'graph_logs_{layout}'
+    logs.mkdir(exist_ok=True)
+    if layout == 'processes':
+        others, sim_cmd, wait_for_brake = _processes_layout(args, '-r __ns:=/ego', f'-p road:={args.road}')
+        sim_name, nodes = 'sim_node', ['sim_node', *others]
+    else:
+        others, sim_cmd, wait_for_brake = _composed_layout(args)
+        sim_name = 'loop_container'
+        nodes = ['sim_node', 'driver_node', 'ebd_node', 'road_map_node', 'safety_node']
+    have_safety = 'safety_node' in nodes
+    monitor_json = out_dir / f'graph_monitor_{layout}.json'
     monitor_json.unlink(missing_ok=True)
     monitor_cmd = f'python {ROOT / "bench" / "graph_monitor.py"} {monitor_json}'  # the overlay's python
     monitor = _start(monitor_cmd, domain, logs / 'monitor.log')
-    procs = {name: _start(cmd, domain, logs / f'{name}.log') for name, cmd in nodes.items()}
+    procs = {name: _start(cmd, domain, logs / f'{name}.log') for name, cmd in others.items()}
     wall0 = time.monotonic()
-    sim = _start(sim_cmd, domain, logs / 'sim_node.log')
+    sim = _start(sim_cmd, domain, logs / f'{sim_name}.log')
     sim_rc, sim_cpu = _reap(sim, 60.0 + 20.0 * args.seconds)
     if sim_rc is None:
         _stop(sim)
@@ -174,20 +183,18 @@ def main(argv=None) -> int:
     stopped = {name: _stop(p) for name, p in procs.items()}
     _stop(monitor)
     health = json.loads(monitor_json.read_text()) if monitor_json.is_file() else {}
-    rcs = {name: rc for name, (rc, _) in stopped.items()}
-    cpu = {'sim_node': sim_cpu, **{name: c for name, (_, c) in stopped.items()}}
-    sim_log = (logs / 'sim_node.log').read_text()
+    sim_log = (logs / f'{sim_name}.log').read_text()
     m = _DONE.search(sim_log)
     if sim_rc != 0 or m is None:
-        print(f'bench_graph: sim_node failed (rc {sim_rc}); see {logs / "sim_node.log"}:\n{sim_log[-2000:]}')
-        return 1
+        print(f'bench_graph: {sim_name} failed (rc {sim_rc}); see {logs / (sim_name + ".log")}:\n{sim_log[-2000:]}')
+        return None
     sim_s, wall_s, rtf, timeouts = float(m.group(1)), float(m.group(2)), float(m.group(3)), int(m.group(4))
     events = re.findall(r'loss of control: (\w+) at t = ([0-9.]+) s', sim_log)
-    result = {
-        'benchmark': 'graph_lockstep',
-        'nodes': ['sim_node', *nodes],
-        'road': args.road,
-        'initial_speed': args.speed,
+    cpu = {sim_name: sim_cpu, **{name: c for name, (_, c) in stopped.items()}}
+    return {
+        'layout': layout,
+        'nodes': nodes,
+        'processes': list(cpu),
         'sim_seconds': sim_s,
         'wall_seconds': wall_s,
         'wall_seconds_with_startup': total_wall,
@@ -195,11 +202,8 @@ def main(argv=None) -> int:
         'lockstep_timeouts': timeouts,
         'lockstep_wait_for_brake': wait_for_brake,
         'loss_of_control': [f'{k}@{t}s' for k, t in events],
-        'node_exit_codes': rcs,
-        'cpu_seconds_per_node': cpu,
-        'cpu_cores': os.cpu_count(),
-        'target_real_time_factor': TARGET,
-        'niceness': {name: nice.get(name, 0) for name in ['sim_node', *nodes]},
+        'exit_codes': {name: rc for name, (rc, _) in stopped.items()},
+        'cpu_seconds_per_process': cpu,
         # the planner keeps its rate (20 Hz of sim time: gaps of 50 ms) while the loop runs faster than real time
         'safety_corrections': health.get('corrections'),
         'safety_correction_max_gap_s': health.get('correction_max_gap_s'),
@@ -207,29 +211,83 @@ def main(argv=None) -> int:
         'diagnostics_examples': health.get('diagnostics_examples'),
         'first_braking_correction_s': health.get('first_braking_correction_s'),
         'meets_target': rtf >= TARGET and _planner_kept_rate(health, have_safety, sim_s) and not events,
+    }
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--layout', choices=('both', 'processes', 'composed'), default='both')
+    parser.add_argument('--seconds', type=float, default=10.0, help='simulated seconds')
+    parser.add_argument('--speed', type=float, default=20.0, help='initial speed [m/s]')
+    parser.add_argument('--road', default='uturn')
+    parser.add_argument('--domain', type=int, default=None, help='ROS_DOMAIN_ID (default: derived from the pid)')
+    parser.add_argument(
+        '--no-wait-for-brake',
+        action='store_true',
+        help='processes layout: do not wait for the EBD each period (it still brakes)',
+    )
+    parser.add_argument(
+        '--without', nargs='*', default=[], help='processes layout: leave these nodes out (e.g. to profile)'
+    )
+    parser.add_argument('--out', default=str(ROOT / 'out' / 'bench' / 'graph.json'))
+    parser.add_argument(
+        '--nice',
+        nargs='*',
+        default=[],
+        metavar='NODE=N',
+        help='processes layout: niceness per node, an experiment (e.g. road_map_node=10 safety_node=10): lower '
+        'priority for the 10-20 Hz nodes speeds the lockstep up but made the planner miss its rate here',
+    )
+    args = parser.parse_args(argv)
+    if args.layout == 'composed' and (args.without or args.no_wait_for_brake or args.nice):
+        parser.error('--without, --no-wait-for-brake and --nice apply to the processes layout only')
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    layouts = ('processes', 'composed') if args.layout == 'both' else (args.layout,)
+    results = {}
+    for layout in layouts:
+        result = run_layout(layout, args, out.parent)
+        if result is None:
+            return 1
+        results[layout] = result
+        r = result
+        gap = r['safety_correction_max_gap_s']
+        print(
+            f'[{layout}] safety corrections: {r["safety_corrections"]}, largest gap '
+            f'{gap if gap is None else round(gap, 3)} s of sim time; diagnostics above OK: {r["diagnostics_above_ok"]}'
+        )
+        print(
+            f'[{layout}] graph lockstep in {len(r["processes"])} processes ({", ".join(r["processes"])}): '
+            f'{r["sim_seconds"]:.1f} s sim in {r["wall_seconds"]:.2f} s wall = {r["real_time_factor"]:.2f}x real '
+            f'time, {r["lockstep_timeouts"]} lockstep timeouts, CPU {sum(r["cpu_seconds_per_process"].values()):.1f} s '
+            f'on {os.cpu_count()} cores; target {TARGET:g}x -> {"OK" if r["meets_target"] else "MISSED"}'
+        )
+    summary = {
+        'benchmark': 'graph_lockstep',
+        'road': args.road,
+        'initial_speed': args.speed,
+        'target_real_time_factor': TARGET,
+        'cpu_cores': os.cpu_count(),
         'python': platform.python_version(),
         'machine': platform.machine(),
+        'niceness': _niceness(args.nice),
+        'layouts': results,
+        'target_met_by': [name for name, r in results.items() if r['meets_target']],
     }
+    if len(results) == 2:
+        summary['composed_over_processes'] = round(
+            results['composed']['real_time_factor'] / results['processes']['real_time_factor'], 2
+        )
+        print(f'composed / processes real-time factor: {summary["composed_over_processes"]:.2f}x ({out})')
     sim_json = out.parent / 'sim.json'  # bench_sim.py: the physics alone, for comparison
     if sim_json.is_file():
         try:
-            result['physics_only_real_time_factor'] = json.loads(sim_json.read_text())['uturn_20mps'][
+            summary['physics_only_real_time_factor'] = json.loads(sim_json.read_text())['uturn_20mps'][
                 'real_time_factor_1khz'
             ]
         except (KeyError, ValueError):
             pass
-    out.write_text(json.dumps(result, indent=2))
-    gap = result['safety_correction_max_gap_s']
-    print(
-        f'safety corrections: {result["safety_corrections"]}, largest gap {gap if gap is None else round(gap, 3)} s '
-        f'of sim time; diagnostics above OK: {result["diagnostics_above_ok"]}'
-    )
-    print(
-        f'graph lockstep ({", ".join(result["nodes"])}): {sim_s:.1f} s sim in {wall_s:.2f} s wall = {rtf:.2f}x real '
-        f'time, {timeouts} lockstep timeouts, CPU {sum(cpu.values()):.1f} s on {os.cpu_count()} cores; '
-        f'target {TARGET:g}x -> {"OK" if result["meets_target"] else "MISSED"} '
-        f'({out})'
-    )
+    out.write_text(json.dumps(summary, indent=2))
     return 0
 
 

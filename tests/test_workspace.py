@@ -22,7 +22,7 @@ EXECUTABLES = {
         'nonplanar-envelope',
         'nonplanar-record',
     ),
-    'nonplanar_sim_bridge': ('sim_node', 'driver_node', 'nonplanar-launch'),
+    'nonplanar_sim_bridge': ('sim_node', 'driver_node', 'nonplanar-launch', 'graph_container'),
 }
 
 

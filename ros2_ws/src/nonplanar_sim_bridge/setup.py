@@ -27,6 +27,7 @@ setup(
             'sim_node = nonplanar_sim_bridge.nodes.sim_node:main',
             'driver_node = nonplanar_sim_bridge.nodes.driver_node:main',
             'nonplanar-launch = nonplanar_sim_bridge.launcher:main',
+            'graph_container = nonplanar_sim_bridge.launcher:container_main',
             'nonplanar-demo = nonplanar_sim_bridge.demo:main',
         ],
     },

@@ -2,7 +2,11 @@
 
 The graph (nodes, parameter files, overrides) comes from nonplanar_sim_bridge.graph, the same
 description the PyPI launcher (nonplanar-launch) starts. Arguments: namespace, road, road_model,
-safety (true/false), speed, duration.
+safety (true/false), speed, duration, compose (true/false).
+
+compose:=true starts the nodes composed as ``nonplanar-launch --compose`` does: one graph_container
+process for the lockstep loop (sim_node, driver_node, ebd_node) and one for the planner side
+(road_map_node, safety_node); the default is one process per node.
 """
 
 import os
@@ -14,6 +18,7 @@ from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
 from nonplanar_sim_bridge.graph import demo_graph
+from nonplanar_sim_bridge.launcher import COMPOSED_GROUPS
 
 
 def _nodes(context):
@@ -25,6 +30,8 @@ def _nodes(context):
         speed=float(arg('speed')),
         duration=float(arg('duration')),
     )
+    if arg('compose').lower() == 'true':
+        return _containers(arg, {s.name for s in specs})
     actions = []
     for spec in specs:
         params = [os.path.join(get_package_share_directory(spec.package), 'config', spec.params_file)]
@@ -45,6 +52,28 @@ def _nodes(context):
     return actions
 
 
+def _containers(arg, present):
+    """The graph in graph_container processes (the container builds each node from the same graph description)."""
+    graph = ['--namespace', '/' + arg('namespace').strip('/'), '--road', arg('road'), '--road-model', arg('road_model')]
+    graph += ['--speed', arg('speed'), '--duration', arg('duration')]
+    if arg('safety').lower() != 'true':
+        graph.append('--no-safety')
+    actions = []
+    for group in COMPOSED_GROUPS:
+        names = [n for n in group if n in present]
+        if names:
+            actions.append(
+                Node(
+                    package='nonplanar_sim_bridge',
+                    executable='graph_container',
+                    namespace=arg('namespace'),
+                    arguments=[*names, *graph],
+                    output='screen',
+                )
+            )
+    return actions
+
+
 def generate_launch_description():
     return LaunchDescription(
         [
@@ -54,6 +83,7 @@ def generate_launch_description():
             DeclareLaunchArgument('safety', default_value='true'),
             DeclareLaunchArgument('speed', default_value='20.0'),
             DeclareLaunchArgument('duration', default_value='0.0'),
+            DeclareLaunchArgument('compose', default_value='false'),
             OpaqueFunction(function=_nodes),
         ]
     )

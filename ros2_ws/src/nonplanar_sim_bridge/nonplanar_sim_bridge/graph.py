@@ -99,6 +99,9 @@ def demo_graph(
             GRAPH_NODES['road_map'].with_parameters(**same_road),
             GRAPH_NODES['safety'].with_parameters(road_model=road_model),
         ]
+    # every other node subscribes odom and /clock: the first step waits until all of them are matched, so
+    # that none misses t = 0 when they run in other processes
+    nodes[0] = nodes[0].with_parameters(lockstep_start_subscribers=len(nodes) - 1)
     extra = overrides or {}
     unknown = set(extra) - {n.name for n in nodes}
     if unknown:

@@ -1,13 +1,24 @@
 """nonplanar-launch: start the graph of :mod:`.graph` where ``ros2 launch`` does not exist (PyPI setup).
 
-Two modes, from the same parameter files as launch/demo.launch.py:
+Three modes, from the same parameter files as launch/demo.launch.py:
 
+* default: all nodes in this process on one executor (what the demo and the tests use);
 * ``--processes``: one process per node (the installed executables, ``--ros-args`` with the
   shipped parameter file, the overrides and the namespace), stopped with SIGINT;
-* default: all nodes in this process on one executor (what the demo and the tests use).
+* ``--compose``: the nodes composed into the processes of :data:`COMPOSED_GROUPS`, each a
+  ``graph_container``: the lockstep loop (simulator, driver, EBD) in one, the planner side
+  (road map, safety) in the other, one per core. Composition is what makes the lockstep fast:
+  the messages of a period between the simulator and its controllers stay inside one process
+  and one executor wake-up serves several nodes (bench/bench_graph.py measures both layouts).
 
-This is deliberately not a re-implementation of ros2 launch: no substitutions, events or
-composition, just the graph of this project.
+``graph_container NODE [NODE ...] [graph options] [--ros-args ...]`` is the composition host
+(rclpy has no component container): the named nodes of the graph, built from their
+:class:`~.graph.NodeSpec` (shipped parameter file and overrides), on one executor in one
+process; :func:`nonplanar_safety.nodes.common.run_nodes` gives it the nodes' main (clean
+SIGINT, bounded teardown, stack dump on SIGUSR1).
+
+This is deliberately not a re-implementation of ros2 launch: no substitutions or events,
+just the graph of this project.
 """
 
 from __future__ import annotations
@@ -19,6 +30,7 @@ import os
 import shutil
 import signal
 import subprocess
+import sys
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -27,7 +39,25 @@ from .graph import NodeSpec, demo_graph
 
 _log = logging.getLogger(__name__)
 
-__all__ = ['InProcessGraph', 'start_processes', 'stop_processes', 'ros_arg_value', 'use_localhost_dds', 'main']
+__all__ = [
+    'COMPOSED_GROUPS',
+    'InProcessGraph',
+    'container_main',
+    'create_node',
+    'start_containers',
+    'start_processes',
+    'stop_processes',
+    'ros_arg_value',
+    'use_localhost_dds',
+    'main',
+]
+
+#: ``--compose``: the processes and the nodes each one hosts. The simulator's lockstep partners share its
+#: process; the planner side, which the lockstep does not wait for, runs beside it on the other core.
+COMPOSED_GROUPS: tuple[tuple[str, ...], ...] = (
+    ('sim_node', 'driver_node', 'ebd_node'),
+    ('road_map_node', 'safety_node'),
+)
 
 
 def use_localhost_dds() -> None:
@@ -56,6 +86,33 @@ def ros_arg_value(value) -> str:
     return repr(value)
 
 
+def params_file_args(specs: Sequence[NodeSpec]) -> list[str]:
+    """``--ros-args --params-file ...`` with the shipped file of every spec (each file is keyed by its node)."""
+    args = ['--ros-args']
+    for spec in specs:
+        args += ['--params-file', _share_config(spec)]
+    return args
+
+
+def create_node(spec: NodeSpec, namespace: str, context=None):
+    """The node of ``spec`` (its class, overrides, sim time) in ``context``; a managed node is also activated.
+
+    The shipped parameter file must be among the context's arguments (:func:`params_file_args`).
+    """
+    from rclpy.parameter import Parameter
+
+    module, cls = spec.factory.split(':')
+    factory = getattr(importlib.import_module(module), cls)
+    overrides = [Parameter(k, value=v) for k, v in spec.parameters.items()]
+    if spec.use_sim_time:
+        overrides.append(Parameter('use_sim_time', value=True))
+    node = factory(context=context, namespace=namespace, parameter_overrides=overrides)
+    if spec.managed:
+        node.trigger_configure()
+        node.trigger_activate()
+    return node
+
+
 @dataclass
 class InProcessGraph:
     """All nodes of ``specs`` in one process and one executor (private Context).
@@ -70,27 +127,15 @@ class InProcessGraph:
     def __enter__(self) -> InProcessGraph:
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
-        from rclpy.parameter import Parameter
 
-        args = ['--ros-args']
-        for spec in self.specs:
-            args += ['--params-file', _share_config(spec)]
         self.context = rclpy.context.Context()
         init_kwargs = {} if self.domain_id is None else {'domain_id': self.domain_id}
-        rclpy.init(args=args, context=self.context, **init_kwargs)
+        rclpy.init(args=params_file_args(self.specs), context=self.context, **init_kwargs)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.nodes = {}
         try:
             for spec in self.specs:
-                module, cls = spec.factory.split(':')
-                factory = getattr(importlib.import_module(module), cls)
-                overrides = [Parameter(k, value=v) for k, v in spec.parameters.items()]
-                if spec.use_sim_time:
-                    overrides.append(Parameter('use_sim_time', value=True))
-                node = factory(context=self.context, namespace=self.namespace, parameter_overrides=overrides)
-                if spec.managed:
-                    node.trigger_configure()
-                    node.trigger_activate()
+                node = create_node(spec, self.namespace, self.context)
                 self.nodes[spec.name] = node
                 self.executor.add_node(node)
         except BaseException:
@@ -172,9 +217,7 @@ def stop_processes(
     return codes
 
 
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description='Start the nonplanar-safety closed-loop graph (PyPI setup).')
-    parser.add_argument('--processes', action='store_true', help='one process per node (default: one process)')
+def _add_graph_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--namespace', default='/ego')
     parser.add_argument('--road', default='uturn')
     parser.add_argument('--road-params', default='')
@@ -182,21 +225,84 @@ def main(argv=None) -> int:
     parser.add_argument('--road-model', choices=('nonplanar', 'planar'), default='nonplanar')
     parser.add_argument('--speed', type=float, default=20.0, help='initial speed [m/s]')
     parser.add_argument('--duration', type=float, default=12.0, help='simulated seconds (0: forever)')
-    args = parser.parse_args(argv)
+
+
+def _graph_specs(args: argparse.Namespace, exit_on_done: bool) -> list[NodeSpec]:
     specs = demo_graph(args.road, args.road_params, not args.no_safety, args.road_model, args.speed, args.duration)
-    if args.processes:  # the simulator process ends the run when its duration is reached
+    if exit_on_done:  # the simulator's process ends the run when its duration is reached
         specs = [s.with_parameters(exit_on_done=True) if s.name == 'sim_node' else s for s in specs]
+    return specs
+
+
+def _graph_argv(args: argparse.Namespace) -> list[str]:
+    """The graph options of ``args`` as command-line arguments again (for the containers)."""
+    argv = ['--namespace', args.namespace, '--road', args.road, '--road-params', args.road_params]
+    argv += ['--road-model', args.road_model, '--speed', repr(args.speed), '--duration', repr(args.duration)]
+    return argv + (['--no-safety'] if args.no_safety else [])
+
+
+def start_containers(
+    graph_argv: Sequence[str], groups: Sequence[Sequence[str]] = COMPOSED_GROUPS, env=None
+) -> list[subprocess.Popen]:
+    """One ``graph_container`` process per group of node names, with the same graph options."""
+    exe = shutil.which('graph_container')
+    if exe is None:
+        raise FileNotFoundError('graph_container not on PATH: source ros2_ws/install/setup.bash')
+    return [subprocess.Popen([exe, *group, *graph_argv], env=env) for group in groups]
+
+
+def container_main(argv: Sequence[str] | None = None) -> int:
+    """``graph_container``: the named nodes of the graph composed in this process (see the module docstring)."""
+    from rclpy.utilities import remove_ros_args
+
+    from nonplanar_safety.nodes.common import run_nodes
+
+    argv = list(sys.argv if argv is None else argv)
+    parser = argparse.ArgumentParser(
+        prog='graph_container', description='Several nodes of the nonplanar-safety graph in one process.'
+    )
+    parser.add_argument('nodes', nargs='+', metavar='NODE', help='node names of the graph, e.g. sim_node')
+    _add_graph_arguments(parser)
+    args = parser.parse_args(remove_ros_args(argv)[1:])
+    specs = {s.name: s for s in _graph_specs(args, exit_on_done=True)}
+    unknown = [n for n in args.nodes if n not in specs]
+    if unknown or len(set(args.nodes)) != len(args.nodes):
+        parser.error(f'nodes must be distinct names of the graph {sorted(specs)}; got {args.nodes}')
+    chosen = [specs[n] for n in args.nodes]
     use_localhost_dds()
+    factories = [lambda spec=spec: create_node(spec, args.namespace) for spec in chosen]
+    return run_nodes(factories, [*argv, *params_file_args(chosen)])
+
+
+def _supervise(procs: list[subprocess.Popen]) -> int:
+    """Watch the children until one ends (or Ctrl-C), then stop the rest as ros2 launch does."""
+    try:
+        while all(p.poll() is None for p in procs):
+            time.sleep(0.2)  # a supervisor loop, not a test wait: it only watches the children
+    except KeyboardInterrupt:
+        pass
+    finally:
+        codes = stop_processes(procs)
+    return 0 if all(c in (0, -signal.SIGINT) for c in codes) else 1
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description='Start the nonplanar-safety closed-loop graph (PyPI setup).')
+    layout = parser.add_mutually_exclusive_group()
+    layout.add_argument('--processes', action='store_true', help='one process per node (default: one process)')
+    layout.add_argument(
+        '--compose', action='store_true', help='the lockstep loop and the planner side in one process each'
+    )
+    _add_graph_arguments(parser)
+    args = parser.parse_args(argv)
+    specs = _graph_specs(args, exit_on_done=args.processes)
+    use_localhost_dds()
+    if args.compose:
+        present = {s.name for s in specs}
+        groups = [g for g in ([n for n in group if n in present] for group in COMPOSED_GROUPS) if g]
+        return _supervise(start_containers(_graph_argv(args), groups))
     if args.processes:
-        procs = start_processes(specs, args.namespace)
-        try:
-            while all(p.poll() is None for p in procs):
-                time.sleep(0.2)  # a supervisor loop, not a test wait: it only watches the children
-        except KeyboardInterrupt:
-            pass
-        finally:
-            codes = stop_processes(procs)
-        return 0 if all(c in (0, -signal.SIGINT) for c in codes) else 1
+        return _supervise(start_processes(specs, args.namespace))
     with InProcessGraph(specs, args.namespace) as graph:
         sim = graph.nodes['sim_node']
         try:

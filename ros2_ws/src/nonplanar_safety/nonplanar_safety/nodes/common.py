@@ -24,7 +24,7 @@ from rcl_interfaces.msg import (
     SetParametersResult,
 )
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.parameter import Parameter
 
 from nonplanar_msgs_py import TOPICS, DiagnosticEntry, DiagnosticReport
@@ -33,6 +33,7 @@ __all__ = [
     'ParamSpec',
     'ParameterSet',
     'run_node',
+    'run_nodes',
     'publish_diagnostics',
     'DiagnosticEntry',
     'contract_publisher',
@@ -224,9 +225,25 @@ def run_node(
     after_create=None,
     teardown_timeout_s: float = TEARDOWN_TIMEOUT_S,
 ) -> int:
-    """Jazzy-style main: init, create, spin; KeyboardInterrupt / external shutdown end cleanly (exit code 0).
+    """Jazzy-style main of one node: :func:`run_nodes` with a single factory."""
+    return run_nodes([factory], args, after_create, teardown_timeout_s)
 
-    SIGUSR1 dumps the stack of every thread to stderr (:mod:`faulthandler`) and the node goes on: how to see
+
+def run_nodes(
+    factories: Sequence[Callable[[], Any]],
+    args: list[str] | None = None,
+    after_create=None,
+    teardown_timeout_s: float = TEARDOWN_TIMEOUT_S,
+) -> int:
+    """Jazzy-style main: init, create the nodes in order, spin them on one executor; KeyboardInterrupt /
+    external shutdown end cleanly (exit code 0). Several factories compose several nodes in one process
+    (what ``graph_container`` does): one executor thread, one DDS participant, and a message between two of
+    them is delivered inside the process.
+
+    An invalid configuration at start-up (``ValueError`` from a constructor) prints ``error: ...`` and
+    returns 2. ``after_create(node)`` runs after each node is created (e.g. a lifecycle autostart).
+
+    SIGUSR1 dumps the stack of every thread to stderr (:mod:`faulthandler`) and the nodes go on: how to see
     where a node hangs (the project's launcher sends it before escalating a stop to SIGTERM).
 
     Teardown is bounded: if ``destroy_node`` and the shutdown take longer than ``teardown_timeout_s`` (seen,
@@ -237,12 +254,16 @@ def run_node(
     if hasattr(signal, 'SIGUSR1'):
         faulthandler.register(signal.SIGUSR1, all_threads=True)
     rclpy.init(args=args)
-    node = None
+    nodes = []
+    executor = SingleThreadedExecutor()
     try:
-        node = factory()
-        if after_create is not None:
-            after_create(node)
-        rclpy.spin(node)
+        for factory in factories:
+            node = factory()
+            nodes.append(node)
+            if after_create is not None:
+                after_create(node)
+            executor.add_node(node)
+        executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ValueError as exc:  # invalid parameters at start-up: a clear message, not a traceback
@@ -252,8 +273,10 @@ def run_node(
     finally:
         faulthandler.dump_traceback_later(teardown_timeout_s, exit=True)
         try:
-            if node is not None:
+            for node in reversed(nodes):
+                executor.remove_node(node)
                 node.destroy_node()
+            executor.shutdown()
             rclpy.try_shutdown()
         finally:
             faulthandler.cancel_dump_traceback_later()
