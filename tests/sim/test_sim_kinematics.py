@@ -55,3 +55,25 @@ def test_com_stays_at_offset_along_normal():
     x = surf.position(np.array(o.s), np.array(o.y))
     np.testing.assert_allclose(o.position, x + veh.com_height * o.R_world_body[:, 2], atol=1e-12)
     np.testing.assert_allclose(o.R_world_body.T @ o.R_world_body, np.eye(3), atol=1e-12)
+
+
+@pytest.mark.parametrize('road_name', ['uturn', 'crest', 'banked_turn'])
+def test_body_frame_is_orthonormal_so_the_quaternion_needs_no_orthogonalization(road_name):
+    """rotation_to_quaternion assumes an orthonormal R (scipy's ``assume_valid``); check it along a run that
+    steers, brakes and slides on built-in roads (bank, crest, curvature), against scipy's full conversion."""
+    from nonplanar_sim_bridge.model import rotation_to_quaternion
+    from nonplanar_sim_bridge.scenario import cached_config, cached_road
+
+    road = cached_road(road_name, '')
+    veh, sim_params, _, loc = cached_config('')
+    sim = Simulator(road, veh, sim_params, State.rolling(s=0.0, y=0.5, speed=20.0, wheel_radius=0.31), loc)
+    for k in range(2000):
+        sim.step(0.001, Inputs(steer=0.05 * np.sin(k * 0.004), brake_torque=(400.0, 400.0, 250.0, 250.0)))
+        if k % 20 == 0:
+            o = sim.outputs()
+            R = o.R_world_body
+            np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-12)
+            assert np.linalg.det(R) == pytest.approx(1.0, abs=1e-12)
+            full = Rotation.from_matrix(R).as_quat()
+            full = -full if full[3] < 0 else full
+            np.testing.assert_allclose(rotation_to_quaternion(R), full, atol=1e-12)

@@ -97,10 +97,12 @@ def _array(codec: str, name: str, value, shape: tuple) -> np.ndarray:
         arr = np.array(value, dtype=np.float64)
     except (TypeError, ValueError) as exc:
         raise CodecError(f'{codec}.{name}: not a numeric array ({exc})') from None
-    if arr.ndim != len(shape) or any(w is not None and g != w for g, w in zip(arr.shape, shape, strict=True)):
+    if arr.shape != shape and (
+        arr.ndim != len(shape) or any(w is not None and g != w for g, w in zip(arr.shape, shape, strict=True))
+    ):
         want = tuple('N' if w is None else w for w in shape)
         raise CodecError(f'{codec}.{name}: expected shape {want}, got {arr.shape}')
-    if not np.all(np.isfinite(arr)):
+    if not np.isfinite(arr).all():  # the method: np.all's dispatch cost more than the check (100 Hz x fields)
         raise CodecError(f'{codec}.{name}: contains NaN or Inf')
     arr.setflags(write=False)
     return arr
@@ -558,7 +560,7 @@ class WheelBrakeCommand(_Codec):
             frame_id=_check_frame(c, 'frame_id', self.frame_id),
             torque=_array(c, 'torque', self.torque, (4,)),
         )
-        if np.any(self.torque < 0):
+        if (self.torque < 0).any():
             raise CodecError(f'{c}.torque: brake torques must be >= 0, got {self.torque.tolist()}')
 
     def to_msg(self) -> JointState:
@@ -585,7 +587,7 @@ class WheelGroundTruth(_Codec):
         _set(self, stamp_ns=_check_stamp(c, self.stamp_ns), frame_id=_check_frame(c, 'frame_id', self.frame_id))
         for name in ('slip', 'spin', 'load'):
             _set(self, **{name: _array(c, name, getattr(self, name), (4,))})
-        if np.any(self.load < 0):
+        if (self.load < 0).any():
             raise CodecError(f'{c}.load: normal loads must be >= 0')
 
     def to_msg(self) -> JointState:
@@ -628,7 +630,7 @@ class TireForces(_Codec):
         _set(self, stamp_ns=_check_stamp(c, self.stamp_ns), frame_id=_check_frame(c, 'frame_id', self.frame_id))
         for name in ('fx', 'fy', 'fz'):
             _set(self, **{name: _array(c, name, getattr(self, name), (4,))})
-        if np.any(self.fz < 0):
+        if (self.fz < 0).any():
             raise CodecError(f'{c}.fz: normal loads must be >= 0, got {self.fz.tolist()}')
 
     def to_msg(self) -> JointState:

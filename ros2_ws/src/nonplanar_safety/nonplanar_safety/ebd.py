@@ -162,7 +162,7 @@ def _vector(name: str, value, size: int) -> np.ndarray:
         raise EbdInputError(f'{name} must be numeric, got {value!r}') from exc
     if arr.shape != (size,):
         raise EbdInputError(f'{name} must have shape ({size},), got {arr.shape}')
-    if not np.all(np.isfinite(arr)):
+    if not np.isfinite(arr).all():
         raise EbdInputError(f'{name} must be finite, got {arr.tolist()}')
     return arr
 
@@ -535,7 +535,7 @@ class BrakeAllocator:
             info = res.info
             status_text, status_val, iters = str(info.status), int(info.status_val), int(info.iter)
             solve_time = float(info.run_time)
-            if status_val == osqp.SolverStatus.OSQP_SOLVED and res.x is not None and np.all(np.isfinite(res.x)):
+            if status_val == osqp.SolverStatus.OSQP_SOLVED and res.x is not None and np.isfinite(res.x).all():
                 x = np.asarray(res.x, float) * S
                 status = AllocationStatus.OPTIMAL
         except (osqp.OSQPException, ValueError) as exc:  # solver raised: treat as failed solve

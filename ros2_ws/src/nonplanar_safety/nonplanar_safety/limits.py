@@ -130,7 +130,7 @@ def _as_stage_array(name: str, value, n: int | None) -> np.ndarray:
         raise LimitsError(f'stage parameter {name!r} must be a 1-D array, got shape {arr.shape}')
     if n is not None and arr.shape[0] != n:
         raise LimitsError(f'stage parameter {name!r} must have {n} entries, got {arr.shape[0]}')
-    if not np.all(np.isfinite(arr)):
+    if not np.isfinite(arr).all():
         raise LimitsError(f'stage parameter {name!r} contains NaN or inf')
     return arr
 

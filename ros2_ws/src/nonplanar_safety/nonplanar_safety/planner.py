@@ -223,7 +223,7 @@ def _check_finite_array(name: str, value, n: int) -> np.ndarray:
         arr = np.full(n, float(arr))
     if arr.shape != (n,):
         raise PlannerInputError(f'{name} must be a scalar or have shape ({n},), got {arr.shape}')
-    if not np.all(np.isfinite(arr)):
+    if not np.isfinite(arr).all():
         raise PlannerInputError(f'{name} contains NaN or inf')
     return arr
 
@@ -541,7 +541,7 @@ class BrakingPlanner:
             )
         B = _check_finite_array('driver_force', driver_force, n)
         for name in ('F', 'loads', 'rates'):
-            if not np.all(np.isfinite(getattr(coeffs, name))):
+            if not np.isfinite(getattr(coeffs, name)).all():
                 raise PlannerInputError(f'coefficients.{name} contains NaN or inf')
         if np.any(coeffs.rates[:, 0] <= 0.0):
             raise PlannerInputError('coefficients.rates: the stages must advance along s (s_dot / v > 0)')

@@ -213,8 +213,13 @@ def taylor_geometry(partials: tuple, ds: float, dy: float) -> PointGeometry:
 
 
 def rotation_to_quaternion(R: np.ndarray) -> np.ndarray:
-    """Unit quaternion (x, y, z, w) of a rotation matrix (3, 3), w >= 0 (scipy's conversion)."""
-    q = Rotation.from_matrix(np.asarray(R, float)).as_quat()
+    """Unit quaternion (x, y, z, w) of a rotation matrix (3, 3), w >= 0 (scipy's conversion).
+
+    ``R`` must be orthonormal (``assume_valid``: scipy skips its orthogonalization, 48 -> 18 us a call): the
+    simulator's body frame is built orthonormal (unit road tangents, e2 = n x e1): checked to 1e-12 along
+    runs on the built-in roads in tests/sim/test_sim_kinematics.py.
+    """
+    q = Rotation.from_matrix(np.asarray(R, float), assume_valid=True).as_quat()
     return -q if q[3] < 0.0 else q
 
 
