@@ -10,6 +10,7 @@ from nonplanar_safety.road.surface import GRAVITY
 from nonplanar_safety.vehicle import VehicleParams, wheel_loads
 from nonplanar_sim_bridge.driver import Driver, DriverParams, brake_torques_from_force
 from nonplanar_sim_bridge.loc import LocParams, LossOfControlDetector
+from nonplanar_sim_bridge.model import Inputs, Simulator, State
 from nonplanar_sim_bridge.params import SimParams, SimParamsError
 from nonplanar_sim_bridge.scenario import load_config, run_scenario
 
@@ -111,3 +112,27 @@ def test_uturn_immediate_driver_brake_keeps_control(uturn):
     res = run_scenario(uturn, vehicle, sim, drv, 20.0, 8.0, loc)
     assert not res.lost_control
     assert res.speed[res.s > 60.0].max() < 12.0
+
+
+def test_driver_localizer_tolerance_keeps_the_pose_exact_with_one_newton_step():
+    """driver_node localizes with LOCALIZER_TOL: after the cold start each odometry message takes one Newton
+    step from the constant-velocity prediction, and the pose still matches the simulator's own (s, y, theta_s)
+    to 1e-8 along a drive that steers and brakes through the uturn."""
+    from nonplanar_safety.road import Localizer
+    from nonplanar_sim_bridge.nodes.driver_node import LOCALIZER_TOL
+    from nonplanar_sim_bridge.scenario import cached_config, cached_road
+
+    road = cached_road('uturn', '')
+    veh, sim_params, _, loc = cached_config('')
+    sim = Simulator(road, veh, sim_params, State.rolling(s=0.0, y=0.3, speed=20.0, wheel_radius=0.31), loc)
+    localizer = Localizer(road, half_width=road.half_width, tol=LOCALIZER_TOL)
+    iterations = []
+    for k in range(300):  # 3 s at the 100 Hz odometry rate
+        for _ in range(10):
+            sim.step(0.001, Inputs(steer=0.04 if k > 100 else 0.0, brake_torque=(500.0, 500.0, 300.0, 300.0)))
+        o = sim.outputs()
+        pose = localizer.update(o.position, o.R_world_body)
+        iterations.append(localizer.iterations)
+        assert abs(pose.s - o.s) < 1e-8 and abs(pose.y - o.y) < 1e-8 and abs(pose.theta_s - o.theta_s) < 1e-8
+    assert localizer.used_global is False
+    assert max(iterations[2:]) == 1

@@ -43,6 +43,11 @@ from ..driver import BRAKE_PROFILES, Driver, DriverParams
 from ..scenario import cached_config, cached_road
 
 _NS = 1_000_000_000
+#: Localizer accuracy for the driver [m]. A lane-keeping driver needs its offset to well under a millimetre;
+#: 1e-6 stops Newton after one full step from the constant-velocity prediction (remaining error O(step^2),
+#: within 4e-10 m / rad of the 1e-10 default along the uturn drive): two road evaluations per odometry
+#: message instead of three, about a quarter of the localization cost in the lockstep loop.
+LOCALIZER_TOL = 1e-6
 _D = DriverParams()
 _DESCRIPTIONS = {
     'k_y': 'Steering gain on the lateral offset [rad/m]',
@@ -136,7 +141,7 @@ class DriverNode(LeanEventsMixin, Node):
         """(Re)start the driver with a new configuration (the offset integral and profile clock restart)."""
         self.cfg = cfg
         self.driver = Driver(cfg.driver, cfg.vehicle)
-        self._localizer = Localizer(cfg.road, half_width=cfg.road.half_width)
+        self._localizer = Localizer(cfg.road, half_width=cfg.road.half_width, tol=LOCALIZER_TOL)
         self._t0_ns: int | None = None
         self._last_ns: int | None = None
         self._last_diag_ns: int | None = None
