@@ -18,12 +18,13 @@ runs Newton from each.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from .errors import OffRoadError, RoadError
-from .surface import Surface, geometry
+from .surface import Surface, geometry_from_partials
 
 __all__ = ['SurfacePose', 'Localizer']
 
@@ -162,12 +163,19 @@ class Localizer:
         return best, total
 
     def _offset(self, p, s, y):
-        """(n, geometry) of p at the surface point (s, y); n = inf if (s, y) is outside a bounded surface."""
+        """(n, geometry) of p at the surface point (s, y); n = inf if (s, y) is outside a bounded surface.
+
+        The geometry is :func:`~.surface.geometry_from_partials` (plain floats, the formulas of
+        :func:`~.surface.geometry`, checked against it in tests): for one point, numpy's per-call overhead made
+        the vectorised form most of the cost of an update.
+        """
         try:
-            g = geometry(self.surface.partials(np.array([s]), np.array([y])))
+            q = self.surface.partials(np.array([s]), np.array([y]))
         except RoadError:
             return np.inf, None
-        return float((p - g.p.x[0]) @ g.normal[0]), g
+        g = geometry_from_partials(*(a[0].tolist() for a in (q.x, q.xs, q.xy, q.xss, q.xsy, q.xyy)))
+        x, nrm = g.x, g.normal
+        return (p[0] - x[0]) * nrm[0] + (p[1] - x[1]) * nrm[1] + (p[2] - x[2]) * nrm[2], g
 
     # ------------------------------------------------------------------ public
     def update(self, position_world, R_world_body) -> SurfacePose:
@@ -214,8 +222,9 @@ class Localizer:
             result = (s, y, n, g)
         self.iterations = its
         s, y, n, g = result
-        e1 = R[:, 0]
-        theta = float(np.arctan2(e1 @ g.ep[0], e1 @ g.es[0]))
+        e1 = R[:, 0].tolist()
+        es, ep = g.es, g.ep
+        theta = math.atan2(e1[0] * ep[0] + e1[1] * ep[1] + e1[2] * ep[2], e1[0] * es[0] + e1[1] * es[1] + e1[2] * es[2])
         self._prev_delta = (s - self._prev[0], y - self._prev[1]) if self._prev is not None else (0.0, 0.0)
         if abs(self._prev_delta[0]) > self.max_step or abs(self._prev_delta[1]) > self.max_step:
             self._prev_delta = (0.0, 0.0)
