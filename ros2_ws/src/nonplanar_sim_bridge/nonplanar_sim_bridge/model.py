@@ -61,7 +61,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from nonplanar_safety.road.surface import GRAVITY, PointGeometry, Surface, geometry_from_partials
+from nonplanar_safety.road.surface import GRAVITY, PointGeometry, Surface, cross3, geometry_from_partials
 from nonplanar_safety.vehicle import WHEEL_NAMES, VehicleParams, wheel_loads
 
 from .loc import LocParams, LossOfControlDetector, LossOfControlEvent
@@ -594,12 +594,12 @@ class Simulator:
         w2 = -(m00 * st.v1 + m01 * st.v2)
         w1 = m10 * st.v1 + m11 * st.v2
         ct, stt = math.cos(st.theta_s), math.sin(st.theta_s)
-        es, ep, nrm = np.array(g.es), np.array(g.ep), np.array(g.normal)
-        e1 = ct * es + stt * ep
-        e2 = np.cross(nrm, e1)
-        R = np.stack([e1, e2, nrm], axis=-1)
-        pos = np.array(g.x) + veh.com_height * nrm
-        forces = np.stack([np.array(self._fx), np.array(self._fy), np.array(self._loads)], axis=-1)
+        es, ep, nrm = g.es, g.ep, g.normal
+        e1 = tuple(ct * es[k] + stt * ep[k] for k in range(3))
+        e2 = cross3(nrm, e1)
+        R = np.array([e1, e2, nrm]).T  # columns: body axes in the world frame
+        pos = np.array(g.x) + veh.com_height * np.array(nrm)
+        forces = np.array([self._fx, self._fy, self._loads]).T
         return SimOutputs(
             t=st.t,
             position=pos,

@@ -41,6 +41,8 @@ __all__ = [
     'HorizontalProjection',
     'geometry',
     'PointGeometry',
+    'cross3',
+    'dot3',
     'geometry_from_partials',
     'rotation_2d',
 ]
@@ -298,11 +300,13 @@ class PointGeometry:
     heading_rate_y: float
 
 
-def _cross3(a, b):
+def cross3(a, b):
+    """a x b for 3-sequences of floats (a tuple); numpy's cross costs ~10 us a call for one pair."""
     return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
 
 
-def _dot3(a, b):
+def dot3(a, b):
+    """a . b for 3-sequences of floats."""
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
@@ -314,26 +318,26 @@ def geometry_from_partials(x, xs, xy, xss, xsy, xyy) -> PointGeometry:
     evaluates it at 1 kHz, where one vectorised call for a single point costs ~0.2 ms.
     tests/sim/test_sim_geometry.py checks it against :func:`geometry`.
     """
-    c = _cross3(xs, xy)
-    inv = 1.0 / math.sqrt(_dot3(c, c))
+    c = cross3(xs, xy)
+    inv = 1.0 / math.sqrt(dot3(c, c))
     nrm = (c[0] * inv, c[1] * inv, c[2] * inv)
-    E, F, G = _dot3(xs, xs), _dot3(xs, xy), _dot3(xy, xy)
+    E, F, G = dot3(xs, xs), dot3(xs, xy), dot3(xy, xy)
     qa = math.sqrt(E)
     es = (xs[0] / qa, xs[1] / qa, xs[2] / qa)
     return PointGeometry(
         x=tuple(x),
         normal=nrm,
         es=es,
-        ep=_cross3(nrm, es),
+        ep=cross3(nrm, es),
         E=E,
         F=F,
         G=G,
-        L=_dot3(xss, nrm),
-        M=_dot3(xsy, nrm),
-        N=_dot3(xyy, nrm),
+        L=dot3(xss, nrm),
+        M=dot3(xsy, nrm),
+        N=dot3(xyy, nrm),
         qa=qa,
         qb=F / qa,
         qc=math.sqrt(max(G - F * F / E, 0.0)),
-        heading_rate_s=_dot3(_cross3(xs, xss), nrm) / E,
-        heading_rate_y=_dot3(_cross3(xs, xsy), nrm) / E,
+        heading_rate_s=dot3(cross3(xs, xss), nrm) / E,
+        heading_rate_y=dot3(cross3(xs, xsy), nrm) / E,
     )
