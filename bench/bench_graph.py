@@ -7,7 +7,9 @@ their ratio is measured on the same machine state:
 
 * ``processes``: one process per node (the installed executables), the baseline;
 * ``composed``: two ``graph_container`` processes, as ``nonplanar-launch --compose`` starts them: the lockstep
-  loop (sim_node, driver_node, ebd_node) in one, the planner side (road_map_node, safety_node) in the other.
+  loop (sim_node, driver_node, ebd_node) in one, on rclpy's EventsExecutor, the planner side (road_map_node,
+  safety_node) in the other, on the SingleThreadedExecutor (``--executor single|events``: one executor for
+  both, to separate the gain of composition from the executor's).
 
 With the EBD in the graph the simulator also waits for its brake command every period
 (``lockstep_wait_for_brake``). The wall time is the simulator's own, from its first step to the end
@@ -146,14 +148,18 @@ def _processes_layout(args, ns: str, road: str) -> tuple[dict[str, str], str, bo
 
 
 def _composed_layout(args) -> tuple[dict[str, str], str, bool]:
-    """The same graph in two graph_container processes (the sim's container ends the run)."""
+    """The same graph in the graph_container processes of ``--compose`` (the simulator's container ends the run),
+    each on its group's executor unless ``--executor`` names one for all."""
+    from nonplanar_sim_bridge.launcher import COMPOSED_GROUPS
+
     graph = f'--namespace /ego --road {args.road} --speed {args.speed} --duration {args.seconds}'
-    startup = '--ros-args -p lockstep_startup_timeout:=30.0'  # only the simulator declares it
-    return (
-        {'planner_container': f'graph_container road_map_node safety_node {graph}'},
-        (f'graph_container sim_node driver_node ebd_node {graph} {startup}'),
-        True,
-    )
+    commands = {}
+    for group in COMPOSED_GROUPS:
+        name = 'loop_container' if 'sim_node' in group.nodes else 'planner_container'
+        commands[name] = f'graph_container {" ".join(group.nodes)} --executor {args.executor or group.executor} {graph}'
+    # only the simulator declares the start-up timeout
+    loop = commands.pop('loop_container') + ' --ros-args -p lockstep_startup_timeout:=30.0'
+    return commands, loop, True
 
 
 def run_layout(layout: str, args, out_dir: Path) -> dict | None:
@@ -229,6 +235,13 @@ def main(argv=None) -> int:
     parser.add_argument(
         '--without', nargs='*', default=[], help='processes layout: leave these nodes out (e.g. to profile)'
     )
+    parser.add_argument(
+        '--executor',
+        choices=('events', 'single'),
+        default=None,
+        help="composed layout: every container's rclpy executor (default: each group's own, as "
+        'nonplanar-launch --compose)',
+    )
     parser.add_argument('--out', default=str(ROOT / 'out' / 'bench' / 'graph.json'))
     parser.add_argument(
         '--nice',
@@ -271,6 +284,7 @@ def main(argv=None) -> int:
         'python': platform.python_version(),
         'machine': platform.machine(),
         'niceness': _niceness(args.nice),
+        'composed_executor': args.executor or 'per group (launcher.COMPOSED_GROUPS)',
         'layouts': results,
         'target_met_by': [name for name, r in results.items() if r['meets_target']],
     }

@@ -19,7 +19,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
 from nonplanar_msgs_py import BrakeCorrection, CodecError, DiagnosticReport
-from nonplanar_safety.nodes.common import contract_subscription
+from nonplanar_safety.nodes.common import contract_subscription, make_executor, spin_executor
 
 
 def main(argv=None) -> int:
@@ -57,8 +57,10 @@ def main(argv=None) -> int:
     for key, cb in (('brake_correction', on_correction), ('diagnostics', on_diagnostics)):
         contract_subscription(node, key, cb)
     print('monitor ready', flush=True)
+    executor = make_executor('events')  # the monitor's own load stays small beside the graph it measures
+    executor.add_node(node)
     try:
-        rclpy.spin(node)
+        spin_executor(executor, 'events')
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
@@ -74,6 +76,7 @@ def main(argv=None) -> int:
         }
         with open(args.out, 'w') as fh:
             json.dump(summary, fh, indent=2)
+        executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()
     return 0

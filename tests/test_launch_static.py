@@ -68,7 +68,8 @@ def test_graph_nodes_point_to_installed_executables_and_shipped_parameter_files(
 def test_composed_layout_hosts_every_node_of_the_graph_once_in_an_installed_container():
     from nonplanar_sim_bridge.launcher import COMPOSED_GROUPS
 
-    hosted = [name for group in COMPOSED_GROUPS for name in group]
+    hosted = [name for group in COMPOSED_GROUPS for name in group.nodes]
+    assert {group.executor for group in COMPOSED_GROUPS} <= {'single', 'events'}
     assert sorted(hosted) == sorted(spec.name for spec in GRAPH_NODES.values())
     assert 'graph_container' in _entry_points('nonplanar_sim_bridge')
     demo = (SRC / 'nonplanar_sim_bridge/launch/demo.launch.py').read_text()

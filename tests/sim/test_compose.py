@@ -7,7 +7,7 @@ import sys
 import textwrap
 
 import pytest
-from rostest_util import fresh_domain_id, spin_until, start_in_fresh_shell, wait_exit
+from rostest_util import fresh_domain_id, spin_until, start_in_fresh_shell, stop_process, wait_exit
 
 from nonplanar_msgs_py import TOPICS, BrakeCorrection
 
@@ -20,10 +20,11 @@ def _python(code: str, timeout_s: float = 60.0) -> subprocess.CompletedProcess:
     )
 
 
-def test_run_nodes_composes_nodes_on_one_executor_and_stops_cleanly():
+@pytest.mark.parametrize('executor', ['single', 'events'])
+def test_run_nodes_composes_nodes_on_one_executor_and_stops_cleanly(executor):
     """Two nodes in one process: both up (one sees the other's topic), then an external shutdown ends both."""
     out = _python(
-        """
+        f"""
         import rclpy
         from rclpy.node import Node
         from std_msgs.msg import String
@@ -48,12 +49,72 @@ def test_run_nodes_composes_nodes_on_one_executor_and_stops_cleanly():
             node.create_subscription(String, 'chatter', on_msg, 10)
             return node
 
-        rc = run_nodes([talker, listener], [])
+        rc = run_nodes([talker, listener], [], executor={executor!r})
         print('rc', rc, 'got', got[:3], 'ok', rclpy.ok())
         """
     )
     assert out.returncode == 0, out.stdout + out.stderr
     assert "rc 0 got ['hi', 'hi', 'hi'] ok False" in out.stdout
+
+
+@pytest.mark.parametrize('executor', ['single', 'events'])
+def test_a_callback_cut_off_by_the_shutdown_ends_the_run_cleanly(executor):
+    """SIGINT shuts the context down from another thread while a callback may be publishing (the lockstep loop is
+    always in a callback): its 'context is invalid' error ends the run like the shutdown, exit code 0."""
+    out = _python(
+        f"""
+        import rclpy
+        from std_msgs.msg import String
+        from nonplanar_safety.nodes.common import run_nodes
+
+        def node():
+            n = rclpy.create_node('cut_off')
+            pub = n.create_publisher(String, 'chatter', 10)
+
+            def tick():
+                rclpy.try_shutdown()  # what the SIGINT handler does, here at the worst moment
+                pub.publish(String(data='after the shutdown'))
+
+            n.create_timer(0.01, tick)
+            return n
+
+        raise SystemExit(run_nodes([node], [], executor={executor!r}))
+        """
+    )
+    assert out.returncode == 0, out.stdout + out.stderr
+    assert 'Traceback' not in out.stderr, out.stderr
+
+
+@pytest.mark.parametrize('executor', ['single', 'events'])
+def test_idle_nodes_wait_without_burning_a_core_and_stop_on_sigint(executor):
+    """rclpy 7.1.6's EventsExecutor.spin() busy-waits and ignores SIGINT; run_nodes spins it with spin_once and a
+    timeout instead. Idle for 1.5 s (a 10 Hz timer): well under a quarter of a core, then SIGINT ends it."""
+    code = textwrap.dedent(
+        f"""
+        import resource, signal, threading, os, time
+        import rclpy
+        from nonplanar_safety.nodes.common import run_nodes
+
+        def node():
+            n = rclpy.create_node('idle')
+            n.create_timer(0.1, lambda: None)
+            return n
+
+        def report_then_interrupt():
+            u = resource.getrusage(resource.RUSAGE_SELF)
+            print('cpu', u.ru_utime + u.ru_stime - CPU0, flush=True)
+            os.kill(os.getpid(), signal.SIGINT)
+
+        u = resource.getrusage(resource.RUSAGE_SELF)
+        CPU0 = u.ru_utime + u.ru_stime
+        threading.Timer(1.5, report_then_interrupt).start()
+        raise SystemExit(run_nodes([node], [], executor={executor!r}))
+        """
+    )
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, timeout=30)
+    assert out.returncode == 0, out.stdout + out.stderr
+    cpu = float(out.stdout.split('cpu', 1)[1].split()[0])
+    assert cpu < 0.375, f'{cpu:.2f} s of CPU in 1.5 s idle'  # node creation included
 
 
 def test_run_nodes_reports_an_invalid_node_and_destroys_the_ones_already_created():
@@ -128,3 +189,37 @@ def test_composed_graph_runs_the_lockstep_to_the_end_with_the_planner_in_the_oth
     gaps = [(b - a) * 1e-9 for a, b in zip(stamps[:-1], stamps[1:], strict=True)]
     assert max(gaps) <= 0.1 + 1e-6, gaps
     assert stamps[-1] * 1e-9 >= SIM_SECONDS - 0.1
+
+
+@pytest.mark.multiprocess
+def test_parameters_of_a_node_in_an_events_container_are_set_and_refused_over_ros(ros_context_on_fresh_domain):
+    """ros2 param through the parameter services of a node hosted on the EventsExecutor: a valid value is
+    taken, one out of its descriptor's range is refused with the reason."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+    from rclpy.parameter_client import AsyncParameterClient
+
+    context, domain = ros_context_on_fresh_domain
+    node = rclpy.create_node('param_probe', context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    proc = start_in_fresh_shell('graph_container ebd_node --executor events', domain)
+    client = AsyncParameterClient(node, '/ego/ebd_node')
+    try:
+        assert spin_until(executor, client.services_are_ready, 30.0), 'ebd_node parameter services not found'
+        results = []
+        for value in (0.3, 99.0):
+            future = client.set_parameters([Parameter('correction_timeout', value=value)])
+            assert spin_until(executor, future.done, 10.0)
+            results.append(future.result().results[0])
+        got = client.get_parameters(['correction_timeout'])
+        assert spin_until(executor, got.done, 10.0)
+    finally:
+        code, output = stop_process(proc, timeout_s=15)
+        executor.shutdown()
+        node.destroy_node()
+    assert results[0].successful, results[0].reason
+    assert not results[1].successful and 'correction_timeout' in results[1].reason
+    assert got.result().values[0].double_value == pytest.approx(0.3)
+    assert code == 0, output

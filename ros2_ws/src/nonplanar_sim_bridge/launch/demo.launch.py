@@ -60,14 +60,14 @@ def _containers(arg, present):
         graph.append('--no-safety')
     actions = []
     for group in COMPOSED_GROUPS:
-        names = [n for n in group if n in present]
+        names = [n for n in group.nodes if n in present]
         if names:
             actions.append(
                 Node(
                     package='nonplanar_sim_bridge',
                     executable='graph_container',
                     namespace=arg('namespace'),
-                    arguments=[*names, *graph],
+                    arguments=[*names, '--executor', group.executor, *graph],
                     output='screen',
                 )
             )

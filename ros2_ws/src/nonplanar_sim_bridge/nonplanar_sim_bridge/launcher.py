@@ -15,7 +15,11 @@ Three modes, from the same parameter files as launch/demo.launch.py:
 (rclpy has no component container): the named nodes of the graph, built from their
 :class:`~.graph.NodeSpec` (shipped parameter file and overrides), on one executor in one
 process; :func:`nonplanar_safety.nodes.common.run_nodes` gives it the nodes' main (clean
-SIGINT, bounded teardown, stack dump on SIGUSR1).
+SIGINT, bounded teardown, stack dump on SIGUSR1). ``--executor single`` (the default) spins the
+SingleThreadedExecutor, ``--executor events`` rclpy's EventsExecutor (experimental in Jazzy;
+callbacks dispatched from C++, a fraction of the SingleThreadedExecutor's Python cost per
+message); :data:`COMPOSED_GROUPS` says which container uses which. The single-node executables
+(``ros2 run ... sim_node``) keep the SingleThreadedExecutor.
 
 This is deliberately not a re-implementation of ros2 launch: no substitutions or events,
 just the graph of this project.
@@ -41,6 +45,7 @@ _log = logging.getLogger(__name__)
 
 __all__ = [
     'COMPOSED_GROUPS',
+    'ComposedGroup',
     'InProcessGraph',
     'container_main',
     'create_node',
@@ -52,11 +57,26 @@ __all__ = [
     'main',
 ]
 
-#: ``--compose``: the processes and the nodes each one hosts. The simulator's lockstep partners share its
-#: process; the planner side, which the lockstep does not wait for, runs beside it on the other core.
-COMPOSED_GROUPS: tuple[tuple[str, ...], ...] = (
-    ('sim_node', 'driver_node', 'ebd_node'),
-    ('road_map_node', 'safety_node'),
+
+@dataclass(frozen=True)
+class ComposedGroup:
+    """One process of ``--compose``: the nodes it hosts and its executor (one of ``run_nodes``' EXECUTORS)."""
+
+    nodes: tuple[str, ...]
+    executor: str
+
+
+#: ``--compose``: the processes, the nodes each one hosts and its executor. The simulator's lockstep partners
+#: share its process, on rclpy's EventsExecutor: the lockstep is a chain of callbacks that each wait for the
+#: previous one, and its cost per callback is dispatch, where the EventsExecutor (C++) is several times cheaper
+#: than the SingleThreadedExecutor (Python). The planner side, which the lockstep does not wait for, runs beside
+#: it on the other core, on the SingleThreadedExecutor: that one serves due timers first at every wake-up, so
+#: the 10-20 Hz planner timers keep their rate; on the EventsExecutor (first in, first out) they waited behind
+#: the queued 100 Hz inputs and missed periods (bench_graph.py: largest correction gap 0.18-0.47 s against
+#: 0.06-0.07 s).
+COMPOSED_GROUPS: tuple[ComposedGroup, ...] = (
+    ComposedGroup(('sim_node', 'driver_node', 'ebd_node'), 'events'),
+    ComposedGroup(('road_map_node', 'safety_node'), 'single'),
 )
 
 
@@ -227,6 +247,10 @@ def _add_graph_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--duration', type=float, default=12.0, help='simulated seconds (0: forever)')
 
 
+def _add_executor_argument(parser: argparse.ArgumentParser, default: str | None, help: str) -> None:
+    parser.add_argument('--executor', choices=('single', 'events'), default=default, help=help)
+
+
 def _graph_specs(args: argparse.Namespace, exit_on_done: bool) -> list[NodeSpec]:
     specs = demo_graph(args.road, args.road_params, not args.no_safety, args.road_model, args.speed, args.duration)
     if exit_on_done:  # the simulator's process ends the run when its duration is reached
@@ -242,13 +266,15 @@ def _graph_argv(args: argparse.Namespace) -> list[str]:
 
 
 def start_containers(
-    graph_argv: Sequence[str], groups: Sequence[Sequence[str]] = COMPOSED_GROUPS, env=None
+    graph_argv: Sequence[str], groups: Sequence[ComposedGroup] = COMPOSED_GROUPS, env=None
 ) -> list[subprocess.Popen]:
-    """One ``graph_container`` process per group of node names, with the same graph options."""
+    """One ``graph_container`` process per group, with its executor and the same graph options."""
     exe = shutil.which('graph_container')
     if exe is None:
         raise FileNotFoundError('graph_container not on PATH: source ros2_ws/install/setup.bash')
-    return [subprocess.Popen([exe, *group, *graph_argv], env=env) for group in groups]
+    return [
+        subprocess.Popen([exe, *g.nodes, '--executor', g.executor, *graph_argv], env=env) for g in groups if g.nodes
+    ]
 
 
 def container_main(argv: Sequence[str] | None = None) -> int:
@@ -262,6 +288,12 @@ def container_main(argv: Sequence[str] | None = None) -> int:
         prog='graph_container', description='Several nodes of the nonplanar-safety graph in one process.'
     )
     parser.add_argument('nodes', nargs='+', metavar='NODE', help='node names of the graph, e.g. sim_node')
+    _add_executor_argument(
+        parser,
+        'single',
+        "rclpy executor: single (SingleThreadedExecutor, the default) or events (rclpy's experimental "
+        'EventsExecutor, C++ dispatch)',
+    )
     _add_graph_arguments(parser)
     args = parser.parse_args(remove_ros_args(argv)[1:])
     specs = {s.name: s for s in _graph_specs(args, exit_on_done=True)}
@@ -271,7 +303,7 @@ def container_main(argv: Sequence[str] | None = None) -> int:
     chosen = [specs[n] for n in args.nodes]
     use_localhost_dds()
     factories = [lambda spec=spec: create_node(spec, args.namespace) for spec in chosen]
-    return run_nodes(factories, [*argv, *params_file_args(chosen)])
+    return run_nodes(factories, [*argv, *params_file_args(chosen)], executor=args.executor)
 
 
 def _supervise(procs: list[subprocess.Popen]) -> int:
@@ -293,13 +325,19 @@ def main(argv=None) -> int:
     layout.add_argument(
         '--compose', action='store_true', help='the lockstep loop and the planner side in one process each'
     )
+    _add_executor_argument(
+        parser, None, "--compose: every container's executor (default: each group's own, see COMPOSED_GROUPS)"
+    )
     _add_graph_arguments(parser)
     args = parser.parse_args(argv)
     specs = _graph_specs(args, exit_on_done=args.processes)
     use_localhost_dds()
     if args.compose:
         present = {s.name for s in specs}
-        groups = [g for g in ([n for n in group if n in present] for group in COMPOSED_GROUPS) if g]
+        groups = [
+            ComposedGroup(tuple(n for n in g.nodes if n in present), args.executor or g.executor)
+            for g in COMPOSED_GROUPS
+        ]
         return _supervise(start_containers(_graph_argv(args), groups))
     if args.processes:
         return _supervise(start_processes(specs, args.namespace))

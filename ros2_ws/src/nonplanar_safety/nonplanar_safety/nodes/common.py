@@ -25,6 +25,7 @@ from rcl_interfaces.msg import (
 )
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.parameter import Parameter
 
 from nonplanar_msgs_py import TOPICS, DiagnosticEntry, DiagnosticReport
@@ -34,6 +35,9 @@ __all__ = [
     'ParameterSet',
     'run_node',
     'run_nodes',
+    'EXECUTORS',
+    'make_executor',
+    'spin_executor',
     'publish_diagnostics',
     'DiagnosticEntry',
     'contract_publisher',
@@ -219,6 +223,12 @@ def contract_subscription(node, key: str, callback: Callable[[Any], None]):
 TEARDOWN_TIMEOUT_S = 5.0
 
 
+#: Executors :func:`run_nodes` can spin: rclpy's SingleThreadedExecutor, or rclpy's experimental EventsExecutor.
+EXECUTORS = ('single', 'events')
+#: EventsExecutor: how long one spin_once may wait [s] (the loop checks for shutdown in between).
+EVENTS_SPIN_PERIOD_S = 0.1
+
+
 def run_node(
     factory: Callable[[], Any],
     args: list[str] | None = None,
@@ -229,19 +239,47 @@ def run_node(
     return run_nodes([factory], args, after_create, teardown_timeout_s)
 
 
+def make_executor(kind: str):
+    """A new executor of ``kind`` (one of :data:`EXECUTORS`) on the default context."""
+    if kind == 'single':
+        return SingleThreadedExecutor()
+    if kind == 'events':
+        from rclpy.experimental import EventsExecutor
+
+        return EventsExecutor()
+    raise ValueError(f'executor: expected one of {EXECUTORS}, got {kind!r}')
+
+
+def spin_executor(executor, kind: str) -> None:
+    """Spin ``executor`` (made by :func:`make_executor` with ``kind``) until the default context shuts down."""
+    if kind == 'single':
+        executor.spin()
+        return
+    # rclpy 7.1.6: EventsExecutor.spin() busy-waits (100 % of a core with nothing to do) and does not return on
+    # SIGINT; spin_once with a timeout waits properly and lets KeyboardInterrupt through.
+    context = rclpy.get_default_context()
+    while context.ok():
+        executor.spin_once(timeout_sec=EVENTS_SPIN_PERIOD_S)
+
+
 def run_nodes(
     factories: Sequence[Callable[[], Any]],
     args: list[str] | None = None,
     after_create=None,
     teardown_timeout_s: float = TEARDOWN_TIMEOUT_S,
+    executor: str = 'single',
 ) -> int:
     """Jazzy-style main: init, create the nodes in order, spin them on one executor; KeyboardInterrupt /
     external shutdown end cleanly (exit code 0). Several factories compose several nodes in one process
     (what ``graph_container`` does): one executor thread, one DDS participant, and a message between two of
     them is delivered inside the process.
 
-    An invalid configuration at start-up (``ValueError`` from a constructor) prints ``error: ...`` and
-    returns 2. ``after_create(node)`` runs after each node is created (e.g. a lifecycle autostart).
+    ``executor``: ``'single'`` (rclpy's SingleThreadedExecutor, the default) or ``'events'`` (rclpy's
+    experimental EventsExecutor: its dispatch is C++, several times cheaper per callback; see
+    bench/bench_graph.py). An invalid configuration at start-up (``ValueError`` from a constructor) prints
+    ``error: ...`` and returns 2. ``after_create(node)`` runs after each node is created (e.g. a lifecycle
+    autostart). A callback that fails because the context was shut down under it (SIGINT while it was
+    publishing) ends the run like the shutdown itself.
 
     SIGUSR1 dumps the stack of every thread to stderr (:mod:`faulthandler`) and the nodes go on: how to see
     where a node hangs (the project's launcher sends it before escalating a stop to SIGTERM).
@@ -255,28 +293,32 @@ def run_nodes(
         faulthandler.register(signal.SIGUSR1, all_threads=True)
     rclpy.init(args=args)
     nodes = []
-    executor = SingleThreadedExecutor()
+    spinner = make_executor(executor)
     try:
         for factory in factories:
             node = factory()
             nodes.append(node)
             if after_create is not None:
                 after_create(node)
-            executor.add_node(node)
-        executor.spin()
+            spinner.add_node(node)
+        spin_executor(spinner, executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ValueError as exc:  # invalid parameters at start-up: a clear message, not a traceback
         _log.error('%s', exc)
         print(f'error: {exc}', flush=True)
         return 2
+    except _rclpy.RCLError:
+        if rclpy.ok():
+            raise
+        _log.debug('callback interrupted by the shutdown', exc_info=True)
     finally:
         faulthandler.dump_traceback_later(teardown_timeout_s, exit=True)
         try:
             for node in reversed(nodes):
-                executor.remove_node(node)
+                spinner.remove_node(node)
                 node.destroy_node()
-            executor.shutdown()
+            spinner.shutdown()
             rclpy.try_shutdown()
         finally:
             faulthandler.cancel_dump_traceback_later()

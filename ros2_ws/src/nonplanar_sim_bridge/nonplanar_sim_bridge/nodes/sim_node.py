@@ -30,7 +30,7 @@ Fail-safe: invalid input messages (NaN, wrong sizes, names) are rejected by the 
 physics, and give a WARN diagnostic; if the physics diverges (``SimDivergedError``) the node stops
 stepping, reports ERROR and stays alive (its outputs stop, which every consumer detects as stale).
 With ``duration`` > 0 it stops stepping at that sim time, re-publishes ``sim/events`` (latched, stamped
-with the final time) and exits if ``exit_on_done``.
+with the final time) and, if ``exit_on_done``, shuts its context down (the process exits with code 0).
 """
 
 from __future__ import annotations
@@ -397,7 +397,9 @@ class SimNode(LeanEventsMixin, Node):
             # reliable topics: let the last samples reach their readers before the process goes (bounded)
             for key in ('odom', 'sim_events', 'clock'):
                 self._pubs[key].wait_for_all_acked(Duration(seconds=1.0))
-            raise SystemExit(0)
+            # end the process as an external shutdown does: every executor returns from spinning and the
+            # node's main tears down (an exception out of a callback would be reported as a failure by some)
+            self.context.try_shutdown()
 
     def _on_lockstep_tick(self) -> None:
         now = time.monotonic()
@@ -430,7 +432,8 @@ class SimNode(LeanEventsMixin, Node):
                     throttle_duration_sec=2.0,
                 )
                 self._advance_and_publish()
-                self._publish_diagnostics()
+                if self.context.ok():  # not after exit_on_done ended the run in that step
+                    self._publish_diagnostics()
         elif self.status in ('done', 'diverged'):
             if now - self._waiting_since > 1.0:  # keep reporting while stopped (wall time: sim time stands)
                 self._waiting_since = now
