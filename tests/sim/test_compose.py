@@ -223,3 +223,23 @@ def test_parameters_of_a_node_in_an_events_container_are_set_and_refused_over_ro
     assert not results[1].successful and 'correction_timeout' in results[1].reason
     assert got.result().values[0].double_value == pytest.approx(0.3)
     assert code == 0, output
+
+
+@pytest.mark.multiprocess
+def test_composed_lockstep_loop_is_deterministic_on_either_executor():
+    """The loop container without the planner (which the lockstep does not wait for): the coasting car leaves
+    the uturn, and every loss-of-control event has the same time and value on both executors and on a rerun."""
+    import re
+
+    events = {}
+    for run, executor in enumerate(('events', 'events', 'single')):
+        proc = start_in_fresh_shell(
+            f'graph_container sim_node driver_node ebd_node --executor {executor} --no-safety --duration 4.5',
+            fresh_domain_id() + run,
+        )
+        code, output = wait_exit(proc, 90.0)
+        assert code == 0, output
+        assert '(0 lockstep timeouts)' in output
+        events[run] = re.findall(r'loss of control: (\w+) at t = ([0-9.]+) s \(value ([-0-9.e]+)', output)
+    assert events[0], 'the coasting car was expected to lose control in the uturn'
+    assert events[0] == events[1] == events[2]
