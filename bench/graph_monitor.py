@@ -54,9 +54,18 @@ def main(argv=None) -> int:
                 problems[entry.name] += 1
                 examples.setdefault(entry.name, entry.message)
 
-    for key, cb in (('brake_correction', on_correction), ('diagnostics', on_diagnostics)):
-        contract_subscription(node, key, cb)
+    subs = {
+        key: contract_subscription(node, key, cb)
+        for key, cb in (('brake_correction', on_correction), ('diagnostics', on_diagnostics))
+    }
     print('monitor ready', flush=True)
+
+    def announce_match() -> None:  # bench_graph starts the simulator after this line (bounded wait)
+        if subs['brake_correction'].get_publisher_count() > 0:
+            print('monitor matched the safety correction', flush=True)
+            node.destroy_timer(match_timer)
+
+    match_timer = node.create_timer(0.02, announce_match)
     executor = make_executor('events')  # the monitor's own load stays small beside the graph it measures
     executor.add_node(node)
     try:

@@ -59,6 +59,22 @@ def test_warm_start_failure_falls_back_to_global():
     _check(pose, s, y, 0.1, 0.5)
 
 
+def test_explicit_warm_start_skips_the_global_search_and_a_bad_one_falls_back_to_it():
+    """warm_start(s, y): what the safety node does with the last pose when a new road patch arrives."""
+    road = load_road('uturn')
+    s, y, th, n = 95.0, 0.8, 0.1, 0.55
+    loc = Localizer(road)
+    loc.warm_start(s - 0.3, y + 0.1)  # the last pose, one cycle behind
+    _check(loc.update(*_pose(road, s, y, th, n)), s, y, th, n)
+    assert not loc.used_global and loc.iterations <= 4
+    far = Localizer(road)
+    far.warm_start(10.0, 0.0)  # on the other straight of the U: converges off the point, global search instead
+    _check(far.update(*_pose(road, 170.0, 1.0, th, n)), 170.0, 1.0, th, n)
+    assert far.used_global
+    with pytest.raises(RoadError, match='warm_start'):
+        loc.warm_start(float('nan'), 0.0)
+
+
 def test_body_pitch_does_not_bias_theta():
     road = load_road('crest')
     g = road.geometry(20.0, 0.0)

@@ -142,6 +142,25 @@ def test_corrections_at_the_configured_rate_and_braking_before_the_turn(harness)
     assert float(planner.value('solve_ms')) > 0.0
 
 
+def test_a_new_patch_is_localized_from_the_last_pose_not_by_global_search(harness, monkeypatch):
+    """Each patch brings its own localizer; the cycle after a new patch warm-starts it from the last pose."""
+    from nonplanar_safety.road.localize import Localizer
+
+    harness.advance(0.3)
+    first_updates = {}  # localizer -> used_global of its first update
+    update = Localizer.update
+
+    def spy(self, *args):
+        pose = update(self, *args)
+        first_updates.setdefault(id(self), self.used_global)
+        return pose
+
+    monkeypatch.setattr(Localizer, 'update', spy)
+    harness.advance(0.6)  # the harness sends a patch every 0.2 s of sim time
+    assert len(first_updates) >= 2, 'expected new patches (and localizers)'
+    assert not any(first_updates.values()), first_updates
+
+
 def test_stale_odometry_gives_error_diagnostic_and_zero_correction_then_recovers(harness):
     harness.advance(0.3)
     assert harness.corrections[-1].f1_minus_b < -100.0

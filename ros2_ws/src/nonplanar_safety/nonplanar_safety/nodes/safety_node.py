@@ -108,6 +108,8 @@ class SafetyNode(LeanEventsMixin, LifecycleNode):
         self._timer = None
         self._pubs = {}
         self.last_result = None
+        self._last_pose = None  # the last localization: warm start on the next patch
+        self._last_localizer = None
         self.last_correction: BrakeCorrection | None = None
         self._apply(self.params.config)
 
@@ -208,8 +210,14 @@ class SafetyNode(LeanEventsMixin, LifecycleNode):
             return
         odom: OdometryState = self.inputs['odom'].value
         _, surface, localizer = self.inputs['patch'].value
+        if localizer is not self._last_localizer and self._last_pose is not None:
+            # a new patch: patches share the road's (s, y), so Newton starts from the last pose instead of the
+            # global search over the patch (a tenth of the cycle)
+            localizer.warm_start(self._last_pose.s, self._last_pose.y)
+        self._last_localizer = localizer
         try:
             pose = localizer.update(odom.position, Rotation.from_quat(odom.orientation).as_matrix())
+            self._last_pose = pose
             if abs(pose.theta_s) > MAX_HEADING:
                 raise RoadError(
                     f'heading {pose.theta_s:+.2f} rad from the road direction (|theta_s| > pi/2: driving against '

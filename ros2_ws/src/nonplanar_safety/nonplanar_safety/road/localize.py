@@ -95,6 +95,15 @@ class Localizer:
         self._prev = None
         self._prev_delta = (0.0, 0.0)
 
+    def warm_start(self, s: float, y: float) -> None:
+        """Start the next update's Newton iteration from (s, y) [m], e.g. the last pose found on another surface
+        with the same (s, y) coordinates (the next road patch); if it does not converge there, the global
+        search runs as without a previous estimate."""
+        if not (np.isfinite(s) and np.isfinite(y)):
+            raise RoadError(f'Localizer.warm_start: (s, y) must be finite, got ({s!r}, {y!r})')
+        self._prev = (float(s), float(y))
+        self._prev_delta = (0.0, 0.0)
+
     # ------------------------------------------------------------------ core Newton
     def _newton(self, p: np.ndarray, s: float, y: float) -> tuple[float, float, bool, int]:
         """Foot point from (s, y); returns (s, y, converged, iterations)."""
