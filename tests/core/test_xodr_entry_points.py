@@ -57,6 +57,7 @@ def test_road_map_node_builds_the_xodr_lane(xodr_file):
         'rate_hz': 10.0,
         'odom_timeout': 0.5,
         'frame_id': 'map',
+        'sample_window': 0.02,
     }
     cfg = build_config(values)
     assert cfg.road.s_max == pytest.approx(50 + 30 * math.pi, abs=1e-6)

@@ -161,6 +161,47 @@ def test_a_new_patch_is_localized_from_the_last_pose_not_by_global_search(harnes
     assert not any(first_updates.values()), first_updates
 
 
+def test_streaming_inputs_are_read_just_before_each_cycle_and_still_fresh(harness):
+    """SampledInputs on sim time: of the 100 odometry / IMU / pedal messages a second only those within
+    sample_window (0.02 s) before a 20 Hz cycle are taken and decoded, and every cycle still plans on inputs at
+    most one 10 ms step old; with sample_window 0 every message is taken again."""
+    from rclpy.parameter import Parameter
+
+    node = harness.node
+    harness.advance(0.3)
+    received = {k: node.inputs[k].received for k in ('odom', 'imu', 'pedal')}
+    harness.diags.clear()
+    harness.advance(1.0)
+    taken = {k: node.inputs[k].received - received[k] for k in received}
+    assert all(n <= 3 * RATE_HZ + 3 for n in taken.values()), taken  # at most 3 of the 5 per cycle
+    ages = [
+        float(st.value(f'{name}_age_s'))
+        for report in harness.diags
+        for st in report.statuses
+        if st.name == 'safety_node: inputs'
+        for name in ('odom', 'imu', 'brake_pedal')
+    ]
+    assert len(ages) >= 3 * (RATE_HZ - 1) and max(ages) <= 0.0101, ages
+    assert node.set_parameters([Parameter('sample_window', value=0.0)])[0].successful
+    before = node.inputs['odom'].received
+    harness.advance(0.5)
+    assert node.inputs['odom'].received - before >= 49  # every message of the 0.5 s
+
+
+def test_a_clock_coarser_than_the_sample_window_still_plans_on_inputs_one_step_old(harness):
+    """/clock in 50 ms steps (longer than the 0.02 s window): the inputs taken right after the previous cycle are
+    used, never none: the planner keeps braking for the turn with inputs at most one clock step old."""
+    harness.advance(0.3)
+    harness.diags.clear()
+    harness.corrections.clear()
+    harness.advance(1.0, step=0.05)
+    assert len(harness.corrections) >= RATE_HZ - 1
+    assert all(c.f1_minus_b < -100.0 for c in harness.corrections[2:]), harness.corrections
+    inputs = [st for report in harness.diags for st in report.statuses if st.name == 'safety_node: inputs']
+    assert inputs and all(st.level == 0 for st in inputs[2:]), [st.message for st in inputs]
+    assert max(float(st.value('odom_age_s')) for st in inputs[2:]) <= 0.0501
+
+
 def test_stale_odometry_gives_error_diagnostic_and_zero_correction_then_recovers(harness):
     harness.advance(0.3)
     assert harness.corrections[-1].f1_minus_b < -100.0

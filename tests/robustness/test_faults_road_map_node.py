@@ -70,7 +70,17 @@ def shared():
     context = rclpy.context.Context()
     rclpy.init(
         # A small patch (40 m x 6 m at 1 m) keeps every cycle cheap; the logic under test does not depend on its size.
-        args=['--ros-args', '--params-file', str(CONFIG), '-p', 'use_sim_time:=true', '-p', f'rate_hz:={RATE_HZ}']
+        args=[
+            '--ros-args',
+            '--params-file',
+            str(CONFIG),
+            '-p',
+            'use_sim_time:=true',
+            '-p',
+            f'rate_hz:={RATE_HZ}',
+            '-p',
+            'sample_window:=0.0',
+        ]
         + ['-p', 'lookahead:=40.0', '-p', 'half_width:=3.0', '-p', 'resolution_y:=1.0', '-p', 'map_resolution_s:=10.0'],
         context=context,
     )

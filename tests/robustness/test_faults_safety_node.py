@@ -108,8 +108,20 @@ def _make_harness(context):
 def _init(context):
     import rclpy
 
+    # sample_window 0: every input message is decoded as it arrives, which these per-message fault cases need
+    # (the sampled reading of the streams is tested in tests/nodes/test_safety_node.py)
     rclpy.init(
-        args=['--ros-args', '--params-file', str(CONFIG), '-p', 'use_sim_time:=true', '-p', f'rate_hz:={RATE_HZ}'],
+        args=[
+            '--ros-args',
+            '--params-file',
+            str(CONFIG),
+            '-p',
+            'use_sim_time:=true',
+            '-p',
+            f'rate_hz:={RATE_HZ}',
+            '-p',
+            'sample_window:=0.0',
+        ],
         context=context,
     )
 

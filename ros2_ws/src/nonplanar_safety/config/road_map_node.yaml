@@ -11,4 +11,5 @@
     map_resolution_s: 2.0
     rate_hz: 10.0
     odom_timeout: 0.5
+    sample_window: 0.02   # [s] on sim time read odom only this long before a patch is due (0: every message)
     frame_id: map

@@ -9,6 +9,7 @@
     follow: lane
     mu: 1.0
     odom_timeout: 0.2
+    sample_window: 0.02   # [s] on sim time read odom/imu/pedal only this long before a cycle (0: every message)
     imu_timeout: 0.2
     pedal_timeout: 0.5
     patch_timeout: 1.0

@@ -23,10 +23,12 @@ from rcl_interfaces.msg import (
     ParameterDescriptor,
     SetParametersResult,
 )
+from rclpy.callback_groups import CallbackGroup
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile
 
 from nonplanar_msgs_py import TOPICS, DiagnosticEntry, DiagnosticReport
 
@@ -43,6 +45,7 @@ __all__ = [
     'contract_publisher',
     'contract_subscription',
     'LeanEventsMixin',
+    'SampledInputs',
 ]
 
 _log = logging.getLogger(__name__)
@@ -213,10 +216,60 @@ def contract_publisher(node, key: str, lifecycle: bool = False):
     return create(spec.msg_type, spec.name, spec.qos)
 
 
-def contract_subscription(node, key: str, callback: Callable[[Any], None]):
-    """Subscription to the contract topic ``TOPICS[key]``."""
+def contract_subscription(node, key: str, callback: Callable[[Any], None], callback_group=None):
+    """Subscription to the contract topic ``TOPICS[key]``; in a :class:`SampledInputs` group its reader keeps the
+    newest sample only (depth 1: the node wants the latest value, and a backlog would be worked off in full)."""
     spec = TOPICS[key]
-    return node.create_subscription(spec.msg_type, spec.name, callback, spec.qos)
+    qos = spec.qos
+    if isinstance(callback_group, SampledInputs):
+        qos = QoSProfile(history=qos.history, depth=1, reliability=qos.reliability, durability=qos.durability)
+    return node.create_subscription(spec.msg_type, spec.name, callback, qos, callback_group=callback_group)
+
+
+class SampledInputs(CallbackGroup):
+    """Callback group for latest-value inputs that a node reads only when its timer fires (e.g. 100 Hz odometry
+    for a 20 Hz planner): on sim time the executor serves each of them once after every timer call and then only
+    within ``window_s`` of sim time before the next one, so the other messages (3 of 5 at 100 Hz / 20 Hz) cost no
+    executor wake-up, take and decode; the reader keeps the newest sample meanwhile (depth 1, see
+    :func:`contract_subscription`). The node calls :meth:`consumed` at the start of each timer call.
+
+    How it stays fresh: every /clock message wakes the executor, which asks :meth:`can_execute` while it builds
+    its wait set; once the timer is due within the window the group opens, the newest sample of each input and
+    those stamped at the timer's time (published before that /clock, as sim_node does) are taken, then the
+    clock advances and the timer fires with them. With a /clock step longer than the window (a coarse clock),
+    the sample taken right after the previous call is used: at most one period old, never none. On the system
+    clock, with no timer, or with ``window_s`` = 0 the group is always open: a plain subscription. Messages
+    that are overwritten while the group is closed are never decoded, so an invalid one among them is not
+    counted as rejected.
+    """
+
+    def __init__(self, node, window_s: float):
+        super().__init__()
+        self._clock = node.get_clock()
+        self.window_ns = round(window_s * 1e9)
+        self.timer = None  #: the consumer's timer (set by the node whenever it creates one)
+        self._taken: set[int] = set()  # ids of the inputs served since the last timer call
+
+    def consumed(self) -> None:
+        """The timer fired: serve every input once more (the newest sample), then only within the window."""
+        self._taken.clear()
+
+    def _window_open(self) -> bool:
+        timer = self.timer
+        if timer is None or self.window_ns <= 0 or not self._clock.ros_time_is_active:
+            return True
+        left = timer.time_until_next_call()
+        return left is None or left <= self.window_ns
+
+    def can_execute(self, entity) -> bool:
+        return id(entity) not in self._taken or self._window_open()
+
+    def beginning_execution(self, entity) -> bool:
+        self._taken.add(id(entity))
+        return True
+
+    def ending_execution(self, entity) -> None:
+        pass
 
 
 #: Bound on destroy_node + shutdown once a node is told to stop [s] (see :func:`run_node`).

@@ -25,6 +25,7 @@ from .common import (
     LeanEventsMixin,
     ParameterSet,
     ParamSpec,
+    SampledInputs,
     contract_publisher,
     contract_subscription,
     diagnostics_publisher,
@@ -45,6 +46,13 @@ PARAMS = (
     ParamSpec('map_resolution_s', 2.0, 'Station spacing of the whole-road message on road/map [m]', lo=0.1, hi=50.0),
     ParamSpec('rate_hz', 10.0, 'Patch publish rate [Hz]', lo=0.1, hi=200.0),
     ParamSpec('odom_timeout', 0.5, 'Odometry older than this is stale [s]', lo=0.01, hi=60.0),
+    ParamSpec(
+        'sample_window',
+        0.02,
+        'On sim time, read odom only this long before a patch is due [s] (SampledInputs); 0 = every message',
+        lo=0.0,
+        hi=1.0,
+    ),
     ParamSpec('frame_id', 'map', 'World frame of the patch', read_only=True),
 )
 
@@ -61,6 +69,7 @@ class RoadMapConfig:
     rate_hz: float
     odom_timeout: float
     frame_id: str
+    sample_window: float
 
 
 def build_config(v: dict) -> RoadMapConfig:
@@ -77,6 +86,7 @@ def build_config(v: dict) -> RoadMapConfig:
         rate_hz=v['rate_hz'],
         odom_timeout=v['odom_timeout'],
         frame_id=v['frame_id'],
+        sample_window=v['sample_window'],
     )
 
 
@@ -108,7 +118,8 @@ class RoadMapNode(LeanEventsMixin, Node):
         self._diag_pub = diagnostics_publisher(self)
         self._patch_pub = contract_publisher(self, 'road_patch')
         self._map_pub = contract_publisher(self, 'road_map')
-        contract_subscription(self, 'odom', self._on_odom)
+        self._sampled = SampledInputs(self, self.params.config.sample_window)
+        contract_subscription(self, 'odom', self._on_odom, callback_group=self._sampled)  # 100 Hz, read at 10 Hz
         self._timer = None
         self._reconfigure(self.params.config)
 
@@ -122,7 +133,8 @@ class RoadMapNode(LeanEventsMixin, Node):
         self._odom_problem = 'no odometry received yet'
         if self._timer is not None:
             self.destroy_timer(self._timer)
-        self._timer = self.create_timer(1.0 / cfg.rate_hz, self._publish_patch)
+        self._timer = self._sampled.timer = self.create_timer(1.0 / cfg.rate_hz, self._publish_patch)
+        self._sampled.window_ns = round(cfg.sample_window * 1e9)
         whole = sample_patch(
             cfg.road, cfg.road.s_min, cfg.road.s_max - cfg.road.s_min, cfg.map_ds, cfg.half_width, cfg.dy
         )
@@ -161,6 +173,7 @@ class RoadMapNode(LeanEventsMixin, Node):
         self._odom_problem = ''
 
     def _publish_patch(self) -> None:
+        self._sampled.consumed()
         cfg, now = self.cfg, self._now_ns()
         self._localize_pending()
         problem = self._odom_problem

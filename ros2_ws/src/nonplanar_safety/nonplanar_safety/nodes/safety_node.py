@@ -52,6 +52,7 @@ from .common import (
     LeanEventsMixin,
     ParameterSet,
     ParamSpec,
+    SampledInputs,
     contract_publisher,
     contract_subscription,
     publish_diagnostics,
@@ -76,6 +77,13 @@ NODE_PARAMS = (
     ParamSpec('pedal_timeout', 0.5, 'Brake pedal older than this is stale [s]', lo=0.001, hi=60.0),
     ParamSpec('patch_timeout', 1.0, 'Road patch older than this is stale [s]', lo=0.001, hi=600.0),
     ParamSpec('solver_time_limit', 0.05, 'Clarabel time limit per solve [s]', lo=1e-4, hi=10.0),
+    ParamSpec(
+        'sample_window',
+        0.02,
+        'On sim time, read odom / imu / pedal only this long before a cycle [s] (SampledInputs); 0 = every message',
+        lo=0.0,
+        hi=1.0,
+    ),
     ParamSpec('autostart', True, 'Configure and activate at start-up (managed node)', read_only=True),
 )
 
@@ -88,6 +96,7 @@ class SafetyConfig:
     road_model: str
     rate_hz: float
     timeouts: dict
+    sample_window: float
 
 
 def build_config(v: dict) -> SafetyConfig:
@@ -98,6 +107,7 @@ def build_config(v: dict) -> SafetyConfig:
         road_model=v['road_model'],
         rate_hz=v['rate_hz'],
         timeouts={k: v[f'{k}_timeout'] for k in ('odom', 'imu', 'pedal', 'patch')},
+        sample_window=v['sample_window'],
     )
 
 
@@ -111,11 +121,13 @@ class SafetyNode(LeanEventsMixin, LifecycleNode):
         self._last_pose = None  # the last localization: warm start on the next patch
         self._last_localizer = None
         self.last_correction: BrakeCorrection | None = None
+        self._sampled = SampledInputs(self, self.params.config.sample_window)
         self._apply(self.params.config)
 
     # ------------------------------------------------------------------ configuration
     def _apply(self, cfg: SafetyConfig) -> None:
         self.cfg = cfg
+        self._sampled.window_ns = round(cfg.sample_window * 1e9)
         self.planner = BrakingPlanner(cfg.vehicle, cfg.stage_config, cfg.settings, cfg.road_model)
         self.inputs = {
             'odom': InputMonitor('odom', OdometryState.from_msg, cfg.timeouts['odom']),
@@ -142,7 +154,7 @@ class SafetyNode(LeanEventsMixin, LifecycleNode):
     def _start_timer(self) -> None:
         if self._timer is not None:
             self.destroy_timer(self._timer)
-        self._timer = self.create_timer(1.0 / self.cfg.rate_hz, self.cycle)
+        self._timer = self._sampled.timer = self.create_timer(1.0 / self.cfg.rate_hz, self.cycle)
 
     # ------------------------------------------------------------------ lifecycle
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -150,7 +162,10 @@ class SafetyNode(LeanEventsMixin, LifecycleNode):
             self._pubs[key] = contract_publisher(self, key, lifecycle=True)
         self._subs = []
         for key, topic in (('odom', 'odom'), ('imu', 'imu'), ('pedal', 'brake_pedal'), ('patch', 'road_patch')):
-            self._subs.append(contract_subscription(self, topic, lambda m, k=key: self.inputs[k].on_msg(m)))
+            group = None if key == 'patch' else self._sampled  # the 100 Hz streams, read at the planning rate
+            self._subs.append(
+                contract_subscription(self, topic, lambda m, k=key: self.inputs[k].on_msg(m), callback_group=group)
+            )
         self.get_logger().info(
             f'configured: N={self.cfg.stage_config.n_stages}, horizon={self.cfg.stage_config.horizon} m, '
             f'road_model={self.cfg.road_model}, mu={self.cfg.vehicle.mu}'
@@ -164,7 +179,7 @@ class SafetyNode(LeanEventsMixin, LifecycleNode):
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
         if self._timer is not None:
             self.destroy_timer(self._timer)
-            self._timer = None
+            self._timer = self._sampled.timer = None
         return super().on_deactivate(state)
 
     def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -181,6 +196,7 @@ class SafetyNode(LeanEventsMixin, LifecycleNode):
     # ------------------------------------------------------------------ the cycle
     def cycle(self) -> None:
         """One planning cycle at the node-clock time now (also callable directly in tests)."""
+        self._sampled.consumed()
         now = self.get_clock().now().nanoseconds
         problems = {k: m.problem(now) for k, m in self.inputs.items()}
         pedal = self.inputs['pedal'].value
