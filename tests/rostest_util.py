@@ -22,6 +22,14 @@ def spin_until(executor, predicate, timeout_s: float = 10.0, step_s: float = 0.0
     return True
 
 
+def fault_test_args(config, rate_hz: float) -> list[str]:
+    """``--ros-args`` for a node under the per-message fault tests: the shipped parameter file, sim time, its rate,
+    and ``sample_window`` 0 so that every input message is decoded as it arrives (the sampled reading of the
+    streams, SampledInputs, is tested in tests/nodes/test_safety_node.py)."""
+    args = ['--ros-args', '--params-file', str(config), '-p', 'use_sim_time:=true', '-p', f'rate_hz:={rate_hz}']
+    return args + ['-p', 'sample_window:=0.0']
+
+
 def fresh_domain_id() -> int:
     """A ROS domain id for one multi-process test run (0-101 are valid with Fast DDS; keep 5-94)."""
     return 5 + (os.getpid() * 7 + time.monotonic_ns() // 1_000_000) % 90

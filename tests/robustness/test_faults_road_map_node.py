@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from fault_util import HUGE, NON_FINITE, float_paths, poked
-from rostest_util import NodeHarness, spin_until
+from rostest_util import NodeHarness, fault_test_args, spin_until
 from scipy.spatial.transform import Rotation
 
 from nonplanar_msgs_py import DiagnosticReport, OdometryState, RoadPatch
@@ -70,17 +70,7 @@ def shared():
     context = rclpy.context.Context()
     rclpy.init(
         # A small patch (40 m x 6 m at 1 m) keeps every cycle cheap; the logic under test does not depend on its size.
-        args=[
-            '--ros-args',
-            '--params-file',
-            str(CONFIG),
-            '-p',
-            'use_sim_time:=true',
-            '-p',
-            f'rate_hz:={RATE_HZ}',
-            '-p',
-            'sample_window:=0.0',
-        ]
+        args=fault_test_args(CONFIG, RATE_HZ)
         + ['-p', 'lookahead:=40.0', '-p', 'half_width:=3.0', '-p', 'resolution_y:=1.0', '-p', 'map_resolution_s:=10.0'],
         context=context,
     )

@@ -16,7 +16,7 @@ import clarabel
 import numpy as np
 import pytest
 from fault_util import HUGE, NON_FINITE, float_paths, poked
-from rostest_util import NodeHarness, spin_until
+from rostest_util import NodeHarness, fault_test_args, spin_until
 from scipy.spatial.transform import Rotation
 
 from nonplanar_msgs_py import (
@@ -108,20 +108,8 @@ def _make_harness(context):
 def _init(context):
     import rclpy
 
-    # sample_window 0: every input message is decoded as it arrives, which these per-message fault cases need
-    # (the sampled reading of the streams is tested in tests/nodes/test_safety_node.py)
     rclpy.init(
-        args=[
-            '--ros-args',
-            '--params-file',
-            str(CONFIG),
-            '-p',
-            'use_sim_time:=true',
-            '-p',
-            f'rate_hz:={RATE_HZ}',
-            '-p',
-            'sample_window:=0.0',
-        ],
+        args=fault_test_args(CONFIG, RATE_HZ),
         context=context,
     )
 
