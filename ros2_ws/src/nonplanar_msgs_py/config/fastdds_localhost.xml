@@ -14,6 +14,11 @@
     graph a link matched that late (road_map -> safety, say) probably left the planner without inputs
     while the simulation already runs: 2 of about 27 runs lost the car in the U-turn before this change,
     0 of 15 after.
+  * The first second of a participant's life: 20 announcements every 50 ms (default 5 every 100 ms), so that
+    the participants already running discover a new one at once, not at their next 0.5 s announcement. The
+    discovery of a link is two-sided (the reader learns of the writer, the writer of the reader); with one
+    side up to 0.5 s late, the composed graph (nonplanar-launch compose) sometimes started stepping before
+    the planner's correction reached the EBD: 1.9 s of sim time without a correction in one bench run.
   Across machines or containers use fastdds_network.xml.
 -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
@@ -40,6 +45,10 @@
       <builtin>
         <discovery_config>
           <leaseAnnouncement><sec>0</sec><nanosec>500000000</nanosec></leaseAnnouncement>
+          <initialAnnouncements>
+            <count>20</count>
+            <period><sec>0</sec><nanosec>50000000</nanosec></period>
+          </initialAnnouncements>
         </discovery_config>
       </builtin>
     </rtps>
