@@ -75,3 +75,48 @@ def test_composed_layout_hosts_every_node_of_the_graph_once_in_an_installed_cont
     demo = (SRC / 'nonplanar_sim_bridge/launch/demo.launch.py').read_text()
     assert "executable='graph_container'" in demo and 'COMPOSED_GROUPS' in demo
     assert "DeclareLaunchArgument('compose'" in demo
+
+
+@pytest.mark.parametrize('compose', ['false', 'true'])
+def test_demo_launch_builds_the_graph_per_node_or_composed(compose, monkeypatch):
+    """demo.launch.py's node builder run with stand-ins for the launch API (not on PyPI): one Node per graph
+    node, or with compose:=true one graph_container per composed group with its executor and the graph options."""
+    import importlib.util
+    import sys
+    import types
+
+    from nonplanar_sim_bridge.launcher import COMPOSED_GROUPS
+
+    values = {'namespace': 'ego', 'road': 'crest', 'road_model': 'planar', 'safety': 'true', 'speed': '15.0'}
+    values |= {'duration': '3.0', 'compose': compose}
+
+    class LaunchConfiguration:
+        def __init__(self, name):
+            self.name = name
+
+        def perform(self, context):
+            return values[self.name]
+
+    stand_ins = {
+        'launch': types.SimpleNamespace(LaunchDescription=list),
+        'launch.actions': types.SimpleNamespace(DeclareLaunchArgument=dict, OpaqueFunction=dict),
+        'launch.substitutions': types.SimpleNamespace(LaunchConfiguration=LaunchConfiguration),
+        'launch_ros': types.SimpleNamespace(),
+        'launch_ros.actions': types.SimpleNamespace(Node=dict),
+    }
+    for name, module in stand_ins.items():
+        monkeypatch.setitem(sys.modules, name, module)
+    spec = importlib.util.spec_from_file_location('demo_launch', SRC / 'nonplanar_sim_bridge/launch/demo.launch.py')
+    demo = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(demo)
+    actions = demo._nodes(None)
+    if compose == 'false':
+        assert [a['executable'] for a in actions] == [s.executable for s in demo_graph()]
+        return
+    assert [a['executable'] for a in actions] == ['graph_container'] * len(COMPOSED_GROUPS)
+    for action, group in zip(actions, COMPOSED_GROUPS, strict=True):
+        args = action['arguments']
+        assert args[: len(group.nodes)] == list(group.nodes)
+        assert args[args.index('--executor') + 1] == group.executor
+        assert args[args.index('--road') + 1] == 'crest' and args[args.index('--speed') + 1] == '15.0'
+        assert args[args.index('--road-model') + 1] == 'planar' and action['namespace'] == 'ego'
