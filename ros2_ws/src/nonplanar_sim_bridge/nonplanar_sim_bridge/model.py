@@ -61,7 +61,15 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from nonplanar_safety.road.surface import GRAVITY, PointGeometry, Surface, cross3, geometry_from_partials
+from nonplanar_safety.road.surface import (
+    GRAVITY,
+    PointGeometry,
+    Surface,
+    cross3,
+    geometry_from_partials,
+    point_geometry,
+    surface_partials,
+)
 from nonplanar_safety.vehicle import WHEEL_NAMES, VehicleParams, wheel_loads
 
 from .loc import LocParams, LossOfControlDetector, LossOfControlEvent
@@ -183,17 +191,6 @@ class SimOutputs:
     theta_s: float
     n: float
     events: tuple
-
-
-def surface_partials(surface: Surface, s: float, y: float) -> tuple:
-    """(x, xs, xy, xss, xsy, xyy) of ``surface`` at one point, each a list of 3 floats."""
-    p = surface.partials(np.float64(s), np.float64(y))
-    return tuple(np.reshape(a, 3).tolist() for a in (p.x, p.xs, p.xy, p.xss, p.xsy, p.xyy))
-
-
-def point_geometry(surface: Surface, s: float, y: float) -> PointGeometry:
-    """Exact geometry at one point (s, y) of ``surface``, as plain floats."""
-    return geometry_from_partials(*surface_partials(surface, s, y))
 
 
 def taylor_geometry(partials: tuple, ds: float, dy: float) -> PointGeometry:

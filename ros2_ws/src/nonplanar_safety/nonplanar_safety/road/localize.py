@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import OffRoadError, RoadError
-from .surface import Surface, geometry_from_partials
+from .surface import Surface, dot3, point_geometry
 
 __all__ = ['SurfacePose', 'Localizer']
 
@@ -174,17 +174,15 @@ class Localizer:
     def _offset(self, p, s, y):
         """(n, geometry) of p at the surface point (s, y); n = inf if (s, y) is outside a bounded surface.
 
-        The geometry is :func:`~.surface.geometry_from_partials` (plain floats, the formulas of
+        The geometry is :func:`~.surface.point_geometry` (plain floats, the formulas of
         :func:`~.surface.geometry`, checked against it in tests): for one point, numpy's per-call overhead made
         the vectorised form most of the cost of an update.
         """
         try:
-            q = self.surface.partials(np.array([s]), np.array([y]))
+            g = point_geometry(self.surface, s, y)
         except RoadError:
             return np.inf, None
-        g = geometry_from_partials(*(a[0].tolist() for a in (q.x, q.xs, q.xy, q.xss, q.xsy, q.xyy)))
-        x, nrm = g.x, g.normal
-        return (p[0] - x[0]) * nrm[0] + (p[1] - x[1]) * nrm[1] + (p[2] - x[2]) * nrm[2], g
+        return dot3((p[0] - g.x[0], p[1] - g.x[1], p[2] - g.x[2]), g.normal), g
 
     # ------------------------------------------------------------------ public
     def update(self, position_world, R_world_body) -> SurfacePose:
@@ -232,8 +230,7 @@ class Localizer:
         self.iterations = its
         s, y, n, g = result
         e1 = R[:, 0].tolist()
-        es, ep = g.es, g.ep
-        theta = math.atan2(e1[0] * ep[0] + e1[1] * ep[1] + e1[2] * ep[2], e1[0] * es[0] + e1[1] * es[1] + e1[2] * es[2])
+        theta = math.atan2(dot3(e1, g.ep), dot3(e1, g.es))
         self._prev_delta = (s - self._prev[0], y - self._prev[1]) if self._prev is not None else (0.0, 0.0)
         if abs(self._prev_delta[0]) > self.max_step or abs(self._prev_delta[1]) > self.max_step:
             self._prev_delta = (0.0, 0.0)

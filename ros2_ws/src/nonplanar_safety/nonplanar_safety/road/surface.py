@@ -44,6 +44,8 @@ __all__ = [
     'cross3',
     'dot3',
     'geometry_from_partials',
+    'point_geometry',
+    'surface_partials',
     'rotation_2d',
 ]
 
@@ -341,3 +343,14 @@ def geometry_from_partials(x, xs, xy, xss, xsy, xyy) -> PointGeometry:
         heading_rate_s=dot3(cross3(xs, xss), nrm) / E,
         heading_rate_y=dot3(cross3(xs, xsy), nrm) / E,
     )
+
+
+def surface_partials(surface: Surface, s: float, y: float) -> tuple:
+    """(x, xs, xy, xss, xsy, xyy) of ``surface`` at one point (s, y), each a list of 3 floats."""
+    p = surface.partials(np.float64(s), np.float64(y))
+    return tuple(np.reshape(a, 3).tolist() for a in (p.x, p.xs, p.xy, p.xss, p.xsy, p.xyy))
+
+
+def point_geometry(surface: Surface, s: float, y: float) -> PointGeometry:
+    """Exact geometry at one point (s, y) of ``surface``, as plain floats (:func:`geometry_from_partials`)."""
+    return geometry_from_partials(*surface_partials(surface, s, y))
