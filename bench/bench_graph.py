@@ -28,6 +28,7 @@ import json
 import os
 import platform
 import re
+import shlex
 import signal
 import subprocess
 import sys
@@ -150,13 +151,14 @@ def _processes_layout(args, ns: str, road: str) -> tuple[dict[str, str], str, bo
 def _composed_layout(args) -> tuple[dict[str, str], str, bool]:
     """The same graph in the graph_container processes of ``--compose`` (the simulator's container ends the run),
     each on its group's executor unless ``--executor`` names one for all."""
-    from nonplanar_sim_bridge.launcher import COMPOSED_GROUPS
+    from nonplanar_sim_bridge.graph import GRAPH_NODES
+    from nonplanar_sim_bridge.launcher import composed_groups, container_arguments, graph_options
 
-    graph = f'--namespace /ego --road {args.road} --speed {args.speed} --duration {args.seconds}'
+    options = graph_options(road=args.road, speed=args.speed, duration=args.seconds)
     commands = {}
-    for group in COMPOSED_GROUPS:
+    for group in composed_groups({spec.name for spec in GRAPH_NODES.values()}, args.executor):
         name = 'loop_container' if 'sim_node' in group.nodes else 'planner_container'
-        commands[name] = f'graph_container {" ".join(group.nodes)} --executor {args.executor or group.executor} {graph}'
+        commands[name] = shlex.join(['graph_container', *container_arguments(group, options)])
     # only the simulator declares the start-up timeout
     loop = commands.pop('loop_container') + ' --ros-args -p lockstep_startup_timeout:=30.0'
     return commands, loop, True

@@ -73,7 +73,7 @@ def test_composed_layout_hosts_every_node_of_the_graph_once_in_an_installed_cont
     assert sorted(hosted) == sorted(spec.name for spec in GRAPH_NODES.values())
     assert 'graph_container' in _entry_points('nonplanar_sim_bridge')
     demo = (SRC / 'nonplanar_sim_bridge/launch/demo.launch.py').read_text()
-    assert "executable='graph_container'" in demo and 'COMPOSED_GROUPS' in demo
+    assert "executable='graph_container'" in demo and 'composed_groups(' in demo  # the groups of the launcher
     assert "DeclareLaunchArgument('compose'" in demo
 
 

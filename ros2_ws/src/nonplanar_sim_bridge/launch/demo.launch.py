@@ -18,7 +18,7 @@ from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
 from nonplanar_sim_bridge.graph import demo_graph
-from nonplanar_sim_bridge.launcher import COMPOSED_GROUPS
+from nonplanar_sim_bridge.launcher import composed_groups, container_arguments, graph_options
 
 
 def _nodes(context):
@@ -54,24 +54,24 @@ def _nodes(context):
 
 def _containers(arg, present):
     """The graph in graph_container processes (the container builds each node from the same graph description)."""
-    graph = ['--namespace', '/' + arg('namespace').strip('/'), '--road', arg('road'), '--road-model', arg('road_model')]
-    graph += ['--speed', arg('speed'), '--duration', arg('duration')]
-    if arg('safety').lower() != 'true':
-        graph.append('--no-safety')
-    actions = []
-    for group in COMPOSED_GROUPS:
-        names = [n for n in group.nodes if n in present]
-        if names:
-            actions.append(
-                Node(
-                    package='nonplanar_sim_bridge',
-                    executable='graph_container',
-                    namespace=arg('namespace'),
-                    arguments=[*names, '--executor', group.executor, *graph],
-                    output='screen',
-                )
-            )
-    return actions
+    options = graph_options(
+        namespace='/' + arg('namespace').strip('/'),
+        road=arg('road'),
+        road_model=arg('road_model'),
+        speed=arg('speed'),
+        duration=arg('duration'),
+        safety=arg('safety').lower() == 'true',
+    )
+    return [
+        Node(
+            package='nonplanar_sim_bridge',
+            executable='graph_container',
+            namespace=arg('namespace'),
+            arguments=container_arguments(group, options),
+            output='screen',
+        )
+        for group in composed_groups(present)
+    ]
 
 
 def generate_launch_description():

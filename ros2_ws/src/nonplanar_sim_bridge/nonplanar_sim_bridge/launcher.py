@@ -47,8 +47,11 @@ __all__ = [
     'COMPOSED_GROUPS',
     'ComposedGroup',
     'InProcessGraph',
+    'composed_groups',
+    'container_arguments',
     'container_main',
     'create_node',
+    'graph_options',
     'start_containers',
     'start_processes',
     'stop_processes',
@@ -258,23 +261,35 @@ def _graph_specs(args: argparse.Namespace, exit_on_done: bool) -> list[NodeSpec]
     return specs
 
 
-def _graph_argv(args: argparse.Namespace) -> list[str]:
-    """The graph options of ``args`` as command-line arguments again (for the containers)."""
-    argv = ['--namespace', args.namespace, '--road', args.road, '--road-params', args.road_params]
-    argv += ['--road-model', args.road_model, '--speed', repr(args.speed), '--duration', repr(args.duration)]
-    return argv + (['--no-safety'] if args.no_safety else [])
+def graph_options(
+    namespace='/ego', road='uturn', road_params='', road_model='nonplanar', speed=20.0, duration=12.0, safety=True
+) -> list[str]:
+    """The graph options of ``graph_container`` (and ``nonplanar-launch``) as command-line arguments."""
+    argv = ['--namespace', str(namespace), '--road', str(road), '--road-params', str(road_params)]
+    argv += ['--road-model', str(road_model), '--speed', str(speed), '--duration', str(duration)]
+    return argv + ([] if safety else ['--no-safety'])
+
+
+def composed_groups(present, executor: str | None = None) -> list[ComposedGroup]:
+    """:data:`COMPOSED_GROUPS` restricted to the node names ``present`` (empty groups dropped), each on its own
+    executor unless ``executor`` names one for all."""
+    groups = [ComposedGroup(tuple(n for n in g.nodes if n in present), executor or g.executor) for g in COMPOSED_GROUPS]
+    return [g for g in groups if g.nodes]
+
+
+def container_arguments(group: ComposedGroup, options: Sequence[str]) -> list[str]:
+    """The arguments of the ``graph_container`` hosting ``group``, with the graph ``options``."""
+    return [*group.nodes, '--executor', group.executor, *options]
 
 
 def start_containers(
-    graph_argv: Sequence[str], groups: Sequence[ComposedGroup] = COMPOSED_GROUPS, env=None
+    options: Sequence[str], groups: Sequence[ComposedGroup] = COMPOSED_GROUPS, env=None
 ) -> list[subprocess.Popen]:
     """One ``graph_container`` process per group, with its executor and the same graph options."""
     exe = shutil.which('graph_container')
     if exe is None:
         raise FileNotFoundError('graph_container not on PATH: source ros2_ws/install/setup.bash')
-    return [
-        subprocess.Popen([exe, *g.nodes, '--executor', g.executor, *graph_argv], env=env) for g in groups if g.nodes
-    ]
+    return [subprocess.Popen([exe, *container_arguments(g, options)], env=env) for g in groups]
 
 
 def container_main(argv: Sequence[str] | None = None) -> int:
@@ -333,12 +348,10 @@ def main(argv=None) -> int:
     specs = _graph_specs(args, exit_on_done=args.processes)
     use_localhost_dds()
     if args.compose:
-        present = {s.name for s in specs}
-        groups = [
-            ComposedGroup(tuple(n for n in g.nodes if n in present), args.executor or g.executor)
-            for g in COMPOSED_GROUPS
-        ]
-        return _supervise(start_containers(_graph_argv(args), groups))
+        options = graph_options(
+            args.namespace, args.road, args.road_params, args.road_model, args.speed, args.duration, not args.no_safety
+        )
+        return _supervise(start_containers(options, composed_groups({s.name for s in specs}, args.executor)))
     if args.processes:
         return _supervise(start_processes(specs, args.namespace))
     with InProcessGraph(specs, args.namespace) as graph:
