@@ -98,6 +98,17 @@ def _stop(proc: subprocess.Popen) -> tuple[int | None, float]:
     return rc, cpu
 
 
+def _wait_for_line(log: Path, text: str, timeout_s: float) -> bool:
+    """Poll ``log`` until it contains ``text`` (True) or ``timeout_s`` passes (False, and a note)."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if log.is_file() and text in log.read_text():
+            return True
+        time.sleep(0.05)  # a file poll with a deadline, not a wait for the graph: the line is what we wait for
+    print(f'bench_graph: no {text!r} in {log} within {timeout_s:g} s; starting anyway')
+    return False
+
+
 def _niceness(spec: list[str]) -> dict[str, int]:
     """Niceness per executable from ``NODE=N`` pairs (default: none, every node at 0)."""
     return {k: int(v) for k, v in (item.split('=', 1) for item in spec)}
@@ -182,6 +193,8 @@ def run_layout(layout: str, args, out_dir: Path) -> dict | None:
     monitor_cmd = f'python {ROOT / "bench" / "graph_monitor.py"} {monitor_json}'  # the overlay's python
     monitor = _start(monitor_cmd, domain, logs / 'monitor.log')
     procs = {name: _start(cmd, domain, logs / f'{name}.log') for name, cmd in others.items()}
+    if have_safety:  # so that the health check sees the planner from the simulator's first step
+        _wait_for_line(logs / 'monitor.log', 'monitor matched the safety correction', 30.0)
     wall0 = time.monotonic()
     sim = _start(sim_cmd, domain, logs / f'{sim_name}.log')
     sim_rc, sim_cpu = _reap(sim, 60.0 + 20.0 * args.seconds)

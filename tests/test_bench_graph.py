@@ -25,3 +25,16 @@ def test_stop_interrupts_a_running_process():
     proc = subprocess.Popen([sys.executable, '-c', 'import time; time.sleep(60)'])
     rc, _ = bench_graph._stop(proc)
     assert rc == -signal.SIGINT
+
+
+def test_wait_for_line_sees_a_line_written_later_and_gives_up_after_its_deadline(tmp_path, capsys):
+    log = tmp_path / 'monitor.log'
+    writer = subprocess.Popen(
+        [sys.executable, '-c', f'import time; time.sleep(0.3); open({str(log)!r}, "w").write("monitor matched\\n")']
+    )
+    try:
+        assert bench_graph._wait_for_line(log, 'monitor matched', 10.0)
+    finally:
+        writer.wait(5)
+    assert not bench_graph._wait_for_line(log, 'never written', 0.2)
+    assert 'starting anyway' in capsys.readouterr().out
