@@ -310,11 +310,28 @@ def test_realtime_mode_advances_at_the_wall_rate_without_answers(make_harness):
 
     h = make_harness(mode='realtime')
     node = h.node
-    t0_sim, t0_wall = node.t_ns, time.monotonic()
-    assert spin_until(h.executor, lambda: node.t_ns - t0_sim >= 200_000_000, 5.0), 'realtime mode did not advance'
-    wall = time.monotonic() - t0_wall
-    # never faster than real time: 0.2 s of sim time takes >= 0.2 s of wall time, less one period of phase
-    assert wall >= 0.2 - 0.011, wall
+    period = PERIOD_NS * 1e-9
+    # (sim time [s], wall time before the spin that moved it, wall time after it), one row per advance
+    moves = []
+    deadline = time.monotonic() + 5.0
+    last = node.t_ns
+    while time.monotonic() < deadline and len(moves) < 40:
+        before = time.monotonic()
+        h.executor.spin_once(timeout_sec=0.02)
+        if node.t_ns != last:
+            last = node.t_ns
+            moves.append((last * 1e-9, before, time.monotonic()))
+    assert len(moves) == 40, f'realtime mode advanced {len(moves)} times in 5 s'
+    # The node paces sim time against its own start, so the first ticks catch up the periods that the
+    # harness's discovery wait took: measure from the third advance on. A tick sets sim time to the whole
+    # periods elapsed at its own wall instant, which lies between the two wall stamps of its row, so over
+    # any span sim time may run ahead of the wall clock by at most one period (timer phase).
+    sim0, before0, _ = moves[2]
+    ahead = [(sim - sim0) - (after - before0) for sim, _, after in moves[3:]]
+    assert max(ahead) <= period + 1e-6, max(ahead)
+    # ... and it keeps up: over the span (>= 0.3 s) the sim rate is within 20 % of the wall rate
+    span_sim, span_wall = moves[-1][0] - sim0, moves[-1][1] - before0
+    assert span_sim >= 0.3 and span_sim >= 0.8 * span_wall - period, (span_sim, span_wall)
     assert all(o.stamp_ns % PERIOD_NS == 0 for o in h.got['odom'])
     assert node.lockstep_timeouts == 0 and node.status == 'running'
 
