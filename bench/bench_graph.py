@@ -12,11 +12,13 @@ their ratio is measured on the same machine state:
   both, to separate the gain of composition from the executor's).
 
 With the EBD in the graph the simulator also waits for its brake command every period
-(``lockstep_wait_for_brake``). The wall time is the simulator's own, from its first step to the end
-(discovery excluded), parsed from its final log line. Target: >= 2x real time, with the graph doing its
-job: no loss of control, and bench/graph_monitor.py (started beside the nodes) checks that the safety node
-publishes its correction at 20 Hz of sim time to the end (no gap over 100 ms) and collects every
-diagnostic above OK. Writes ``out/bench/graph.json`` and prints two lines per layout.
+(``lockstep_wait_for_brake``), and with the planner for its correction every planner period
+(``lockstep_correction_period``; ``--planner-outside-lockstep``: not, as before 2026-12-15). The wall
+time is the simulator's own, from its first step to the end (discovery excluded), parsed from its final
+log line. Target: >= 2x real time, with the graph doing its job: no loss of control, and
+bench/graph_monitor.py (started beside the nodes) checks that the safety node publishes its correction
+at 20 Hz of sim time to the end (no gap over 100 ms) and collects every diagnostic above OK. Writes
+``out/bench/graph.json`` and prints two lines per layout.
 
     python bench/bench_graph.py [--layout both|processes|composed] [--seconds S] [--speed V] [--road NAME]
 """
@@ -148,6 +150,7 @@ def _processes_layout(args, ns: str, road: str) -> tuple[dict[str, str], str, bo
         f'-p duration:={args.seconds} -p exit_on_done:=true -p mode:=lockstep '
         f'-p lockstep_start_subscribers:={len(nodes)} '
         f'-p lockstep_wait_for_brake:={"true" if wait_for_brake else "false"} '
+        f'-p lockstep_correction_period:={_correction_period(args, have_safety)} '
         '-p lockstep_startup_timeout:=30.0'
     )
     nice = _niceness(args.nice)
@@ -170,9 +173,18 @@ def _composed_layout(args) -> tuple[dict[str, str], str, bool]:
     for group in composed_groups({spec.name for spec in GRAPH_NODES.values()}, args.executor):
         name = 'loop_container' if 'sim_node' in group.nodes else 'planner_container'
         commands[name] = shlex.join(['graph_container', *container_arguments(group, options)])
-    # only the simulator declares the start-up timeout
+    # only the simulator declares these two (demo_graph put the planner in the lockstep)
     loop = commands.pop('loop_container') + ' --ros-args -p lockstep_startup_timeout:=30.0'
+    if args.planner_outside_lockstep:
+        loop += ' -p lockstep_correction_period:=0.0'
     return commands, loop, True
+
+
+def _correction_period(args, have_safety: bool) -> float:
+    """The simulator's ``lockstep_correction_period`` in the processes layout (the shipped planner rate)."""
+    from nonplanar_sim_bridge.graph import PLANNER_RATE_HZ
+
+    return 0.0 if (args.planner_outside_lockstep or not have_safety) else 1.0 / PLANNER_RATE_HZ
 
 
 def run_layout(layout: str, args, out_dir: Path) -> dict | None:
@@ -222,6 +234,7 @@ def run_layout(layout: str, args, out_dir: Path) -> dict | None:
         'real_time_factor': rtf,
         'lockstep_timeouts': timeouts,
         'lockstep_wait_for_brake': wait_for_brake,
+        'planner_in_lockstep': have_safety and not args.planner_outside_lockstep,
         'loss_of_control': [f'{k}@{t}s' for k, t in events],
         'exit_codes': {name: rc for name, (rc, _) in stopped.items()},
         'cpu_seconds_per_process': cpu,
@@ -242,6 +255,11 @@ def main(argv=None) -> int:
     parser.add_argument('--speed', type=float, default=20.0, help='initial speed [m/s]')
     parser.add_argument('--road', default='uturn')
     parser.add_argument('--domain', type=int, default=None, help='ROS_DOMAIN_ID (default: derived from the pid)')
+    parser.add_argument(
+        '--planner-outside-lockstep',
+        action='store_true',
+        help='the simulator does not wait for the safety correction (lockstep_correction_period 0)',
+    )
     parser.add_argument(
         '--no-wait-for-brake',
         action='store_true',

@@ -65,6 +65,21 @@ def test_graph_nodes_point_to_installed_executables_and_shipped_parameter_files(
     assert 'safety_node' not in names and 'sim_node' in names
 
 
+def test_demo_graph_puts_the_planner_in_the_lockstep_at_its_own_rate():
+    import yaml
+
+    from nonplanar_sim_bridge.graph import PLANNER_RATE_HZ
+
+    shipped = yaml.safe_load((SRC / 'nonplanar_safety/config/safety_node.yaml').read_text())
+    assert shipped['/**/safety_node']['ros__parameters']['rate_hz'] == PLANNER_RATE_HZ
+    for overrides, rate in (({}, PLANNER_RATE_HZ), ({'safety_node': {'rate_hz': 10.0}}, 10.0)):
+        specs = {s.name: s for s in demo_graph(overrides=overrides)}
+        assert specs['safety_node'].parameters['rate_hz'] == rate
+        assert specs['sim_node'].parameters['lockstep_correction_period'] == pytest.approx(1.0 / rate)
+    # without the planner nothing is waited for (the shipped default)
+    assert 'lockstep_correction_period' not in demo_graph(safety=False)[0].parameters
+
+
 def test_composed_layout_hosts_every_node_of_the_graph_once_in_an_installed_container():
     from nonplanar_sim_bridge.launcher import COMPOSED_GROUPS
 

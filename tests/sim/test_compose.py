@@ -157,7 +157,7 @@ def test_composed_graph_runs_the_lockstep_to_the_end_with_the_planner_in_the_oth
 
     The simulator (loop container) waits for the four odom subscribers of both containers before its first
     step, runs its duration without a lockstep timeout, and the planner in the other process publishes the
-    brake correction at 20 Hz of sim time throughout (a probe in this process counts it).
+    brake correction at 20 Hz of sim time throughout (a probe in this process counts it), also under load.
     """
     from rclpy.executors import SingleThreadedExecutor
 
@@ -184,10 +184,12 @@ def test_composed_graph_runs_the_lockstep_to_the_end_with_the_planner_in_the_oth
     assert '(0 lockstep timeouts)' in output
     assert 'loss of control' not in output
     assert 'configured: N=' in output  # the safety node of the planner container
-    # the probe may match after the first steps; from then on the planner kept its 20 Hz of sim time
+    # the probe may match after the first steps; from then on the planner kept its 20 Hz of sim time: it is in
+    # the lockstep (lockstep_correction_period), so not a cycle is skipped however loaded the machine is
+    assert 'stopped answering' not in output
     assert len(stamps) >= 10, stamps
     gaps = [(b - a) * 1e-9 for a, b in zip(stamps[:-1], stamps[1:], strict=True)]
-    assert max(gaps) <= 0.1 + 1e-6, gaps
+    assert max(gaps) <= 0.05 + 1e-6, gaps
     assert stamps[-1] * 1e-9 >= SIM_SECONDS - 0.1
 
 

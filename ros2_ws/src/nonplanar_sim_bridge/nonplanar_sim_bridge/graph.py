@@ -10,7 +10,10 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 from typing import Any
 
-__all__ = ['NodeSpec', 'demo_graph', 'GRAPH_NODES']
+__all__ = ['NodeSpec', 'demo_graph', 'GRAPH_NODES', 'PLANNER_RATE_HZ']
+
+#: The safety planner's rate in the demo graph [Hz of sim time] (the shipped safety_node.yaml's rate_hz).
+PLANNER_RATE_HZ = 20.0
 
 
 @dataclass(frozen=True)
@@ -79,9 +82,12 @@ def demo_graph(
     """The closed-loop graph of the demo: simulator in lockstep, driver, road map, EBD, safety (optional).
 
     All nodes get the same road. The simulator waits each period for the driver's steering and the
-    EBD's brake command, so runs are deterministic and run faster than real time. ``overrides`` maps
-    node names (``sim_node``, ``road_map_node``, ...) to extra parameter values.
+    EBD's brake command, and with the safety planner at each of the planner's periods for its correction
+    (``lockstep_correction_period`` = 1 / the planner's ``rate_hz``), so no controller falls behind sim time
+    and the graph runs faster than real time. ``overrides`` maps node names (``sim_node``,
+    ``road_map_node``, ...) to extra parameter values.
     """
+    extra = overrides or {}
     same_road = {'road': road, 'road_params': road_params}
     nodes = [
         GRAPH_NODES['sim'].with_parameters(
@@ -95,14 +101,15 @@ def demo_graph(
         GRAPH_NODES['ebd'],
     ]
     if safety:
+        rate_hz = float(extra.get('safety_node', {}).get('rate_hz', PLANNER_RATE_HZ))
+        nodes[0] = nodes[0].with_parameters(lockstep_correction_period=1.0 / rate_hz)
         nodes += [
             GRAPH_NODES['road_map'].with_parameters(**same_road),
-            GRAPH_NODES['safety'].with_parameters(road_model=road_model),
+            GRAPH_NODES['safety'].with_parameters(road_model=road_model, rate_hz=rate_hz),
         ]
     # every other node subscribes odom and /clock: the first step waits until all of them are matched, so
     # that none misses t = 0 when they run in other processes
     nodes[0] = nodes[0].with_parameters(lockstep_start_subscribers=len(nodes) - 1)
-    extra = overrides or {}
     unknown = set(extra) - {n.name for n in nodes}
     if unknown:
         raise ValueError(f'overrides for nodes not in the graph: {sorted(unknown)}')

@@ -72,7 +72,7 @@ class ComposedGroup:
 #: ``--compose``: the processes, the nodes each one hosts and its executor. The simulator's lockstep partners
 #: share its process, on rclpy's EventsExecutor: the lockstep is a chain of callbacks that each wait for the
 #: previous one, and its cost per callback is dispatch, where the EventsExecutor (C++) is several times cheaper
-#: than the SingleThreadedExecutor (Python). The planner side, which the lockstep does not wait for, runs beside
+#: than the SingleThreadedExecutor (Python). The planner side (waited for once per planner period) runs beside
 #: it on the other core, on the SingleThreadedExecutor: that one serves due timers first at every wake-up, so
 #: the 10-20 Hz planner timers keep their rate; on the EventsExecutor (first in, first out) they waited behind
 #: the queued 100 Hz inputs and missed periods (bench_graph.py: largest correction gap 0.18-0.47 s against

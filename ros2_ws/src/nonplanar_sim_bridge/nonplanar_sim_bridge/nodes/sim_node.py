@@ -7,7 +7,8 @@ repeat exactly), ``/clock`` (the simulation time), and ground truth for evaluati
 ``sim/events`` (latched: every loss of control so far with its sim time). All stamps are sim time.
 The node itself runs on the system clock (``use_sim_time`` must stay false: it *is* the time source).
 
-Subscribes ``driver/steering``, ``driver/brake_pedal`` and ``ebd/brake_command``. Brake torque per wheel:
+Subscribes ``driver/steering``, ``driver/brake_pedal``, ``ebd/brake_command`` and (for the lockstep only)
+``safety/brake_correction``. Brake torque per wheel:
 the EBD's command while it is fresh (age <= ``brake_command_timeout`` in sim time); otherwise (no EBD
 running, or it stopped) the pedal force split by static load (:func:`brake_torques_from_force`), so the
 simulator runs without the EBD; with neither, no braking. Steering holds the last valid command (0
@@ -25,6 +26,12 @@ Modes:
   does not start before its driver exists (and ``lockstep_start_subscribers`` odom subscribers: e.g. a
   recorder). With an EBD in the loop set ``lockstep_wait_for_brake``: otherwise a period may start with
   the EBD's previous command, depending on arrival order. Given the same inputs the run is deterministic.
+  With ``lockstep_correction_period`` > 0 the safety planner is in the lockstep too: from its first
+  correction on, a period t does not start while the latest ``safety/brake_correction`` is a whole
+  planner period old (t - stamp >= period), so the planner cannot fall behind sim time however loaded the
+  machine is (it runs on the simulator's /clock, at that period). A planner that stops answering (lifecycle
+  deactivated, crashed) costs one ``lockstep_timeout``: the lockstep then goes on without it (WARN) until
+  its next correction. The period must be the planner's (``rate_hz`` of safety_node); demo_graph sets both.
 
 Fail-safe: invalid input messages (NaN, wrong sizes, names) are rejected by the codecs, never reach the
 physics, and give a WARN diagnostic; if the physics diverges (``SimDivergedError``) the node stops
@@ -45,6 +52,7 @@ from rclpy.exceptions import InvalidParameterValueException
 from rclpy.node import Node
 
 from nonplanar_msgs_py import (
+    BrakeCorrection,
     BrakePedal,
     ClockTime,
     DiagnosticEntry,
@@ -128,6 +136,15 @@ PARAMS = (
     ),
     ParamSpec('lockstep_wait_for_brake', False, 'Lockstep: also wait for an ebd/brake_command stamped >= t'),
     ParamSpec(
+        'lockstep_correction_period',
+        0.0,
+        "Lockstep: the safety planner's period (1 / its rate_hz) [s sim]; > 0: also wait for a "
+        'safety/brake_correction stamped > t - this period once the planner has answered; 0 = not waited for',
+        0.0,
+        10.0,
+        read_only=True,
+    ),
+    ParamSpec(
         'lockstep_startup_timeout',
         10.0,
         'Lockstep: wait at most this long for a steering publisher before the first step [s wall]',
@@ -177,6 +194,7 @@ class SimNodeConfig:
     seed: int
     lockstep_timeout: float
     wait_for_brake: bool
+    correction_period_ns: int
     startup_timeout: float
     start_subscribers: int
     brake_timeout: float
@@ -228,6 +246,7 @@ def build_config(v: dict) -> SimNodeConfig:
         seed=int(v['imu_seed']),
         lockstep_timeout=float(v['lockstep_timeout']),
         wait_for_brake=bool(v['lockstep_wait_for_brake']),
+        correction_period_ns=round(float(v['lockstep_correction_period']) * _NS),
         startup_timeout=float(v['lockstep_startup_timeout']),
         start_subscribers=int(v['lockstep_start_subscribers']),
         brake_timeout=float(v['brake_command_timeout']),
@@ -275,9 +294,15 @@ class SimNode(LeanEventsMixin, Node):
             'steering': InputMonitor('steering', SteeringCommand.from_msg, timeout),
             'brake_pedal': InputMonitor('brake_pedal', BrakePedal.from_msg, timeout),
             'wheel_brake_command': InputMonitor('ebd/brake_command', WheelBrakeCommand.from_msg, timeout),
+            'brake_correction': InputMonitor('safety/brake_correction', BrakeCorrection.from_msg, timeout),
         }
+        #: the planner answers the lockstep (from its first correction until it misses one, see the docstring)
+        self.planner_in_lockstep = False
+        self.planner_dropouts = 0
         self._subs = {}
         for key, monitor in self.inputs.items():
+            if key == 'brake_correction' and cfg.correction_period_ns == 0:
+                continue  # only the lockstep reads the planner's output
             self._subs[key] = contract_subscription(self, key, lambda msg, m=monitor: self._on_input(m, msg))
         self._publish_events(force=True)
         self._wall0 = self._run_wall0 = time.monotonic()  # node start; first step
@@ -311,25 +336,36 @@ class SimNode(LeanEventsMixin, Node):
             self.get_logger().warn(f'{monitor.name}: {monitor.last_error}', throttle_duration_sec=1.0)
             self._publish_diagnostics()
             return
+        if monitor is self.inputs['brake_correction'] and self.cfg.correction_period_ns > 0:
+            self.planner_in_lockstep = True
         if self.status == 'waiting' and self._answered():
             self.lockstep_answered += 1
             self._advance_and_publish()
 
     def _answered(self) -> bool:
-        t = self.t_ns
+        return not self._missing_answers()
+
+    def _missing_answers(self) -> list[str]:
+        """The inputs that the lockstep still waits for at the current sim time (empty: advance)."""
+        t, missing = self.t_ns, []
         steer = self.inputs['steering'].stamp_ns
         if steer is None or steer < t:
-            return False
+            missing.append('steering')
         # a driver that publishes a pedal answers with both: wait for it too, or the pedal used for this
         # period would depend on which message the executor takes first
         if self._subs['brake_pedal'].get_publisher_count() > 0:
             pedal = self.inputs['brake_pedal'].stamp_ns
             if pedal is None or pedal < t:
-                return False
+                missing.append('brake_pedal')
         if self.cfg.wait_for_brake:
             brake = self.inputs['wheel_brake_command'].stamp_ns
-            return brake is not None and brake >= t
-        return True
+            if brake is None or brake < t:
+                missing.append('ebd/brake_command')
+        if self.planner_in_lockstep:
+            # the planner owes a correction once its latest is a whole planner period old
+            if t - self.inputs['brake_correction'].stamp_ns >= self.cfg.correction_period_ns:
+                missing.append('safety/brake_correction')
+        return missing
 
     def _actuator_inputs(self) -> Inputs:
         """Inputs for the next period from the latest valid commands (see the module docstring)."""
@@ -426,11 +462,20 @@ class SimNode(LeanEventsMixin, Node):
                 self.lockstep_answered += 1
                 self._advance_and_publish()
             elif now - self._waiting_since > cfg.lockstep_timeout:
+                missing = self._missing_answers()
                 self.lockstep_timeouts += 1
                 self.get_logger().warn(
-                    f'lockstep: no answer for t = {self.t_ns * 1e-9:.3f} s within {cfg.lockstep_timeout} s; advancing',
+                    f'lockstep: no {", ".join(missing)} for t = {self.t_ns * 1e-9:.3f} s within '
+                    f'{cfg.lockstep_timeout} s; advancing',
                     throttle_duration_sec=2.0,
                 )
+                if 'safety/brake_correction' in missing:
+                    # a stopped planner must not cost a timeout every period: go on without it until it answers
+                    self.planner_in_lockstep = False
+                    self.planner_dropouts += 1
+                    self.get_logger().warn(
+                        'lockstep: the safety planner stopped answering; going on without it until its next correction'
+                    )
                 self._advance_and_publish()
                 if self.context.ok():  # not after exit_on_done ended the run in that step
                     self._publish_diagnostics()
@@ -558,6 +603,8 @@ class SimNode(LeanEventsMixin, Node):
                 ('real_time_factor', f'{t * 1e-9 / wall:.3f}' if wall > 0 else 'nan'),
                 ('lockstep_answered', str(self.lockstep_answered)),
                 ('lockstep_timeouts', str(self.lockstep_timeouts)),
+                ('planner_in_lockstep', str(self.planner_in_lockstep)),
+                ('planner_dropouts', str(self.planner_dropouts)),
                 ('brake_source', self.brake_source),
                 ('loss_of_control_events', str(len(self.sim.events))),
             ),
