@@ -205,54 +205,56 @@ def _answer_until(h, t_ns):
         assert h.answer(), f'did not advance from {h.got["odom"][-1].stamp_ns} ns'
 
 
-def test_planner_is_waited_for_each_planner_period_once_it_has_answered(make_harness):
+def _held_at(h, k, seconds):
+    """The driver answers the period k (pedal and steering stamped k periods); True if the simulator still
+    stands at that period after ``seconds`` of spinning (it waits for another answer)."""
+    h.pubs['brake_pedal'].publish(BrakePedal(k * PERIOD_NS, force=0.0).to_msg())
+    h.pubs['steering'].publish(SteeringCommand(k * PERIOD_NS, 0.0).to_msg())
+    h.drain(seconds)
+    return h.node.t_ns == k * PERIOD_NS and h.got['odom'][-1].stamp_ns == k * PERIOD_NS
+
+
+@pytest.mark.parametrize('latency_periods', [0, 1])
+def test_planner_is_waited_for_each_planner_period_once_it_has_answered(make_harness, latency_periods):
     """lockstep_correction_period 50 ms: before the planner's first correction the lockstep does not wait for
-    it; from then on a period t does not start while the latest correction is 50 ms old."""
-    h = make_harness(lockstep_correction_period=0.05)
+    it; from then on a period t does not start while the latest correction is 50 ms + the latency old."""
+    h = make_harness(lockstep_correction_period=0.05, lockstep_correction_latency=latency_periods * 0.01)
     correct = _with_planner(h)
     _answer_until(h, 3 * PERIOD_NS)  # no correction yet: the driver's answers alone advance
     assert not h.node.planner_in_lockstep
     correct(2 * PERIOD_NS)  # the planner's phase need not be the sim's
     assert spin_until(h.executor, lambda: h.node.planner_in_lockstep, 5.0)
-    _answer_until(h, 7 * PERIOD_NS)  # 30 .. 60 ms: the correction of 20 ms is fresh (t - 20 ms < 50 ms)
-    n = len(h.got['odom'])
-    # t = 70 ms: the planner owes its correction; the driver's answer alone is not enough
-    h.pubs['brake_pedal'].publish(BrakePedal(7 * PERIOD_NS, force=0.0).to_msg())
-    h.pubs['steering'].publish(SteeringCommand(7 * PERIOD_NS, 0.0).to_msg())
-    h.drain(0.3)
-    assert len(h.got['odom']) == n and h.node.t_ns == 7 * PERIOD_NS
+    owed = 7 + latency_periods  # the planner's tick of 70 ms, plus the latency it is allowed
+    _answer_until(h, owed * PERIOD_NS)  # up to there the correction of 20 ms is fresh enough
+    assert _held_at(h, owed, 0.3), 'the driver alone released a period for which the planner owes its correction'
     correct(7 * PERIOD_NS)
-    assert spin_until(h.executor, lambda: len(h.got['odom']) > n, 5.0), 'the correction did not release t = 70 ms'
-    assert h.got['odom'][-1].stamp_ns == 8 * PERIOD_NS
-    _answer_until(h, 11 * PERIOD_NS)  # 80 .. 110 ms on the correction of 70 ms
+    assert spin_until(h.executor, lambda: h.got['odom'][-1].stamp_ns == (owed + 1) * PERIOD_NS, 5.0)
+    _answer_until(h, (owed + 4) * PERIOD_NS)  # four more on the correction of 70 ms
     assert h.node.lockstep_timeouts == 0 and h.node.planner_dropouts == 0
 
 
 def test_a_planner_that_stops_answering_costs_one_timeout_and_rejoins_with_its_next_correction(make_harness):
-    h = make_harness(lockstep_correction_period=0.05, lockstep_timeout=0.2)
+    h = make_harness(lockstep_correction_period=0.05, lockstep_correction_latency=0.01, lockstep_timeout=0.2)
     correct = _with_planner(h)
     correct(0)
     assert spin_until(h.executor, lambda: h.node.planner_in_lockstep, 5.0)
-    _answer_until(h, 5 * PERIOD_NS)
-    # t = 50 ms: the driver answers, the planner does not: one timeout, then the lockstep goes on without it
-    h.pubs['brake_pedal'].publish(BrakePedal(5 * PERIOD_NS, force=0.0).to_msg())
-    h.pubs['steering'].publish(SteeringCommand(5 * PERIOD_NS, 0.0).to_msg())
-    assert spin_until(h.executor, lambda: h.got['odom'][-1].stamp_ns == 6 * PERIOD_NS, 5.0)
+    _answer_until(h, 6 * PERIOD_NS)
+    # t = 60 ms: the driver answers, the planner does not: one timeout, then the lockstep goes on without it
+    h.pubs['brake_pedal'].publish(BrakePedal(6 * PERIOD_NS, force=0.0).to_msg())
+    h.pubs['steering'].publish(SteeringCommand(6 * PERIOD_NS, 0.0).to_msg())
+    assert spin_until(h.executor, lambda: h.got['odom'][-1].stamp_ns == 7 * PERIOD_NS, 5.0)
     assert h.node.lockstep_timeouts == 1 and h.node.planner_dropouts == 1 and not h.node.planner_in_lockstep
     st = h.wait_status('sim_node: simulator', lambda st: dict(st.values)['planner_dropouts'] == '1')
     assert st is not None and st.level == 1 and dict(st.values)['planner_in_lockstep'] == 'False'
-    _answer_until(h, 15 * PERIOD_NS)  # ten more periods, none waits for the planner
+    _answer_until(h, 16 * PERIOD_NS)  # nine more periods, none waits for the planner
     assert h.node.lockstep_timeouts == 1
     correct(15 * PERIOD_NS)  # it answers again: back in the lockstep
     assert spin_until(h.executor, lambda: h.node.planner_in_lockstep, 5.0)
-    _answer_until(h, 20 * PERIOD_NS)
-    # t = 200 ms: waited for again (no advance within half the lockstep timeout), released by its correction
-    h.pubs['brake_pedal'].publish(BrakePedal(20 * PERIOD_NS, force=0.0).to_msg())
-    h.pubs['steering'].publish(SteeringCommand(20 * PERIOD_NS, 0.0).to_msg())
-    h.drain(0.1)
-    assert h.node.t_ns == 20 * PERIOD_NS
+    _answer_until(h, 21 * PERIOD_NS)
+    # t = 210 ms: waited for again (no advance within half the lockstep timeout), released by its correction
+    assert _held_at(h, 21, 0.1)
     correct(20 * PERIOD_NS)
-    assert spin_until(h.executor, lambda: h.got['odom'][-1].stamp_ns == 21 * PERIOD_NS, 5.0)
+    assert spin_until(h.executor, lambda: h.got['odom'][-1].stamp_ns == 22 * PERIOD_NS, 5.0)
     assert h.node.lockstep_timeouts == 1 and h.node.planner_dropouts == 1
 
 

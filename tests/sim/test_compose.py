@@ -185,11 +185,12 @@ def test_composed_graph_runs_the_lockstep_to_the_end_with_the_planner_in_the_oth
     assert 'loss of control' not in output
     assert 'configured: N=' in output  # the safety node of the planner container
     # the probe may match after the first steps; from then on the planner kept its 20 Hz of sim time: it is in
-    # the lockstep (lockstep_correction_period), so not a cycle is skipped however loaded the machine is
+    # the lockstep (lockstep_correction_period), so not a cycle is skipped however loaded the machine is. A
+    # cycle may run up to the allowed latency late (the clock one output period on): gaps of 50 +- 10 ms.
     assert 'stopped answering' not in output
     assert len(stamps) >= 10, stamps
     gaps = [(b - a) * 1e-9 for a, b in zip(stamps[:-1], stamps[1:], strict=True)]
-    assert max(gaps) <= 0.05 + 1e-6, gaps
+    assert max(gaps) <= 0.05 + 0.01 + 1e-6, gaps
     assert stamps[-1] * 1e-9 >= SIM_SECONDS - 0.1
 
 

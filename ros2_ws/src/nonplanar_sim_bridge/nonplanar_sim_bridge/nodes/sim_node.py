@@ -27,11 +27,15 @@ Modes:
   recorder). With an EBD in the loop set ``lockstep_wait_for_brake``: otherwise a period may start with
   the EBD's previous command, depending on arrival order. Given the same inputs the run is deterministic.
   With ``lockstep_correction_period`` > 0 the safety planner is in the lockstep too: from its first
-  correction on, a period t does not start while the latest ``safety/brake_correction`` is a whole
-  planner period old (t - stamp >= period), so the planner cannot fall behind sim time however loaded the
-  machine is (it runs on the simulator's /clock, at that period). A planner that stops answering (lifecycle
-  deactivated, crashed) costs one ``lockstep_timeout``: the lockstep then goes on without it (WARN) until
-  its next correction. The period must be the planner's (``rate_hz`` of safety_node); demo_graph sets both.
+  correction on, a period t does not start while the latest ``safety/brake_correction`` is older than a
+  planner period plus ``lockstep_correction_latency`` (t - stamp >= period + latency). The planner runs on
+  the simulator's /clock at that period, so its correction for the tick t_k is in before the period
+  t_k + latency starts, however loaded the machine is: the latency is its computation delay in sim time,
+  bounded, as a real planner's would be (default one output period, 10 ms: its correction is used from the
+  EBD period after its tick at the latest; with 0 the loop would wait out every planner cycle). A planner
+  that stops answering (lifecycle deactivated, crashed) costs one ``lockstep_timeout``: the lockstep then
+  goes on without it (WARN) until its next correction. The period must be the planner's (``rate_hz`` of
+  safety_node); demo_graph sets both.
 
 Fail-safe: invalid input messages (NaN, wrong sizes, names) are rejected by the codecs, never reach the
 physics, and give a WARN diagnostic; if the physics diverges (``SimDivergedError``) the node stops
@@ -145,6 +149,15 @@ PARAMS = (
         read_only=True,
     ),
     ParamSpec(
+        'lockstep_correction_latency',
+        0.01,
+        "Lockstep: sim time the planner's correction for its tick t_k may take: it must be in before the period "
+        't_k + this starts [s sim]',
+        0.0,
+        10.0,
+        read_only=True,
+    ),
+    ParamSpec(
         'lockstep_startup_timeout',
         10.0,
         'Lockstep: wait at most this long for a steering publisher before the first step [s wall]',
@@ -195,6 +208,7 @@ class SimNodeConfig:
     lockstep_timeout: float
     wait_for_brake: bool
     correction_period_ns: int
+    correction_latency_ns: int
     startup_timeout: float
     start_subscribers: int
     brake_timeout: float
@@ -247,6 +261,7 @@ def build_config(v: dict) -> SimNodeConfig:
         lockstep_timeout=float(v['lockstep_timeout']),
         wait_for_brake=bool(v['lockstep_wait_for_brake']),
         correction_period_ns=round(float(v['lockstep_correction_period']) * _NS),
+        correction_latency_ns=round(float(v['lockstep_correction_latency']) * _NS),
         startup_timeout=float(v['lockstep_startup_timeout']),
         start_subscribers=int(v['lockstep_start_subscribers']),
         brake_timeout=float(v['brake_command_timeout']),
@@ -362,8 +377,9 @@ class SimNode(LeanEventsMixin, Node):
             if brake is None or brake < t:
                 missing.append('ebd/brake_command')
         if self.planner_in_lockstep:
-            # the planner owes a correction once its latest is a whole planner period old
-            if t - self.inputs['brake_correction'].stamp_ns >= self.cfg.correction_period_ns:
+            # the planner owes a correction once its latest is a planner period (plus its allowed latency) old
+            age = t - self.inputs['brake_correction'].stamp_ns
+            if age >= self.cfg.correction_period_ns + self.cfg.correction_latency_ns:
                 missing.append('safety/brake_correction')
         return missing
 
