@@ -149,6 +149,35 @@ def test_container_refuses_names_that_are_not_nodes_of_the_graph():
     assert "got ['sim_node', 'not_a_node']" in output
 
 
+def test_container_command_line_parameters_win_over_the_graph_values_and_the_shipped_files(tmp_path):
+    """As with ros2 run: shipped file < the graph's values (demo_graph) < the container's own --ros-args -p."""
+    import rclpy
+
+    from nonplanar_sim_bridge.graph import demo_graph
+    from nonplanar_sim_bridge.launcher import container_init_args, create_node
+
+    specs = {s.name: s for s in demo_graph(duration=3.0)}
+    chosen = [specs['sim_node'], specs['driver_node']]
+    argv = ['graph_container', 'sim_node', 'driver_node', '--duration', '3.0']
+    argv += ['--ros-args', '-p', 'lockstep_correction_period:=0.0', '-p', 'k_y:=0.2']
+    context = rclpy.context.Context()
+    rclpy.init(args=container_init_args(chosen, argv, tmp_path), context=context)
+    nodes = []
+    try:
+        sim, driver = (create_node(spec, '/ego', context, overrides_in_arguments=True) for spec in chosen)
+        nodes = [sim, driver]
+        value = lambda node, name: node.get_parameter(name).value  # noqa: E731
+        assert value(sim, 'lockstep_correction_period') == 0.0  # command line over the graph's 0.05
+        assert value(sim, 'duration') == 3.0 and value(sim, 'mode') == 'lockstep'  # the graph's values
+        assert value(sim, 'lockstep_timeout') == 0.5  # the shipped file's
+        assert value(driver, 'k_y') == 0.2 and value(driver, 'use_sim_time') is True
+        assert not value(sim, 'use_sim_time')
+    finally:
+        for node in nodes:
+            node.destroy_node()
+        context.try_shutdown()
+
+
 @pytest.mark.multiprocess
 def test_composed_graph_runs_the_lockstep_to_the_end_with_the_planner_in_the_other_process(
     ros_context_on_fresh_domain,

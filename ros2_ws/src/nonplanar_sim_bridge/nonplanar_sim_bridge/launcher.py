@@ -19,7 +19,9 @@ SIGINT, bounded teardown, stack dump on SIGUSR1). ``--executor single`` (the def
 SingleThreadedExecutor, ``--executor events`` rclpy's EventsExecutor (experimental in Jazzy;
 callbacks dispatched from C++, a fraction of the SingleThreadedExecutor's Python cost per
 message); :data:`COMPOSED_GROUPS` says which container uses which. The single-node executables
-(``ros2 run ... sim_node``) keep the SingleThreadedExecutor.
+(``ros2 run ... sim_node``) keep the SingleThreadedExecutor. Parameters come, the last one winning,
+from the shipped files, the graph's values (:func:`overrides_file_args`) and the container's own
+``--ros-args`` (:func:`container_init_args`), as with ``ros2 run``.
 
 This is deliberately not a re-implementation of ros2 launch: no substitutions or events,
 just the graph of this project.
@@ -35,6 +37,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -117,18 +120,40 @@ def params_file_args(specs: Sequence[NodeSpec]) -> list[str]:
     return args
 
 
-def create_node(spec: NodeSpec, namespace: str, context=None):
+def _spec_parameters(spec: NodeSpec) -> dict:
+    """The values ``spec`` sets on top of its shipped file (its overrides, and sim time)."""
+    return {**spec.parameters, **({'use_sim_time': True} if spec.use_sim_time else {})}
+
+
+def overrides_file_args(specs: Sequence[NodeSpec], directory) -> list[str]:
+    """``--params-file`` of a file, written in ``directory``, with the values every spec sets, keyed by node.
+
+    rcl applies parameter files and ``-p`` rules in the order given, the last one winning: placed after the
+    shipped files (:func:`params_file_args`) and before the user's ``--ros-args``, the graph's values beat the
+    shipped defaults and the command line beats both, as with ``ros2 run``. rcl reads the file at init.
+    """
+    import yaml
+
+    path = os.path.join(os.fspath(directory), 'graph_overrides.yaml')
+    content = {f'/**/{spec.name}': {'ros__parameters': _spec_parameters(spec)} for spec in specs}
+    with open(path, 'w', encoding='utf-8') as f:
+        yaml.safe_dump(content, f)
+    return ['--params-file', path]
+
+
+def create_node(spec: NodeSpec, namespace: str, context=None, overrides_in_arguments: bool = False):
     """The node of ``spec`` (its class, overrides, sim time) in ``context``; a managed node is also activated.
 
-    The shipped parameter file must be among the context's arguments (:func:`params_file_args`).
+    The shipped parameter file must be among the context's arguments (:func:`params_file_args`). With
+    ``overrides_in_arguments`` the spec's values are there too (:func:`overrides_file_args`), so that the
+    command line can override them; otherwise they are passed to the node, and win over the arguments.
     """
     from rclpy.parameter import Parameter
 
     module, cls = spec.factory.split(':')
     factory = getattr(importlib.import_module(module), cls)
-    overrides = [Parameter(k, value=v) for k, v in spec.parameters.items()]
-    if spec.use_sim_time:
-        overrides.append(Parameter('use_sim_time', value=True))
+    values = {} if overrides_in_arguments else _spec_parameters(spec)
+    overrides = [Parameter(k, value=v) for k, v in values.items()]
     node = factory(context=context, namespace=namespace, parameter_overrides=overrides)
     if spec.managed:
         node.trigger_configure()
@@ -196,10 +221,7 @@ def start_processes(specs: Sequence[NodeSpec], namespace: str = '/ego', env=None
             stop_processes(procs)
             raise FileNotFoundError(f'{spec.executable} not on PATH: source ros2_ws/install/setup.bash')
         cmd = [exe, '--ros-args', '-r', f'__ns:={namespace}', '--params-file', _share_config(spec)]
-        params = dict(spec.parameters)
-        if spec.use_sim_time:
-            params['use_sim_time'] = True
-        for k, v in params.items():
+        for k, v in _spec_parameters(spec).items():
             cmd += ['-p', f'{k}:={ros_arg_value(v)}']
         procs.append(subprocess.Popen(cmd, env=env))
     return procs
@@ -317,8 +339,18 @@ def container_main(argv: Sequence[str] | None = None) -> int:
         parser.error(f'nodes must be distinct names of the graph {sorted(specs)}; got {args.nodes}')
     chosen = [specs[n] for n in args.nodes]
     use_localhost_dds()
-    factories = [lambda spec=spec: create_node(spec, args.namespace) for spec in chosen]
-    return run_nodes(factories, [*argv, *params_file_args(chosen)], executor=args.executor)
+    with tempfile.TemporaryDirectory(prefix='graph_container_') as tmp:
+        factories = [
+            lambda spec=spec: create_node(spec, args.namespace, overrides_in_arguments=True) for spec in chosen
+        ]
+        return run_nodes(factories, container_init_args(chosen, argv, tmp), executor=args.executor)
+
+
+def container_init_args(chosen: Sequence[NodeSpec], argv: Sequence[str], directory) -> list[str]:
+    """rclpy.init's arguments for a ``graph_container`` of ``chosen``: the shipped files, the graph's values
+    (written in ``directory``), then the command line ``argv`` (program name first), whose ``--ros-args`` win."""
+    head = [*params_file_args(chosen), *overrides_file_args(chosen, directory), '--']
+    return [argv[0], *head, *argv[1:]]
 
 
 def _supervise(procs: list[subprocess.Popen]) -> int:
