@@ -2,8 +2,9 @@
 
 Both layouts run the same five nodes on a domain of their own (loopback only), from a fresh shell with the
 overlay sourced: sim_node in lockstep for ``--seconds`` of sim time (``exit_on_done``), driver_node,
-road_map_node, safety_node and ebd_node on sim time. They run one after the other in the same invocation, so
-their ratio is measured on the same machine state:
+road_map_node, safety_node and ebd_node on sim time. They run one after the other in the same invocation,
+``--repeat`` rounds (default 3) with the layouts alternating, and each layout reports its median run, so
+their ratio is measured on the same machine state and one slow minute does not decide it:
 
 * ``processes``: one process per node (the installed executables), the baseline;
 * ``composed``: two ``graph_container`` processes, as ``nonplanar-launch --compose`` starts them: the lockstep
@@ -244,8 +245,22 @@ def run_layout(layout: str, args, out_dir: Path) -> dict | None:
         'diagnostics_above_ok': health.get('diagnostics_above_ok'),
         'diagnostics_examples': health.get('diagnostics_examples'),
         'first_braking_correction_s': health.get('first_braking_correction_s'),
+        # the graph did its job: the planner kept its rate to the end and nothing lost control
+        'healthy': _planner_kept_rate(health, have_safety, sim_s) and not events,
         'meets_target': rtf >= TARGET and _planner_kept_rate(health, have_safety, sim_s) and not events,
     }
+
+
+def median_run(layout_runs: list[dict]) -> dict:
+    """The run with the median real-time factor (the lower middle one of an even count), with every run's factor
+    and health. The layout meets the target if that median does and no run lost control or the planner's rate."""
+    ordered = sorted(layout_runs, key=lambda r: r['real_time_factor'])
+    median = dict(ordered[(len(ordered) - 1) // 2])
+    healthy = [r['healthy'] for r in layout_runs]
+    median['runs_real_time_factor'] = [r['real_time_factor'] for r in layout_runs]
+    median['all_runs_healthy'] = all(healthy)
+    median['meets_target'] = median['real_time_factor'] >= TARGET and all(healthy)
+    return median
 
 
 def main(argv=None) -> int:
@@ -277,6 +292,12 @@ def main(argv=None) -> int:
     )
     parser.add_argument('--out', default=str(ROOT / 'out' / 'bench' / 'graph.json'))
     parser.add_argument(
+        '--repeat',
+        type=int,
+        default=3,
+        help='runs per layout, the layouts alternating; each layout reports its median run (the machine is noisy)',
+    )
+    parser.add_argument(
         '--nice',
         nargs='*',
         default=[],
@@ -290,23 +311,31 @@ def main(argv=None) -> int:
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     layouts = ('processes', 'composed') if args.layout == 'both' else (args.layout,)
-    results = {}
-    for layout in layouts:
-        result = run_layout(layout, args, out.parent)
-        if result is None:
-            return 1
-        results[layout] = result
-        r = result
-        gap = r['safety_correction_max_gap_s']
+    runs: dict[str, list[dict]] = {layout: [] for layout in layouts}
+    for round_ in range(1, max(1, args.repeat) + 1):
+        for layout in layouts:
+            r = run_layout(layout, args, out.parent)
+            if r is None:
+                return 1
+            runs[layout].append(r)
+            gap = r['safety_correction_max_gap_s']
+            print(
+                f'[{layout} {round_}] safety corrections: {r["safety_corrections"]}, largest gap '
+                f'{gap if gap is None else round(gap, 3)} s of sim time; diagnostics above OK: '
+                f'{r["diagnostics_above_ok"]}'
+            )
+            print(
+                f'[{layout} {round_}] graph lockstep in {len(r["processes"])} processes ({", ".join(r["processes"])}):'
+                f' {r["sim_seconds"]:.1f} s sim in {r["wall_seconds"]:.2f} s wall = {r["real_time_factor"]:.2f}x '
+                f'real time, {r["lockstep_timeouts"]} lockstep timeouts, CPU '
+                f'{sum(r["cpu_seconds_per_process"].values()):.1f} s on {os.cpu_count()} cores'
+            )
+    results = {layout: median_run(layout_runs) for layout, layout_runs in runs.items()}
+    for layout, r in results.items():
         print(
-            f'[{layout}] safety corrections: {r["safety_corrections"]}, largest gap '
-            f'{gap if gap is None else round(gap, 3)} s of sim time; diagnostics above OK: {r["diagnostics_above_ok"]}'
-        )
-        print(
-            f'[{layout}] graph lockstep in {len(r["processes"])} processes ({", ".join(r["processes"])}): '
-            f'{r["sim_seconds"]:.1f} s sim in {r["wall_seconds"]:.2f} s wall = {r["real_time_factor"]:.2f}x real '
-            f'time, {r["lockstep_timeouts"]} lockstep timeouts, CPU {sum(r["cpu_seconds_per_process"].values()):.1f} s '
-            f'on {os.cpu_count()} cores; target {TARGET:g}x -> {"OK" if r["meets_target"] else "MISSED"}'
+            f'[{layout}] median of {len(runs[layout])} runs: {r["real_time_factor"]:.2f}x real time (runs '
+            f'{", ".join(f"{x:.2f}" for x in r["runs_real_time_factor"])}x; all healthy: {r["all_runs_healthy"]}); '
+            f'target {TARGET:g}x -> {"OK" if r["meets_target"] else "MISSED"}'
         )
     summary = {
         'benchmark': 'graph_lockstep',

@@ -38,3 +38,16 @@ def test_wait_for_line_sees_a_line_written_later_and_gives_up_after_its_deadline
         writer.wait(5)
     assert not bench_graph._wait_for_line(log, 'never written', 0.2)
     assert 'starting anyway' in capsys.readouterr().out
+
+
+def test_median_run_reports_the_middle_run_and_meets_the_target_only_if_every_run_was_healthy():
+    def run(rtf, healthy=True):
+        return {'real_time_factor': rtf, 'healthy': healthy, 'wall_seconds': 10.0 / rtf}
+
+    m = bench_graph.median_run([run(2.6), run(1.8), run(2.2)])
+    assert m['real_time_factor'] == 2.2 and m['wall_seconds'] == 10.0 / 2.2  # that run's own record
+    assert m['runs_real_time_factor'] == [2.6, 1.8, 2.2] and m['meets_target'] and m['all_runs_healthy']
+    assert bench_graph.median_run([run(2.6), run(1.9)])['real_time_factor'] == 1.9  # even count: the lower one
+    assert not bench_graph.median_run([run(1.8), run(1.9), run(1.95)])['meets_target']  # median under 2x
+    unhealthy = bench_graph.median_run([run(2.6), run(2.5, healthy=False), run(2.4)])
+    assert unhealthy['real_time_factor'] == 2.5 and not unhealthy['meets_target']  # one run lost the planner's rate
