@@ -233,6 +233,28 @@ def test_planner_is_waited_for_each_planner_period_once_it_has_answered(make_har
     assert h.node.lockstep_timeouts == 0 and h.node.planner_dropouts == 0
 
 
+def test_an_invalid_correction_neither_joins_nor_releases_the_lockstep(make_harness):
+    h = make_harness(lockstep_correction_period=0.05, lockstep_correction_latency=0.0)
+    correct = _with_planner(h)
+    bad = BrakeCorrection(0, 0.0, 0.0, 0.0).to_msg()
+    bad.effort[0] = float('nan')
+    h.pubs['brake_correction'].publish(bad)
+    assert spin_until(h.executor, lambda: h.node.inputs['brake_correction'].rejected == 1, 5.0)
+    st = h.wait_status('sim_node: inputs', lambda st: 'invalid message rejected' in st.message)
+    assert st is not None and st.level == 1 and 'safety/brake_correction' in st.message, st
+    assert not h.node.planner_in_lockstep  # a rejected message is no answer
+    correct(0)
+    assert spin_until(h.executor, lambda: h.node.planner_in_lockstep, 5.0)
+    _answer_until(h, 5 * PERIOD_NS)
+    bad = BrakeCorrection(5 * PERIOD_NS, 0.0, 0.0, 0.0).to_msg()
+    bad.name = bad.name[:2]  # wrong size
+    h.pubs['brake_correction'].publish(bad)
+    assert spin_until(h.executor, lambda: h.node.inputs['brake_correction'].rejected == 2, 5.0)
+    assert _held_at(h, 5, 0.2), 'an invalid correction released the period'
+    correct(5 * PERIOD_NS)
+    assert spin_until(h.executor, lambda: h.got['odom'][-1].stamp_ns == 6 * PERIOD_NS, 5.0)
+
+
 def test_a_planner_that_stops_answering_costs_one_timeout_and_rejoins_with_its_next_correction(make_harness):
     h = make_harness(lockstep_correction_period=0.05, lockstep_correction_latency=0.01, lockstep_timeout=0.2)
     correct = _with_planner(h)
