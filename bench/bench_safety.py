@@ -10,9 +10,9 @@ Scenario: the off-camber U-turn approach, v0 = 20 m/s, the vehicle at s0 = 0, 1,
   full cycle = stages + coefficients + parameter update + ``prob.solve``; solver only =
   ``prob.solver_stats.solve_time``.
 
-Both run in the same process, interleaved per N. Writes ``out/bench/safety.json`` (per N:
-median / p99 in ms, ratio CVXPY / ours, plus a least-squares linear fit of the full-cycle
-median against N) and prints a table. Runs in well under two minutes.
+Both run in the same process, every size and both formulations interleaved round by round. Writes
+``out/bench/safety.json`` (per N: median / p99 in ms, ratio CVXPY / ours, plus a least-squares
+linear fit of the full-cycle median against N) and prints a table. Runs in well under a minute.
 
     python bench/bench_safety.py [--cycles C] [--cvxpy-cycles K] [--out PATH]
 """
@@ -113,73 +113,92 @@ class CvxpyPlanner:
         return np.sqrt(np.maximum(self.qs.value * 100.0, 0.0)), self.prob.solver_stats.solve_time
 
 
+WARM_ROUNDS = 3  #: rounds discarded at the start (the first CVXPY solves include its canonicalisation)
+
+
 def run(cycles: int = 200, cvxpy_cycles: int = 40) -> dict:
+    """Every size and both formulations interleaved: each round runs, for each N in turn, ``cycles //
+    cvxpy_cycles`` of our cycles and one CVXPY cycle, so that a slow minute of the machine falls on all of
+    them alike (sizes run one after the other made the linear fit and the ratios depend on when each ran)."""
     vehicle = VehicleParams()
     road = load_road('uturn')
     settings = PlannerSettings()
-    results = {}
+    per_round = max(1, cycles // max(1, cvxpy_cycles))
+    runs = {}
     for n in SIZES:
         config = StageConfig(horizon=HORIZON, n_stages=n)
-        planner = BrakingPlanner(vehicle, config, settings)
-        full, full_cpu, solve, iters, parts = [], [], [], [], []
-        statuses = set()
-        for k in range(cycles + 10):
-            s0 = float(k % 40)
-            c0 = time.process_time()
-            t0 = time.perf_counter()
-            r = planner.plan(road, s0, 0.0, 0.0, V0, 0.0)
-            t1 = time.perf_counter()
-            c1 = time.process_time()
-            if k >= 10:
-                full.append(t1 - t0)
-                full_cpu.append(c1 - c0)
-                solve.append(r.timings.solve)
-                iters.append(r.iterations)
-                parts.append((r.timings.stages, r.timings.coefficients, r.timings.assembly))
-                statuses.add(r.status.value)
         t_build = time.perf_counter()
         ref = CvxpyPlanner(vehicle, n, settings)
-        build_cvx = time.perf_counter() - t_build
-        cfull, cfull_cpu, csolve, csame, max_dv = [], [], [], [], 0.0
-        for k in range(cvxpy_cycles + 3):
-            s0 = float(k % 40)
+        runs[n] = {
+            'config': config,
+            'planner': BrakingPlanner(vehicle, config, settings),
+            'ref': ref,
+            'build_cvx': time.perf_counter() - t_build,
+            **{key: [] for key in ('full', 'full_cpu', 'solve', 'iters', 'parts', 'cfull', 'cfull_cpu')},
+            **{key: [] for key in ('csolve', 'csame')},
+            'statuses': set(),
+            'max_dv': 0.0,
+        }
+    for rnd in range(cvxpy_cycles + WARM_ROUNDS):
+        keep = rnd >= WARM_ROUNDS
+        for n in SIZES:
+            st = runs[n]
+            planner, config, ref = st['planner'], st['config'], st['ref']
+            for j in range(per_round):
+                s0 = float((rnd * per_round + j) % 40)
+                c0 = time.process_time()
+                t0 = time.perf_counter()
+                r = planner.plan(road, s0, 0.0, 0.0, V0, 0.0)
+                t1 = time.perf_counter()
+                c1 = time.process_time()
+                if keep:
+                    st['full'].append(t1 - t0)
+                    st['full_cpu'].append(c1 - c0)
+                    st['solve'].append(r.timings.solve)
+                    st['iters'].append(r.iterations)
+                    st['parts'].append((r.timings.stages, r.timings.coefficients, r.timings.assembly))
+                    st['statuses'].add(r.status.value)
+            s0 = float(rnd % 40)
             c0 = time.process_time()
             t0 = time.perf_counter()
             stages = build_stages(road, s0, 0.0, 0.0, config)
             coeffs = stage_coefficients(road, vehicle, stages.s, stages.y)
             l = path_length(stages.s, coeffs.rates[:, 0])
-            v_ref, st = ref.solve(coeffs, l, V0, 0.0)
+            v_ref, solve_s = ref.solve(coeffs, l, V0, 0.0)
             t1 = time.perf_counter()
             c1 = time.process_time()
             # Same problem with our Clarabel settings (no equilibration / iterative refinement), solve only.
-            _, st_same = ref.solve(coeffs, l, V0, 0.0, equilibrate_enable=False, iterative_refinement_enable=False)
-            if k >= 3:  # the first solves include CVXPY's canonicalisation
-                cfull.append(t1 - t0)
-                cfull_cpu.append(c1 - c0)
-                csolve.append(st)
-                csame.append(st_same)
+            _, same_s = ref.solve(coeffs, l, V0, 0.0, equilibrate_enable=False, iterative_refinement_enable=False)
+            if keep:
+                st['cfull'].append(t1 - t0)
+                st['cfull_cpu'].append(c1 - c0)
+                st['csolve'].append(solve_s)
+                st['csame'].append(same_s)
                 ours = planner.plan(road, s0, 0.0, 0.0, V0, 0.0)
                 if ours.status is PlanStatus.OPTIMAL:
-                    max_dv = max(max_dv, float(np.max(np.abs(ours.v - v_ref))))
-        parts_a = np.median(np.asarray(parts), axis=0) * 1e3
+                    st['max_dv'] = max(st['max_dv'], float(np.max(np.abs(ours.v - v_ref))))
+    results = {}
+    for n in SIZES:
+        st = runs[n]
+        parts_a = np.median(np.asarray(st['parts']), axis=0) * 1e3
         entry = {
-            'ours_full': _stats(full),
-            'ours_full_cpu': _stats(full_cpu),
-            'ours_solve': _stats(solve),
+            'ours_full': _stats(st['full']),
+            'ours_full_cpu': _stats(st['full_cpu']),
+            'ours_solve': _stats(st['solve']),
             'ours_parts_median_ms': {
                 'stages': float(parts_a[0]),
                 'coefficients': float(parts_a[1]),
                 'assembly': float(parts_a[2]),
             },
-            'ours_build_ms': planner.build_time * 1e3,
-            'ours_iterations_median': float(np.median(iters)),
-            'ours_statuses': sorted(statuses),
-            'cvxpy_full': _stats(cfull),
-            'cvxpy_full_cpu': _stats(cfull_cpu),
-            'cvxpy_solve': _stats(csolve),
-            'cvxpy_solve_same_settings': _stats(csame),
-            'cvxpy_build_ms': build_cvx * 1e3,
-            'max_speed_difference_m_s': max_dv,
+            'ours_build_ms': st['planner'].build_time * 1e3,
+            'ours_iterations_median': float(np.median(st['iters'])),
+            'ours_statuses': sorted(st['statuses']),
+            'cvxpy_full': _stats(st['cfull']),
+            'cvxpy_full_cpu': _stats(st['cfull_cpu']),
+            'cvxpy_solve': _stats(st['csolve']),
+            'cvxpy_solve_same_settings': _stats(st['csame']),
+            'cvxpy_build_ms': st['build_cvx'] * 1e3,
+            'max_speed_difference_m_s': st['max_dv'],
         }
         entry['ratio_full_cvxpy_over_ours'] = entry['cvxpy_full']['median_ms'] / entry['ours_full']['median_ms']
         entry['ratio_solve_cvxpy_over_ours'] = entry['cvxpy_solve']['median_ms'] / entry['ours_solve']['median_ms']
