@@ -80,6 +80,23 @@ def test_demo_graph_puts_the_planner_in_the_lockstep_at_its_own_rate():
     assert 'lockstep_correction_period' not in demo_graph(safety=False)[0].parameters
 
 
+def test_demo_graph_input_delays_are_those_after_which_the_lockstep_guarantees_the_inputs():
+    import yaml
+
+    from nonplanar_sim_bridge.graph import OUTPUT_PERIOD, PLANNER_LATENCY
+
+    sim_yaml = yaml.safe_load((SRC / 'nonplanar_sim_bridge/config/sim_node.yaml').read_text())
+    assert next(iter(sim_yaml.values()))['ros__parameters']['publish_rate_hz'] == pytest.approx(1.0 / OUTPUT_PERIOD)
+    specs = {s.name: s for s in demo_graph()}
+    assert specs['sim_node'].parameters['lockstep_correction_latency'] == PLANNER_LATENCY
+    ebd = specs['ebd_node'].parameters
+    # the simulator waits for the pedal of t before it advances, for the correction of t_k before t_k + latency
+    assert ebd['pedal_delay'] == OUTPUT_PERIOD and ebd['correction_delay'] == PLANNER_LATENCY + OUTPUT_PERIOD
+    safety = specs['safety_node'].parameters
+    assert safety['pedal_delay'] == OUTPUT_PERIOD and safety['patch_delay'] == OUTPUT_PERIOD
+    assert demo_graph(safety=False)[2].parameters['correction_delay'] == 0.0  # no planner: nothing to wait for
+
+
 def test_composed_layout_hosts_every_node_of_the_graph_once_in_an_installed_container():
     from nonplanar_sim_bridge.launcher import COMPOSED_GROUPS
 

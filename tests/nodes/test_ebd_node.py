@@ -123,3 +123,42 @@ def test_invalid_parameters_are_refused(harness):
         result = node.set_parameters([Parameter(name, value=value)])[0]
         assert not result.successful and result.reason, name
     assert node.params.config is before
+
+
+def test_input_delays_take_the_pedal_and_the_correction_stamped_that_long_before_the_imu_sample(harness):
+    """pedal_delay 10 ms, correction_delay 20 ms: the command for the IMU sample t brakes with B(t - 10 ms) +
+    correction(t - 20 ms), whatever has arrived since; with no sample that old yet, without it (WARN)."""
+    node = harness.node
+
+    def pedal_at(t):
+        return -1000.0 - 1e-5 * (t % 10**9)  # a distinct force for every stamp [N]
+
+    def correction_at(t):
+        return -2000.0 - 2e-5 * (t % 10**9)
+
+    def feed(t):
+        h = harness
+        h.publish('brake_pedal', BrakePedal(t, force=pedal_at(t)))
+        h.publish('brake_correction', BrakeCorrection(t, correction_at(t), 0.0, 0.0))
+        h.publish('odom', OdometryState(t, (0, 0, 0), (0, 0, 0, 1), (15.0, 0, 0), (0, 0, 0)))
+        h.publish('imu', ImuSample(t, (0.0, 0.0, 0.0), (0.0, 0.0, G)))
+
+    r = node.cfg.ebd.rolling_radius
+    harness.advance(0.05, each_step=feed)  # delays 0: the latest samples, those of t itself
+    cmd = harness.received['wheel_brake_command'][-1]
+    assert cmd.torque.sum() / r == pytest.approx(-(pedal_at(cmd.stamp_ns) + correction_at(cmd.stamp_ns)), abs=1.0)
+    results = node.set_parameters([Parameter('pedal_delay', value=0.01), Parameter('correction_delay', value=0.02)])
+    assert all(res.successful for res in results)
+    harness.advance(0.1, each_step=feed)
+    for cmd in harness.received['wheel_brake_command'][-5:]:
+        t = cmd.stamp_ns
+        expected = -(pedal_at(t - 10_000_000) + correction_at(t - 20_000_000))
+        assert cmd.torque.sum() / r == pytest.approx(expected, abs=1.0)  # a step off would be 100-200 N
+    assert harness.last_status('ebd_node: allocation').level == 0
+    # a pedal stream that starts late: nothing stamped 10 ms before the first sample -> B = 0, WARN, no crash
+    assert node.inputs['pedal'].pick(harness.t_ns, 10_000_000, harness.t_ns - 10**9) == (
+        None,
+        f'brake_pedal: no valid message stamped at or before {(harness.t_ns - 10**9 - 10_000_000) * 1e-9:.3f} s yet',
+    )
+    result = node.set_parameters([Parameter('pedal_delay', value=-0.01)])[0]
+    assert not result.successful  # out of the descriptor's range

@@ -93,6 +93,27 @@ def test_patches_follow_a_moving_odometry_source(node_and_executor):
         assert p.frame_id == 'map'
 
 
+def test_patches_lie_on_the_road_grid_so_the_surface_does_not_depend_on_where_they_were_cut():
+    from nonplanar_safety.nodes.road_map_node import patch_start
+    from nonplanar_safety.road import PatchSurface, sample_patch
+
+    road, ds, lookbehind = load_road('uturn'), 1.0, 10.0
+    assert patch_start(road, 40.37 - lookbehind, ds) == road.s_min + 30.0
+    assert patch_start(road, -5.0, ds) == road.s_min  # clipped to the road
+    assert patch_start(road, road.s_max + 10.0, ds) <= road.s_max - 2 * ds
+    surfaces = []
+    for s_vehicle in (40.37, 40.81, 41.2):  # the odometry a patch was cut from, one or two 10 ms steps apart
+        start = patch_start(road, s_vehicle - lookbehind, ds)
+        assert s_vehicle - lookbehind - ds < start <= s_vehicle - lookbehind
+        surfaces.append(PatchSurface(sample_patch(road, start, 160.0 + ds, ds, 6.0, 0.5)))
+    s_q, y_q = np.meshgrid(np.linspace(33.0, 170.0, 275), np.linspace(-5.0, 5.0, 7), indexing='ij')
+    ref = surfaces[0].partials(s_q, y_q)
+    for other in surfaces[1:]:  # bit-identical where they overlap (a grid step away from the patch's first station)
+        q = other.partials(s_q, y_q)
+        for field in ('x', 'xs', 'xy', 'xss', 'xsy', 'xyy'):
+            np.testing.assert_array_equal(getattr(q, field), getattr(ref, field), err_msg=field)
+
+
 def test_invalid_parameter_is_refused_and_previous_config_kept(node_and_executor):
     node, _, _ = node_and_executor
     before = node.params.config

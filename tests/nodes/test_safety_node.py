@@ -234,3 +234,45 @@ def test_invalid_parameters_are_refused_and_previous_config_kept(harness):
     assert node.params.config is before
     assert node.set_parameters([Parameter('mu', value=0.8)])[0].successful
     assert node.cfg.vehicle.mu == 0.8
+
+
+def test_input_delays_plan_with_the_pedal_and_the_patch_stamped_that_long_before_the_cycle(harness):
+    """pedal_delay and patch_delay 10 ms (what demo_graph sets): the cycle at t plans with B(t - 10 ms) and the
+    latest patch stamped <= t - 10 ms, even when the pedal and a patch of t itself are already in."""
+    from rclpy.parameter import Parameter
+
+    node = harness.node
+    results = node.set_parameters(
+        [
+            Parameter('pedal_delay', value=0.01),
+            Parameter('patch_delay', value=0.01),
+            Parameter('sample_window', value=0.0),
+        ]
+    )
+    assert all(r.successful for r in results), results
+
+    def pedal_at(t):
+        return -100.0 - 1e-6 * (t % 10**9)  # a distinct force for every stamp [N]
+
+    def feed(t):
+        harness.feed(t, with_pedal=False)  # odometry, IMU, and a patch stamped t every 0.2 s
+        harness.publish('brake_pedal', BrakePedal(t, force=pedal_at(t)))
+
+    NodeHarness.advance(harness, 0.3, each_step=feed)
+    harness.diags.clear()
+    NodeHarness.advance(harness, 0.6, each_step=feed)
+    cycles = [
+        (report.stamp_ns, st)
+        for report in harness.diags
+        for st in report.statuses
+        if st.name == 'safety_node: planner' and 'patch_stamp_ns' in dict(st.values)
+    ]
+    assert len(cycles) >= 10
+    patch_period = 20 * 10_000_000  # the harness's patches: every 20th 10 ms step
+    for t, st in cycles:
+        assert float(st.value('b_nominal_N')) == pedal_at(t - 10_000_000), (t, st.value('b_nominal_N'))
+        patch = int(st.value('patch_stamp_ns'))
+        assert t - patch_period - 10_000_000 < patch <= t - 10_000_000, (t, patch)
+        if (t - 1_000_000_000) % patch_period == 0:  # a patch stamped t went out with this step: the previous one
+            assert patch == t - patch_period, (t, patch)
+    assert any((t - 1_000_000_000) % patch_period == 0 for t, _ in cycles)

@@ -7,6 +7,8 @@
     yaw_moment_target: 0.0                 # [N m]
     correction_timeout: 0.2                # [s]
     pedal_timeout: 0.5                     # [s]
+    pedal_delay: 0.0                       # [s] use the pedal stamped <= t - this for the IMU sample t (0: latest)
+    correction_delay: 0.0                  # [s] the same for the safety correction (demo_graph: lockstep delays)
     odom_timeout: 0.2                      # [s]
     imu_timeout: 0.05                      # [s] static-load watchdog
     imu_max_accel: 100.0                   # [m/s^2] larger |a| samples are implausible: dropped

@@ -13,4 +13,6 @@
     imu_timeout: 0.2
     pedal_timeout: 0.5
     patch_timeout: 1.0
+    pedal_delay: 0.0     # [s] plan with the pedal stamped <= t - this (0: latest; demo_graph: 0.01)
+    patch_delay: 0.0     # [s] the same for the road patch
     solver_time_limit: 0.05

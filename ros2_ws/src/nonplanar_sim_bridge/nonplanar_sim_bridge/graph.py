@@ -10,10 +10,14 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 from typing import Any
 
-__all__ = ['NodeSpec', 'demo_graph', 'GRAPH_NODES', 'PLANNER_RATE_HZ']
+__all__ = ['NodeSpec', 'demo_graph', 'GRAPH_NODES', 'OUTPUT_PERIOD', 'PLANNER_LATENCY', 'PLANNER_RATE_HZ']
 
 #: The safety planner's rate in the demo graph [Hz of sim time] (the shipped safety_node.yaml's rate_hz).
 PLANNER_RATE_HZ = 20.0
+#: The simulator's output period = the lockstep period [s] (the shipped sim_node.yaml's 1 / publish_rate_hz).
+OUTPUT_PERIOD = 0.01
+#: Sim time the planner's correction may take after its tick (sim_node lockstep_correction_latency) [s].
+PLANNER_LATENCY = 0.01
 
 
 @dataclass(frozen=True)
@@ -84,8 +88,11 @@ def demo_graph(
     All nodes get the same road. The simulator waits each period for the driver's steering and the
     EBD's brake command, and with the safety planner at each of the planner's periods for its correction
     (``lockstep_correction_period`` = 1 / the planner's ``rate_hz``), so no controller falls behind sim time
-    and the graph runs faster than real time. ``overrides`` maps node names (``sim_node``,
-    ``road_map_node``, ...) to extra parameter values.
+    and the graph runs faster than real time. The EBD takes the pedal and the correction with the delays
+    after which the lockstep guarantees them (one output period; the planner's latency plus one), the
+    planner its pedal and road patch one output period late, so the run does not depend on the order in
+    which messages arrive. ``overrides`` maps node names
+    (``sim_node``, ``road_map_node``, ...) to extra parameter values.
     """
     extra = overrides or {}
     same_road = {'road': road, 'road_params': road_params}
@@ -98,14 +105,20 @@ def demo_graph(
             lockstep_wait_for_brake=True,
         ),
         GRAPH_NODES['driver'].with_parameters(**same_road, **(driver or {})),
-        GRAPH_NODES['ebd'],
+        GRAPH_NODES['ebd'].with_parameters(
+            pedal_delay=OUTPUT_PERIOD, correction_delay=(PLANNER_LATENCY + OUTPUT_PERIOD) if safety else 0.0
+        ),
     ]
     if safety:
         rate_hz = float(extra.get('safety_node', {}).get('rate_hz', PLANNER_RATE_HZ))
-        nodes[0] = nodes[0].with_parameters(lockstep_correction_period=1.0 / rate_hz)
+        nodes[0] = nodes[0].with_parameters(
+            lockstep_correction_period=1.0 / rate_hz, lockstep_correction_latency=PLANNER_LATENCY
+        )
         nodes += [
             GRAPH_NODES['road_map'].with_parameters(**same_road),
-            GRAPH_NODES['safety'].with_parameters(road_model=road_model, rate_hz=rate_hz),
+            GRAPH_NODES['safety'].with_parameters(
+                road_model=road_model, rate_hz=rate_hz, pedal_delay=OUTPUT_PERIOD, patch_delay=OUTPUT_PERIOD
+            ),
         ]
     # every other node subscribes odom and /clock: the first step waits until all of them are matched, so
     # that none misses t = 0 when they run in other processes

@@ -18,6 +18,13 @@ Safe behaviour with stale or invalid inputs (README, "Faults and behaviour"):
 * odometry missing or stale: speed taken as 0 (no aero correction of the estimate), WARN;
 * IMU time going backwards, a duplicate stamp or a gap > ``ebd.max_sample_gap``: the gyro-derivative
   filter restarts (that sample's loads without the angular-acceleration term), WARN diagnostic.
+
+Input delays (``pedal_delay``, ``correction_delay``, default 0: the latest sample): the IMU sample stamped t
+takes the latest pedal stamped <= t - pedal_delay and the latest correction stamped <= t - correction_delay.
+In the lockstep graph (demo_graph) these are the delays after which the simulator guarantees that the
+sample is in (pedal: one output period; correction: one output period after the planner's allowed
+latency), so the command no longer depends on the order in which the driver's, the planner's and the
+simulator's messages arrive, and a run repeats exactly across processes.
 """
 
 from __future__ import annotations
@@ -58,6 +65,16 @@ NODE_PARAMS = (
     ParamSpec('yaw_moment_target', 0.0, 'Target yaw moment from the brakes [N m] (0: straight-line balance)'),
     ParamSpec('correction_timeout', 0.2, 'Safety correction older than this is stale [s]', lo=0.001, hi=60.0),
     ParamSpec('pedal_timeout', 0.5, 'Brake pedal older than this is stale [s]', lo=0.001, hi=60.0),
+    ParamSpec(
+        'pedal_delay', 0.0, 'Use the latest pedal stamped at least this long before the IMU sample [s]', lo=0.0, hi=1.0
+    ),
+    ParamSpec(
+        'correction_delay',
+        0.0,
+        'Use the latest safety correction stamped at least this long before the IMU sample [s]',
+        lo=0.0,
+        hi=1.0,
+    ),
     ParamSpec('odom_timeout', 0.2, 'Odometry older than this is stale [s]', lo=0.001, hi=60.0),
     ParamSpec('imu_timeout', 0.05, 'IMU older than this triggers the static-load watchdog [s]', lo=0.001, hi=60.0),
     ParamSpec(
@@ -70,6 +87,8 @@ NODE_PARAMS = (
 #: Every sample's diagnostic names the inputs it used; the loads, torques and solver figures are added on
 #: every FULL_DIAGNOSTICS_EVERY-th sample and on every sample that is not OK.
 FULL_DIAGNOSTICS_EVERY = 10
+#: samples kept of the pedal and of the correction for their delays
+HISTORY = 128
 
 
 def _ebd_specs() -> tuple[ParamSpec, ...]:
@@ -90,6 +109,7 @@ class EbdNodeConfig:
     yaw_moment_target: float
     timeouts: dict
     imu_limits: tuple[float, float]
+    delays_ns: dict
 
 
 def build_config(v: dict) -> EbdNodeConfig:
@@ -101,6 +121,7 @@ def build_config(v: dict) -> EbdNodeConfig:
         yaw_moment_target=v['yaw_moment_target'],
         timeouts={k: v[f'{k}_timeout'] for k in ('correction', 'pedal', 'odom', 'imu')},
         imu_limits=(v['imu_max_accel'], v['imu_max_rate']),
+        delays_ns={k: round(v[f'{k}_delay'] * 1e9) for k in ('correction', 'pedal')},
     )
 
 
@@ -137,9 +158,12 @@ class EbdNode(LeanEventsMixin, Node):
         self.cfg = cfg
         self.ebd = ElectronicBrakeforceDistribution(cfg.vehicle, cfg.ebd)
         old = getattr(self, 'inputs', {})
+        # a delayed input is picked from its last samples (20 Hz correction, 100 Hz pedal: > 1 s of either)
         self.inputs = {
-            'correction': InputMonitor('safety_correction', BrakeCorrection.from_msg, cfg.timeouts['correction']),
-            'pedal': InputMonitor('brake_pedal', BrakePedal.from_msg, cfg.timeouts['pedal']),
+            'correction': InputMonitor(
+                'safety_correction', BrakeCorrection.from_msg, cfg.timeouts['correction'], keep=HISTORY
+            ),
+            'pedal': InputMonitor('brake_pedal', BrakePedal.from_msg, cfg.timeouts['pedal'], keep=HISTORY),
             'odom': InputMonitor('odom', OdometryState.from_msg, cfg.timeouts['odom']),
             'imu': InputMonitor(
                 'imu', lambda m: plausible_imu(ImuSample.from_msg(m), *cfg.imu_limits), cfg.timeouts['imu']
@@ -147,23 +171,26 @@ class EbdNode(LeanEventsMixin, Node):
         }
         for key, monitor in self.inputs.items():
             if key in old:
-                monitor.value, monitor.stamp_ns = old[key].value, old[key].stamp_ns
+                monitor.adopt(old[key])
 
     # ------------------------------------------------------------------ inputs
-    def _targets(self, now_ns: int) -> tuple[float, float, float, list[str]]:
-        """(force target [N], speed, lateral speed [m/s], problems) from pedal, correction and odometry."""
+    def _targets(self, now_ns: int, stamp_ns: int) -> tuple[float, float, float, list[str]]:
+        """(force target [N], speed, lateral speed [m/s], problems) from pedal, correction and odometry for the
+        sample stamped ``stamp_ns``."""
         problems = []
-        pedal, corr, odom = (self.inputs[k] for k in ('pedal', 'correction', 'odom'))
+        odom = self.inputs['odom']
         B = 0.0
-        if p := pedal.problem(now_ns):
+        pedal, p = self.inputs['pedal'].pick(now_ns, self.cfg.delays_ns['pedal'], stamp_ns)
+        if p:
             problems.append(p + ' -> B = 0')
         else:
-            B = pedal.value.force
+            B = pedal.force
         correction = 0.0
-        if p := corr.problem(now_ns):
+        corr, p = self.inputs['correction'].pick(now_ns, self.cfg.delays_ns['correction'], stamp_ns)
+        if p:
             problems.append(p + ' -> driver brake only')
         else:
-            correction = corr.value.f1_minus_b
+            correction = corr.f1_minus_b
         speed, lateral = 0.0, 0.0
         if p := odom.problem(now_ns):
             problems.append(p + ' -> speed 0 (no aero term)')
@@ -190,7 +217,7 @@ class EbdNode(LeanEventsMixin, Node):
             self._step(now, now, np.array([0.0, 0.0, GRAVITY]), np.zeros(3), static=True, problem=problem)
 
     def _step(self, now, stamp_ns, accel, gyro, static: bool, problem: str = '') -> None:
-        target, speed, lateral, problems = self._targets(now)
+        target, speed, lateral, problems = self._targets(now, stamp_ns)
         target = min(target, 0.0)  # brakes only; a positive request means "no braking"
         try:
             out = self.ebd.step(

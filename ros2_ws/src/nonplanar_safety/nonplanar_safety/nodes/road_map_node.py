@@ -7,13 +7,19 @@ road, the patch starts at the last known station (the road start at first) and a
 diagnostic says why. Invalid odometry (NaN/Inf, non-unit quaternion) is ignored (WARN); odometry
 stamped in the future by more than ``odom_timeout`` (time went backwards: bag loop, sim reset) is
 discarded (WARN) until fresh odometry arrives.
+
+The patch's stations lie on the road's own grid (``s_min`` + multiples of ``resolution_s``): it starts at the
+grid station at or before ``lookbehind`` behind the vehicle and reaches at least ``lookahead`` ahead. So a
+station's samples do not depend on where the vehicle was when the patch was cut: consecutive patches give
+the consumers the same surface where they overlap, and a run repeats exactly even when the odometry a
+patch was cut from differs by a step.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
-import numpy as np
 from rclpy.node import Node
 from scipy.spatial.transform import Rotation
 
@@ -88,6 +94,14 @@ def build_config(v: dict) -> RoadMapConfig:
         frame_id=v['frame_id'],
         sample_window=v['sample_window'],
     )
+
+
+def patch_start(road: Road, s: float, ds: float) -> float:
+    """The road grid station (``road.s_min`` + k ``ds``) at or before ``s`` [m], kept where a patch of at least
+    two stations fits on the road."""
+    k = math.floor((s - road.s_min) / ds)
+    k_max = math.floor((road.s_max - road.s_min) / ds) - 2
+    return road.s_min + min(max(k, 0), max(k_max, 0)) * ds
 
 
 def patch_to_codec(samples: PatchSamples, stamp_ns: int, frame_id: str) -> RoadPatch:
@@ -187,9 +201,10 @@ class RoadMapNode(LeanEventsMixin, Node):
             )
         elif not problem and age is not None and age > cfg.odom_timeout:
             problem = f'odometry stale ({age:.2f} s > {cfg.odom_timeout} s)'
-        start = float(np.clip(self._s - cfg.lookbehind, cfg.road.s_min, cfg.road.s_max - 2 * cfg.ds))
+        start = patch_start(cfg.road, self._s - cfg.lookbehind, cfg.ds)
         try:
-            samples = sample_patch(cfg.road, start, cfg.lookahead + cfg.lookbehind, cfg.ds, cfg.half_width, cfg.dy)
+            length = cfg.lookahead + cfg.lookbehind + cfg.ds  # >= lookahead ahead of the vehicle from a grid start
+            samples = sample_patch(cfg.road, start, length, cfg.ds, cfg.half_width, cfg.dy)
         except RoadError as exc:
             publish_diagnostics(
                 self._diag_pub, now, [DiagnosticEntry('road_map_node: patch', DiagnosticEntry.ERROR, str(exc))]

@@ -22,6 +22,11 @@ Safe behaviour (documented in README, "Faults and behaviour"):
 * heading more than 90 degrees from the road direction (odometry heading flip, wrong way): the
   lane-following plan does not apply -> zero correction and an ERROR diagnostic;
 * time going backwards: inputs stamped in the future are discarded (reset), then as above.
+
+Input delays (``pedal_delay``, ``patch_delay``, default 0: the latest sample): the cycle at t plans with the
+latest pedal stamped <= t - pedal_delay and the latest patch stamped <= t - patch_delay. demo_graph sets
+one output period for both: the driver's pedal for t and a patch of the road map's tick t may or may not be
+in when the cycle of t runs, and taking them one period late makes the plan independent of that order.
 """
 
 from __future__ import annotations
@@ -65,6 +70,9 @@ from .road_map_node import codec_to_samples
 #: Largest |theta_s| [rad] (heading relative to the road direction x_s) for which the lane-following plan
 #: applies; beyond it the vehicle faces against the lane (odometry heading flip, wrong-way driving).
 MAX_HEADING = 0.5 * math.pi
+#: samples kept for the input delays: pedal (100 Hz, read at most 3 per cycle) and patches (each with its surface)
+PEDAL_HISTORY = 64
+PATCH_HISTORY = 4
 
 NODE_PARAMS = (
     ParamSpec('rate_hz', 20.0, 'Planning rate [Hz] (node clock: sim time works)', lo=0.5, hi=500.0),
@@ -76,6 +84,8 @@ NODE_PARAMS = (
     ParamSpec('imu_timeout', 0.2, 'IMU older than this is stale [s]', lo=0.001, hi=60.0),
     ParamSpec('pedal_timeout', 0.5, 'Brake pedal older than this is stale [s]', lo=0.001, hi=60.0),
     ParamSpec('patch_timeout', 1.0, 'Road patch older than this is stale [s]', lo=0.001, hi=600.0),
+    ParamSpec('pedal_delay', 0.0, 'Plan with the latest pedal stamped <= cycle time - this [s]', lo=0.0, hi=1.0),
+    ParamSpec('patch_delay', 0.0, 'Plan on the latest patch stamped <= cycle time - this [s]', lo=0.0, hi=1.0),
     ParamSpec('solver_time_limit', 0.05, 'Clarabel time limit per solve [s]', lo=1e-4, hi=10.0),
     ParamSpec(
         'sample_window',
@@ -97,6 +107,7 @@ class SafetyConfig:
     rate_hz: float
     timeouts: dict
     sample_window: float
+    delays_ns: dict
 
 
 def build_config(v: dict) -> SafetyConfig:
@@ -108,6 +119,7 @@ def build_config(v: dict) -> SafetyConfig:
         rate_hz=v['rate_hz'],
         timeouts={k: v[f'{k}_timeout'] for k in ('odom', 'imu', 'pedal', 'patch')},
         sample_window=v['sample_window'],
+        delays_ns={'pedal': round(v['pedal_delay'] * 1e9), 'patch': round(v['patch_delay'] * 1e9)},
     )
 
 
@@ -132,8 +144,10 @@ class SafetyNode(LeanEventsMixin, LifecycleNode):
         self.inputs = {
             'odom': InputMonitor('odom', OdometryState.from_msg, cfg.timeouts['odom']),
             'imu': InputMonitor('imu', ImuSample.from_msg, cfg.timeouts['imu']),
-            'pedal': InputMonitor('brake_pedal', BrakePedal.from_msg, cfg.timeouts['pedal']),
-            'patch': InputMonitor('road_patch', self._decode_patch, cfg.timeouts['patch'], stamp_of=lambda v: v[0]),
+            'pedal': InputMonitor('brake_pedal', BrakePedal.from_msg, cfg.timeouts['pedal'], keep=PEDAL_HISTORY),
+            'patch': InputMonitor(
+                'road_patch', self._decode_patch, cfg.timeouts['patch'], stamp_of=lambda v: v[0], keep=PATCH_HISTORY
+            ),
         }
 
     def _on_config(self, cfg: SafetyConfig) -> None:
@@ -141,7 +155,7 @@ class SafetyNode(LeanEventsMixin, LifecycleNode):
         self._apply(cfg)
         for key, monitor in self.inputs.items():  # keep the latest samples across a reconfiguration
             if key in old_inputs:
-                monitor.value, monitor.stamp_ns = old_inputs[key].value, old_inputs[key].stamp_ns
+                monitor.adopt(old_inputs[key])
         if self._timer is not None:
             self._start_timer()
 
@@ -198,9 +212,10 @@ class SafetyNode(LeanEventsMixin, LifecycleNode):
         """One planning cycle at the node-clock time now (also callable directly in tests)."""
         self._sampled.consumed()
         now = self.get_clock().now().nanoseconds
-        problems = {k: m.problem(now) for k, m in self.inputs.items()}
-        pedal = self.inputs['pedal'].value
-        B = pedal.force if (pedal is not None and not problems['pedal']) else 0.0
+        picked = {k: m.pick(now, self.cfg.delays_ns.get(k, 0)) for k, m in self.inputs.items()}
+        problems = {k: p for k, (_, p) in picked.items()}
+        pedal = picked['pedal'][0]
+        B = pedal.force if pedal is not None else 0.0
         entries = [
             DiagnosticEntry(
                 'safety_node: inputs',
@@ -224,8 +239,8 @@ class SafetyNode(LeanEventsMixin, LifecycleNode):
             )
             self._publish_diag(now, entries)
             return
-        odom: OdometryState = self.inputs['odom'].value
-        _, surface, localizer = self.inputs['patch'].value
+        odom: OdometryState = picked['odom'][0]
+        patch_stamp_ns, surface, localizer = picked['patch'][0]
         if localizer is not self._last_localizer and self._last_pose is not None:
             # a new patch: patches share the road's (s, y), so Newton starts from the last pose instead of the
             # global search over the patch (a tenth of the cycle)
@@ -287,7 +302,7 @@ class SafetyNode(LeanEventsMixin, LifecycleNode):
                     # What this cycle used, exactly, so that nonplanar-replay --check can recompute it.
                     ('road_model', self.cfg.road_model),
                     ('odom_stamp_ns', str(odom.stamp_ns)),
-                    ('patch_stamp_ns', str(self.inputs['patch'].stamp_ns)),
+                    ('patch_stamp_ns', str(patch_stamp_ns)),
                     ('b_nominal_N', repr(float(B))),
                 ),
             )

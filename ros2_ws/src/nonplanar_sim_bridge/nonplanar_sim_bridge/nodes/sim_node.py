@@ -26,13 +26,16 @@ Modes:
   does not start before its driver exists (and ``lockstep_start_subscribers`` odom subscribers: e.g. a
   recorder). With an EBD in the loop set ``lockstep_wait_for_brake``: otherwise a period may start with
   the EBD's previous command, depending on arrival order. Given the same inputs the run is deterministic.
-  With ``lockstep_correction_period`` > 0 the safety planner is in the lockstep too: from its first
-  correction on, a period t does not start while the latest ``safety/brake_correction`` is older than a
-  planner period plus ``lockstep_correction_latency`` (t - stamp >= period + latency). The planner runs on
-  the simulator's /clock at that period, so its correction for the tick t_k is in before the period
-  t_k + latency starts, however loaded the machine is: the latency is its computation delay in sim time,
-  bounded, as a real planner's would be (default one output period, 10 ms: its correction is used from the
-  EBD period after its tick at the latest; with 0 the loop would wait out every planner cycle). A planner
+  With ``lockstep_correction_period`` > 0 the safety planner is in the lockstep too, from its first
+  correction on: the simulator does not advance from t while the latest ``safety/brake_correction`` is
+  older than a planner period plus ``lockstep_correction_latency`` (t - stamp >= period + latency). The
+  planner runs on the simulator's /clock at that period, so its correction for the tick t_k is in before
+  the outputs of t_k + latency + one period go out, however loaded the machine is: the latency is its
+  computation delay in sim time, bounded as a real planner's is (default one output period, 10 ms; with 0
+  the loop would wait out every planner cycle). demo_graph has the EBD take each correction that much
+  later (``correction_delay``), so the command does not depend on when it arrived. Waiting only from the
+  first correction on is deliberate: a first correction published before the planner's writer has matched
+  the simulator's reader is lost, and waiting for it would cost a timeout in every other run. A planner
   that stops answering (lifecycle deactivated, crashed) costs one ``lockstep_timeout``: the lockstep then
   goes on without it (WARN) until its next correction. The period must be the planner's (``rate_hz`` of
   safety_node); demo_graph sets both.
