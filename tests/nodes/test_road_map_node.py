@@ -114,6 +114,35 @@ def test_patches_lie_on_the_road_grid_so_the_surface_does_not_depend_on_where_th
             np.testing.assert_array_equal(getattr(q, field), getattr(ref, field), err_msg=field)
 
 
+def test_the_planner_on_a_grid_aligned_patch_brakes_as_on_the_exact_road():
+    """The uturn's line -> arc joints (40, 60 m) are road grid stations: on patches cut where the road map cuts
+        them, the stage-0 correction matches the exact road's within 0.5 %; cut 0.7 m off the grid (the joints then
+    0.3 m into a cell, the worst offset measured: +4.4 %), they do not."""
+    from nonplanar_safety.nodes.road_map_node import patch_start
+    from nonplanar_safety.planner import BrakingPlanner, PlannerSettings
+    from nonplanar_safety.road import PatchSurface, sample_patch
+    from nonplanar_safety.stages import StageConfig
+    from nonplanar_safety.vehicle import VehicleParams
+
+    road = load_road('uturn')
+    assert {40.0, 60.0} <= set(road.breakpoints.tolist())
+    planner = BrakingPlanner(VehicleParams(), StageConfig(horizon=120.0, n_stages=100), PlannerSettings())
+    worst_off_grid = 0.0
+    for s_vehicle in (20.3, 30.7, 40.2):
+        exact = planner.plan(road, s_vehicle, 0.0, 0.0, 20.0, 0.0).correction
+        assert exact < -4000.0  # braking for the turn
+        start = patch_start(road, s_vehicle - 10.0, 1.0)
+        aligned = planner.plan(
+            PatchSurface(sample_patch(road, start, 161.0, 1.0, 6.0, 0.5)), s_vehicle, 0.0, 0.0, 20.0, 0.0
+        )
+        assert aligned.correction == pytest.approx(exact, rel=5e-3), (s_vehicle, aligned.correction, exact)
+        off = PatchSurface(sample_patch(road, start + 0.7, 161.0, 1.0, 6.0, 0.5))
+        worst_off_grid = max(
+            worst_off_grid, abs(planner.plan(off, s_vehicle, 0.0, 0.0, 20.0, 0.0).correction / exact - 1)
+        )
+    assert worst_off_grid > 1e-2  # what the alignment is for
+
+
 def test_invalid_parameter_is_refused_and_previous_config_kept(node_and_executor):
     node, _, _ = node_and_executor
     before = node.params.config

@@ -12,7 +12,12 @@ The patch's stations lie on the road's own grid (``s_min`` + multiples of ``reso
 grid station at or before ``lookbehind`` behind the vehicle and reaches at least ``lookahead`` ahead. So a
 station's samples do not depend on where the vehicle was when the patch was cut: consecutive patches give
 the consumers the same surface where they overlap, and a run repeats exactly even when the odometry a
-patch was cut from differs by a step.
+patch was cut from differs by a step. It is also more accurate: the built-in roads' breakpoints (line ->
+arc joints at 40 and 60 m on the uturn) then fall on patch stations instead of inside a cell, where the C2
+interpolant smears the curvature step: on the uturn approach the planner's correction on a grid-aligned
+patch is within 0.2 % of the one on the exact road, on patches cut at other offsets -0.1 to +4.4 % off
+(worst with the joints 0.2-0.3 m into a cell; ``tests/nodes/test_road_map_node.py``); before, the
+correction jumped by 300-500 N from patch to patch in the demo.
 """
 
 from __future__ import annotations
