@@ -94,8 +94,8 @@ def test_patches_follow_a_moving_odometry_source(node_and_executor):
 
 
 def test_patches_lie_on_the_road_grid_so_the_surface_does_not_depend_on_where_they_were_cut():
-    from nonplanar_safety.nodes.road_map_node import patch_start
     from nonplanar_safety.road import PatchSurface, sample_patch
+    from nonplanar_safety.road.patch import patch_start
 
     road, ds, lookbehind = load_road('uturn'), 1.0, 10.0
     assert patch_start(road, 40.37 - lookbehind, ds) == road.s_min + 30.0
@@ -118,9 +118,9 @@ def test_the_planner_on_a_grid_aligned_patch_brakes_as_on_the_exact_road():
     """The uturn's line -> arc joints (40, 60 m) are road grid stations: on patches cut where the road map cuts
         them, the stage-0 correction matches the exact road's within 0.5 %; cut 0.7 m off the grid (the joints then
     0.3 m into a cell, the worst offset measured: +4.4 %), they do not."""
-    from nonplanar_safety.nodes.road_map_node import patch_start
     from nonplanar_safety.planner import BrakingPlanner, PlannerSettings
     from nonplanar_safety.road import PatchSurface, sample_patch
+    from nonplanar_safety.road.patch import patch_start
     from nonplanar_safety.stages import StageConfig
     from nonplanar_safety.vehicle import VehicleParams
 

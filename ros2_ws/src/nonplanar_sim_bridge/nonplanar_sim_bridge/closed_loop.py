@@ -23,6 +23,7 @@ from nonplanar_safety.ebd import ElectronicBrakeforceDistribution
 from nonplanar_safety.ebd_params import EbdParams
 from nonplanar_safety.planner import BrakingPlanner
 from nonplanar_safety.road import Localizer, PatchSurface, Road, sample_patch
+from nonplanar_safety.road.patch import DEFAULT_PATCH_DS, patch_start
 from nonplanar_safety.stages import StageConfig
 from nonplanar_safety.vehicle import VehicleParams
 
@@ -132,8 +133,9 @@ def run_case(
             v = math.hypot(st.v1, st.v2)
             if planner is not None:
                 if k % n_patch == 0:
-                    start = max(road.s_min, min(st.s - rates.patch_behind, road.s_max - 2.0))
-                    patch = PatchSurface(sample_patch(road, start, rates.patch_length + rates.patch_behind))
+                    start = patch_start(road, st.s - rates.patch_behind, DEFAULT_PATCH_DS)  # as road_map_node
+                    length = rates.patch_length + rates.patch_behind + DEFAULT_PATCH_DS
+                    patch = PatchSurface(sample_patch(road, start, length))
                     localizer = Localizer(patch, half_width=patch.half_width)
                 if k % n_plan == 0:
                     pose = localizer.update(o.position, o.R_world_body)

@@ -22,7 +22,6 @@ correction jumped by 300-500 N from patch to patch in the demo.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 from rclpy.node import Node
@@ -31,7 +30,7 @@ from scipy.spatial.transform import Rotation
 from nonplanar_msgs_py import CodecError, DiagnosticEntry, OdometryState, RoadPatch
 
 from ..road import Localizer, OffRoadError, Road, RoadError, road_from_args, sample_patch
-from ..road.patch import PatchSamples
+from ..road.patch import PatchSamples, patch_start
 from .common import (
     LeanEventsMixin,
     ParameterSet,
@@ -99,14 +98,6 @@ def build_config(v: dict) -> RoadMapConfig:
         frame_id=v['frame_id'],
         sample_window=v['sample_window'],
     )
-
-
-def patch_start(road: Road, s: float, ds: float) -> float:
-    """The road grid station (``road.s_min`` + k ``ds``) at or before ``s`` [m], kept where a patch of at least
-    two stations fits on the road."""
-    k = math.floor((s - road.s_min) / ds)
-    k_max = math.floor((road.s_max - road.s_min) / ds) - 2
-    return road.s_min + min(max(k, 0), max(k_max, 0)) * ds
 
 
 def patch_to_codec(samples: PatchSamples, stamp_ns: int, frame_id: str) -> RoadPatch:

@@ -45,6 +45,7 @@ and ``config/roads/mountain_s_curve.yaml`` (measured / asserted bound in ``tests
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -56,6 +57,7 @@ __all__ = [
     'PatchSamples',
     'PatchSurface',
     'sample_patch',
+    'patch_start',
     'DEFAULT_PATCH_DS',
     'DEFAULT_PATCH_DY',
     'DEFAULT_PATCH_LENGTH',
@@ -151,6 +153,16 @@ def sample_patch(
     S, Y = np.meshgrid(s, y, indexing='ij')
     p = surface.partials(S, Y)
     return PatchSamples(s=s, y=y, x=p.x, xs=p.xs, xy=p.xy, xss=p.xss, xsy=p.xsy, xyy=p.xyy)
+
+
+def patch_start(surface: Surface, s: float, ds: float) -> float:
+    """The station of the surface's own grid (``s_min`` + k ``ds``) at or before ``s`` [m], kept where a patch of
+    at least two stations fits. Patches cut there share their stations, so their samples (and the surface
+    rebuilt from them) do not depend on where exactly they were cut, and the road's breakpoints on that grid
+    are stations (see road_map_node for why that matters)."""
+    k = math.floor((s - surface.s_min) / ds)
+    k_max = math.floor((surface.s_max - surface.s_min) / ds) - 2
+    return surface.s_min + min(max(k, 0), max(k_max, 0)) * ds
 
 
 # Hermite bases on t in [0, 1] as polynomial coefficients (rows: basis function, columns: t^0..t^5).
