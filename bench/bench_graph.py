@@ -128,39 +128,37 @@ def _planner_kept_rate(health: dict, have_safety: bool, sim_s: float) -> bool:
     return gap is not None and last is not None and gap <= 0.1 + 1e-6 and last >= sim_s - 0.1
 
 
-def _params_file(directory: Path, node: str) -> str:
-    path = directory / f'{node}.yaml'
-    return f' --params-file {path}' if path.is_file() else ''
+def _processes_layout(args) -> tuple[dict[str, str], str, bool]:
+    """(commands of the nodes but the simulator, the simulator's command, wait for the EBD) of one process per
+    node: demo_graph's nodes with the commands of ``nonplanar-launch --processes`` (launcher.process_arguments),
+    less ``--without``, each under ``nice`` if ``--nice`` says so."""
+    from nonplanar_sim_bridge.graph import demo_graph
+    from nonplanar_sim_bridge.launcher import process_arguments
 
-
-def _processes_layout(args, ns: str, road: str) -> tuple[dict[str, str], str, bool]:
-    """(commands of the nodes but the simulator, the simulator's command, wait for the EBD) of one process per node."""
-    nodes = {'driver_node': f'driver_node --ros-args {ns}{_params_file(SIM_CONFIG, "driver_node")} {road}'}
-    have_safety = (SAFETY_NODES / 'safety_node.py').is_file() and 'safety_node' not in args.without
-    have_ebd = (SAFETY_NODES / 'ebd_node.py').is_file() and 'ebd_node' not in args.without
-    wait_for_brake = have_ebd and not args.no_wait_for_brake
-    if have_safety:
-        for name in ('road_map_node', 'safety_node'):
-            nodes[name] = f'{name} --ros-args {ns}{_params_file(SAFETY_CONFIG, name)} -p use_sim_time:=true'
-        nodes['road_map_node'] += f' {road}'
-    if have_ebd:
-        nodes['ebd_node'] = f'ebd_node --ros-args {ns}{_params_file(SAFETY_CONFIG, "ebd_node")} -p use_sim_time:=true'
-    # every node of the graph subscribes odom: start once all are matched, so none misses t = 0
-    sim_cmd = (
-        f'sim_node --ros-args {ns}{_params_file(SIM_CONFIG, "sim_node")} {road} -p initial_speed:={args.speed} '
-        f'-p duration:={args.seconds} -p exit_on_done:=true -p mode:=lockstep '
-        f'-p lockstep_start_subscribers:={len(nodes)} '
-        f'-p lockstep_wait_for_brake:={"true" if wait_for_brake else "false"} '
-        f'-p lockstep_correction_period:={_correction_period(args, have_safety)} '
-        '-p lockstep_startup_timeout:=30.0'
+    sim = {'exit_on_done': True, 'lockstep_startup_timeout': 30.0}
+    if args.planner_outside_lockstep:
+        sim['lockstep_correction_period'] = 0.0
+    specs = demo_graph(
+        road=args.road,
+        speed=args.speed,
+        duration=args.seconds,
+        safety='safety_node' not in args.without,
+        overrides={'sim_node': sim},
     )
+    specs = [spec for spec in specs if spec.name not in args.without]
+    names = {spec.name for spec in specs}
+    wait_for_brake = 'ebd_node' in names and not args.no_wait_for_brake
     nice = _niceness(args.nice)
-    for name in nodes:
-        if nice.get(name):
-            nodes[name] = f'nice -n {nice[name]} {nodes[name]}'
-    if nice.get('sim_node'):
-        sim_cmd = f'nice -n {nice["sim_node"]} {sim_cmd}'
-    return nodes, sim_cmd, wait_for_brake
+    commands = {}
+    for spec in specs:
+        if spec.name == 'sim_node':
+            # every other node subscribes odom: start once all are matched, so that none misses t = 0
+            spec = spec.with_parameters(
+                lockstep_start_subscribers=len(specs) - 1, lockstep_wait_for_brake=wait_for_brake
+            )
+        cmd = shlex.join([spec.executable, *process_arguments(spec)])
+        commands[spec.name] = f'nice -n {nice[spec.name]} {cmd}' if nice.get(spec.name) else cmd
+    return {k: v for k, v in commands.items() if k != 'sim_node'}, commands['sim_node'], wait_for_brake
 
 
 def _composed_layout(args) -> tuple[dict[str, str], str, bool]:
@@ -181,20 +179,13 @@ def _composed_layout(args) -> tuple[dict[str, str], str, bool]:
     return commands, loop, True
 
 
-def _correction_period(args, have_safety: bool) -> float:
-    """The simulator's ``lockstep_correction_period`` in the processes layout (the shipped planner rate)."""
-    from nonplanar_sim_bridge.graph import PLANNER_RATE_HZ
-
-    return 0.0 if (args.planner_outside_lockstep or not have_safety) else 1.0 / PLANNER_RATE_HZ
-
-
 def run_layout(layout: str, args, out_dir: Path) -> dict | None:
     """Run the graph once in ``layout``; its result, or None (after printing why) if the simulator failed."""
     domain = args.domain if args.domain is not None else 5 + (os.getpid() * 7 + time.monotonic_ns() // 10**6) % 90
     logs = out_dir / f'graph_logs_{layout}'
     logs.mkdir(exist_ok=True)
     if layout == 'processes':
-        others, sim_cmd, wait_for_brake = _processes_layout(args, '-r __ns:=/ego', f'-p road:={args.road}')
+        others, sim_cmd, wait_for_brake = _processes_layout(args)
         sim_name, nodes = 'sim_node', ['sim_node', *others]
     else:
         others, sim_cmd, wait_for_brake = _composed_layout(args)

@@ -212,6 +212,15 @@ class InProcessGraph:
         self.context.try_shutdown()
 
 
+def process_arguments(spec: NodeSpec, namespace: str = '/ego') -> list[str]:
+    """The ``--ros-args`` of ``spec``'s executable run as a process of its own: the namespace, the shipped
+    parameter file and the graph's values (which win over the file)."""
+    args = ['--ros-args', '-r', f'__ns:={namespace}', '--params-file', _share_config(spec)]
+    for k, v in _spec_parameters(spec).items():
+        args += ['-p', f'{k}:={ros_arg_value(v)}']
+    return args
+
+
 def start_processes(specs: Sequence[NodeSpec], namespace: str = '/ego', env=None) -> list[subprocess.Popen]:
     """One process per node, from the installed executables (on PATH after sourcing the overlay)."""
     procs = []
@@ -220,10 +229,7 @@ def start_processes(specs: Sequence[NodeSpec], namespace: str = '/ego', env=None
         if exe is None:
             stop_processes(procs)
             raise FileNotFoundError(f'{spec.executable} not on PATH: source ros2_ws/install/setup.bash')
-        cmd = [exe, '--ros-args', '-r', f'__ns:={namespace}', '--params-file', _share_config(spec)]
-        for k, v in _spec_parameters(spec).items():
-            cmd += ['-p', f'{k}:={ros_arg_value(v)}']
-        procs.append(subprocess.Popen(cmd, env=env))
+        procs.append(subprocess.Popen([exe, *process_arguments(spec, namespace)], env=env))
     return procs
 
 
