@@ -256,7 +256,7 @@ def test_an_invalid_correction_neither_joins_nor_releases_the_lockstep(make_harn
 
 
 def test_a_planner_that_stops_answering_costs_one_timeout_and_rejoins_with_its_next_correction(make_harness):
-    h = make_harness(lockstep_correction_period=0.05, lockstep_correction_latency=0.01, lockstep_timeout=0.2)
+    h = make_harness(lockstep_correction_period=0.05, lockstep_correction_latency=0.01, lockstep_timeout=1.0)
     correct = _with_planner(h)
     correct(0)
     assert spin_until(h.executor, lambda: h.node.planner_in_lockstep, 5.0)
@@ -273,8 +273,8 @@ def test_a_planner_that_stops_answering_costs_one_timeout_and_rejoins_with_its_n
     correct(15 * PERIOD_NS)  # it answers again: back in the lockstep
     assert spin_until(h.executor, lambda: h.node.planner_in_lockstep, 5.0)
     _answer_until(h, 21 * PERIOD_NS)
-    # t = 210 ms: waited for again (no advance within half the lockstep timeout), released by its correction
-    assert _held_at(h, 21, 0.1)
+    # t = 210 ms: waited for again (no advance in 0.3 s, under the 1 s lockstep timeout), released by its correction
+    assert _held_at(h, 21, 0.3)
     correct(20 * PERIOD_NS)
     assert spin_until(h.executor, lambda: h.got['odom'][-1].stamp_ns == 22 * PERIOD_NS, 5.0)
     assert h.node.lockstep_timeouts == 1 and h.node.planner_dropouts == 1
