@@ -215,6 +215,7 @@ def run_layout(layout: str, args, out_dir: Path) -> dict | None:
         return None
     sim_s, wall_s, rtf, timeouts = float(m.group(1)), float(m.group(2)), float(m.group(3)), int(m.group(4))
     events = re.findall(r'loss of control: (\w+) at t = ([0-9.]+) s', sim_log)
+    healthy = _planner_kept_rate(health, have_safety, sim_s) and not events
     cpu = {sim_name: sim_cpu, **{name: c for name, (_, c) in stopped.items()}}
     return {
         'layout': layout,
@@ -237,8 +238,8 @@ def run_layout(layout: str, args, out_dir: Path) -> dict | None:
         'diagnostics_examples': health.get('diagnostics_examples'),
         'first_braking_correction_s': health.get('first_braking_correction_s'),
         # the graph did its job: the planner kept its rate to the end and nothing lost control
-        'healthy': _planner_kept_rate(health, have_safety, sim_s) and not events,
-        'meets_target': rtf >= TARGET and _planner_kept_rate(health, have_safety, sim_s) and not events,
+        'healthy': healthy,
+        'meets_target': rtf >= TARGET and healthy,
     }
 
 
