@@ -23,7 +23,7 @@
     lockstep_timeout: 0.5        # [s wall] advance anyway (WARN) after this long without an answer
     lockstep_wait_for_brake: false   # true when an ebd_node answers every period
     lockstep_correction_period: 0.0  # [s sim] 1 / safety_node rate_hz: the planner is in the lockstep; 0 = not
-    lockstep_correction_latency: 0.01  # [s sim] the planner's correction for tick t_k is in before t_k + this
+    lockstep_correction_latency: 0.01  # [s sim] no advance from t_k + this without the correction of tick t_k
     lockstep_startup_timeout: 10.0   # [s wall] wait for the driver before the first step
     lockstep_start_subscribers: 1    # ... and for this many odom subscribers (driver, safety, recorder)
     brake_command_timeout: 0.1   # [s sim] EBD command / pedal older than this is not used

@@ -145,8 +145,8 @@ PARAMS = (
     ParamSpec(
         'lockstep_correction_period',
         0.0,
-        "Lockstep: the safety planner's period (1 / its rate_hz) [s sim]; > 0: also wait for a "
-        'safety/brake_correction stamped > t - this period once the planner has answered; 0 = not waited for',
+        "Lockstep: the safety planner's period (1 / its rate_hz) [s sim]; > 0: once the planner has answered, "
+        'do not advance from t while its latest correction is this period + the latency old; 0 = not waited for',
         0.0,
         10.0,
         read_only=True,
@@ -154,8 +154,8 @@ PARAMS = (
     ParamSpec(
         'lockstep_correction_latency',
         0.01,
-        "Lockstep: sim time the planner's correction for its tick t_k may take: it must be in before the period "
-        't_k + this starts [s sim]',
+        "Lockstep: sim time the planner's correction for its tick t_k may take: the simulator does not advance "
+        'from t_k + this without it [s sim]',
         0.0,
         10.0,
         read_only=True,
