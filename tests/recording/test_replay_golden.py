@@ -64,7 +64,10 @@ def test_a_perturbed_recording_fails_the_check_with_a_readable_report(tmp_path, 
     assert 'MISMATCH' in out and 'correction' in out
     report = check_bag(perturbed)
     assert len(report.mismatches) > 10
-    assert report.mismatches[0].error == pytest.approx(20.0, abs=1e-6)
+    # The check re-solves the recorded cycle: on another CPU the solve differs from the recording by ~1e-5 N (other
+    # SIMD paths in BLAS / Clarabel; 8.7e-6 N measured on an AMD EPYC for a bag recorded on Intel). 1e-3 N keeps a
+    # 100x margin over that and is still 2e4 times finer than the 20 N perturbation the report must show.
+    assert report.mismatches[0].error == pytest.approx(20.0, abs=1e-3)
 
 
 def test_a_changed_safety_configuration_moves_the_output_beyond_tolerance(tmp_path):
