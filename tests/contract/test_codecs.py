@@ -317,3 +317,44 @@ def test_nan_in_the_imu_orientation_covariance_is_rejected():
     msg.orientation_covariance = cov
     with pytest.raises(CodecError, match=r'ImuSample\.orientation_covariance: contains NaN'):
         ImuSample.from_msg(msg)
+
+
+class _NoData:
+    """A PointCloud2 stand-in whose ``data`` must not be touched (the size check comes first)."""
+
+    def __init__(self, msg, height, width):
+        self.fields, self.is_bigendian, self.header = msg.fields, msg.is_bigendian, msg.header
+        self.height, self.width = height, width
+        self.point_step = msg.point_step
+        self.row_step = msg.point_step * width
+
+    @property
+    def data(self):
+        raise AssertionError('the codec converted the data of a grid beyond the contract limit')
+
+
+def test_a_grid_beyond_the_contract_limit_is_refused_before_its_data_is_read():
+    from nonplanar_msgs_py import ROAD_PATCH_MAX_POINTS
+
+    msg = EXAMPLES['road_patch'].to_msg()
+    with pytest.raises(CodecError, match=f'beyond the contract limit of {ROAD_PATCH_MAX_POINTS}'):
+        RoadPatch.from_msg(_NoData(msg, 1000, ROAD_PATCH_MAX_POINTS // 1000 + 1))
+    # the same limit in the constructor (what a producer builds)
+    good = EXAMPLES['road_patch']
+    ns = ROAD_PATCH_MAX_POINTS // good.y.size + 1
+    s = np.arange(ns, dtype=float)
+    big = {k: np.zeros((ns, good.y.size, 3)) for k in ('x', 'xs', 'xy', 'xss', 'xsy', 'xyy')}
+    with pytest.raises(CodecError, match='beyond the contract limit'):
+        RoadPatch(stamp_ns=1, s=s, y=good.y, **big)
+
+
+@pytest.mark.parametrize(
+    ('s', 'match'),
+    [((0.0, 1e15), 'coordinates up to 1e\\+15'), ((-1.7e308, 1.7e308), 'coordinates'), ((0.0, 2e5), 'spans 2e\\+05')],
+)
+def test_patch_coordinates_and_span_are_bounded(s, match):
+    good = EXAMPLES['road_patch']
+    y = good.y
+    arrays = {k: np.zeros((2, y.size, 3)) for k in ('x', 'xs', 'xy', 'xss', 'xsy', 'xyy')}
+    with pytest.raises(CodecError, match=match):
+        RoadPatch(stamp_ns=1, s=np.array(s), y=y, **arrays)

@@ -111,3 +111,16 @@ def test_bad_input():
         loc.update([1.0, 0.0], np.eye(3))
     with pytest.raises(RoadError, match='R_world_body'):
         loc.update([1.0, 0.0, 0.0], np.eye(2))
+
+
+def test_the_global_search_grid_is_bounded():
+    """The Localizer's search grid is sized by the surface's s range: an absurd range is refused, not allocated."""
+    from types import SimpleNamespace
+
+    from nonplanar_safety.road.localize import MAX_SEARCH_POINTS
+
+    huge = SimpleNamespace(s_min=0.0, s_max=1e15, half_width=3.0)
+    with pytest.raises(RoadError, match=f'more than {MAX_SEARCH_POINTS} search stations'):
+        Localizer(huge)
+    with pytest.raises(RoadError, match='search stations'):
+        Localizer(SimpleNamespace(s_min=-1.7e308, s_max=1.7e308, half_width=3.0))  # the range overflows to inf

@@ -23,12 +23,25 @@ from .codecs import (
     WheelBrakeCommand,
     WheelGroundTruth,
 )
-from .contract import BODY_FRAME, LATCHED_QOS, MAP_FRAME, STREAM_QOS, TOPICS, topic
+from .contract import (
+    BODY_FRAME,
+    LATCHED_QOS,
+    MAP_FRAME,
+    ROAD_PATCH_MAX_COORD,
+    ROAD_PATCH_MAX_POINTS,
+    ROAD_PATCH_MAX_SPAN,
+    STREAM_QOS,
+    TOPICS,
+    topic,
+)
 
 __all__ = [
     'BODY_FRAME',
     'LATCHED_QOS',
     'MAP_FRAME',
+    'ROAD_PATCH_MAX_COORD',
+    'ROAD_PATCH_MAX_POINTS',
+    'ROAD_PATCH_MAX_SPAN',
     'STREAM_QOS',
     'TOPICS',
     'BrakeCorrection',

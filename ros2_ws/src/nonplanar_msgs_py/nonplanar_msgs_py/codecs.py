@@ -24,7 +24,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState, PointCloud2, PointField
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-from .contract import BODY_FRAME, MAP_FRAME
+from .contract import BODY_FRAME, MAP_FRAME, ROAD_PATCH_MAX_COORD, ROAD_PATCH_MAX_POINTS, ROAD_PATCH_MAX_SPAN
 
 __all__ = [
     'CodecError',
@@ -89,6 +89,13 @@ def _check_frame(codec: str, name: str, frame_id) -> str:
     if not isinstance(frame_id, str) or not frame_id.strip():
         raise CodecError(f'{codec}.{name}: frame id must be a non-empty string, got {frame_id!r}')
     return frame_id
+
+
+def _check_grid_size(codec: str, ns: int, ny: int) -> None:
+    if ns * ny > ROAD_PATCH_MAX_POINTS:
+        raise CodecError(
+            f'{codec}: grid of {ns} x {ny} = {ns * ny} points, beyond the contract limit of {ROAD_PATCH_MAX_POINTS}'
+        )
 
 
 def _array(codec: str, name: str, value, shape: tuple) -> np.ndarray:
@@ -190,9 +197,20 @@ class RoadPatch(_Codec):
         y = _array(c, 'y', self.y, (None,))
         if s.size < 2 or y.size < 2:
             raise CodecError(f'{c}: grid must be at least 2 x 2, got {s.size} x {y.size}')
+        _check_grid_size(c, s.size, y.size)
         for name, axis in (('s', s), ('y', y)):
+            if not (np.max(np.abs(axis)) <= ROAD_PATCH_MAX_COORD):  # first: then the differences cannot overflow
+                raise CodecError(
+                    f'{c}.{name}: coordinates up to {np.max(np.abs(axis)):.3g} m, beyond the contract limit '
+                    f'+-{ROAD_PATCH_MAX_COORD:.3g} m'
+                )
             if not np.all(np.diff(axis) > 0):
                 raise CodecError(f'{c}.{name}: must be strictly increasing')
+            if not (axis[-1] - axis[0] <= ROAD_PATCH_MAX_SPAN):
+                raise CodecError(
+                    f'{c}.{name}: spans {axis[-1] - axis[0]:.3g} m, beyond the contract limit '
+                    f'{ROAD_PATCH_MAX_SPAN:.3g} m'
+                )
         _set(self, s=s, y=y)
         for name in ('x', *_VECTOR_FIELDS):
             _set(self, **{name: _array(c, name, getattr(self, name), (s.size, y.size, 3))})
@@ -224,6 +242,10 @@ class RoadPatch(_Codec):
     @classmethod
     def from_msg(cls, msg: PointCloud2) -> RoadPatch:
         c = 'RoadPatch'
+        if len(msg.fields) > 2 * len(ROAD_PATCH_FIELDS):  # not worth listing (nor the work of listing them)
+            raise CodecError(
+                f'{c}: wrong PointCloud2 field layout: {len(msg.fields)} fields, expected {len(ROAD_PATCH_FIELDS)}'
+            )
         names = tuple(f.name for f in msg.fields)
         if names != ROAD_PATCH_FIELDS:
             raise CodecError(
@@ -247,6 +269,7 @@ class RoadPatch(_Codec):
             raise CodecError(
                 f'{c}: PointCloud2 must be an organized grid of at least 2 x 2, got {msg.height} x {msg.width}'
             )
+        _check_grid_size(c, msg.height, msg.width)  # before a byte is converted: the work is bounded by the contract
         if len(msg.data) != msg.row_step * msg.height:
             raise CodecError(f'{c}.data: {len(msg.data)} bytes, expected {msg.row_step * msg.height}')
         grid = np.frombuffer(bytes(msg.data), dtype='<f8').reshape(msg.height, msg.width, k)

@@ -25,6 +25,9 @@ from std_msgs.msg import Float64MultiArray
 __all__ = [
     'MAP_FRAME',
     'BODY_FRAME',
+    'ROAD_PATCH_MAX_COORD',
+    'ROAD_PATCH_MAX_POINTS',
+    'ROAD_PATCH_MAX_SPAN',
     'STREAM_QOS',
     'LATCHED_QOS',
     'CLOCK_QOS',
@@ -37,6 +40,15 @@ __all__ = [
 MAP_FRAME = 'map'
 #: Body frame at the centre of mass, ISO 8855 axes: x forward, y left, z up (road normal).
 BODY_FRAME = 'base_link'
+
+#: Largest RoadPatch grid (ns * ny points) any message of the contract may hold, ``road/patch`` and ``road/map``
+#: alike: 200 000 points are 17.6 MB of PointCloud2 data (88 bytes a point). The codec refuses a larger grid before it
+#: converts a byte (a consumer's work must not be set by what a message says). The default patch has 4 025 points.
+ROAD_PATCH_MAX_POINTS = 200_000
+#: Largest extent of a RoadPatch's s and y coordinates [m] (s_max - s_min, y_max - y_min): 100 km of road.
+ROAD_PATCH_MAX_SPAN = 100_000.0
+#: Largest |s| and |y| of a RoadPatch [m]: 10 000 km (a station counted from anywhere on Earth).
+ROAD_PATCH_MAX_COORD = 1.0e7
 
 #: Control and sensor streams. Reliable so that lockstep simulation and recording lose
 #: nothing; a best-effort subscriber (RViz, ``qos_profile_sensor_data``) is still compatible.

@@ -26,7 +26,11 @@ import numpy as np
 from .errors import OffRoadError, RoadError
 from .surface import Surface, dot3, point_geometry
 
-__all__ = ['SurfacePose', 'Localizer']
+__all__ = ['SurfacePose', 'Localizer', 'MAX_SEARCH_POINTS']
+
+#: Largest global search grid (stations along the reference line): 200 km of road at 1 m, so that the work and
+#: memory of building a Localizer are bounded whatever surface it is given.
+MAX_SEARCH_POINTS = 200_001
 
 
 @dataclass(frozen=True)
@@ -82,7 +86,13 @@ class Localizer:
         self.max_iterations = int(max_iterations)
         self.max_step = float(max_step)
         self.n_candidates = int(n_candidates)
-        n = max(2, int(np.ceil((surface.s_max - surface.s_min) / coarse_ds)) + 1)
+        span = surface.s_max - surface.s_min
+        if not (np.isfinite(span) and span / coarse_ds <= MAX_SEARCH_POINTS - 1):
+            raise RoadError(
+                f'Localizer: s range {span:.3g} m needs more than {MAX_SEARCH_POINTS} search stations at '
+                f'coarse_ds = {coarse_ds} m (the global search is bounded; use a coarser grid or a shorter surface)'
+            )
+        n = max(2, int(np.ceil(span / coarse_ds)) + 1)
         self._grid_s = np.linspace(surface.s_min, surface.s_max, n)
         self._grid_x = surface.position(self._grid_s, np.zeros(n))
         self._prev: tuple[float, float] | None = None
