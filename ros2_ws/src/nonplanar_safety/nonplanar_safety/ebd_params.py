@@ -2,8 +2,10 @@
 
 Field names are the parameter names everywhere (YAML keys, ROS parameters under the ``ebd.``
 prefix, overrides by name), and every field carries a description with its unit in
-``dataclasses.fields(EbdParams)[i].metadata['doc']`` (see :meth:`EbdParams.descriptions`) so that
-a node can declare its parameters with descriptors from one schema.
+``dataclasses.fields(EbdParams)[i].metadata['doc']`` (see :meth:`EbdParams.descriptions`) and, for the
+numbers, its inclusive physical range in ``metadata['range']`` with the reason in ``metadata['why']`` (see
+:meth:`EbdParams.limits`), checked on construction, so that a node can declare its parameters with
+descriptors and ranges from one schema.
 """
 
 from __future__ import annotations
@@ -24,8 +26,16 @@ class EbdParamsError(ValueError):
     """Raised for an invalid or malformed EBD parameter set; the message names the field."""
 
 
-def _doc(text: str) -> dict[str, str]:
-    return {'doc': text}
+def _doc(text: str, lo: float, hi: float, why: str = '') -> dict[str, Any]:
+    """Field metadata: description with unit, inclusive range [lo, hi] (of every element of a tuple), why."""
+    return {'doc': text, 'range': (lo, hi), 'why': why}
+
+
+_BOOL = {'range': None, 'why': ''}
+_WEIGHT_WHY = 'normalised weights; ratios beyond about 1e12 leave the QP ill-conditioned'
+#: OSQP on the 4-variable allocation QP: 0.26-0.8 us per iteration (osqp 1.1.3, this machine), so the iteration
+#: limit keeps a solve that runs to it below about 0.1 s (ten 100 Hz IMU periods).
+OSQP_MAX_ITER = 100_000
 
 
 @dataclass(frozen=True)
@@ -36,48 +46,88 @@ class EbdParams:
     :class:`nonplanar_safety.vehicle.VehicleParams`, shared with the safety constraints.
     """
 
-    rolling_radius: float = field(default=0.31, metadata=_doc('effective rolling radius r [m]; brake torque = |F_x| r'))
+    rolling_radius: float = field(
+        default=0.31,
+        metadata=_doc(
+            'effective rolling radius r [m]; brake torque = |F_x| r', 0.1, 1.0, 'a small car tyre to a truck tyre'
+        ),
+    )
     torque_limits: tuple[float, float, float, float] = field(
         default=(3000.0, 3000.0, 1500.0, 1500.0),
-        metadata=_doc('per-wheel brake actuator torque limit (fl, fr, rl, rr) [N m], >= 0'),
+        metadata=_doc(
+            'per-wheel brake actuator torque limit (fl, fr, rl, rr) [N m], >= 0',
+            0.0,
+            50_000.0,
+            'up to a truck wheel brake',
+        ),
     )
     gyro_derivative_time_constant: float = field(
         default=0.04,
-        metadata=_doc('time constant of the low-pass on the finite-difference gyro derivative [s]; 0 = unfiltered'),
+        metadata=_doc(
+            'time constant of the low-pass on the finite-difference gyro derivative [s]; 0 = unfiltered',
+            0.0,
+            1.0,
+            'a longer one lags the load estimate behind the manoeuvre',
+        ),
     )
     max_sample_gap: float = field(
-        default=0.25, metadata=_doc('IMU samples further apart than this reset the derivative filter [s]')
+        default=0.25, metadata=_doc('IMU samples further apart than this reset the derivative filter [s]', 1e-3, 10.0)
     )
     rear_not_above_front: bool = field(
         default=True,
-        metadata=_doc('EBD rule (UN R13 / 71/320/EEC Annex II): rear axle adhesion utilisation <= front'),
+        metadata={'doc': 'EBD rule (UN R13 / 71/320/EEC Annex II): rear axle adhesion utilisation <= front', **_BOOL},
     )
     rear_utilisation_margin: float = field(
         default=0.05,
-        metadata=_doc('preferred split: rear utilisation = (1 - margin) x front; keeps it inside the rule [1], [0, 1)'),
+        metadata=_doc(
+            'preferred split: rear utilisation = (1 - margin) x front; keeps it inside the rule [1]',
+            0.0,
+            0.5,
+            'a larger margin gives up most of the rear brakes',
+        ),
     )
-    weight_force: float = field(default=1.0, metadata=_doc('QP weight on the total force error (normalised) [1]'))
+    weight_force: float = field(
+        default=1.0, metadata=_doc('QP weight on the total force error (normalised) [1]', 1e-6, 1e6, _WEIGHT_WHY)
+    )
     weight_yaw_moment: float = field(
-        default=1.0, metadata=_doc('QP weight on the yaw moment error (normalised) [1], >= 0')
+        default=1.0, metadata=_doc('QP weight on the yaw moment error (normalised) [1], >= 0', 0.0, 1e6, _WEIGHT_WHY)
     )
     weight_regularisation: float = field(
         default=1e-3,
-        metadata=_doc('QP weight pulling the split towards load-proportional, in the free directions [1], > 0'),
+        metadata=_doc(
+            'QP weight pulling the split towards load-proportional, in the free directions [1], > 0',
+            1e-9,
+            1e3,
+            _WEIGHT_WHY,
+        ),
     )
     saturation_force_tolerance: float = field(
-        default=10.0, metadata=_doc('|achieved - requested| force above this flags saturation [N]')
+        default=10.0, metadata=_doc('|achieved - requested| force above this flags saturation [N]', 1e-3, 1e5)
     )
     saturation_moment_tolerance: float = field(
-        default=10.0, metadata=_doc('|achieved - requested| yaw moment above this flags saturation [N m]')
+        default=10.0, metadata=_doc('|achieved - requested| yaw moment above this flags saturation [N m]', 1e-3, 1e5)
     )
-    osqp_eps_abs: float = field(default=1e-9, metadata=_doc('OSQP absolute tolerance (normalised units) [1]'))
-    osqp_eps_rel: float = field(default=1e-9, metadata=_doc('OSQP relative tolerance [1]'))
-    osqp_max_iter: int = field(default=10000, metadata=_doc('OSQP iteration limit [1]; reaching it -> fallback'))
-    osqp_time_limit: float = field(default=0.0, metadata=_doc('OSQP time limit [s]; 0 disables'))
+    osqp_eps_abs: float = field(
+        default=1e-9, metadata=_doc('OSQP absolute tolerance (normalised units) [1]', 1e-12, 1e-2)
+    )
+    osqp_eps_rel: float = field(default=1e-9, metadata=_doc('OSQP relative tolerance [1]', 0.0, 1e-2))
+    osqp_max_iter: int = field(
+        default=10000,
+        metadata=_doc(
+            'OSQP iteration limit [1]; reaching it -> fallback',
+            1,
+            OSQP_MAX_ITER,
+            'a solve that runs to the limit stays below about 0.1 s',
+        ),
+    )
+    osqp_time_limit: float = field(default=0.0, metadata=_doc('OSQP time limit [s]; 0 disables', 0.0, 1.0))
     osqp_polishing: bool = field(
-        default=False, metadata=_doc('OSQP polishing (off: prints on every solve in osqp 1.1.3, osqp/osqp#785)')
+        default=False,
+        metadata={'doc': 'OSQP polishing (off: prints on every solve in osqp 1.1.3, osqp/osqp#785)', **_BOOL},
     )
-    osqp_warm_starting: bool = field(default=True, metadata=_doc('OSQP warm start from the previous solution'))
+    osqp_warm_starting: bool = field(
+        default=True, metadata={'doc': 'OSQP warm start from the previous solution', **_BOOL}
+    )
 
     def __post_init__(self):
         for f in dataclasses.fields(self):
@@ -110,34 +160,31 @@ class EbdParams:
                 if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
                     raise EbdParamsError(f'EBD parameter {f.name!r} must be a finite number, got {value!r}')
                 object.__setattr__(self, f.name, float(value))
-        positive = (
-            'rolling_radius',
-            'max_sample_gap',
-            'weight_force',
-            'weight_regularisation',
-            'saturation_force_tolerance',
-            'saturation_moment_tolerance',
-            'osqp_eps_abs',
-        )
-        for name in positive:
-            if getattr(self, name) <= 0.0:
-                raise EbdParamsError(f'EBD parameter {name!r} must be > 0, got {getattr(self, name)}')
-        for name in ('gyro_derivative_time_constant', 'weight_yaw_moment', 'osqp_eps_rel', 'osqp_time_limit'):
-            if getattr(self, name) < 0.0:
-                raise EbdParamsError(f'EBD parameter {name!r} must be >= 0, got {getattr(self, name)}')
-        if not 0.0 <= self.rear_utilisation_margin < 1.0:
-            raise EbdParamsError(
-                f"EBD parameter 'rear_utilisation_margin' must be in [0, 1), got {self.rear_utilisation_margin}"
-            )
-        if self.osqp_max_iter < 1:
-            raise EbdParamsError(f"EBD parameter 'osqp_max_iter' must be >= 1, got {self.osqp_max_iter}")
-        for k, limit in enumerate(self.torque_limits):
-            if limit < 0.0:
-                raise EbdParamsError(f"EBD parameter 'torque_limits'[{k}] ({WHEEL_NAMES[k]}) must be >= 0, got {limit}")
+        for name, (lo, hi) in self.limits().items():
+            value = getattr(self, name)
+            for k, item in enumerate(value if isinstance(value, tuple) else (value,)):
+                if not lo <= item <= hi:
+                    where = f'[{k}] ({WHEEL_NAMES[k]})' if isinstance(value, tuple) else ''
+                    why = self.range_reasons()[name]
+                    raise EbdParamsError(
+                        f'EBD parameter {name!r}{where} must be in [{lo:g}, {hi:g}]'
+                        + (f' ({why})' if why else '')
+                        + f', got {item}'
+                    )
 
     @classmethod
     def field_names(cls) -> tuple[str, ...]:
         return tuple(f.name for f in dataclasses.fields(cls))
+
+    @classmethod
+    def limits(cls) -> dict[str, tuple[float, float]]:
+        """Field name -> inclusive (lo, hi) range (of every element of ``torque_limits``); the bools have none."""
+        return {f.name: f.metadata['range'] for f in dataclasses.fields(cls) if f.metadata['range'] is not None}
+
+    @classmethod
+    def range_reasons(cls) -> dict[str, str]:
+        """Field name -> why its range is what it is ('' where it is not needed)."""
+        return {f.name: f.metadata['why'] for f in dataclasses.fields(cls)}
 
     @classmethod
     def descriptions(cls) -> dict[str, str]:

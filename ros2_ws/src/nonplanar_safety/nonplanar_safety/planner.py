@@ -105,7 +105,15 @@ __all__ = [
     'PlanTimings',
     'PlanResult',
     'BrakingPlanner',
+    'MAX_SPEED',
+    'MAX_TIME_LIMIT_S',
+    'MAX_SOLVER_ITER',
+    'min_time_limit',
 ]
+
+#: Largest speed the planner accepts [m/s] (540 km/h, beyond any road vehicle): a larger one is a sensor or
+#: message fault, not a state to plan for (it would also overflow the squared-speed variables).
+MAX_SPEED = 150.0
 
 #: Scale of v^2 in the solver [m^2/s^2].
 _V2_SCALE = 100.0
@@ -128,6 +136,23 @@ class PlannerInputError(ValueError):
     """Invalid planner input (NaN, wrong shapes, negative speed); the message names the field."""
 
 
+#: Largest Clarabel time limit [s]: a solve longer than this is of no use to a braking controller.
+MAX_TIME_LIMIT_S = 10.0
+#: Largest Clarabel iteration limit (it converges in 10-15 iterations at N = 2..2000, measured).
+MAX_SOLVER_ITER = 10_000
+#: Time limit a node needs (:func:`min_time_limit`): Clarabel solved the U-turn approach in 0.07 ms at N = 2,
+#: 2.5 ms at N = 100, 12 ms at N = 500 and 25 ms at N = 1000 (median, both cores busy; about 25 us per stage);
+#: the floor and the per-stage allowance are 4x that, so a busy machine does not hit the limit.
+TIME_LIMIT_FLOOR_S = 5e-3
+TIME_LIMIT_PER_STAGE_S = 1e-4
+
+
+def min_time_limit(n_stages: int) -> float:
+    """Smallest useful solver time limit [s] at ``n_stages``: below it Clarabel may not finish a normal solve
+    and every cycle ends in the maximum-braking fallback."""
+    return TIME_LIMIT_FLOOR_S + TIME_LIMIT_PER_STAGE_S * n_stages
+
+
 @dataclass(frozen=True)
 class PlannerSettings:
     """Solver and formulation settings.
@@ -140,6 +165,9 @@ class PlannerSettings:
         binding_tolerance: constraint margin [m g] below which a constraint is reported binding.
         time_limit: Clarabel time limit per solve [s].
         max_iter: Clarabel iteration limit.
+
+    Each value must be finite and within :attr:`LIMITS` (inclusive, lower bounds exclusive where 0).
+    :func:`min_time_limit` is the time limit a node needs at N stages for the solver to finish.
     """
 
     tie_break_weight: float = 0.05
@@ -149,15 +177,39 @@ class PlannerSettings:
     time_limit: float = 0.05
     max_iter: int = 100
 
+    #: name -> (lo, hi): the floats must be > 0 and <= hi (tie_break_weight < 1), max_iter in [1, hi]
+    LIMITS = {
+        'tie_break_weight': (0.0, 1.0),
+        'slack_weight': (0.0, 1e6),
+        'slack_tolerance': (0.0, 1.0),
+        'binding_tolerance': (0.0, 1.0),
+        'time_limit': (0.0, MAX_TIME_LIMIT_S),
+        'max_iter': (1, MAX_SOLVER_ITER),
+    }
+
     def __post_init__(self):
         for name in ('tie_break_weight', 'slack_weight', 'slack_tolerance', 'binding_tolerance', 'time_limit'):
             value = getattr(self, name)
-            if not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0.0:
-                raise PlannerInputError(f'planner setting {name!r} must be a finite number > 0, got {value!r}')
+            hi = self.LIMITS[name][1]
+            if (
+                isinstance(value, bool)
+                or not isinstance(value, (int, float))
+                or not math.isfinite(value)
+                or not 0.0 < value <= hi
+            ):
+                raise PlannerInputError(
+                    f'planner setting {name!r} must be a finite number in (0, {hi:g}], got {value!r}'
+                )
         if self.tie_break_weight >= 1.0:
             raise PlannerInputError(f"planner setting 'tie_break_weight' must be < 1, got {self.tie_break_weight}")
-        if not isinstance(self.max_iter, int) or self.max_iter < 1:
-            raise PlannerInputError(f"planner setting 'max_iter' must be an integer >= 1, got {self.max_iter!r}")
+        if (
+            isinstance(self.max_iter, bool)
+            or not isinstance(self.max_iter, int)
+            or not 1 <= self.max_iter <= MAX_SOLVER_ITER
+        ):
+            raise PlannerInputError(
+                f"planner setting 'max_iter' must be an integer in [1, {MAX_SOLVER_ITER}], got {self.max_iter!r}"
+            )
 
 
 @dataclass(frozen=True)
@@ -515,6 +567,8 @@ class BrakingPlanner:
             raise PlannerInputError(f'v0 must be a number, got {v0!r}') from exc
         if not math.isfinite(v0) or v0 < 0.0:
             raise PlannerInputError(f'v0 must be finite and >= 0 [m/s], got {v0!r}')
+        if v0 > MAX_SPEED:
+            raise PlannerInputError(f'v0 = {v0:.3g} m/s is above the plausible maximum of {MAX_SPEED} m/s')
         return v0
 
     def solve(

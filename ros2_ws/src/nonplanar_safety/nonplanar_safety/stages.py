@@ -35,10 +35,26 @@ import numpy as np
 
 from .road.surface import Surface
 
-__all__ = ['FOLLOW_MODES', 'StageError', 'StageConfig', 'Stages', 'build_stages', 'path_length']
+__all__ = [
+    'FOLLOW_MODES',
+    'MAX_STAGES',
+    'MAX_HORIZON',
+    'StageError',
+    'StageConfig',
+    'Stages',
+    'build_stages',
+    'path_length',
+]
 
 #: Lateral placement of the stages.
 FOLLOW_MODES = ('lane', 'offset')
+#: Largest number of stages: the solve grows about 25 us per stage (25 ms at N = 1000, see
+#: ``planner.min_time_limit``), so more stages leave no useful planning rate.
+MAX_STAGES = 1000
+#: Longest horizon [m]: the stopping distance from the planner's top speed at 0.6 g is about 1.9 km.
+MAX_HORIZON = 2000.0
+#: Longest heading-relaxation distance [m] (beyond the horizon it is the same as a constant heading error).
+MAX_HEADING_RELAXATION = 10_000.0
 
 
 class StageError(ValueError):
@@ -50,9 +66,9 @@ class StageConfig:
     """Stage layout.
 
     Attributes:
-        horizon: reference-line distance from stage 0 to stage N-1 [m] (> 0); shortened
-            to the end of the road when the road ends earlier.
-        n_stages: number of stages N (>= 2).
+        horizon: reference-line distance from stage 0 to stage N-1 [m] (0 < horizon <= MAX_HORIZON);
+            shortened to the end of the road when the road ends earlier.
+        n_stages: number of stages N (2 <= N <= MAX_STAGES).
         follow: 'lane' (lane centre) or 'offset' (keep the current lateral offset).
         heading_relaxation: decay distance of the current heading error [m]; 0 = plan
             theta_s = 0 at every stage.
@@ -68,18 +84,26 @@ class StageConfig:
     def __post_init__(self):
         if isinstance(self.n_stages, bool) or not isinstance(self.n_stages, (int, np.integer)):
             raise StageError(f'n_stages must be an integer, got {self.n_stages!r}')
-        if self.n_stages < 2:
-            raise StageError(f'n_stages must be >= 2, got {self.n_stages}')
+        if not 2 <= self.n_stages <= MAX_STAGES:
+            raise StageError(f'n_stages must be in [2, {MAX_STAGES}], got {self.n_stages}')
         object.__setattr__(self, 'n_stages', int(self.n_stages))
-        if not isinstance(self.horizon, (int, float)) or not math.isfinite(self.horizon) or self.horizon <= 0.0:
-            raise StageError(f'horizon must be a finite number > 0 [m], got {self.horizon!r}')
+        h = self.horizon
+        if isinstance(h, bool) or not isinstance(h, (int, float)) or not math.isfinite(h) or not 0.0 < h <= MAX_HORIZON:
+            raise StageError(f'horizon must be a finite number in (0, {MAX_HORIZON:g}] [m], got {h!r}')
         if self.follow not in FOLLOW_MODES:
             raise StageError(f'follow must be one of {FOLLOW_MODES}, got {self.follow!r}')
         if not isinstance(self.world_grid, bool):
             raise StageError(f'world_grid must be a bool, got {self.world_grid!r}')
         hr = self.heading_relaxation
-        if not isinstance(hr, (int, float)) or not math.isfinite(hr) or hr < 0.0:
-            raise StageError(f'heading_relaxation must be a finite number >= 0 [m], got {hr!r}')
+        if (
+            isinstance(hr, bool)
+            or not isinstance(hr, (int, float))
+            or not math.isfinite(hr)
+            or not 0.0 <= hr <= MAX_HEADING_RELAXATION
+        ):
+            raise StageError(
+                f'heading_relaxation must be a finite number in [0, {MAX_HEADING_RELAXATION:g}] [m], got {hr!r}'
+            )
 
 
 @dataclass(frozen=True)

@@ -9,15 +9,21 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from .road.surface import GRAVITY
+
 __all__ = [
     'VehicleParams',
     'VehicleParamsError',
+    'SPEED_CAP',
+    'MAX_DRAG_FRACTION',
+    'MAX_LIFT_FRACTION',
+    'MAX_DOWNFORCE_FRACTION',
     'WHEEL_NAMES',
     'FL',
     'FR',
@@ -36,36 +42,58 @@ class VehicleParamsError(ValueError):
     """Raised for an invalid or malformed vehicle parameter set; the message names the field."""
 
 
+#: Highest speed the aerodynamic coefficients are checked at [m/s]: the planner's largest accepted speed
+#: (``nonplanar_safety.planner.MAX_SPEED``, 540 km/h).
+SPEED_CAP = 150.0
+#: Aerodynamic forces at SPEED_CAP allowed, as fractions of the weight m g: drag up to twice the weight, net lift
+#: (lift_coefficient < 0) up to 0.9 of it (the wheels keep a tenth of the weight: no lift-off), downforce up to ten
+#: times it (racing cars reach about 3 m g at 300 km/h, which is 10 m g at SPEED_CAP).
+MAX_DRAG_FRACTION = 2.0
+MAX_LIFT_FRACTION = 0.9
+MAX_DOWNFORCE_FRACTION = 10.0
+_MASS_MAX = 50_000.0
+#: c [N s^2/m^2] for which c SPEED_CAP^2 is the weight of the heaviest vehicle allowed
+_AERO_HI = _MASS_MAX * GRAVITY / SPEED_CAP**2
+_DRAG_WHY = f'drag at {SPEED_CAP:g} m/s <= {MAX_DRAG_FRACTION:g} x the weight m g'
+_LIFT_WHY = (
+    f'at {SPEED_CAP:g} m/s: lift (< 0) <= {MAX_LIFT_FRACTION:g} x the weight m g, downforce <= '
+    f'{MAX_DOWNFORCE_FRACTION:g} x it'
+)
+
+
+def _limits(lo: float, hi: float, why: str) -> dict[str, Any]:
+    return {'range': (lo, hi), 'why': why}
+
+
 @dataclass(frozen=True)
 class VehicleParams:
     """Rigid-body vehicle parameters (SI units), validated on construction.
 
-    Defaults are a mid-size passenger car.
+    Defaults are a mid-size passenger car. Every field must be finite and within its physical range
+    (:meth:`limits`, reason in :meth:`range_reasons`); drag, lift and downforce at :data:`SPEED_CAP` are bounded
+    by fractions of the weight.
     """
 
-    mass: float = 1500.0  #: [kg]
-    inertia_roll: float = 500.0  #: I1 about body x [kg m^2]
-    inertia_pitch: float = 2000.0  #: I2 about body y [kg m^2]
-    inertia_yaw: float = 2200.0  #: I3 about body z [kg m^2]
-    l_front: float = 1.2  #: CoM to front axle [m]
-    l_rear: float = 1.5  #: CoM to rear axle [m]
-    half_track_front: float = 0.8  #: [m]
-    half_track_rear: float = 0.8  #: [m]
-    com_height: float = 0.55  #: CoM height above the road [m]
-    drag_coefficient: float = 0.0  #: F_drag = c v^2 [N s^2/m^2]; 0 disables
-    lift_coefficient: float = 0.0  #: downforce = c v^2 [N s^2/m^2]; 0 disables
-    mu: float = 1.0  #: road adherence [1]
-
-    _POSITIVE = (
-        'mass',
-        'inertia_roll',
-        'inertia_pitch',
-        'inertia_yaw',
-        'l_front',
-        'l_rear',
-        'half_track_front',
-        'half_track_rear',
+    mass: float = field(default=1500.0, metadata=_limits(100.0, _MASS_MAX, 'a small car to a loaded truck'))  #: [kg]
+    #: I1 about body x [kg m^2]
+    inertia_roll: float = field(default=500.0, metadata=_limits(10.0, 1e6, 'a small car to a loaded truck'))
+    #: I2 about body y [kg m^2]
+    inertia_pitch: float = field(default=2000.0, metadata=_limits(10.0, 1e6, 'a small car to a loaded truck'))
+    #: I3 about body z [kg m^2]
+    inertia_yaw: float = field(default=2200.0, metadata=_limits(10.0, 1e6, 'a small car to a loaded truck'))
+    l_front: float = field(default=1.2, metadata=_limits(0.1, 10.0, 'wheelbases up to 20 m'))  #: CoM to front axle [m]
+    l_rear: float = field(default=1.5, metadata=_limits(0.1, 10.0, 'wheelbases up to 20 m'))  #: CoM to rear axle [m]
+    half_track_front: float = field(default=0.8, metadata=_limits(0.2, 1.5, 'vehicles up to 3 m wide'))  #: [m]
+    half_track_rear: float = field(default=0.8, metadata=_limits(0.2, 1.5, 'vehicles up to 3 m wide'))  #: [m]
+    #: CoM height above the road [m]
+    com_height: float = field(default=0.55, metadata=_limits(0.0, 5.0, 'up to a high-loaded truck'))
+    #: F_drag = c v^2 [N s^2/m^2]; 0 disables
+    drag_coefficient: float = field(default=0.0, metadata=_limits(0.0, _AERO_HI * MAX_DRAG_FRACTION, _DRAG_WHY))
+    #: downforce = c v^2 [N s^2/m^2] (< 0: lift); 0 disables
+    lift_coefficient: float = field(
+        default=0.0, metadata=_limits(-_AERO_HI * MAX_LIFT_FRACTION, _AERO_HI * MAX_DOWNFORCE_FRACTION, _LIFT_WHY)
     )
+    mu: float = field(default=1.0, metadata=_limits(0.01, 3.0, 'ice to racing slicks'))  #: road adherence [1]
 
     def __post_init__(self):
         for f in dataclasses.fields(self):
@@ -75,14 +103,43 @@ class VehicleParams:
             if not math.isfinite(value):
                 raise VehicleParamsError(f'vehicle parameter {f.name!r} must be finite, got {value!r}')
             object.__setattr__(self, f.name, float(value))
-        for name in self._POSITIVE:
-            if getattr(self, name) <= 0.0:
-                raise VehicleParamsError(f'vehicle parameter {name!r} must be > 0, got {getattr(self, name)}')
-        for name in ('com_height', 'drag_coefficient'):
-            if getattr(self, name) < 0.0:
-                raise VehicleParamsError(f'vehicle parameter {name!r} must be >= 0, got {getattr(self, name)}')
-        if not 0.0 < self.mu <= 3.0:
-            raise VehicleParamsError(f"vehicle parameter 'mu' must be in (0, 3], got {self.mu}")
+            lo, hi = f.metadata['range']
+            if not lo <= float(value) <= hi:
+                raise VehicleParamsError(
+                    f'vehicle parameter {f.name!r} must be in [{lo:g}, {hi:g}] ({f.metadata["why"]}), got {value:g}'
+                )
+        weight = self.mass * GRAVITY
+        cap2 = SPEED_CAP**2
+        if self.drag_coefficient * cap2 > MAX_DRAG_FRACTION * weight:
+            raise VehicleParamsError(
+                f"vehicle parameter 'drag_coefficient' {self.drag_coefficient:g} N s^2/m^2 gives "
+                f'{self.drag_coefficient * cap2:.4g} N of drag at {SPEED_CAP:g} m/s: more than '
+                f'{MAX_DRAG_FRACTION:g} x the weight {weight:.4g} N (mass {self.mass:g} kg)'
+            )
+        if -self.lift_coefficient * cap2 > MAX_LIFT_FRACTION * weight:
+            raise VehicleParamsError(
+                f"vehicle parameter 'lift_coefficient' {self.lift_coefficient:g} N s^2/m^2 gives "
+                f'{-self.lift_coefficient * cap2:.4g} N of lift at {SPEED_CAP:g} m/s: more than '
+                f'{MAX_LIFT_FRACTION:g} x the weight {weight:.4g} N (mass {self.mass:g} kg)'
+            )
+        if self.lift_coefficient * cap2 > MAX_DOWNFORCE_FRACTION * weight:
+            raise VehicleParamsError(
+                f"vehicle parameter 'lift_coefficient' {self.lift_coefficient:g} N s^2/m^2 gives "
+                f'{self.lift_coefficient * cap2:.4g} N of downforce at {SPEED_CAP:g} m/s: more than '
+                f'{MAX_DOWNFORCE_FRACTION:g} x the weight {weight:.4g} N (mass {self.mass:g} kg)'
+            )
+
+    @classmethod
+    def limits(cls) -> dict[str, tuple[float, float]]:
+        """Field name -> (lo, hi), the inclusive physical range each field is checked against on its own; the
+        aerodynamic coefficients are also checked against the mass (drag, lift and downforce at
+        :data:`SPEED_CAP` as fractions of the weight)."""
+        return {f.name: f.metadata['range'] for f in dataclasses.fields(cls)}
+
+    @classmethod
+    def range_reasons(cls) -> dict[str, str]:
+        """Field name -> why its range is what it is (for parameter descriptions)."""
+        return {f.name: f.metadata['why'] for f in dataclasses.fields(cls)}
 
     @property
     def wheelbase(self) -> float:
