@@ -31,9 +31,14 @@ def uturn():
     return load_road('uturn')
 
 
+#: The physics tests solve without a wall-clock deadline: on a loaded machine a solve can take longer than the
+#: node's 50 ms, and the time-limit fallback is tested on its own (test_solver_failures_are_flagged...).
+NO_DEADLINE = PlannerSettings(time_limit=10.0)
+
+
 @pytest.fixture(scope='module')
 def planner():
-    return BrakingPlanner(VEH, StageConfig(horizon=120.0, n_stages=100))
+    return BrakingPlanner(VEH, StageConfig(horizon=120.0, n_stages=100), NO_DEADLINE)
 
 
 def _turn_limit(road, model='nonplanar'):
@@ -47,7 +52,7 @@ def test_constant_deceleration_follows_v2_minus_2al():
     """Driver brakes at a = 0.3 g on a straight: no intervention, and the speed-continuity constraint
     yields v^2 = v0^2 - 2 a l (the printed eq. 13 without the factor 2 would give v0^2 - a l)."""
     road = load_road('straight', {'length': 200.0})
-    pl = BrakingPlanner(VEH, StageConfig(horizon=60.0, n_stages=31))
+    pl = BrakingPlanner(VEH, StageConfig(horizon=60.0, n_stages=31), NO_DEADLINE)
     a = 0.3 * g
     r = pl.plan(road, 0.0, 0.0, 0.0, 20.0, -VEH.mass * a)
     assert r.status is PlanStatus.OPTIMAL
@@ -78,7 +83,7 @@ def test_uturn_profile_brakes_to_turn_limit_and_stays_below_envelope(uturn, plan
 def test_planar_model_enters_the_turn_too_fast(uturn):
     """The paper's comparison: with the planar road model the planned turn speed is the flat-road
     limit sqrt(mu g R) = 15.66 m/s, above the nonplanar limit 11.53 m/s of the off-camber U-turn."""
-    pl = BrakingPlanner(VEH, StageConfig(horizon=120.0, n_stages=100), road_model='planar')
+    pl = BrakingPlanner(VEH, StageConfig(horizon=120.0, n_stages=100), NO_DEADLINE, road_model='planar')
     r = pl.plan(uturn, 0.0, 0.0, 0.0, 20.0, 0.0)
     v_in = r.v[r.s >= UTURN_ENTRY][0]
     assert v_in == pytest.approx(math.sqrt(VEH.mu * g * 25.0), abs=V_TOL)
@@ -225,7 +230,7 @@ def _cvxpy_reference(coeffs, l, v0, B, settings=None):
 )
 def test_matches_independent_cvxpy_formulation(road_name, params, s0, v0, brake):
     road = load_road(road_name, params)
-    pl = BrakingPlanner(VEH, StageConfig(horizon=80.0, n_stages=60))
+    pl = BrakingPlanner(VEH, StageConfig(horizon=80.0, n_stages=60), NO_DEADLINE)
     r = pl.plan(road, s0, 0.0, 0.0, v0, brake)
     assert r.status is PlanStatus.OPTIMAL
     stages = build_stages(road, s0, 0.0, 0.0, pl.stage_config)

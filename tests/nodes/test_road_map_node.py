@@ -126,7 +126,9 @@ def test_the_planner_on_a_grid_aligned_patch_brakes_as_on_the_exact_road():
 
     road = load_road('uturn')
     assert {40.0, 60.0} <= set(road.breakpoints.tolist())
-    planner = BrakingPlanner(VehicleParams(), StageConfig(horizon=120.0, n_stages=100), PlannerSettings())
+    planner = BrakingPlanner(
+        VehicleParams(), StageConfig(horizon=120.0, n_stages=100), PlannerSettings(time_limit=10.0)
+    )  # no deadline: physics
     worst_off_grid = 0.0
     for s_vehicle in (20.3, 30.7, 40.2):
         exact = planner.plan(road, s_vehicle, 0.0, 0.0, 20.0, 0.0).correction
@@ -154,3 +156,80 @@ def test_invalid_parameter_is_refused_and_previous_config_kept(node_and_executor
     result = node.set_parameters([Parameter('road_params', value='radius=40')])[0]
     assert result.successful, result.reason
     assert node.params.config is not before
+
+
+def _values(**overrides):
+    from nonplanar_safety.nodes.road_map_node import PARAMS
+
+    return {p.name: p.default for p in PARAMS} | overrides
+
+
+#: A 100 km straight (the longest road the library takes) at the default map_resolution_s 2 m and the default
+#: lateral grid (2 x 6 m at 0.5 m: 25 offsets) would be 50 001 x 25 = 1.25 M points on road/map, 6 x the contract's
+#: limit. The smallest multiple of 2 m that fits is 14 m (7 143 x 25 = 178 575; 12 m gives 8 334 x 25 = 208 350).
+LONG_ROAD = {'road': 'straight', 'road_params': 'length=100000'}
+
+
+def test_whole_road_map_is_coarsened_to_fit_the_contract():
+    from nonplanar_msgs_py import ROAD_PATCH_MAX_POINTS
+    from nonplanar_safety.nodes.road_map_node import build_config
+
+    cfg = build_config(_values(**LONG_ROAD))
+    assert cfg.map_ds == 14.0
+    span = cfg.road.s_max - cfg.road.s_min
+    n_points = (int(span / cfg.map_ds) + 1) * (2 * int(cfg.half_width / cfg.dy) + 1)
+    assert n_points == 178_575 <= ROAD_PATCH_MAX_POINTS
+    # a road that fits keeps the requested spacing
+    assert build_config(_values()).map_ds == 2.0
+
+
+@pytest.mark.parametrize(
+    'overrides',
+    [{}, LONG_ROAD, {'resolution_s': 0.3, 'resolution_y': 0.35, 'half_width': 4.9}, {'lookahead': 7.77}],
+)
+def test_grid_shape_used_for_the_limits_is_the_grid_sample_patch_builds(overrides):
+    """The limits are checked on the grid the node will publish, so they must count it as sample_patch does."""
+    from nonplanar_safety.nodes.road_map_node import build_config, patch_grid_shape
+    from nonplanar_safety.road import sample_patch
+
+    cfg = build_config(_values(**overrides))
+    road = cfg.road
+    for length, ds in ((cfg.lookahead + cfg.lookbehind + cfg.ds, cfg.ds), (road.s_max - road.s_min, cfg.map_ds)):
+        length = min(length, road.s_max - road.s_min)
+        samples = sample_patch(road, road.s_min, length, ds, cfg.half_width, cfg.dy)
+        assert patch_grid_shape(length, ds, cfg.half_width, cfg.dy) == (samples.s.size, samples.y.size)
+
+
+def test_node_publishes_the_coarsened_whole_road_map():
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    from nonplanar_msgs_py import ROAD_PATCH_MAX_POINTS
+    from nonplanar_safety.nodes.road_map_node import RoadMapNode
+
+    context = rclpy.context.Context()
+    args = ['--ros-args', '-p', 'road:=straight', '-p', 'road_params:=length=100000', '-p', 'rate_hz:=1.0']
+    rclpy.init(args=args, context=context)
+    node = helper = executor = None
+    try:
+        node = RoadMapNode(context=context, namespace='/ego')
+        helper = rclpy.create_node('road_map_test_peer', namespace='/ego', context=context)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        executor.add_node(helper)
+        maps = []
+        mspec = TOPICS['road_map']
+        helper.create_subscription(mspec.msg_type, mspec.name, lambda m: maps.append(RoadPatch.from_msg(m)), mspec.qos)
+        assert spin_until(executor, lambda: bool(maps), 20.0), 'no road/map'
+        m = maps[0]
+        assert m.s.size * m.y.size <= ROAD_PATCH_MAX_POINTS
+        # 14 m stations from the road start to within one station of its end (float64 stations: 1e-9 m)
+        np.testing.assert_allclose(np.diff(m.s), 14.0, atol=1e-9)
+        assert m.s[0] == 0.0 and 100_000.0 - 14.0 < m.s[-1] <= 100_000.0
+    finally:
+        if executor is not None:
+            executor.shutdown()
+        for n in (helper, node):
+            if n is not None:
+                n.destroy_node()
+        context.try_shutdown()
