@@ -31,8 +31,11 @@ do not continue end-to-start (reverse traversal); geometry types other than the 
 ``lateralProfile/crossSectionSurface`` (1.8); shapes varying along s; ``surface/CRG``; a nonzero
 ``header/offset``.
 
-Bad input: unreadable file, malformed XML (line and column given), missing or non-numeric attributes,
-unknown road / lane ids: :class:`RoadError` naming the file and the element.
+Bad input: unreadable file (not a regular file, larger than :data:`~.bounds.MAX_XODR_BYTES`: refused before it
+is read), malformed XML (line and column given), missing or non-numeric attributes, unknown road / lane ids, a
+route longer than :data:`~.bounds.MAX_ROAD_LENGTH`, a lane section beyond its road's end, more than
+:data:`MAX_LANES_PER_SECTION` lanes in a section, and every limit of :mod:`~.bounds` checked by the road
+library: :class:`RoadError` naming the file and the element.
 """
 
 from __future__ import annotations
@@ -45,6 +48,7 @@ from typing import Any
 
 import numpy as np
 
+from .bounds import MAX_HALF_WIDTH, MAX_ROAD_LENGTH, MAX_XODR_BYTES, read_bounded, shown_path
 from .errors import RoadError
 from .road import Road, _parse_plan_view
 
@@ -63,6 +67,8 @@ _GEOMETRY_ATTRS = {
 _POS_TOL = 1e-3  # [m] end-to-start continuity of the roads of a route (as road.py's plan-view check)
 _HDG_TOL = 1e-3  # [rad]
 _LANE_TOL = 1e-3  # [m] continuity of the lane centre / width at lane section and road boundaries
+#: Most lanes in one lane section (public maps: 12). Bounds the work per section, which is lanes x samples.
+MAX_LANES_PER_SECTION = 200
 
 
 # --------------------------------------------------------------------------------------------------
@@ -138,19 +144,17 @@ def parse_lane_id(lane: Any) -> int | None:
 
 
 def _parse_file(path: Path) -> ET.Element:
+    data = read_bounded(path, MAX_XODR_BYTES, 'OpenDRIVE file')
     try:
-        tree = ET.parse(path)
-    except OSError as exc:
-        raise RoadError(f'{path}: cannot read OpenDRIVE file ({exc.strerror})') from None
+        root = ET.fromstring(data)
     except ET.ParseError as exc:
         line, col = exc.position
-        raise RoadError(f'{path}: bad XML at line {line}, column {col + 1}') from None
-    root = tree.getroot()
+        raise RoadError(f'{shown_path(path)}: bad XML at line {line}, column {col + 1}') from None
     for el in root.iter():  # OpenDRIVE 1.8 files may declare a default XML namespace: match local names
         if isinstance(el.tag, str) and el.tag.startswith('{'):
             el.tag = el.tag.split('}', 1)[1]
     if root.tag != 'OpenDRIVE':
-        raise RoadError(f'{path}: not an OpenDRIVE file (root element <{root.tag}>)')
+        raise RoadError(f'{shown_path(path)}: not an OpenDRIVE file (root element <{root.tag[:80]}>)')
     offset = root.find('header/offset')
     if offset is not None:
         for key in ('x', 'y', 'z', 'hdg'):
@@ -258,6 +262,11 @@ class _Sections:
             s = _num(sec, 's', where)
             if sec.get('singleSide', 'false') == 'true':
                 raise RoadError(f'{where}.singleSide: single-sided lane sections are not supported')
+            if not s <= length + 1e-6:
+                raise RoadError(f'{where}.s: {s:.6g} is beyond the end of the road ({length:.6g} m)')
+            n_lanes = sum(len(sec.findall(f'{side}/lane')) for side in ('left', 'center', 'right'))
+            if n_lanes > MAX_LANES_PER_SECTION:
+                raise RoadError(f'{where}: {n_lanes} lanes, more than the limit of {MAX_LANES_PER_SECTION}')
             by_id: dict[int, ET.Element] = {}
             for side in ('left', 'center', 'right'):
                 for lane in sec.findall(f'{side}/lane'):
@@ -467,6 +476,11 @@ def _definition(p: Path, root: ET.Element, road_id: Any, lane: Any, half_width: 
             raise RoadError(f'{rw} / surface / CRG[0]: OpenDRIVE CRG road surfaces are not supported')
         items = _plan_items(road, rw, s_shift)
         length = sum(it['length'] for it in items)
+        if not s_shift + length <= MAX_ROAD_LENGTH:  # before anything is sized by the length (also NaN)
+            raise RoadError(
+                f'{rw} / planView: the route reaches {s_shift + length:.6g} m, longer than the limit of '
+                f'{MAX_ROAD_LENGTH:.0f} m (the longest road the library and the RoadPatch contract handle)'
+            )
         declared = road.get('length')
         if declared is not None and abs(_num(road, 'length', rw) - length) > 1e-2:
             raise RoadError(f'{rw}.length: {declared} != sum of the geometry lengths {length:.6f}')
@@ -517,6 +531,11 @@ def _definition(p: Path, root: ET.Element, road_id: Any, lane: Any, half_width: 
     for recs in (elev, sup):
         if recs and recs[0]['s'] > 1e-9:
             recs.insert(0, {'s': 0.0, 'a': 0.0})
+    if half_width is None and not reach <= MAX_HALF_WIDTH:
+        raise RoadError(
+            f'lanes: the outermost lane border reaches |t| = {reach:.4g} m, beyond the half-width limit of '
+            f'{MAX_HALF_WIDTH} m (give half_width for a narrower surface)'
+        )
     name = f'{p.stem}_road{"-".join(route)}_lane{first_lane}'
     return {
         'name': name,

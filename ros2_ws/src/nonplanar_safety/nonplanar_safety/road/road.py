@@ -89,6 +89,11 @@ names); ``<elevation s a b c d>`` -> ``elevationProfile``; ``<superelevation s a
 ``t`` records map 1:1); ``laneOffset`` + the lane widths of the chosen lane's section(s) ->
 ``lane_center_profile`` / ``lane_width_profile`` (y stays the lateral coordinate of the reference line).
 
+Limits (:mod:`~nonplanar_safety.road.bounds`, each with its reason in the error): road length, coordinates, lane
+width, half width, curvature, elevation, grade, bank and shape slope (exact extremes of every cubic record), the
+number of elements / records, and the size of a road YAML file (read with
+:func:`~nonplanar_safety.road.bounds.read_bounded`; integers of more than 30 digits are a YAML error at their line).
+
 Continuity enforced: plan-view position (1e-3 m) and heading (1e-3 rad) between elements, and the
 value (C0, 1e-4 m / 1e-4 rad) of elevation, superelevation and shape between records. Profile records
 must be sorted by strictly increasing s (t), start at s = 0 (first t <= -half_width is not required:
@@ -97,7 +102,9 @@ the first shape record extends to -infinity) and lie inside the road.
 
 from __future__ import annotations
 
+import functools
 import math
+import re
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -105,6 +112,25 @@ from typing import Any
 
 import numpy as np
 
+from .bounds import (
+    MAX_COORDINATE,
+    MAX_CURVATURE,
+    MAX_ELEVATION,
+    MAX_HALF_WIDTH,
+    MAX_INT_DIGITS,
+    MAX_LANE_WIDTH,
+    MAX_PLAN_ELEMENTS,
+    MAX_POLY3_SLOPE,
+    MAX_POLY_SPEED,
+    MAX_PROFILE_RECORDS,
+    MAX_ROAD_LENGTH,
+    MAX_SHAPE_HEIGHT,
+    MAX_SLOPE,
+    MAX_SLOPE_ANGLE,
+    MAX_YAML_BYTES,
+    read_bounded,
+    shown_path,
+)
 from .errors import RoadError
 from .planview import ELEMENT_TYPES, PlanElement, PlanView, poly3_parameter_scale
 from .surface import Surface, SurfacePartials
@@ -181,11 +207,32 @@ def _num(rec: Mapping, key: str, where: str, default: float | None = None) -> fl
         return float(default)
     v = rec[key]
     if isinstance(v, bool) or not isinstance(v, int | float):
-        raise RoadError(f'{where}.{key}: expected a number, got {type(v).__name__} {v!r}')
-    v = float(v)
+        hint = ''
+        if isinstance(v, str) and _looks_numeric(v):
+            hint = ' (YAML reads an exponent without a dot as text: write 1.0e+9, not 1e9)'
+        raise RoadError(f'{where}.{key}: expected a number, got {type(v).__name__} {_short(v)}{hint}')
+    try:
+        v = float(v)
+    except OverflowError:
+        digits = int(v.bit_length() * math.log10(2.0)) + 1
+        raise RoadError(f'{where}.{key}: expected a finite number, got an integer of {digits} digits') from None
     if not math.isfinite(v):
         raise RoadError(f'{where}.{key}: expected a finite number, got {v}')
     return v
+
+
+#: A number in exponent notation that YAML 1.1 (PyYAML) reads as a string: no dot, or no sign in the exponent.
+_YAML_TEXT_EXPONENT = re.compile(r'[-+]?(\d+\.?\d*|\.\d+)[eE][-+]?\d+')
+
+
+def _looks_numeric(text: str) -> bool:
+    return _YAML_TEXT_EXPONENT.fullmatch(text.strip()) is not None
+
+
+def _short(v: Any) -> str:
+    """repr of ``v`` for a message, at most about 80 characters."""
+    text = repr(v)
+    return text if len(text) <= 80 else f'{text[:60]}... ({len(text)} characters)'
 
 
 def _check_keys(rec: Any, allowed: set[str], where: str) -> Mapping:
@@ -193,7 +240,7 @@ def _check_keys(rec: Any, allowed: set[str], where: str) -> Mapping:
         raise RoadError(f'{where}: expected a mapping, got {type(rec).__name__}')
     unknown = sorted(str(k) for k in rec if k not in allowed)
     if unknown:
-        raise RoadError(f'{where}.{unknown[0]}: unknown field (allowed: {", ".join(sorted(allowed))})')
+        raise RoadError(f'{where}.{unknown[0][:80]}: unknown field (allowed: {", ".join(sorted(allowed))})')
     return rec
 
 
@@ -205,6 +252,9 @@ def _list(rec: Mapping, key: str, where: str, required: bool) -> list:
     v = rec[key]
     if not isinstance(v, list):
         raise RoadError(f'{where}{key}: expected a list, got {type(v).__name__}')
+    limit = MAX_PLAN_ELEMENTS if key == 'planView' else MAX_PROFILE_RECORDS
+    if len(v) > limit:
+        raise RoadError(f'{where}{key}: {len(v)} entries, more than the limit of {limit} (see road.bounds)')
     return v
 
 
@@ -215,8 +265,11 @@ def _wrap(a: float) -> float:
 def _parse_plan_view(items: list) -> list[PlanElement]:
     if not items:
         raise RoadError('planView: expected at least one element')
+    if len(items) > MAX_PLAN_ELEMENTS:
+        raise RoadError(f'planView: {len(items)} elements, more than the limit of {MAX_PLAN_ELEMENTS}')
     elements: list[PlanElement] = []
     common = {'type', 'length', 's', 'x', 'y', 'hdg'}
+    total = 0.0
     for i, raw in enumerate(items):
         where = f'planView[{i}]'
         if not isinstance(raw, Mapping):
@@ -225,7 +278,9 @@ def _parse_plan_view(items: list) -> list[PlanElement]:
             raise RoadError(f'{where}.type: missing required field (one of {", ".join(ELEMENT_TYPES)})')
         kind = raw['type']
         if kind not in ELEMENT_TYPES:
-            raise RoadError(f'{where}.type: unknown element type {kind!r} (expected one of {", ".join(ELEMENT_TYPES)})')
+            raise RoadError(
+                f'{where}.type: unknown element type {_short(kind)} (expected one of {", ".join(ELEMENT_TYPES)})'
+            )
         extra = {
             'line': set(),
             'arc': {'curvature'},
@@ -238,14 +293,22 @@ def _parse_plan_view(items: list) -> list[PlanElement]:
         if not length >= _MIN_ELEMENT_LENGTH:
             # Shorter elements (down to denormals) make a spiral's curvature rate overflow to inf/NaN.
             raise RoadError(f'{where}.length: must be >= {_MIN_ELEMENT_LENGTH} m, got {length}')
+        total += length
+        if total > MAX_ROAD_LENGTH:
+            # checked before anything is sized by the length (samples, tables, patches)
+            raise RoadError(
+                f'{where}.length: the road reaches {total:.6g} m, longer than the limit of {MAX_ROAD_LENGTH:.0f} m '
+                '(the longest road the library and the RoadPatch contract handle)'
+            )
         coeffs: tuple[float, ...] = ()
         p_scale = 1.0
         if kind == 'line':
             k0 = k1 = 0.0
-        elif kind == 'arc':
-            k0 = k1 = _num(raw, 'curvature', where)
-        elif kind == 'spiral':
-            k0, k1 = _num(raw, 'curvStart', where), _num(raw, 'curvEnd', where)
+        elif kind in ('arc', 'spiral'):
+            keys = ('curvature',) if kind == 'arc' else ('curvStart', 'curvEnd')
+            for key in keys:
+                _check_curvature(_num(raw, key, where), f'{where}.{key}')
+            k0, k1 = _num(raw, keys[0], where), _num(raw, keys[-1], where)
         else:
             coeffs, p_scale = _poly_coeffs(raw, kind, length, where)
             k0 = k1 = 0.0
@@ -254,6 +317,12 @@ def _parse_plan_view(items: list) -> list[PlanElement]:
             if s0 != 0.0:
                 raise RoadError(f'{where}.s: the first element must start at s = 0, got {s0}')
             x0, y0, h0 = _num(raw, 'x', where, 0.0), _num(raw, 'y', where, 0.0), _num(raw, 'hdg', where, 0.0)
+            for key, val in (('x', x0), ('y', y0)):
+                if abs(val) > MAX_COORDINATE:
+                    raise RoadError(
+                        f'{where}.{key}: {val:.6g} m is beyond +-{MAX_COORDINATE:.0e} m '
+                        '(projected map coordinates such as UTM stay below 1e7 m)'
+                    )
         else:
             prev = elements[-1]
             s0 = prev.s0 + prev.length
@@ -273,8 +342,17 @@ def _parse_plan_view(items: list) -> list[PlanElement]:
         if coeffs:
             pv = PlanView([elem]).evaluate(np.array([s0, s0 + length]))
             elem = PlanElement(kind, s0, length, x0, y0, h0, *map(float, pv.curvature), coeffs, p_scale)
+            _check_curvature(elem.max_abs_curvature, f'{where}: {kind} curvature')
         elements.append(elem)
     return elements
+
+
+def _check_curvature(k: float, where: str) -> None:
+    if not abs(k) <= MAX_CURVATURE:
+        raise RoadError(
+            f'{where}: {k:.6g} 1/m is beyond +-{MAX_CURVATURE} 1/m (a radius below '
+            f'{1.0 / MAX_CURVATURE:g} m: no vehicle turns that tight)'
+        )
 
 
 def _poly_coeffs(raw: Mapping, kind: str, length: float, where: str) -> tuple[tuple[float, ...], float]:
@@ -282,6 +360,14 @@ def _poly_coeffs(raw: Mapping, kind: str, length: float, where: str) -> tuple[tu
     if kind == 'poly3':
         a, b, c, d = (_num(raw, k, where, 0.0) for k in 'abcd')
         coeffs = (0.0, 1.0, 0.0, 0.0, a, b, c, d)
+        u = np.linspace(0.0, length, 257)
+        with np.errstate(over='ignore', invalid='ignore'):
+            slope = float(np.max(np.abs(b + u * (2.0 * c + 3.0 * d * u))))
+        if not slope <= MAX_POLY3_SLOPE:  # also NaN
+            raise RoadError(
+                f'{where}: poly3 slope |dv/du| reaches {slope:.3g} on [0, length], above {MAX_POLY3_SLOPE:.0e} '
+                '(the cubic runs perpendicular to the element heading)'
+            )
         p_scale = poly3_parameter_scale(b, c, d, length)
         p_end = p_scale * length
     else:
@@ -294,9 +380,15 @@ def _poly_coeffs(raw: Mapping, kind: str, length: float, where: str) -> tuple[tu
     # r'(p) must not vanish on [0, p_end] (heading undefined there): check densely
     p = np.linspace(0.0, p_end, 257)
     _, bu, cu, du, _, bv, cv, dv = coeffs
-    speed = np.hypot(bu + p * (2.0 * cu + 3.0 * du * p), bv + p * (2.0 * cv + 3.0 * dv * p)) * p_scale
+    with np.errstate(over='ignore', invalid='ignore'):
+        speed = np.hypot(bu + p * (2.0 * cu + 3.0 * du * p), bv + p * (2.0 * cv + 3.0 * dv * p)) * p_scale
     if speed.min() < 1e-3:
         raise RoadError(f'{where}: degenerate {kind}: |d(x, y)/ds| = {speed.min():.3g} (curve has a cusp or stops)')
+    if not speed.max() <= MAX_POLY_SPEED:  # also NaN
+        raise RoadError(
+            f'{where}: {kind} plan-view speed |d(x, y)/ds| reaches {speed.max():.3g}, above {MAX_POLY_SPEED}: '
+            'the curve is much longer than its length says'
+        )
     if kind == 'paramPoly3' and (abs(coeffs[0]) > _POS_TOL or abs(coeffs[4]) > _POS_TOL):
         raise RoadError(
             f'{where}.aU: paramPoly3 must start at its element origin (aU = aV = 0), got {coeffs[0]}, {coeffs[4]}'
@@ -331,6 +423,92 @@ def _parse_profile(items: list, where: str, key: str, lo: float, hi: float) -> P
                 f'{where}[{i + 1}].a: discontinuous profile: {coeffs[i + 1][0]} != end of previous record {end:.6f}'
             )
     return prof
+
+
+def _record_extremes(prof: Poly3Profile, lo: float, hi: float) -> tuple[np.ndarray, np.ndarray]:
+    """Exact (max |f|, max |f'|) of each record of ``prof`` over the part of ``[lo, hi]`` where it applies.
+
+    A cubic's extremes over an interval lie at its ends or where f' = 0 (for |f|) or f'' = 0 (for |f'|),
+    so these candidates give the exact maxima. Records outside ``[lo, hi]`` give 0. Overflow gives inf.
+    """
+    n = len(prof.start)
+    begin = np.maximum(np.concatenate([[-np.inf], prof.start[1:]]), lo)
+    end = np.minimum(np.concatenate([prof.start[1:], [np.inf]]), hi)
+    a, b, c, d = prof.coeffs.T
+    u0, u1 = begin - prof.start, end - prof.start
+    with np.errstate(over='ignore', invalid='ignore', divide='ignore'):
+        disc = np.sqrt(np.maximum(4.0 * c * c - 12.0 * b * d, 0.0))
+        cubic = d != 0.0
+        r1 = np.where(cubic, (-2.0 * c + disc) / (6.0 * d), np.where(c != 0.0, -b / (2.0 * c), 0.0))
+        r2 = np.where(cubic, (-2.0 * c - disc) / (6.0 * d), 0.0)
+        r3 = np.where(cubic, -c / (3.0 * d), 0.0)
+        cand = np.stack([u0, u1, r1, r2, r3], axis=-1)
+        cand = np.clip(np.nan_to_num(cand, nan=0.0), u0[:, None], u1[:, None])
+        A, B, C, D = (v[:, None] for v in (a, b, c, d))
+        f = A + cand * (B + cand * (C + cand * D))
+        f1 = B + cand * (2.0 * C + 3.0 * D * cand)
+        fmax = np.nan_to_num(np.max(np.abs(f), axis=-1), nan=np.inf, posinf=np.inf)
+        f1max = np.nan_to_num(np.max(np.abs(f1), axis=-1), nan=np.inf, posinf=np.inf)
+    empty = ~(u1 >= u0)
+    fmax[empty] = 0.0
+    f1max[empty] = 0.0
+    return fmax.reshape(n), f1max.reshape(n)
+
+
+#: (limit, quantity, reason) of a profile's |value| and of its |slope|
+_Limit = tuple[float, str, str]
+_STEEP = f'{math.degrees(MAX_SLOPE_ANGLE):.0f} deg: steeper is nearer a wall than a road'
+_ELEVATION_LIMITS: tuple[_Limit, _Limit] = (
+    (MAX_ELEVATION, 'elevation |z| [m]', 'no road is 10 km above or below sea level'),
+    (MAX_SLOPE, 'grade |dz/ds|', _STEEP),
+)
+_BANK_LIMITS: tuple[_Limit, _Limit] = (
+    (MAX_SLOPE_ANGLE, 'bank angle |phi| [rad]', _STEEP),
+    (math.inf, 'bank rate', ''),
+)
+_SHAPE_LIMITS: tuple[_Limit, _Limit] = (
+    (MAX_SHAPE_HEIGHT, 'shape height |h| [m]', 'crowns and gutters are centimetres to decimetres high'),
+    (MAX_SLOPE, 'shape slope |dh/dy|', _STEEP),
+)
+
+
+def _check_profile_bounds(prof: Poly3Profile, where: str, lo: float, hi: float, limits: tuple[_Limit, _Limit]) -> None:
+    """RoadError naming the first record of ``prof`` whose exact |value| or |slope| over [lo, hi] is beyond
+    ``limits`` (for the value, for the slope)."""
+    if prof.is_zero:
+        return
+    for values, (limit, what, why) in zip(_record_extremes(prof, lo, hi), limits, strict=True):
+        bad = np.flatnonzero(~(values <= limit))
+        if bad.size:
+            i = int(bad[0])
+            raise RoadError(f'{where}[{i}]: {what} reaches {values[i]:.4g}, above the limit {limit:.4g} ({why})')
+
+
+@functools.cache
+def _road_yaml_loader():
+    """yaml's SafeLoader (the C one if built) whose integers have at most MAX_INT_DIGITS digits: a longer one
+    is a YAML error at its line (Python's int() refuses more than 4300 digits with a bare ValueError)."""
+    import yaml
+
+    base = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
+
+    class RoadYamlLoader(base):  # type: ignore[misc, valid-type]
+        pass
+
+    def construct_int(loader, node):
+        text = loader.construct_scalar(node)
+        digits = sum(ch.isdigit() for ch in text)
+        if digits > MAX_INT_DIGITS:
+            raise yaml.constructor.ConstructorError(
+                None,
+                None,
+                f'an integer of {digits} digits (at most {MAX_INT_DIGITS}: no road quantity needs more)',
+                node.start_mark,
+            )
+        return yaml.constructor.SafeConstructor.construct_yaml_int(loader, node)
+
+    RoadYamlLoader.add_constructor('tag:yaml.org,2002:int', construct_int)
+    return RoadYamlLoader
 
 
 _TOP_KEYS = {
@@ -418,8 +596,14 @@ class Road(Surface):
         half_width = _num(data, 'half_width', 'road', 6.0)
         if lane_width <= 0.0:
             raise RoadError(f'lane_width: must be > 0, got {lane_width}')
+        if lane_width > MAX_LANE_WIDTH:
+            raise RoadError(f'lane_width: {lane_width} m is wider than {MAX_LANE_WIDTH} m (lanes are 2.5-5 m wide)')
         if half_width <= 0.0:
             raise RoadError(f'half_width: must be > 0, got {half_width}')
+        if half_width > MAX_HALF_WIDTH:
+            raise RoadError(
+                f'half_width: {half_width} m is wider than {MAX_HALF_WIDTH} m (more than 25 lanes on each side)'
+            )
         elements = _parse_plan_view(_list(data, 'planView', '', required=True))
         s_plan = elements[-1].s0 + elements[-1].length
         center_items = _list(data, 'lane_center_profile', '', False)
@@ -437,13 +621,20 @@ class Road(Surface):
             center = _parse_profile(center_items, 'lane_center_profile', 's', 0.0, s_plan)
             width = _parse_profile(width_items, 'lane_width_profile', 's', 0.0, s_plan)
             probe = np.linspace(0.0, s_plan, max(2, int(4 * s_plan) + 1))
-            wv = width.evaluate(probe)[0]
+            with np.errstate(over='ignore', invalid='ignore'):  # huge coefficients: inf, refused below
+                wv = width.evaluate(probe)[0]
+                cv = center.evaluate(probe)[0]
             if wv.min() <= 0.0:
                 i = int(np.argmin(wv))
                 raise RoadError(f'lane_width_profile: lane width {wv[i]:.4g} m <= 0 at s = {probe[i]:.3f}')
-            cv = center.evaluate(probe)[0]
+            if not wv.max() <= MAX_LANE_WIDTH:
+                i = int(np.argmax(wv))
+                raise RoadError(
+                    f'lane_width_profile: lane width {wv[i]:.4g} m at s = {probe[i]:.3f} is wider than '
+                    f'{MAX_LANE_WIDTH} m (lanes are 2.5-5 m wide)'
+                )
             reach = float(np.max(np.abs(cv) + 0.5 * wv))
-            if reach > half_width + 1e-9:
+            if not reach <= half_width + 1e-9:
                 raise RoadError(f'lane_center_profile: the lane reaches |y| = {reach:.4g} m > half_width {half_width}')
             lane_width, lane_offset = float(wv.min()), float(cv[0])
         kmax = max(e.max_abs_curvature for e in elements)
@@ -469,9 +660,14 @@ class Road(Surface):
         )
         # bank must stay well below vertical
         probe = np.linspace(0.0, s_end, max(2, int(s_end) + 1))
-        phi_max = float(np.max(np.abs(sup.evaluate(probe)[0])))
+        with np.errstate(over='ignore', invalid='ignore'):  # huge coefficients: refused below
+            phi_max = float(np.max(np.abs(sup.evaluate(probe)[0])))
         if phi_max >= 1.2:
             raise RoadError(f'lateralProfile.superelevation: bank angle reaches {phi_max:.3f} rad (limit 1.2 rad)')
+        # exact extremes per record (also between the samples above)
+        _check_profile_bounds(elev, 'elevationProfile', 0.0, s_end, _ELEVATION_LIMITS)
+        _check_profile_bounds(sup, 'lateralProfile.superelevation', 0.0, s_end, _BANK_LIMITS)
+        _check_profile_bounds(shape, 'lateralProfile.shape', -half_width, half_width, _SHAPE_LIMITS)
         definition = {
             'name': name,
             'lane_width': lane_width,
@@ -489,26 +685,27 @@ class Road(Surface):
 
     @classmethod
     def from_yaml(cls, path: str | Path) -> Road:
-        """Load and validate a road YAML file. Raises :class:`RoadError` (also for unreadable / bad YAML)."""
+        """Load and validate a road YAML file (at most :data:`~.bounds.MAX_YAML_BYTES`, read with
+        :func:`~.bounds.read_bounded`). Raises :class:`RoadError` (also for unreadable / bad YAML)."""
         import yaml
 
         p = Path(path)
+        name = shown_path(path)
+        raw = read_bounded(path, MAX_YAML_BYTES, 'road file')
         try:
-            text = p.read_text()
-        except OSError as exc:
-            raise RoadError(f'{p}: cannot read road file ({exc.strerror})') from None
-        try:
-            data = yaml.safe_load(text)
+            data = yaml.load(raw, Loader=_road_yaml_loader())  # a SafeLoader subclass
         except yaml.YAMLError as exc:
             mark = getattr(exc, 'problem_mark', None)
             at = f' at line {mark.line + 1}, column {mark.column + 1}' if mark is not None else ''
-            raise RoadError(f'{p}: bad YAML{at}: {getattr(exc, "problem", None) or exc}') from None
+            raise RoadError(f'{name}: bad YAML{at}: {getattr(exc, "problem", None) or exc}') from None
+        except RecursionError:
+            raise RoadError(f'{name}: bad YAML: nested too deeply') from None
         if data is None:
-            raise RoadError(f'{p}: empty road file')
+            raise RoadError(f'{name}: empty road file')
         try:
             return cls.from_mapping(data, default_name=p.stem)
         except RoadError as exc:
-            raise RoadError(f'{p}: {exc}') from None
+            raise RoadError(f'{name}: {exc}') from None
 
     # ---------------------------------------------------------------- 1-D road quantities
     def heading(self, s) -> np.ndarray:
@@ -752,6 +949,11 @@ def _uturn(p) -> dict:
     return m
 
 
+#: Built-in road parameters that are lengths [m] (bounded by MAX_ROAD_LENGTH before any road is built).
+_BUILTIN_LENGTHS = frozenset(
+    {'length', 'radius', 'spiral_length', 'lead_in', 'lead_out', 'straight_before', 'straight_after', 'bank_blend'}
+)
+
 _TURN = {'radius': 50.0, 'angle_deg': 90.0, 'spiral_length': 10.0, 'lead_in': 30.0, 'lead_out': 30.0}
 
 #: name -> (defaults, builder(params) -> definition mapping). Documented parameters:
@@ -808,7 +1010,7 @@ def parse_road_params(params: Mapping[str, Any] | list[str] | None) -> dict[str,
         items = []
         for entry in params:
             if not isinstance(entry, str) or '=' not in entry:
-                raise RoadError(f'road parameter {entry!r}: expected key=value')
+                raise RoadError(f'road parameter {_short(entry)}: expected key=value')
             k, v = entry.split('=', 1)
             items.append((k.strip(), v.strip()))
     out: dict[str, float] = {}
@@ -818,9 +1020,9 @@ def parse_road_params(params: Mapping[str, Any] | list[str] | None) -> dict[str,
                 raise ValueError
             f = float(v)
         except (TypeError, ValueError):
-            raise RoadError(f'road parameter {k}: expected a number, got {v!r}') from None
+            raise RoadError(f'road parameter {str(k)[:80]}: expected a number, got {_short(v)}') from None
         if not math.isfinite(f):
-            raise RoadError(f'road parameter {k}: expected a finite number, got {v!r}')
+            raise RoadError(f'road parameter {str(k)[:80]}: expected a finite number, got {_short(v)}')
         out[str(k)] = f
     return out
 
@@ -834,7 +1036,7 @@ def _raw_params(params: Mapping[str, Any] | list[str] | None) -> dict[str, Any]:
     out = {}
     for entry in params:
         if not isinstance(entry, str) or '=' not in entry:
-            raise RoadError(f'road parameter {entry!r}: expected key=value')
+            raise RoadError(f'road parameter {_short(entry)}: expected key=value')
         k, v = entry.split('=', 1)
         out[k.strip()] = v.strip()
     return out
@@ -875,7 +1077,7 @@ def load_road(
         unknown = sorted(set(raw) - set(XODR_PARAMS))
         if unknown:
             raise RoadError(
-                f'road parameter {unknown[0]}: unknown for an OpenDRIVE file (known: {", ".join(XODR_PARAMS)})'
+                f'road parameter {unknown[0][:80]}: unknown for an OpenDRIVE file (known: {", ".join(XODR_PARAMS)})'
             )
         hw = parse_road_params({'half_width': raw['half_width']})['half_width'] if 'half_width' in raw else None
         return load_xodr(
@@ -891,15 +1093,32 @@ def load_road(
         defaults, build = BUILTIN_ROADS[key]
         unknown = sorted(set(parsed) - set(defaults))
         if unknown:
-            raise RoadError(f'road parameter {unknown[0]}: unknown for road {key!r} (known: {", ".join(defaults)})')
+            raise RoadError(
+                f'road parameter {unknown[0][:80]}: unknown for road {key!r} (known: {", ".join(defaults)})'
+            )
+        for name in sorted(set(parsed) & _BUILTIN_LENGTHS):
+            if parsed[name] > MAX_ROAD_LENGTH:
+                raise RoadError(
+                    f'road parameter {name}: {parsed[name]:.6g} m is longer than the longest road '
+                    f'({MAX_ROAD_LENGTH:.0f} m, see road.bounds)'
+                )
         p = {**defaults, **parsed}
-        return Road.from_mapping(build(p), default_name=key)
+        try:
+            return Road.from_mapping(build(p), default_name=key)
+        except RoadError as exc:
+            raise RoadError(f'road {key!r}: {exc}') from None
     path = Path(key)
-    if path.suffix in ('.yaml', '.yml') or path.exists():
+    try:
+        is_file = path.suffix in ('.yaml', '.yml') or path.exists()
+    except (OSError, ValueError):  # name too long, NUL in the name: read_bounded names the problem
+        is_file = True
+    if is_file:
         if parsed:
-            raise RoadError(f'road parameter {next(iter(parsed))}: parameters apply to built-in roads only, not {key}')
+            raise RoadError(
+                f'road parameter {next(iter(parsed))}: parameters apply to built-in roads only, not {shown_path(key)}'
+            )
         return Road.from_yaml(path)
-    raise RoadError(f'unknown road {key!r}: not a built-in ({", ".join(BUILTIN_ROADS)}) and no such file')
+    raise RoadError(f'unknown road {_short(key)}: not a built-in ({", ".join(BUILTIN_ROADS)}) and no such file')
 
 
 def road_from_args(
