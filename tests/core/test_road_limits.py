@@ -158,6 +158,12 @@ def test_builtin_parameters_beyond_the_limits_are_named(name, params, message):
         load_road(name, params)
 
 
+def _link(tmp_path, target):
+    link = tmp_path / 'zero.yaml'
+    link.symlink_to(target)
+    return link
+
+
 def _fifo(tmp_path):
     p = tmp_path / 'fifo.yaml'
     os.mkfifo(p)
@@ -172,9 +178,20 @@ def _large(tmp_path):
 
 PATHS = [
     ('fifo', _fifo, r'fifo\.yaml: cannot read road file \(not a regular file'),  # blocked in open() before
-    ('device', lambda tmp_path: '/dev/null', r'/dev/null: cannot read road file \(not a regular file'),
+    (
+        'device',
+        lambda tmp_path: _link(tmp_path, '/dev/zero'),
+        r'zero\.yaml: cannot read road file \(not a regular file',
+    ),
+    # a path without a road file suffix is refused unopened (a road set at run time must not read and echo, e.g.,
+    # /etc/shadow in its refusal)
+    ('not_a_road_file', lambda tmp_path: '/etc/passwd', r"unknown road '/etc/passwd': .*not a road file"),
     ('too_large', _large, rf'large\.yaml: road file of {MAX_YAML_BYTES + 1} bytes is larger than the limit'),
-    ('name_too_long', lambda tmp_path: 'x' * 300, r'x{60}\.\.\.x{30} \(300 characters\): cannot read road file'),
+    (
+        'name_too_long',
+        lambda tmp_path: 'x' * 300 + '.yaml',
+        r'x{60}\.\.\.x{25}\.yaml \(305 characters\): cannot read road',
+    ),
     ('nul_in_name', lambda tmp_path: 'road\0.yaml', r'road\\x00\.yaml: cannot read road file'),
 ]
 

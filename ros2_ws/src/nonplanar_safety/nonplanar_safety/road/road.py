@@ -1047,6 +1047,10 @@ def is_xodr(name_or_path: str | Path) -> bool:
     return Path(str(name_or_path)).suffix.lower() == '.xodr'
 
 
+#: Suffixes of road YAML files (OpenDRIVE: ``.xodr``); other paths are refused without being opened.
+ROAD_FILE_SUFFIXES = ('.yaml', '.yml')
+
+
 def load_road(
     name_or_path: str | Path,
     params: Mapping[str, Any] | list[str] | None = None,
@@ -1108,17 +1112,18 @@ def load_road(
         except RoadError as exc:
             raise RoadError(f'road {key!r}: {exc}') from None
     path = Path(key)
-    try:
-        is_file = path.suffix in ('.yaml', '.yml') or path.exists()
-    except (OSError, ValueError):  # name too long, NUL in the name: read_bounded names the problem
-        is_file = True
-    if is_file:
-        if parsed:
-            raise RoadError(
-                f'road parameter {next(iter(parsed))}: parameters apply to built-in roads only, not {shown_path(key)}'
-            )
-        return Road.from_yaml(path)
-    raise RoadError(f'unknown road {_short(key)}: not a built-in ({", ".join(BUILTIN_ROADS)}) and no such file')
+    if path.suffix.lower() not in ROAD_FILE_SUFFIXES:
+        # any other path is refused unread: a road set at run time must not make the node read (and echo in its
+        # refusal) an arbitrary file, e.g. road:=/etc/shadow
+        raise RoadError(
+            f'unknown road {_short(key)}: not a built-in ({", ".join(BUILTIN_ROADS)}) and not a road file '
+            f'(road files end in {", ".join(ROAD_FILE_SUFFIXES)} or .xodr)'
+        )
+    if parsed:
+        raise RoadError(
+            f'road parameter {next(iter(parsed))}: parameters apply to built-in roads only, not {shown_path(key)}'
+        )
+    return Road.from_yaml(path)
 
 
 def road_from_args(
