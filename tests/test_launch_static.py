@@ -117,6 +117,7 @@ def test_demo_launch_builds_the_graph_per_node_or_composed(compose, monkeypatch)
     import sys
     import types
 
+    from nonplanar_sim_bridge.graph import RESPAWN_DELAY
     from nonplanar_sim_bridge.launcher import COMPOSED_GROUPS
 
     values = {'namespace': 'ego', 'road': 'crest', 'road_model': 'planar', 'safety': 'true', 'speed': '15.0'}
@@ -144,11 +145,55 @@ def test_demo_launch_builds_the_graph_per_node_or_composed(compose, monkeypatch)
     actions = demo._nodes(None)
     if compose == 'false':
         assert [a['executable'] for a in actions] == [s.executable for s in demo_graph()]
+        # ros2 launch restarts the respawn nodes' processes (safety_node, ebd_node), after their delay
+        respawning = {a['name']: a['respawn_delay'] for a in actions if a['respawn']}
+        assert respawning == {'safety_node': RESPAWN_DELAY, 'ebd_node': RESPAWN_DELAY}
         return
     assert [a['executable'] for a in actions] == ['graph_container'] * len(COMPOSED_GROUPS)
+    # the planner's container respawns (safety_node has respawn), not the simulator's (that would restart the run)
+    assert [(a['respawn'], a['respawn_delay']) for a in actions] == [(False, 0.0), (True, RESPAWN_DELAY)]
     for action, group in zip(actions, COMPOSED_GROUPS, strict=True):
         args = action['arguments']
         assert args[: len(group.nodes)] == list(group.nodes)
         assert args[args.index('--executor') + 1] == group.executor
         assert args[args.index('--road') + 1] == 'crest' and args[args.index('--speed') + 1] == '15.0'
         assert args[args.index('--road-model') + 1] == 'planar' and action['namespace'] == 'ego'
+
+
+def test_demo_graph_respawns_the_safety_and_ebd_nodes_unless_told_otherwise():
+    from nonplanar_sim_bridge.graph import RESPAWN_NODES
+
+    assert RESPAWN_NODES == ('safety_node', 'ebd_node')
+    assert {s.name for s in demo_graph() if s.respawn} == set(RESPAWN_NODES)
+    assert not any(s.respawn for s in demo_graph(respawn=()))
+    assert [s.name for s in demo_graph(respawn=['driver_node']) if s.respawn] == ['driver_node']
+    assert {s.name for s in demo_graph(safety=False) if s.respawn} == {'ebd_node'}  # safety_node is not there
+    with pytest.raises(ValueError, match=r"respawn: not nodes of the graph: \['no_node'\]"):
+        demo_graph(respawn=['no_node'])
+
+
+def test_a_container_respawns_when_one_of_its_nodes_does_unless_it_hosts_the_simulator():
+    """graph_container processes under nonplanar-launch --compose and ros2 launch compose:=true: restarted with
+    the largest delay of their respawn nodes; never the simulator's, whose restart would start the run over."""
+    from dataclasses import replace
+
+    from nonplanar_sim_bridge.launcher import ComposedGroup, group_respawn
+
+    specs = {s.name: s for s in demo_graph()}
+    planner = ComposedGroup(('road_map_node', 'safety_node'), 'single')
+    loop = ComposedGroup(('sim_node', 'driver_node', 'ebd_node'), 'events')
+    assert group_respawn(planner, specs.values()) == (True, specs['safety_node'].respawn_delay)
+    assert group_respawn(loop, specs.values()) == (False, 0.0)  # ebd_node has respawn, but the run would start over
+    assert group_respawn(ComposedGroup(('driver_node',), 'single'), specs.values()) == (False, 0.0)
+    # a second respawn node with a longer delay: the container waits that long
+    specs['road_map_node'] = replace(specs['road_map_node'], respawn=True, respawn_delay=2.0)
+    assert group_respawn(planner, specs.values()) == (True, 2.0)
+
+
+def test_launcher_refuses_respawn_names_that_are_not_nodes_of_the_graph(capsys):
+    from nonplanar_sim_bridge.launcher import main
+
+    with pytest.raises(SystemExit) as exit_info:
+        main(['--processes', '--respawn', 'safety_node,sim_nod'])
+    assert exit_info.value.code == 2
+    assert "respawn: not nodes of the graph: ['sim_nod']" in capsys.readouterr().err

@@ -7,6 +7,10 @@ safety (true/false), speed, duration, compose (true/false).
 compose:=true starts the nodes composed as ``nonplanar-launch --compose`` does: one graph_container
 process for the lockstep loop (sim_node, driver_node, ebd_node) and one for the planner side
 (road_map_node, safety_node); the default is one process per node.
+
+A node whose spec has ``respawn`` (the graph's RESPAWN_NODES: safety_node, ebd_node) is restarted by
+ros2 launch when its process ends, after its ``respawn_delay``; a graph_container when one of its nodes
+has it, unless it hosts the simulator (launcher.group_respawn), as with nonplanar-launch.
 """
 
 import os
@@ -18,7 +22,7 @@ from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
 from nonplanar_sim_bridge.graph import demo_graph
-from nonplanar_sim_bridge.launcher import composed_groups, container_arguments, graph_options
+from nonplanar_sim_bridge.launcher import composed_groups, container_arguments, graph_options, group_respawn
 
 
 def _nodes(context):
@@ -31,7 +35,7 @@ def _nodes(context):
         duration=float(arg('duration')),
     )
     if arg('compose').lower() == 'true':
-        return _containers(arg, {s.name for s in specs})
+        return _containers(arg, specs)
     actions = []
     for spec in specs:
         params = [os.path.join(get_package_share_directory(spec.package), 'config', spec.params_file)]
@@ -46,13 +50,28 @@ def _nodes(context):
                 name=spec.name,
                 namespace=arg('namespace'),
                 parameters=params,
+                respawn=spec.respawn,
+                respawn_delay=spec.respawn_delay,
                 output='screen',
             )
         )
     return actions
 
 
-def _containers(arg, present):
+def _container(arg, group, options, specs):
+    respawn, delay = group_respawn(group, specs)
+    return Node(
+        package='nonplanar_sim_bridge',
+        executable='graph_container',
+        namespace=arg('namespace'),
+        arguments=container_arguments(group, options),
+        respawn=respawn,
+        respawn_delay=delay,
+        output='screen',
+    )
+
+
+def _containers(arg, specs):
     """The graph in graph_container processes (the container builds each node from the same graph description)."""
     options = graph_options(
         namespace='/' + arg('namespace').strip('/'),
@@ -62,16 +81,7 @@ def _containers(arg, present):
         duration=arg('duration'),
         safety=arg('safety').lower() == 'true',
     )
-    return [
-        Node(
-            package='nonplanar_sim_bridge',
-            executable='graph_container',
-            namespace=arg('namespace'),
-            arguments=container_arguments(group, options),
-            output='screen',
-        )
-        for group in composed_groups(present)
-    ]
+    return [_container(arg, group, options, specs) for group in composed_groups({s.name for s in specs})]
 
 
 def generate_launch_description():

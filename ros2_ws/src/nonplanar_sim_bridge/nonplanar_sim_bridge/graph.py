@@ -1,16 +1,28 @@
 """The node graph, described once: used by launch/*.launch.py (real ROS) and by nonplanar-launch (PyPI).
 
 A :class:`NodeSpec` names the package, executable, node name, the shipped parameter file and
-per-run parameter overrides; ``factory`` is the node class for the one-process mode. This module
-is plain data (no rclpy import), so a launch file can import it in a real ROS install.
+per-run parameter overrides; ``factory`` is the node class for the one-process mode; ``respawn``
+and ``respawn_delay`` say whether a launcher restarts the node's process when it ends (as ros2
+launch's ``Node(respawn=..., respawn_delay=...)``). This module is plain data (no rclpy import), so
+a launch file can import it in a real ROS install.
 """
 
 from __future__ import annotations
 
+from collections.abc import Collection
 from dataclasses import dataclass, field, replace
 from typing import Any
 
-__all__ = ['NodeSpec', 'demo_graph', 'GRAPH_NODES', 'OUTPUT_PERIOD', 'PLANNER_LATENCY', 'PLANNER_RATE_HZ']
+__all__ = [
+    'NodeSpec',
+    'demo_graph',
+    'GRAPH_NODES',
+    'OUTPUT_PERIOD',
+    'PLANNER_LATENCY',
+    'PLANNER_RATE_HZ',
+    'RESPAWN_DELAY',
+    'RESPAWN_NODES',
+]
 
 #: The safety planner's rate in the demo graph [Hz of sim time] (the shipped safety_node.yaml's rate_hz).
 PLANNER_RATE_HZ = 20.0
@@ -18,6 +30,11 @@ PLANNER_RATE_HZ = 20.0
 OUTPUT_PERIOD = 0.01
 #: Sim time the planner's correction may take after its tick (sim_node lockstep_correction_latency) [s].
 PLANNER_LATENCY = 0.01
+#: Wall time a launcher waits before it restarts a node that ended (ros2 launch's ``respawn_delay``) [s].
+RESPAWN_DELAY = 0.5
+#: The nodes of the demo graph whose process is restarted when it ends: the safety planner and the EBD, the
+#: protection itself; the simulator (the run), the driver and the road map are not.
+RESPAWN_NODES = ('safety_node', 'ebd_node')
 
 
 @dataclass(frozen=True)
@@ -32,6 +49,8 @@ class NodeSpec:
     parameters: dict[str, Any] = field(default_factory=dict)  #: overrides on top of the file
     use_sim_time: bool = True  #: all but the simulator (the time source)
     managed: bool = False  #: lifecycle node: configure + activate after creation
+    respawn: bool = False  #: a launcher restarts the node's process when it ends
+    respawn_delay: float = RESPAWN_DELAY  #: wall time before that restart [s]
 
     def with_parameters(self, **params) -> NodeSpec:
         return replace(self, parameters={**self.parameters, **params})
@@ -82,6 +101,7 @@ def demo_graph(
     duration: float = 12.0,
     driver: dict[str, Any] | None = None,
     overrides: dict[str, dict[str, Any]] | None = None,
+    respawn: Collection[str] = RESPAWN_NODES,
 ) -> list[NodeSpec]:
     """The closed-loop graph of the demo: simulator in lockstep, driver, road map, EBD, safety (optional).
 
@@ -92,7 +112,8 @@ def demo_graph(
     after which the lockstep guarantees them (one output period; the planner's latency plus one), the
     planner its pedal and road patch one output period late, so the run does not depend on the order in
     which messages arrive. ``overrides`` maps node names
-    (``sim_node``, ``road_map_node``, ...) to extra parameter values.
+    (``sim_node``, ``road_map_node``, ...) to extra parameter values; ``respawn`` names the nodes whose
+    process a launcher restarts when it ends (by default :data:`RESPAWN_NODES`).
     """
     extra = overrides or {}
     same_road = {'road': road, 'road_params': road_params}
@@ -123,7 +144,12 @@ def demo_graph(
     # every other node subscribes odom and /clock: the first step waits until all of them are matched, so
     # that none misses t = 0 when they run in other processes
     nodes[0] = nodes[0].with_parameters(lockstep_start_subscribers=len(nodes) - 1)
-    unknown = set(extra) - {n.name for n in nodes}
+    names = {n.name for n in nodes}
+    unknown = set(extra) - names
     if unknown:
         raise ValueError(f'overrides for nodes not in the graph: {sorted(unknown)}')
-    return [n.with_parameters(**extra.get(n.name, {})) for n in nodes]
+    respawning = set(respawn)
+    not_nodes = respawning - {spec.name for spec in GRAPH_NODES.values()}
+    if not_nodes:  # a node left out of this graph (safety_node with safety=False) may be named
+        raise ValueError(f'respawn: not nodes of the graph: {sorted(not_nodes)}')
+    return [replace(n.with_parameters(**extra.get(n.name, {})), respawn=n.name in respawning) for n in nodes]
