@@ -4,12 +4,28 @@ Three modes, from the same parameter files as launch/demo.launch.py:
 
 * default: all nodes in this process on one executor (what the demo and the tests use);
 * ``--processes``: one process per node (the installed executables, ``--ros-args`` with the
-  shipped parameter file, the overrides and the namespace), stopped with SIGINT;
+  shipped parameter file, the overrides and the namespace);
 * ``--compose``: the nodes composed into the processes of :data:`COMPOSED_GROUPS`, each a
   ``graph_container``: the lockstep loop (simulator, driver, EBD) in one, the planner side
   (road map, safety) in the other, one per core. Composition is what makes the lockstep fast:
   the messages of a period between the simulator and its controllers stay inside one process
   and one executor wake-up serves several nodes (bench/bench_graph.py measures both layouts).
+
+With ``--processes`` and ``--compose`` the launcher supervises its processes as ``ros2 launch`` does
+(:func:`supervise`): a process that ends is reported (name, pid, exit code or signal) and the others
+keep running; one whose nodes have ``respawn`` (:class:`~.graph.NodeSpec`; the demo graph sets it for
+safety_node and ebd_node) is started again after its ``respawn_delay``, at most
+:data:`RESPAWN_LIMIT` times in :data:`RESPAWN_WINDOW_S` (a crash loop is reported and given up). A
+``graph_container`` is restarted when one of the nodes it hosts has ``respawn`` (after the largest
+delay of them), unless it hosts the simulator (:func:`group_respawn`): restarting that one would start
+the run over at t = 0, and its exit code 0 is the run's end, which ``ros2 launch`` (it restarts a
+process whatever its exit code) could not tell from a crash. In the demo's layout the planner
+container (road_map_node, safety_node) is restarted; the EBD, beside the simulator, only in the
+one-process-per-node layout. The simulator's process ending with exit code 0 (``exit_on_done``: the
+run's duration reached) ends the run: the rest of the graph is stopped. The launcher exits when
+every process has ended; its exit code is 0, or 1 if a process ended abnormally and was not
+restarted (the log names it) or did not stop cleanly. SIGINT and SIGTERM stop the whole graph
+(:func:`stop_processes`), as with ``ros2 launch``. The one-process mode has nothing to restart.
 
 ``graph_container NODE [NODE ...] [graph options] [--ros-args ...]`` is the composition host
 (rclpy has no component container): the named nodes of the graph, built from their
@@ -30,6 +46,7 @@ just the graph of this project.
 from __future__ import annotations
 
 import argparse
+import collections
 import importlib
 import logging
 import os
@@ -42,19 +59,31 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
-from .graph import NodeSpec, demo_graph
+from .graph import GRAPH_NODES, RESPAWN_NODES, NodeSpec, demo_graph
 
 _log = logging.getLogger(__name__)
 
+#: The simulator's node name: its process is the run (see :func:`group_respawn`).
+_SIMULATOR = GRAPH_NODES['sim'].name
+
 __all__ = [
     'COMPOSED_GROUPS',
+    'Child',
     'ComposedGroup',
+    'RESPAWN_LIMIT',
+    'RESPAWN_WINDOW_S',
+    'STOP_SIGNALS',
+    'SUPERVISE_POLL_S',
+    'container_children',
+    'node_children',
+    'supervise',
     'InProcessGraph',
     'composed_groups',
     'container_arguments',
     'container_main',
     'create_node',
     'graph_options',
+    'group_respawn',
     'start_containers',
     'start_processes',
     'stop_processes',
@@ -84,6 +113,26 @@ COMPOSED_GROUPS: tuple[ComposedGroup, ...] = (
     ComposedGroup(('sim_node', 'driver_node', 'ebd_node'), 'events'),
     ComposedGroup(('road_map_node', 'safety_node'), 'single'),
 )
+
+#: :func:`supervise`: a process restarted this many times within :data:`RESPAWN_WINDOW_S` is not restarted
+#: again when it ends once more (a crash loop: reported, given up).
+RESPAWN_LIMIT = 5
+#: :func:`supervise`: the window of :data:`RESPAWN_LIMIT` [s of wall time].
+RESPAWN_WINDOW_S = 60.0
+#: :func:`supervise`: how often it looks at its processes [s]; also its reaction time to a signal.
+SUPERVISE_POLL_S = 0.1
+
+
+@dataclass(frozen=True)
+class Child:
+    """A process of the graph as :func:`supervise` starts it: its name (for the log), its command line, and what
+    its end means."""
+
+    name: str
+    argv: tuple[str, ...]
+    respawn: bool = False  #: started again when it ends (unless it ends the run)
+    respawn_delay: float = 0.0  #: wall time before that [s]
+    ends_run: bool = False  #: the simulator's process: its exit code 0 is the end of the run
 
 
 def use_localhost_dds() -> None:
@@ -221,16 +270,35 @@ def process_arguments(spec: NodeSpec, namespace: str = '/ego') -> list[str]:
     return args
 
 
+def _ends_run(spec: NodeSpec) -> bool:
+    return bool(spec.parameters.get('exit_on_done', False))
+
+
+def _installed(executable: str) -> str:
+    exe = shutil.which(executable)
+    if exe is None:
+        raise FileNotFoundError(f'{executable} not on PATH: source ros2_ws/install/setup.bash')
+    return exe
+
+
+def node_children(specs: Sequence[NodeSpec], namespace: str = '/ego') -> list[Child]:
+    """One process per node, from the installed executables (on PATH after sourcing the overlay), with the
+    spec's respawn; the simulator's process (``exit_on_done``) ends the run."""
+    return [
+        Child(
+            spec.name,
+            (_installed(spec.executable), *process_arguments(spec, namespace)),
+            spec.respawn,
+            spec.respawn_delay,
+            _ends_run(spec),
+        )
+        for spec in specs
+    ]
+
+
 def start_processes(specs: Sequence[NodeSpec], namespace: str = '/ego', env=None) -> list[subprocess.Popen]:
-    """One process per node, from the installed executables (on PATH after sourcing the overlay)."""
-    procs = []
-    for spec in specs:
-        exe = shutil.which(spec.executable)
-        if exe is None:
-            stop_processes(procs)
-            raise FileNotFoundError(f'{spec.executable} not on PATH: source ros2_ws/install/setup.bash')
-        procs.append(subprocess.Popen([exe, *process_arguments(spec, namespace)], env=env))
-    return procs
+    """One process per node (:func:`node_children`), started without supervision."""
+    return [subprocess.Popen(list(child.argv), env=env) for child in node_children(specs, namespace)]
 
 
 def stop_processes(
@@ -282,8 +350,10 @@ def _add_executor_argument(parser: argparse.ArgumentParser, default: str | None,
     parser.add_argument('--executor', choices=('single', 'events'), default=default, help=help)
 
 
-def _graph_specs(args: argparse.Namespace, exit_on_done: bool) -> list[NodeSpec]:
-    specs = demo_graph(args.road, args.road_params, not args.no_safety, args.road_model, args.speed, args.duration)
+def _graph_specs(args: argparse.Namespace, exit_on_done: bool, respawn: Sequence[str] = ()) -> list[NodeSpec]:
+    specs = demo_graph(
+        args.road, args.road_params, not args.no_safety, args.road_model, args.speed, args.duration, respawn=respawn
+    )
     if exit_on_done:  # the simulator's process ends the run when its duration is reached
         specs = [s.with_parameters(exit_on_done=True) if s.name == 'sim_node' else s for s in specs]
     return specs
@@ -310,14 +380,38 @@ def container_arguments(group: ComposedGroup, options: Sequence[str]) -> list[st
     return [*group.nodes, '--executor', group.executor, *options]
 
 
+def group_respawn(group: ComposedGroup, specs: Sequence[NodeSpec]) -> tuple[bool, float]:
+    """Whether the container of ``group`` is restarted when it ends, and after how long [s]: when one of its
+    nodes (their ``specs``) has ``respawn``, after the largest ``respawn_delay`` of those; never the one
+    hosting the simulator (see the module docstring)."""
+    if _SIMULATOR in group.nodes:
+        return False, 0.0
+    by_name = {spec.name: spec for spec in specs}
+    delays = [by_name[n].respawn_delay for n in group.nodes if n in by_name and by_name[n].respawn]
+    return bool(delays), max(delays, default=0.0)
+
+
+def container_children(
+    options: Sequence[str], groups: Sequence[ComposedGroup], specs: Sequence[NodeSpec]
+) -> list[Child]:
+    """One ``graph_container`` process per group, with its executor and the same graph ``options``; respawn as
+    :func:`group_respawn` says; the container hosting the simulator (which ``graph_container`` runs with
+    ``exit_on_done``) ends the run."""
+    exe = _installed('graph_container')
+    children = []
+    for group in groups:
+        respawn, delay = group_respawn(group, specs)
+        name = f'graph_container({", ".join(group.nodes)})'
+        argv = (exe, *container_arguments(group, options))
+        children.append(Child(name, argv, respawn, delay, _SIMULATOR in group.nodes))
+    return children
+
+
 def start_containers(
     options: Sequence[str], groups: Sequence[ComposedGroup] = COMPOSED_GROUPS, env=None
 ) -> list[subprocess.Popen]:
-    """One ``graph_container`` process per group, with its executor and the same graph options."""
-    exe = shutil.which('graph_container')
-    if exe is None:
-        raise FileNotFoundError('graph_container not on PATH: source ros2_ws/install/setup.bash')
-    return [subprocess.Popen([exe, *container_arguments(g, options)], env=env) for g in groups]
+    """One ``graph_container`` process per group (:func:`container_children`), started without supervision."""
+    return [subprocess.Popen(list(child.argv), env=env) for child in container_children(options, groups, ())]
 
 
 def container_main(argv: Sequence[str] | None = None) -> int:
@@ -359,16 +453,160 @@ def container_init_args(chosen: Sequence[NodeSpec], argv: Sequence[str], directo
     return [argv[0], *head, *argv[1:]]
 
 
-def _supervise(procs: list[subprocess.Popen]) -> int:
-    """Watch the children until one ends (or Ctrl-C), then stop the rest as ros2 launch does."""
+def _describe_exit(code: int) -> str:
+    if code >= 0:
+        return f'exit code {code}'
     try:
-        while all(p.poll() is None for p in procs):
-            time.sleep(0.2)  # a supervisor loop, not a test wait: it only watches the children
-    except KeyboardInterrupt:
-        pass
+        return f'killed by {signal.Signals(-code).name}'
+    except ValueError:
+        return f'killed by signal {-code}'
+
+
+#: Exit codes of a process stopped by :func:`stop_processes` that count as a clean stop.
+_CLEAN_STOP_CODES = (0, -signal.SIGINT)
+#: The signals that make :func:`supervise` stop the whole graph.
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+class _Supervisor:
+    """The state of :func:`supervise`: the running process of each child, pending restarts, failures."""
+
+    def __init__(self, children: Sequence[Child], env, respawn_limit: int, respawn_window_s: float):
+        self.children = list(children)
+        self.env = env
+        self.respawn_limit = respawn_limit
+        self.respawn_window_s = respawn_window_s
+        self.procs: list[subprocess.Popen | None] = [None] * len(self.children)
+        self.restart_at: dict[int, float] = {}
+        self.restarts = [collections.deque() for _ in self.children]
+        self.failures: dict[str, str] = {}  # child name -> how it ended (abnormally, not restarted)
+        self.run_ended = False
+
+    def spawn(self, i: int) -> None:
+        child = self.children[i]
+        try:
+            proc = subprocess.Popen(list(child.argv), env=self.env)
+        except OSError as exc:
+            _log.error('%s: cannot start %s: %s', child.name, child.argv[0], exc)
+            self.failures[child.name] = f'could not be started ({exc})'
+            return
+        self.procs[i] = proc
+        if not self.restarts[i]:
+            _log.info('%s started (pid %d)', child.name, proc.pid)
+            return
+        count, window = len(self.restarts[i]), self.respawn_window_s
+        _log.info('%s restarted (pid %d; restart %d in %.0f s)', child.name, proc.pid, count, window)
+
+    def ended(self, i: int, proc: subprocess.Popen, now: float) -> None:
+        """``proc`` of child ``i`` has ended: report it; end the run, schedule a restart or let it go."""
+        child, code = self.children[i], proc.returncode
+        how = _describe_exit(code)
+        self.procs[i] = None
+        if child.ends_run and code == 0:
+            _log.info('%s (pid %d) ended the run (%s): stopping the graph', child.name, proc.pid, how)
+            self.run_ended = True
+            return
+        log = _log.info if code == 0 else _log.warning
+        if not child.respawn:
+            log(
+                '%s (pid %d) ended (%s); not restarted (no respawn); the other processes keep running',
+                child.name,
+                proc.pid,
+                how,
+            )
+            if code != 0:
+                self.failures[child.name] = how
+            return
+        recent = self.restarts[i]
+        while recent and now - recent[0] > self.respawn_window_s:
+            recent.popleft()
+        if len(recent) >= self.respawn_limit:
+            window = f'{len(recent)} restarts in {self.respawn_window_s:.0f} s'
+            _log.error(
+                '%s (pid %d) ended (%s) after %s: a crash loop, not restarted again; the other processes keep running',
+                child.name,
+                proc.pid,
+                how,
+                window,
+            )
+            self.failures[child.name] = f'{how}, given up after {window}'
+            return
+        log('%s (pid %d) ended (%s); respawning in %.1f s', child.name, proc.pid, how, child.respawn_delay)
+        self.restart_at[i] = now + child.respawn_delay
+
+    def step(self, now: float) -> None:
+        """Look at every child once: report the ones that ended, start the due restarts."""
+        for i, proc in enumerate(self.procs):
+            if proc is not None and proc.poll() is not None:
+                self.ended(i, proc, now)
+                if self.run_ended:
+                    return
+            elif proc is None and i in self.restart_at and now >= self.restart_at[i]:
+                del self.restart_at[i]
+                self.restarts[i].append(now)
+                self.spawn(i)
+
+    def idle(self) -> bool:
+        """Nothing runs and nothing is to be restarted."""
+        return all(p is None for p in self.procs) and not self.restart_at
+
+    def stop(self) -> int:
+        """Stop what still runs; the exit code of the whole run."""
+        running = [(c, p) for c, p in zip(self.children, self.procs, strict=True) if p is not None]
+        codes = stop_processes([p for _, p in running])
+        unclean = {
+            c.name: _describe_exit(code)
+            for (c, _), code in zip(running, codes, strict=True)
+            if code not in _CLEAN_STOP_CODES
+        }
+        for name, how in self.failures.items():
+            _log.error('%s ended abnormally and was not restarted: %s', name, how)
+        for name, how in unclean.items():
+            _log.error('%s did not stop cleanly: %s', name, how)
+        return 1 if self.failures or unclean else 0
+
+
+def supervise(
+    children: Sequence[Child],
+    env=None,
+    respawn_limit: int = RESPAWN_LIMIT,
+    respawn_window_s: float = RESPAWN_WINDOW_S,
+) -> int:
+    """Start ``children`` and supervise them as ``ros2 launch`` does; returns the launcher's exit code.
+
+    A process that ends is logged with its name, pid and exit code or signal. If its child has ``respawn``
+    it is started again after ``respawn_delay`` (not after the ``respawn_limit``-th restart within
+    ``respawn_window_s``: a crash loop is logged as an error and given up); otherwise the others keep
+    running. The child that ``ends_run`` ending with exit code 0 stops the rest of the graph. SIGINT or
+    SIGTERM (:data:`STOP_SIGNALS`) stop the whole graph with :func:`stop_processes` (SIGINT, then the
+    escalation); the previous handlers are restored afterwards. Returns when every process has ended: 0,
+    or 1 if a process ended abnormally and was not restarted, or did not stop cleanly (each logged).
+    Must run in the main thread (signal handlers).
+    """
+    received: list[int] = []
+    previous = {sig: signal.signal(sig, lambda signum, _frame: received.append(signum)) for sig in STOP_SIGNALS}
+    state = _Supervisor(children, env, respawn_limit, respawn_window_s)
+    try:
+        for i in range(len(state.children)):
+            if not received:
+                state.spawn(i)
+        while not received:
+            state.step(time.monotonic())
+            if state.run_ended:
+                break
+            if state.idle():
+                _log.info('every process of the graph has ended')
+                break
+            time.sleep(SUPERVISE_POLL_S)  # a supervisor loop, not a test wait: it only watches the children
+        if received:
+            _log.info('%s: stopping the graph', signal.Signals(received[0]).name)
+        return state.stop()
+    except BaseException:
+        stop_processes([p for p in state.procs if p is not None])
+        raise
     finally:
-        codes = stop_processes(procs)
-    return 0 if all(c in (0, -signal.SIGINT) for c in codes) else 1
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
 
 
 def main(argv=None) -> int:
@@ -382,16 +620,41 @@ def main(argv=None) -> int:
         parser, None, "--compose: every container's executor (default: each group's own, see COMPOSED_GROUPS)"
     )
     _add_graph_arguments(parser)
+    parser.add_argument(
+        '--respawn',
+        type=lambda text: tuple(n for n in text.split(',') if n),
+        default=RESPAWN_NODES,
+        metavar='NODE[,NODE...]',
+        help='--processes / --compose: the nodes whose process is restarted when it ends '
+        f"(default: {','.join(RESPAWN_NODES)}; '' for none)",
+    )
     args = parser.parse_args(argv)
-    specs = _graph_specs(args, exit_on_done=args.processes)
+    try:
+        specs = _graph_specs(args, exit_on_done=args.processes, respawn=args.respawn)
+    except ValueError as exc:
+        parser.error(str(exc))
+    logging.basicConfig(level=logging.INFO, format='[%(levelname)s] [nonplanar-launch]: %(message)s')
     use_localhost_dds()
-    if args.compose:
-        options = graph_options(
-            args.namespace, args.road, args.road_params, args.road_model, args.speed, args.duration, not args.no_safety
-        )
-        return _supervise(start_containers(options, composed_groups({s.name for s in specs}, args.executor)))
-    if args.processes:
-        return _supervise(start_processes(specs, args.namespace))
+    if args.compose or args.processes:
+        try:
+            if args.compose:
+                groups = composed_groups({s.name for s in specs}, args.executor)
+                options = graph_options(
+                    args.namespace,
+                    args.road,
+                    args.road_params,
+                    args.road_model,
+                    args.speed,
+                    args.duration,
+                    not args.no_safety,
+                )
+                children = container_children(options, groups, specs)
+            else:
+                children = node_children(specs, args.namespace)
+        except FileNotFoundError as exc:
+            _log.error('%s', exc)
+            return 2
+        return supervise(children)
     with InProcessGraph(specs, args.namespace) as graph:
         sim = graph.nodes['sim_node']
         try:
