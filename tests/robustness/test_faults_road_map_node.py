@@ -214,3 +214,56 @@ def test_node_destroyed_and_recreated_while_peer_publishes(harness):
     assert spin_until(h.executor, lambda: h.pubs['odom'].get_subscription_count() > 0, 5.0)
     h.advance(STEP * 4, each_step=h.feed)
     assert h.last_status(STATUS).level == 0 and _start(h) == pytest.approx(_expected_start(h, S0), abs=1e-3)
+
+
+MOUNTAIN = Path(__file__).resolve().parents[2] / 'ros2_ws/src/nonplanar_safety/config/roads/mountain_s_curve.yaml'
+
+#: Parameter sets any local process could send at run time, each refused with its reason (regex). The first four
+#: used to raise out of the parameter callback (OSError, MemoryError) or be accepted (the rest).
+BAD_AT_RUN_TIME = [
+    ('name_too_long', {'road': 'x' * 300}, r'\(300 characters\): cannot read road file \(File name too long\)'),
+    ('device', {'road': '/dev/null'}, r'/dev/null: cannot read road file \(not a regular file'),
+    ('straight_before_1e9', {'road_params': 'straight_before=1e9'}, r'straight_before: 1e\+09 m is longer'),
+    (
+        'radius_0.5',
+        {'road_params': 'radius=0.5 half_width=0.4 lane_width=0.5'},
+        r'curvature: 2 1/m is beyond \+-1\.0 1/m \(a radius below 1 m',
+    ),
+    ('road_shorter_than_ds', {'road': 'straight', 'road_params': 'length=0.5'}, r'resolution_s: 1\.0 m is longer'),
+    # 50.1 m x 100 m at 0.1 m x 0.25 m: 502 x 401 = 201 302 points, just over the contract's 200 000
+    (
+        'patch_over_the_contract',
+        {'resolution_s': 0.1, 'half_width': 50.0, 'resolution_y': 0.25},
+        r'502 x 401 = 201302 points, more than the RoadPatch limit of 200000',
+    ),
+    (
+        'patch_not_reaching_the_lane',
+        {'road': str(MOUNTAIN), 'half_width': 1.0},
+        r'half_width: the patch \(1\.0 m\) does not reach the centre of the driving lane',
+    ),
+]
+
+
+@pytest.mark.parametrize(('label', 'values', 'reason'), BAD_AT_RUN_TIME, ids=[c[0] for c in BAD_AT_RUN_TIME])
+def test_bad_road_set_at_run_time_is_refused_and_the_old_road_kept(harness, label, values, reason):
+    import re
+
+    from rclpy.parameter import Parameter
+
+    h = harness
+    before = h.node.params.config
+    before_values = {k: h.node.get_parameter(k).value for k in values}
+    result = h.node.set_parameters_atomically([Parameter(k, value=v) for k, v in values.items()])
+    assert not result.successful, label
+    assert re.search(reason, result.reason), result.reason
+    assert h.node.params.config is before
+    assert {k: h.node.get_parameter(k).value for k in values} == before_values
+    # the node keeps publishing patches of the old road (the uturn), following the odometry
+    h.received['road_patch'].clear()
+    h.advance(STEP * 2, each_step=h.feed)
+    assert h.received['road_patch'], 'the patch must keep coming'
+    assert h.last_status(STATUS).level == 0, h.last_status(STATUS).message
+    p = h.received['road_patch'][-1]
+    assert _start(h) == pytest.approx(_expected_start(h, S0), abs=1e-3)
+    # the samples are the uturn's geometry at the nodes (float64 end to end)
+    np.testing.assert_allclose(p.x, ROAD.partials(*np.meshgrid(p.s, p.y, indexing='ij')).x, atol=1e-9)

@@ -484,3 +484,154 @@ def test_node_destroyed_and_recreated_while_peer_publishes(harness):
     assert spin_until(h.executor, lambda: node.inputs['patch'].received > 0, 10.0)
     h.advance(0.2, each_step=h.feed)
     assert corrs[-1].f1_minus_b < BRAKING_N, h.last_status(INPUTS)
+
+
+# ----------------------------------------------------------------------------- hostile input (issue 18)
+
+
+def _patch_with_s(h, s_values):
+    """A patch of two stations (valid layout, finite values, 1 KB) whose coord_s column is ``s_values`` (2,)."""
+    msg = patch_to_codec(sample_patch(ROAD, 0.0, 1.0, ds=1.0, half_width=1.0, dy=2.0), h.t_ns, 'map').to_msg()
+    data = np.frombuffer(bytes(msg.data), dtype='<f8').reshape(msg.height, msg.width, -1).copy()
+    assert data.shape[0] == 2
+    data[:, :, ROAD_PATCH_FIELDS.index('coord_s')] = np.asarray(s_values, dtype=float)[:, None]
+    msg.data = data.tobytes()
+    return msg
+
+
+@pytest.mark.parametrize(
+    ('s_values', 'why'),
+    [
+        ((0.0, 1e15), 'contract limit'),  # was MemoryError: a 1 m search grid over 1e15 m
+        ((-1.7e308, 1.7e308), 'contract limit'),  # was OverflowError
+        ((0.0, 1e6), 'spans 1e+06 m'),  # was 17.9 s and 3.2 GB in the callback
+        ((0.0, 6000.0), 'patch_max_length'),  # within the contract, beyond what the planner needs
+    ],
+    ids=['span_1e15', 'span_max_float', 'span_1e6', 'span_6_km'],
+)
+def test_patch_with_an_absurd_s_span_is_rejected_and_the_node_goes_on(harness, s_values, why):
+    h = harness
+    _deliver(h, 'road_patch', 'patch', _patch_with_s(h, s_values))
+    corr, inputs, planner = _cycle_now(h)
+    assert inputs.level == 2 and 'road_patch: invalid message rejected' in inputs.message, inputs.message
+    assert why in inputs.message, inputs.message
+    assert corr.f1_minus_b == 0.0 and planner.level == 2
+    _deliver(h, 'road_patch', 'patch', _patch_msg(stamp_ns=h.t_ns))
+    corr, inputs, _ = _cycle_now(h)
+    assert inputs.level == 0 and corr.f1_minus_b < BRAKING_N, inputs.message
+
+
+def test_odometry_at_1e200_mps_gives_zero_correction_and_error(harness):
+    """One odometry message at 1e200 m/s (finite, so the codec passes it) used to end the node: its speed profile
+    overflowed to Inf and the SpeedProfile codec raised outside the planner's try-block."""
+    h = harness
+    _deliver(h, 'odom', 'odom', _odom(h.t_ns, v=1e200).to_msg())
+    corr, _, planner = _cycle_now(h)
+    assert corr.f1_minus_b == 0.0 and planner.level == 2, planner.message
+    assert 'plausible maximum' in planner.message, planner.message
+    _deliver(h, 'odom', 'odom', _odom(h.t_ns).to_msg())
+    corr, inputs, _ = _cycle_now(h)
+    assert inputs.level == 0 and corr.f1_minus_b < BRAKING_N, inputs.message
+
+
+def _reframed(msg, frame=None, child=None):
+    out = copy.deepcopy(msg)
+    if frame is not None:
+        out.header.frame_id = frame
+    if child is not None:
+        out.child_frame_id = child
+    return out
+
+
+FRAME_CASES = [
+    ('odom', 'odom', {'frame': 'odom'}),
+    ('odom', 'odom', {'frame': 'utm'}),
+    ('odom', 'odom', {'frame': 'camera'}),
+    ('odom', 'odom', {'child': 'camera'}),
+    ('road_patch', 'patch', {'frame': 'odom'}),
+    ('road_patch', 'patch', {'frame': 'utm'}),
+    ('imu', 'imu', {'frame': 'camera'}),
+]
+
+
+@pytest.mark.parametrize(('topic', 'key', 'change'), FRAME_CASES, ids=[f'{c[0]}:{c[2]}' for c in FRAME_CASES])
+def test_input_in_another_frame_is_rejected(harness, topic, key, change):
+    """No transform is configured: a pose or surface in odom / utm / camera must not be planned on as if in map."""
+    h = harness
+    valid = {'odom': _odom(h.t_ns).to_msg(), 'road_patch': _patch_msg(stamp_ns=h.t_ns), 'imu': _valid('imu', h.t_ns)}
+    _deliver(h, topic, key, _reframed(valid[topic], **change))
+    corr, inputs, planner = _cycle_now(h)
+    assert inputs.level == 2 and 'no transform is configured' in inputs.message, inputs.message
+    assert next(iter(change.values())) in inputs.message
+    if key in ('odom', 'patch'):
+        assert corr.f1_minus_b == 0.0 and planner.level == 2
+    else:  # IMU is monitored only
+        assert corr.f1_minus_b < BRAKING_N
+    _deliver(h, topic, key, valid[topic])
+    corr, inputs, _ = _cycle_now(h)
+    assert inputs.level == 0 and corr.f1_minus_b < BRAKING_N, inputs.message
+
+
+def test_patch_above_patch_max_points_is_rejected_before_conversion(harness):
+    """The work per patch is bounded by the node's limit, not by the message: a patch over ``patch_max_points`` is
+    refused by its size alone, so a stream of huge patches cannot slow the planning cycle."""
+    from rclpy.parameter import Parameter
+
+    h = harness
+    big = _patch_msg(stamp_ns=h.t_ns)  # 161 x 7 = 1127 points
+    limit = big.height * big.width - 1
+    assert h.node.set_parameters([Parameter('patch_max_points', value=limit)])[0].successful
+    try:
+        _deliver(h, 'road_patch', 'patch', big)
+        corr, inputs, _ = _cycle_now(h)
+        assert inputs.level == 2 and f'above patch_max_points = {limit}' in inputs.message, inputs.message
+        assert corr.f1_minus_b == 0.0
+        # every cycle still answers while such patches keep coming (the planner's rate in sim time holds)
+        h.received['brake_correction'].clear()
+        h.advance(1.0, each_step=h.feed)
+        assert len(h.received['brake_correction']) == round(1.0 * RATE_HZ)
+    finally:
+        assert h.node.set_parameters([Parameter('patch_max_points', value=50_000)])[0].successful
+    _deliver(h, 'road_patch', 'patch', _patch_msg(stamp_ns=h.t_ns))
+    corr, inputs, _ = _cycle_now(h)
+    assert inputs.level == 0 and corr.f1_minus_b < BRAKING_N, inputs.message
+
+
+def test_use_sim_time_without_clock_is_reported_by_a_wall_clock_heartbeat(ros_context):
+    """With use_sim_time and no /clock the planner never runs: the heartbeat says so instead of silence."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    from nonplanar_msgs_py import TOPICS
+    from nonplanar_safety.nodes.safety_node import SafetyNode
+
+    node = SafetyNode(
+        context=ros_context,
+        namespace='/ego',
+        parameter_overrides=[
+            rclpy.parameter.Parameter('use_sim_time', value=True),
+            rclpy.parameter.Parameter('heartbeat_period', value=0.2),
+        ],
+    )
+    node.trigger_configure()
+    node.trigger_activate()
+    peer = rclpy.create_node('heartbeat_peer', context=ros_context)
+    executor = SingleThreadedExecutor(context=ros_context)
+    got = []
+    spec = TOPICS['diagnostics']
+    peer.create_subscription(spec.msg_type, spec.name, lambda m: got.append(DiagnosticReport.from_msg(m)), spec.qos)
+    executor.add_node(node)
+    executor.add_node(peer)
+    try:
+
+        def reported():
+            return any(
+                st.name == PLANNER and st.level == 2 and 'no /clock' in st.message for r in got for st in r.statuses
+            )
+
+        assert spin_until(executor, reported, 10.0), [st.message for r in got for st in r.statuses]
+        assert node.get_clock().now().nanoseconds == 0  # sim time never started: no planning cycle ran
+    finally:
+        executor.shutdown()
+        peer.destroy_node()
+        node.destroy_node()

@@ -656,6 +656,14 @@ class ElectronicBrakeforceDistribution:
         self.estimator = WheelLoadEstimator(vehicle, self.params)
         self.allocator = BrakeAllocator(vehicle, self.params)
 
+    def driver_only_torques(self, force_target: float) -> np.ndarray:
+        """Brake torques (4,) [N m] >= 0 for ``force_target`` [N] (braking < 0) over the static loads (at rest on
+        flat ground), by the documented fallback split, without the estimator's state or the QP: what the node
+        commands when its own cycle has failed (the driver's brake still reaches the wheels)."""
+        static = estimate_wheel_loads(self.vehicle, np.array([0.0, 0.0, GRAVITY]), np.zeros(3), np.zeros(3), 0.0)
+        forces = self.allocator.fallback_split(min(_scalar('force_target', force_target), 0.0), static.contact_loads)
+        return np.abs(forces) * self.params.rolling_radius
+
     def step(
         self,
         t: float,

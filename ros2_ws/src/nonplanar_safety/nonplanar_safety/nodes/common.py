@@ -9,9 +9,13 @@ refused with the reason and the node keeps its previous valid configuration.
 
 from __future__ import annotations
 
+import difflib
 import faulthandler
 import logging
+import math
+import re
 import signal
+import sys
 from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -26,6 +30,7 @@ from rcl_interfaces.msg import (
 )
 from rclpy.callback_groups import CallbackGroup
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.parameter import Parameter
@@ -36,6 +41,12 @@ from nonplanar_msgs_py import TOPICS, DiagnosticEntry, DiagnosticReport
 __all__ = [
     'ParamSpec',
     'ParameterSet',
+    'C_INT_MAX',
+    'Override',
+    'parameter_overrides',
+    'warn_unused_overrides',
+    'startup_error',
+    'node_key_pattern',
     'run_node',
     'run_nodes',
     'EXECUTORS',
@@ -75,31 +86,58 @@ class ParamSpec:
                 pass
             elif isinstance(self.default, int):
                 d.integer_range = [
-                    IntegerRange(from_value=int(max(lo, -(2**62))), to_value=int(min(hi, 2**62)), step=1)
+                    IntegerRange(from_value=int(max(lo, -C_INT_MAX - 1)), to_value=int(min(hi, C_INT_MAX)), step=1)
                 ]
             elif isinstance(self.default, float):
                 d.floating_point_range = [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]
         return d
 
     def check(self, value: Any) -> str | None:
-        """Reason the value is invalid, or None."""
+        """Reason the value is invalid, or None: a type other than the default's (an int is accepted for a
+        float), an integer outside the C int range of the libraries that take it (:data:`C_INT_MAX`), NaN, +-inf,
+        outside [lo, hi], or not one of the choices."""
+        expected = _kind(self.default)
+        if _kind(value) != expected and not (expected is float and _kind(value) is int):
+            return f'{self.name}: expected {_KIND_NAMES[expected]}, got {value!r} ({type(value).__name__})'
         if self.choices is not None and value not in self.choices:
             return f'{self.name}: {value!r} is not one of {", ".join(self.choices)}'
-        if isinstance(value, (int, float)) and not isinstance(value, bool):
-            if value != value:  # NaN
-                return f'{self.name}: must be a number, got NaN'
-            if self.lo is not None and value < self.lo:
-                return f'{self.name}: {value} is below the minimum {self.lo}'
-            if self.hi is not None and value > self.hi:
-                return f'{self.name}: {value} is above the maximum {self.hi}'
+        items = value if expected is list else [value]
+        for item in items:
+            if isinstance(item, (int, float)) and not isinstance(item, bool):
+                if isinstance(item, int) and expected is int and not -C_INT_MAX - 1 <= item <= C_INT_MAX:
+                    return f'{self.name}: {item} is outside the integer range [{-C_INT_MAX - 1}, {C_INT_MAX}]'
+                if not math.isfinite(item):
+                    return f'{self.name}: must be a finite number, got {item}'
+                if self.lo is not None and item < self.lo:
+                    return f'{self.name}: {item} is below the minimum {self.lo:g}'
+                if self.hi is not None and item > self.hi:
+                    return f'{self.name}: {item} is above the maximum {self.hi:g}'
         return None
+
+
+#: Largest integer parameter value: the C ``int`` that OSQP, Clarabel and rcl's integer ranges take.
+C_INT_MAX = 2**31 - 1
+_KIND_NAMES = {bool: 'a bool', int: 'an integer', float: 'a number', str: 'a string', list: 'a list'}
+
+
+def _kind(value: Any) -> type | None:
+    for kind in (bool, int, float, str):  # bool first: it is an int subclass
+        if isinstance(value, kind):
+            return kind
+    if isinstance(value, (list, tuple)) or hasattr(value, 'tolist'):  # rclpy gives array('d') for double arrays
+        return list
+    return None
 
 
 class ParameterSet:
     """Declares ``specs`` on ``node`` and keeps ``config = build(values)`` valid.
 
     ``build(values: dict) -> config`` must raise ``ValueError`` (or a subclass) with a clear
-    message for an invalid combination. ``on_change(config)`` runs after an accepted update.
+    message for an invalid combination; any other exception it raises also refuses the update, with the
+    exception's type in the reason. ``on_change(config)`` runs after an accepted update; if it raises, the
+    exception is logged as an ERROR, the parameters are set back to their previous values and ``on_change``
+    runs again with the previous configuration, so the node never stays half-configured and the post-set
+    callback never raises into rclpy (which would end the node).
     """
 
     def __init__(
@@ -120,11 +158,14 @@ class ParameterSet:
         if problems:
             raise ValueError('invalid parameters: ' + '; '.join(problems))
         self.config = build(dict(self.values))
+        self._pending = None
+        self._restoring = False
         node.add_on_set_parameters_callback(self._on_set)
         node.add_post_set_parameters_callback(self._post_set)
-        self._pending = None
 
     def _on_set(self, params: list[Parameter]) -> SetParametersResult:
+        if self._restoring:
+            return SetParametersResult(successful=True)
         candidate = dict(self.values)
         for p in params:
             spec = self._specs.get(p.name)
@@ -140,16 +181,43 @@ class ParameterSet:
             config = self._build(dict(candidate))
         except (ValueError, TypeError, KeyError) as exc:
             return SetParametersResult(successful=False, reason=str(exc))
+        except Exception as exc:
+            return SetParametersResult(successful=False, reason=f'{type(exc).__name__}: {exc}')
         self._pending = (candidate, config)
         return SetParametersResult(successful=True)
 
     def _post_set(self, params: list[Parameter]) -> None:
         if self._pending is None:
             return
+        previous = (self.values, self.config)
         self.values, self.config = self._pending
         self._pending = None
-        if self._on_change is not None:
+        if self._on_change is None:
+            return
+        try:
             self._on_change(self.config)
+        except Exception as exc:
+            self._restore(previous, params, exc)
+
+    def _restore(self, previous, params: list[Parameter], exc: Exception) -> None:
+        """``on_change`` failed for an accepted update: back to ``previous`` (values, config), in the node's
+        parameters too."""
+        names = [p.name for p in params if p.name in self._specs]
+        self._node.get_logger().error(
+            f'parameter update ({", ".join(names)}) accepted but could not be applied: {type(exc).__name__}: {exc}; '
+            'previous configuration restored'
+        )
+        self.values, self.config = previous
+        try:
+            self._on_change(self.config)
+        except Exception as again:
+            self._node.get_logger().error(f'restoring the previous configuration failed: {again!r}')
+        # set back the values the node reports (re-enters _on_set, which accepts them as they are)
+        self._restoring = True
+        try:
+            self._node.set_parameters([Parameter(n, value=self.values[n]) for n in names])
+        finally:
+            self._restoring = False
 
 
 def publish_diagnostics(publisher, stamp_ns: int, entries: Sequence[DiagnosticEntry]) -> None:
@@ -330,8 +398,12 @@ def run_nodes(
 
     ``executor``: ``'single'`` (rclpy's SingleThreadedExecutor, the default) or ``'events'`` (rclpy's
     experimental EventsExecutor: its dispatch is C++, several times cheaper per callback; see
-    bench/bench_graph.py). An invalid configuration at start-up (``ValueError`` from a constructor) prints
-    ``error: ...`` and returns 2. ``after_create(node)`` runs after each node is created (e.g. a lifecycle
+    bench/bench_graph.py). An invalid configuration at start-up (``ValueError`` from a constructor, rclpy's
+    ``ParameterException`` for a value outside a descriptor's range or of the wrong type, rcl failing to read a
+    parameter file) prints one line ``error: ...`` naming the parameter and where it was set
+    (:func:`startup_error`) and returns 2. Overrides that no node uses (a misspelled key, a parameter-file
+    section that matches no node) are logged as warnings with the closest valid name
+    (:func:`warn_unused_overrides`). ``after_create(node)`` runs after each node is created (e.g. a lifecycle
     autostart). A callback that fails because the context was shut down under it (SIGINT while it was
     publishing) ends the run like the shutdown itself.
 
@@ -345,7 +417,13 @@ def run_nodes(
     """
     if hasattr(signal, 'SIGUSR1'):
         faulthandler.register(signal.SIGUSR1, all_threads=True)
-    rclpy.init(args=args)
+    try:
+        rclpy.init(args=args)
+    except _rclpy.RCLError as exc:  # e.g. a parameter file that does not exist or is not YAML
+        _log.error('%s', _one_line(str(exc)))
+        print(f'error: {_one_line(str(exc))}', flush=True)
+        return 2
+    overrides = parameter_overrides(sys.argv if args is None else args)
     nodes = []
     spinner = make_executor(executor)
     try:
@@ -355,12 +433,14 @@ def run_nodes(
             if after_create is not None:
                 after_create(node)
             spinner.add_node(node)
+        warn_unused_overrides(nodes, overrides)
         spin_executor(spinner, executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except ValueError as exc:  # invalid parameters at start-up: a clear message, not a traceback
-        _log.error('%s', exc)
-        print(f'error: {exc}', flush=True)
+    except (ValueError, ParameterException) as exc:  # invalid parameters at start-up: one line, no traceback
+        message = startup_error(exc, overrides)
+        _log.error('%s', message)
+        print(f'error: {message}', flush=True)
         return 2
     except _rclpy.RCLError:
         if rclpy.ok():
@@ -379,6 +459,160 @@ def run_nodes(
     return 0
 
 
+# ----------------------------------------------------------------------------- start-up parameter sources
+
+
+@dataclass(frozen=True)
+class Override:
+    """One parameter value given at start-up: ``name`` for the nodes ``node_key`` selects, from ``source``."""
+
+    node_key: str  #: parameter-file node key (``/**/safety_node``), or the node name of ``-p node:name:=v``; '' = all
+    name: str  #: parameter name (nested YAML keys joined with '.')
+    source: str  #: ``file.yaml`` or ``-p name:=value``
+
+
+def _one_line(text: str) -> str:
+    return ' '.join(text.split())
+
+
+def _flatten(prefix: str, value: Any, out: dict[str, Any]) -> None:
+    if isinstance(value, dict):
+        for k, v in value.items():
+            _flatten(f'{prefix}.{k}' if prefix else str(k), v, out)
+    else:
+        out[prefix] = value
+
+
+def _file_overrides(path: str) -> list[Override]:
+    """The parameters of a ROS 2 parameter file, with the node key of each (nested namespace keys joined)."""
+    import yaml
+
+    try:
+        with open(path, encoding='utf-8') as f:
+            data = yaml.safe_load(f)
+    except (OSError, yaml.YAMLError):
+        return []  # rcl read it already; nothing more to say here
+    found: list[Override] = []
+
+    def walk(key: str, section: Any) -> None:
+        if not isinstance(section, dict):
+            return
+        if 'ros__parameters' in section:
+            flat: dict[str, Any] = {}
+            _flatten('', section['ros__parameters'] or {}, flat)
+            found.extend(Override(key, name, path) for name in flat)
+        for k, v in section.items():
+            if k != 'ros__parameters':
+                walk(f'{key.rstrip("/")}/{str(k).lstrip("/")}', v)
+
+    if isinstance(data, dict):
+        for k, v in data.items():
+            walk('/' + str(k).lstrip('/'), v)
+    return found
+
+
+def parameter_overrides(argv: Sequence[str]) -> list[Override]:
+    """The ``--params-file`` and ``-p`` parameters in the ``--ros-args`` sections of ``argv``, in order."""
+    found: list[Override] = []
+    in_ros, i = False, 0
+    while i < len(argv):
+        arg = argv[i]
+        if arg == '--ros-args':
+            in_ros = True
+        elif arg == '--':
+            in_ros = False
+        elif in_ros and arg == '--params-file' and i + 1 < len(argv):
+            found.extend(_file_overrides(argv[i + 1]))
+            i += 1
+        elif in_ros and arg in ('-p', '--param') and i + 1 < len(argv):
+            rule = argv[i + 1]
+            target = rule.split(':=', 1)[0]
+            node, _, name = target.rpartition(':')
+            found.append(Override(node, name, f'-p {rule}'))
+            i += 1
+        i += 1
+    return found
+
+
+def node_key_pattern(node_key: str) -> re.Pattern:
+    """rcl's node-key wildcards as a regex on a fully qualified node name: ``/**`` any namespace (or none),
+    ``*`` one name token or part of one."""
+    parts = []
+    for token in node_key.strip('/').split('/'):
+        if token == '**':
+            parts.append('(?:/[^/]+)*')
+        else:
+            parts.append('/' + '[^/]*'.join(re.escape(t) for t in token.split('*')))
+    return re.compile(''.join(parts))
+
+
+def _selects(override: Override, node) -> bool:
+    if not override.node_key:
+        return True
+    if override.source.startswith('-p '):
+        return override.node_key in (node.get_name(), node.get_fully_qualified_name())
+    return node_key_pattern(override.node_key).fullmatch(node.get_fully_qualified_name()) is not None
+
+
+def warn_unused_overrides(nodes: Sequence[Any], overrides: Sequence[Override]) -> list[str]:
+    """Warn (on the first node's logger) about each start-up override no node of the process uses: a
+    parameter-file node key that matches none of ``nodes``, or a name none of the nodes it selects declares,
+    each with the closest valid name. Returns the warnings."""
+    if not nodes:
+        return []
+    fqns = [n.get_fully_qualified_name() for n in nodes]
+    declared = {n.get_fully_qualified_name(): list(n.get_parameters_by_prefix('')) for n in nodes}
+    warnings, keys_seen = [], set()
+    for o in overrides:
+        selected = [n for n in nodes if _selects(o, n)]
+        if not selected:
+            if (o.node_key, o.source) not in keys_seen:
+                keys_seen.add((o.node_key, o.source))
+                head, _, last = o.node_key.rpartition('/')
+                close = difflib.get_close_matches(last, [n.get_name() for n in nodes], n=1, cutoff=0.5)
+                hint = f" (did you mean '{head}/{close[0]}'?)" if close else ''
+                warnings.append(
+                    f"{o.source}: node key '{o.node_key}' matches no node of this process ({', '.join(fqns)}){hint}: "
+                    'its parameters are ignored'
+                )
+            continue
+        if any(n.has_parameter(o.name) for n in selected):
+            continue
+        names = sorted({p for n in selected for p in declared[n.get_fully_qualified_name()]})
+        close = difflib.get_close_matches(o.name, names, n=1, cutoff=0.6)
+        hint = f" (did you mean '{close[0]}'?)" if close else ''
+        where = ', '.join(n.get_fully_qualified_name() for n in selected)
+        warnings.append(f"{o.source}: '{o.name}' is not a parameter of {where}{hint}: ignored")
+    for w in warnings:
+        nodes[0].get_logger().warn(w)
+    return warnings
+
+
+#: rclpy's exception texts: ``<message>: <parameter name>`` (rclpy.exceptions.ParameterException)
+_RCLPY_VALUE = re.compile(r'Invalid parameter value \((?P<value>.*)\) for parameter\. Reason: (?P<reason>.*)')
+
+
+def startup_error(exc: Exception, overrides: Sequence[Override] = ()) -> str:
+    """One line for an invalid start-up configuration: the parameter, why, and where it was set (the last
+    parameter file or ``-p`` rule that sets it), e.g. ``stages: 1 is outside [2, 1000] (set in f.yaml)``."""
+    text = _one_line(str(exc))
+    if isinstance(exc, ParameterException) or text.startswith(('Invalid parameter value', 'Trying to set parameter')):
+        body, _, name = text.rpartition(': ')
+        m = _RCLPY_VALUE.fullmatch(body)
+        text = f'{name}: {m["reason"]}' if m else f'{name}: {body}'
+    named = []
+    for o in overrides:
+        short = o.name.rpartition('.')[2]
+        if re.search(rf'(?<![\w.]){re.escape(o.name)}(?![\w])', text) or (short != o.name and f"'{short}'" in text):
+            named = [x for x in named if x.name != o.name] + [o]  # the last source wins, as in rcl
+    if not named:
+        return text
+    where = '; '.join(
+        f'{o.name} set with {o.source}' if o.source.startswith('-p ') else f'{o.name} set in {o.source}' for o in named
+    )
+    return f'{text} ({where})'
+
+
 # ----------------------------------------------------------------------------- shared vehicle parameters
 
 _VEHICLE_DESCRIPTIONS = {
@@ -392,7 +626,7 @@ _VEHICLE_DESCRIPTIONS = {
     'half_track_rear': 'Half track width, rear [m]',
     'com_height': 'Centre-of-mass height above the road [m]',
     'drag_coefficient': 'Aerodynamic drag F = c v^2 [N s^2/m^2]; 0 disables',
-    'lift_coefficient': 'Aerodynamic downforce F = c v^2 [N s^2/m^2]; 0 disables',
+    'lift_coefficient': 'Aerodynamic downforce F = c v^2 [N s^2/m^2] (< 0: lift); 0 disables',
     'mu': 'Road adherence (friction coefficient) [1]',
 }
 
@@ -405,24 +639,22 @@ def shipped_config(package: str, name: str) -> str:
 
 
 def vehicle_param_specs(prefix: str = 'vehicle.') -> tuple[ParamSpec, ...]:
-    """One ParamSpec per VehicleParams field; defaults from the shipped config/vehicle.yaml.
+    """One ParamSpec per VehicleParams field; defaults from the shipped config/vehicle.yaml, ranges from
+    ``VehicleParams.limits()`` (the reason in the description); the limits that depend on the mass (drag, lift,
+    downforce as fractions of the weight) are checked when VehicleParams is built.
 
     ``mu`` is declared without the prefix (it is the road's adherence, set per scenario).
     """
     from ..vehicle import VehicleParams
 
     defaults = VehicleParams.from_yaml(shipped_config('nonplanar_safety', 'vehicle.yaml'))
+    limits, reasons = VehicleParams.limits(), VehicleParams.range_reasons()
     specs = []
     for name in VehicleParams.field_names():
-        lo, hi = 1e-6, None
-        if name in ('com_height', 'drag_coefficient'):
-            lo = 0.0
-        elif name == 'lift_coefficient':
-            lo = None
-        elif name == 'mu':
-            lo, hi = 0.01, 3.0
+        lo, hi = limits[name]
         full = ('' if name == 'mu' else prefix) + name
-        specs.append(ParamSpec(full, getattr(defaults, name), _VEHICLE_DESCRIPTIONS[name], lo, hi))
+        description = f'{_VEHICLE_DESCRIPTIONS[name]}; range {lo:g}..{hi:g}: {reasons[name]}'
+        specs.append(ParamSpec(full, getattr(defaults, name), description, lo, hi))
     return tuple(specs)
 
 
@@ -441,8 +673,9 @@ def vehicle_from_values(values: dict[str, Any], prefix: str = 'vehicle.'):
 class InputMonitor:
     """Latest valid sample of one input topic, with its age, staleness and rejections.
 
-    ``decode(msg)`` must raise ``CodecError`` (or another ``ValueError``) for a malformed
-    message; a rejected message never replaces the last valid one. Ages use the message
+    ``decode(msg)`` raises ``CodecError`` (or another ``ValueError``) for a malformed message; any exception
+    it raises (``MemoryError``, ``OverflowError``, ...) rejects the message the same way, and a rejected message
+    never replaces the last valid one. Ages use the message
     stamp against the node clock (sim time works); a stamp in the future by more than
     ``timeout`` (time went backwards: bag loop, sim reset) resets the input.
 
@@ -465,9 +698,9 @@ class InputMonitor:
     def on_msg(self, msg) -> None:
         try:
             value = self._decode(msg)
-        except ValueError as exc:
+        except Exception as exc:  # whatever a message makes the decoder raise, the message is rejected
             self.rejected += 1
-            self.last_error = str(exc)
+            self.last_error = str(exc) if isinstance(exc, ValueError) else f'{type(exc).__name__}: {exc}'
             return
         self.value = value
         self.stamp_ns = int(self._stamp_of(value))

@@ -60,9 +60,21 @@ from .common import (
     vehicle_from_values,
     vehicle_param_specs,
 )
+from .guard import GuardedCallbacksMixin, fault_entry
+
+#: Bound of yaw_moment_target's declared range [N m] (the heaviest vehicle, mu = 3, all the friction on one side
+#: 1.5 m from the centre); the vehicle's own bound, mu m g max(half track), is checked with the other parameters.
+MAX_YAW_MOMENT = 2.5e6
 
 NODE_PARAMS = (
-    ParamSpec('yaw_moment_target', 0.0, 'Target yaw moment from the brakes [N m] (0: straight-line balance)'),
+    ParamSpec(
+        'yaw_moment_target',
+        0.0,
+        'Target yaw moment from the brakes [N m] (0: straight-line balance); |M| <= mu m g max(half_track_front, '
+        'half_track_rear), the largest the brakes can make',
+        lo=-MAX_YAW_MOMENT,
+        hi=MAX_YAW_MOMENT,
+    ),
     ParamSpec('correction_timeout', 0.2, 'Safety correction older than this is stale [s]', lo=0.001, hi=60.0),
     ParamSpec('pedal_timeout', 0.5, 'Brake pedal older than this is stale [s]', lo=0.001, hi=60.0),
     ParamSpec(
@@ -78,9 +90,21 @@ NODE_PARAMS = (
     ParamSpec('odom_timeout', 0.2, 'Odometry older than this is stale [s]', lo=0.001, hi=60.0),
     ParamSpec('imu_timeout', 0.05, 'IMU older than this triggers the static-load watchdog [s]', lo=0.001, hi=60.0),
     ParamSpec(
-        'imu_max_accel', 100.0, 'IMU specific force above this norm is implausible: sample rejected [m/s^2]', lo=1.0
+        'imu_max_accel',
+        100.0,
+        'IMU specific force above this norm is implausible: sample rejected [m/s^2]; at most 1000 (100 g, beyond '
+        'any vehicle motion)',
+        lo=1.0,
+        hi=1000.0,
     ),
-    ParamSpec('imu_max_rate', 10.0, 'IMU angular rate above this norm is implausible: sample rejected [rad/s]', lo=0.1),
+    ParamSpec(
+        'imu_max_rate',
+        10.0,
+        'IMU angular rate above this norm is implausible: sample rejected [rad/s]; at most 100 (beyond any vehicle '
+        'motion)',
+        lo=0.1,
+        hi=100.0,
+    ),
 )
 
 
@@ -92,13 +116,20 @@ HISTORY = 128
 
 
 def _ebd_specs() -> tuple[ParamSpec, ...]:
+    """One ParamSpec per EbdParams field: its description, and its range (``EbdParams.limits()``, of every
+    element of a list) with the reason where the dataclass gives one."""
     defaults, docs = EbdParams(), EbdParams.descriptions()
+    limits, reasons = EbdParams.limits(), EbdParams.range_reasons()
     specs = []
     for name in EbdParams.field_names():
         value = getattr(defaults, name)
         if isinstance(value, tuple):
             value = [float(v) for v in value]
-        specs.append(ParamSpec(f'ebd.{name}', value, docs[name]))
+        lo, hi = limits.get(name, (None, None))
+        doc = docs[name]
+        if name in limits:
+            doc += f'; range {lo:g}..{hi:g}' + (f': {reasons[name]}' if reasons[name] else '')
+        specs.append(ParamSpec(f'ebd.{name}', value, doc, lo, hi))
     return tuple(specs)
 
 
@@ -113,10 +144,24 @@ class EbdNodeConfig:
 
 
 def build_config(v: dict) -> EbdNodeConfig:
+    """EbdNodeConfig from parameter values; ValueError naming the parameter(s) when invalid or useless together."""
     ebd_values = {n: v[f'ebd.{n}'] for n in EbdParams.field_names()}
     ebd_values['torque_limits'] = tuple(ebd_values['torque_limits'])
+    vehicle = vehicle_from_values(v)
+    yaw_max = vehicle.mu * vehicle.mass * GRAVITY * max(vehicle.half_track_front, vehicle.half_track_rear)
+    if not abs(v['yaw_moment_target']) <= yaw_max:
+        raise ValueError(
+            f'yaw_moment_target: |{v["yaw_moment_target"]:g}| N m is more than the brakes can make, mu m g '
+            f'max(half track) = {yaw_max:.6g} N m'
+        )
+    for key in ('pedal', 'correction'):
+        if v[f'{key}_delay'] >= v[f'{key}_timeout']:
+            raise ValueError(
+                f'{key}_delay: {v[f"{key}_delay"]:g} s must be shorter than {key}_timeout = {v[f"{key}_timeout"]:g} s '
+                f'(a sample that old is already stale: the {key} would never be used)'
+            )
     return EbdNodeConfig(
-        vehicle=vehicle_from_values(v),
+        vehicle=vehicle,
         ebd=EbdParams.from_mapping(ebd_values),
         yaw_moment_target=v['yaw_moment_target'],
         timeouts={k: v[f'{k}_timeout'] for k in ('correction', 'pedal', 'odom', 'imu')},
@@ -139,7 +184,7 @@ def plausible_imu(sample: ImuSample, max_accel: float, max_rate: float) -> ImuSa
     return sample
 
 
-class EbdNode(LeanEventsMixin, Node):
+class EbdNode(GuardedCallbacksMixin, LeanEventsMixin, Node):
     def __init__(self, **kwargs):
         super().__init__('ebd_node', **kwargs)
         self.params = ParameterSet(self, NODE_PARAMS + vehicle_param_specs() + _ebd_specs(), build_config, self._apply)
@@ -270,6 +315,17 @@ class EbdNode(LeanEventsMixin, Node):
         publish_diagnostics(
             self._diag_pub, now, [DiagnosticEntry('ebd_node: allocation', level, message, values=tuple(values))]
         )
+
+    def on_callback_fault(self, where: str, exc: Exception) -> None:
+        """A callback raised (contained by :mod:`.guard`): the driver's brake alone, over the static loads."""
+        now = self.get_clock().now().nanoseconds
+        pedal = self.inputs['pedal'].value
+        torques = self.ebd.driver_only_torques(pedal.force if pedal is not None else 0.0)
+        cmd = WheelBrakeCommand(stamp_ns=now, torque=torques)
+        self.last_command = cmd
+        self._cmd_pub.publish(cmd.to_msg())
+        entry = fault_entry('ebd_node: allocation', where, exc, "driver's brake only, split over the static loads")
+        publish_diagnostics(self._diag_pub, now, [entry])
 
     def _diag(self, now, level, message, problems) -> None:
         publish_diagnostics(

@@ -8,6 +8,11 @@ diagnostic says why. Invalid odometry (NaN/Inf, non-unit quaternion) is ignored 
 stamped in the future by more than ``odom_timeout`` (time went backwards: bag loop, sim reset) is
 discarded (WARN) until fresh odometry arrives.
 
+Parameters are checked as a whole (:func:`build_config`): a bad road, a patch grid over the contract's
+``ROAD_PATCH_MAX_POINTS`` or a patch that does not reach the driving lane's centre is refused with the reason and
+the node keeps its road; the whole road on ``road/map`` is coarsened to a multiple of ``map_resolution_s`` that fits
+the limit (WARN).
+
 The patch's stations lie on the road's own grid (``s_min`` + multiples of ``resolution_s``): it starts at the
 grid station at or before ``lookbehind`` behind the vehicle and reaches at least ``lookahead`` ahead. So a
 station's samples do not depend on where the vehicle was when the patch was cut: consecutive patches give
@@ -22,12 +27,14 @@ correction jumped by 300-500 N from patch to patch in the demo.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
+import numpy as np
 from rclpy.node import Node
 from scipy.spatial.transform import Rotation
 
-from nonplanar_msgs_py import CodecError, DiagnosticEntry, OdometryState, RoadPatch
+from nonplanar_msgs_py import ROAD_PATCH_MAX_POINTS, CodecError, DiagnosticEntry, OdometryState, RoadPatch
 
 from ..road import Localizer, OffRoadError, Road, RoadError, road_from_args, sample_patch
 from ..road.patch import PatchSamples, patch_start
@@ -42,6 +49,7 @@ from .common import (
     publish_diagnostics,
     run_node,
 )
+from .guard import GuardedCallbacksMixin, fault_entry
 
 PARAMS = (
     ParamSpec('road', 'uturn', 'Built-in road name (straight, flat_turn, banked_turn, crest, uturn) or road YAML path'),
@@ -69,6 +77,10 @@ PARAMS = (
 
 @dataclass(frozen=True)
 class RoadMapConfig:
+    """The node's configuration. ``map_ds`` is the station spacing of ``road/map`` actually used: the
+    requested ``map_ds_requested`` (``map_resolution_s``), coarsened to a multiple of it when the whole road
+    at that spacing would exceed ``ROAD_PATCH_MAX_POINTS`` (a WARN says so)."""
+
     road: Road
     lookahead: float
     lookbehind: float
@@ -80,23 +92,77 @@ class RoadMapConfig:
     odom_timeout: float
     frame_id: str
     sample_window: float
+    map_ds_requested: float
+
+    @property
+    def map_coarsened(self) -> bool:
+        return self.map_ds != self.map_ds_requested
+
+
+def patch_grid_shape(length: float, ds: float, half_width: float, dy: float) -> tuple[int, int]:
+    """(stations, lateral offsets) of the grid :func:`~nonplanar_safety.road.sample_patch` builds for a patch of
+    ``length`` [m] at ``ds`` [m] and ``half_width`` [m] at ``dy`` [m] (same rounding)."""
+    return math.floor(length / ds + 1e-9) + 1, 2 * math.ceil(half_width / dy - 1e-9) + 1
+
+
+def _coarse_map_ds(span: float, requested: float, ny: int) -> float:
+    """The smallest multiple of ``requested`` [m] at which ``span`` [m] of road fits ROAD_PATCH_MAX_POINTS."""
+    ns_max = ROAD_PATCH_MAX_POINTS // ny  # >= 2: the patch check allows at most MAX / 2 offsets
+    k = max(1, math.ceil(span / ((ns_max - 1) * requested)))
+    while patch_grid_shape(span, k * requested, 0.0, 1.0)[0] > ns_max:  # rounding of the station count
+        k += 1
+    return k * requested
 
 
 def build_config(v: dict) -> RoadMapConfig:
+    """The configuration of parameter values ``v``, or ValueError (RoadError) with the reason.
+
+    Refused besides an invalid road (:func:`~nonplanar_safety.road.road_from_args`): a patch grid of more than
+    ``ROAD_PATCH_MAX_POINTS`` points (the contract's limit; lookahead + lookbehind + resolution_s, at most the
+    road length, by 2 half_width, at resolution_s x resolution_y), a road too short for two stations at
+    resolution_s or map_resolution_s, and a patch half_width that does not reach the driving lane's centre
+    (the vehicle could never be localized on the patch).
+    """
     params = v['road_params'].split() if v['road_params'].strip() else None
     road = road_from_args(v['road'], v['road_id'], v['lane'], params)
+    ds, dy, half_width, map_ds = v['resolution_s'], v['resolution_y'], v['half_width'], v['map_resolution_s']
+    span = road.s_max - road.s_min
+    for name, step in (('resolution_s', ds), ('map_resolution_s', map_ds)):
+        if span < step:
+            raise RoadError(
+                f'{name}: {step} m is longer than road {road.name!r} ({span:.6g} m): a patch needs two stations'
+            )
+    length = min(v['lookahead'] + v['lookbehind'] + ds, span)
+    ns, ny = patch_grid_shape(length, ds, half_width, dy)
+    if ns * ny > ROAD_PATCH_MAX_POINTS:
+        raise RoadError(
+            f'lookahead / lookbehind / resolution_s / half_width / resolution_y: a patch of {length:.6g} m x '
+            f'{2 * half_width:.6g} m at {ds} m x {dy} m has {ns} x {ny} = {ns * ny} points, more than the RoadPatch '
+            f'limit of {ROAD_PATCH_MAX_POINTS} (nonplanar_msgs_py.ROAD_PATCH_MAX_POINTS)'
+        )
+    probe = np.linspace(road.s_min, road.s_max, max(2, math.ceil(span) + 1))
+    lane_reach = float(np.max(np.abs(road.lane_center_y(probe))))
+    if lane_reach > half_width:
+        raise RoadError(
+            f'half_width: the patch ({half_width} m) does not reach the centre of the driving lane of road '
+            f'{road.name!r} (|y| up to {lane_reach:.3f} m): the vehicle could not be localized on it'
+        )
+    map_used = map_ds
+    if patch_grid_shape(span, map_ds, half_width, dy)[0] * ny > ROAD_PATCH_MAX_POINTS:
+        map_used = _coarse_map_ds(span, map_ds, ny)
     return RoadMapConfig(
         road=road,
         lookahead=v['lookahead'],
         lookbehind=v['lookbehind'],
-        ds=v['resolution_s'],
-        dy=v['resolution_y'],
-        half_width=v['half_width'],
-        map_ds=v['map_resolution_s'],
+        ds=ds,
+        dy=dy,
+        half_width=half_width,
+        map_ds=map_used,
         rate_hz=v['rate_hz'],
         odom_timeout=v['odom_timeout'],
         frame_id=v['frame_id'],
         sample_window=v['sample_window'],
+        map_ds_requested=map_ds,
     )
 
 
@@ -121,7 +187,7 @@ def codec_to_samples(patch: RoadPatch) -> PatchSamples:
     )
 
 
-class RoadMapNode(LeanEventsMixin, Node):
+class RoadMapNode(GuardedCallbacksMixin, LeanEventsMixin, Node):
     def __init__(self, **kwargs):
         super().__init__('road_map_node', **kwargs)
         self.params = ParameterSet(self, PARAMS, build_config, on_change=self._reconfigure)
@@ -145,6 +211,12 @@ class RoadMapNode(LeanEventsMixin, Node):
             self.destroy_timer(self._timer)
         self._timer = self._sampled.timer = self.create_timer(1.0 / cfg.rate_hz, self._publish_patch)
         self._sampled.window_ns = round(cfg.sample_window * 1e9)
+        if cfg.map_coarsened:
+            self.get_logger().warning(
+                f'road/map: map_resolution_s {cfg.map_ds_requested} m coarsened to {cfg.map_ds} m: the whole road '
+                f'{cfg.road.name!r} ({cfg.road.s_max - cfg.road.s_min:.0f} m) at {cfg.map_ds_requested} m would '
+                f'exceed the RoadPatch limit of {ROAD_PATCH_MAX_POINTS} points'
+            )
         whole = sample_patch(
             cfg.road, cfg.road.s_min, cfg.road.s_max - cfg.road.s_min, cfg.map_ds, cfg.half_width, cfg.dy
         )
@@ -225,6 +297,11 @@ class RoadMapNode(LeanEventsMixin, Node):
                 )
             ],
         )
+
+    def on_callback_fault(self, where: str, exc: Exception) -> None:
+        """A callback raised (contained by :mod:`nonplanar_safety.nodes.guard`): an ERROR diagnostic."""
+        entry = fault_entry('road_map_node: patch', where, exc, 'patch kept at the last station')
+        publish_diagnostics(self._diag_pub, self.get_clock().now().nanoseconds, [entry])
 
 
 def main(args=None) -> int:

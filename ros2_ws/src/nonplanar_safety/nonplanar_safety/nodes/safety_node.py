@@ -21,7 +21,16 @@ Safe behaviour (documented in README, "Faults and behaviour"):
   planner raising an exception: zero correction and ERROR diagnostic (the node keeps running);
 * heading more than 90 degrees from the road direction (odometry heading flip, wrong way): the
   lane-following plan does not apply -> zero correction and an ERROR diagnostic;
-* time going backwards: inputs stamped in the future are discarded (reset), then as above.
+* time going backwards: inputs stamped in the future are discarded (reset), then as above;
+* odometry, IMU or patch in another frame than ``map_frame`` / ``base_frame`` (no transform is applied): the
+  message is rejected, as an invalid one;
+* a road patch beyond ``patch_max_points`` or ``patch_max_length``: rejected before its data is converted (the
+  work per patch is bounded by these limits, not by the message), so the planner keeps its rate;
+* a plan whose output is not finite or beyond the physical bound (:data:`MAX_CORRECTION_G` m g): zero
+  correction and an ERROR diagnostic;
+* any exception in any callback (:mod:`.guard`): zero correction and an ERROR diagnostic, the node keeps running;
+* no planning cycle for ``heartbeat_period`` of wall time while active (``use_sim_time`` and no /clock, or sim time
+  stopped): an ERROR diagnostic from a wall-clock heartbeat says so, instead of silence.
 
 Input delays (``pedal_delay``, ``patch_delay``, default 0: the latest sample): the cycle at t plans with the
 latest pedal stamped <= t - pedal_delay and the latest patch stamped <= t - patch_delay. demo_graph sets
@@ -35,6 +44,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from rclpy.clock import Clock, ClockType
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from scipy.spatial.transform import Rotation
 
@@ -47,11 +57,21 @@ from nonplanar_msgs_py import (
     RoadPatch,
     SpeedProfile,
 )
+from nonplanar_msgs_py.contract import BODY_FRAME, MAP_FRAME, ROAD_PATCH_MAX_POINTS, ROAD_PATCH_MAX_SPAN
 
 from ..limits import ROAD_MODELS
-from ..planner import BrakingPlanner, PlannerSettings, PlanStatus
+from ..planner import (
+    MAX_TIME_LIMIT_S,
+    TIME_LIMIT_FLOOR_S,
+    TIME_LIMIT_PER_STAGE_S,
+    BrakingPlanner,
+    PlannerSettings,
+    PlanStatus,
+    min_time_limit,
+)
 from ..road import Localizer, PatchSurface, RoadError
-from ..stages import FOLLOW_MODES, StageConfig
+from ..road.surface import GRAVITY
+from ..stages import FOLLOW_MODES, MAX_HORIZON, MAX_STAGES, StageConfig
 from .common import (
     InputMonitor,
     LeanEventsMixin,
@@ -65,6 +85,7 @@ from .common import (
     vehicle_from_values,
     vehicle_param_specs,
 )
+from .guard import GuardedCallbacksMixin, fault_entry
 from .road_map_node import codec_to_samples
 
 #: Largest |theta_s| [rad] (heading relative to the road direction x_s) for which the lane-following plan
@@ -73,11 +94,26 @@ MAX_HEADING = 0.5 * math.pi
 #: samples kept for the input delays: pedal (100 Hz, read at most 3 per cycle) and patches (each with its surface)
 PEDAL_HISTORY = 64
 PATCH_HISTORY = 4
+#: Largest |F1 - B| [m g] a plan may command: the tires give at most mu F3, with mu <= 3 and F3 a few m g even
+#: with downforce on a banked crest; beyond it the plan is a numerical fault, not braking.
+MAX_CORRECTION_G = 10.0
 
 NODE_PARAMS = (
-    ParamSpec('rate_hz', 20.0, 'Planning rate [Hz] (node clock: sim time works)', lo=0.5, hi=500.0),
-    ParamSpec('horizon', 120.0, 'Planning horizon along the road [m]', lo=1.0, hi=2000.0),
-    ParamSpec('stages', 100, 'Number of stages N of the SOCP', lo=2, hi=2000),
+    ParamSpec(
+        'rate_hz',
+        20.0,
+        'Planning rate [Hz] (node clock: sim time works); its period must be >= solver_time_limit',
+        lo=0.5,
+        hi=1.0 / TIME_LIMIT_FLOOR_S,
+    ),
+    ParamSpec('horizon', 120.0, 'Planning horizon along the road [m]', lo=1.0, hi=MAX_HORIZON),
+    ParamSpec(
+        'stages',
+        100,
+        f'Number of stages N of the SOCP (at most {MAX_STAGES}: the solve takes about 25 us per stage)',
+        lo=2,
+        hi=MAX_STAGES,
+    ),
     ParamSpec('road_model', 'nonplanar', 'Road model of the constraints', choices=ROAD_MODELS),
     ParamSpec('follow', 'lane', 'Stages along the lane centre or the current lateral offset', choices=FOLLOW_MODES),
     ParamSpec('odom_timeout', 0.2, 'Odometry older than this is stale [s]', lo=0.001, hi=60.0),
@@ -86,13 +122,48 @@ NODE_PARAMS = (
     ParamSpec('patch_timeout', 1.0, 'Road patch older than this is stale [s]', lo=0.001, hi=600.0),
     ParamSpec('pedal_delay', 0.0, 'Plan with the latest pedal stamped <= cycle time - this [s]', lo=0.0, hi=1.0),
     ParamSpec('patch_delay', 0.0, 'Plan on the latest patch stamped <= cycle time - this [s]', lo=0.0, hi=1.0),
-    ParamSpec('solver_time_limit', 0.05, 'Clarabel time limit per solve [s]', lo=1e-4, hi=10.0),
+    ParamSpec(
+        'solver_time_limit',
+        0.05,
+        f'Clarabel time limit per solve [s]; at least {TIME_LIMIT_FLOOR_S * 1e3:g} ms + '
+        f'{TIME_LIMIT_PER_STAGE_S * 1e3:g} ms per stage (4x the measured solve time, else every cycle may end in '
+        'the maximum-braking fallback) and at most the period 1 / rate_hz',
+        lo=TIME_LIMIT_FLOOR_S,
+        hi=MAX_TIME_LIMIT_S,
+    ),
     ParamSpec(
         'sample_window',
         0.02,
         'On sim time, read odom / imu / pedal only this long before a cycle [s] (SampledInputs); 0 = every message',
         lo=0.0,
         hi=1.0,
+    ),
+    ParamSpec(
+        'map_frame', MAP_FRAME, 'World frame of odometry and road patch: other frames are rejected', read_only=True
+    ),
+    ParamSpec(
+        'base_frame', BODY_FRAME, 'Body frame of odometry twist and IMU: other frames are rejected', read_only=True
+    ),
+    ParamSpec(
+        'patch_max_points',
+        50_000,
+        'Road patches with more grid points are rejected before their data is converted (bounds the work per patch)',
+        lo=4,
+        hi=ROAD_PATCH_MAX_POINTS,
+    ),
+    ParamSpec(
+        'patch_max_length',
+        5000.0,
+        'Road patches spanning more s than this are rejected [m] (bounds the localizer search per patch)',
+        lo=10.0,
+        hi=ROAD_PATCH_MAX_SPAN,
+    ),
+    ParamSpec(
+        'heartbeat_period',
+        1.0,
+        'Wall-clock period [s] after which an active node without a planning cycle says so on /diagnostics',
+        lo=0.1,
+        hi=60.0,
     ),
     ParamSpec('autostart', True, 'Configure and activate at start-up (managed node)', read_only=True),
 )
@@ -108,9 +179,36 @@ class SafetyConfig:
     timeouts: dict
     sample_window: float
     delays_ns: dict
+    frames: tuple[str, str] = (MAP_FRAME, BODY_FRAME)  #: (map_frame, base_frame)
+    patch_limits: tuple[int, float] = (50_000, 5000.0)  #: (patch_max_points, patch_max_length [m])
+    heartbeat_period: float = 1.0
+
+
+def _check_combinations(v: dict) -> None:
+    """ValueError naming the parameters for a combination that leaves the node useless."""
+    need = min_time_limit(v['stages'])
+    if v['solver_time_limit'] < need:
+        raise ValueError(
+            f'solver_time_limit: {v["solver_time_limit"]:g} s is too short for {v["stages"]} stages (at least '
+            f'{need:g} s, else the solver may not finish and every cycle ends in the maximum-braking fallback)'
+        )
+    period = 1.0 / v['rate_hz']
+    if v['solver_time_limit'] > period:
+        raise ValueError(
+            f'solver_time_limit: {v["solver_time_limit"]:g} s is longer than the planning period 1 / rate_hz = '
+            f'{period:g} s (lower rate_hz or the time limit)'
+        )
+    for key in ('pedal', 'patch'):
+        if v[f'{key}_delay'] >= v[f'{key}_timeout']:
+            raise ValueError(
+                f'{key}_delay: {v[f"{key}_delay"]:g} s must be shorter than {key}_timeout = {v[f"{key}_timeout"]:g} s '
+                f'(a sample that old is already stale: the {key} would never be used)'
+            )
 
 
 def build_config(v: dict) -> SafetyConfig:
+    """SafetyConfig from parameter values; ValueError naming the parameter(s) when invalid or useless together."""
+    _check_combinations(v)
     return SafetyConfig(
         vehicle=vehicle_from_values(v),
         stage_config=StageConfig(horizon=v['horizon'], n_stages=v['stages'], follow=v['follow']),
@@ -120,14 +218,20 @@ def build_config(v: dict) -> SafetyConfig:
         timeouts={k: v[f'{k}_timeout'] for k in ('odom', 'imu', 'pedal', 'patch')},
         sample_window=v['sample_window'],
         delays_ns={'pedal': round(v['pedal_delay'] * 1e9), 'patch': round(v['patch_delay'] * 1e9)},
+        frames=(v['map_frame'], v['base_frame']),
+        patch_limits=(v['patch_max_points'], v['patch_max_length']),
+        heartbeat_period=v['heartbeat_period'],
     )
 
 
-class SafetyNode(LeanEventsMixin, LifecycleNode):
+class SafetyNode(GuardedCallbacksMixin, LeanEventsMixin, LifecycleNode):
     def __init__(self, **kwargs):
         super().__init__('safety_node', **kwargs)
         self.params = ParameterSet(self, NODE_PARAMS + vehicle_param_specs(), build_config, self._on_config)
         self._timer = None
+        self._heartbeat = None
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._last_cycle_steady_ns: int | None = None  # steady-clock instant of the last cycle (heartbeat)
         self._pubs = {}
         self.last_result = None
         self._last_pose = None  # the last localization: warm start on the next patch
@@ -142,8 +246,8 @@ class SafetyNode(LeanEventsMixin, LifecycleNode):
         self._sampled.window_ns = round(cfg.sample_window * 1e9)
         self.planner = BrakingPlanner(cfg.vehicle, cfg.stage_config, cfg.settings, cfg.road_model)
         self.inputs = {
-            'odom': InputMonitor('odom', OdometryState.from_msg, cfg.timeouts['odom']),
-            'imu': InputMonitor('imu', ImuSample.from_msg, cfg.timeouts['imu']),
+            'odom': InputMonitor('odom', self._decode_odom, cfg.timeouts['odom']),
+            'imu': InputMonitor('imu', self._decode_imu, cfg.timeouts['imu']),
             'pedal': InputMonitor('brake_pedal', BrakePedal.from_msg, cfg.timeouts['pedal'], keep=PEDAL_HISTORY),
             'patch': InputMonitor(
                 'road_patch', self._decode_patch, cfg.timeouts['patch'], stamp_of=lambda v: v[0], keep=PATCH_HISTORY
@@ -159,9 +263,26 @@ class SafetyNode(LeanEventsMixin, LifecycleNode):
         if self._timer is not None:
             self._start_timer()
 
-    @staticmethod
-    def _decode_patch(msg):
+    def _decode_odom(self, msg) -> OdometryState:
+        odom = OdometryState.from_msg(msg)
+        _check_frame('odometry', 'header.frame_id', odom.frame_id, self.cfg.frames[0])
+        _check_frame('odometry', 'child_frame_id', odom.child_frame_id, self.cfg.frames[1])
+        return odom
+
+    def _decode_imu(self, msg) -> ImuSample:
+        imu = ImuSample.from_msg(msg)
+        _check_frame('IMU', 'header.frame_id', imu.frame_id, self.cfg.frames[1])
+        return imu
+
+    def _decode_patch(self, msg):
+        max_points, max_length = self.cfg.patch_limits
+        points = int(msg.height) * int(msg.width)
+        if points > max_points:  # refused before a byte of it is converted: the work per patch stays bounded
+            raise ValueError(f'{msg.height} x {msg.width} = {points} points, above patch_max_points = {max_points}')
         patch = RoadPatch.from_msg(msg)
+        _check_frame('road patch', 'header.frame_id', patch.frame_id, self.cfg.frames[0])
+        if patch.s[-1] - patch.s[0] > max_length:
+            raise ValueError(f'spans {patch.s[-1] - patch.s[0]:.3g} m of s, above patch_max_length = {max_length} m')
         surface = PatchSurface(codec_to_samples(patch))
         return patch.stamp_ns, surface, Localizer(surface, half_width=surface.half_width)
 
@@ -169,6 +290,16 @@ class SafetyNode(LeanEventsMixin, LifecycleNode):
         if self._timer is not None:
             self.destroy_timer(self._timer)
         self._timer = self._sampled.timer = self.create_timer(1.0 / self.cfg.rate_hz, self.cycle)
+        if self._heartbeat is not None:
+            self.destroy_timer(self._heartbeat)
+        self._last_cycle_steady_ns = self._steady.now().nanoseconds
+        self._heartbeat = self.create_timer(self.cfg.heartbeat_period, self._on_heartbeat, clock=self._steady)
+
+    def _stop_timers(self) -> None:
+        for timer in (self._timer, self._heartbeat):
+            if timer is not None:
+                self.destroy_timer(timer)
+        self._timer = self._sampled.timer = self._heartbeat = None
 
     # ------------------------------------------------------------------ lifecycle
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -191,9 +322,7 @@ class SafetyNode(LeanEventsMixin, LifecycleNode):
         return super().on_activate(state)
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
-        if self._timer is not None:
-            self.destroy_timer(self._timer)
-            self._timer = self._sampled.timer = None
+        self._stop_timers()
         return super().on_deactivate(state)
 
     def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -208,9 +337,45 @@ class SafetyNode(LeanEventsMixin, LifecycleNode):
         return TransitionCallbackReturn.SUCCESS
 
     # ------------------------------------------------------------------ the cycle
+    def on_callback_fault(self, where: str, exc: Exception) -> None:
+        """A callback raised (contained by :mod:`.guard`): zero correction, the driver keeps authority; ERROR."""
+        now = self.get_clock().now().nanoseconds
+        pedal = self.inputs['pedal'].value
+        B = pedal.force if pedal is not None else 0.0
+        self._publish_correction(now, 0.0, B)
+        self._publish_diag(now, [fault_entry('safety_node: planner', where, exc, 'zero correction')])
+
+    def _on_heartbeat(self) -> None:
+        """Wall-clock check (steady clock) that the planning cycle runs; says why not on /diagnostics."""
+        steady = self._steady.now().nanoseconds
+        last = self._last_cycle_steady_ns
+        idle = (steady - last) * 1e-9 if last is not None else math.inf
+        if idle < self.cfg.heartbeat_period:
+            return
+        clock = self.get_clock()
+        now = clock.now().nanoseconds
+        if clock.ros_time_is_active and now == 0:
+            why = 'use_sim_time is true and no /clock message has been received'
+        elif clock.ros_time_is_active:
+            why = f'sim time has stood at {now * 1e-9:.3f} s (is /clock published?)'
+        else:
+            why = 'the planning timer has not fired'
+        self._publish_diag(
+            now,
+            [
+                DiagnosticEntry(
+                    'safety_node: planner',
+                    DiagnosticEntry.ERROR,
+                    f'no planning cycle for {idle:.1f} s of wall time: {why}; no correction is published',
+                    values=(('wall_idle_s', f'{idle:.1f}'),),
+                )
+            ],
+        )
+
     def cycle(self) -> None:
         """One planning cycle at the node-clock time now (also callable directly in tests)."""
         self._sampled.consumed()
+        self._last_cycle_steady_ns = self._steady.now().nanoseconds
         now = self.get_clock().now().nanoseconds
         picked = {k: m.pick(now, self.cfg.delays_ns.get(k, 0)) for k, m in self.inputs.items()}
         problems = {k: p for k, (_, p) in picked.items()}
@@ -256,6 +421,8 @@ class SafetyNode(LeanEventsMixin, LifecycleNode):
                 )
             v0 = float(np.hypot(odom.linear_velocity[0], odom.linear_velocity[1]))
             result = self.planner.plan(surface, pose.s, pose.y, pose.theta_s, v0, B)
+            self._check_output(result)
+            profile = SpeedProfile(l=result.l, s=result.s, v=result.v, v_dot=result.v_dot, f1_minus_b=result.F1_minus_B)
         except (RoadError, ValueError) as exc:
             self._publish_correction(now, 0.0, B)
             entries.append(
@@ -278,7 +445,6 @@ class SafetyNode(LeanEventsMixin, LifecycleNode):
         self.last_result = result
         self._publish_correction(now, result.correction, B)
         if 'speed_profile' in self._pubs:
-            profile = SpeedProfile(l=result.l, s=result.s, v=result.v, v_dot=result.v_dot, f1_minus_b=result.F1_minus_B)
             self._pubs['speed_profile'].publish(profile.to_msg())
         level = {
             PlanStatus.OPTIMAL: DiagnosticEntry.OK,
@@ -309,6 +475,14 @@ class SafetyNode(LeanEventsMixin, LifecycleNode):
         )
         self._publish_diag(now, entries)
 
+    def _check_output(self, result) -> None:
+        """Raise ValueError if the plan's command is not finite or beyond :data:`MAX_CORRECTION_G` m g."""
+        bound = MAX_CORRECTION_G * self.cfg.vehicle.mass * GRAVITY
+        for name in ('correction', 'target_force'):
+            value = getattr(result, name)
+            if not (math.isfinite(value) and abs(value) <= bound):
+                raise ValueError(f'plan output {name} = {value!r} N is not finite or beyond {bound:.0f} N')
+
     def _publish_correction(self, now: int, correction: float, B: float) -> None:
         msg = BrakeCorrection(stamp_ns=now, f1_minus_b=correction, f1_target=B + correction, b_nominal=B)
         self.last_correction = msg
@@ -318,6 +492,13 @@ class SafetyNode(LeanEventsMixin, LifecycleNode):
     def _publish_diag(self, now: int, entries) -> None:
         if 'diagnostics' in self._pubs:
             publish_diagnostics(self._pubs['diagnostics'], now, entries)
+
+
+def _check_frame(what: str, field: str, got: str, expected: str) -> None:
+    if got != expected:
+        raise ValueError(
+            f'{what} {field} is {got!r}, expected {expected!r} (no transform is configured: message rejected)'
+        )
 
 
 def _autostart(node: SafetyNode) -> None:

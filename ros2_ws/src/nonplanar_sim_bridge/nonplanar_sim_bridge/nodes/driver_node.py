@@ -35,6 +35,7 @@ from nonplanar_safety.nodes.common import (
     publish_diagnostics,
     run_node,
 )
+from nonplanar_safety.nodes.guard import GuardedCallbacksMixin, fault_entry
 from nonplanar_safety.road import Localizer, OffRoadError, Road, RoadError
 from nonplanar_safety.road.surface import GRAVITY
 from nonplanar_safety.vehicle import VehicleParams
@@ -71,8 +72,8 @@ _RANGES = {
     'steer_max': (0.01, 1.0),
     'brake_force': (-1e6, 0.0),
     'brake_decel': (0.0, 30.0),
-    'brake_delay': (0.0, None),
-    'brake_duration': (0.0, None),
+    'brake_delay': (0.0, 86_400.0),  # a day of sim time
+    'brake_duration': (0.0, 86_400.0),
 }
 
 PARAMS = (
@@ -116,7 +117,7 @@ def build_config(v: dict) -> DriverNodeConfig:
     )
 
 
-class DriverNode(LeanEventsMixin, Node):
+class DriverNode(GuardedCallbacksMixin, LeanEventsMixin, Node):
     """See the module docstring. ``commands`` counts the answers sent."""
 
     def __init__(self, **kwargs):
@@ -209,6 +210,11 @@ class DriverNode(LeanEventsMixin, Node):
             ),
         )
         publish_diagnostics(self._diag_pub, stamp, [entry])
+
+    def on_callback_fault(self, where: str, exc: Exception) -> None:
+        """A callback raised (contained by :mod:`nonplanar_safety.nodes.guard`): an ERROR diagnostic."""
+        entry = fault_entry('driver_node: fault', where, exc, 'commands unchanged until the next odometry')
+        publish_diagnostics(self._diag_pub, self.get_clock().now().nanoseconds, [entry])
 
 
 def main(args=None) -> int:

@@ -84,6 +84,7 @@ from nonplanar_safety.nodes.common import (
     publish_diagnostics,
     run_node,
 )
+from nonplanar_safety.nodes.guard import GuardedCallbacksMixin, fault_entry
 from nonplanar_safety.road import Road
 from nonplanar_safety.vehicle import VehicleParams
 
@@ -116,7 +117,9 @@ PARAMS = (
     ParamSpec(
         'initial_speed', 20.0, 'Initial speed along body x, wheels free rolling [m/s]', 0.0, 100.0, read_only=True
     ),
-    ParamSpec('initial_s', 0.0, 'Initial station on the road [m]', 0.0, None, read_only=True),
+    ParamSpec(
+        'initial_s', 0.0, 'Initial station on the road [m] (inside the road; at most 1000 km)', 0.0, 1e6, read_only=True
+    ),
     ParamSpec('initial_y', 0.0, 'Initial lateral offset, left positive [m]', -50.0, 50.0, read_only=True),
     ParamSpec('mode', 'lockstep', 'realtime | lockstep', choices=MODES, read_only=True),
     ParamSpec('dt', 0.001, 'Physics integration step [s] (0 < dt <= 0.002)', 1e-5, 0.002, read_only=True),
@@ -182,7 +185,7 @@ PARAMS = (
         1e-3,
         10.0,
     ),
-    ParamSpec('duration', 0.0, 'Stop stepping at this sim time [s]; 0 = run forever', 0.0, None),
+    ParamSpec('duration', 0.0, 'Stop stepping at this sim time [s]; 0 = run forever; at most 10 days', 0.0, 864_000.0),
     ParamSpec('exit_on_done', False, 'Exit the process when duration is reached'),
     ParamSpec('diagnostics_period', 1.0, 'Diagnostics publication period [s sim time]', 0.01, 60.0),
 )
@@ -274,7 +277,7 @@ def build_config(v: dict) -> SimNodeConfig:
     )
 
 
-class SimNode(LeanEventsMixin, Node):
+class SimNode(GuardedCallbacksMixin, LeanEventsMixin, Node):
     """The simulator node (see the module docstring). ``sim`` is the :class:`Simulator`; ``t_ns`` the sim time."""
 
     def __init__(self, **kwargs):
@@ -642,6 +645,11 @@ class SimNode(LeanEventsMixin, Node):
             + tuple((f'{m.name}_received', str(m.received)) for m in self.inputs.values()),
         )
         publish_diagnostics(self._diag_pub, t, [sim_entry, input_entry])
+
+    def on_callback_fault(self, where: str, exc: Exception) -> None:
+        """A callback raised (contained by :mod:`nonplanar_safety.nodes.guard`): an ERROR diagnostic."""
+        entry = fault_entry('sim_node: fault', where, exc, 'the simulation goes on with the next tick')
+        publish_diagnostics(self._diag_pub, self.get_clock().now().nanoseconds, [entry])
 
 
 def main(args=None) -> int:
