@@ -221,8 +221,10 @@ MOUNTAIN = Path(__file__).resolve().parents[2] / 'ros2_ws/src/nonplanar_safety/c
 #: Parameter sets any local process could send at run time, each refused with its reason (regex). The first four
 #: used to raise out of the parameter callback (OSError, MemoryError) or be accepted (the rest).
 BAD_AT_RUN_TIME = [
-    ('name_too_long', {'road': 'x' * 300}, r'\(300 characters\): cannot read road file \(File name too long\)'),
-    ('device', {'road': '/dev/null'}, r'/dev/null: cannot read road file \(not a regular file'),
+    ('name_too_long', {'road': 'x' * 300}, r'unknown road .x+\.\.\. \(\d+ characters\): not a built-in'),
+    ('name_too_long_yaml', {'road': 'x' * 300 + '.yaml'}, r'\(305 characters\): cannot read road file \(File name too'),
+    ('device', {'road': '/dev/null'}, r"unknown road '/dev/null': .*not a road file"),
+    ('secret', {'road': '/etc/shadow'}, r"unknown road '/etc/shadow': .*not a road file"),  # never opened, never echoed
     ('straight_before_1e9', {'road_params': 'straight_before=1e9'}, r'straight_before: 1e\+09 m is longer'),
     (
         'radius_0.5',
@@ -267,3 +269,16 @@ def test_bad_road_set_at_run_time_is_refused_and_the_old_road_kept(harness, labe
     assert _start(h) == pytest.approx(_expected_start(h, S0), abs=1e-3)
     # the samples are the uturn's geometry at the nodes (float64 end to end)
     np.testing.assert_allclose(p.x, ROAD.partials(*np.meshgrid(p.s, p.y, indexing='ij')).x, atol=1e-9)
+
+
+@pytest.mark.parametrize('frame', ['odom', 'utm', 'camera'])
+def test_odometry_in_another_frame_is_ignored_and_patch_kept(harness, frame):
+    """No transform is configured: a pose in another frame must not move the patch as if it were in map."""
+    h = harness
+    msg = _odom(h.t_ns, s=S0 + 30.0)
+    msg.header.frame_id = frame
+    st = _deliver_and_publish(h, msg)
+    assert st.level == 1 and 'invalid odometry ignored' in st.message and frame in st.message, st.message
+    assert _start(h) == pytest.approx(_expected_start(h, S0), abs=1e-3)
+    st = _deliver_and_publish(h, _odom(h.t_ns))
+    assert st.level == 0, st.message

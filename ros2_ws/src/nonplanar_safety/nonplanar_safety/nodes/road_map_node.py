@@ -234,6 +234,10 @@ class RoadMapNode(GuardedCallbacksMixin, LeanEventsMixin, Node):
         """Validate at once; localize only when a patch is due (10 Hz), not at the odometry rate."""
         try:
             odom = OdometryState.from_msg(msg)
+            if odom.frame_id != self.cfg.frame_id:  # a pose in odom / utm / camera is not a pose on this map
+                raise CodecError(
+                    f'header.frame_id is {odom.frame_id!r}, expected {self.cfg.frame_id!r} (no transform is configured)'
+                )
         except CodecError as exc:
             self._localize_pending()  # the valid odometry before it still counts
             self._odom_problem = f'invalid odometry ignored: {exc}'
