@@ -12,7 +12,9 @@ Output path: ``*.mcap`` writes that single file; any other path is a rosbag2 bag
 ``<dir>/<dir name>_0.mcap`` plus ``metadata.yaml`` (version 9), which ``rosbags`` and
 ``ros2 bag info`` open.
 
-Reading: :func:`read_bag` (decoded rclpy messages per topic, in log-time order),
+Reading (the summary is checked against its CRC, every chunk against its index and CRC, before a
+message is used; damage raises :class:`BagError` naming the chunk or the summary):
+:func:`read_bag` (decoded rclpy messages per topic, in log-time order),
 :func:`read_contract` (per contract key, decoded through the codecs),
 :func:`read_raw` (bytes and both timestamps), :func:`bag_info` (summary: topics, types, counts,
 times), :func:`recover_messages` (a file cut short: every message up to the damage).
@@ -21,18 +23,25 @@ Timestamps are integer nanoseconds.
 
 from __future__ import annotations
 
+import io
+import os
 import struct
 import threading
+import zlib
 from collections import defaultdict
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, NamedTuple
 
 import yaml
 from mcap.exceptions import McapError
-from mcap.reader import NonSeekingReader, make_reader
+from mcap.reader import FOOTER_SIZE, NonSeekingReader, SeekingReader
+from mcap.records import Chunk, Footer, Message
+from mcap.stream_reader import MAGIC_SIZE, StreamReader, breakup_chunk
+from mcap.summary import Summary
 from mcap.writer import CompressionType, IndexType, Writer
+from zstandard import ZstdError
 
 from .rosbag2_format import ROS_DISTRO, message_class, message_definition, qos_yaml, type_hash
 
@@ -103,21 +112,41 @@ class BagInfo:
 
 
 class _ChunkFlushingStream:
-    """File wrapper for mcap's Writer: every write (a whole chunk, its indexes, ...) reaches the OS at once."""
+    """File wrapper for mcap's Writer: every write (a whole chunk, its indexes, ...) reaches the OS at once.
+
+    ``good_offset`` is the file size after the last write that fully reached the OS (a record
+    boundary) and ``writes`` counts those writes; after a failed write (``OSError``, e.g. ENOSPC)
+    :meth:`cut_to_good` truncates the partial record away.
+    """
 
     def __init__(self, path: Path):
-        self._f = path.open('xb')
+        self._f = path.open('xb', buffering=0)  # unbuffered: nothing is left in a Python buffer after an error
+        self.good_offset = 0
+        self.writes = 0
 
     def write(self, data) -> int:
-        n = self._f.write(data)
-        self._f.flush()
-        return n
+        view = memoryview(data).cast('B')
+        done = 0
+        while done < len(view):  # a raw write may be partial; the next one raises the error (ENOSPC, EIO)
+            done += self._f.write(view[done:])
+        if done:
+            self.good_offset = self._f.tell()
+            self.writes += 1
+        return done
 
     def tell(self) -> int:
         return self._f.tell()
 
     def flush(self) -> None:
-        self._f.flush()
+        pass  # unbuffered
+
+    def cut_to_good(self) -> None:
+        """Drop what a failed write left behind (the file then ends at a record boundary) and close."""
+        try:
+            os.ftruncate(self._f.fileno(), self.good_offset)
+        except (OSError, ValueError):
+            pass
+        self.close()
 
     def close(self) -> None:
         self._f.close()
@@ -125,6 +154,13 @@ class _ChunkFlushingStream:
 
 class BagWriter:
     """Writes raw CDR messages into a rosbag2-compatible MCAP file (thread-safe).
+
+    A write that fails in the operating system (``OSError``: disk full, I/O error) stops the
+    writer for good: the partial record is cut off so the file ends after its last complete
+    chunk (read it with :func:`recover_messages`), :attr:`failure` says why, :attr:`counts` is
+    what that file holds and :attr:`lost` the messages accepted but not in it (they were in the
+    chunk that could not be written); every later :meth:`write` raises :class:`BagError`.
+    :meth:`close` never raises for such a failure.
 
     Args:
         path: ``*.mcap`` for a single file, otherwise a bag folder (created; must not exist or be empty).
@@ -165,6 +201,10 @@ class BagWriter:
         self._channels: dict[str, int] = {}
         self._topics: dict[str, tuple[str, str, str]] = {}  # name -> (type, qos yaml, hash)
         self.counts: dict[str, int] = defaultdict(int)
+        self.lost: dict[str, int] = defaultdict(int)
+        self.failure: str | None = None
+        self.custom_data: dict[str, str] = {}  # metadata.yaml custom_data (folder bags)
+        self._pending: dict[str, int] = defaultdict(int)  # messages in the open chunk (not on disk yet)
         self.bytes_written = 0
         self._start_ns: int | None = None
         self._end_ns = 0
@@ -217,13 +257,21 @@ class BagWriter:
                 cid = self._channels[topic]
             except KeyError:
                 raise BagError(f'topic {topic!r} was not declared with add_topic()') from None
-            self._writer.add_message(
-                channel_id=cid,
-                log_time=log_time_ns,
-                data=bytes(data),
-                publish_time=log_time_ns if publish_time_ns is None else int(publish_time_ns),
-            )
+            writes = self._stream.writes
             self.counts[topic] += 1
+            self._pending[topic] += 1
+            try:
+                self._writer.add_message(
+                    channel_id=cid,
+                    log_time=log_time_ns,
+                    data=bytes(data),
+                    publish_time=log_time_ns if publish_time_ns is None else int(publish_time_ns),
+                )
+            except OSError as exc:
+                self._fail(exc, chunk_written=self._stream.writes > writes)
+                raise BagError(f'{self.file}: {self.failure}') from None
+            if self._stream.writes > writes:  # a chunk (holding every pending message) reached the OS
+                self._pending.clear()
             self.bytes_written += len(data)
             self._start_ns = log_time_ns if self._start_ns is None else min(self._start_ns, log_time_ns)
             self._end_ns = max(self._end_ns, log_time_ns)
@@ -232,20 +280,58 @@ class BagWriter:
     def message_count(self) -> int:
         return sum(self.counts.values())
 
+    def add_metadata(self, name: str, data: Mapping[str, str]) -> None:
+        """Write an MCAP Metadata record ``name`` (string keys and values) now."""
+        data = {str(k): str(v) for k, v in data.items()}
+        with self._lock:
+            self._check_open()
+            try:
+                self._writer.add_metadata(name, data)
+            except OSError as exc:
+                self._fail(exc, chunk_written=False)
+                raise BagError(f'{self.file}: {self.failure}') from None
+
+    def _fail(self, exc: OSError, *, chunk_written: bool) -> None:
+        """Stop for good after a failed write: cut the partial record, account the open chunk as lost."""
+        self.failure = f'write failed: {exc.strerror} (errno {exc.errno})' if exc.errno else f'write failed: {exc}'
+        if not chunk_written:
+            for topic, n in self._pending.items():
+                self.counts[topic] -= n
+                self.lost[topic] += n
+        self._pending.clear()
+        self._stream.cut_to_good()
+
     # ------------------------------------------------------------------ finalize
 
-    def close(self) -> None:
-        """Write the last chunk, the summary (indexes, statistics) and, for a folder, metadata.yaml."""
+    def close(self, custom_data: Callable[[], Mapping[str, str]] | None = None) -> None:
+        """Write the last chunk, the summary (indexes, statistics) and, for a folder, metadata.yaml.
+
+        ``custom_data``: called after the file is finished (so it can see :attr:`lost`); its items
+        are added to :attr:`custom_data` (metadata.yaml ``custom_data``). After a write failure
+        (before or during close) the file keeps its complete chunks (see the class docstring);
+        metadata.yaml is then written if the disk takes it, with the counts of what the file holds.
+        """
         with self._lock:
             if self.closed:
                 return
+            if self.failure is None:
+                writes = self._stream.writes
+                try:
+                    self._writer.finish()
+                except OSError as exc:
+                    self._fail(exc, chunk_written=self._stream.writes > writes)
+                else:
+                    self._pending.clear()
+                    self._stream.close()
             self.closed = True
-            try:
-                self._writer.finish()
-            finally:
-                self._stream.close()
             if self.folder is not None:
-                self._write_metadata_yaml()
+                if custom_data is not None:
+                    self.custom_data.update(custom_data())
+                try:
+                    self._write_metadata_yaml()
+                except OSError as exc:
+                    if self.failure is None:
+                        self.failure = f'metadata.yaml not written: {exc}'
 
     def __enter__(self) -> BagWriter:
         return self
@@ -256,6 +342,8 @@ class BagWriter:
     def _check_open(self) -> None:
         if self.closed:
             raise BagError(f'{self.file}: writer is closed')
+        if self.failure is not None:
+            raise BagError(f'{self.file}: writing stopped after an error ({self.failure})')
 
     def _write_metadata_yaml(self) -> None:
         start = self._start_ns or 0
@@ -294,7 +382,7 @@ class BagWriter:
                         'message_count': count,
                     }
                 ],
-                'custom_data': {},
+                'custom_data': {str(k): str(v) for k, v in self.custom_data.items()},
                 'ros_distro': ROS_DISTRO,
             }
         }
@@ -329,16 +417,32 @@ def bag_file(path: str | Path) -> Path:
     raise BagError(f'no bag at {path}')
 
 
+#: What mcap and the decompressors it calls raise on damaged bytes: bad magic, a record cut short, a length
+#: beyond the file (RecordLengthLimitExceeded) or beyond any index (OverflowError), a CRC mismatch (mcap's
+#: CRCValidationError is a ValueError), text that is not UTF-8, bytes zstd cannot decompress.
+_DAMAGE_ERRORS = (*_READ_ERRORS, OverflowError, ZstdError)
+#: Reading a chunk can also raise lz4's error (a RuntimeError) when it does not decompress.
+_CHUNK_ERRORS = (*_DAMAGE_ERRORS, RuntimeError)
+
+
+def _describe(exc: BaseException) -> str:
+    text = str(exc)
+    return f'{type(exc).__name__}: {text}' if text else type(exc).__name__
+
+
 def _open_reader(path: Path):
+    """The file and mcap's seeking reader on it (header, summary, metadata; no record longer than the file)."""
     try:
         f = path.open('rb')
     except OSError as exc:
         raise BagError(f'cannot open {path}: {exc}') from None
     try:
-        return f, make_reader(f)
-    except _READ_ERRORS as exc:
+        size = f.seek(0, io.SEEK_END)
+        f.seek(0)
+        return f, SeekingReader(f, validate_crcs=True, record_size_limit=size)
+    except _DAMAGE_ERRORS as exc:
         f.close()
-        raise BagError(f'{path}: not an MCAP file ({exc})') from None
+        raise BagError(f'{path}: not an MCAP file ({_describe(exc)})') from None
 
 
 _MAGIC = b'\x89MCAP0\r\n'
@@ -352,19 +456,100 @@ def _check_finalized(file: Path) -> None:
             raise BagError(f'{file}: not finalized (no footer: the recorder was killed?); use recover_messages')
 
 
+def _read_summary(file: Path, f, reader) -> Summary:
+    """The summary section of a finalized file, checked against the footer's summary CRC.
+
+    The MCAP summary CRC covers the summary section and the footer up to the CRC field; mcap's
+    readers check the chunk and data-section CRCs only, so this one is computed here (a footer
+    CRC of 0 means the writer did not compute it). Raises :class:`BagError` naming the offsets.
+    """
+    size = f.seek(0, io.SEEK_END)
+    footer_at = size - MAGIC_SIZE - FOOTER_SIZE
+    try:
+        f.seek(footer_at)
+        footer = next(StreamReader(f, skip_magic=True, record_size_limit=size).records)
+    except _DAMAGE_ERRORS as exc:
+        raise BagError(f'{file}: footer at offset {footer_at} is unreadable ({_describe(exc)})') from None
+    if not isinstance(footer, Footer):
+        raise BagError(f'{file}: no footer record at offset {footer_at} (found {type(footer).__name__})')
+    start = footer.summary_start
+    if start == 0:
+        raise BagError(f'{file}: no summary section (file not finalized; use recover_messages)')
+    if not 2 * MAGIC_SIZE <= start <= footer_at:
+        raise BagError(f'{file}: the footer at offset {footer_at} places the summary at offset {start}, out of range')
+    if footer.summary_crc:
+        f.seek(start)
+        crc = zlib.crc32(f.read(size - MAGIC_SIZE - 4 - start))
+        if crc != footer.summary_crc:
+            raise BagError(
+                f'{file}: summary section (offset {start} to {footer_at}) is corrupt: its CRC is {crc:#010x}, '
+                f'the footer says {footer.summary_crc:#010x}'
+            )
+    try:
+        summary = reader.get_summary()
+    except _DAMAGE_ERRORS as exc:
+        raise BagError(f'{file}: summary section at offset {start} is unreadable ({_describe(exc)})') from None
+    if summary is None:
+        raise BagError(f'{file}: no summary section (file not finalized; use recover_messages)')
+    return summary
+
+
+def _chunk_messages(file: Path, f, summary: Summary) -> Iterator[tuple[int, int, Message]]:
+    """Every message of every chunk the summary indexes: ``(chunk file offset, index in chunk, message)``.
+
+    Each chunk is read within the bytes its index gives, checked against the index (compression,
+    sizes, times), decompressed and validated with mcap's chunk CRC check. Raises :class:`BagError`
+    naming the chunk (index in file order, file offset) for a CRC mismatch, bytes that do not
+    decompress, a record cut short or that is not a chunk, a chunk that disagrees with its index,
+    or a message on a channel the summary does not declare.
+    """
+    count = len(summary.chunk_indexes)
+    for i, index in enumerate(summary.chunk_indexes):
+        where = f'chunk {i} of {count} at offset {index.chunk_start_offset}'
+        try:
+            f.seek(index.chunk_start_offset)
+            raw = io.BytesIO(f.read(index.chunk_length))
+            chunk = next(StreamReader(raw, skip_magic=True, emit_chunks=True).records)
+            if not isinstance(chunk, Chunk):
+                raise McapError(f'expected a chunk record, found {type(chunk).__name__}')
+            recorded = (chunk.compression, len(chunk.data), chunk.uncompressed_size)
+            indexed = (index.compression, index.compressed_size, index.uncompressed_size)
+            recorded += (chunk.message_start_time, chunk.message_end_time)
+            indexed += (index.message_start_time, index.message_end_time)
+            if recorded != indexed:
+                raise McapError(
+                    f'compression, sizes and times {recorded} differ from its index in the summary {indexed}'
+                )
+            records = breakup_chunk(chunk, validate_crc=True)
+        except _CHUNK_ERRORS as exc:
+            raise BagError(f'{file}: {where} is corrupt ({_describe(exc)})') from None
+        for k, rec in enumerate(records):
+            if not isinstance(rec, Message):
+                continue
+            if rec.channel_id not in summary.channels:
+                raise BagError(
+                    f'{file}: {where} is corrupt (message at log time {rec.log_time} ns on channel '
+                    f'{rec.channel_id}, which the summary does not declare)'
+                )
+            yield index.chunk_start_offset, k, rec
+
+
 def bag_info(path: str | Path) -> BagInfo:
-    """Topics, types, per-topic counts and times of a finalized bag (raises :class:`BagError` if unfinished)."""
+    """Topics, types, per-topic counts and times of a finalized bag, from its CRC-checked summary.
+
+    Raises :class:`BagError` for an unfinished file or a damaged header, footer or summary.
+    """
     file = bag_file(path)
     _check_finalized(file)
     f, reader = _open_reader(file)
     with f:
+        summary = _read_summary(file, f, reader)
         try:
             header = reader.get_header()
-            summary = reader.get_summary()
-        except _READ_ERRORS as exc:
-            raise BagError(f'{file}: unreadable MCAP ({exc})') from None
-        if summary is None or summary.statistics is None:
-            raise BagError(f'{file}: no summary section (file not finalized; use recover_messages)')
+        except _DAMAGE_ERRORS as exc:
+            raise BagError(f'{file}: header at offset {MAGIC_SIZE} is unreadable ({_describe(exc)})') from None
+        if summary.statistics is None:
+            raise BagError(f'{file}: the summary section has no statistics record')
         stats = summary.statistics
         topics = {}
         for cid, ch in summary.channels.items():
@@ -379,7 +564,7 @@ def bag_info(path: str | Path) -> BagInfo:
         compression = {ci.compression for ci in summary.chunk_indexes} or {''}
         try:
             metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
-        except _READ_ERRORS:
+        except _DAMAGE_ERRORS:
             metadata = {}
         return BagInfo(
             path=file,
@@ -397,7 +582,10 @@ def bag_info(path: str | Path) -> BagInfo:
 def read_raw(path: str | Path, topics: Iterable[str] | None = None) -> dict[str, list[RawMessage]]:
     """Per topic, the recorded messages in log-time order as :class:`RawMessage` (exact bytes).
 
-    Every declared topic is a key, also when it has no message.
+    Every declared topic is a key, also when it has no message. The summary is checked against its
+    CRC and every chunk against its index and its CRC (all chunks, also those without a wanted
+    topic); a damaged file raises :class:`BagError` naming the chunk (index, file offset) or the
+    summary. Messages of equal log time keep their file order.
     """
     file = bag_file(path)
     _check_finalized(file)
@@ -405,32 +593,57 @@ def read_raw(path: str | Path, topics: Iterable[str] | None = None) -> dict[str,
     wanted = None if topics is None else set(topics)
     out: dict[str, list[RawMessage]] = {}
     with f:
-        try:
-            summary = reader.get_summary()
-            if summary is not None:
-                for ch in summary.channels.values():
-                    if wanted is None or ch.topic in wanted:
-                        out.setdefault(ch.topic, [])
-            for _, channel, msg in reader.iter_messages(topics=wanted, log_time_order=True):
-                out.setdefault(channel.topic, []).append(RawMessage(msg.log_time, msg.publish_time, msg.data))
-        except _READ_ERRORS as exc:
-            raise BagError(f'{file}: unreadable MCAP ({exc}); for a file cut short use recover_messages') from None
+        summary = _read_summary(file, f, reader)
+        for ch in summary.channels.values():
+            if wanted is None or ch.topic in wanted:
+                out.setdefault(ch.topic, [])
+        if summary.chunk_indexes:
+            found = []
+            for offset, k, msg in _chunk_messages(file, f, summary):
+                topic = summary.channels[msg.channel_id].topic
+                if wanted is None or topic in wanted:
+                    found.append((msg.log_time, offset, k, topic, msg))
+            found.sort(key=lambda item: item[:3])
+            messages = ((topic, msg) for *_, topic, msg in found)
+        else:  # no chunk index: messages outside chunks, read front to back (data-section CRC validated)
+            messages = _unindexed_messages(file, f, wanted)
+        for topic, msg in messages:
+            out.setdefault(topic, []).append(RawMessage(msg.log_time, msg.publish_time, msg.data))
     return out
 
 
+def _unindexed_messages(file: Path, f, wanted: set[str] | None) -> Iterator[tuple[str, Message]]:
+    size = f.seek(0, io.SEEK_END)
+    f.seek(0)
+    reader = NonSeekingReader(f, validate_crcs=True, record_size_limit=size)
+    try:
+        for _, channel, msg in reader.iter_messages(topics=wanted, log_time_order=True):
+            yield channel.topic, msg
+    except _CHUNK_ERRORS as exc:
+        raise BagError(f'{file}: data section is corrupt ({_describe(exc)})') from None
+
+
 def _schema_types(path: Path) -> dict[str, str]:
+    """Per topic, the schema name (``pkg/msg/Type``) its channel declares in the CRC-checked summary."""
+    _check_finalized(path)
     f, reader = _open_reader(path)
     with f:
-        summary = reader.get_summary()
-        if summary is None:
-            raise BagError(f'{path}: no summary section (file not finalized; use recover_messages)')
-        return {ch.topic: summary.schemas[ch.schema_id].name for ch in summary.channels.values()}
+        summary = _read_summary(path, f, reader)
+        types = {}
+        for ch in summary.channels.values():
+            schema = summary.schemas.get(ch.schema_id)
+            if schema is None:
+                raise BagError(f'{path}: channel {ch.topic!r} refers to schema {ch.schema_id}, which the summary lacks')
+            types[ch.topic] = schema.name
+        return types
 
 
 def read_bag(path: str | Path, topics: Iterable[str] | None = None) -> dict[str, list[tuple[int, Any]]]:
     """Per topic, ``(log_time_ns, message)`` in log-time order; messages deserialized with rclpy.
 
-    Message classes come from the schema names (``pkg/msg/Type``) and must be importable.
+    Message classes come from the schema names (``pkg/msg/Type``) and must be importable. A type
+    that is not, or bytes that are not valid CDR for it, raise :class:`BagError` naming the topic
+    (and the message's log time).
     """
     from rclpy.serialization import deserialize_message
 
@@ -438,8 +651,19 @@ def read_bag(path: str | Path, topics: Iterable[str] | None = None) -> dict[str,
     types = _schema_types(file)
     out: dict[str, list[tuple[int, Any]]] = {}
     for topic, msgs in read_raw(file, topics).items():
-        cls = message_class(types[topic])
-        out[topic] = [(m.log_time_ns, deserialize_message(m.data, cls)) for m in msgs]
+        try:
+            cls = message_class(types[topic])
+        except LookupError as exc:  # DefinitionError (not importable) or a topic without a schema
+            raise BagError(f'{file}: topic {topic}: no message class ({exc})') from None
+        decoded = out[topic] = []
+        for m in msgs:
+            try:
+                decoded.append((m.log_time_ns, deserialize_message(m.data, cls)))
+            except (RuntimeError, ValueError) as exc:  # rclpy raises RMWError, a RuntimeError, for bad CDR
+                raise BagError(
+                    f'{file}: {topic} message at log time {m.log_time_ns} ns does not deserialize as '
+                    f'{types[topic]} ({_describe(exc)})'
+                ) from None
     return out
 
 
@@ -460,12 +684,23 @@ def read_contract(
     """Per contract key, ``(log_time_ns, codec value)`` in log-time order, decoded with ``codecs[key].from_msg``.
 
     ``codecs`` maps contract keys to codec classes (e.g. ``{'odom': OdometryState}``); topic names
-    are resolved under ``namespace``. A key absent from the bag gives an empty list. A malformed
-    message raises the codec's ``CodecError`` (the message names the field).
+    are resolved under ``namespace``. A key absent from the bag gives an empty list. A message the
+    codec rejects raises :class:`BagError` naming the topic, its log time and the codec's reason
+    (the field).
     """
+    from nonplanar_msgs_py import CodecError
+
     names = {key: contract_topic_name(key, namespace) for key in codecs}
     msgs = read_bag(path, topics=names.values())
-    return {key: [(t, codecs[key].from_msg(m)) for t, m in msgs.get(name, [])] for key, name in names.items()}
+    out: dict[str, list[tuple[int, Any]]] = {}
+    for key, name in names.items():
+        values = out[key] = []
+        for t, m in msgs.get(name, []):
+            try:
+                values.append((t, codecs[key].from_msg(m)))
+            except CodecError as exc:
+                raise BagError(f'{bag_file(path)}: {name} message at log time {t} ns: {exc}') from None
+    return out
 
 
 @dataclass(frozen=True)
@@ -485,22 +720,25 @@ class RecoveredBag:
 def recover_messages(path: str | Path) -> RecoveredBag:
     """Read a possibly truncated MCAP file front to back until the first damaged record.
 
-    Uses mcap's non-seeking reader (no summary or index needed), so a recording cut short by
-    SIGKILL yields every message of its complete chunks. ``error`` says what stopped the read
-    (None if the file ended cleanly with its footer).
+    Uses mcap's non-seeking reader (no summary or index needed; chunk CRCs validated), so a
+    recording cut short by SIGKILL yields every message of its complete chunks; a chunk that fails
+    its CRC or does not decompress ends the read before any of its messages. ``error`` says what
+    stopped the read (None if the file ended cleanly with its footer).
     """
     file = bag_file(path)
     messages: dict[str, list[RawMessage]] = {}
     types: dict[str, str] = {}
     error = None
     with file.open('rb') as f:
-        reader = NonSeekingReader(f, validate_crcs=True)
+        size = f.seek(0, io.SEEK_END)
+        f.seek(0)
+        reader = NonSeekingReader(f, validate_crcs=True, record_size_limit=size)
         try:
             for schema, channel, msg in reader.iter_messages(log_time_order=False):
                 types.setdefault(channel.topic, schema.name if schema else '')
                 messages.setdefault(channel.topic, []).append(RawMessage(msg.log_time, msg.publish_time, msg.data))
-        except _READ_ERRORS as exc:
-            error = f'{type(exc).__name__}: {exc}'
+        except _CHUNK_ERRORS as exc:
+            error = _describe(exc)
         size = f.seek(0, 2)
         f.seek(max(0, size - len(_MAGIC)))
         finalized = error is None and f.read(len(_MAGIC)) == _MAGIC

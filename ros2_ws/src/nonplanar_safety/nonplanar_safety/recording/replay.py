@@ -5,16 +5,26 @@ inputs and compares the recomputed outputs with the recorded ones:
 
 * safety correction: for every planning cycle the bag holds (the ``safety_node: planner``
   diagnostic names the odometry and road-patch stamps and the B it used), re-plan from exactly
-  those recorded messages and compare F1 - B with the recorded ``safety/brake_correction``;
+  those recorded messages and compare F1 - B with the recorded ``safety/brake_correction``. The
+  re-plan runs without the node's wall-clock solver time limit (under CPU load a cut-short solve
+  would report the maximum-braking fallback as a mismatch); cycles the node itself ended in the
+  time-limit fallback are skipped, that outcome depends on the machine, not on the code;
 * per-wheel command: re-run the EBD over the recorded IMU samples, in the order the node
   processed them (``ebd_node: allocation`` diagnostics name the IMU stamp, target force and
   speed used), and compare the torques with the recorded ``ebd/brake_command``.
 
 Tolerances (``--force-tol``, ``--torque-tol``): 1 N on the correction, 0.5 N m on each wheel
 torque. Both computations are deterministic, so an unchanged core reproduces the record to
-rounding (about 1e-6 N); the tolerance is what a code change may move the output before the
-check fails. Exit code 0 when everything is within tolerance, 1 with a report of the first
-mismatches otherwise, 2 for a bag that cannot be checked (missing topics, malformed file).
+within solver rounding (about 1e-3 N on the golden bags); the tolerance is what a code change may
+move the output before the check fails.
+
+Exit code 0 when everything is within tolerance, 1 with a report of the first mismatches
+otherwise, 2 with one line on stderr for a bag that cannot be checked: no such file; a damaged
+file (the summary or a chunk failing its CRC, a chunk that does not decompress, a message that
+does not deserialize or decode: the line names the chunk's index and file offset, or the topic
+and log time); a cycle whose inputs the bag does not hold; nothing to check (no planner/EBD
+cycle, e.g. a bag without the contract topics). Where checked topics hold no message (also a
+bag read under another ``--namespace``), the line lists them.
 
 ``nonplanar-replay BAG [--rate R]`` (without ``--check``): republishes the recorded inputs
 (odometry, IMU, pedal, road patch and /clock, exact bytes) into live nodes at R times the
@@ -29,7 +39,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -41,6 +51,9 @@ __all__ = ['Mismatch', 'CheckReport', 'check_bag', 'main']
 REPLAYED_INPUTS = ('odom', 'imu', 'brake_pedal', 'road_patch', 'clock')
 DEFAULT_FORCE_TOL = 1.0  # [N]
 DEFAULT_TORQUE_TOL = 0.5  # [N m]
+#: Solver time limit of the re-plan [s]: a solve takes ~3 ms, so this never cuts one short (10 s is
+#: also the largest the planner settings accept).
+OFFLINE_SOLVER_TIME_LIMIT_S = 10.0
 
 
 @dataclass(frozen=True)
@@ -59,10 +72,16 @@ class CheckReport:
     max_correction_error: float
     max_torque_error: float
     mismatches: tuple[Mismatch, ...]
+    #: Topics the check reads that hold no message in the bag.
+    empty_topics: tuple[str, ...] = ()
+
+    @property
+    def nothing_checked(self) -> bool:
+        return self.safety_cycles + self.ebd_cycles == 0
 
     @property
     def ok(self) -> bool:
-        return not self.mismatches and self.safety_cycles + self.ebd_cycles > 0
+        return not self.mismatches and not self.nothing_checked
 
 
 def node_values(specs, params_file: str | Path, node_name: str) -> dict:
@@ -119,22 +138,21 @@ def check_bag(
     from ..nodes import ebd_node, safety_node
     from ..nodes.common import shipped_config, vehicle_param_specs
     from ..nodes.road_map_node import codec_to_samples
-    from ..planner import BrakingPlanner
+    from ..planner import BrakingPlanner, PlanStatus
     from ..road import Localizer, PatchSurface
     from ..road.surface import GRAVITY
 
-    data = read_contract(
-        bag,
-        {
-            'odom': OdometryState,
-            'imu': ImuSample,
-            'road_patch': RoadPatch,
-            'brake_correction': BrakeCorrection,
-            'wheel_brake_command': WheelBrakeCommand,
-            'diagnostics': DiagnosticReport,
-        },
-        namespace=namespace,
-    )
+    codecs = {
+        'odom': OdometryState,
+        'imu': ImuSample,
+        'road_patch': RoadPatch,
+        'brake_correction': BrakeCorrection,
+        'wheel_brake_command': WheelBrakeCommand,
+        'diagnostics': DiagnosticReport,
+    }
+    data = read_contract(bag, codecs, namespace=namespace)
+    empty = tuple(contract_topic_name(key, namespace) for key in codecs if not data[key])
+    hint = f' (no messages on {", ".join(empty)}: recorded under another namespace than {namespace}?)' if empty else ''
     odoms = {v.stamp_ns: v for _, v in data['odom']}
     patches = {v.stamp_ns: v for _, v in data['road_patch']}
     imus = {v.stamp_ns: v for _, v in data['imu']}
@@ -150,22 +168,26 @@ def check_bag(
     surfaces: dict[int, tuple] = {}
     n_safety, max_corr = 0, 0.0
     for stamp, v in _statuses(data['diagnostics'], 'safety_node: planner'):
-        if 'odom_stamp_ns' not in v or stamp not in corrections:
+        if 'odom_stamp_ns' not in v or stamp not in corrections or v.get('status') == PlanStatus.TIME_LIMIT.value:
             continue
-        odom, patch = odoms.get(int(v['odom_stamp_ns'])), patches.get(int(v['patch_stamp_ns']))
-        if odom is None or patch is None:
-            raise BagError(f'{bag}: planning cycle at {stamp} ns used inputs the bag does not hold')
-        model = v.get('road_model', values['road_model'])
-        if model not in planners:
-            cfg = safety_node.build_config({**values, 'road_model': model})
-            planners[model] = BrakingPlanner(cfg.vehicle, cfg.stage_config, cfg.settings, model)
-        if patch.stamp_ns not in surfaces:
-            surface = PatchSurface(codec_to_samples(patch))
-            surfaces = {patch.stamp_ns: (surface, Localizer(surface, half_width=surface.half_width))}
-        surface, localizer = surfaces[patch.stamp_ns]
-        pose = localizer.update(odom.position, Rotation.from_quat(odom.orientation).as_matrix())
-        v0 = float(np.hypot(odom.linear_velocity[0], odom.linear_velocity[1]))
-        result = planners[model].plan(surface, pose.s, pose.y, pose.theta_s, v0, float(v['b_nominal_N']))
+        try:
+            odom, patch = odoms.get(int(v['odom_stamp_ns'])), patches.get(int(v['patch_stamp_ns']))
+            if odom is None or patch is None:
+                raise BagError(f'{bag}: planning cycle at {stamp} ns used inputs the bag does not hold{hint}')
+            model = v.get('road_model', values['road_model'])
+            if model not in planners:
+                cfg = safety_node.build_config({**values, 'road_model': model})
+                settings = replace(cfg.settings, time_limit=OFFLINE_SOLVER_TIME_LIMIT_S)
+                planners[model] = BrakingPlanner(cfg.vehicle, cfg.stage_config, settings, model)
+            if patch.stamp_ns not in surfaces:
+                surface = PatchSurface(codec_to_samples(patch))
+                surfaces = {patch.stamp_ns: (surface, Localizer(surface, half_width=surface.half_width))}
+            surface, localizer = surfaces[patch.stamp_ns]
+            pose = localizer.update(odom.position, Rotation.from_quat(odom.orientation).as_matrix())
+            v0 = float(np.hypot(odom.linear_velocity[0], odom.linear_velocity[1]))
+            result = planners[model].plan(surface, pose.s, pose.y, pose.theta_s, v0, float(v['b_nominal_N']))
+        except (KeyError, ValueError) as exc:  # a diagnostic without a value, or one the core rejects
+            raise BagError(f'{bag}: planning cycle at {stamp} ns cannot be re-run ({_describe(exc)})') from None
         recorded = corrections[stamp].f1_minus_b
         err = abs(result.correction - recorded)
         max_corr = max(max_corr, err)
@@ -182,24 +204,29 @@ def check_bag(
     for _, v in _statuses(data['diagnostics'], 'ebd_node: allocation'):
         if 'imu_stamp_ns' not in v:
             continue
-        stamp = int(v['imu_stamp_ns'])
-        if v.get('source') == 'static':
-            ebd.estimator.reset()
-            accel, gyro = np.array([0.0, 0.0, GRAVITY]), np.zeros(3)
-        else:
-            imu = imus.get(stamp)
-            if imu is None:
-                raise BagError(f'{bag}: EBD cycle used IMU sample {stamp} ns that the bag does not hold')
-            accel, gyro = imu.linear_acceleration, imu.angular_velocity
-        out = ebd.step(
-            stamp * 1e-9,
-            accel,
-            gyro,
-            float(v['speed_mps']),
-            float(v['target_N']),
-            cfg.yaw_moment_target,
-            lateral_speed=float(v['lateral_speed_mps']),
-        )
+        try:
+            stamp = int(v['imu_stamp_ns'])
+            if v.get('source') == 'static':
+                ebd.estimator.reset()
+                accel, gyro = np.array([0.0, 0.0, GRAVITY]), np.zeros(3)
+            else:
+                imu = imus.get(stamp)
+                if imu is None:
+                    raise BagError(f'{bag}: EBD cycle used IMU sample {stamp} ns that the bag does not hold{hint}')
+                accel, gyro = imu.linear_acceleration, imu.angular_velocity
+            out = ebd.step(
+                stamp * 1e-9,
+                accel,
+                gyro,
+                float(v['speed_mps']),
+                float(v['target_N']),
+                cfg.yaw_moment_target,
+                lateral_speed=float(v['lateral_speed_mps']),
+            )
+        except (KeyError, ValueError) as exc:  # a diagnostic without a value, or one the core rejects
+            raise BagError(
+                f'{bag}: EBD cycle for IMU sample {v["imu_stamp_ns"]} cannot be re-run ({_describe(exc)})'
+            ) from None
         if stamp not in commands:
             continue
         recorded = commands[stamp].torque
@@ -209,7 +236,12 @@ def check_bag(
         if err > torque_tol:
             recomputed = out.allocation.torques.round(2).tolist()
             mismatches.append(Mismatch('wheel torque', stamp, recorded.round(2).tolist(), recomputed, err))
-    return CheckReport(n_safety, n_ebd, max_corr, max_torque, tuple(mismatches))
+    return CheckReport(n_safety, n_ebd, max_corr, max_torque, tuple(mismatches), empty)
+
+
+def _describe(exc: BaseException) -> str:
+    text = str(exc)
+    return f'{type(exc).__name__}: {text}' if text else type(exc).__name__
 
 
 def republish(bag: str | Path, rate: float, namespace: str = '/ego', wait_s: float = 5.0) -> int:
@@ -263,8 +295,6 @@ def _print_report(report: CheckReport, force_tol: float, torque_tol: float, limi
         print(f'MISMATCH: {n} outputs beyond tolerance; first {min(limit, n)}:')
         for m in report.mismatches[:limit]:
             print(f'  t = {m.stamp_ns * 1e-9:9.3f} s  {m.what:12s} recorded {m.recorded}  recomputed {m.recomputed}')
-    elif report.safety_cycles + report.ebd_cycles == 0:
-        print('nothing to check: the bag holds no planner/EBD cycles with their inputs')
     else:
         print('OK: the recomputed outputs match the recording')
 
@@ -293,6 +323,14 @@ def main(argv=None) -> int:
         )
     except (BagError, OSError, ValueError) as exc:
         print(f'nonplanar-replay: {exc}', file=sys.stderr)
+        return 2
+    if report.nothing_checked:
+        why = f'no messages on {", ".join(report.empty_topics)}' if report.empty_topics else 'no cycle with its inputs'
+        print(
+            f'nonplanar-replay: {args.bag}: nothing to check: the bag holds no planner/EBD cycle '
+            f'(namespace {args.namespace}; {why})',
+            file=sys.stderr,
+        )
         return 2
     _print_report(report, args.force_tol, args.torque_tol)
     return 0 if report.ok else 1
