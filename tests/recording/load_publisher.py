@@ -6,6 +6,10 @@ Waits (bounded) until every publisher has matched a subscription and one warm-up
 has been acknowledged (so the recorder's reader has matched the writer too), publishes on a fixed
 schedule (stamp.nanosec = sequence number, stamp.sec = 1), waits for every message to be acknowledged
 and prints one JSON line: counts per topic name, publish wall time, payload bytes.
+
+With ``--steps`` it also prints ``{"event": "warm"}`` after the warm-up and ``{"event": "published"}``
+once the schedule is published (before waiting for the acknowledgements), and waits for a line on
+stdin before publishing the schedule, so that a test can act on the recorder between those steps.
 """
 
 from __future__ import annotations
@@ -61,6 +65,7 @@ def main() -> int:
     p.add_argument('--rate', action='append', required=True, help='key=Hz')
     p.add_argument('--patch-shape', default='150x25', help='ns x ny of the road patch (150x25 = 0.63 MB)')
     p.add_argument('--match-timeout', type=float, default=20.0)
+    p.add_argument('--steps', action='store_true', help='announce the steps on stdout, wait for stdin to publish')
     a = p.parse_args()
     rates = {k: float(v) for k, v in (r.split('=') for r in a.rate)}
     shape = tuple(int(x) for x in a.patch_shape.split('x'))
@@ -87,6 +92,9 @@ def main() -> int:
         if not pub.wait_for_all_acked(Duration(seconds=a.match_timeout)):
             print(json.dumps({'error': f'warm-up on {k} not acknowledged'}), flush=True)
             return 3
+    if a.steps:
+        print(json.dumps({'event': 'warm'}), flush=True)
+        sys.stdin.readline()
     t_warm = time.monotonic()
     events = sorted((i / r, k) for k, r in rates.items() for i in range(1, int(r * a.duration) + 1))
     payload = 0
@@ -99,6 +107,8 @@ def main() -> int:
         pubs[k].publish(msgs[k])
         counts[k] += 1
     publish_s = time.monotonic() - start
+    if a.steps:
+        print(json.dumps({'event': 'published'}), flush=True)
     acked = all(pub.wait_for_all_acked(Duration(seconds=30)) for pub in pubs.values())
     t_ack = time.monotonic()
     for k, m in msgs.items():
