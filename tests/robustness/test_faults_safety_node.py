@@ -590,6 +590,12 @@ def test_patch_above_patch_max_points_is_rejected_before_conversion(harness):
         h.received['brake_correction'].clear()
         h.advance(1.0, each_step=h.feed)
         assert len(h.received['brake_correction']) == round(1.0 * RATE_HZ)
+        # far beyond the limit: refused by its serialized size, before rclpy converts it to a message
+        assert h.node.set_parameters([Parameter('patch_max_points', value=4)])[0].successful
+        _deliver(h, 'road_patch', 'patch', big)
+        corr, inputs, _ = _cycle_now(h)
+        assert 'bytes, more than patch_max_points = 4 points can take' in inputs.message, inputs.message
+        assert corr.f1_minus_b == 0.0
     finally:
         assert h.node.set_parameters([Parameter('patch_max_points', value=50_000)])[0].successful
     _deliver(h, 'road_patch', 'patch', _patch_msg(stamp_ns=h.t_ns))

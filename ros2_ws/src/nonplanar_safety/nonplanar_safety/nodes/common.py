@@ -285,14 +285,16 @@ def contract_publisher(node, key: str, lifecycle: bool = False):
     return create(spec.msg_type, spec.name, spec.qos)
 
 
-def contract_subscription(node, key: str, callback: Callable[[Any], None], callback_group=None):
+def contract_subscription(node, key: str, callback: Callable[[Any], None], callback_group=None, raw: bool = False):
     """Subscription to the contract topic ``TOPICS[key]``; in a :class:`SampledInputs` group its reader keeps the
-    newest sample only (depth 1: the node wants the latest value, and a backlog would be worked off in full)."""
+    newest sample only (depth 1: the node wants the latest value, and a backlog would be worked off in full).
+    ``raw``: the callback gets the serialized (CDR) bytes, e.g. to refuse a message by its size before it is
+    converted to Python (``rclpy.serialization.deserialize_message`` then converts it)."""
     spec = TOPICS[key]
     qos = spec.qos
     if isinstance(callback_group, SampledInputs):
         qos = QoSProfile(history=qos.history, depth=1, reliability=qos.reliability, durability=qos.durability)
-    return node.create_subscription(spec.msg_type, spec.name, callback, qos, callback_group=callback_group)
+    return node.create_subscription(spec.msg_type, spec.name, callback, qos, callback_group=callback_group, raw=raw)
 
 
 class SampledInputs(CallbackGroup):

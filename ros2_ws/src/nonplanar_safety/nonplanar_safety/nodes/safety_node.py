@@ -24,8 +24,9 @@ Safe behaviour (documented in README, "Faults and behaviour"):
 * time going backwards: inputs stamped in the future are discarded (reset), then as above;
 * odometry, IMU or patch in another frame than ``map_frame`` / ``base_frame`` (no transform is applied): the
   message is rejected, as an invalid one;
-* a road patch beyond ``patch_max_points`` or ``patch_max_length``: rejected before its data is converted (the
-  work per patch is bounded by these limits, not by the message), so the planner keeps its rate;
+* a road patch beyond ``patch_max_points`` or ``patch_max_length``: rejected, by its serialized size first,
+  before rclpy or the codec converts it (the work per patch is bounded by these limits, not by the message), so
+  the planner keeps its rate (``bench/bench_patch_flood.py``);
 * a plan whose output is not finite or beyond the physical bound (:data:`MAX_CORRECTION_G` m g): zero
   correction and an ERROR diagnostic;
 * any exception in any callback (:mod:`.guard`): zero correction and an ERROR diagnostic, the node keeps running;
@@ -46,7 +47,9 @@ from dataclasses import dataclass
 import numpy as np
 from rclpy.clock import Clock, ClockType
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
+from rclpy.serialization import deserialize_message
 from scipy.spatial.transform import Rotation
+from sensor_msgs.msg import PointCloud2
 
 from nonplanar_msgs_py import (
     BrakeCorrection,
@@ -57,6 +60,7 @@ from nonplanar_msgs_py import (
     RoadPatch,
     SpeedProfile,
 )
+from nonplanar_msgs_py.codecs import ROAD_PATCH_FIELDS
 from nonplanar_msgs_py.contract import BODY_FRAME, MAP_FRAME, ROAD_PATCH_MAX_POINTS, ROAD_PATCH_MAX_SPAN
 
 from ..limits import ROAD_MODELS
@@ -94,6 +98,10 @@ MAX_HEADING = 0.5 * math.pi
 #: samples kept for the input delays: pedal (100 Hz, read at most 3 per cycle) and patches (each with its surface)
 PEDAL_HISTORY = 64
 PATCH_HISTORY = 4
+#: Serialized size of one road-patch point [bytes] and an allowance for the rest of a PointCloud2 (header, frame
+#: id, the field descriptions) [bytes]: a raw patch longer than patch_max_points points can be is refused unread.
+PATCH_POINT_BYTES = 8 * len(ROAD_PATCH_FIELDS)
+PATCH_HEADER_BYTES = 64 * 1024
 #: Largest |F1 - B| [m g] a plan may command: the tires give at most mu F3, with mu <= 3 and F3 a few m g even
 #: with downforce on a banked crest; beyond it the plan is a numerical fault, not braking.
 MAX_CORRECTION_G = 10.0
@@ -250,7 +258,7 @@ class SafetyNode(GuardedCallbacksMixin, LeanEventsMixin, LifecycleNode):
             'imu': InputMonitor('imu', self._decode_imu, cfg.timeouts['imu']),
             'pedal': InputMonitor('brake_pedal', BrakePedal.from_msg, cfg.timeouts['pedal'], keep=PEDAL_HISTORY),
             'patch': InputMonitor(
-                'road_patch', self._decode_patch, cfg.timeouts['patch'], stamp_of=lambda v: v[0], keep=PATCH_HISTORY
+                'road_patch', self._decode_raw_patch, cfg.timeouts['patch'], stamp_of=lambda v: v[0], keep=PATCH_HISTORY
             ),
         }
 
@@ -273,6 +281,18 @@ class SafetyNode(GuardedCallbacksMixin, LeanEventsMixin, LifecycleNode):
         imu = ImuSample.from_msg(msg)
         _check_frame('IMU', 'header.frame_id', imu.frame_id, self.cfg.frames[1])
         return imu
+
+    def _decode_raw_patch(self, data: bytes):
+        """The road patch from its serialized bytes: refused by its size alone when it is larger than
+        ``patch_max_points`` points can be, before rclpy converts a byte of it (a 29 MB patch costs 30-80 ms to
+        convert; refused this way, a memory-size comparison)."""
+        max_bytes = self.cfg.patch_limits[0] * PATCH_POINT_BYTES + PATCH_HEADER_BYTES
+        if len(data) > max_bytes:
+            raise ValueError(
+                f'{len(data)} bytes, more than patch_max_points = {self.cfg.patch_limits[0]} points can take '
+                f'({max_bytes} bytes)'
+            )
+        return self._decode_patch(deserialize_message(data, PointCloud2))
 
     def _decode_patch(self, msg):
         max_points, max_length = self.cfg.patch_limits
@@ -309,7 +329,9 @@ class SafetyNode(GuardedCallbacksMixin, LeanEventsMixin, LifecycleNode):
         for key, topic in (('odom', 'odom'), ('imu', 'imu'), ('pedal', 'brake_pedal'), ('patch', 'road_patch')):
             group = None if key == 'patch' else self._sampled  # the 100 Hz streams, read at the planning rate
             self._subs.append(
-                contract_subscription(self, topic, lambda m, k=key: self.inputs[k].on_msg(m), callback_group=group)
+                contract_subscription(
+                    self, topic, lambda m, k=key: self.inputs[k].on_msg(m), callback_group=group, raw=key == 'patch'
+                )
             )
         self.get_logger().info(
             f'configured: N={self.cfg.stage_config.n_stages}, horizon={self.cfg.stage_config.horizon} m, '
