@@ -98,16 +98,21 @@ EBD_REPRODUCTIONS = [
 ]
 
 
-@pytest.mark.parametrize(('name', 'value'), EBD_REPRODUCTIONS, ids=[f'{n}={v:g}' for n, v in EBD_REPRODUCTIONS])
-def test_ebd_node_refuses_the_issue_values_and_keeps_braking(ebd, name, value):
-    node = ebd.node
-    ebd.advance(0.05, each_step=_ebd_feed(ebd))
+def _assert_refused(node, name, value):
+    """Setting ``name`` to ``value`` is refused with a reason naming it; value and configuration stay."""
     before_value, before_config = node.get_parameter(name).value, node.params.config
     result = node.set_parameters([Parameter(name, value=value)])[0]
     assert not result.successful, (name, value)
     assert name.rpartition('.')[2] in result.reason, result.reason
     assert node.get_parameter(name).value == before_value
     assert node.params.config is before_config
+
+
+@pytest.mark.parametrize(('name', 'value'), EBD_REPRODUCTIONS, ids=[f'{n}={v:g}' for n, v in EBD_REPRODUCTIONS])
+def test_ebd_node_refuses_the_issue_values_and_keeps_braking(ebd, name, value):
+    node = ebd.node
+    ebd.advance(0.05, each_step=_ebd_feed(ebd))
+    _assert_refused(node, name, value)
     _assert_ebd_brakes_as_asked(ebd)
 
 
@@ -253,12 +258,7 @@ SAFETY_REPRODUCTIONS = [
 def test_safety_node_refuses_the_issue_values_and_keeps_planning(safety, name, value):
     node = safety.node
     safety.run(0.1)
-    before_value, before_config = node.get_parameter(name).value, node.params.config
-    result = node.set_parameters([Parameter(name, value=value)])[0]
-    assert not result.successful, (name, value)
-    assert name.rpartition('.')[2] in result.reason, result.reason
-    assert node.get_parameter(name).value == before_value
-    assert node.params.config is before_config
+    _assert_refused(node, name, value)
     _assert_safety_plans(safety)
 
 

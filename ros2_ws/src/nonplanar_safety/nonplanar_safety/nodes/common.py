@@ -41,6 +41,7 @@ from nonplanar_msgs_py import TOPICS, DiagnosticEntry, DiagnosticReport
 __all__ = [
     'ParamSpec',
     'ParameterSet',
+    'check_delays',
     'C_INT_MAX',
     'Override',
     'parameter_overrides',
@@ -218,6 +219,18 @@ class ParameterSet:
             self._node.set_parameters([Parameter(n, value=self.values[n]) for n in names])
         finally:
             self._restoring = False
+
+
+def check_delays(values: dict[str, Any], inputs: Sequence[str]) -> None:
+    """Raise ValueError unless each input's ``<input>_delay`` is shorter than its ``<input>_timeout``: a sample
+    that old is already stale, so the input would never be used."""
+    for key in inputs:
+        delay, timeout = values[f'{key}_delay'], values[f'{key}_timeout']
+        if delay >= timeout:
+            raise ValueError(
+                f'{key}_delay: {delay:g} s must be shorter than {key}_timeout = {timeout:g} s '
+                f'(a sample that old is already stale: the {key} would never be used)'
+            )
 
 
 def publish_diagnostics(publisher, stamp_ns: int, entries: Sequence[DiagnosticEntry]) -> None:

@@ -52,6 +52,7 @@ from .common import (
     LeanEventsMixin,
     ParameterSet,
     ParamSpec,
+    check_delays,
     contract_publisher,
     contract_subscription,
     diagnostics_publisher,
@@ -154,12 +155,7 @@ def build_config(v: dict) -> EbdNodeConfig:
             f'yaw_moment_target: |{v["yaw_moment_target"]:g}| N m is more than the brakes can make, mu m g '
             f'max(half track) = {yaw_max:.6g} N m'
         )
-    for key in ('pedal', 'correction'):
-        if v[f'{key}_delay'] >= v[f'{key}_timeout']:
-            raise ValueError(
-                f'{key}_delay: {v[f"{key}_delay"]:g} s must be shorter than {key}_timeout = {v[f"{key}_timeout"]:g} s '
-                f'(a sample that old is already stale: the {key} would never be used)'
-            )
+    check_delays(v, ('pedal', 'correction'))
     return EbdNodeConfig(
         vehicle=vehicle,
         ebd=EbdParams.from_mapping(ebd_values),

@@ -82,6 +82,7 @@ from .common import (
     ParameterSet,
     ParamSpec,
     SampledInputs,
+    check_delays,
     contract_publisher,
     contract_subscription,
     publish_diagnostics,
@@ -206,12 +207,7 @@ def _check_combinations(v: dict) -> None:
             f'solver_time_limit: {v["solver_time_limit"]:g} s is longer than the planning period 1 / rate_hz = '
             f'{period:g} s (lower rate_hz or the time limit)'
         )
-    for key in ('pedal', 'patch'):
-        if v[f'{key}_delay'] >= v[f'{key}_timeout']:
-            raise ValueError(
-                f'{key}_delay: {v[f"{key}_delay"]:g} s must be shorter than {key}_timeout = {v[f"{key}_timeout"]:g} s '
-                f'(a sample that old is already stale: the {key} would never be used)'
-            )
+    check_delays(v, ('pedal', 'patch'))
 
 
 def build_config(v: dict) -> SafetyConfig:
