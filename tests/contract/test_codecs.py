@@ -358,3 +358,17 @@ def test_patch_coordinates_and_span_are_bounded(s, match):
     arrays = {k: np.zeros((2, y.size, 3)) for k in ('x', 'xs', 'xy', 'xss', 'xsy', 'xyy')}
     with pytest.raises(CodecError, match=match):
         RoadPatch(stamp_ns=1, s=np.array(s), y=y, **arrays)
+
+
+def test_stamps_beyond_a_builtin_interfaces_time_are_rejected():
+    """A stamp the codec accepted used to be echoed by the nodes into outputs whose int32 seconds then wrapped."""
+    from nonplanar_msgs_py.codecs import MAX_STAMP_NS
+
+    msg = OdometryState(1, (0, 0, 0), (0, 0, 0, 1), (0, 0, 0), (0, 0, 0)).to_msg()
+    msg.header.stamp.sec, msg.header.stamp.nanosec = 2**31 - 1, 2**32 - 1
+    with pytest.raises(CodecError, match=r'nanosec: must be in \[0, 1e9\)'):
+        OdometryState.from_msg(msg)
+    msg.header.stamp.nanosec = 999_999_999
+    assert OdometryState.from_msg(msg).stamp_ns == MAX_STAMP_NS  # the last representable instant is valid
+    with pytest.raises(CodecError, match='builtin_interfaces/Time'):
+        BrakePedal(MAX_STAMP_NS + 1, force=0.0)

@@ -73,15 +73,23 @@ def stamp_to_msg(stamp_ns: int) -> Time:
 
 
 def stamp_from_msg(stamp: Time) -> int:
-    """builtin_interfaces/Time -> integer nanoseconds (exact)."""
+    """builtin_interfaces/Time -> integer nanoseconds (exact); ``nanosec`` >= 1e9 is not a time (CodecError)."""
+    if not 0 <= stamp.nanosec < _NS_PER_S:
+        raise CodecError(f'header.stamp.nanosec: must be in [0, 1e9), got {stamp.nanosec}')
     return int(stamp.sec) * _NS_PER_S + int(stamp.nanosec)
+
+
+#: Latest time a builtin_interfaces/Time holds (int32 seconds) [ns]: a later stamp would wrap when published.
+MAX_STAMP_NS = (2**31 - 1) * _NS_PER_S + _NS_PER_S - 1
 
 
 def _check_stamp(codec: str, stamp_ns) -> int:
     if isinstance(stamp_ns, bool) or not isinstance(stamp_ns, (int, np.integer)):
         raise CodecError(f'{codec}.stamp_ns: expected integer nanoseconds, got {stamp_ns!r}')
-    if stamp_ns < 0:
-        raise CodecError(f'{codec}.stamp_ns: must be >= 0, got {stamp_ns}')
+    if not 0 <= stamp_ns <= MAX_STAMP_NS:
+        raise CodecError(
+            f'{codec}.stamp_ns: must be in [0, {MAX_STAMP_NS}] (a builtin_interfaces/Time), got {stamp_ns}'
+        )
     return int(stamp_ns)
 
 
