@@ -641,3 +641,16 @@ def test_use_sim_time_without_clock_is_reported_by_a_wall_clock_heartbeat(ros_co
         executor.shutdown()
         peer.destroy_node()
         node.destroy_node()
+
+
+def test_implausible_pedal_force_is_rejected_and_planned_with_b_0(harness):
+    """-3.4e16 N of driver brake passed straight through to f1_target (the fuzz suite's find): now rejected as
+    implausible (beyond 3 m g), planned as coasting (B = 0), still protected."""
+    h = harness
+    _deliver(h, 'brake_pedal', 'pedal', _stamped(BrakePedal(h.t_ns, force=-3.4e16, travel=1.0).to_msg(), h.t_ns))
+    corr, inputs, _ = _cycle_now(h)
+    assert inputs.level == 2 and 'implausible' in inputs.message, inputs.message
+    assert corr.b_nominal == 0.0 and corr.f1_minus_b < BRAKING_N
+    _deliver(h, 'brake_pedal', 'pedal', _valid('brake_pedal', h.t_ns))
+    corr, inputs, _ = _cycle_now(h)
+    assert inputs.level == 0, inputs.message

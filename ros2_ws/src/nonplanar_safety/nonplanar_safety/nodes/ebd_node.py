@@ -62,6 +62,7 @@ from .common import (
     vehicle_param_specs,
 )
 from .guard import GuardedCallbacksMixin, fault_entry
+from .plausibility import plausible_pedal
 
 #: Bound of yaw_moment_target's declared range [N m] (the heaviest vehicle, mu = 3, all the friction on one side
 #: 1.5 m from the centre); the vehicle's own bound, mu m g max(half track), is checked with the other parameters.
@@ -204,7 +205,12 @@ class EbdNode(GuardedCallbacksMixin, LeanEventsMixin, Node):
             'correction': InputMonitor(
                 'safety_correction', BrakeCorrection.from_msg, cfg.timeouts['correction'], keep=HISTORY
             ),
-            'pedal': InputMonitor('brake_pedal', BrakePedal.from_msg, cfg.timeouts['pedal'], keep=HISTORY),
+            'pedal': InputMonitor(
+                'brake_pedal',
+                lambda m: plausible_pedal(BrakePedal.from_msg(m), cfg.vehicle.mass),
+                cfg.timeouts['pedal'],
+                keep=HISTORY,
+            ),
             'odom': InputMonitor('odom', OdometryState.from_msg, cfg.timeouts['odom']),
             'imu': InputMonitor(
                 'imu', lambda m: plausible_imu(ImuSample.from_msg(m), *cfg.imu_limits), cfg.timeouts['imu']

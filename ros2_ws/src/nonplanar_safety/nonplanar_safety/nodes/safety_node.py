@@ -91,6 +91,7 @@ from .common import (
     vehicle_param_specs,
 )
 from .guard import GuardedCallbacksMixin, fault_entry
+from .plausibility import check_frame, plausible_pedal
 from .road_map_node import codec_to_samples
 
 #: Largest |theta_s| [rad] (heading relative to the road direction x_s) for which the lane-following plan
@@ -252,7 +253,12 @@ class SafetyNode(GuardedCallbacksMixin, LeanEventsMixin, LifecycleNode):
         self.inputs = {
             'odom': InputMonitor('odom', self._decode_odom, cfg.timeouts['odom']),
             'imu': InputMonitor('imu', self._decode_imu, cfg.timeouts['imu']),
-            'pedal': InputMonitor('brake_pedal', BrakePedal.from_msg, cfg.timeouts['pedal'], keep=PEDAL_HISTORY),
+            'pedal': InputMonitor(
+                'brake_pedal',
+                lambda m: plausible_pedal(BrakePedal.from_msg(m), cfg.vehicle.mass),
+                cfg.timeouts['pedal'],
+                keep=PEDAL_HISTORY,
+            ),
             'patch': InputMonitor(
                 'road_patch', self._decode_raw_patch, cfg.timeouts['patch'], stamp_of=lambda v: v[0], keep=PATCH_HISTORY
             ),
@@ -269,13 +275,13 @@ class SafetyNode(GuardedCallbacksMixin, LeanEventsMixin, LifecycleNode):
 
     def _decode_odom(self, msg) -> OdometryState:
         odom = OdometryState.from_msg(msg)
-        _check_frame('odometry', 'header.frame_id', odom.frame_id, self.cfg.frames[0])
-        _check_frame('odometry', 'child_frame_id', odom.child_frame_id, self.cfg.frames[1])
+        check_frame('odometry', 'header.frame_id', odom.frame_id, self.cfg.frames[0])
+        check_frame('odometry', 'child_frame_id', odom.child_frame_id, self.cfg.frames[1])
         return odom
 
     def _decode_imu(self, msg) -> ImuSample:
         imu = ImuSample.from_msg(msg)
-        _check_frame('IMU', 'header.frame_id', imu.frame_id, self.cfg.frames[1])
+        check_frame('IMU', 'header.frame_id', imu.frame_id, self.cfg.frames[1])
         return imu
 
     def _decode_raw_patch(self, data: bytes):
@@ -296,7 +302,7 @@ class SafetyNode(GuardedCallbacksMixin, LeanEventsMixin, LifecycleNode):
         if points > max_points:  # refused before a byte of it is converted: the work per patch stays bounded
             raise ValueError(f'{msg.height} x {msg.width} = {points} points, above patch_max_points = {max_points}')
         patch = RoadPatch.from_msg(msg)
-        _check_frame('road patch', 'header.frame_id', patch.frame_id, self.cfg.frames[0])
+        check_frame('road patch', 'header.frame_id', patch.frame_id, self.cfg.frames[0])
         if patch.s[-1] - patch.s[0] > max_length:
             raise ValueError(f'spans {patch.s[-1] - patch.s[0]:.3g} m of s, above patch_max_length = {max_length} m')
         surface = PatchSurface(codec_to_samples(patch))
@@ -510,13 +516,6 @@ class SafetyNode(GuardedCallbacksMixin, LeanEventsMixin, LifecycleNode):
     def _publish_diag(self, now: int, entries) -> None:
         if 'diagnostics' in self._pubs:
             publish_diagnostics(self._pubs['diagnostics'], now, entries)
-
-
-def _check_frame(what: str, field: str, got: str, expected: str) -> None:
-    if got != expected:
-        raise ValueError(
-            f'{what} {field} is {got!r}, expected {expected!r} (no transform is configured: message rejected)'
-        )
 
 
 def _autostart(node: SafetyNode) -> None:
