@@ -28,6 +28,11 @@ test: lint pytest
 demo: setup
 	@$(OVERLAY) && nonplanar-demo --out out/demo
 
+# The fuzz suite for FUZZ_BUDGET_S seconds (default 20 minutes) of random examples; `make test` runs a few.
+.PHONY: fuzz
+fuzz: setup
+	@$(OVERLAY) && HYPOTHESIS_PROFILE=fuzz python -m pytest tests/fuzz -m fuzz
+
 bench: setup
 	@$(OVERLAY) && mkdir -p out/bench && python bench/run_all.py
 
