@@ -16,3 +16,8 @@
     pedal_delay: 0.0     # [s] plan with the pedal stamped <= t - this (0: latest; demo_graph: 0.01)
     patch_delay: 0.0     # [s] the same for the road patch
     solver_time_limit: 0.05
+    map_frame: map            # odometry and patches in another frame are rejected (no transform is applied)
+    base_frame: base_link     # odometry twist and IMU in another frame are rejected
+    patch_max_points: 50000   # larger patches are refused by their size, before conversion
+    patch_max_length: 5000.0  # [m] of s; longer patches are refused
+    heartbeat_period: 1.0     # [s] of wall time without a cycle before an ERROR says why (e.g. no /clock)
