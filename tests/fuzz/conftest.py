@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import os
 import resource
-import time
 
 import pytest
 from hypothesis import HealthCheck, Phase, settings
@@ -57,7 +56,13 @@ BUDGET_S = float(os.environ.get('FUZZ_BUDGET_S', '1200'))
 #: MemoryError (recorded as a finding) instead of swapping the machine.
 MEMORY_HEADROOM = 6 << 30
 
-_STARTED = time.monotonic()
+#: Wall time spent in the fuzz tests (setup, call, teardown) [s]: the summary's figure, whatever else runs.
+_FUZZ_SECONDS = [0.0]
+
+
+def pytest_runtest_logreport(report):
+    if 'tests/fuzz/' in report.nodeid.replace('\\', '/') or report.nodeid.startswith('test_fuzz_'):
+        _FUZZ_SECONDS[0] += report.duration
 
 
 def pytest_collection_modifyitems(config, items):
@@ -122,5 +127,5 @@ def pytest_terminal_summary(terminalreporter, exitstatus, config):
     if COUNTS['messages'] or COUNTS['parameter_sets']:
         terminalreporter.write_line(
             f'fuzz ({PROFILE} profile): {COUNTS["messages"]} messages and {COUNTS["parameter_sets"]} parameter sets '
-            f'tried in {time.monotonic() - _STARTED:.0f} s'
+            f'tried in {_FUZZ_SECONDS[0]:.0f} s of fuzz tests'
         )
