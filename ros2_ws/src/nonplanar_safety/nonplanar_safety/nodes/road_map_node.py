@@ -34,7 +34,7 @@ import numpy as np
 from rclpy.node import Node
 from scipy.spatial.transform import Rotation
 
-from nonplanar_msgs_py import ROAD_PATCH_MAX_POINTS, CodecError, DiagnosticEntry, OdometryState, RoadPatch
+from nonplanar_msgs_py import ROAD_PATCH_MAX_POINTS, DiagnosticEntry, OdometryState, RoadPatch
 
 from ..road import Localizer, OffRoadError, Road, RoadError, road_from_args, sample_patch
 from ..road.patch import PatchSamples, patch_start
@@ -50,6 +50,7 @@ from .common import (
     run_node,
 )
 from .guard import GuardedCallbacksMixin, fault_entry
+from .plausibility import check_frame
 
 PARAMS = (
     ParamSpec('road', 'uturn', 'Built-in road name (straight, flat_turn, banked_turn, crest, uturn) or road YAML path'),
@@ -234,11 +235,9 @@ class RoadMapNode(GuardedCallbacksMixin, LeanEventsMixin, Node):
         """Validate at once; localize only when a patch is due (10 Hz), not at the odometry rate."""
         try:
             odom = OdometryState.from_msg(msg)
-            if odom.frame_id != self.cfg.frame_id:  # a pose in odom / utm / camera is not a pose on this map
-                raise CodecError(
-                    f'header.frame_id is {odom.frame_id!r}, expected {self.cfg.frame_id!r} (no transform is configured)'
-                )
-        except CodecError as exc:
+            # a pose in odom / utm / camera is not a pose on this map
+            check_frame('odometry', 'header.frame_id', odom.frame_id, self.cfg.frame_id)
+        except ValueError as exc:  # a CodecError, or another frame (check_frame)
             self._localize_pending()  # the valid odometry before it still counts
             self._odom_problem = f'invalid odometry ignored: {exc}'
             return

@@ -189,9 +189,9 @@ class SafetyConfig:
     timeouts: dict
     sample_window: float
     delays_ns: dict
-    frames: tuple[str, str] = (MAP_FRAME, BODY_FRAME)  #: (map_frame, base_frame)
-    patch_limits: tuple[int, float] = (50_000, 5000.0)  #: (patch_max_points, patch_max_length [m])
-    heartbeat_period: float = 1.0
+    frames: tuple[str, str]  #: (map_frame, base_frame)
+    patch_limits: tuple[int, float]  #: (patch_max_points, patch_max_length [m])
+    heartbeat_period: float
 
 
 def _check_combinations(v: dict) -> None:
@@ -309,11 +309,8 @@ class SafetyNode(GuardedCallbacksMixin, LeanEventsMixin, LifecycleNode):
         return patch.stamp_ns, surface, Localizer(surface, half_width=surface.half_width)
 
     def _start_timer(self) -> None:
-        if self._timer is not None:
-            self.destroy_timer(self._timer)
+        self._stop_timers()
         self._timer = self._sampled.timer = self.create_timer(1.0 / self.cfg.rate_hz, self.cycle)
-        if self._heartbeat is not None:
-            self.destroy_timer(self._heartbeat)
         self._last_cycle_steady_ns = self._steady.now().nanoseconds
         self._heartbeat = self.create_timer(self.cfg.heartbeat_period, self._on_heartbeat, clock=self._steady)
 
