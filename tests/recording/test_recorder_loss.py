@@ -49,6 +49,14 @@ DEEP_WRITER = QoSProfile(
 # ----------------------------------------------------------------------------- sequence numbers (no ROS)
 
 
+def _publish_all(executor, rec, pub, values):
+    """Publish ``values`` once the recorder matched ``pub``; spin until it has received every one."""
+    assert spin_until(executor, lambda: pub.get_subscription_count() > 0, 10.0), 'recorder did not match'
+    for v in values:
+        pub.publish(v.to_msg())
+    assert spin_until(executor, lambda: rec.received == len(values), 10.0), rec.received
+
+
 def test_sequence_gaps_of_one_publisher_are_counted_exactly():
     t = SequenceTracker()
     gaps = [t.observe(s) for s in (7, 8, 9, 12, 13, 20)]
@@ -175,10 +183,7 @@ def test_a_full_writer_queue_drops_and_counts_instead_of_growing(ros_context, pe
     monkeypatch.setattr(rec.writer, 'write', blocked_write)
     executor.add_node(rec.node)
     try:
-        assert spin_until(executor, lambda: pub.get_subscription_count() > 0, 10.0), 'recorder did not match'
-        for v in values:
-            pub.publish(v.to_msg())
-        assert spin_until(executor, lambda: rec.received == len(values), 10.0), rec.received
+        _publish_all(executor, rec, pub, values)
     finally:
         release.set()
         executor.remove_node(rec.node)
@@ -292,10 +297,7 @@ def test_a_full_disk_stops_writing_once_and_keeps_every_complete_chunk(ros_conte
     rec = Recorder(path, context=ros_context, topics=['odom'], chunk_size=1500)
     executor.add_node(rec.node)
     try:
-        assert spin_until(executor, lambda: pub.get_subscription_count() > 0, 10.0), 'recorder did not match'
-        for v in values:
-            pub.publish(v.to_msg())
-        assert spin_until(executor, lambda: rec.received == len(values), 10.0), rec.received
+        _publish_all(executor, rec, pub, values)
     finally:
         executor.remove_node(rec.node)
         counts = rec.close()  # never raises for a write failure

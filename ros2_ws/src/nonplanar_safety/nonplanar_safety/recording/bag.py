@@ -59,6 +59,7 @@ __all__ = [
     'read_contract',
     'contract_topic_name',
     'recover_messages',
+    'describe_exception',
     'METADATA_VERSION',
 ]
 
@@ -425,7 +426,8 @@ _DAMAGE_ERRORS = (*_READ_ERRORS, OverflowError, ZstdError)
 _CHUNK_ERRORS = (*_DAMAGE_ERRORS, RuntimeError)
 
 
-def _describe(exc: BaseException) -> str:
+def describe_exception(exc: BaseException) -> str:
+    """``Type: text`` of an exception for a one-line error (``Type`` alone when it has no text)."""
     text = str(exc)
     return f'{type(exc).__name__}: {text}' if text else type(exc).__name__
 
@@ -442,7 +444,7 @@ def _open_reader(path: Path):
         return f, SeekingReader(f, validate_crcs=True, record_size_limit=size)
     except _DAMAGE_ERRORS as exc:
         f.close()
-        raise BagError(f'{path}: not an MCAP file ({_describe(exc)})') from None
+        raise BagError(f'{path}: not an MCAP file ({describe_exception(exc)})') from None
 
 
 _MAGIC = b'\x89MCAP0\r\n'
@@ -469,7 +471,7 @@ def _read_summary(file: Path, f, reader) -> Summary:
         f.seek(footer_at)
         footer = next(StreamReader(f, skip_magic=True, record_size_limit=size).records)
     except _DAMAGE_ERRORS as exc:
-        raise BagError(f'{file}: footer at offset {footer_at} is unreadable ({_describe(exc)})') from None
+        raise BagError(f'{file}: footer at offset {footer_at} is unreadable ({describe_exception(exc)})') from None
     if not isinstance(footer, Footer):
         raise BagError(f'{file}: no footer record at offset {footer_at} (found {type(footer).__name__})')
     start = footer.summary_start
@@ -488,7 +490,7 @@ def _read_summary(file: Path, f, reader) -> Summary:
     try:
         summary = reader.get_summary()
     except _DAMAGE_ERRORS as exc:
-        raise BagError(f'{file}: summary section at offset {start} is unreadable ({_describe(exc)})') from None
+        raise BagError(f'{file}: summary section at offset {start} is unreadable ({describe_exception(exc)})') from None
     if summary is None:
         raise BagError(f'{file}: no summary section (file not finalized; use recover_messages)')
     return summary
@@ -522,7 +524,7 @@ def _chunk_messages(file: Path, f, summary: Summary) -> Iterator[tuple[int, int,
                 )
             records = breakup_chunk(chunk, validate_crc=True)
         except _CHUNK_ERRORS as exc:
-            raise BagError(f'{file}: {where} is corrupt ({_describe(exc)})') from None
+            raise BagError(f'{file}: {where} is corrupt ({describe_exception(exc)})') from None
         for k, rec in enumerate(records):
             if not isinstance(rec, Message):
                 continue
@@ -547,7 +549,7 @@ def bag_info(path: str | Path) -> BagInfo:
         try:
             header = reader.get_header()
         except _DAMAGE_ERRORS as exc:
-            raise BagError(f'{file}: header at offset {MAGIC_SIZE} is unreadable ({_describe(exc)})') from None
+            raise BagError(f'{file}: header at offset {MAGIC_SIZE} is unreadable ({describe_exception(exc)})') from None
         if summary.statistics is None:
             raise BagError(f'{file}: the summary section has no statistics record')
         stats = summary.statistics
@@ -620,7 +622,7 @@ def _unindexed_messages(file: Path, f, wanted: set[str] | None) -> Iterator[tupl
         for _, channel, msg in reader.iter_messages(topics=wanted, log_time_order=True):
             yield channel.topic, msg
     except _CHUNK_ERRORS as exc:
-        raise BagError(f'{file}: data section is corrupt ({_describe(exc)})') from None
+        raise BagError(f'{file}: data section is corrupt ({describe_exception(exc)})') from None
 
 
 def _schema_types(path: Path) -> dict[str, str]:
@@ -662,7 +664,7 @@ def read_bag(path: str | Path, topics: Iterable[str] | None = None) -> dict[str,
             except (RuntimeError, ValueError) as exc:  # rclpy raises RMWError, a RuntimeError, for bad CDR
                 raise BagError(
                     f'{file}: {topic} message at log time {m.log_time_ns} ns does not deserialize as '
-                    f'{types[topic]} ({_describe(exc)})'
+                    f'{types[topic]} ({describe_exception(exc)})'
                 ) from None
     return out
 
@@ -738,7 +740,7 @@ def recover_messages(path: str | Path) -> RecoveredBag:
                 types.setdefault(channel.topic, schema.name if schema else '')
                 messages.setdefault(channel.topic, []).append(RawMessage(msg.log_time, msg.publish_time, msg.data))
         except _CHUNK_ERRORS as exc:
-            error = _describe(exc)
+            error = describe_exception(exc)
         size = f.seek(0, 2)
         f.seek(max(0, size - len(_MAGIC)))
         finalized = error is None and f.read(len(_MAGIC)) == _MAGIC

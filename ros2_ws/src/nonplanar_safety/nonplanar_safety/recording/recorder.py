@@ -440,12 +440,8 @@ class Recorder:
         if sub is None or self._closed:
             return
         try:
-            with sub.handle:
-                for _ in range(TAKE_BATCH - 1):
-                    taken = sub.handle.take_message(sub.msg_type, True)
-                    if taken is None:
-                        return
-                    self._on_message(topic, taken[0], taken[1])
+            for data, info in _waiting(sub, TAKE_BATCH - 1):
+                self._on_message(topic, data, info)
         except InvalidHandle:  # destroyed meanwhile
             pass
 
@@ -541,21 +537,19 @@ class Recorder:
                 record = now <= record_until
                 sub = topic.subscription
                 try:
-                    with sub.handle:
-                        for _ in range(TAKE_BATCH):
-                            taken = sub.handle.take_message(sub.msg_type, True)
-                            if taken is None:
-                                pending.remove(topic)
-                                break
-                            data, info = taken
-                            if not 0 < (info.get('source_timestamp') or 0) <= stop_ns:
-                                continue
-                            if record:
-                                self._on_message(topic, data, info)
-                            else:
-                                topic.sequence.observe(info.get('publication_sequence_number'), topic.publisher_count)
-                                with self._lock:
-                                    topic.lost_stop += 1
+                    taken = 0
+                    for data, info in _waiting(sub, TAKE_BATCH):
+                        taken += 1
+                        if not 0 < (info.get('source_timestamp') or 0) <= stop_ns:
+                            continue
+                        if record:
+                            self._on_message(topic, data, info)
+                        else:
+                            topic.sequence.observe(info.get('publication_sequence_number'), topic.publisher_count)
+                            with self._lock:
+                                topic.lost_stop += 1
+                    if taken < TAKE_BATCH:  # DDS holds no more of this topic
+                        pending.remove(topic)
                 except Exception as exc:  # a handle already gone / an rclpy without take_message
                     if topic in pending:
                         pending.remove(topic)
@@ -694,6 +688,17 @@ exit codes: {EXIT_OK} everything recorded, nothing lost; {EXIT_LOST} messages lo
 above) or the count at the stop cut short (lost_exact false); {EXIT_USAGE} bad arguments or
 output path; {EXIT_WRITE_FAILED} writing failed (bag incomplete).
 """
+
+
+def _waiting(sub, limit: int):
+    """Up to ``limit`` (serialized bytes, message info) already waiting in ``sub``'s DDS reader, taken as the
+    rclpy executor takes them (a raw subscription); stops at the first empty take."""
+    with sub.handle:
+        for _ in range(limit):
+            taken = sub.handle.take_message(sub.msg_type, True)
+            if taken is None:
+                return
+            yield taken
 
 
 def _parser() -> argparse.ArgumentParser:

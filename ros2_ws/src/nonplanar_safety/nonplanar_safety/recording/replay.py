@@ -44,7 +44,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .bag import BagError, bag_info, contract_topic_name, read_contract, read_raw
+from .bag import BagError, bag_info, contract_topic_name, describe_exception, read_contract, read_raw
 
 __all__ = ['Mismatch', 'CheckReport', 'check_bag', 'main']
 
@@ -187,7 +187,9 @@ def check_bag(
             v0 = float(np.hypot(odom.linear_velocity[0], odom.linear_velocity[1]))
             result = planners[model].plan(surface, pose.s, pose.y, pose.theta_s, v0, float(v['b_nominal_N']))
         except (KeyError, ValueError) as exc:  # a diagnostic without a value, or one the core rejects
-            raise BagError(f'{bag}: planning cycle at {stamp} ns cannot be re-run ({_describe(exc)})') from None
+            raise BagError(
+                f'{bag}: planning cycle at {stamp} ns cannot be re-run ({describe_exception(exc)})'
+            ) from None
         recorded = corrections[stamp].f1_minus_b
         err = abs(result.correction - recorded)
         max_corr = max(max_corr, err)
@@ -225,7 +227,7 @@ def check_bag(
             )
         except (KeyError, ValueError) as exc:  # a diagnostic without a value, or one the core rejects
             raise BagError(
-                f'{bag}: EBD cycle for IMU sample {v["imu_stamp_ns"]} cannot be re-run ({_describe(exc)})'
+                f'{bag}: EBD cycle for IMU sample {v["imu_stamp_ns"]} cannot be re-run ({describe_exception(exc)})'
             ) from None
         if stamp not in commands:
             continue
@@ -237,11 +239,6 @@ def check_bag(
             recomputed = out.allocation.torques.round(2).tolist()
             mismatches.append(Mismatch('wheel torque', stamp, recorded.round(2).tolist(), recomputed, err))
     return CheckReport(n_safety, n_ebd, max_corr, max_torque, tuple(mismatches), empty)
-
-
-def _describe(exc: BaseException) -> str:
-    text = str(exc)
-    return f'{type(exc).__name__}: {text}' if text else type(exc).__name__
 
 
 def republish(bag: str | Path, rate: float, namespace: str = '/ego', wait_s: float = 5.0) -> int:
