@@ -25,8 +25,8 @@ sim:
   suspension_stiffness: [35000.0, 35000.0, 35000.0, 35000.0]   # equal: steady loads = vehicle.wheel_loads
   suspension_damping: [3500.0, 3500.0, 3500.0, 3500.0]
   suspension_max_droop: 0.15
-  brake_tau: 0.04
-  brake_rate: 40000.0
+  brake_tau: 0.04            # brake actuator first-order lag [s] (e.g. 0.12: a slow actuator the planner does not know)
+  brake_rate: 40000.0        # brake torque rate limit [N m/s]
   brake_torque_max: [3000.0, 3000.0, 2000.0, 2000.0]
   slip_control: true
   slip_target: 0.10
@@ -39,6 +39,18 @@ sim:
   geometry_refresh_distance: 0.25
   v_regularization: 0.5
   tires_enabled: true
+  # Plant mismatch the planner does not know; all off here. sim_node: its own parameters of the same
+  # meaning (imu_*, odom_*, imu_seed, mu_profile) override these when set (non-zero / non-empty).
+  sensor_noise:              # nonplanar_sim_bridge.sensors.SensorNoise: white noise std per axis, constant bias
+    accel_std: 0.0           # accelerometer [m/s^2]
+    accel_bias: [0.0, 0.0, 0.0]   # body x, y, z [m/s^2]
+    gyro_std: 0.0            # [rad/s]
+    gyro_bias: [0.0, 0.0, 0.0]    # [rad/s]
+    position_std: 0.0        # odometry position, per world axis [m]
+    velocity_std: 0.0        # odometry velocity, per body axis [m/s]
+    heading_std: 0.0         # odometry heading (yaw about the world vertical) [rad]
+  seed: 0                    # sensor noise generator seed (runs repeat exactly)
+  mu_profile: []             # road adherence by station: [[s_start, s_end, mu], ...] [m, m, 1], e.g. [[120.0, 160.0, 0.3]]
 
 tire:
   fz0: 4000.0

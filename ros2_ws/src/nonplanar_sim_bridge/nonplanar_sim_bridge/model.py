@@ -33,11 +33,26 @@ Model
   velocity v + w x r_i with r_i = (x_i, y_i, -h); front wheels steered by delta.
   Slip kappa = (omega r - v_x)/max(|v_x|, v_reg), tan(alpha) = -v_y/max(|v_x|, v_reg):
   below v_reg the tires act as stiff viscous dampers, which makes standstill benign.
-* Wheel spin: I_w omega_dot = -F_x r - T_brake sign(omega) + T_drive, integrated with a
-  linearised implicit (backward) Euler step on the tire term (Jacobian from the secant
-  slope dFx/dkappa ~ Fx/kappa times r/max(|v_x|, v_reg)), since the wheel mode
-  (K_xk r^2 / (I_w v)) is stiff at low speed, and the brake torque as Coulomb friction
-  (a wheel whose speed the brake can cancel within the step locks at zero).
+  Road adherence: ``VehicleParams.mu``, or per station with ``SimParams.mu_profile`` (a wet
+  patch): each tire takes :meth:`Simulator.mu_at` of its own station s + x_i cos(theta_s)
+  (s treated as arc length: exact on a level road, off by the factor |x_s| on a grade).
+* Wheel spin: I_w omega_dot = -F_x r - T_brake sign(omega) + T_drive, integrated with an
+  implicit (backward) Euler step on the tire term linearised in the slip, since the wheel
+  mode (K_xk r^2 / (I_w v)) is stiff at low speed:
+  F_x(new) ~ F_x + K (r d_omega - d_vl - kappa d_vden)/v_den, with K the secant slope
+  F_x/kappa (positive, also past the peak), d_vl this step's change of the wheel's
+  longitudinal contact speed from this step's rigid-body accelerations (computed from the
+  tire forces first) and d_vden its change of |v_l| (0 below v_reg). The slip is what the
+  force depends on: in steady braking or coasting omega r and v_l change together, the
+  slip does not, and the step adds no artificial wheel inertia (a linearisation in omega
+  alone, with v_l frozen over the step, would multiply I_w by 1 + dt K r^2/(I_w v_den),
+  ~1.3 at 20 m/s and 1 kHz: braking ~1 % weak, ~1.5 % of the coasting energy lost; the
+  closed-form tests in tests/sim/test_sim_plant.py hold this scheme to 0.2 %). The wheel's
+  own stiff term stays implicit, the body's explicit as in the rigid-body step: a slip
+  disturbance decays by (1 - b)/(1 + a) per step, a = dt K r^2/(I_w v_den),
+  b = dt sum K/(m v_den) (~ 0.8 at standstill and dt = 2 ms: stable). The brake torque
+  acts as Coulomb friction (a wheel whose speed the brake can cancel within the step locks
+  at zero).
 * Brakes: per-wheel first-order lag + rate limit + torque limits, with a slip
   controller (ABS-like): when |kappa| exceeds ``slip_on`` during braking a PI
   controller caps the torque to track ``slip_target``; it hands back to the demand when
@@ -45,7 +60,8 @@ Model
 * Aerodynamics: drag c_d |v|^2 opposite to the velocity, downforce c_l |v|^2 along -e3,
   both at the CoM.
 * Integration: fixed step (default 1 kHz), semi-implicit Euler (velocities first, then
-  positions with the new velocities). Deterministic: no randomness.
+  positions with the new velocities). Deterministic: no randomness (sensor noise is applied
+  to the outputs outside the simulator, :mod:`.sensors`).
 
 Geometry is evaluated once per step at the CoM's surface point with plain-float code
 (:func:`point_geometry`), because ``surface.geometry`` costs ~0.2 ms per call in numpy
@@ -403,6 +419,7 @@ class Simulator:
         h = veh.com_height
         i1, i2, i3 = veh.inertia_roll, veh.inertia_pitch, veh.inertia_yaw
         mu = veh.mu
+        profile = sp.mu_profile
         r_w = sp.wheel_radius
         i_w = sp.wheel_inertia
         v_reg = sp.v_regularization
@@ -476,7 +493,9 @@ class Simulator:
         kap = self._kappa
         alp = self._alpha
         omega = st.omega
-        new_omega = [0.0] * 4
+        vls = [0.0] * 4
+        kws = [0.0] * 4
+        fxw = [0.0] * 4
         for i in range(4):
             vcx = v1 - h * w2 - w3 * yw[i]
             vcy = v2 + h * w1 + w3 * xw[i]
@@ -491,7 +510,8 @@ class Simulator:
             kappa = (omega[i] * r_w - vl) / vden
             alpha = math.atan(-vt / vden)
             if sp.tires_enabled:
-                fx, fy, kx = magic_formula(tp, loads[i], kappa, alpha, mu)
+                mu_i = self.mu_at(st.s + xw[i] * ct) if profile else mu
+                fx, fy, kx = magic_formula(tp, loads[i], kappa, alpha, mu_i)
             else:
                 fx = fy = kx = 0.0
             kap[i], alp[i] = kappa, alpha
@@ -504,15 +524,7 @@ class Simulator:
             f1t += bx
             f2t += by
             k3 += xw[i] * by - yw[i] * bx
-            # wheel spin: linearised implicit Euler on the tire torque, Coulomb brake
-            kw = kx * r_w * r_w / vden
-            den = 1.0 + dt * kw / i_w
-            om_free = omega[i] + dt * (t_drive[i] - fx * r_w) / (i_w * den)
-            dob = dt * tb[i] / (i_w * den)
-            if abs(om_free) <= dob:
-                new_omega[i] = 0.0
-            else:
-                new_omega[i] = om_free - math.copysign(dob, om_free)
+            vls[i], fxw[i], kws[i] = vl, fx, kx * r_w * r_w / vden
 
         # --- aerodynamics
         fa1 = -veh.drag_coefficient * speed * v1
@@ -528,6 +540,26 @@ class Simulator:
         n_req = m * (w1 * v2 - w2 * v1) - m * gb3 - fa3
         k1n = i1 * w1d + (i3 - i2) * w2 * w3 - h * f2t
         k2n = i2 * w2d + (i1 - i3) * w3 * w1 + h * f1t
+
+        # --- wheel spin: implicit Euler on the tire torque linearised in the slip, Coulomb brake
+        # (see the module docstring). d_vl: this step's change of each contact point's longitudinal speed.
+        new_omega = [0.0] * 4
+        for i in range(4):
+            dvx = dt * (v1d - h * w2d - w3d * yw[i])
+            if i < 2:
+                dvy = dt * (v2d + h * w1d + w3d * xw[i])
+                dvl = cd * dvx + sd * dvy
+            else:
+                dvl = dvx
+            dvden = (dvl if vls[i] > 0.0 else -dvl) if vls[i] >= v_reg or vls[i] <= -v_reg else 0.0
+            kw = kws[i]
+            den = i_w + dt * kw
+            om_free = omega[i] + dt * (t_drive[i] - fxw[i] * r_w + kw * (dvl + kap[i] * dvden) / r_w) / den
+            dob = dt * tb[i] / den
+            if abs(om_free) <= dob:
+                new_omega[i] = 0.0
+            else:
+                new_omega[i] = om_free - math.copysign(dob, om_free)
 
         # --- suspension perturbation
         sum_n = loads[0] + loads[1] + loads[2] + loads[3]
@@ -573,6 +605,16 @@ class Simulator:
         return st
 
     # ------------------------------------------------------------------ outputs
+    def mu_at(self, s: float) -> float:
+        """True road adherence at station ``s`` [m]: the mu of the ``SimParams.mu_profile`` segment with
+        s_start <= s < s_end, else ``VehicleParams.mu``."""
+        for s0, s1, mu in self.params.mu_profile:
+            if s < s0:
+                break  # sorted by s_start
+            if s < s1:
+                return mu
+        return self.vehicle.mu
+
     @property
     def road_curvature(self) -> float:
         """Heading rate of x_s per unit s at the last step's pose [1/m] (the lane curvature there)."""

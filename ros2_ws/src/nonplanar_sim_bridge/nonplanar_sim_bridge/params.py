@@ -15,7 +15,31 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-__all__ = ['SimParamsError', 'TireParams', 'SimParams', 'load_sim_yaml']
+from .sensors import MAX_SEED, SensorNoise
+
+__all__ = [
+    'SimParamsError',
+    'TireParams',
+    'SimParams',
+    'load_sim_yaml',
+    'MU_PROFILE_MAX',
+    'MU_PROFILE_MAX_SEGMENTS',
+    'TIRE_SCALE_RANGE',
+    'MAX_BRAKE_TAU',
+    'MAX_BRAKE_RATE',
+]
+
+#: Longest brake actuator lag accepted [s] (a slow hydraulic brake: ~0.1-0.2 s; beyond 1 s it is no actuator).
+MAX_BRAKE_TAU = 1.0
+#: Largest brake torque rate limit accepted [N m/s] (full torque in well under a millisecond).
+MAX_BRAKE_RATE = 1e7
+
+#: Largest road adherence a ``mu_profile`` segment may set [1] (the vehicle's mu range).
+MU_PROFILE_MAX = 3.0
+#: Most segments a ``mu_profile`` may have (each tire looks its station up every step).
+MU_PROFILE_MAX_SEGMENTS = 100
+#: Accepted range of the :meth:`TireParams.scaled` factors [1].
+TIRE_SCALE_RANGE = (0.1, 10.0)
 
 
 class SimParamsError(ValueError):
@@ -96,6 +120,30 @@ class TireParams:
     def from_mapping(cls, data: Mapping[str, Any] | None, **overrides: Any) -> TireParams:
         return _from_mapping(cls, 'tire', data, overrides)
 
+    def scaled(self, stiffness: float = 1.0, combined: float = 1.0) -> TireParams:
+        """A tire that differs from this one in its slip stiffnesses and combined-slip behaviour, not in its peak.
+
+        ``stiffness`` multiplies p_Kx1 and p_Ky1, i.e. the longitudinal slip stiffness K_xk and the cornering
+        stiffness K_ya at every load; the peak forces mu (p_D1 + p_D2 dfz) Fz stay (p_Dx1, p_Dy1 are kept), so
+        the true mu stays the road's mu and only the slip at which the peak is reached moves (B = K/(C D)).
+        ``combined`` multiplies r_Bx1 and r_By1, the B factors of the combined-slip weighting functions: > 1
+        makes a slip angle take more of the longitudinal force (and a longitudinal slip more of the lateral
+        force), < 1 less. E.g. ``scaled(0.9, 0.9)``: a tire 10 % softer than the one the simulator ships.
+        Both factors must lie in :data:`TIRE_SCALE_RANGE`; ``scaled()`` equals this tire.
+        """
+        lo, hi = TIRE_SCALE_RANGE
+        for name, value in (('stiffness', stiffness), ('combined', combined)):
+            factor = _check_number('tire', name, value)
+            if not lo <= factor <= hi:
+                raise SimParamsError(f'tire scale factor {name!r} must be in [{lo:g}, {hi:g}], got {value!r}')
+        return dataclasses.replace(
+            self,
+            pKx1=self.pKx1 * stiffness,
+            pKy1=self.pKy1 * stiffness,
+            rBx1=self.rBx1 * combined,
+            rBy1=self.rBy1 * combined,
+        )
+
 
 _CORNER_FIELDS = ('suspension_stiffness', 'suspension_damping', 'brake_torque_max')
 
@@ -125,6 +173,12 @@ class SimParams:
     v_regularization: float = 0.5  #: speed below which slip denominators are held at this value [m/s]
     tires_enabled: bool = True  #: False: no tire forces at all (frictionless test mode)
     tire: TireParams = dataclasses.field(default_factory=TireParams)
+    #: noise and bias of the sensor outputs (:class:`.sensors.SensorNoise`, or a mapping of its fields); 0 = off
+    sensor_noise: SensorNoise = dataclasses.field(default_factory=SensorNoise)
+    seed: int = 0  #: seed of the sensor noise generator (:class:`.sensors.SensorModel`), 0 .. 2**31 - 1
+    #: road adherence by station: ((s_start, s_end, mu), ...) [m, m, 1]; on [s_start, s_end) a tire whose station
+    #: is there has this mu instead of the vehicle's (see ``Simulator.mu_at``); () = the vehicle's mu everywhere
+    mu_profile: tuple = ()
 
     _POSITIVE = (
         'dt',
@@ -147,6 +201,18 @@ class SimParams:
             if f.name in ('slip_control', 'tires_enabled'):
                 if not isinstance(value, bool):
                     raise SimParamsError(f'sim parameter {f.name!r} must be a bool, got {value!r}')
+            elif f.name == 'sensor_noise':
+                if not isinstance(value, SensorNoise):
+                    try:
+                        value = SensorNoise.from_mapping(value)
+                    except (TypeError, ValueError) as exc:
+                        raise SimParamsError(f'sim parameter sensor_noise: {exc}') from None
+                    object.__setattr__(self, 'sensor_noise', value)
+            elif f.name == 'seed':
+                if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= MAX_SEED:
+                    raise SimParamsError(f"sim parameter 'seed' must be an integer in [0, {MAX_SEED}], got {value!r}")
+            elif f.name == 'mu_profile':
+                object.__setattr__(self, 'mu_profile', _mu_profile(value))
             elif f.name == 'tire':
                 if isinstance(value, Mapping):
                     object.__setattr__(self, 'tire', TireParams.from_mapping(value))
@@ -166,6 +232,11 @@ class SimParams:
         for name in self._POSITIVE:
             if getattr(self, name) <= 0.0:
                 raise SimParamsError(f'sim parameter {name!r} must be > 0, got {getattr(self, name)}')
+        if self.brake_tau > MAX_BRAKE_TAU or self.brake_rate > MAX_BRAKE_RATE:
+            raise SimParamsError(
+                f"sim parameters 'brake_tau', 'brake_rate' must be <= {MAX_BRAKE_TAU:g} s, {MAX_BRAKE_RATE:g} N m/s, "
+                f'got {self.brake_tau}, {self.brake_rate}'
+            )
         if self.geometry_refresh_distance < 0.0:
             raise SimParamsError("sim parameter 'geometry_refresh_distance' must be >= 0")
         if self.dt > 0.002:
@@ -193,6 +264,31 @@ class SimParams:
         if 'tire' in data and 'tire' not in sim:
             sim['tire'] = data['tire']
         return cls.from_mapping(sim, **overrides)
+
+
+def _mu_profile(value: Any) -> tuple:
+    """Validated ``mu_profile``: a tuple of (s_start, s_end, mu) float triples sorted by s_start."""
+    if value is None:
+        return ()
+    if isinstance(value, (str, bytes)) or not isinstance(value, (list, tuple)):
+        raise SimParamsError(f"sim parameter 'mu_profile' must be a list of (s_start, s_end, mu), got {value!r}")
+    if len(value) > MU_PROFILE_MAX_SEGMENTS:
+        raise SimParamsError(f"sim parameter 'mu_profile' has {len(value)} segments, at most {MU_PROFILE_MAX_SEGMENTS}")
+    segments = []
+    for k, seg in enumerate(value):
+        if isinstance(seg, (str, bytes)) or not isinstance(seg, (list, tuple)) or len(seg) != 3:
+            raise SimParamsError(f"sim parameter 'mu_profile' segment {k} must be (s_start, s_end, mu), got {seg!r}")
+        s0, s1, mu = (_check_number('sim', f'mu_profile[{k}]', v) for v in seg)
+        if not s0 < s1:
+            raise SimParamsError(f"sim parameter 'mu_profile' segment {k}: s_start {s0} must be < s_end {s1}")
+        if not 0.0 < mu <= MU_PROFILE_MAX:
+            raise SimParamsError(f"sim parameter 'mu_profile' segment {k}: mu {mu} must be in (0, {MU_PROFILE_MAX:g}]")
+        segments.append((s0, s1, mu))
+    segments.sort()
+    for a, b in zip(segments[:-1], segments[1:], strict=True):
+        if b[0] < a[1]:
+            raise SimParamsError(f"sim parameter 'mu_profile': segments {a[:2]} and {b[:2]} overlap")
+    return tuple(segments)
 
 
 def load_sim_yaml(path: str | Path) -> dict:
