@@ -144,7 +144,14 @@ def test_shipped_yaml_is_loaded_and_use_sim_time_is_refused():
 
 @pytest.mark.parametrize(
     ('name', 'value', 'match'),
-    [('dt', '-0.001', 'dt out of range'), ('mode', 'warp', 'not one of'), ('publish_rate_hz', '300.0', 'multiple')],
+    [
+        ('dt', '-0.001', 'dt out of range'),
+        ('mode', 'warp', 'not one of'),
+        ('publish_rate_hz', '300.0', 'multiple'),
+        ('mu_profile', '10 20', 'triples'),
+        ('mu_profile', '20 10 0.3', 's_start'),
+        ('mu_profile', '0 10 wet', 'numbers'),
+    ],
 )
 def test_invalid_start_parameters_are_refused(name, value, match):
     from nonplanar_sim_bridge.nodes.sim_node import SimNode
@@ -190,6 +197,10 @@ def test_lockstep_advances_exactly_one_period_per_answer_with_consistent_stamps(
     np.testing.assert_allclose(wheels.spin, 10.0 / 0.31, rtol=2e-3)  # free rolling
     assert h.got['sim_events'] and h.got['sim_events'][-1].events == ()  # latched, no loss of control
     assert node.lockstep_timeouts == 0
+    # no sensor noise configured: the odometry is the truth, with zero covariances
+    odom = h.got['odom'][-1]
+    np.testing.assert_array_equal(odom.position, node.sim.outputs().position)
+    assert not odom.pose_covariance.any() and not odom.twist_covariance.any()
 
 
 def _with_planner(h):
@@ -320,6 +331,84 @@ def test_imu_noise_is_deterministic_for_a_seed(make_harness):
     np.testing.assert_array_equal(runs[0], runs[1])
 
 
+def _values(**overrides):
+    from nonplanar_sim_bridge.nodes.sim_node import PARAMS
+
+    return {**{spec.name: spec.default for spec in PARAMS}, 'road': 'straight', **overrides}
+
+
+def test_plant_parameters_replace_the_sim_config_values_only_when_set(tmp_path):
+    import yaml
+
+    from nonplanar_sim_bridge.nodes.sim_node import build_config
+    from nonplanar_sim_bridge.scenario import default_config_path
+    from nonplanar_sim_bridge.sensors import SensorNoise
+
+    data = yaml.safe_load(default_config_path().read_text())
+    data['sim'].update(
+        brake_tau=0.08, seed=21, mu_profile=[[5.0, 9.0, 0.4]], sensor_noise={'accel_std': 0.2, 'position_std': 1.0}
+    )
+    path = tmp_path / 'sim.yaml'
+    path.write_text(yaml.safe_dump(data))
+    # unset (0 / ''): the sim_config's values
+    sim = build_config(_values(sim_config=str(path))).sim
+    assert (sim.brake_tau, sim.brake_rate, sim.seed, sim.mu_profile) == (0.08, 40000.0, 21, ((5.0, 9.0, 0.4),))
+    assert sim.sensor_noise == SensorNoise(accel_std=0.2, position_std=1.0)
+    # set: they replace them, field by field for the noise
+    sim = build_config(
+        _values(
+            sim_config=str(path),
+            brake_tau=0.12,
+            brake_rate=8000.0,
+            imu_seed=3,
+            mu_profile='120, 160, 0.3  200 210 0.5',
+            imu_gyro_noise_std=0.01,
+            odom_position_noise_std=0.3,
+            odom_heading_noise_std=0.02,
+        )
+    ).sim
+    assert (sim.brake_tau, sim.brake_rate, sim.seed) == (0.12, 8000.0, 3)
+    assert sim.mu_profile == ((120.0, 160.0, 0.3), (200.0, 210.0, 0.5))
+    assert sim.sensor_noise == SensorNoise(accel_std=0.2, gyro_std=0.01, position_std=0.3, heading_std=0.02)
+    # the shipped files: everything off
+    sim = build_config(_values()).sim
+    assert not sim.sensor_noise.enabled and sim.mu_profile == () and sim.brake_tau == 0.04
+
+
+def test_odometry_and_imu_carry_the_configured_noise_and_covariances(make_harness):
+    # At rest, 30 outputs: the odometry position scatters about the truth with the configured std (sample std of 90
+    # draws within 35 %: its relative std is 7.5 %), the covariance fields carry the variances; the ground truth
+    # topics are the truth. The plant parameters reach the simulator.
+    pos, vel, head, gyro = 0.5, 0.05, 0.01, 0.001
+    h = make_harness(
+        initial_speed=0.0,
+        odom_position_noise_std=pos,
+        odom_velocity_noise_std=vel,
+        odom_heading_noise_std=head,
+        imu_gyro_noise_std=gyro,
+        imu_seed=4,
+        brake_tau=0.12,
+        mu_profile="'0 50 0.3'",
+    )
+    assert h.node.sim.params.brake_tau == 0.12 and h.node.sim.mu_at(10.0) == 0.3 and h.node.sim.mu_at(60.0) == 1.0
+    n = 30
+    for _ in range(n - 1):
+        assert h.answer()
+    truth = h.node.sim.outputs().position  # at rest: the same position at every output
+    odom = h.got['odom']
+    err = np.array([o.position for o in odom]) - truth
+    assert np.std(err) == pytest.approx(pos, rel=0.35)
+    assert np.abs(err).max() < 6 * pos
+    np.testing.assert_allclose(np.diag(odom[-1].pose_covariance.reshape(6, 6)), [pos**2] * 3 + [0.0, 0.0, head**2])
+    np.testing.assert_allclose(np.diag(odom[-1].twist_covariance.reshape(6, 6)), [vel**2] * 3 + [gyro**2] * 3)
+    imu = h.got['imu'][-1]
+    np.testing.assert_allclose(np.diag(imu.angular_velocity_covariance.reshape(3, 3)), [gyro**2] * 3)
+    # the odometry's angular velocity is the IMU's gyro reading (one sensor)
+    np.testing.assert_array_equal(odom[-1].angular_velocity, imu.angular_velocity)
+    assert np.ptp([o.orientation[2] for o in odom]) > 0.0  # the heading is noisy
+    assert np.ptp([st.s for st in h.got['sim_state']]) < 1e-3  # the ground truth is not
+
+
 def test_ebd_command_brakes_and_pedal_is_the_fallback(make_harness):
     h = make_harness(initial_speed=15.0, brake_command_timeout=0.03)
     node = h.node
@@ -359,7 +448,8 @@ def test_runtime_parameters_validated_and_run_defining_ones_read_only(make_harne
         assert not result.successful, name
     assert node.cfg.lockstep_timeout == 30.0 and node.cfg.mode == 'lockstep'
     assert node.set_parameters([Parameter('imu_accel_bias', value=[0.0, 0.0, 0.5])])[0].successful
-    assert node.cfg.accel_bias == (0.0, 0.0, 0.5)
+    assert node.cfg.sim.sensor_noise.accel_bias == (0.0, 0.0, 0.5)
+    assert node.sensors.noise is node.cfg.sim.sensor_noise  # the published IMU uses it from the next output on
 
 
 def test_divergence_stops_stepping_with_an_error_and_the_node_stays_alive(make_harness):

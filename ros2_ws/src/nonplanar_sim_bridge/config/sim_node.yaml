@@ -15,11 +15,19 @@
     dt: 0.001                    # [s] physics step (1 kHz)
     publish_rate_hz: 100.0       # odom/imu/ground truth/clock; its period is the lockstep control period
     publish_clock: true
+    # Plant mismatch (off here). Each of these, when set (non-zero / non-empty), replaces the sim_config value
+    # of the same meaning (sim.brake_tau, sim.brake_rate, sim.mu_profile, sim.sensor_noise, sim.seed).
+    brake_tau: 0.0               # [s] brake actuator lag, e.g. 0.12
+    brake_rate: 0.0              # [N m/s] brake torque rate limit
+    mu_profile: ''               # 's_start s_end mu ...' [m m 1], e.g. '120 160 0.3' (a wet patch)
     imu_accel_noise_std: 0.0     # [m/s^2]
     imu_gyro_noise_std: 0.0      # [rad/s]
     imu_accel_bias: [0.0, 0.0, 0.0]
     imu_gyro_bias: [0.0, 0.0, 0.0]
-    imu_seed: 0
+    odom_position_noise_std: 0.0   # [m] per world axis
+    odom_velocity_noise_std: 0.0   # [m/s] per body axis
+    odom_heading_noise_std: 0.0    # [rad] yaw about the world vertical
+    imu_seed: 0                  # sensor noise seed (IMU and odometry)
     lockstep_timeout: 0.5        # [s wall] advance anyway (WARN) after this long without an answer
     lockstep_wait_for_brake: false   # true when an ebd_node answers every period
     lockstep_correction_period: 0.0  # [s sim] 1 / safety_node rate_hz: the planner is in the lockstep; 0 = not

@@ -1,11 +1,20 @@
 """sim_node: the vehicle simulator as a ROS node, and the time source of the graph.
 
 Publishes (contract topics): ``odom`` (pose of the CoM in map, twist in base_link), ``imu`` (proper
-acceleration and gyro in base_link, plus configurable Gaussian noise and constant bias, seeded: runs
-repeat exactly), ``/clock`` (the simulation time), and ground truth for evaluation: ``sim/wheels``
+acceleration and gyro in base_link), ``/clock`` (the simulation time), and ground truth for evaluation: ``sim/wheels``
 (slip, spin, load), ``sim/tire_forces``, ``sim/state`` (s, y, theta_s, sideslip, ... on the road) and
 ``sim/events`` (latched: every loss of control so far with its sim time). All stamps are sim time.
 The node itself runs on the system clock (``use_sim_time`` must stay false: it *is* the time source).
+
+Odometry and IMU go through a :class:`~nonplanar_sim_bridge.sensors.SensorModel` (Gaussian noise and constant
+bias, seeded: runs repeat exactly; off by default); their covariance fields carry the configured variances
+(odom pose: position_std^2 on x, y, z and heading_std^2 on the rotation about z; odom twist: velocity_std^2 and
+gyro_std^2, the odometry's angular velocity being the gyro's reading; imu: accel_std^2, gyro_std^2), all 0 with the
+noise off. The ground-truth topics are never noisy.
+
+Plant parameters beside ``sim_config``: ``mu`` replaces its vehicle.mu; ``brake_tau``, ``brake_rate``,
+``mu_profile``, the noise parameters (``imu_*``, ``odom_*``) and ``imu_seed`` replace the sim_config value of the
+same meaning when they are set (non-zero / non-empty) and leave it otherwise.
 
 Subscribes ``driver/steering``, ``driver/brake_pedal``, ``ebd/brake_command`` and (for the lockstep only)
 ``safety/brake_correction``. Brake torque per wheel:
@@ -49,6 +58,7 @@ with the final time) and, if ``exit_on_done``, shuts its context down (the proce
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass
@@ -91,8 +101,18 @@ from nonplanar_safety.vehicle import VehicleParams
 from ..driver import brake_torques_from_force
 from ..loc import LocParams
 from ..model import Inputs, SimError, Simulator, State
-from ..params import SimParams
+from ..params import MAX_BRAKE_RATE, MAX_BRAKE_TAU, SimParams
 from ..scenario import cached_config, cached_road
+from ..sensors import (
+    MAX_ACCEL_STD,
+    MAX_GYRO_STD,
+    MAX_HEADING_STD,
+    MAX_POSITION_STD,
+    MAX_SEED,
+    MAX_VELOCITY_STD,
+    SensorModel,
+    SensorNoise,
+)
 
 MODES = ('realtime', 'lockstep')
 #: realtime mode: largest number of output periods one timer tick may catch up.
@@ -132,11 +152,77 @@ PARAMS = (
         read_only=True,
     ),
     ParamSpec('publish_clock', True, 'Publish /clock (the simulation time)'),
-    ParamSpec('imu_accel_noise_std', 0.0, 'Accelerometer white noise std per axis [m/s^2]', 0.0, 10.0),
-    ParamSpec('imu_gyro_noise_std', 0.0, 'Gyro white noise std per axis [rad/s]', 0.0, 1.0),
-    ParamSpec('imu_accel_bias', [0.0, 0.0, 0.0], 'Accelerometer constant bias x, y, z in base_link [m/s^2]'),
-    ParamSpec('imu_gyro_bias', [0.0, 0.0, 0.0], 'Gyro constant bias x, y, z in base_link [rad/s]'),
-    ParamSpec('imu_seed', 0, 'Seed of the IMU noise generator (deterministic runs)', 0, 2**31 - 1, read_only=True),
+    ParamSpec(
+        'brake_tau',
+        0.0,
+        "Brake actuator first-order lag [s] (e.g. 0.12); 0 = sim_config's sim.brake_tau",
+        0.0,
+        MAX_BRAKE_TAU,
+        read_only=True,
+    ),
+    ParamSpec(
+        'brake_rate',
+        0.0,
+        "Brake torque rate limit [N m/s]; 0 = sim_config's sim.brake_rate",
+        0.0,
+        MAX_BRAKE_RATE,
+        read_only=True,
+    ),
+    ParamSpec(
+        'mu_profile',
+        '',
+        'Road adherence by station: s_start s_end mu triples [m m 1], e.g. "120 160 0.3" (a wet patch; each tire '
+        "uses the mu at its station, the vehicle's mu elsewhere); '' = sim_config's sim.mu_profile",
+        read_only=True,
+    ),
+    ParamSpec(
+        'imu_accel_noise_std',
+        0.0,
+        "Accelerometer white noise std per axis [m/s^2]; 0 = sim_config's sim.sensor_noise",
+        0.0,
+        MAX_ACCEL_STD,
+    ),
+    ParamSpec('imu_gyro_noise_std', 0.0, "Gyro white noise std per axis [rad/s]; 0 = sim_config's", 0.0, MAX_GYRO_STD),
+    ParamSpec(
+        'imu_accel_bias',
+        [0.0, 0.0, 0.0],
+        "Accelerometer constant bias x, y, z in base_link [m/s^2]; all 0 = sim_config's",
+    ),
+    ParamSpec(
+        'imu_gyro_bias', [0.0, 0.0, 0.0], "Gyro constant bias x, y, z in base_link [rad/s]; all 0 = sim_config's"
+    ),
+    ParamSpec(
+        'odom_position_noise_std',
+        0.0,
+        "Odometry position white noise std per world axis [m]; 0 = sim_config's",
+        0.0,
+        MAX_POSITION_STD,
+        read_only=True,
+    ),
+    ParamSpec(
+        'odom_velocity_noise_std',
+        0.0,
+        "Odometry velocity white noise std per body axis [m/s]; 0 = sim_config's",
+        0.0,
+        MAX_VELOCITY_STD,
+        read_only=True,
+    ),
+    ParamSpec(
+        'odom_heading_noise_std',
+        0.0,
+        "Odometry heading (yaw about the world vertical) white noise std [rad]; 0 = sim_config's",
+        0.0,
+        MAX_HEADING_STD,
+        read_only=True,
+    ),
+    ParamSpec(
+        'imu_seed',
+        0,
+        "Seed of the sensor noise generator, IMU and odometry (deterministic runs); 0 = sim_config's sim.seed",
+        0,
+        MAX_SEED,
+        read_only=True,
+    ),
     ParamSpec(
         'lockstep_timeout',
         0.5,
@@ -206,11 +292,6 @@ class SimNodeConfig:
     dt: float
     steps_per_period: int
     publish_clock: bool
-    accel_std: float
-    gyro_std: float
-    accel_bias: tuple
-    gyro_bias: tuple
-    seed: int
     lockstep_timeout: float
     wait_for_brake: bool
     correction_period_ns: int
@@ -230,13 +311,56 @@ def _vec3(name: str, value) -> tuple:
     return vals
 
 
+def _mu_profile(text: str) -> tuple | None:
+    """(s_start, s_end, mu) triples of the ``mu_profile`` parameter (numbers separated by spaces or commas);
+    None for ''."""
+    tokens = text.replace(',', ' ').split()
+    if not tokens:
+        return None
+    try:
+        values = [float(t) for t in tokens]
+    except ValueError:
+        raise ValueError(f'mu_profile: expected numbers s_start s_end mu ..., got {text[:80]!r}') from None
+    if len(values) % 3:
+        raise ValueError(f'mu_profile: expected s_start s_end mu triples, got {len(values)} numbers')
+    return tuple(tuple(values[k : k + 3]) for k in range(0, len(values), 3))
+
+
+def _sensor_noise(v: dict, base: SensorNoise) -> SensorNoise:
+    """The node's sensor noise: each parameter that is set (non-zero) replaces the field of ``base``."""
+    fields = {
+        'accel_std': float(v['imu_accel_noise_std']),
+        'gyro_std': float(v['imu_gyro_noise_std']),
+        'accel_bias': _vec3('imu_accel_bias', v['imu_accel_bias']),
+        'gyro_bias': _vec3('imu_gyro_bias', v['imu_gyro_bias']),
+        'position_std': float(v['odom_position_noise_std']),
+        'velocity_std': float(v['odom_velocity_noise_std']),
+        'heading_std': float(v['odom_heading_noise_std']),
+    }
+    set_fields = {k: x for k, x in fields.items() if (any(x) if isinstance(x, tuple) else x != 0.0)}
+    try:
+        return dataclasses.replace(base, **set_fields)
+    except ValueError as exc:
+        raise ValueError(f'sensor noise parameters: {exc}') from None
+
+
 def build_config(v: dict) -> SimNodeConfig:
     """SimNodeConfig from parameter values; raises ValueError (RoadError, SimParamsError, ...) naming the field."""
     road = cached_road(v['road'], v['road_params'])
     vehicle, sim, _driver, loc = cached_config(v['sim_config'])
     vehicle = vehicle.replace(mu=v['mu'])
     dt = float(v['dt'])
-    sim = sim.replace(dt=dt)
+    plant = {'dt': dt, 'sensor_noise': _sensor_noise(v, sim.sensor_noise)}
+    if v['brake_tau'] > 0.0:
+        plant['brake_tau'] = float(v['brake_tau'])
+    if v['brake_rate'] > 0.0:
+        plant['brake_rate'] = float(v['brake_rate'])
+    if v['imu_seed'] > 0:
+        plant['seed'] = int(v['imu_seed'])
+    profile = _mu_profile(v['mu_profile'])
+    if profile is not None:
+        plant['mu_profile'] = profile
+    sim = sim.replace(**plant)
     period = 1.0 / v['publish_rate_hz']
     n = round(period / dt)
     if n < 1 or abs(n * dt - period) > 1e-9 * max(1.0, period):
@@ -259,11 +383,6 @@ def build_config(v: dict) -> SimNodeConfig:
         dt=dt,
         steps_per_period=n,
         publish_clock=bool(v['publish_clock']),
-        accel_std=float(v['imu_accel_noise_std']),
-        gyro_std=float(v['imu_gyro_noise_std']),
-        accel_bias=_vec3('imu_accel_bias', v['imu_accel_bias']),
-        gyro_bias=_vec3('imu_gyro_bias', v['imu_gyro_bias']),
-        seed=int(v['imu_seed']),
         lockstep_timeout=float(v['lockstep_timeout']),
         wait_for_brake=bool(v['lockstep_wait_for_brake']),
         correction_period_ns=round(float(v['lockstep_correction_period']) * _NS),
@@ -293,7 +412,7 @@ class SimNode(GuardedCallbacksMixin, LeanEventsMixin, Node):
             s=cfg.initial_s, y=cfg.initial_y, speed=cfg.initial_speed, wheel_radius=cfg.sim.wheel_radius
         )
         self.sim = Simulator(cfg.road, cfg.vehicle, cfg.sim, state, cfg.loc)
-        self._rng = np.random.default_rng(cfg.seed)
+        self.sensors = SensorModel(cfg.sim.sensor_noise, cfg.sim.seed)
         self._dt_ns = round(cfg.dt * _NS)
         self.steps = 0  # physics steps taken; sim time = steps * dt exactly
         self.periods = 0
@@ -346,6 +465,7 @@ class SimNode(GuardedCallbacksMixin, LeanEventsMixin, Node):
 
     def _on_params(self, cfg: SimNodeConfig) -> None:
         self.cfg = cfg
+        self.sensors.noise = cfg.sim.sensor_noise  # the generator goes on with its stream
         for monitor in self.inputs.values():
             monitor.timeout = cfg.brake_timeout
 
@@ -529,29 +649,28 @@ class SimNode(GuardedCallbacksMixin, LeanEventsMixin, Node):
     def _publish_outputs(self) -> None:
         cfg, t = self.cfg, self.t_ns
         out = self.sim.outputs()
+        meas = self.sensors.measure(out)  # what the sensors report; `out` stays the ground truth
+        noise = self.sensors.noise
         # what the controllers answer first (odom: driver; imu: EBD), so they work while the rest goes out
+        gyro_var = noise.gyro_std**2
         self._pubs['odom'].publish(
             OdometryState(
                 stamp_ns=t,
-                position=out.position,
-                orientation=out.quaternion,
-                linear_velocity=out.velocity_body,
-                angular_velocity=out.angular_rate_body,
+                position=meas.position,
+                orientation=meas.quaternion,
+                linear_velocity=meas.velocity_body,
+                angular_velocity=meas.angular_rate_body,
+                pose_covariance=np.diag([noise.position_std**2] * 3 + [0.0, 0.0, noise.heading_std**2]).ravel(),
+                twist_covariance=np.diag([noise.velocity_std**2] * 3 + [gyro_var] * 3).ravel(),
             ).to_msg()
         )
-        acc = out.proper_acceleration_body + np.asarray(cfg.accel_bias)
-        gyro = out.angular_rate_body + np.asarray(cfg.gyro_bias)
-        if cfg.accel_std > 0.0:
-            acc = acc + self._rng.normal(0.0, cfg.accel_std, 3)
-        if cfg.gyro_std > 0.0:
-            gyro = gyro + self._rng.normal(0.0, cfg.gyro_std, 3)
         self._pubs['imu'].publish(
             ImuSample(
                 stamp_ns=t,
-                angular_velocity=gyro,
-                linear_acceleration=acc,
-                angular_velocity_covariance=np.diag([cfg.gyro_std**2] * 3).ravel(),
-                linear_acceleration_covariance=np.diag([cfg.accel_std**2] * 3).ravel(),
+                angular_velocity=meas.angular_rate_body,
+                linear_acceleration=meas.proper_acceleration_body,
+                angular_velocity_covariance=np.diag([gyro_var] * 3).ravel(),
+                linear_acceleration_covariance=np.diag([noise.accel_std**2] * 3).ravel(),
             ).to_msg()
         )
         if cfg.publish_clock:
