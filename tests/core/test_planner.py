@@ -7,6 +7,7 @@ Tolerances: Clarabel solves to ~1e-8 relative gap; we compare speeds to 2e-3 m/s
 from __future__ import annotations
 
 import math
+from types import SimpleNamespace
 
 import cvxpy as cp
 import numpy as np
@@ -127,18 +128,142 @@ def test_infeasible_start_soft_fallback_brakes(uturn, planner):
     assert r.v[-1] <= _turn_limit(uturn) + V_TOL  # and reaches the safe speed within the horizon
 
 
-def test_time_limit_and_solver_failure_fall_back_to_maximum_braking():
+#: Settings that make every solve miss: a 1 ns time limit ends in MaxTime, one iteration in MaxIterations.
+FORCED_MISSES = (
+    (PlannerSettings(time_limit=1e-9), PlanStatus.TIME_LIMIT),
+    (PlannerSettings(max_iter=1), PlanStatus.SOLVER_FAILED),
+)
+
+
+def _miss_next_solves(planner, monkeypatch):
+    """Make the planner's solves end in MaxTime from now on (after it has solved a plan)."""
+    import clarabel
+
+    def solve(coeffs, l, v0, B):
+        return SimpleNamespace(status=clarabel.SolverStatus.MaxTime, iterations=3, x=None), 0.0, 0.0
+
+    monkeypatch.setattr(planner._hard, 'solve', solve)
+
+
+@pytest.mark.parametrize(('settings', 'status'), FORCED_MISSES)
+def test_missed_solve_coasting_on_a_straight_gives_exactly_zero_correction(settings, status):
+    """Issue 19: a coasting car on a straight got a 1 g braking pulse whenever a solve missed its deadline.
+    Without a previous plan the gentlest constant braking is 0: the driver's command is feasible."""
     road = load_road('straight', {'length': 300.0})
-    config = StageConfig(horizon=100.0, n_stages=50)
-    for settings, status in (
-        (PlannerSettings(time_limit=1e-9), PlanStatus.TIME_LIMIT),
-        (PlannerSettings(max_iter=1), PlanStatus.SOLVER_FAILED),
-    ):
-        r = BrakingPlanner(VEH, config, settings).plan(road, 0.0, 0.0, 0.0, 20.0, -1000.0)
-        assert r.status is status, r.solver_status
-        assert r.target_force == pytest.approx(-VEH.mu * MG, rel=1e-9)  # flat straight: -mu m g
-        assert r.correction == pytest.approx(-VEH.mu * MG + 1000.0, rel=1e-9)
-        assert 'fallback' in r.message and r.solver_status
+    r = BrakingPlanner(VEH, StageConfig(horizon=120.0, n_stages=100), settings).plan(road, 0.0, 0.0, 0.0, 5.0, 0.0)
+    assert r.status is status, r.solver_status
+    assert r.fallback == 'constant' and 'constant-braking fallback' in r.message, r.message
+    assert r.correction == 0.0 and r.target_force == 0.0
+    assert np.all(r.F1_minus_B == 0.0)
+    np.testing.assert_allclose(r.v, 5.0, atol=1e-12)  # no drag, flat: coasting keeps the speed
+
+
+def test_missed_solve_with_a_previous_zero_plan_shifts_it_exactly(monkeypatch):
+    road = load_road('straight', {'length': 300.0})
+    pl = BrakingPlanner(VEH, StageConfig(horizon=120.0, n_stages=100), NO_DEADLINE)
+    assert pl.plan(road, 0.0, 0.0, 0.0, 5.0, 0.0).status is PlanStatus.OPTIMAL
+    _miss_next_solves(pl, monkeypatch)
+    for k in range(1, 4):
+        r = pl.plan(road, 0.25 * k, 0.0, 0.0, 5.0, 0.0)
+        assert r.status is PlanStatus.TIME_LIMIT and r.fallback == 'shifted', r.message
+        assert r.correction == 0.0 and np.all(r.F1_minus_B == 0.0)
+
+
+def test_missed_solve_on_the_uturn_approach_brakes_feasibly_not_maximally():
+    """20 m/s, mu = 0.8, 60 m before the U-turn, no previous plan: the constant-braking fallback. Its plan
+    violates no constraint beyond the fallback tolerance (5e-3 m g) and brakes less than half the maximum
+    (measured 0.23 g of 0.8 g; the optimum is 0.23 g)."""
+    road = load_road('uturn')
+    veh = VEH.replace(mu=0.8)
+    config = StageConfig(horizon=120.0, n_stages=100)
+    for settings, status in FORCED_MISSES:
+        r = BrakingPlanner(veh, config, settings).plan(road, 0.0, 0.0, 0.0, 20.0, 0.0)
+        assert r.status is status and r.fallback == 'constant', r.message
+        assert r.max_slack <= settings.fallback_tolerance * MG
+        assert -0.5 * veh.mu * MG < r.correction < -0.1 * MG
+        assert np.all(r.F1_minus_B <= 0.0)
+        optimum = BrakingPlanner(veh, config, NO_DEADLINE).plan(road, 0.0, 0.0, 0.0, 20.0, 0.0)
+        # at most one coarse grid step (0.8 g / 32 = 0.025 g) more braking than the optimum's constant deceleration
+        assert optimum.correction - 0.025 * MG <= r.correction <= optimum.correction + F_TOL
+
+
+def test_missed_solve_shifts_the_previous_plan_close_to_the_resolved_one(uturn, monkeypatch):
+    """Follow the plan for one 50 ms step, then miss: the shifted plan's command is the re-solved one within
+    1e-3 m g (measured 1e-9 m g: the tie-break optimum is time consistent, the stages lie on one grid)."""
+    veh = VEH.replace(mu=0.8)
+    config = StageConfig(horizon=120.0, n_stages=100)
+    pl = BrakingPlanner(veh, config, NO_DEADLINE)
+    r = pl.plan(uturn, 0.0, 0.0, 0.0, 20.0, 0.0)
+    step = 20.0 * 0.05
+    s1, v1 = float(np.interp(step, r.l, r.s)), math.sqrt(float(np.interp(step, r.l, r.v**2)))
+    resolved = BrakingPlanner(veh, config, NO_DEADLINE).plan(uturn, s1, 0.0, 0.0, v1, 0.0)
+    _miss_next_solves(pl, monkeypatch)
+    shifted = pl.plan(uturn, s1, 0.0, 0.0, v1, 0.0)
+    assert shifted.fallback == 'shifted' and 'shifted-plan fallback' in shifted.message, shifted.message
+    assert shifted.correction == pytest.approx(resolved.correction, abs=1e-3 * MG)
+    np.testing.assert_allclose(shifted.F1_minus_B, resolved.F1_minus_B, atol=1e-3 * MG)
+    np.testing.assert_allclose(shifted.v, resolved.v, atol=V_TOL)
+
+
+def test_missed_solve_adds_braking_to_the_shifted_plan_when_the_car_is_faster_than_planned(uturn, monkeypatch):
+    """Planned from 20 m/s at s = 0, then at s = 0.5 m still at 20 m/s (the plan had slowed to 19.96 m/s): the
+    shifted plan alone enters the turn too fast, so the least constant extra braking that makes it feasible is
+    added (feasible within the fallback tolerance; more braking than the stored plan, less than 2x)."""
+    pl = BrakingPlanner(VEH, StageConfig(horizon=120.0, n_stages=100), NO_DEADLINE)
+    r = pl.plan(uturn, 0.0, 0.0, 0.0, 20.0, 0.0)
+    _miss_next_solves(pl, monkeypatch)
+    f = pl.plan(uturn, 0.5, 0.0, 0.0, 20.0, 0.0)
+    assert f.fallback == 'shifted' and 'extra braking' in f.message, f.message
+    assert f.max_slack <= pl.settings.fallback_tolerance * MG
+    assert 2.0 * r.correction < f.correction < r.correction
+
+
+def test_stored_plan_is_dropped_by_reset_age_and_leaving_its_horizon(uturn, monkeypatch):
+    config = StageConfig(horizon=120.0, n_stages=100)
+    pl = BrakingPlanner(VEH, config, PlannerSettings(time_limit=None, shift_max_cycles=2))
+    pl.plan(uturn, 0.0, 0.0, 0.0, 20.0, 0.0)
+    _miss_next_solves(pl, monkeypatch)
+    kinds = [pl.plan(uturn, 0.1 * k, 0.0, 0.0, 20.0, 0.0).fallback for k in range(1, 4)]
+    assert kinds == ['shifted', 'shifted', 'constant']  # older than shift_max_cycles = 2
+    monkeypatch.undo()
+    pl.plan(uturn, 0.0, 0.0, 0.0, 20.0, 0.0)
+    pl.reset()
+    _miss_next_solves(pl, monkeypatch)
+    assert pl.plan(uturn, 0.1, 0.0, 0.0, 20.0, 0.0).fallback == 'constant'
+    monkeypatch.undo()
+    pl.plan(uturn, 0.0, 0.0, 0.0, 10.0, 0.0)
+    _miss_next_solves(pl, monkeypatch)
+    assert pl.plan(uturn, 130.0, 0.0, 0.0, 10.0, 0.0).fallback == 'constant'  # beyond its last station (120 m)
+
+
+@pytest.mark.parametrize(('settings', 'status'), FORCED_MISSES)
+def test_maximum_braking_only_for_an_infeasible_start(uturn, settings, status):
+    """25 m/s 10 m before the U-turn (limit 11.5 m/s): no candidate is feasible -> maximum braking."""
+    r = BrakingPlanner(VEH, StageConfig(horizon=120.0, n_stages=100), settings).plan(uturn, 50.0, 0.0, 0.0, 25.0)
+    assert r.status is status, r.solver_status
+    assert r.fallback == 'max_braking' and 'maximum-braking fallback' in r.message and r.solver_status
+    # |F1| = sqrt((mu F3)^2 - F2^2) on the straight approach: mu m g within its 1 % grade
+    assert r.target_force == pytest.approx(-VEH.mu * MG, rel=0.01)
+
+
+def test_missed_solve_with_no_feasible_candidate_brakes_least_violating_not_maximally(uturn):
+    """13 m/s 5 m before the U-turn, no previous plan: no candidate is feasible, the least violating constant
+    braking (see test_fallback) is commanded, flagged 'least_violation', not maximum braking."""
+    settings, status = FORCED_MISSES[0]
+    r = BrakingPlanner(VEH, StageConfig(horizon=120.0, n_stages=100), settings).plan(uturn, 55.0, 0.0, 0.0, 13.0)
+    assert r.status is status and r.fallback == 'least_violation', r.message
+    assert 'least-violation fallback' in r.message
+    assert -0.8 * VEH.mu * MG < r.correction < -0.1 * MG
+    assert r.max_slack > settings.fallback_tolerance * MG
+
+
+def test_no_time_limit_is_accepted_and_solves():
+    road = load_road('straight', {'length': 300.0})
+    r = BrakingPlanner(VEH, StageConfig(n_stages=20), PlannerSettings(time_limit=None)).plan(road, 0, 0, 0, 20.0)
+    assert r.status is PlanStatus.OPTIMAL and r.fallback == 'none'
+    for bad in ({'fallback_tolerance': 0.0}, {'fallback_tolerance': float('nan')}, {'shift_max_cycles': 0}):
+        with pytest.raises(PlannerInputError, match=next(iter(bad))):
+            PlannerSettings(**bad)
 
 
 def test_input_validation(uturn, planner):

@@ -61,12 +61,32 @@ updated with ``DefaultSolver.update`` (presolve and chordal decomposition are di
 so that updates are allowed) and re-solved. Scaling: v^2 is in units of (10 m/s)^2,
 v_dot in g, forces in m g.
 
+Budget: ``PlannerSettings.time_limit`` is Clarabel's wall-clock limit per solve; with ``time_limit=None``
+there is none and ``max_iter`` is the only budget, so the outcome does not depend on the machine's load
+(lockstep simulation, offline tools).
+
 Failure handling: Clarabel statuses ``Solved``/``AlmostSolved`` give OPTIMAL (or
-SOFT_FALLBACK); ``MaxTime`` gives TIME_LIMIT; anything else SOLVER_FAILED. In the last two
-cases the result carries the *maximum-braking fallback*: the stage-0 target F1 is the
-largest braking force the friction cone allows at v0 with v_dot = 0,
--sqrt((mu F3)^2 - F2^2), and the profile is the constant deceleration that force gives
-on a flat road (an approximation: only the command is meant to be applied).
+SOFT_FALLBACK); ``MaxTime`` gives TIME_LIMIT; anything else (``MaxIterations`` included)
+SOLVER_FAILED. In the last two cases ``status`` keeps the cause and the result carries a
+graded fallback, named in :attr:`PlanResult.fallback` and the message (candidates rolled out
+and checked on this cycle's stages and coefficients by :mod:`nonplanar_safety.fallback`, no solver):
+
+1. ``'shifted'``: the last solved plan (OPTIMAL or SOFT_FALLBACK), its intervention F1 - B read at
+   this cycle's stage s and rolled out from the current v0 (the receding-horizon fallback), with the
+   least constant extra braking (0 when the shifted plan itself is) that makes its largest constraint
+   violation at most ``fallback_tolerance`` m g (a previous soft plan: at most its own max_slack plus
+   that); the extra braking covers a state that deviates from the plan (e.g. faster than planned);
+2. ``'constant'``: otherwise the gentlest constant extra braking F1 - B = -c that is feasible within the
+   same tolerance; c = 0 (zero correction) when the driver's own command is feasible;
+3. when no candidate is feasible, the constant braking level of least violation (the analogue of the
+   soft problem's best achievable braking): ``'least_violation'``, or, when that is the largest level,
+   ``'max_braking'``: the stage-0 target F1 is the largest braking force the friction cone allows at v0
+   with v_dot = 0, -sqrt((mu F3)^2 - F2^2), and the profile is the constant deceleration that force
+   gives on a flat road (an approximation: only the command is meant to be applied).
+
+The correction of a fallback is never positive. The planner is stateful: besides the warm solver it
+keeps the last solved plan (stations s and F1 - B) for step 1. That plan is dropped by :meth:`reset`,
+when the vehicle is beyond its last station, and after ``shift_max_cycles`` cycles without a solve.
 """
 
 from __future__ import annotations
@@ -74,12 +94,23 @@ from __future__ import annotations
 import enum
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import clarabel
 import numpy as np
 import scipy.sparse as sp
 
+from .fallback import (
+    FALLBACK_CONSTANT,
+    FALLBACK_LEAST_VIOLATION,
+    FALLBACK_MAX_BRAKING,
+    FALLBACK_NONE,
+    FALLBACK_SHIFTED,
+    evaluate,
+    gentlest_constant,
+    max_braking_force,
+    shift_plan,
+)
 from .limits import (
     BINDING_FRICTION,
     BINDING_NONE,
@@ -108,6 +139,7 @@ __all__ = [
     'MAX_SPEED',
     'MAX_TIME_LIMIT_S',
     'MAX_SOLVER_ITER',
+    'MAX_SHIFT_CYCLES',
     'min_time_limit',
 ]
 
@@ -128,8 +160,8 @@ class PlanStatus(enum.Enum):
 
     OPTIMAL = 'optimal'  #: solved, all safety constraints hold
     SOFT_FALLBACK = 'soft_fallback'  #: infeasible start: best achievable braking (slacks > 0)
-    TIME_LIMIT = 'time_limit'  #: solver time limit hit: maximum-braking fallback
-    SOLVER_FAILED = 'solver_failed'  #: numerical failure: maximum-braking fallback
+    TIME_LIMIT = 'time_limit'  #: solver time limit hit: graded fallback (:attr:`PlanResult.fallback`)
+    SOLVER_FAILED = 'solver_failed'  #: numerical failure or iteration limit: graded fallback
 
 
 class PlannerInputError(ValueError):
@@ -145,6 +177,8 @@ MAX_SOLVER_ITER = 10_000
 #: the floor and the per-stage allowance are 4x that, so a busy machine does not hit the limit.
 TIME_LIMIT_FLOOR_S = 5e-3
 TIME_LIMIT_PER_STAGE_S = 1e-4
+#: Largest ``PlannerSettings.shift_max_cycles``.
+MAX_SHIFT_CYCLES = 10_000
 
 
 def min_time_limit(n_stages: int) -> float:
@@ -163,8 +197,13 @@ class PlannerSettings:
             max(1, 1 m / mean stage spacing) because the constraint multipliers grow like 1 / spacing), > 0.
         slack_tolerance: largest slack [m g] still reported as OPTIMAL.
         binding_tolerance: constraint margin [m g] below which a constraint is reported binding.
-        time_limit: Clarabel time limit per solve [s].
+        time_limit: Clarabel time limit per solve [s], or None: no wall-clock limit (``max_iter`` is the
+            budget, deterministic).
         max_iter: Clarabel iteration limit.
+        fallback_tolerance: largest constraint violation [m g] of a fallback candidate still taken as feasible
+            (module docstring, "Failure handling"); it covers the solver's accuracy on a binding constraint and
+            the interpolation of a shifted plan.
+        shift_max_cycles: cycles without a solve after which the stored plan is no longer shifted.
 
     Each value must be finite and within :attr:`LIMITS` (inclusive, lower bounds exclusive where 0).
     :func:`min_time_limit` is the time limit a node needs at N stages for the solver to finish.
@@ -174,8 +213,10 @@ class PlannerSettings:
     slack_weight: float = 100.0
     slack_tolerance: float = 1e-5
     binding_tolerance: float = 2e-3
-    time_limit: float = 0.05
+    time_limit: float | None = 0.05
     max_iter: int = 100
+    fallback_tolerance: float = 5e-3
+    shift_max_cycles: int = 20
 
     #: name -> (lo, hi): the floats must be > 0 and <= hi (tie_break_weight < 1), max_iter in [1, hi]
     LIMITS = {
@@ -185,11 +226,22 @@ class PlannerSettings:
         'binding_tolerance': (0.0, 1.0),
         'time_limit': (0.0, MAX_TIME_LIMIT_S),
         'max_iter': (1, MAX_SOLVER_ITER),
+        'fallback_tolerance': (0.0, 1.0),
+        'shift_max_cycles': (1, MAX_SHIFT_CYCLES),
     }
 
     def __post_init__(self):
-        for name in ('tie_break_weight', 'slack_weight', 'slack_tolerance', 'binding_tolerance', 'time_limit'):
+        for name in (
+            'tie_break_weight',
+            'slack_weight',
+            'slack_tolerance',
+            'binding_tolerance',
+            'time_limit',
+            'fallback_tolerance',
+        ):
             value = getattr(self, name)
+            if name == 'time_limit' and value is None:
+                continue
             hi = self.LIMITS[name][1]
             if (
                 isinstance(value, bool)
@@ -210,22 +262,29 @@ class PlannerSettings:
             raise PlannerInputError(
                 f"planner setting 'max_iter' must be an integer in [1, {MAX_SOLVER_ITER}], got {self.max_iter!r}"
             )
+        cycles = self.shift_max_cycles
+        if isinstance(cycles, bool) or not isinstance(cycles, int) or not 1 <= cycles <= MAX_SHIFT_CYCLES:
+            raise PlannerInputError(
+                f"planner setting 'shift_max_cycles' must be an integer in [1, {MAX_SHIFT_CYCLES}], got {cycles!r}"
+            )
 
 
 @dataclass(frozen=True)
 class PlanTimings:
-    """Wall-clock seconds of the parts of one cycle (``build`` is the one-time solver construction)."""
+    """Wall-clock seconds of the parts of one cycle (``build`` is the one-time solver construction,
+    ``fallback`` the candidate rollouts and checks of a fallback, 0 when the solve succeeded)."""
 
     build: float
     stages: float
     coefficients: float
     assembly: float
     solve: float
+    fallback: float = 0.0
 
     @property
     def cycle(self) -> float:
-        """stages + coefficients + assembly + solve [s]."""
-        return self.stages + self.coefficients + self.assembly + self.solve
+        """stages + coefficients + assembly + solve + fallback [s]."""
+        return self.stages + self.coefficients + self.assembly + self.solve + self.fallback
 
 
 @dataclass(frozen=True)
@@ -241,10 +300,13 @@ class PlanResult:
         correction: F1_minus_B[0] [N], the command to apply now.
         target_force: F1[0] [N].
         binding: per stage 'friction', the name of a wheel whose load is ~0, or 'none'.
-        max_slack: largest constraint slack [N] (0 when all safety constraints hold).
+        max_slack: largest constraint slack [N] (0 when all safety constraints hold; a shifted or constant
+            fallback: its largest violation; NaN for maximum braking).
         solver_status: Clarabel status name; iterations: Clarabel iterations.
         timings: see :class:`PlanTimings`.
         message: human-readable diagnostic ('' when OPTIMAL).
+        fallback: which plan this is when the solve did not finish: 'shifted', 'constant', 'least_violation'
+            or 'max_braking' (module docstring), 'none' for the solver's own plan.
     """
 
     status: PlanStatus
@@ -262,6 +324,7 @@ class PlanResult:
     iterations: int
     timings: PlanTimings
     message: str = field(default='')
+    fallback: str = FALLBACK_NONE
 
     @property
     def ok(self) -> bool:
@@ -479,7 +542,7 @@ def _clarabel_settings(settings: PlannerSettings) -> clarabel.DefaultSettings:
     st.equilibrate_enable = False
     st.iterative_refinement_enable = False
     st.direct_solve_method = 'qdldl'
-    st.time_limit = float(settings.time_limit)
+    st.time_limit = math.inf if settings.time_limit is None else float(settings.time_limit)
     st.max_iter = int(settings.max_iter)
     return st
 
@@ -495,6 +558,9 @@ class BrakingPlanner:
             paper's comparison) for :meth:`plan`.
 
     Typical use per cycle: ``result = planner.plan(road, s0, y0, theta_s, v0, driver_force)``.
+
+    Stateful: the solvers are warm, and the last solved plan is kept for the shifted fallback (module
+    docstring); call :meth:`reset` when the cycles stop following each other (a new drive, a pause).
     """
 
     def __init__(
@@ -521,6 +587,11 @@ class BrakingPlanner:
         self._hard.new_solver(vehicle.mass, vehicle.mu)
         self._soft.new_solver(vehicle.mass, vehicle.mu)
         self.build_time = time.perf_counter() - t0
+        self._stored: _StoredPlan | None = None
+
+    def reset(self) -> None:
+        """Forget the stored plan: the next fallback cannot shift it."""
+        self._stored = None
 
     # ----------------------------------------------------------------- API
     def _surface(self, road: Surface) -> Surface:
@@ -621,7 +692,9 @@ class BrakingPlanner:
         )
         status_name = str(sol.status).split('.')[-1]
         if sol.status in (clarabel.SolverStatus.Solved, clarabel.SolverStatus.AlmostSolved):
-            return self._result(problem, sol, coeffs, s, l, v0, B, timings, status_name, iterations)
+            result = self._result(problem, sol, coeffs, s, l, v0, B, timings, status_name, iterations)
+            self._stored = _StoredPlan(s=result.s, u=result.F1_minus_B, max_slack=result.max_slack)
+            return result
         status = PlanStatus.TIME_LIMIT if sol.status == clarabel.SolverStatus.MaxTime else PlanStatus.SOLVER_FAILED
         return self._fallback(status, coeffs, s, l, v0, B, timings, status_name, iterations)
 
@@ -681,12 +754,49 @@ class BrakingPlanner:
         )
 
     def _fallback(self, status, coeffs, s, l, v0, B, timings, status_name, iterations) -> PlanResult:
+        """The graded fallback of the module docstring: shifted plan, gentlest feasible constant braking, least
+        violating constant braking, maximum braking."""
+        t0 = time.perf_counter()
+        W = self._weight
+        tol = self.settings.fallback_tolerance * W
+        stored = self._stored
+        if stored is not None:
+            stored = replace(stored, age=stored.age + 1)
+            if stored.age > self.settings.shift_max_cycles or s[0] > stored.s[-1]:
+                stored = None
+            self._stored = stored
+        head = f'clarabel status {status_name}'
+        if stored is not None:
+            base = shift_plan(stored.s, stored.u, s, W)
+            allowed = tol + (stored.max_slack if math.isfinite(stored.max_slack) else 0.0)
+            shifted = gentlest_constant(coeffs, l, v0, B, allowed, base)
+            if shifted.feasible:
+                u = base - shifted.braking
+                return self._fallback_result(
+                    status, FALLBACK_SHIFTED, shifted.plan, u, coeffs, s, l, B, timings, time.perf_counter() - t0,
+                    status_name, iterations,
+                    f'{head}: shifted-plan fallback (the last solved plan, {stored.age} cycle(s) old, from the '
+                    f'current state, with {shifted.braking:.0f} N of extra braking; largest violation '
+                    f'{shifted.plan.violation[0]:.0f} N)',
+                )  # fmt: skip
+        choice = gentlest_constant(coeffs, l, v0, B, tol)
+        if not choice.maximum:
+            u = np.zeros(self.n) - choice.braking  # 0 - 0 = +0.0: a zero correction is exactly 0
+            if choice.feasible:
+                kind, what = FALLBACK_CONSTANT, 'constant-braking fallback (the least feasible'
+            else:
+                kind, what = FALLBACK_LEAST_VIOLATION, 'least-violation fallback (none is feasible; the least violating'
+            return self._fallback_result(
+                status, kind, choice.plan, u, coeffs, s, l, B, timings, time.perf_counter() - t0,
+                status_name, iterations,
+                f'{head}: {what} of {choice.candidates} constant extra braking levels checked, '
+                f'{choice.braking:.0f} N; largest violation {choice.plan.violation[0]:.0f} N)',
+            )  # fmt: skip
         n, m = self.n, self.vehicle.mass
-        f0 = coeffs.F[0, :, V2] * v0 * v0 + coeffs.F[0, :, CONST]
-        f1_max = -math.sqrt(max((coeffs.mu * f0[F3]) ** 2 - f0[F2] ** 2, 0.0))
+        f1_max = -max_braking_force(coeffs, v0)
         decel = -f1_max / m
         q = np.maximum(v0 * v0 - 2.0 * decel * l, 0.0)
-        F1v = np.full(n, f1_max)
+        F1v = np.minimum(f1_max, B)  # never less braking than the driver asks
         return PlanResult(
             status=status,
             l=l,
@@ -695,12 +805,52 @@ class BrakingPlanner:
             v_dot=np.where(q > 0.0, -decel, 0.0),
             F1=F1v,
             F1_minus_B=F1v - B,
-            correction=float(f1_max - B[0]),
-            target_force=float(f1_max),
+            correction=float(F1v[0] - B[0]),
+            target_force=float(F1v[0]),
             binding=(BINDING_NONE,) * n,
             max_slack=float('nan'),
             solver_status=status_name,
             iterations=iterations,
-            timings=timings,
-            message=f'clarabel status {status_name}: maximum-braking fallback (F1 = {f1_max:.0f} N)',
+            timings=replace(timings, fallback=time.perf_counter() - t0),
+            message=f'{head}: maximum-braking fallback (F1 = {f1_max:.0f} N; no shifted or constant-braking plan '
+            'is feasible, the largest braking violates least)',
+            fallback=FALLBACK_MAX_BRAKING,
         )
+
+    def _fallback_result(
+        self, status, kind, plan, u, coeffs, s, l, B, timings, t_fallback, status_name, iterations, message
+    ) -> PlanResult:
+        """PlanResult of a rolled-out candidate (M = 1): F1 - B is the candidate's u where the car moves."""
+        forces, loads = (x[0] for x in evaluate(coeffs, plan.q, plan.d))
+        F1v = forces[:, F1]
+        F1_minus_B = np.where(plan.stopped[0], F1v - B, u)
+        F1_minus_B[0] = u[0]  # the command: exactly the candidate's (an exact 0 stays 0)
+        return PlanResult(
+            status=status,
+            l=l,
+            s=s.copy(),
+            v=np.sqrt(plan.q[0]),
+            v_dot=plan.d[0],
+            F1=F1_minus_B + B,
+            F1_minus_B=F1_minus_B,
+            correction=float(u[0]),
+            target_force=float(B[0] + u[0]),
+            binding=self._binding(coeffs.mu, forces, loads),
+            max_slack=float(plan.violation[0]),
+            solver_status=status_name,
+            iterations=iterations,
+            timings=replace(timings, fallback=t_fallback),
+            message=message,
+            fallback=kind,
+        )
+
+
+@dataclass(frozen=True)
+class _StoredPlan:
+    """The last solved plan, for the shifted fallback: stations s [m], F1 - B [N], its max_slack [N] and the
+    number of cycles since it was solved."""
+
+    s: np.ndarray
+    u: np.ndarray
+    max_slack: float
+    age: int = 0
