@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from nonplanar_safety.cli.envelope_cli import main
+from nonplanar_safety.planner import BrakingPlanner
 from nonplanar_safety.road import GRAVITY as g
 
 V_TOL = 2e-3  # [m/s]
@@ -104,4 +105,61 @@ def test_bad_input_exits_2_with_message(capsys, argv, needle):
     code, out, err = _run(capsys, *argv)
     assert code == 2
     assert out == ''
+    assert needle in err
+
+
+LARGEST = ['--road', 'uturn', '--v0', '20', '--mu', '0.8', '--stages', '1000', '--horizon', '200', '--json']
+
+
+def test_default_has_no_deadline_and_solves_the_largest_problem_optimal(capsys, monkeypatch):
+    """Issue 19: the offline CLI must not depend on the machine's load. At the largest N (1000 stages: the
+    stage layout's MAX_STAGES) a solve takes ~25 ms idle, longer on a loaded machine; the planner gets no
+    wall-clock limit (checked on the settings it is built with: the load itself cannot be asserted), the
+    profile is optimal and the exit code says so."""
+    from nonplanar_safety.cli import envelope_cli
+
+    built = []
+
+    def planner(*args, **kwargs):
+        p = BrakingPlanner(*args, **kwargs)
+        built.append(p.settings)
+        return p
+
+    monkeypatch.setattr(envelope_cli, 'BrakingPlanner', planner)
+    code, out, err = _run(capsys, *LARGEST)
+    assert code == 0, err
+    assert [s.time_limit for s in built] == [None]
+    prof = json.loads(out)['profile']
+    assert prof['status'] == 'optimal', prof['message']
+    assert err == ''
+
+
+def test_a_missed_time_limit_exits_1_and_still_prints_the_fallback_profile(capsys):
+    """--time-limit 1 ms at 1000 stages: Clarabel needs ~25 ms, so the solve ends in MaxTime; the JSON is
+    printed with status time_limit and the fallback named, stderr says why, exit code 1."""
+    code, out, err = _run(capsys, *LARGEST, '--time-limit', '0.001')
+    assert code == 1
+    prof = json.loads(out)['profile']
+    assert prof['status'] == 'time_limit'
+    assert 'constant-braking fallback' in prof['message']  # no previous plan; coasting is not safe here
+    assert 'time_limit' in err and 'nonplanar-envelope' in err
+
+
+def test_an_infeasible_start_exits_1(capsys):
+    """25 m/s 10 m before the U-turn (limit 11.5 m/s): the soft fallback is a result, but not an optimal one."""
+    road = ['--road', 'uturn', '--road-param', 'straight_before=10', '--road-param', 'bank_blend=5']
+    code, out, err = _run(capsys, *road, '--v0', '25')
+    assert code == 1
+    assert 'braking profile: status soft_fallback' in out
+    assert 'soft_fallback' in err
+
+
+@pytest.mark.parametrize(
+    ('value', 'needle'),
+    [('0', "'time_limit' must be"), ('-1', "'time_limit' must be"), ('11', "'time_limit' must be"),
+     ('nan', '--time-limit must be finite')],
+)  # fmt: skip
+def test_bad_time_limit_exits_2(capsys, value, needle):
+    code, out, err = _run(capsys, '--road', 'uturn', '--v0', '10', '--time-limit', value)
+    assert code == 2 and out == ''
     assert needle in err

@@ -4,14 +4,17 @@ Usage::
 
     nonplanar-envelope --road ROAD [--road-param k=v ...] [--mu MU] [--vehicle FILE]
                        [--vehicle-param k=v ...] [--road-model nonplanar|planar]
-                       [--v0 V --stages N --horizon L] [--ds DS] [--json] [--png FILE]
+                       [--v0 V --stages N --horizon L [--time-limit SECONDS]] [--ds DS] [--json]
+                       [--png FILE]
 
 Per station along the lane (every ``--ds`` m of s, lane centre, lane-following motion), the
 steady-state maximum safe speed (v_dot = 0; the largest speed at which the friction cone
 and all four wheel loads hold, closed form from the affine coefficients, capped at
 100 m/s when nothing binds) and the binding constraint ('friction', the wheel that lifts
 first, or 'none'). With ``--v0`` also the predictive braking profile from the start of the
-road for a coasting driver (B = 0), from the SOCP of :mod:`nonplanar_safety.planner`.
+road for a coasting driver (B = 0), from the SOCP of :mod:`nonplanar_safety.planner`. The solve has no
+wall-clock deadline (Clarabel's iteration limit is its only budget, so the result does not depend on the
+machine's load); ``--time-limit SECONDS`` sets one.
 
 JSON output (``--json``), one object::
 
@@ -20,9 +23,10 @@ JSON output (``--json``), one object::
      "profile": {"l": [m], "s": [m], "v": [m/s], "v_dot": [m/s^2], "F1_minus_B": [N],
                  "status": str, "message": str} or null (without --v0)}
 
-Exit codes: 0 success (a flagged profile, e.g. status 'soft_fallback', is still a result),
-2 bad input (unknown road or parameter, malformed vehicle file, invalid numbers), with a
-one-line message on stderr.
+Exit codes: 0 success; 1 the profile is not 'optimal' (status 'soft_fallback': an infeasible start, the
+best achievable braking; 'time_limit' or 'solver_failed': a fallback plan, named in the message): the
+output (table or JSON) is printed all the same, and a one-line note on stderr; 2 bad input (unknown road
+or parameter, malformed vehicle file, invalid numbers), with a one-line message on stderr.
 """
 
 from __future__ import annotations
@@ -36,16 +40,18 @@ from collections.abc import Sequence
 import numpy as np
 
 from ..limits import LimitsError, select_surface, stage_coefficients, steady_state_limit
-from ..planner import BrakingPlanner, PlannerInputError
+from ..planner import BrakingPlanner, PlannerInputError, PlannerSettings, PlanStatus
 from ..road import RoadError, road_from_args
 from ..stages import StageConfig, StageError
 from ..vehicle import VehicleParams, VehicleParamsError
 
-__all__ = ['main', 'V_CAP']
+__all__ = ['main', 'V_CAP', 'EXIT_OK', 'EXIT_NOT_OPTIMAL', 'EXIT_USAGE']
 
 PROG = 'nonplanar-envelope'
 #: Speed reported where no constraint binds [m/s].
 V_CAP = 100.0
+#: Exit codes (module docstring).
+EXIT_OK, EXIT_NOT_OPTIMAL, EXIT_USAGE = 0, 1, 2
 
 
 class _UsageError(Exception):
@@ -53,7 +59,12 @@ class _UsageError(Exception):
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog=PROG, description='Safe-speed envelope and predictive braking profile.')
+    p = argparse.ArgumentParser(
+        prog=PROG,
+        description='Safe-speed envelope and predictive braking profile.',
+        epilog=f'Exit codes: {EXIT_OK} ok; {EXIT_NOT_OPTIMAL} the braking profile is not optimal (printed all the '
+        f'same); {EXIT_USAGE} bad input.',
+    )
     p.add_argument('--road', required=True, help='built-in road name, road YAML file or OpenDRIVE .xodr file')
     p.add_argument('--road-id', default=None, help="OpenDRIVE: road id or route '1,2,3'")
     p.add_argument('--lane', default=None, help='OpenDRIVE: lane id whose centre is followed, e.g. -1')
@@ -65,6 +76,13 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument('--v0', type=float, default=None, help='initial speed [m/s] for the braking profile')
     p.add_argument('--stages', type=int, default=100, help='number of planner stages (default 100)')
     p.add_argument('--horizon', type=float, default=120.0, help='planner horizon along s [m] (default 120)')
+    p.add_argument(
+        '--time-limit',
+        type=float,
+        default=None,
+        metavar='SECONDS',
+        help='wall-clock limit of the braking-profile solve [s] (default: none, the iteration limit is the budget)',
+    )
     p.add_argument('--ds', type=float, default=1.0, help='station spacing [m] (default 1)')
     p.add_argument('--json', action='store_true', help='print JSON instead of a table')
     p.add_argument('--png', default=None, metavar='FILE', help='also plot envelope and profile to FILE')
@@ -95,10 +113,10 @@ def _vehicle(args) -> VehicleParams:
 
 def compute(args) -> dict:
     """Envelope (and profile with ``args.v0``) as the JSON-ready dict described in the module docstring."""
-    for name in ('ds', 'horizon', 'v0', 'mu'):
+    for name in ('ds', 'horizon', 'v0', 'mu', 'time_limit'):
         value = getattr(args, name)
         if value is not None and not math.isfinite(value):
-            raise _UsageError(f'--{name} must be finite, got {value}')
+            raise _UsageError(f'--{name.replace("_", "-")} must be finite, got {value}')
     if args.ds <= 0.0:
         raise _UsageError(f'--ds must be > 0, got {args.ds}')
     vehicle = _vehicle(args)
@@ -120,7 +138,8 @@ def compute(args) -> dict:
         if args.v0 < 0.0:
             raise _UsageError(f'--v0 must be >= 0, got {args.v0}')
         config = StageConfig(horizon=args.horizon, n_stages=args.stages)
-        planner = BrakingPlanner(vehicle, config, road_model=args.road_model)
+        settings = PlannerSettings(time_limit=args.time_limit)
+        planner = BrakingPlanner(vehicle, config, settings, road_model=args.road_model)
         s0 = float(road.s_min)
         result = planner.plan(road, s0, float(road.lane_center_y(s0)), 0.0, args.v0, 0.0)
         out['profile'] = {
@@ -133,6 +152,14 @@ def compute(args) -> dict:
             'message': result.message,
         }
     return out
+
+
+def _not_optimal(out: dict) -> str | None:
+    """Why the exit code is EXIT_NOT_OPTIMAL, or None."""
+    prof = out['profile']
+    if prof is None or prof['status'] == PlanStatus.OPTIMAL.value:
+        return None
+    return f'braking profile status {prof["status"]}: {prof["message"]}'
 
 
 def _print_table(out: dict, stream) -> None:
@@ -180,7 +207,7 @@ def _plot(out: dict, path: str) -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the CLI; returns the exit code (0 ok, 2 bad input)."""
+    """Run the CLI; returns the exit code (module docstring: 0 ok, 1 profile not optimal, 2 bad input)."""
     parser = _parser()
     try:
         args = parser.parse_args(argv)
@@ -192,13 +219,17 @@ def main(argv: Sequence[str] | None = None) -> int:
             _plot(out, args.png)
     except (_UsageError, RoadError, VehicleParamsError, StageError, LimitsError, PlannerInputError, OSError) as exc:
         print(f'{PROG}: error: {exc}', file=sys.stderr)
-        return 2
+        return EXIT_USAGE
     if args.json:
         json.dump(out, sys.stdout)
         sys.stdout.write('\n')
     else:
         _print_table(out, sys.stdout)
-    return 0
+    why = _not_optimal(out)
+    if why is not None:
+        print(f'{PROG}: {why}', file=sys.stderr)
+        return EXIT_NOT_OPTIMAL
+    return EXIT_OK
 
 
 if __name__ == '__main__':  # pragma: no cover
