@@ -30,7 +30,7 @@ PATCH_DS = 1.0
 class Harness(NodeHarness):
     """safety_node (configured, active) plus the shared peer that plays odometry, IMU, pedal, patch and /clock."""
 
-    def __init__(self, context):
+    def __init__(self, context, road=('uturn', None)):
         from nonplanar_safety.nodes.safety_node import SafetyNode
 
         node = SafetyNode(context=context, namespace='/ego')
@@ -49,7 +49,7 @@ class Harness(NodeHarness):
         self.corrections = self.received['brake_correction']
         self.profiles = self.received['speed_profile']
         self.diags = self.received['diagnostics']
-        self.road = load_road('uturn')
+        self.road = load_road(*road)
         samples = sample_patch(self.road, 0.0, 160.0, ds=PATCH_DS, half_width=3.0, dy=1.0)
         self.patch_msg = patch_to_codec(samples, 0, 'map').to_msg()
         self.steps = 0
@@ -89,8 +89,7 @@ class Harness(NodeHarness):
         super().advance(seconds, step, each_step=lambda t: self.feed(t, **feed))
 
 
-@pytest.fixture
-def harness():
+def _harness(road=('uturn', None)):
     import rclpy
 
     context = rclpy.context.Context()
@@ -98,12 +97,25 @@ def harness():
         args=['--ros-args', '--params-file', str(CONFIG), '-p', 'use_sim_time:=true', '-p', f'rate_hz:={RATE_HZ}'],
         context=context,
     )
-    h = Harness(context)
+    h = None
     try:
+        h = Harness(context, road)
         yield h
     finally:
-        h.close()
+        if h is not None:
+            h.close()
         context.try_shutdown()
+
+
+@pytest.fixture
+def harness():
+    yield from _harness()
+
+
+@pytest.fixture
+def straight_harness():
+    """On a 300 m straight flat road (the patch covers s in [0, 160] m)."""
+    yield from _harness(('straight', {'length': 300.0}))
 
 
 def _last_status(diags, name):
@@ -276,3 +288,50 @@ def test_input_delays_plan_with_the_pedal_and_the_patch_stamped_that_long_before
         if (t - 1_000_000_000) % patch_period == 0:  # a patch stamped t went out with this step: the previous one
             assert patch == t - patch_period, (t, patch)
     assert any((t - 1_000_000_000) % patch_period == 0 for t, _ in cycles)
+
+
+def _missing_planner(node):
+    """The node's planner rebuilt with a 1 ns solver time limit, so that every solve ends in MaxTime. The node's
+    own parameter check refuses limits below 5 ms + 0.1 ms per stage (a useless configuration), so the test
+    replaces ``node.planner`` (rebuilt only on reconfiguration) instead of setting solver_time_limit."""
+    from nonplanar_safety.planner import BrakingPlanner, PlannerSettings
+
+    cfg = node.cfg
+    return BrakingPlanner(cfg.vehicle, cfg.stage_config, PlannerSettings(time_limit=1e-9), cfg.road_model)
+
+
+def test_missed_solves_never_brake_a_coasting_car_on_a_straight(straight_harness):
+    """Issue 19: coasting at 5 m/s on a straight, every solve missing its deadline (and so no solved plan to
+    shift): every correction is exactly 0 (the driver's command is feasible), WARN naming the fallback."""
+    h = straight_harness
+    h.node.planner = _missing_planner(h.node)
+    h.advance(0.3, v=5.0)
+    h.corrections.clear()
+    h.diags.clear()
+    h.advance(1.0, v=5.0)
+    assert len(h.corrections) >= 15  # ~20 cycles in 1 s of sim time
+    assert all(c.f1_minus_b == 0.0 and c.f1_target == c.b_nominal for c in h.corrections), h.corrections
+    planner = [st for report in h.diags for st in report.statuses if st.name == 'safety_node: planner']
+    assert planner and all(st.level == 1 for st in planner), [st.message for st in planner]
+    assert {st.value('status') for st in planner} == {'time_limit'}
+    assert {st.value('fallback') for st in planner} == {'constant'}
+    assert 'constant-braking fallback' in planner[-1].message
+
+
+def test_solver_budget_iterations_sets_no_wall_clock_limit(harness):
+    """solver_budget iterations: no wall-clock limit (the planner's time_limit None), so a time limit that the
+    wall_clock budget refuses for 100 stages does not matter; a value outside the choices is refused."""
+    node = harness.node
+    assert node.get_parameter('solver_budget').value == 'wall_clock'
+    assert node.planner.settings.time_limit == 0.05
+    assert not node.set_parameters([Parameter('solver_time_limit', value=0.01)])[0].successful
+    results = node.set_parameters([Parameter('solver_budget', value='iterations')])
+    assert results[0].successful, results[0].reason
+    assert node.planner.settings.time_limit is None
+    assert node.set_parameters([Parameter('solver_time_limit', value=0.01)])[0].successful
+    refused = node.set_parameters([Parameter('solver_budget', value='cpu')])[0]
+    assert not refused.successful and 'solver_budget' in refused.reason
+    harness.advance(0.3)
+    planner = _last_status(harness.diags, 'safety_node: planner')
+    assert planner.level == 0 and planner.value('fallback') == 'none', planner.message
+    assert harness.corrections[-1].f1_minus_b < -100.0

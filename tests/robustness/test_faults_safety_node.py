@@ -412,21 +412,48 @@ def _fake_failure(status):
     return solve
 
 
-@pytest.mark.parametrize(
-    ('status', 'expected'),
-    [(clarabel.SolverStatus.MaxTime, 'time_limit'), (clarabel.SolverStatus.NumericalError, 'solver_failed')],
-)
-def test_solver_failure_gives_max_braking_fallback_and_error(harness, monkeypatch, status, expected):
+SOLVER_FAILURES = [
+    (clarabel.SolverStatus.MaxTime, 'time_limit'),
+    (clarabel.SolverStatus.NumericalError, 'solver_failed'),
+]
+
+
+@pytest.mark.parametrize(('status', 'expected'), SOLVER_FAILURES)
+def test_solver_failure_shifts_the_last_plan_and_warns(harness, monkeypatch, status, expected):
+    """The solve fails after solved cycles on the U-turn approach: the last solved plan, shifted to the current
+    state, keeps braking (no maximum-braking pulse); WARN naming the fallback."""
     h = harness
     monkeypatch.setattr(h.node.planner._hard, 'solve', _fake_failure(status))
     h.advance(0.15, each_step=h.feed)
     planner = h.last_status(PLANNER)
-    assert planner.level == 2 and planner.value('status') == expected, planner.message
-    assert 'maximum-braking fallback' in planner.message
+    assert planner.level == 1 and planner.value('status') == expected, planner.message
+    assert planner.value('fallback') == 'shifted' and 'shifted-plan fallback' in planner.message
     corr = h.received['brake_correction'][-1]
-    # Maximum braking on the approach: |F1| = sqrt((mu F3)^2 - F2^2) ~ mu m g cos(slope) (road grade < 10 %: 1 %).
-    assert corr.f1_target == pytest.approx(-h.node.cfg.vehicle.mass * 9.80665, rel=0.02), corr
+    # the planned braking (0.3-0.4 g before the turn, see the node tests), far from maximum braking (~1 g)
+    mg = h.node.cfg.vehicle.mass * 9.80665
+    assert -0.6 * mg < corr.f1_minus_b < BRAKING_N, corr
     monkeypatch.undo()
+    _recover(h)
+
+
+@pytest.mark.parametrize(('status', 'expected'), SOLVER_FAILURES)
+def test_solver_failure_without_a_feasible_plan_gives_max_braking_and_error(harness, monkeypatch, status, expected):
+    """No stored plan (reset) and an infeasible start (60 m/s 10 m before the turn): maximum braking, ERROR."""
+    h = harness
+    monkeypatch.setattr(h.node.planner._hard, 'solve', _fake_failure(status))
+    h.node.planner.reset()
+    h.feed.s, h.feed.v = 50.0, 60.0
+    h.advance(0.15, each_step=h.feed)
+    planner = h.last_status(PLANNER)
+    assert planner.level == 2 and planner.value('status') == expected, planner.message
+    assert planner.value('fallback') == 'max_braking' and 'maximum-braking fallback' in planner.message
+    corr = h.received['brake_correction'][-1]
+    # Maximum braking: |F1| = sqrt((mu F3)^2 - F2^2), at least mu m g within 2 % (grade < 10 %) on the approach;
+    # more at 60 m/s where the bank blend starts (measured 1.08 mu m g).
+    mu_mg = h.node.cfg.vehicle.mu * h.node.cfg.vehicle.mass * 9.80665
+    assert -1.2 * mu_mg < corr.f1_target < -0.98 * mu_mg, corr
+    monkeypatch.undo()
+    h.feed.s, h.feed.v = 20.0, 20.0
     _recover(h)
 
 

@@ -15,7 +15,8 @@
     patch_timeout: 1.0
     pedal_delay: 0.0     # [s] plan with the pedal stamped <= t - this (0: latest; demo_graph: 0.01)
     patch_delay: 0.0     # [s] the same for the road patch
-    solver_time_limit: 0.05
+    solver_time_limit: 0.05  # [s] wall-clock limit per solve (solver_budget wall_clock)
+    solver_budget: wall_clock  # or iterations: no wall-clock limit, deterministic (lockstep simulation)
     map_frame: map            # odometry and patches in another frame are rejected (no transform is applied)
     base_frame: base_link     # odometry twist and IMU in another frame are rejected
     patch_max_points: 50000   # larger patches are refused by their size, before conversion

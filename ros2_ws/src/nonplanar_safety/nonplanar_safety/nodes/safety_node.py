@@ -17,8 +17,12 @@ Safe behaviour (documented in README, "Faults and behaviour"):
 * IMU missing or stale: planning continues (the planner needs pose and speed only); ERROR
   diagnostic, because the EBD downstream depends on it;
 * infeasible start: the planner's best achievable braking (soft fallback), WARN diagnostic;
-* solver failure or time limit: the planner's maximum-braking fallback, ERROR diagnostic; the
-  planner raising an exception: zero correction and ERROR diagnostic (the node keeps running);
+* solver failure or time limit: the planner's graded fallback (:mod:`nonplanar_safety.planner`): the last
+  solved plan shifted to the current state, else the gentlest feasible constant extra braking (zero when the
+  driver's command is feasible), WARN diagnostic naming it (value ``fallback``: ``shifted`` / ``constant``);
+  when no candidate is feasible the least violating constant braking, maximum braking only when that is the
+  largest, ERROR diagnostic (``fallback``: ``least_violation`` / ``max_braking``); the planner raising an
+  exception: zero correction and ERROR diagnostic (the node keeps running);
 * heading more than 90 degrees from the road direction (odometry heading flip, wrong way): the
   lane-following plan does not apply -> zero correction and an ERROR diagnostic;
 * time going backwards: inputs stamped in the future are discarded (reset), then as above;
@@ -32,6 +36,12 @@ Safe behaviour (documented in README, "Faults and behaviour"):
 * any exception in any callback (:mod:`.guard`): zero correction and an ERROR diagnostic, the node keeps running;
 * no planning cycle for ``heartbeat_period`` of wall time while active (``use_sim_time`` and no /clock, or sim time
   stopped): an ERROR diagnostic from a wall-clock heartbeat says so, instead of silence.
+
+Solver budget (``solver_budget``): ``wall_clock`` (default) stops each solve after ``solver_time_limit`` of wall
+time; ``iterations`` sets no wall-clock limit, the solver's iteration limit is the budget, so the outcome does
+not depend on the host's load (lockstep simulation on sim time, where the planner's computation takes no sim
+time). The stored plan of the shifted fallback is dropped (``BrakingPlanner.reset``) on deactivation and on
+every cycle that cannot plan.
 
 Input delays (``pedal_delay``, ``patch_delay``, default 0: the latest sample): the cycle at t plans with the
 latest pedal stamped <= t - pedal_delay and the latest patch stamped <= t - patch_delay. demo_graph sets
@@ -63,6 +73,13 @@ from nonplanar_msgs_py import (
 from nonplanar_msgs_py.codecs import ROAD_PATCH_FIELDS
 from nonplanar_msgs_py.contract import BODY_FRAME, MAP_FRAME, ROAD_PATCH_MAX_POINTS, ROAD_PATCH_MAX_SPAN
 
+from ..fallback import (
+    FALLBACK_CONSTANT,
+    FALLBACK_LEAST_VIOLATION,
+    FALLBACK_MAX_BRAKING,
+    FALLBACK_NONE,
+    FALLBACK_SHIFTED,
+)
 from ..limits import ROAD_MODELS
 from ..planner import (
     MAX_TIME_LIMIT_S,
@@ -104,6 +121,17 @@ PATCH_HISTORY = 4
 #: id, the field descriptions) [bytes]: a raw patch longer than patch_max_points points can be is refused unread.
 PATCH_POINT_BYTES = 8 * len(ROAD_PATCH_FIELDS)
 PATCH_HEADER_BYTES = 64 * 1024
+#: Values of ``solver_budget`` (module docstring).
+SOLVER_BUDGETS = ('wall_clock', 'iterations')
+#: Diagnostic level per planner fallback (PlanResult.fallback): a shifted or constant plan is feasible (WARN);
+#: least violation and maximum braking mean that no feasible plan was found (ERROR).
+FALLBACK_LEVELS = {
+    FALLBACK_NONE: DiagnosticEntry.OK,
+    FALLBACK_SHIFTED: DiagnosticEntry.WARN,
+    FALLBACK_CONSTANT: DiagnosticEntry.WARN,
+    FALLBACK_LEAST_VIOLATION: DiagnosticEntry.ERROR,
+    FALLBACK_MAX_BRAKING: DiagnosticEntry.ERROR,
+}
 #: Largest |F1 - B| [m g] a plan may command: the tires give at most mu F3, with mu <= 3 and F3 a few m g even
 #: with downforce on a banked crest; beyond it the plan is a numerical fault, not braking.
 MAX_CORRECTION_G = 10.0
@@ -135,11 +163,18 @@ NODE_PARAMS = (
     ParamSpec(
         'solver_time_limit',
         0.05,
-        f'Clarabel time limit per solve [s]; at least {TIME_LIMIT_FLOOR_S * 1e3:g} ms + '
-        f'{TIME_LIMIT_PER_STAGE_S * 1e3:g} ms per stage (4x the measured solve time, else every cycle may end in '
-        'the maximum-braking fallback) and at most the period 1 / rate_hz',
+        f'Clarabel time limit per solve [s] with solver_budget wall_clock; at least {TIME_LIMIT_FLOOR_S * 1e3:g} '
+        f'ms + {TIME_LIMIT_PER_STAGE_S * 1e3:g} ms per stage (4x the measured solve time, else most cycles end in '
+        'a fallback) and at most the period 1 / rate_hz',
         lo=TIME_LIMIT_FLOOR_S,
         hi=MAX_TIME_LIMIT_S,
+    ),
+    ParamSpec(
+        'solver_budget',
+        'wall_clock',
+        'Budget of each solve: wall_clock (solver_time_limit) or iterations (no wall-clock limit: the iteration '
+        'limit only, deterministic; for lockstep simulation on sim time)',
+        choices=SOLVER_BUDGETS,
     ),
     ParamSpec(
         'sample_window',
@@ -196,6 +231,9 @@ class SafetyConfig:
 
 def _check_combinations(v: dict) -> None:
     """ValueError naming the parameters for a combination that leaves the node useless."""
+    check_delays(v, ('pedal', 'patch'))
+    if v['solver_budget'] != 'wall_clock':  # no wall-clock limit: nothing to compare with the period
+        return
     need = min_time_limit(v['stages'])
     if v['solver_time_limit'] < need:
         raise ValueError(
@@ -208,7 +246,6 @@ def _check_combinations(v: dict) -> None:
             f'solver_time_limit: {v["solver_time_limit"]:g} s is longer than the planning period 1 / rate_hz = '
             f'{period:g} s (lower rate_hz or the time limit)'
         )
-    check_delays(v, ('pedal', 'patch'))
 
 
 def build_config(v: dict) -> SafetyConfig:
@@ -217,7 +254,7 @@ def build_config(v: dict) -> SafetyConfig:
     return SafetyConfig(
         vehicle=vehicle_from_values(v),
         stage_config=StageConfig(horizon=v['horizon'], n_stages=v['stages'], follow=v['follow']),
-        settings=PlannerSettings(time_limit=v['solver_time_limit']),
+        settings=PlannerSettings(time_limit=v['solver_time_limit'] if v['solver_budget'] == 'wall_clock' else None),
         road_model=v['road_model'],
         rate_hz=v['rate_hz'],
         timeouts={k: v[f'{k}_timeout'] for k in ('odom', 'imu', 'pedal', 'patch')},
@@ -344,6 +381,7 @@ class SafetyNode(GuardedCallbacksMixin, LeanEventsMixin, LifecycleNode):
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
         self._stop_timers()
+        self.planner.reset()
         return super().on_deactivate(state)
 
     def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -415,6 +453,7 @@ class SafetyNode(GuardedCallbacksMixin, LeanEventsMixin, LifecycleNode):
             )
         ]
         if problems['odom'] or problems['patch']:
+            self.planner.reset()
             self._publish_correction(now, 0.0, B)
             entries.append(
                 DiagnosticEntry(
@@ -445,6 +484,7 @@ class SafetyNode(GuardedCallbacksMixin, LeanEventsMixin, LifecycleNode):
             self._check_output(result)
             profile = SpeedProfile(l=result.l, s=result.s, v=result.v, v_dot=result.v_dot, f1_minus_b=result.F1_minus_B)
         except (RoadError, ValueError) as exc:
+            self.planner.reset()
             self._publish_correction(now, 0.0, B)
             entries.append(
                 DiagnosticEntry('safety_node: planner', DiagnosticEntry.ERROR, f'no plan: {exc}; zero correction')
@@ -453,6 +493,7 @@ class SafetyNode(GuardedCallbacksMixin, LeanEventsMixin, LifecycleNode):
             return
         except Exception as exc:  # a solver crash must not stop the node: fail-safe zero correction, ERROR
             self.get_logger().error(f'planner raised {type(exc).__name__}: {exc}')
+            self.planner.reset()
             self._publish_correction(now, 0.0, B)
             entries.append(
                 DiagnosticEntry(
@@ -467,10 +508,10 @@ class SafetyNode(GuardedCallbacksMixin, LeanEventsMixin, LifecycleNode):
         self._publish_correction(now, result.correction, B)
         if 'speed_profile' in self._pubs:
             self._pubs['speed_profile'].publish(profile.to_msg())
-        level = {
-            PlanStatus.OPTIMAL: DiagnosticEntry.OK,
-            PlanStatus.SOFT_FALLBACK: DiagnosticEntry.WARN,
-        }.get(result.status, DiagnosticEntry.ERROR)
+        if result.status in (PlanStatus.OPTIMAL, PlanStatus.SOFT_FALLBACK):
+            level = DiagnosticEntry.OK if result.status is PlanStatus.OPTIMAL else DiagnosticEntry.WARN
+        else:  # the solve did not finish: the level of the fallback used
+            level = FALLBACK_LEVELS.get(result.fallback, DiagnosticEntry.ERROR)
         binding = next((b for b in result.binding if b != 'none'), 'none')
         entries.append(
             DiagnosticEntry(
@@ -479,6 +520,7 @@ class SafetyNode(GuardedCallbacksMixin, LeanEventsMixin, LifecycleNode):
                 result.message or result.status.value,
                 values=(
                     ('status', result.status.value),
+                    ('fallback', result.fallback),
                     ('solver_status', result.solver_status),
                     ('solve_ms', f'{result.timings.solve * 1e3:.3f}'),
                     ('cycle_ms', f'{result.timings.cycle * 1e3:.3f}'),
