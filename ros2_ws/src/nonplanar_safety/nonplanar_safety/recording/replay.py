@@ -6,9 +6,11 @@ inputs and compares the recomputed outputs with the recorded ones:
 * safety correction: for every planning cycle the bag holds (the ``safety_node: planner``
   diagnostic names the odometry and road-patch stamps and the B it used), re-plan from exactly
   those recorded messages and compare F1 - B with the recorded ``safety/brake_correction``. The
-  re-plan runs without the node's wall-clock solver time limit (under CPU load a cut-short solve
-  would report the maximum-braking fallback as a mismatch); cycles the node itself ended in the
-  time-limit fallback are skipped, that outcome depends on the machine, not on the code;
+  re-plan has no wall-clock solver time limit (under CPU load a cut-short solve would report a
+  fallback as a mismatch); cycles the node itself ended in a fallback (diagnostic value ``fallback``
+  other than ``none``, or status ``time_limit`` / ``solver_failed`` in bags without it) are skipped
+  and counted: that outcome depends on the machine and on the previous cycle's plan, not only on the
+  recorded inputs (:func:`used_fallback`);
 * per-wheel command: re-run the EBD over the recorded IMU samples, in the order the node
   processed them (``ebd_node: allocation`` diagnostics name the IMU stamp, target force and
   speed used), and compare the torques with the recorded ``ebd/brake_command``.
@@ -46,14 +48,13 @@ import numpy as np
 
 from .bag import BagError, bag_info, contract_topic_name, describe_exception, read_contract, read_raw
 
-__all__ = ['Mismatch', 'CheckReport', 'check_bag', 'main']
+__all__ = ['Mismatch', 'CheckReport', 'check_bag', 'used_fallback', 'main']
 
 REPLAYED_INPUTS = ('odom', 'imu', 'brake_pedal', 'road_patch', 'clock')
 DEFAULT_FORCE_TOL = 1.0  # [N]
 DEFAULT_TORQUE_TOL = 0.5  # [N m]
-#: Solver time limit of the re-plan [s]: a solve takes ~3 ms, so this never cuts one short (10 s is
-#: also the largest the planner settings accept).
-OFFLINE_SOLVER_TIME_LIMIT_S = 10.0
+#: Planner statuses of a cycle that did not solve (the node then commands a fallback plan).
+UNSOLVED_STATUSES = ('time_limit', 'solver_failed')
 
 
 @dataclass(frozen=True)
@@ -74,6 +75,8 @@ class CheckReport:
     mismatches: tuple[Mismatch, ...]
     #: Topics the check reads that hold no message in the bag.
     empty_topics: tuple[str, ...] = ()
+    #: Planning cycles not re-run because the node used a fallback plan (:func:`used_fallback`).
+    safety_skipped: int = 0
 
     @property
     def nothing_checked(self) -> bool:
@@ -107,6 +110,12 @@ def _flatten(d: dict, prefix: str = '') -> dict:
     return out
 
 
+def used_fallback(values: dict) -> bool:
+    """True when a recorded ``safety_node: planner`` diagnostic (its values) says the cycle's command came from
+    a fallback plan rather than a finished solve."""
+    return values.get('fallback', 'none') != 'none' or values.get('status') in UNSOLVED_STATUSES
+
+
 def _statuses(reports, name: str):
     for _, report in reports:
         for st in report.statuses:
@@ -138,7 +147,7 @@ def check_bag(
     from ..nodes import ebd_node, safety_node
     from ..nodes.common import shipped_config, vehicle_param_specs
     from ..nodes.road_map_node import codec_to_samples
-    from ..planner import BrakingPlanner, PlanStatus
+    from ..planner import BrakingPlanner
     from ..road import Localizer, PatchSurface
     from ..road.surface import GRAVITY
 
@@ -166,9 +175,12 @@ def check_bag(
     values = node_values(safety_specs, safety_file, 'safety_node')
     planners: dict[str, BrakingPlanner] = {}
     surfaces: dict[int, tuple] = {}
-    n_safety, max_corr = 0, 0.0
+    n_safety, n_skipped, max_corr = 0, 0, 0.0
     for stamp, v in _statuses(data['diagnostics'], 'safety_node: planner'):
-        if 'odom_stamp_ns' not in v or stamp not in corrections or v.get('status') == PlanStatus.TIME_LIMIT.value:
+        if 'odom_stamp_ns' not in v or stamp not in corrections:
+            continue
+        if used_fallback(v):
+            n_skipped += 1
             continue
         try:
             odom, patch = odoms.get(int(v['odom_stamp_ns'])), patches.get(int(v['patch_stamp_ns']))
@@ -177,7 +189,7 @@ def check_bag(
             model = v.get('road_model', values['road_model'])
             if model not in planners:
                 cfg = safety_node.build_config({**values, 'road_model': model})
-                settings = replace(cfg.settings, time_limit=OFFLINE_SOLVER_TIME_LIMIT_S)
+                settings = replace(cfg.settings, time_limit=None)  # no wall-clock limit: load-independent
                 planners[model] = BrakingPlanner(cfg.vehicle, cfg.stage_config, settings, model)
             if patch.stamp_ns not in surfaces:
                 surface = PatchSurface(codec_to_samples(patch))
@@ -238,7 +250,7 @@ def check_bag(
         if err > torque_tol:
             recomputed = out.allocation.torques.round(2).tolist()
             mismatches.append(Mismatch('wheel torque', stamp, recorded.round(2).tolist(), recomputed, err))
-    return CheckReport(n_safety, n_ebd, max_corr, max_torque, tuple(mismatches), empty)
+    return CheckReport(n_safety, n_ebd, max_corr, max_torque, tuple(mismatches), empty, n_skipped)
 
 
 def republish(bag: str | Path, rate: float, namespace: str = '/ego', wait_s: float = 5.0) -> int:
@@ -279,9 +291,10 @@ def republish(bag: str | Path, rate: float, namespace: str = '/ego', wait_s: flo
 
 
 def _print_report(report: CheckReport, force_tol: float, torque_tol: float, limit: int = 10) -> None:
+    skipped = f'; {report.safety_skipped} skipped: fallback plans' if report.safety_skipped else ''
     print(
         f'safety cycles checked: {report.safety_cycles} (max |dF| = {report.max_correction_error:.3g} N, '
-        f'tolerance {force_tol} N)'
+        f'tolerance {force_tol} N{skipped})'
     )
     print(
         f'EBD cycles checked:    {report.ebd_cycles} (max |dT| = {report.max_torque_error:.3g} N m, '
