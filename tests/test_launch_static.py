@@ -97,6 +97,13 @@ def test_demo_graph_input_delays_are_those_after_which_the_lockstep_guarantees_t
     assert demo_graph(safety=False)[2].parameters['correction_delay'] == 0.0  # no planner: nothing to wait for
 
 
+def test_the_lockstep_planner_has_an_iteration_budget_not_a_wall_clock_deadline():
+    # In lockstep the planner's computation takes no sim time; a wall-clock deadline would make the run depend on
+    # the host's load (issue 19: maximum-braking pulses when a loaded machine missed the 50 ms limit).
+    safety = {s.name: s for s in demo_graph()}['safety_node'].parameters
+    assert safety['solver_budget'] == 'iterations'
+
+
 def test_composed_layout_hosts_every_node_of_the_graph_once_in_an_installed_container():
     from nonplanar_sim_bridge.launcher import COMPOSED_GROUPS
 

@@ -138,7 +138,13 @@ def demo_graph(
         nodes += [
             GRAPH_NODES['road_map'].with_parameters(**same_road),
             GRAPH_NODES['safety'].with_parameters(
-                road_model=road_model, rate_hz=rate_hz, pedal_delay=OUTPUT_PERIOD, patch_delay=OUTPUT_PERIOD
+                road_model=road_model,
+                rate_hz=rate_hz,
+                pedal_delay=OUTPUT_PERIOD,
+                patch_delay=OUTPUT_PERIOD,
+                # in lockstep the planner's computation is not part of sim time: an iteration budget, not the
+                # wall clock, so a loaded host gives the same run as an idle one
+                solver_budget='iterations',
             ),
         ]
     # every other node subscribes odom and /clock: the first step waits until all of them are matched, so
