@@ -108,12 +108,13 @@ def test_bad_input_exits_2_with_message(capsys, argv, needle):
     assert needle in err
 
 
-LARGEST = ['--road', 'uturn', '--v0', '20', '--mu', '0.8', '--stages', '1000', '--horizon', '200', '--json']
+#: The issue's command: 2000 stages over 200 m (an offline size; the node stops at 1000 stages).
+LARGEST = ['--road', 'uturn', '--v0', '20', '--mu', '0.8', '--stages', '2000', '--horizon', '200', '--json']
 
 
 def test_default_has_no_deadline_and_solves_the_largest_problem_optimal(capsys, monkeypatch):
-    """Issue 19: the offline CLI must not depend on the machine's load. At the largest N (1000 stages: the
-    stage layout's MAX_STAGES) a solve takes ~25 ms idle, longer on a loaded machine; the planner gets no
+    """Issue 19: the offline CLI must not depend on the machine's load. At the issue's N (2000 stages) a solve
+    takes ~0.2 s idle, longer on a loaded machine, and it always hit the node's 50 ms; the planner gets no
     wall-clock limit (checked on the settings it is built with: the load itself cannot be asserted), the
     profile is optimal and the exit code says so."""
     from nonplanar_safety.cli import envelope_cli

@@ -130,7 +130,7 @@ def test_ranges_mirror_the_core_dataclasses():
     from nonplanar_safety.nodes import ebd_node, safety_node
     from nonplanar_safety.nodes.common import vehicle_param_specs
     from nonplanar_safety.planner import MAX_TIME_LIMIT_S, TIME_LIMIT_FLOOR_S
-    from nonplanar_safety.stages import MAX_HORIZON, MAX_STAGES
+    from nonplanar_safety.stages import MAX_HORIZON, REALTIME_MAX_STAGES
     from nonplanar_safety.vehicle import VehicleParams
 
     vehicle = {s.name.removeprefix('vehicle.'): (s.lo, s.hi) for s in vehicle_param_specs()}
@@ -138,7 +138,7 @@ def test_ranges_mirror_the_core_dataclasses():
     ebd = {s.name.removeprefix('ebd.'): (s.lo, s.hi) for s in ebd_node._ebd_specs() if s.lo is not None}
     assert ebd == EbdParams.limits()
     safety = {s.name: (s.lo, s.hi) for s in safety_node.NODE_PARAMS}
-    assert safety['stages'][1] == MAX_STAGES and safety['horizon'][1] == MAX_HORIZON
+    assert safety['stages'][1] == REALTIME_MAX_STAGES and safety['horizon'][1] == MAX_HORIZON
     assert safety['solver_time_limit'] == (TIME_LIMIT_FLOOR_S, MAX_TIME_LIMIT_S)
     from nonplanar_safety.planner import MAX_SPEED
     from nonplanar_safety.vehicle import SPEED_CAP
@@ -162,7 +162,7 @@ def _core_cases():
         (EbdParams, {'torque_limits': (3000.0, 3000.0, 1500.0, math.inf)}, 'torque_limits'),
         (PlannerSettings, {'time_limit': math.inf}, 'time_limit'),
         (PlannerSettings, {'max_iter': 2**62}, 'max_iter'),
-        (StageConfig, {'n_stages': 1001}, 'n_stages'),
+        (StageConfig, {'n_stages': 5001}, 'n_stages'),  # the offline bound; the node stops at 1000
         (StageConfig, {'horizon': 1e300}, 'horizon'),
     ]
 

@@ -38,6 +38,7 @@ from .road.surface import Surface
 __all__ = [
     'FOLLOW_MODES',
     'MAX_STAGES',
+    'REALTIME_MAX_STAGES',
     'MAX_HORIZON',
     'StageError',
     'StageConfig',
@@ -48,9 +49,12 @@ __all__ = [
 
 #: Lateral placement of the stages.
 FOLLOW_MODES = ('lane', 'offset')
-#: Largest number of stages: the solve grows about 25 us per stage (25 ms at N = 1000, see
-#: ``planner.min_time_limit``), so more stages leave no useful planning rate.
-MAX_STAGES = 1000
+#: Largest number of stages of a stage layout: an offline profile (``nonplanar-envelope``) at 5000 stages solves in
+#: about 0.6 s and keeps the problem at some 55 000 rows.
+MAX_STAGES = 5000
+#: Largest number of stages of a real-time planner (safety_node): the solve grows about 25 us per stage (25 ms at
+#: N = 1000, see ``planner.min_time_limit``), so more stages leave no useful planning rate.
+REALTIME_MAX_STAGES = 1000
 #: Longest horizon [m]: the stopping distance from the planner's top speed at 0.6 g is about 1.9 km.
 MAX_HORIZON = 2000.0
 #: Longest heading-relaxation distance [m] (beyond the horizon it is the same as a constant heading error).

@@ -92,7 +92,7 @@ from ..planner import (
 )
 from ..road import Localizer, PatchSurface, RoadError
 from ..road.surface import GRAVITY
-from ..stages import FOLLOW_MODES, MAX_HORIZON, MAX_STAGES, StageConfig
+from ..stages import FOLLOW_MODES, MAX_HORIZON, REALTIME_MAX_STAGES, StageConfig
 from .common import (
     InputMonitor,
     LeanEventsMixin,
@@ -148,9 +148,9 @@ NODE_PARAMS = (
     ParamSpec(
         'stages',
         100,
-        f'Number of stages N of the SOCP (at most {MAX_STAGES}: the solve takes about 25 us per stage)',
+        f'Number of stages N of the SOCP (at most {REALTIME_MAX_STAGES}: the solve takes about 25 us per stage)',
         lo=2,
-        hi=MAX_STAGES,
+        hi=REALTIME_MAX_STAGES,
     ),
     ParamSpec('road_model', 'nonplanar', 'Road model of the constraints', choices=ROAD_MODELS),
     ParamSpec('follow', 'lane', 'Stages along the lane centre or the current lateral offset', choices=FOLLOW_MODES),
