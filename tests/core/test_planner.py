@@ -364,3 +364,14 @@ def test_matches_independent_cvxpy_formulation(road_name, params, s0, v0, brake)
     np.testing.assert_allclose(r.v, v_ref, atol=V_TOL)
     np.testing.assert_allclose(r.F1, f1_ref, atol=F_TOL)
     assert np.ptp(r.v) > 1.0  # the case actually brakes
+
+
+@pytest.mark.parametrize('speed', [5.0, 9.0])
+def test_no_intervention_is_an_exact_zero(uturn, speed):
+    """Approaching the U-turn below its limit needs no braking: the command is exactly 0, not the interior-point
+    residual (~1e-7 m g), so that downstream 'no intervention' is an exact test (tracking feedback off, no brake
+    torque). A real need just above the deadband (1.5 N) is still reported: see the constant-deceleration tests."""
+    r = BrakingPlanner(VehicleParams(mu=0.8), StageConfig(), NO_DEADLINE).plan(uturn, 0.0, 0.0, 0.0, speed, 0.0)
+    assert r.status is PlanStatus.OPTIMAL
+    assert r.correction == 0.0 and r.target_force == 0.0
+    assert np.max(np.abs(r.F1_minus_B)) < 1e-4 * VehicleParams().mass * g  # the profile itself needs none

@@ -204,6 +204,10 @@ class PlannerSettings:
             (module docstring, "Failure handling"); it covers the solver's accuracy on a binding constraint and
             the interpolation of a shifted plan.
         shift_max_cycles: cycles without a solve after which the stored plan is no longer shifted.
+        correction_deadband: a solved plan's command |F1 - B| at stage 0 below this [m g] is reported as exactly 0
+            (``correction`` 0, ``target_force`` B): the interior-point solution carries a residual of about
+            1e-7 m g where no intervention is needed; 1e-4 m g (1.5 N for a 1500 kg car) is below the
+            resolution of any brake actuator, so "no intervention" is an exact 0 downstream.
 
     Each value must be finite and within :attr:`LIMITS` (inclusive, lower bounds exclusive where 0).
     :func:`min_time_limit` is the time limit a node needs at N stages for the solver to finish.
@@ -217,6 +221,7 @@ class PlannerSettings:
     max_iter: int = 100
     fallback_tolerance: float = 5e-3
     shift_max_cycles: int = 20
+    correction_deadband: float = 1e-4
 
     #: name -> (lo, hi): the floats must be > 0 and <= hi (tie_break_weight < 1), max_iter in [1, hi]
     LIMITS = {
@@ -228,6 +233,7 @@ class PlannerSettings:
         'max_iter': (1, MAX_SOLVER_ITER),
         'fallback_tolerance': (0.0, 1.0),
         'shift_max_cycles': (1, MAX_SHIFT_CYCLES),
+        'correction_deadband': (0.0, 0.01),
     }
 
     def __post_init__(self):
@@ -238,6 +244,7 @@ class PlannerSettings:
             'binding_tolerance',
             'time_limit',
             'fallback_tolerance',
+            'correction_deadband',
         ):
             value = getattr(self, name)
             if name == 'time_limit' and value is None:
@@ -297,8 +304,9 @@ class PlanResult:
         s: reference-line coordinate of each stage [m].
         v: planned speed [m/s]; v_dot: planned d|v|/dt [m/s^2].
         F1: planned longitudinal tire force [N]; F1_minus_B: intervention F1 - B [N] (< 0: brake more).
-        correction: F1_minus_B[0] [N], the command to apply now.
-        target_force: F1[0] [N].
+        correction: F1_minus_B[0] [N], the command to apply now (exactly 0 within
+            ``PlannerSettings.correction_deadband``).
+        target_force: B[0] + correction [N] (F1[0] outside the deadband).
         binding: per stage 'friction', the name of a wheel whose load is ~0, or 'none'.
         max_slack: largest constraint slack [N] (0 when all safety constraints hold; a shifted or constant
             fallback: its largest violation; NaN for maximum braking).
@@ -725,6 +733,9 @@ class BrakingPlanner:
         elif status_name != 'Solved':
             message = f'clarabel status {status_name} (reduced accuracy)'
         F1v = forces[:, F1]
+        correction = float(F1v[0] - B[0])
+        if abs(correction) < self.settings.correction_deadband * W:
+            correction = 0.0
         return PlanResult(
             status=status,
             l=l,
@@ -733,8 +744,8 @@ class BrakingPlanner:
             v_dot=d,
             F1=F1v,
             F1_minus_B=F1v - B,
-            correction=float(F1v[0] - B[0]),
-            target_force=float(F1v[0]),
+            correction=correction,
+            target_force=float(B[0] + correction),
             binding=binding,
             max_slack=max_slack * W,
             solver_status=status_name,
