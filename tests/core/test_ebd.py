@@ -46,9 +46,10 @@ def static_loads(v: VehicleParams) -> np.ndarray:
     return np.array([w * v.l_rear / (2 * L)] * 2 + [w * v.l_front / (2 * L)] * 2)
 
 
-def best_achievable_force(alloc: BrakeAllocator, loads, lateral=0.0, mu=None, rule=True) -> float:
-    """Independent LP: the most negative total force within the boxes (and the rear<=front rule)."""
-    limits = alloc.wheel_limits(loads, lateral, mu)[0]
+def best_achievable_force(alloc: BrakeAllocator, loads, lateral=0.0, mu=None, rule=True, target=0.0) -> float:
+    """Independent LP: the most negative total force within the boxes (and the rear<=front rule); the actuator
+    boxes keep the wheel-inertia torque of ``target`` in reserve, as the allocator's."""
+    limits = alloc.wheel_limits(loads, lateral, mu, target)[0]
     N = np.asarray(loads, float)
     Nf, Nr = N[FL] + N[FR], N[RL] + N[RR]
     kw = {'A_ub': [[Nr, Nr, -Nf, -Nf]], 'b_ub': [0.0]} if rule else {}
@@ -111,7 +112,11 @@ def test_straight_braking_shifts_load_forward_and_front_utilisation_leads(decel_
     # Preferred split: rear at (1 - margin) of the front's utilisation (OSQP accuracy, relative 1e-5).
     margin = EbdParams().rear_utilisation_margin
     assert alloc.utilisation_rear == pytest.approx((1 - margin) * alloc.utilisation_front, rel=1e-5)
-    np.testing.assert_allclose(alloc.torques, -alloc.forces * EbdParams().rolling_radius, rtol=1e-12)
+    # Closed form: T_i = |F_i| r + I_w a / r with a = -sum(F) / m (arithmetic: 1e-12 relative).
+    p = EbdParams()
+    a = -alloc.forces.sum() / VEH.mass
+    closed = -alloc.forces * p.rolling_radius + p.wheel_inertia * a / p.rolling_radius
+    np.testing.assert_allclose(alloc.torques, closed, rtol=1e-12)
     assert alloc.as_dict()['torques_rl'] == alloc.torques[RL] and alloc.as_dict()['status'] == 'optimal'
     assert np.all(alloc.torques >= 0.0)
 
@@ -325,7 +330,7 @@ def test_rear_never_above_front_when_the_front_actuators_are_weak():
     assert res.saturated and res.status is AllocationStatus.OPTIMAL
     assert res.utilisation_rear <= res.utilisation_front + 1e-9
     assert np.all(-res.forces <= res.limits + LIMIT_TOL)
-    assert res.force_achieved == pytest.approx(best_achievable_force(with_rule, loads), abs=1.0)
+    assert res.force_achieved == pytest.approx(best_achievable_force(with_rule, loads, target=target), abs=1.0)
     # Without the rule the rear takes the rest and the target is reached.
     no_rule = BrakeAllocator(VEH, weak.replace(rear_not_above_front=False))
     free = no_rule.allocate(target, loads)
@@ -538,3 +543,96 @@ def test_malformed_parameter_file(tmp_path):
     broken.write_text('ebd: {rolling_radius: 0.3\n')
     with pytest.raises(EbdParamsError, match='cannot read'):
         EbdParams.from_yaml(broken)
+
+
+# ----------------------------------------------------------------------------- wheel inertia
+
+
+def test_wheel_inertia_adds_i_w_a_over_r_to_each_braking_wheel():
+    """Closed form, no simulator: a = -F / m, T_i = |F_i| r + I_w a / r (1.2 kg m^2, 0.31 m: 17.4 N m at
+    4.5 m/s^2). Arithmetic on the allocated forces, so 1e-9 N m; the forces themselves are the same with and
+    without the term (it only adds torque), to the OSQP accuracy."""
+    p = EbdParams()
+    loads = static_loads(VEH)
+    F = -VEH.mass * 4.5
+    alloc = BrakeAllocator(VEH).allocate(F, loads)
+    bare = BrakeAllocator(VEH, p.replace(wheel_inertia=0.0)).allocate(F, loads)
+    a = -alloc.force_achieved / VEH.mass
+    assert alloc.deceleration == pytest.approx(4.5, abs=FORCE_TOL / VEH.mass)
+    term = p.wheel_inertia * a / p.rolling_radius
+    assert alloc.inertia_torque == pytest.approx(term, abs=1e-9) and term == pytest.approx(17.42, abs=0.01)
+    np.testing.assert_allclose(alloc.torques, -alloc.forces * p.rolling_radius + term, atol=1e-9)
+    np.testing.assert_allclose(bare.torques, -bare.forces * p.rolling_radius, atol=1e-9)
+    np.testing.assert_allclose(alloc.forces, bare.forces, atol=FORCE_TOL)
+    # the inverse the tests and tools use: torques -> total force
+    allocator = BrakeAllocator(VEH)
+    assert allocator.force_of_torques(alloc.torques) == pytest.approx(alloc.force_achieved, abs=1e-9)
+    assert alloc.as_dict()['inertia_torque'] == alloc.inertia_torque
+
+
+def test_only_braking_wheels_get_the_inertia_term():
+    """An unloaded front axle brakes nothing: its torque stays exactly 0; the rear wheels get the term. No braking
+    at all: every torque is 0 (no drag torque from the term)."""
+    p = EbdParams()
+    loads = np.array([0.0, 0.0, 4000.0, 4000.0])
+    alloc = BrakeAllocator(VEH).allocate(-3000.0, loads)
+    assert alloc.torques[FL] == 0.0 and alloc.torques[FR] == 0.0
+    term = p.wheel_inertia * (-alloc.force_achieved / VEH.mass) / p.rolling_radius
+    np.testing.assert_allclose(alloc.torques[[RL, RR]], -alloc.forces[[RL, RR]] * p.rolling_radius + term, atol=1e-9)
+    idle = BrakeAllocator(VEH).allocate(0.0, static_loads(VEH))
+    assert np.all(idle.torques == 0.0) and idle.inertia_torque == 0.0
+
+
+def test_torque_limit_holds_with_the_inertia_term():
+    """Weak front actuators (600 N m) at 0.6 g: the front wheels sit at their limit; the term is reserved in the
+    actuator box, so their torque is the limit itself (not the limit + I_w a / r), the QP moves what it can to the
+    rear, and the shortfall is reported as saturation, against an LP over the same reserved boxes (1 N)."""
+    weak = EbdParams(torque_limits=(600.0, 600.0, 1500.0, 1500.0))
+    loads = static_loads(VEH)
+    target = -0.6 * VEH.mass * G
+    alloc = BrakeAllocator(VEH, weak)
+    res = alloc.allocate(target, loads)
+    limits = np.asarray(weak.torque_limits)
+    assert np.all(res.torques <= limits + 1e-9)
+    reserve = alloc.inertia_torque(target)
+    np.testing.assert_allclose(alloc.actuator_limits(target), (limits - reserve) / weak.rolling_radius, rtol=1e-12)
+    assert res.torques[FL] == pytest.approx(600.0 - reserve + res.inertia_torque, abs=1e-6)
+    assert res.saturated and res.force_achieved > target + 100.0
+    assert res.force_achieved == pytest.approx(best_achievable_force(alloc, loads, target=target), abs=1.0)
+
+
+def test_driver_only_torques_get_the_inertia_term():
+    """The node's fault path: the fallback split over the static loads, T_i = |F_i| r + I_w (F / m) / r."""
+    p = EbdParams()
+    ebd = ElectronicBrakeforceDistribution(VEH)
+    torques = ebd.driver_only_torques(-6000.0)
+    forces = ebd.allocator.fallback_split(-6000.0, static_loads(VEH))
+    term = p.wheel_inertia * (6000.0 / VEH.mass) / p.rolling_radius
+    np.testing.assert_allclose(torques, -forces * p.rolling_radius + term, atol=1e-6)
+    assert ebd.allocator.force_of_torques(torques) == pytest.approx(-6000.0, abs=1e-6)
+    no_term = ElectronicBrakeforceDistribution(VEH, p.replace(wheel_inertia=0.0)).driver_only_torques(-6000.0)
+    np.testing.assert_allclose(torques - no_term, term, atol=1e-6)
+
+
+@pytest.mark.parametrize(('value', 'ok'), [(0.0, True), (50.0, True), (-0.1, False), (51.0, False), (math.nan, False)])
+def test_wheel_inertia_range(value, ok):
+    if ok:
+        assert EbdParams(wheel_inertia=value).wheel_inertia == value
+    else:
+        with pytest.raises(EbdParamsError, match='wheel_inertia'):
+            EbdParams(wheel_inertia=value)
+
+
+def test_wheel_spin_heavier_than_half_the_car_is_refused():
+    """4 I_w / r^2 above half the vehicle mass (50 kg m^2 on a 0.1 m wheel of a 100 kg vehicle: 20 t) is refused
+    naming wheel_inertia (the node's check); the shipped car's 50 kg of 1500 kg is accepted. The allocator itself
+    still works with it: every torque within its limit (the reserve can take the whole actuator)."""
+    from nonplanar_safety.ebd import check_wheel_inertia
+
+    check_wheel_inertia(VEH, EbdParams())
+    light = VEH.replace(mass=100.0)
+    absurd = EbdParams(wheel_inertia=50.0, rolling_radius=0.1)
+    with pytest.raises(EbdParamsError, match='wheel_inertia'):
+        check_wheel_inertia(light, absurd)
+    res = BrakeAllocator(light, absurd).allocate(-light.mass * G, static_loads(light))
+    assert np.all(res.torques <= np.asarray(absurd.torque_limits) + 1e-9) and res.saturated

@@ -54,8 +54,8 @@ keeps the raw values, ``LoadEstimate.contact_loads`` clips them at zero for the 
 Brake allocation
 ----------------
 Sign convention (as the planner's F1): a brake force is *negative* along body x. ``F_x,i <= 0``;
-the brake torque reported per wheel is ``T_i = -F_x,i r >= 0`` (N m; JointState effort convention:
-brake torque positive). The yaw moment of the longitudinal forces is
+the brake torque reported per wheel is ``T_i = -F_x,i r + I_w a / r >= 0`` (N m; JointState effort
+convention: brake torque positive; see "Wheel inertia" below). The yaw moment of the longitudinal forces is
 ``M_z = sum_i F_x,i (-y_i)`` with ``y = +t`` for left, ``-t`` for right wheels: braking the right
 wheels (``F < 0`` at ``y < 0``) gives ``M_z < 0``, i.e. yaws the car to the right (clockwise seen
 from above), like a tracked vehicle braking its right track. (The task brief said "braking the
@@ -66,7 +66,23 @@ Per-wheel limits, with ``N_i`` the (clipped) loads: the measured lateral tire fo
 shared in proportion to load, ``F_y,i = F2 N_i / sum(N)``, and the longitudinal force must stay
 inside what the friction circle leaves: ``|F_x,i| <= sqrt((mu N_i)^2 - F_y,i^2)`` (zero when the
 lateral share alone exceeds ``mu N_i``: ``lateral_saturated``); and within the actuator:
-``|F_x,i| <= torque_limit_i / r``.
+``|F_x,i| <= (torque_limit_i - I_w a_t / r) / r`` (the torque the wheel's spin takes is reserved first).
+
+Wheel inertia
+-------------
+A wheel's spin obeys ``I_w omega_dot = -F_x r - T`` (tire force ``F_x < 0`` braking, brake torque ``T >= 0``).
+Rolling with the car, ``omega_dot = -a / r`` for a deceleration ``a > 0``, so the torque that makes the tire force
+``F_x,i`` is ``T_i = |F_x,i| r + I_w a / r`` (``I_w`` = ``EbdParams.wheel_inertia``; 1.2 kg m^2, r = 0.31 m:
+3.9 N m per m/s^2 and wheel; the four wheels' spin takes 4 I_w a / r^2, 3.3 % of the force of a 1500 kg car).
+``a`` is the deceleration the allocated tire force gives, ``a = -sum(F_x,i) / m`` (``BrakeAllocation.deceleration``),
+not the measured one: it is known before the brakes act (no lag behind the brake actuator, no IMU noise in the
+command; the accelerometer would not see the grade either), and a replay recomputes it from the recorded target.
+Approximations: the grade and the aero drag also decelerate the car (``a`` is ``g sin(grade)`` off on a slope:
+0.49 m/s^2 on 5 %, 1.9 N m per wheel; the simulator car's drag at 24 m/s, 0.15 m/s^2, 0.6 N m) and the slip rate
+is taken as zero; the tracking feedback
+(:mod:`nonplanar_safety.tracking`) removes what remains. Only braking wheels (``F_x,i < 0``) get the term. The
+actuator box reserves the term for the target's deceleration ``a_t = max(-force_target, 0) / m`` (``a <= a_t``
+up to the solver tolerance), so ``T_i <= torque_limit_i`` still holds; the torques are also clipped there.
 
 EBD rule (UN R13 / 71/320/EEC Annex II: the rear axle's adhesion utilisation curve shall not lie
 above the front's): ``-(F_rl + F_rr)/N_r <= -(F_fl + F_fr)/N_f``, imposed in the linear form
@@ -140,8 +156,11 @@ __all__ = [
     'ElectronicBrakeforceDistribution',
     'LoadEstimate',
     'WheelLoadEstimator',
+    'MAX_WHEEL_INERTIA_MASS_FRACTION',
     'aero_force',
+    'check_wheel_inertia',
     'estimate_wheel_loads',
+    'tire_force',
     'wheel_positions',
 ]
 
@@ -149,6 +168,10 @@ __all__ = [
 X, Y, Z = range(3)
 FRONT = (FL, FR)
 REAR = (RL, RR)
+#: Largest equivalent mass of the four wheels' spin, 4 I_w / r^2, as a fraction of the vehicle mass (a car's is
+#: about 3 %: 4 x 1.2 kg m^2 / 0.31^2 m^2 = 50 kg of 1500 kg); beyond it the rigid-body force balance the
+#: allocation rests on no longer describes the vehicle.
+MAX_WHEEL_INERTIA_MASS_FRACTION = 0.5
 
 
 class EbdInputError(ValueError):
@@ -182,6 +205,19 @@ def _scalar(name: str, value) -> float:
     return x
 
 
+def check_wheel_inertia(vehicle: VehicleParams, params: EbdParams) -> None:
+    """Raise :class:`EbdParamsError` naming ``wheel_inertia`` when 4 I_w / r^2 exceeds
+    :data:`MAX_WHEEL_INERTIA_MASS_FRACTION` of the vehicle mass (the ebd_node refuses such a parameter set; the
+    allocator itself accepts it and still keeps every torque within its limit)."""
+    equivalent = 4.0 * params.wheel_inertia / params.rolling_radius**2
+    if equivalent > MAX_WHEEL_INERTIA_MASS_FRACTION * vehicle.mass:
+        raise EbdParamsError(
+            f'wheel_inertia: {params.wheel_inertia:g} kg m^2 on a {params.rolling_radius:g} m wheel is an equivalent '
+            f'mass 4 I_w / r^2 = {equivalent:.4g} kg, more than {MAX_WHEEL_INERTIA_MASS_FRACTION:g} x the vehicle '
+            f'mass {vehicle.mass:g} kg'
+        )
+
+
 def wheel_positions(vehicle: VehicleParams) -> np.ndarray:
     """Contact-patch positions relative to the CoM in body axes, shape (4, 3) [m], order fl, fr, rl, rr."""
     lf, lr, tf, tr, h = (
@@ -209,6 +245,14 @@ def aero_force(vehicle: VehicleParams, speed: float, lateral_speed: float = 0.0)
     mag = math.hypot(speed, lateral_speed)
     cd = vehicle.drag_coefficient * mag
     return np.array([-cd * speed, -cd * lateral_speed, -vehicle.lift_coefficient * mag * mag])
+
+
+def tire_force(vehicle: VehicleParams, accel, speed: float, lateral_speed: float = 0.0) -> np.ndarray:
+    """Net tire force in body axes (3,) [N] from the specific force ``accel`` (3,) [m/s^2] and the body speeds
+    [m/s]: ``m a - F_aero`` (what :class:`LoadEstimate` carries as ``tire_force``). Raises :class:`EbdInputError`
+    on NaN/Inf or a wrong shape."""
+    a = _vector('accel', accel, 3)
+    return vehicle.mass * a - aero_force(vehicle, _scalar('speed', speed), _scalar('lateral_speed', lateral_speed))
 
 
 # ----------------------------------------------------------------------------- load estimation
@@ -274,9 +318,9 @@ def estimate_wheel_loads(
     wd = _vector('gyro_rate', gyro_rate, 3)
     v = _scalar('speed', speed)
     v2 = _scalar('lateral_speed', lateral_speed)
-    m, h = vehicle.mass, vehicle.com_height
+    h = vehicle.com_height
     I1, I2, I3 = vehicle.inertia_roll, vehicle.inertia_pitch, vehicle.inertia_yaw
-    F = m * a - aero_force(vehicle, v, v2)
+    F = tire_force(vehicle, a, v, v2)
     K1 = I1 * wd[X] + (I3 - I2) * w[Y] * w[Z]
     K2 = I2 * wd[Y] + (I1 - I3) * w[Z] * w[X]
     K1N = K1 - F[Y] * h
@@ -366,7 +410,7 @@ class BrakeAllocation:
     """
 
     forces: np.ndarray
-    torques: np.ndarray
+    torques: np.ndarray  #: |forces| r + inertia_torque on the braking wheels, <= the torque limits
     limits: np.ndarray
     friction_limits: np.ndarray
     actuator_limits: np.ndarray
@@ -386,6 +430,8 @@ class BrakeAllocation:
     solver_iterations: int
     solve_time: float  #: OSQP run time [s]
     total_time: float  #: wall time of the whole allocate() call [s]
+    deceleration: float = 0.0  #: a = max(-force_achieved, 0) / m [m/s^2], for the wheel-inertia term
+    inertia_torque: float = 0.0  #: I_w a / r [N m] added to each braking wheel's torque
 
     def as_dict(self) -> dict[str, object]:
         """Flat, JSON-friendly view (for diagnostics)."""
@@ -406,6 +452,8 @@ class BrakeAllocation:
             'solver_iterations',
             'solve_time',
             'total_time',
+            'deceleration',
+            'inertia_torque',
         ):
             out[name] = getattr(self, name)
         out['status'] = self.status.value
@@ -434,7 +482,8 @@ class BrakeAllocator:
         H = p.weight_force * np.outer(ones, ones) + p.weight_yaw_moment * np.outer(a, a)
         H = H + p.weight_regularisation * proj
         self._P = sp.triu(sp.csc_matrix(2.0 * H), format='csc')
-        self._actuator_limits = np.asarray(p.torque_limits) / p.rolling_radius
+        self._torque_limits = np.asarray(p.torque_limits, float)
+        self._actuator_limits = self._torque_limits / p.rolling_radius
         # A: 4 identity rows (boxes) + optionally the rule row; CSC with explicit entries in every column.
         self._rule = p.rear_not_above_front
         nrows = 5 if self._rule else 4
@@ -469,8 +518,36 @@ class BrakeAllocator:
 
     # -- pieces usable on their own (diagnostics, tests)
 
-    def wheel_limits(self, loads, lateral_force: float = 0.0, mu: float | None = None):
-        """Per-wheel limits for (validated) loads (4,) [N] and lateral force F2 [N].
+    def inertia_torque(self, force: float) -> float:
+        """``I_w a / r`` [N m] with ``a = max(-force, 0) / m``: the torque each braking wheel needs, on top of
+        ``|F_x,i| r``, to decelerate its spin with the car when the total tire force is ``force`` [N]."""
+        decel = max(-_scalar('force', force), 0.0) / self.vehicle.mass
+        return self.params.wheel_inertia * decel / self.params.rolling_radius
+
+    def brake_torques(self, forces) -> np.ndarray:
+        """Brake torques (4,) [N m] for wheel forces (4,) [N] (<= 0): ``|F_i| r`` plus
+        :meth:`inertia_torque` of their sum on the braking wheels, clipped to the torque limits."""
+        F = _vector('forces', forces, 4)
+        braking = F < 0.0
+        torques = np.abs(F) * self.params.rolling_radius + np.where(braking, self.inertia_torque(F.sum()), 0.0)
+        return np.minimum(torques, self._torque_limits)
+
+    def force_of_torques(self, torques) -> float:
+        """Total tire force [N] (braking < 0) that brake torques (4,) [N m] from :meth:`brake_torques` stand for: the
+        inverse of ``T_i = |F_i| r + I_w a / r`` summed over the n wheels with ``T_i > 0``,
+        ``-sum(T) / (r + n I_w / (m r))`` (exact unless a torque was clipped at its limit)."""
+        T = _vector('torques', torques, 4)
+        r, n = self.params.rolling_radius, int(np.count_nonzero(T > 0.0))
+        return -float(T.sum()) / (r + n * self.params.wheel_inertia / (self.vehicle.mass * r))
+
+    def actuator_limits(self, force_target: float = 0.0) -> np.ndarray:
+        """Per-wheel actuator force limits (4,) [N]: ``(torque_limit_i - inertia_torque(force_target)) / r``, >= 0."""
+        reserve = self.inertia_torque(min(_scalar('force_target', force_target), 0.0))
+        return np.maximum(self._torque_limits - reserve, 0.0) / self.params.rolling_radius
+
+    def wheel_limits(self, loads, lateral_force: float = 0.0, mu: float | None = None, force_target: float = 0.0):
+        """Per-wheel limits for (validated) loads (4,) [N] and lateral force F2 [N]; the actuator part keeps the
+        wheel-inertia torque of ``force_target`` [N] (braking < 0) in reserve (:meth:`actuator_limits`).
 
         Returns ``(limits, friction_limits, lateral_shares, lateral_saturated)``: arrays (4,) [N]
         and a bool. See the module docstring for the load-proportional lateral share.
@@ -486,7 +563,7 @@ class BrakeAllocator:
             shares, ratio = np.zeros(4), 0.0
         lateral_saturated = total <= 0.0 or abs(ratio) >= mu
         friction = N * math.sqrt(max(mu * mu - ratio * ratio, 0.0))
-        return np.minimum(friction, self._actuator_limits), friction, shares, lateral_saturated
+        return np.minimum(friction, self.actuator_limits(force_target)), friction, shares, lateral_saturated
 
     def yaw_moment(self, forces) -> float:
         """Yaw moment [N m] of longitudinal wheel forces (4,) [N]: sum F_i (-y_i)."""
@@ -511,7 +588,7 @@ class BrakeAllocator:
         F_t = _scalar('force_target', force_target)
         M_t = _scalar('yaw_moment_target', yaw_moment_target)
         N = self._check_loads(loads)
-        limits, friction, shares, lat_sat = self.wheel_limits(N, lateral_force, mu)
+        limits, friction, shares, lat_sat = self.wheel_limits(N, lateral_force, mu, F_t)
         mu_v = self._check_mu(mu)
         S, SM = self._force_scale, self._moment_scale
         f_t, m_t = F_t / S, M_t / SM
@@ -554,10 +631,10 @@ class BrakeAllocator:
         tol = 1e-6 * S
         return BrakeAllocation(
             forces=forces,
-            torques=np.abs(forces) * p.rolling_radius,
+            torques=self.brake_torques(forces),
             limits=limits,
             friction_limits=friction,
-            actuator_limits=self._actuator_limits.copy(),
+            actuator_limits=self.actuator_limits(F_t),
             lateral_shares=shares,
             at_limit=forces <= -limits + tol,
             force_requested=F_t,
@@ -574,12 +651,15 @@ class BrakeAllocator:
             solver_iterations=iters,
             solve_time=solve_time,
             total_time=time.perf_counter() - wall0,
+            deceleration=max(-F_a, 0.0) / self.vehicle.mass,
+            inertia_torque=self.inertia_torque(F_a),
         )
 
     def fallback_split(self, force_target: float, loads, lateral_force: float = 0.0, mu: float | None = None):
         """The documented fallback forces (4,) [N] (also used when OSQP fails)."""
-        limits = self.wheel_limits(loads, lateral_force, mu)[0]
-        return self._fallback(_scalar('force_target', force_target), self._check_loads(loads), limits)
+        F_t = _scalar('force_target', force_target)
+        limits = self.wheel_limits(loads, lateral_force, mu, F_t)[0]
+        return self._fallback(F_t, self._check_loads(loads), limits)
 
     # -- internals
 
@@ -659,10 +739,11 @@ class ElectronicBrakeforceDistribution:
     def driver_only_torques(self, force_target: float) -> np.ndarray:
         """Brake torques (4,) [N m] >= 0 for ``force_target`` [N] (braking < 0) over the static loads (at rest on
         flat ground), by the documented fallback split, without the estimator's state or the QP: what the node
-        commands when its own cycle has failed (the driver's brake still reaches the wheels)."""
+        commands when its own cycle has failed (the driver's brake still reaches the wheels). The braking wheels
+        get the wheel-inertia term as in :meth:`BrakeAllocator.brake_torques`."""
         static = estimate_wheel_loads(self.vehicle, np.array([0.0, 0.0, GRAVITY]), np.zeros(3), np.zeros(3), 0.0)
         forces = self.allocator.fallback_split(min(_scalar('force_target', force_target), 0.0), static.contact_loads)
-        return np.abs(forces) * self.params.rolling_radius
+        return self.allocator.brake_torques(forces)
 
     def step(
         self,

@@ -49,7 +49,20 @@ class EbdParams:
     rolling_radius: float = field(
         default=0.31,
         metadata=_doc(
-            'effective rolling radius r [m]; brake torque = |F_x| r', 0.1, 1.0, 'a small car tyre to a truck tyre'
+            'effective rolling radius r [m]; brake torque = |F_x| r (+ the wheel_inertia term)',
+            0.1,
+            1.0,
+            'a small car tyre to a truck tyre',
+        ),
+    )
+    wheel_inertia: float = field(
+        default=1.2,
+        metadata=_doc(
+            'spin inertia I_w of one wheel with its brake disc [kg m^2]: a braking wheel gets I_w a / r more '
+            'torque to decelerate its spin with the car (a = the deceleration the allocated force gives); 0 = off',
+            0.0,
+            50.0,
+            'up to a truck wheel (about 20 kg m^2) with margin',
         ),
     )
     torque_limits: tuple[float, float, float, float] = field(
