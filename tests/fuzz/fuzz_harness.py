@@ -54,8 +54,9 @@ FORCE_BOUND_G = 5.0
 #: trucks, 60 t road trains), so an absurd accepted mass does not make an absurd force look plausible.
 MAX_VEHICLE_MASS = 60_000.0
 #: Largest rolling radius of a road vehicle's wheel [m] (truck tyres: about 0.55 m). With all inputs valid and no yaw
-#: moment requested, the EBD's torques may brake at most the requested force on wheels this large: more is
-#: over-braking on the real car, whatever radius the node was told.
+#: moment requested, the EBD's torques may brake at most twice the requested force (tracking feedback) with the
+#: wheels' spin inertia on wheels this large (check_torques): more is over-braking on the real car, whatever radius
+#: the node was told.
 MAX_WHEEL_RADIUS = 1.5
 #: The baseline's brake request [N]: pedal B plus the safety correction (valid_input).
 BASELINE_TARGET_N = -1500.0
@@ -201,12 +202,15 @@ def check_torques(h, msg) -> str:
         return f'torques beyond the limits: {cmd.torque.tolist()} N m, limits {limits.tolist()}'
     if np.any(cmd.torque < 0.0):
         return f'negative torque: {cmd.torque.tolist()}'
-    # 1 N m: OSQP's tolerance on the force balance is far below it
-    most = -BASELINE_TARGET_N * MAX_WHEEL_RADIUS + 1.0
+    # The force given to the allocator is at most twice the request: the tracking feedback is bounded by the
+    # correction itself (nonplanar_safety.tracking). On top of |F| r the wheels' spin takes I_w a / r each, and
+    # ebd_node refuses 4 I_w / r^2 > m / 2, so that adds at most |F| r / 2. 1 N m: OSQP's tolerance on the force
+    # balance is far below it.
+    most = 2.0 * -BASELINE_TARGET_N * MAX_WHEEL_RADIUS * 1.5 + 1.0
     if h.baseline_inputs and _param(h.node, 'yaw_moment_target', 0.0) == 0.0 and cmd.torque.sum() > most:
         return (
-            f'over-braking: torques {cmd.torque.tolist()} N m sum beyond {most:g} N m, the request of '
-            f'{-BASELINE_TARGET_N:g} N on a {MAX_WHEEL_RADIUS} m wheel'
+            f'over-braking: torques {cmd.torque.tolist()} N m sum beyond {most:g} N m, twice the request of '
+            f'{-BASELINE_TARGET_N:g} N on a {MAX_WHEEL_RADIUS} m wheel with the spin inertia'
         )
     return ''
 

@@ -25,7 +25,10 @@ def harness():
     from nonplanar_safety.nodes.ebd_node import EbdNode
 
     context = rclpy.context.Context()
-    rclpy.init(args=['--ros-args', '--params-file', str(CONFIG), '-p', 'use_sim_time:=true'], context=context)
+    rclpy.init(
+        args=['--ros-args', '--params-file', str(CONFIG), '-p', 'use_sim_time:=true', '-p', 'tracking.enable:=false'],
+        context=context,
+    )
     node = EbdNode(context=context, namespace='/ego')
     h = NodeHarness(
         context,
@@ -65,9 +68,8 @@ def test_straight_braking_command_follows_the_load_transfer(harness):
     force = -vp.mass * decel  # the driver asks for exactly the deceleration the IMU measures
     harness.advance(0.3, each_step=_feeder(harness, decel=decel, pedal=force, correction=0.0))
     cmd = harness.received['wheel_brake_command'][-1]
-    r = harness.node.cfg.ebd.rolling_radius
     # The total brake force equals the request (OSQP tolerance 1e-9, rounding of torques: 1 N).
-    assert cmd.torque.sum() / r == pytest.approx(-force, abs=1.0)
+    assert -harness.node.ebd.allocator.force_of_torques(cmd.torque) == pytest.approx(-force, abs=1.0)
     # Load moved forward by m a h / L; the front axle brakes more than the rear.
     est = harness.node.last_output.estimate
     shift = vp.mass * decel * vp.com_height / vp.wheelbase
@@ -82,7 +84,7 @@ def test_straight_braking_command_follows_the_load_transfer(harness):
 def test_safety_correction_is_added_to_the_pedal(harness):
     harness.advance(0.2, each_step=_feeder(harness, pedal=-1000.0, correction=-2500.0))
     cmd = harness.received['wheel_brake_command'][-1]
-    assert cmd.torque.sum() / harness.node.cfg.ebd.rolling_radius == pytest.approx(3500.0, abs=1.0)
+    assert -harness.node.ebd.allocator.force_of_torques(cmd.torque) == pytest.approx(3500.0, abs=1.0)
 
 
 def test_stale_imu_triggers_static_split_with_error_then_recovers(harness):
@@ -143,17 +145,19 @@ def test_input_delays_take_the_pedal_and_the_correction_stamped_that_long_before
         h.publish('odom', OdometryState(t, (0, 0, 0), (0, 0, 0, 1), (15.0, 0, 0), (0, 0, 0)))
         h.publish('imu', ImuSample(t, (0.0, 0.0, 0.0), (0.0, 0.0, G)))
 
-    r = node.cfg.ebd.rolling_radius
     harness.advance(0.05, each_step=feed)  # delays 0: the latest samples, those of t itself
     cmd = harness.received['wheel_brake_command'][-1]
-    assert cmd.torque.sum() / r == pytest.approx(-(pedal_at(cmd.stamp_ns) + correction_at(cmd.stamp_ns)), abs=1.0)
+    assert -node.ebd.allocator.force_of_torques(cmd.torque) == pytest.approx(
+        -(pedal_at(cmd.stamp_ns) + correction_at(cmd.stamp_ns)), abs=1.0
+    )
     results = node.set_parameters([Parameter('pedal_delay', value=0.01), Parameter('correction_delay', value=0.02)])
     assert all(res.successful for res in results)
     harness.advance(0.1, each_step=feed)
     for cmd in harness.received['wheel_brake_command'][-5:]:
         t = cmd.stamp_ns
         expected = -(pedal_at(t - 10_000_000) + correction_at(t - 20_000_000))
-        assert cmd.torque.sum() / r == pytest.approx(expected, abs=1.0)  # a step off would be 100-200 N
+        force = -node.ebd.allocator.force_of_torques(cmd.torque)
+        assert force == pytest.approx(expected, abs=1.0)  # a step off would be 100-200 N
     assert harness.last_status('ebd_node: allocation').level == 0
     # a pedal stream that starts late: nothing stamped 10 ms before the first sample -> B = 0, WARN, no crash
     assert node.inputs['pedal'].pick(harness.t_ns, 10_000_000, harness.t_ns - 10**9) == (

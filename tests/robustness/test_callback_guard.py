@@ -269,7 +269,7 @@ def _assert_safe_output(h, kind, where):
         )
         # the driver's brake reaches the wheels: torque sum / rolling radius = |B| within the codec's float
         # round-trip (float64 end to end: 1e-6 N)
-        assert cmds[-1].torque.sum() / node.cfg.ebd.rolling_radius == pytest.approx(-PEDAL, abs=1e-6)
+        assert -node.ebd.allocator.force_of_torques(cmds[-1].torque) == pytest.approx(-PEDAL, abs=1e-6)
 
 
 def test_a_service_callback_fault_returns_the_response(harness):

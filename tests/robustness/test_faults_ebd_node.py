@@ -77,7 +77,10 @@ def shared():
     import rclpy
 
     context = rclpy.context.Context()
-    rclpy.init(args=['--ros-args', '--params-file', str(CONFIG), '-p', 'use_sim_time:=true'], context=context)
+    rclpy.init(
+        args=['--ros-args', '--params-file', str(CONFIG), '-p', 'use_sim_time:=true', '-p', 'tracking.enable:=false'],
+        context=context,
+    )
     h = _make(context)
     h.t_ns = 20_000_000_000  # room for the clock to jump back by 5 s
     try:
@@ -89,7 +92,7 @@ def shared():
 
 
 def _force(cmd, h):
-    return cmd.torque.sum() / h.node.cfg.ebd.rolling_radius
+    return -h.node.ebd.allocator.force_of_torques(cmd.torque)
 
 
 @pytest.fixture

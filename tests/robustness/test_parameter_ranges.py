@@ -84,7 +84,7 @@ def _assert_ebd_brakes_as_asked(h):
     cfg = h.node.cfg
     assert np.isfinite(torque).all()
     assert np.all(torque <= np.asarray(cfg.ebd.torque_limits) + 1e-6)
-    assert torque.sum() / cfg.ebd.rolling_radius == pytest.approx(-PEDAL, abs=FORCE_TOL)
+    assert -h.node.ebd.allocator.force_of_torques(torque) == pytest.approx(-PEDAL, abs=FORCE_TOL)
 
 
 EBD_REPRODUCTIONS = [

@@ -1,6 +1,7 @@
 # ebd_node parameters (ROS 2 parameter file). The EBD core's parameters sit under `ebd`
 # (ROS names `ebd.<field>`); field names, units and meaning: nonplanar_safety/ebd_params.py
-# (EbdParams, one description per field). Node-level parameters (topics, timeouts) go beside `ebd`.
+# (EbdParams, one description per field). The tracking feedback's parameters sit under `tracking`
+# (nonplanar_safety/tracking.py, TrackingParams). Node-level parameters (topics, timeouts) go beside `ebd`.
 # tests/core/test_ebd.py checks that every field here is a valid EbdParams field.
 /**/ebd_node:
   ros__parameters:
@@ -16,6 +17,7 @@
     mu: 1.0
     ebd:
       rolling_radius: 0.31                 # [m] effective rolling radius
+      wheel_inertia: 1.2                   # [kg m^2] per wheel (the simulator's); braking wheels get I_w a / r more
       torque_limits: [3000.0, 3000.0, 1500.0, 1500.0]  # [N m] fl, fr, rl, rr actuator limits
       gyro_derivative_time_constant: 0.04  # [s] low-pass on the finite-difference gyro derivative
       max_sample_gap: 0.25                 # [s] larger IMU gaps reset the derivative filter
@@ -32,3 +34,10 @@
       osqp_time_limit: 0.0                 # [s] 0 disables
       osqp_polishing: false
       osqp_warm_starting: true
+    tracking:
+      enable: true                         # bounded integral feedback on the IMU-measured brake force
+      integral_time: 0.5                   # [s] T_i, about 4 x the brake actuator lag
+      reference_time_constant: 0.04        # [s] brake actuator lag the plan is compared through (the fastest)
+      authority_fraction: 0.3              # [1] |feedback| <= 0.3 |correction| + authority_absolute, <= |correction|
+      authority_absolute: 200.0            # [N]
+      max_sample_gap: 0.25                 # [s] larger IMU gaps reset the feedback

@@ -1,8 +1,14 @@
 """ebd_node: electronic brakeforce distribution from accelerometer data.
 
 On every IMU sample it estimates the four wheel loads (:class:`~nonplanar_safety.ebd.WheelLoadEstimator`)
-and distributes the target longitudinal force, B (pedal) + F1 - B (safety correction), over the
-wheels with OSQP (:class:`~nonplanar_safety.ebd.BrakeAllocator`). It publishes
+and distributes the target longitudinal force, B (pedal) + c = F1 - B (safety correction) + u (tracking
+feedback), over the wheels with OSQP (:class:`~nonplanar_safety.ebd.BrakeAllocator`). The tracking feedback u
+(:class:`~nonplanar_safety.tracking.DecelerationTracker`, parameters ``tracking.*``) integrates the difference
+between the planned force B + c and the longitudinal tire force this IMU sample measures
+(``tire_force``: m a_x - F_aero,x), within a bound that is a fraction of |c|; it is 0 and reset while there is
+no braking correction (c >= 0, the driver's brake alone), when the correction is missing or stale, when the
+odometry is stale (no aero term: the measurement is off by the drag), on the static-load watchdog's commands and
+when the IMU time goes backwards or jumps. It publishes
 ``ebd/brake_command`` (per-wheel brake torque, stamped with the IMU stamp, which is what the
 lockstep simulator waits for) and ``/diagnostics`` (estimated loads, saturation, solver status).
 
@@ -43,9 +49,10 @@ from nonplanar_msgs_py import (
     WheelBrakeCommand,
 )
 
-from ..ebd import EbdInputError, ElectronicBrakeforceDistribution
+from ..ebd import EbdInputError, ElectronicBrakeforceDistribution, check_wheel_inertia, tire_force
 from ..ebd_params import EbdParams
 from ..road.surface import GRAVITY
+from ..tracking import DecelerationTracker, TrackingInputError, TrackingParams
 from ..vehicle import WHEEL_NAMES
 from .common import (
     InputMonitor,
@@ -110,6 +117,23 @@ NODE_PARAMS = (
 )
 
 
+def _tracking_specs() -> tuple[ParamSpec, ...]:
+    """One ParamSpec ``tracking.<field>`` per TrackingParams field, with its range and reason from the dataclass."""
+    defaults, docs = TrackingParams(), TrackingParams.descriptions()
+    limits, reasons = TrackingParams.limits(), TrackingParams.range_reasons()
+    specs = []
+    for name in TrackingParams.field_names():
+        lo, hi = limits.get(name, (None, None))
+        doc = docs[name]
+        if name in limits:
+            doc += f'; range {lo:g}..{hi:g}' + (f': {reasons[name]}' if reasons[name] else '')
+        specs.append(ParamSpec(f'tracking.{name}', getattr(defaults, name), doc, lo, hi))
+    return tuple(specs)
+
+
+NODE_PARAMS += _tracking_specs()
+
+
 #: Every sample's diagnostic names the inputs it used; the loads, torques and solver figures are added on
 #: every FULL_DIAGNOSTICS_EVERY-th sample and on every sample that is not OK.
 FULL_DIAGNOSTICS_EVERY = 10
@@ -143,6 +167,7 @@ class EbdNodeConfig:
     timeouts: dict
     imu_limits: tuple[float, float]
     delays_ns: dict
+    tracking: TrackingParams
 
 
 def build_config(v: dict) -> EbdNodeConfig:
@@ -157,13 +182,16 @@ def build_config(v: dict) -> EbdNodeConfig:
             f'max(half track) = {yaw_max:.6g} N m'
         )
     check_delays(v, ('pedal', 'correction'))
+    ebd = EbdParams.from_mapping(ebd_values)
+    check_wheel_inertia(vehicle, ebd)
     return EbdNodeConfig(
         vehicle=vehicle,
-        ebd=EbdParams.from_mapping(ebd_values),
+        ebd=ebd,
         yaw_moment_target=v['yaw_moment_target'],
         timeouts={k: v[f'{k}_timeout'] for k in ('correction', 'pedal', 'odom', 'imu')},
         imu_limits=(v['imu_max_accel'], v['imu_max_rate']),
         delays_ns={k: round(v[f'{k}_delay'] * 1e9) for k in ('correction', 'pedal')},
+        tracking=TrackingParams.from_mapping({n: v[f'tracking.{n}'] for n in TrackingParams.field_names()}),
     )
 
 
@@ -188,6 +216,7 @@ class EbdNode(GuardedCallbacksMixin, LeanEventsMixin, Node):
         self._cmd_pub = contract_publisher(self, 'wheel_brake_command')
         self._diag_pub = diagnostics_publisher(self)
         self.last_output = None
+        self.last_tracking = None
         self.last_command: WheelBrakeCommand | None = None
         self._samples = 0
         self._apply(self.params.config)
@@ -199,6 +228,8 @@ class EbdNode(GuardedCallbacksMixin, LeanEventsMixin, Node):
     def _apply(self, cfg: EbdNodeConfig) -> None:
         self.cfg = cfg
         self.ebd = ElectronicBrakeforceDistribution(cfg.vehicle, cfg.ebd)
+        self.tracker = DecelerationTracker(cfg.tracking)
+        self._short = False  # the last allocation gave less braking than it was asked (tracker anti-windup)
         old = getattr(self, 'inputs', {})
         # a delayed input is picked from its last samples (20 Hz correction, 100 Hz pedal: > 1 s of either)
         self.inputs = {
@@ -221,9 +252,9 @@ class EbdNode(GuardedCallbacksMixin, LeanEventsMixin, Node):
                 monitor.adopt(old[key])
 
     # ------------------------------------------------------------------ inputs
-    def _targets(self, now_ns: int, stamp_ns: int) -> tuple[float, float, float, list[str]]:
-        """(force target [N], speed, lateral speed [m/s], problems) from pedal, correction and odometry for the
-        sample stamped ``stamp_ns``."""
+    def _targets(self, now_ns: int, stamp_ns: int) -> tuple[float, float, float, float, bool, list[str]]:
+        """(B, correction [N], speed, lateral speed [m/s], odometry fresh, problems) from pedal, correction and
+        odometry for the sample stamped ``stamp_ns``."""
         problems = []
         odom = self.inputs['odom']
         B = 0.0
@@ -238,12 +269,13 @@ class EbdNode(GuardedCallbacksMixin, LeanEventsMixin, Node):
             problems.append(p + ' -> driver brake only')
         else:
             correction = corr.f1_minus_b
-        speed, lateral = 0.0, 0.0
+        speed, lateral, odom_ok = 0.0, 0.0, False
         if p := odom.problem(now_ns):
-            problems.append(p + ' -> speed 0 (no aero term)')
+            problems.append(p + ' -> speed 0 (no aero term), no tracking feedback')
         else:
             speed, lateral = float(odom.value.linear_velocity[0]), float(odom.value.linear_velocity[1])
-        return B + correction, speed, lateral, problems
+            odom_ok = True
+        return B, correction, speed, lateral, odom_ok, problems
 
     def _on_imu(self, msg) -> None:
         imu = self.inputs['imu']
@@ -263,21 +295,43 @@ class EbdNode(GuardedCallbacksMixin, LeanEventsMixin, Node):
             self.ebd.estimator.reset()
             self._step(now, now, np.array([0.0, 0.0, GRAVITY]), np.zeros(3), static=True, problem=problem)
 
-    def _step(self, now, stamp_ns, accel, gyro, static: bool, problem: str = '') -> None:
-        target, speed, lateral, problems = self._targets(now, stamp_ns)
-        target = min(target, 0.0)  # brakes only; a positive request means "no braking"
+    def _feedback(self, t: float, planned: float, correction: float, measured, odom_ok: bool, static: bool):
+        """Tracking feedback for this sample: (TrackingOutput or None when off and reset, problem or '')."""
+        if static or not odom_ok:
+            self.tracker.reset()
+            return None, ''
         try:
-            out = self.ebd.step(
-                stamp_ns * 1e-9, accel, gyro, speed, target, self.cfg.yaw_moment_target, lateral_speed=lateral
-            )
+            return self.tracker.update(t, planned, measured, correction, self._short), ''
+        except TrackingInputError as exc:
+            self.tracker.reset()
+            return None, f'tracking input rejected ({exc}) -> no tracking feedback'
+
+    def _step(self, now, stamp_ns, accel, gyro, static: bool, problem: str = '') -> None:
+        B, correction, speed, lateral, odom_ok, problems = self._targets(now, stamp_ns)
+        planned = min(B + correction, 0.0)  # brakes only; a positive request means "no braking"
+        t = stamp_ns * 1e-9
+        try:
+            measured = float(tire_force(self.cfg.vehicle, accel, speed, lateral)[0])
+            track, p = self._feedback(t, planned, correction, measured, odom_ok, static)
+            if p:
+                problems.append(p)
+            feedback = track.feedback if track is not None else 0.0
+            target = min(planned + feedback, 0.0)
+            out = self.ebd.step(t, accel, gyro, speed, target, self.cfg.yaw_moment_target, lateral_speed=lateral)
         except EbdInputError as exc:
+            self.tracker.reset()
             self._diag(now, DiagnosticEntry.ERROR, f'EBD input rejected: {exc}', problems)
             return
         self.last_output = out
+        self.last_tracking = track
+        alloc = out.allocation
+        self._short = alloc.force_achieved - alloc.force_requested > self.cfg.ebd.saturation_force_tolerance
         cmd = WheelBrakeCommand(stamp_ns=stamp_ns, torque=np.maximum(out.allocation.torques, 0.0))
         self.last_command = cmd
         self._cmd_pub.publish(cmd.to_msg())
-        alloc, est = out.allocation, out.estimate
+        est = out.estimate
+        if track is not None and track.at_bound:
+            problems.append(f'tracking feedback at its bound {track.feedback:.1f} N')
         if est.filter_reset and est.filter_reset != 'first sample':
             # e.g. time went backwards (bag loop, sim reset) or an IMU gap: this sample has no gyro derivative.
             problems.append(f'IMU derivative filter reset ({est.filter_reset})')
@@ -297,6 +351,11 @@ class EbdNode(GuardedCallbacksMixin, LeanEventsMixin, Node):
             ('target_N', repr(float(target))),
             ('speed_mps', repr(float(speed))),
             ('lateral_speed_mps', repr(float(lateral))),
+            ('planned_N', repr(float(planned))),
+            ('correction_N', repr(float(correction))),
+            ('measured_N', repr(measured)),
+            ('tracking_feedback_N', repr(float(feedback))),
+            ('tracking', track.state if track is not None else 'off'),
         ]
         self._samples += 1
         if level != DiagnosticEntry.OK or alloc.saturated or self._samples % FULL_DIAGNOSTICS_EVERY == 1:
@@ -321,6 +380,7 @@ class EbdNode(GuardedCallbacksMixin, LeanEventsMixin, Node):
     def on_callback_fault(self, where: str, exc: Exception) -> None:
         """A callback raised (contained by :mod:`.guard`): the driver's brake alone, over the static loads."""
         now = self.get_clock().now().nanoseconds
+        self.tracker.reset()
         pedal = self.inputs['pedal'].value
         torques = self.ebd.driver_only_torques(pedal.force if pedal is not None else 0.0)
         cmd = WheelBrakeCommand(stamp_ns=now, torque=torques)
