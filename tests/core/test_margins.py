@@ -10,22 +10,18 @@ from scipy.spatial.transform import Rotation
 
 from nonplanar_safety.margins import (
     MAX_PREDICTION_ACCEL,
+    PAPER_MARGINS,
     MarginsError,
     SafetyMargins,
     longitudinal_acceleration,
-    planning_vehicle,
     predict_state,
 )
 from nonplanar_safety.road.surface import GRAVITY
-from nonplanar_safety.vehicle import VehicleParams
 
 
-def test_planning_vehicle_scales_only_mu():
-    vehicle = VehicleParams(mu=0.8)
-    planned = planning_vehicle(vehicle, SafetyMargins(friction_utilisation=0.95))
-    assert planned.mu == pytest.approx(0.76, abs=1e-12)
-    assert planned.replace(mu=0.8) == vehicle
-    assert planning_vehicle(vehicle, SafetyMargins()) is vehicle
+def test_the_defaults_are_the_shipped_margins_and_the_paper_has_none():
+    assert SafetyMargins() == SafetyMargins(friction_utilisation=0.95, actuation_delay=0.15)
+    assert PAPER_MARGINS == SafetyMargins(friction_utilisation=1.0, actuation_delay=0.0)
 
 
 @pytest.mark.parametrize(

@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from nonplanar_safety.limits import CONST, F1, F2, F3, V2, VDOT, stage_coefficients, steady_state_limit
+from nonplanar_safety.margins import SafetyMargins
 from nonplanar_safety.planner import BrakingPlanner, PlannerInputError, PlannerSettings, PlanStatus
 from nonplanar_safety.road import GRAVITY as g
 from nonplanar_safety.road import load_road
@@ -375,3 +376,65 @@ def test_no_intervention_is_an_exact_zero(uturn, speed):
     assert r.status is PlanStatus.OPTIMAL
     assert r.correction == 0.0 and r.target_force == 0.0
     assert np.max(np.abs(r.F1_minus_B)) < 1e-4 * VehicleParams().mass * g  # the profile itself needs none
+
+
+def _arc_limit(road, mu):
+    s = np.linspace(UTURN_ENTRY + 2.0, UTURN_ENTRY + 70.0, 35)
+    y = np.asarray(road.lane_center_y(s), float) * np.ones_like(s)
+    return float(steady_state_limit(stage_coefficients(road, VEH.replace(mu=mu), s, y))[0].min())
+
+
+def _arc_speed(result):
+    on = (result.s > UTURN_ENTRY + 2.0) & (result.s < UTURN_ENTRY + 70.0)
+    return float(result.v[on].max())
+
+
+def test_friction_utilisation_plans_to_the_reduced_cone(uturn):
+    """With utilisation 0.95 the plan reaches the turn at the steady-state limit of 0.95 mu (the binding constraint
+    is the friction cone on the arc); 1e-3 relative: the stages are 1.2 m apart and the limit is flat there."""
+    margins = SafetyMargins(friction_utilisation=0.95, actuation_delay=0.0)
+    p = BrakingPlanner(VEH, StageConfig(horizon=120.0, n_stages=100), NO_DEADLINE, margins=margins)
+    r = p.plan(uturn, 0.0, 0.0, 0.0, 14.0, 0.0)
+    assert r.status is PlanStatus.OPTIMAL and not r.friction_margin_used
+    assert _arc_speed(r) == pytest.approx(_arc_limit(uturn, 0.95 * VEH.mu), rel=1e-3)
+    assert _arc_speed(r) < _arc_limit(uturn, VEH.mu) * 0.99
+
+
+def test_the_friction_reserve_is_spent_before_any_constraint_is_relaxed(uturn):
+    """Close to the turn and fast enough that no plan within 0.95 mu exists, but one within mu does: the planner
+    returns that plan (OPTIMAL, every constraint of the full cone held) and says the reserve was used, instead of
+    the soft fallback against the reduced cone. Found by bisection on the start speed 20 m before the turn."""
+    margins = SafetyMargins(friction_utilisation=0.95, actuation_delay=0.0)
+    cfg = StageConfig(horizon=120.0, n_stages=100)
+    with_margin = BrakingPlanner(VEH, cfg, NO_DEADLINE, margins=margins)
+    paper = BrakingPlanner(VEH, cfg, NO_DEADLINE)
+    s0 = UTURN_ENTRY - 20.0
+    lo, hi = 5.0, 25.0  # the largest speed the full cone can still slow to the limit lies between
+    for _ in range(30):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if paper.plan(uturn, s0, 0.0, 0.0, mid).status is PlanStatus.OPTIMAL else (lo, mid)
+    v0 = lo - 0.05  # feasible with the full cone, by a small margin
+    assert paper.plan(uturn, s0, 0.0, 0.0, v0).status is PlanStatus.OPTIMAL
+    r = with_margin.plan(uturn, s0, 0.0, 0.0, v0)
+    assert r.status is PlanStatus.OPTIMAL and r.friction_margin_used and r.max_slack == 0.0
+    assert 'reserve' in r.message
+    assert _arc_speed(r) <= _arc_limit(uturn, VEH.mu) * (1.0 + 1e-3)
+    assert _arc_speed(r) > _arc_limit(uturn, 0.95 * VEH.mu)  # it did need the reserve
+
+
+@pytest.mark.parametrize('accel', [0.0, -4.0, 1.0])
+def test_actuation_delay_plans_from_the_predicted_state(uturn, accel):
+    """With a delay T the plan is the paper planner's plan from (s0 + d, v0 + a T), d = (v0 + v') T / 2: the same
+    problem, so the same correction to solver accuracy (1 N of kN)."""
+    T, v0, s0 = 0.15, 16.0, 10.0
+    cfg = StageConfig(horizon=120.0, n_stages=100)
+    delayed = BrakingPlanner(VEH, cfg, NO_DEADLINE, margins=SafetyMargins(friction_utilisation=1.0, actuation_delay=T))
+    paper = BrakingPlanner(VEH, cfg, NO_DEADLINE)
+    r = delayed.plan(uturn, s0, 0.0, 0.0, v0, 0.0, accel=accel)
+    v1 = v0 + accel * T
+    expected = paper.plan(uturn, s0 + 0.5 * (v0 + v1) * T, 0.0, 0.0, v1, 0.0)
+    assert r.prediction.speed == pytest.approx(v1, abs=1e-12)
+    assert r.prediction.distance == pytest.approx(0.5 * (v0 + v1) * T, abs=1e-12)
+    assert r.s[0] == pytest.approx(expected.s[0], abs=1e-9)
+    assert r.correction == pytest.approx(expected.correction, abs=1.0)
+    assert r.correction < -100.0  # the case brakes (16 m/s, 50 m before a 11.5 m/s turn)

@@ -7,15 +7,23 @@ friction cone. A car does neither:
 * **Friction utilisation.** The tire's combined-slip limit lies below the circle ||(F1, F2)|| <= mu F3 (the
   Magic Formula's cosine weighting takes more than the circle from the lateral force at a given slip), the
   wheel loads are estimated, and a brake-force split that puts every wheel exactly at its limit does not
-  exist at the edges of the cone. The planner therefore plans with ``mu_plan = friction_utilisation * mu``
-  (:func:`planning_vehicle`); the speed limit of a turn scales like sqrt(mu), so a utilisation of 0.95 plans
-  2.5 % below the true limit of a friction-bound turn.
+  exist at the edges of the cone. The planner therefore plans with ``friction_utilisation * mu`` and spends
+  the reserve only when no plan keeps it (:mod:`nonplanar_safety.planner`). On a flat turn the speed limit
+  scales like sqrt(mu), so 0.95 plans 2.5 % below the true limit; on a road banked against the turn the
+  cross slope takes its share of the friction first and the same 0.95 costs more (10 % of the limit on the
+  30 % off-camber U-turn at mu 0.4, 3.5 % at mu 0.8).
 * **Actuation delay.** A brake actuator is a lag (about 100-150 ms, first order), and the planning cycle, the
   EBD and the sampling add their periods. A command computed from the state at t takes effect at about
   t + ``actuation_delay``; the planner plans from the state predicted for that instant
   (:func:`predict_state`), so the braking it asks for starts where the car will be, not where it was.
 
-Both are properties of the vehicle and its actuators (:class:`SafetyMargins`), not of the solver.
+Both are properties of the vehicle and its actuators (:class:`SafetyMargins`), not of the solver. The defaults
+are the shipped values (safety_node's parameters): a utilisation of 0.95 and a delay of 0.15 s. The simulator's
+Magic Formula tire, measured: its peak falls with load (0.975 mu at 1.5 times the nominal load, 0.962 at 1.75),
+and under combined slip a heavily loaded outer wheel's resultant reaches only 0.91-0.94 mu at half its lateral
+capacity, while lightly loaded wheels lie above the circle (1.02-1.06 mu); the 5 % covers the loaded side of a
+braked turn and the load estimate's error. The delay is 0.15 s: a first-order brake of 0.12 s (the middle of
+the 0.1-0.15 s of hydraulic brakes) plus half a 20 Hz planning period. :data:`PAPER_MARGINS` is the paper's formulation, without either.
 """
 
 from __future__ import annotations
@@ -26,13 +34,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from .road.surface import GRAVITY
-from .vehicle import VehicleParams
 
 __all__ = [
     'MarginsError',
     'SafetyMargins',
     'PredictedState',
-    'planning_vehicle',
+    'PAPER_MARGINS',
     'longitudinal_acceleration',
     'predict_state',
     'MAX_ACTUATION_DELAY_S',
@@ -64,8 +71,8 @@ class SafetyMargins:
             [0, :data:`MAX_ACTUATION_DELAY_S`] (0: no prediction, the paper's formulation).
     """
 
-    friction_utilisation: float = 1.0
-    actuation_delay: float = 0.0
+    friction_utilisation: float = 0.95
+    actuation_delay: float = 0.15
 
     def __post_init__(self):
         for name, lo, hi in (
@@ -94,11 +101,8 @@ class PredictedState:
     delay: float
 
 
-def planning_vehicle(vehicle: VehicleParams, margins: SafetyMargins) -> VehicleParams:
-    """The vehicle the planner plans for: ``vehicle`` with mu scaled by ``margins.friction_utilisation``."""
-    if margins.friction_utilisation == 1.0:
-        return vehicle
-    return vehicle.replace(mu=vehicle.mu * margins.friction_utilisation)
+#: The paper's formulation: the full friction cone, no actuation delay.
+PAPER_MARGINS = SafetyMargins(friction_utilisation=1.0, actuation_delay=0.0)
 
 
 def longitudinal_acceleration(specific_force_body, R_world_body) -> float:

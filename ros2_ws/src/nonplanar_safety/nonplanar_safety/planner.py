@@ -61,6 +61,16 @@ updated with ``DefaultSolver.update`` (presolve and chordal decomposition are di
 so that updates are allowed) and re-solved. Scaling: v^2 is in units of (10 m/s)^2,
 v_dot in g, forces in m g.
 
+Margins (:class:`~nonplanar_safety.margins.SafetyMargins`, given to :class:`BrakingPlanner`; none by default,
+the paper's formulation): with a friction utilisation u < 1 the hard problem is solved with the cone
+||(F1, F2)|| <= u mu F3 (a reserve for the tire's combined-slip limit, load-estimate and tracking errors). When
+that problem is infeasible the reserve is spent: the hard problem is solved again with the full cone, and only
+when that is infeasible too comes the soft problem (with the full cone: the best achievable braking against the
+road's real limit). A plan that needed the reserve says so (:attr:`PlanResult.friction_margin_used`). With an
+actuation delay T > 0, :meth:`BrakingPlanner.plan` plans from the state predicted T ahead at the measured
+acceleration (:func:`~nonplanar_safety.margins.predict_state`): stage 0 is where the car will be when the
+command takes effect (:attr:`PlanResult.prediction`).
+
 Budget: ``PlannerSettings.time_limit`` is Clarabel's wall-clock limit per solve; with ``time_limit=None``
 there is none and ``max_iter`` is the only budget, so the outcome does not depend on the machine's load
 (lockstep simulation, offline tools).
@@ -125,6 +135,7 @@ from .limits import (
     select_surface,
 )
 from .limits import stage_coefficients as _stage_coefficients
+from .margins import PAPER_MARGINS, PredictedState, SafetyMargins, predict_state
 from .road.surface import GRAVITY, Surface
 from .stages import StageConfig, Stages, build_stages, path_length
 from .vehicle import WHEEL_NAMES, VehicleParams
@@ -312,7 +323,9 @@ class PlanResult:
             fallback: its largest violation; NaN for maximum braking).
         solver_status: Clarabel status name; iterations: Clarabel iterations.
         timings: see :class:`PlanTimings`.
-        message: human-readable diagnostic ('' when OPTIMAL).
+        message: human-readable diagnostic ('' when OPTIMAL within the margins).
+        friction_margin_used: no plan within the friction utilisation existed; this one uses the full cone.
+        prediction: the state stage 0 stands for, predicted at the actuation delay (distance 0 without one).
         fallback: which plan this is when the solve did not finish: 'shifted', 'constant', 'least_violation'
             or 'max_braking' (module docstring), 'none' for the solver's own plan.
     """
@@ -332,6 +345,8 @@ class PlanResult:
     iterations: int
     timings: PlanTimings
     message: str = field(default='')
+    friction_margin_used: bool = False
+    prediction: PredictedState = field(default=PredictedState(0.0, 0.0, 0.0))
     fallback: str = FALLBACK_NONE
 
     @property
@@ -564,6 +579,8 @@ class BrakingPlanner:
         settings: solver settings.
         road_model: 'nonplanar' (the road's surface) or 'planar' (``road.planar()``, the
             paper's comparison) for :meth:`plan`.
+        margins: friction utilisation and actuation delay (module docstring); default none (the paper's
+            formulation).
 
     Typical use per cycle: ``result = planner.plan(road, s0, y0, theta_s, v0, driver_force)``.
 
@@ -577,9 +594,13 @@ class BrakingPlanner:
         stage_config: StageConfig | None = None,
         settings: PlannerSettings | None = None,
         road_model: str = 'nonplanar',
+        margins: SafetyMargins | None = None,
     ):
         t0 = time.perf_counter()
         self.vehicle = vehicle
+        self.margins = margins if margins is not None else PAPER_MARGINS
+        if not isinstance(self.margins, SafetyMargins):
+            raise PlannerInputError(f'margins must be SafetyMargins, got {margins!r}')
         self.stage_config = stage_config if stage_config is not None else StageConfig()
         self.settings = settings if settings is not None else PlannerSettings()
         if road_model not in ROAD_MODELS:
@@ -609,7 +630,9 @@ class BrakingPlanner:
             self._surface_cache = (id(road), select_surface(road, self.road_model))
         return self._surface_cache[1]
 
-    def plan(self, road: Surface, s0: float, y0: float, theta_s: float, v0: float, driver_force=0.0) -> PlanResult:
+    def plan(
+        self, road: Surface, s0: float, y0: float, theta_s: float, v0: float, driver_force=0.0, accel: float = 0.0
+    ) -> PlanResult:
         """One full cycle: stages from the state, coefficients, assembly and solve.
 
         Args:
@@ -617,11 +640,20 @@ class BrakingPlanner:
                 ``road_model='planar'``).
             s0, y0 [m], theta_s [rad]: vehicle pose on the road; v0 [m/s] >= 0: speed.
             driver_force: B, the driver's nominal F1 [N] (scalar or (N,)); 0 = coasting.
+            accel: the measured longitudinal acceleration [m/s^2] (e.g.
+                :func:`~nonplanar_safety.margins.longitudinal_acceleration`), used only with an actuation delay:
+                the plan starts at the state predicted that far ahead, the reference-line s advanced by the
+                predicted distance (lane following: ds/dl = 1 on a straight lane centre, within |kappa y| on a
+                curve, a few mm for the 2-3 m of a prediction).
 
         Raises:
-            PlannerInputError, StageError, LimitsError: invalid input.
+            PlannerInputError, StageError, LimitsError, MarginsError: invalid input.
         """
         self._check_v0(v0)
+        prediction = PredictedState(0.0, float(v0), 0.0)
+        if self.margins.actuation_delay > 0.0:
+            prediction = predict_state(float(v0), float(accel), self.margins.actuation_delay)
+            s0, v0 = s0 + prediction.distance, prediction.speed
         t0 = time.perf_counter()
         stages = build_stages(road, s0, y0, theta_s, self.stage_config)
         t1 = time.perf_counter()
@@ -636,7 +668,8 @@ class BrakingPlanner:
             stages.kappa_beta,
         )
         t2 = time.perf_counter()
-        return self.solve(stages, coeffs, v0, driver_force, _stage_time=t1 - t0, _coeff_time=t2 - t1)
+        result = self.solve(stages, coeffs, v0, driver_force, _stage_time=t1 - t0, _coeff_time=t2 - t1)
+        return replace(result, prediction=prediction)
 
     @staticmethod
     def _check_v0(v0) -> float:
@@ -684,11 +717,23 @@ class BrakingPlanner:
         t0 = time.perf_counter()
         l = path_length(s, coeffs.rates[:, 0])
         t_path = time.perf_counter() - t0
+        full = coeffs
+        util = self.margins.friction_utilisation
+        if util < 1.0:
+            coeffs = replace(full, mu=full.mu * util)
         problem = self._hard
         sol, t_asm, t_solve = problem.solve(coeffs, l, v0, B)
         iterations = int(sol.iterations)
-        if sol.status in _INFEASIBLE:
-            problem = self._soft
+        margin_used = False
+        for retry in ('full_cone', 'soft'):
+            if sol.status not in _INFEASIBLE:
+                break
+            if retry == 'full_cone':
+                if coeffs is full:
+                    continue
+                coeffs, margin_used = full, True  # the reserve is spent before any constraint is relaxed
+            else:
+                problem = self._soft
             sol, t_asm2, t_solve2 = problem.solve(coeffs, l, v0, B)
             t_asm, t_solve, iterations = t_asm + t_asm2, t_solve + t_solve2, iterations + int(sol.iterations)
         timings = PlanTimings(
@@ -701,6 +746,11 @@ class BrakingPlanner:
         status_name = str(sol.status).split('.')[-1]
         if sol.status in (clarabel.SolverStatus.Solved, clarabel.SolverStatus.AlmostSolved):
             result = self._result(problem, sol, coeffs, s, l, v0, B, timings, status_name, iterations)
+            if margin_used:
+                note = f'no plan within {util:g} of mu: the friction reserve is used'
+                result = replace(
+                    result, friction_margin_used=True, message=f'{note}; {result.message}' if result.message else note
+                )
             self._stored = _StoredPlan(s=result.s, u=result.F1_minus_B, max_slack=result.max_slack)
             return result
         status = PlanStatus.TIME_LIMIT if sol.status == clarabel.SolverStatus.MaxTime else PlanStatus.SOLVER_FAILED
