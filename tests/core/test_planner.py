@@ -395,31 +395,9 @@ def test_friction_utilisation_plans_to_the_reduced_cone(uturn):
     margins = SafetyMargins(friction_utilisation=0.95, actuation_delay=0.0)
     p = BrakingPlanner(VEH, StageConfig(horizon=120.0, n_stages=100), NO_DEADLINE, margins=margins)
     r = p.plan(uturn, 0.0, 0.0, 0.0, 14.0, 0.0)
-    assert r.status is PlanStatus.OPTIMAL and not r.friction_margin_used
+    assert r.status is PlanStatus.OPTIMAL
     assert _arc_speed(r) == pytest.approx(_arc_limit(uturn, 0.95 * VEH.mu), rel=1e-3)
     assert _arc_speed(r) < _arc_limit(uturn, VEH.mu) * 0.99
-
-
-def test_the_friction_reserve_is_spent_before_any_constraint_is_relaxed(uturn):
-    """Close to the turn and fast enough that no plan within 0.95 mu exists, but one within mu does: the planner
-    returns that plan (OPTIMAL, every constraint of the full cone held) and says the reserve was used, instead of
-    the soft fallback against the reduced cone. Found by bisection on the start speed 20 m before the turn."""
-    margins = SafetyMargins(friction_utilisation=0.95, actuation_delay=0.0)
-    cfg = StageConfig(horizon=120.0, n_stages=100)
-    with_margin = BrakingPlanner(VEH, cfg, NO_DEADLINE, margins=margins)
-    paper = BrakingPlanner(VEH, cfg, NO_DEADLINE)
-    s0 = UTURN_ENTRY - 20.0
-    lo, hi = 5.0, 25.0  # the largest speed the full cone can still slow to the limit lies between
-    for _ in range(30):
-        mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if paper.plan(uturn, s0, 0.0, 0.0, mid).status is PlanStatus.OPTIMAL else (lo, mid)
-    v0 = lo - 0.05  # feasible with the full cone, by a small margin
-    assert paper.plan(uturn, s0, 0.0, 0.0, v0).status is PlanStatus.OPTIMAL
-    r = with_margin.plan(uturn, s0, 0.0, 0.0, v0)
-    assert r.status is PlanStatus.OPTIMAL and r.friction_margin_used and r.max_slack == 0.0
-    assert 'reserve' in r.message
-    assert _arc_speed(r) <= _arc_limit(uturn, VEH.mu) * (1.0 + 1e-3)
-    assert _arc_speed(r) > _arc_limit(uturn, 0.95 * VEH.mu)  # it did need the reserve
 
 
 @pytest.mark.parametrize('accel', [0.0, -4.0, 1.0])

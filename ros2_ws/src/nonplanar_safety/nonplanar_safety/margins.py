@@ -4,14 +4,14 @@ The SOCP of :mod:`nonplanar_safety.planner` is exact for its model, and its guar
 assumes that the car achieves the planned longitudinal force at once, and that the road gives the whole
 friction cone. A car does neither:
 
-* **Friction utilisation.** The tire's combined-slip limit lies below the circle ||(F1, F2)|| <= mu F3 (the
-  Magic Formula's cosine weighting takes more than the circle from the lateral force at a given slip), the
-  wheel loads are estimated, and a brake-force split that puts every wheel exactly at its limit does not
-  exist at the edges of the cone. The planner therefore plans with ``friction_utilisation * mu`` and spends
-  the reserve only when no plan keeps it (:mod:`nonplanar_safety.planner`). On a flat turn the speed limit
+* **Friction utilisation.** A tire's combined-slip limit is not the circle ||(F1, F2)|| <= mu F3 (the heavily
+  loaded outer wheels of a braked turn give less, see below), the wheel loads are estimated, and a brake-force
+  split that puts every wheel exactly at its limit does not exist at the edges of the cone. The planner
+  therefore plans with ``friction_utilisation * mu``; when no plan keeps that reserve, its soft problem brakes
+  for the least violation of the reduced cone (:mod:`nonplanar_safety.planner`). On a flat turn the speed limit
   scales like sqrt(mu), so 0.95 plans 2.5 % below the true limit; on a road banked against the turn the
   cross slope takes its share of the friction first and the same 0.95 costs more (10 % of the limit on the
-  30 % off-camber U-turn at mu 0.4, 3.5 % at mu 0.8).
+  30 % off-camber U-turn at mu 0.4, 3.6 % at mu 0.8).
 * **Actuation delay.** A brake actuator is a lag (about 100-150 ms, first order), and the planning cycle, the
   EBD and the sampling add their periods. A command computed from the state at t takes effect at about
   t + ``actuation_delay``; the planner plans from the state predicted for that instant
@@ -23,7 +23,8 @@ Magic Formula tire, measured: its peak falls with load (0.975 mu at 1.5 times th
 and under combined slip a heavily loaded outer wheel's resultant reaches only 0.91-0.94 mu at half its lateral
 capacity, while lightly loaded wheels lie above the circle (1.02-1.06 mu); the 5 % covers the loaded side of a
 braked turn and the load estimate's error. The delay is 0.15 s: a first-order brake of 0.12 s (the middle of
-the 0.1-0.15 s of hydraulic brakes) plus half a 20 Hz planning period. :data:`PAPER_MARGINS` is the paper's formulation, without either.
+the 0.1-0.15 s of hydraulic brakes) plus half a 20 Hz planning period. :data:`PAPER_MARGINS` is the paper's
+formulation, without either.
 """
 
 from __future__ import annotations

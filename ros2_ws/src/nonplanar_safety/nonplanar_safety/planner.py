@@ -62,11 +62,13 @@ so that updates are allowed) and re-solved. Scaling: v^2 is in units of (10 m/s)
 v_dot in g, forces in m g.
 
 Margins (:class:`~nonplanar_safety.margins.SafetyMargins`, given to :class:`BrakingPlanner`; none by default,
-the paper's formulation): with a friction utilisation u < 1 the hard problem is solved with the cone
-||(F1, F2)|| <= u mu F3 (a reserve for the tire's combined-slip limit, load-estimate and tracking errors). When
-that problem is infeasible the reserve is spent: the hard problem is solved again with the full cone, and only
-when that is infeasible too comes the soft problem (with the full cone: the best achievable braking against the
-road's real limit). A plan that needed the reserve says so (:attr:`PlanResult.friction_margin_used`). With an
+the paper's formulation): with a friction utilisation u < 1 the problem, hard and soft, and the fallback
+candidates use the cone ||(F1, F2)|| <= u mu F3 (a reserve for the tire's combined-slip limit, load-estimate and
+tracking errors). The reserve is not spent on a plan: when no plan keeps it, the soft problem's least violation of
+the reduced cone brakes harder than a plan to the full cone would (measured in closed loop with a 120 ms brake lag:
+a hard re-solve with the full cone, which just reaches the road's limit, entered the U-turn 6.5 % over it at mu
+0.4 from 20 m/s; the soft problem at the reduced cone 0.4 % under it), and a car that is past its margin needs
+the braking more than a gentle plan. With an
 actuation delay T > 0, :meth:`BrakingPlanner.plan` plans from the state predicted T ahead at the measured
 acceleration (:func:`~nonplanar_safety.margins.predict_state`): stage 0 is where the car will be when the
 command takes effect (:attr:`PlanResult.prediction`).
@@ -323,8 +325,7 @@ class PlanResult:
             fallback: its largest violation; NaN for maximum braking).
         solver_status: Clarabel status name; iterations: Clarabel iterations.
         timings: see :class:`PlanTimings`.
-        message: human-readable diagnostic ('' when OPTIMAL within the margins).
-        friction_margin_used: no plan within the friction utilisation existed; this one uses the full cone.
+        message: human-readable diagnostic ('' when OPTIMAL).
         prediction: the state stage 0 stands for, predicted at the actuation delay (distance 0 without one).
         fallback: which plan this is when the solve did not finish: 'shifted', 'constant', 'least_violation'
             or 'max_braking' (module docstring), 'none' for the solver's own plan.
@@ -345,7 +346,6 @@ class PlanResult:
     iterations: int
     timings: PlanTimings
     message: str = field(default='')
-    friction_margin_used: bool = False
     prediction: PredictedState = field(default=PredictedState(0.0, 0.0, 0.0))
     fallback: str = FALLBACK_NONE
 
@@ -717,23 +717,13 @@ class BrakingPlanner:
         t0 = time.perf_counter()
         l = path_length(s, coeffs.rates[:, 0])
         t_path = time.perf_counter() - t0
-        full = coeffs
-        util = self.margins.friction_utilisation
-        if util < 1.0:
-            coeffs = replace(full, mu=full.mu * util)
+        if self.margins.friction_utilisation < 1.0:
+            coeffs = replace(coeffs, mu=coeffs.mu * self.margins.friction_utilisation)
         problem = self._hard
         sol, t_asm, t_solve = problem.solve(coeffs, l, v0, B)
         iterations = int(sol.iterations)
-        margin_used = False
-        for retry in ('full_cone', 'soft'):
-            if sol.status not in _INFEASIBLE:
-                break
-            if retry == 'full_cone':
-                if coeffs is full:
-                    continue
-                coeffs, margin_used = full, True  # the reserve is spent before any constraint is relaxed
-            else:
-                problem = self._soft
+        if sol.status in _INFEASIBLE:
+            problem = self._soft
             sol, t_asm2, t_solve2 = problem.solve(coeffs, l, v0, B)
             t_asm, t_solve, iterations = t_asm + t_asm2, t_solve + t_solve2, iterations + int(sol.iterations)
         timings = PlanTimings(
@@ -746,11 +736,6 @@ class BrakingPlanner:
         status_name = str(sol.status).split('.')[-1]
         if sol.status in (clarabel.SolverStatus.Solved, clarabel.SolverStatus.AlmostSolved):
             result = self._result(problem, sol, coeffs, s, l, v0, B, timings, status_name, iterations)
-            if margin_used:
-                note = f'no plan within {util:g} of mu: the friction reserve is used'
-                result = replace(
-                    result, friction_margin_used=True, message=f'{note}; {result.message}' if result.message else note
-                )
             self._stored = _StoredPlan(s=result.s, u=result.F1_minus_B, max_slack=result.max_slack)
             return result
         status = PlanStatus.TIME_LIMIT if sol.status == clarabel.SolverStatus.MaxTime else PlanStatus.SOLVER_FAILED
