@@ -132,14 +132,14 @@ def test_ebd_rebuild_failing_after_acceptance_restores_the_previous_configuratio
     and the node keeps braking."""
     from nonplanar_safety.nodes import ebd_node
 
-    real = ebd_node.ElectronicBrakeforceDistribution
+    real = ebd_node.TrackedBrakeControl
 
-    def fragile(vehicle, params):
+    def fragile(vehicle, params, tracking):
         if params.osqp_max_iter == 777:
             raise TypeError('osqp: max_iter does not fit a C int (simulated)')
-        return real(vehicle, params)
+        return real(vehicle, params, tracking)
 
-    monkeypatch.setattr(ebd_node, 'ElectronicBrakeforceDistribution', fragile)
+    monkeypatch.setattr(ebd_node, 'TrackedBrakeControl', fragile)
     node = ebd.node
     ebd.advance(0.05, each_step=_ebd_feed(ebd))
     before_value, before_config = node.get_parameter('ebd.osqp_max_iter').value, node.params.config

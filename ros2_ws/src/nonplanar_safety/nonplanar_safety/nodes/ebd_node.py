@@ -49,10 +49,11 @@ from nonplanar_msgs_py import (
     WheelBrakeCommand,
 )
 
-from ..ebd import EbdInputError, ElectronicBrakeforceDistribution, check_wheel_inertia, tire_force
+from ..brake_control import TrackedBrakeControl
+from ..ebd import EbdInputError, check_wheel_inertia
 from ..ebd_params import EbdParams
 from ..road.surface import GRAVITY
-from ..tracking import DecelerationTracker, TrackingInputError, TrackingParams
+from ..tracking import TrackingInputError, TrackingParams
 from ..vehicle import WHEEL_NAMES
 from .common import (
     InputMonitor,
@@ -227,9 +228,8 @@ class EbdNode(GuardedCallbacksMixin, LeanEventsMixin, Node):
 
     def _apply(self, cfg: EbdNodeConfig) -> None:
         self.cfg = cfg
-        self.ebd = ElectronicBrakeforceDistribution(cfg.vehicle, cfg.ebd)
-        self.tracker = DecelerationTracker(cfg.tracking)
-        self._short = False  # the last allocation gave less braking than it was asked (tracker anti-windup)
+        self.control = TrackedBrakeControl(cfg.vehicle, cfg.ebd, cfg.tracking)
+        self.ebd, self.tracker = self.control.ebd, self.control.tracker
         old = getattr(self, 'inputs', {})
         # a delayed input is picked from its last samples (20 Hz correction, 100 Hz pedal: > 1 s of either)
         self.inputs = {
@@ -295,37 +295,30 @@ class EbdNode(GuardedCallbacksMixin, LeanEventsMixin, Node):
             self.ebd.estimator.reset()
             self._step(now, now, np.array([0.0, 0.0, GRAVITY]), np.zeros(3), static=True, problem=problem)
 
-    def _feedback(self, t: float, planned: float, correction: float, measured, odom_ok: bool, static: bool):
-        """Tracking feedback for this sample: (TrackingOutput or None when off and reset, problem or '')."""
-        if static or not odom_ok:
-            self.tracker.reset()
-            return None, ''
-        try:
-            return self.tracker.update(t, planned, measured, correction, self._short), ''
-        except TrackingInputError as exc:
-            self.tracker.reset()
-            return None, f'tracking input rejected ({exc}) -> no tracking feedback'
-
     def _step(self, now, stamp_ns, accel, gyro, static: bool, problem: str = '') -> None:
         B, correction, speed, lateral, odom_ok, problems = self._targets(now, stamp_ns)
-        planned = min(B + correction, 0.0)  # brakes only; a positive request means "no braking"
-        t = stamp_ns * 1e-9
         try:
-            measured = float(tire_force(self.cfg.vehicle, accel, speed, lateral)[0])
-            track, p = self._feedback(t, planned, correction, measured, odom_ok, static)
-            if p:
-                problems.append(p)
-            feedback = track.feedback if track is not None else 0.0
-            target = min(planned + feedback, 0.0)
-            out = self.ebd.step(t, accel, gyro, speed, target, self.cfg.yaw_moment_target, lateral_speed=lateral)
-        except EbdInputError as exc:
-            self.tracker.reset()
+            # tracking off (and reset) on static-load commands and without odometry (its speed is the aero term)
+            step = self.control.step(
+                stamp_ns * 1e-9,
+                accel,
+                gyro,
+                speed,
+                B,
+                correction,
+                self.cfg.yaw_moment_target,
+                lateral_speed=lateral,
+                track=not static and odom_ok,
+            )
+        except (EbdInputError, TrackingInputError) as exc:
+            self.control.reset_tracking()
             self._diag(now, DiagnosticEntry.ERROR, f'EBD input rejected: {exc}', problems)
             return
+        out, track = step.output, step.tracking
+        planned, measured, target, feedback = step.planned, step.measured, step.target, step.feedback
         self.last_output = out
         self.last_tracking = track
         alloc = out.allocation
-        self._short = alloc.force_achieved - alloc.force_requested > self.cfg.ebd.saturation_force_tolerance
         cmd = WheelBrakeCommand(stamp_ns=stamp_ns, torque=np.maximum(out.allocation.torques, 0.0))
         self.last_command = cmd
         self._cmd_pub.publish(cmd.to_msg())
@@ -380,7 +373,7 @@ class EbdNode(GuardedCallbacksMixin, LeanEventsMixin, Node):
     def on_callback_fault(self, where: str, exc: Exception) -> None:
         """A callback raised (contained by :mod:`.guard`): the driver's brake alone, over the static loads."""
         now = self.get_clock().now().nanoseconds
-        self.tracker.reset()
+        self.control.reset_tracking()
         pedal = self.inputs['pedal'].value
         torques = self.ebd.driver_only_torques(pedal.force if pedal is not None else 0.0)
         cmd = WheelBrakeCommand(stamp_ns=now, torque=torques)
