@@ -1,8 +1,8 @@
 """Issue 19 in the ROS-free closed loop: every solve misses its deadline on purpose (a 1 ms limit; a solve at
 N = 100 takes 1.5-2.5 ms, so nearly every cycle misses and there may be no solved plan at all).
 
-The planner the loop builds is given a 1 ms wall-clock limit (``BrakingPlanner`` wrapped where the loop looks it
-up). The fallback must not brake a coasting car on a straight road, and on the U-turn it must still keep the
+The loop's planner is given a 1 ms wall-clock limit (``SafetySystem.settings``). The fallback must not brake a
+coasting car on a straight road, and on the U-turn it must still keep the
 car in its lane, braking about as much as the solver's own plan (measured: 3.42 kN against 3.38 kN) instead of
 the 14.7 kN maximum-braking pulse.
 """
@@ -12,13 +12,11 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-import pytest
 
-from nonplanar_safety.planner import BrakingPlanner, PlannerSettings, PlanStatus
+from nonplanar_safety.planner import PlannerSettings
 from nonplanar_safety.road import GRAVITY, load_road
 from nonplanar_safety.vehicle import VehicleParams
-from nonplanar_sim_bridge import closed_loop
-from nonplanar_sim_bridge.closed_loop import CaseConfig, run_case
+from nonplanar_sim_bridge.closed_loop import CaseConfig, SafetySystem, run_case
 from nonplanar_sim_bridge.scenario import load_config
 
 VEHICLE = Path(__file__).resolve().parents[2] / 'ros2_ws/src/nonplanar_safety/config/vehicle.yaml'
@@ -26,42 +24,30 @@ VEHICLE = Path(__file__).resolve().parents[2] / 'ros2_ws/src/nonplanar_safety/co
 MISSED_LIMIT_S = 1e-3
 
 
-@pytest.fixture
-def missing_deadlines(monkeypatch):
-    """The loop's planner, whatever settings it is given, with a 1 ms time limit; yields the results it gave."""
-    results = []
-
-    class Missing(BrakingPlanner):
-        def __init__(self, vehicle, stage_config=None, settings=None, road_model='nonplanar'):
-            super().__init__(vehicle, stage_config, PlannerSettings(time_limit=MISSED_LIMIT_S), road_model)
-
-        def plan(self, *args, **kwargs):
-            result = super().plan(*args, **kwargs)
-            results.append(result)
-            return result
-
-    monkeypatch.setattr(closed_loop, 'BrakingPlanner', Missing)
-    return results
+#: The loop's safety system with that deadline (and the shipped margins).
+MISSING = SafetySystem(settings=PlannerSettings(time_limit=MISSED_LIMIT_S))
 
 
-def _missed(results) -> int:
-    """Cycles whose solve did not finish (time limit, or a failure)."""
-    return sum(x.status in (PlanStatus.TIME_LIMIT, PlanStatus.SOLVER_FAILED) for x in results)
+def _missed(result) -> tuple[int, int]:
+    """(cycles whose solve did not finish: time limit or a failure, all planning cycles)."""
+    counts = result.plan_status
+    missed = sum(n for key, n in counts.items() if key.split('/')[0] in ('time_limit', 'solver_failed'))
+    return missed, sum(counts.values())
 
 
 def _run(road, case):
     plant, sim, driver, loc = load_config()
-    return run_case(road, case, plant, sim, driver, loc, VehicleParams.from_yaml(VEHICLE))
+    return run_case(road, case, plant, sim, driver, loc, VehicleParams.from_yaml(VEHICLE), safety_system=MISSING)
 
 
-def test_coasting_on_a_straight_never_gets_a_braking_command(missing_deadlines):
+def test_coasting_on_a_straight_never_gets_a_braking_command():
     r = _run(load_road('straight', {'length': 300.0}), CaseConfig('straight', speed=5.0, safety=True, duration=6.0))
-    assert np.all(r.intervention == 0.0), r.summary()
-    assert _missed(missing_deadlines) >= 0.5 * len(missing_deadlines) > 0  # the deadline was missed (most cycles)
-    assert all(x.correction == 0.0 for x in missing_deadlines)
+    assert np.all(r.intervention == 0.0), r.summary()  # every cycle's command, at the log rate
+    missed, cycles = _missed(r)
+    assert missed >= 0.5 * cycles > 0, r.plan_status  # the deadline was missed (most cycles)
 
 
-def test_uturn_with_missed_deadlines_stays_in_lane_without_a_maximum_braking_pulse(missing_deadlines):
+def test_uturn_with_missed_deadlines_stays_in_lane_without_a_maximum_braking_pulse():
     model = VehicleParams.from_yaml(VEHICLE)
     r = _run(load_road('uturn'), CaseConfig('uturn', speed=20.0, safety=True, duration=16.0))
     summary = r.summary()
@@ -70,4 +56,5 @@ def test_uturn_with_missed_deadlines_stays_in_lane_without_a_maximum_braking_pul
     # the solver's own plan brakes at most 0.23 m g here; maximum braking would be ~1 m g
     assert summary['max_intervention_N'] < 0.4 * model.mass * GRAVITY, summary
     assert r.s[-1] > 150.0, summary  # completed the turn (it ends at s = 138.5 m), not braked to a stop in it
-    assert _missed(missing_deadlines) >= 0.5 * len(missing_deadlines) > 0
+    missed, cycles = _missed(r)
+    assert missed >= 0.5 * cycles > 0, r.plan_status

@@ -2,13 +2,20 @@
 
 The same cores the nodes call, wired in one Python loop at the node rates (sim 1 kHz, driver and
 EBD 100 Hz on the IMU, safety planner 20 Hz, road patch 10 Hz). The safety system sees what its
-node sees: a sampled road patch (PatchSurface) and the pose localized on it from the simulated
-odometry, and the EBD estimates the wheel loads from the simulated accelerometer and gyro. It
-is the reference the ROS graph is compared with, and how the paper's cases are tested quickly.
+node sees: a sampled road patch (PatchSurface), the pose localized on it from the simulated
+odometry, and the simulated accelerometer and gyro, through the simulator's sensor model (noise and
+bias when ``SimParams.sensor_noise`` sets them). The planner keeps its margins and plans from the state
+predicted at the actuation delay (:class:`SafetySystem`); the EBD gets the planned force plus the tracking
+feedback (:class:`~nonplanar_safety.brake_control.TrackedBrakeControl`). It is the reference the ROS graph
+is compared with, and how the paper's cases and the robustness cases are tested quickly.
 
 The simulated vehicle comes from the simulator's config/sim.yaml (it includes aero drag); the
 safety system and the EBD use their own model, nonplanar_safety's config/vehicle.yaml: the
-controller's model is not the plant.
+controller's model is not the plant. :mod:`.mismatch` sets what else the plant has that the model does
+not (brake lag, sensor noise, another tire, wet patches).
+
+Deterministic: the planner solves without a wall-clock limit (:data:`DETERMINISTIC_SETTINGS`) and the sensor
+noise is seeded, so a case gives the same result on a loaded machine as on an idle one.
 """
 
 from __future__ import annotations
@@ -19,20 +26,23 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from nonplanar_safety.ebd import ElectronicBrakeforceDistribution
+from nonplanar_safety.brake_control import TrackedBrakeControl
 from nonplanar_safety.ebd_params import EbdParams
-from nonplanar_safety.planner import BrakingPlanner
-from nonplanar_safety.road import Localizer, PatchSurface, Road, sample_patch
+from nonplanar_safety.margins import SafetyMargins, longitudinal_acceleration
+from nonplanar_safety.planner import BrakingPlanner, PlannerSettings
+from nonplanar_safety.road import Localizer, PatchSurface, Road, RoadError, sample_patch
 from nonplanar_safety.road.patch import DEFAULT_PATCH_DS, patch_start
 from nonplanar_safety.stages import StageConfig
+from nonplanar_safety.tracking import TrackingParams
 from nonplanar_safety.vehicle import VehicleParams
 
-from .driver import Driver, DriverParams
+from .driver import Driver, DriverParams, drive_torques_from_force
 from .loc import LocParams, LossOfControlEvent
 from .model import Inputs, Simulator, State
 from .params import SimParams
+from .sensors import SensorModel
 
-__all__ = ['CaseConfig', 'CaseResult', 'LoopRates', 'run_case']
+__all__ = ['CaseConfig', 'CaseResult', 'DETERMINISTIC_SETTINGS', 'LoopRates', 'SafetySystem', 'run_case']
 
 
 @dataclass(frozen=True)
@@ -58,6 +68,7 @@ class CaseConfig:
     road_model: str = 'nonplanar'
     driver: dict = field(default_factory=dict)  #: DriverParams overrides (brake_profile, brake_delay, ...)
     stop_after_loss: float = 1.0  #: [s] of simulation kept after the first loss of control
+    stop_s: float | None = None  #: [m] end the run once the car is past this s (None: at the road's end)
 
 
 @dataclass(frozen=True)
@@ -78,6 +89,7 @@ class CaseResult:
     estimated_loads: np.ndarray  #: (K, 4) EBD estimate from the simulated IMU at the same instant [N]
     events: tuple[LossOfControlEvent, ...]
     wall_time: float
+    plan_status: dict = field(default_factory=dict)  #: planning cycles per status (and fallback) name
 
     def summary(self) -> dict:
         first = min(self.events, key=lambda e: e.t) if self.events else None
@@ -93,7 +105,30 @@ class CaseResult:
             'max_intervention_N': round(float(np.max(-self.intervention)), 1),
             'duration_s': round(float(self.t[-1]), 2),
             'wall_time_s': round(self.wall_time, 2),
+            'plan_status': dict(self.plan_status),
         }
+
+
+#: Solver settings of the closed loop: no wall-clock limit, the iteration limit is the budget. The loop is a
+#: simulation, its planner's computation is not part of simulated time: a wall-clock deadline would make the
+#: outcome depend on the host's load.
+DETERMINISTIC_SETTINGS = PlannerSettings(time_limit=None)
+
+
+@dataclass(frozen=True)
+class SafetySystem:
+    """How the safety system is set up in the loop (its vehicle model is ``run_case``'s ``model``).
+
+    Attributes:
+        margins: friction utilisation and actuation delay the planner keeps (:mod:`nonplanar_safety.margins`;
+            default: the shipped values).
+        settings: the planner's solver settings (default: :data:`DETERMINISTIC_SETTINGS`).
+        tracking: the EBD's tracking feedback on the measured brake force (:mod:`nonplanar_safety.tracking`).
+    """
+
+    margins: SafetyMargins = field(default_factory=SafetyMargins)
+    settings: PlannerSettings = field(default_factory=lambda: DETERMINISTIC_SETTINGS)
+    tracking: TrackingParams = field(default_factory=TrackingParams)
 
 
 def run_case(
@@ -107,30 +142,43 @@ def run_case(
     ebd_params: EbdParams | None = None,
     stage_config: StageConfig | None = None,
     rates: LoopRates | None = None,
+    safety_system: SafetySystem | None = None,
 ) -> CaseResult:
-    """Run one case from a free-rolling start at ``case.speed`` at the road start."""
+    """Run one case from a free-rolling start at ``case.speed`` at the road start.
+
+    The controllers see the simulator's sensor outputs (with the noise ``sim_params`` configures); the driver
+    model steers from the true lane offset and heading, as a human looks at the road.
+    """
     rates = rates or LoopRates()
+    system = safety_system or SafetySystem()
     dt = sim_params.dt
     sim = Simulator(
         road, plant, sim_params, State.rolling(speed=case.speed, wheel_radius=sim_params.wheel_radius), loc_params
     )
     driver = Driver(driver_params.replace(**case.driver), plant)
-    ebd = ElectronicBrakeforceDistribution(model, ebd_params or EbdParams())
-    planner = BrakingPlanner(model, stage_config or StageConfig(), road_model=case.road_model) if case.safety else None
+    sensors = SensorModel(sim_params.sensor_noise, sim_params.seed)
+    brakes = TrackedBrakeControl(model, ebd_params or EbdParams(), system.tracking)
+    planner = None
+    if case.safety:
+        planner = BrakingPlanner(
+            model, stage_config or StageConfig(), system.settings, case.road_model, margins=system.margins
+        )
     n_ctrl, n_plan = round(rates.control / dt), round(rates.planner / dt)
     n_patch, n_log = round(rates.patch / dt), round(rates.log / dt)
     s_end = road.s_max - 1.0
+    s_stop = s_end if case.stop_s is None else min(case.stop_s, s_end)
     patch = localizer = None
     correction = 0.0
     est_loads = np.zeros(4)
     inputs = Inputs()
     rows, t_loss = [], None
+    statuses: dict[str, int] = {}
     wall0 = time.perf_counter()
     for k in range(round(case.duration / dt)):
         st = sim.state
         if k % n_ctrl == 0:
-            o = sim.outputs()
-            v = math.hypot(st.v1, st.v2)
+            o = sensors.measure(sim.outputs())
+            v = math.hypot(o.velocity_body[0], o.velocity_body[1])
             if planner is not None:
                 if k % n_patch == 0:
                     start = patch_start(road, st.s - rates.patch_behind, DEFAULT_PATCH_DS)  # as road_map_node
@@ -138,20 +186,31 @@ def run_case(
                     patch = PatchSurface(sample_patch(road, start, length))
                     localizer = Localizer(patch, half_width=patch.half_width)
                 if k % n_plan == 0:
-                    pose = localizer.update(o.position, o.R_world_body)
-                    B_now = driver.brake_force(st.t)
-                    correction = planner.plan(patch, pose.s, pose.y, pose.theta_s, v, B_now).correction
+                    try:
+                        pose = localizer.update(o.position, o.R_world_body)
+                        B_now = driver.brake_force(st.t)
+                        a_now = longitudinal_acceleration(o.proper_acceleration_body, o.R_world_body)
+                        result = planner.plan(patch, pose.s, pose.y, pose.theta_s, v, B_now, accel=a_now)
+                    except RoadError:  # off the patch (the car has left the road): no plan, as safety_node
+                        correction, key = 0.0, 'no_plan'
+                    else:
+                        correction, key = result.correction, result.status.value
+                        if result.fallback != 'none':
+                            key = f'{key}/{result.fallback}'
+                    statuses[key] = statuses.get(key, 0) + 1
             kappa = float(road.curvature(min(st.s + v * driver_params.preview_time, s_end)))
             cmd = driver.update(st.t, rates.control, st.y, st.theta_s, v, kappa)
-            out = ebd.step(
+            out = brakes.step(
                 st.t,
                 o.proper_acceleration_body,
                 o.angular_rate_body,
                 float(o.velocity_body[0]),
-                min(cmd.brake_force + correction, 0.0),
+                cmd.brake_force,
+                correction,
                 lateral_speed=float(o.velocity_body[1]),
-            )
-            inputs = Inputs(steer=cmd.steer, brake_torque=tuple(out.allocation.torques))
+            ).output
+            drive = tuple(drive_torques_from_force(cmd.drive_force, sim_params))
+            inputs = Inputs(steer=cmd.steer, brake_torque=tuple(out.allocation.torques), drive_torque=drive)
             est_loads = out.estimate.contact_loads
             B = cmd.brake_force
         if k % n_log == 0:
@@ -176,7 +235,7 @@ def run_case(
             t_loss = sim.state.t
         if t_loss is not None and sim.state.t - t_loss >= case.stop_after_loss:
             break
-        if sim.state.s >= s_end or math.hypot(sim.state.v1, sim.state.v2) < 0.5:
+        if sim.state.s >= s_stop or math.hypot(sim.state.v1, sim.state.v2) < 0.5:
             break
     a = np.array(rows)
     return CaseResult(
@@ -194,4 +253,5 @@ def run_case(
         estimated_loads=a[:, 15:19],
         events=tuple(sim.events),
         wall_time=time.perf_counter() - wall0,
+        plan_status=statuses,
     )
