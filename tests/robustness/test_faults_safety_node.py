@@ -438,19 +438,21 @@ def test_solver_failure_shifts_the_last_plan_and_warns(harness, monkeypatch, sta
 
 @pytest.mark.parametrize(('status', 'expected'), SOLVER_FAILURES)
 def test_solver_failure_without_a_feasible_plan_gives_max_braking_and_error(harness, monkeypatch, status, expected):
-    """No stored plan (reset) and an infeasible start (60 m/s 10 m before the turn): maximum braking, ERROR."""
+    """No stored plan (reset) and an infeasible start (60 m/s 20 m before the turn, 11 m when predicted at the 0.15 s
+    actuation delay): maximum braking, ERROR."""
     h = harness
     monkeypatch.setattr(h.node.planner._hard, 'solve', _fake_failure(status))
     h.node.planner.reset()
-    h.feed.s, h.feed.v = 50.0, 60.0
+    h.feed.s, h.feed.v = 40.0, 60.0
     h.advance(0.15, each_step=h.feed)
     planner = h.last_status(PLANNER)
     assert planner.level == 2 and planner.value('status') == expected, planner.message
     assert planner.value('fallback') == 'max_braking' and 'maximum-braking fallback' in planner.message
     corr = h.received['brake_correction'][-1]
-    # Maximum braking: |F1| = sqrt((mu F3)^2 - F2^2), at least mu m g within 2 % (grade < 10 %) on the approach;
-    # more at 60 m/s where the bank blend starts (measured 1.08 mu m g).
-    mu_mg = h.node.cfg.vehicle.mu * h.node.cfg.vehicle.mass * 9.80665
+    # Maximum braking: |F1| = sqrt((u mu F3)^2 - F2^2) with the friction utilisation u of the planned cone, at least
+    # u mu m g within 2 % (grade < 10 %) on the approach, more where the bank blend starts.
+    margins = h.node.cfg.margins
+    mu_mg = margins.friction_utilisation * h.node.cfg.vehicle.mu * h.node.cfg.vehicle.mass * 9.80665
     assert -1.2 * mu_mg < corr.f1_target < -0.98 * mu_mg, corr
     monkeypatch.undo()
     h.feed.s, h.feed.v = 20.0, 20.0

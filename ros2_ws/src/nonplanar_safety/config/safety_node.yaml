@@ -17,6 +17,8 @@
     patch_delay: 0.0     # [s] the same for the road patch
     solver_time_limit: 0.05  # [s] wall-clock limit per solve (solver_budget wall_clock)
     solver_budget: wall_clock  # or iterations: no wall-clock limit, deterministic (lockstep simulation)
+    friction_utilisation: 0.95  # fraction of mu the planned friction cone uses (1: the paper's full cone)
+    actuation_delay: 0.15     # [s] brake lag + latency: plan from the state predicted this far ahead (0: none)
     map_frame: map            # odometry and patches in another frame are rejected (no transform is applied)
     base_frame: base_link     # odometry twist and IMU in another frame are rejected
     patch_max_points: 50000   # larger patches are refused by their size, before conversion

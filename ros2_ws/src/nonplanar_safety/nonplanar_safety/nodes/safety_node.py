@@ -43,6 +43,12 @@ not depend on the host's load (lockstep simulation on sim time, where the planne
 time). The stored plan of the shifted fallback is dropped (``BrakingPlanner.reset``) on deactivation and on
 every cycle that cannot plan.
 
+Margins (``friction_utilisation``, ``actuation_delay``; :mod:`nonplanar_safety.margins`): the plan uses that
+fraction of mu, and starts at the state predicted ``actuation_delay`` ahead at the longitudinal acceleration of
+the latest fresh IMU sample (gravity removed along the odometry's attitude; 0, i.e. constant speed, when the IMU is
+stale). ``safety/speed_profile`` then starts at the predicted state; the diagnostic records the acceleration used
+(``accel_mps2``) so that ``nonplanar-replay --check`` can recompute the cycle.
+
 Input delays (``pedal_delay``, ``patch_delay``, default 0: the latest sample): the cycle at t plans with the
 latest pedal stamped <= t - pedal_delay and the latest patch stamped <= t - patch_delay. demo_graph sets
 one output period for both: the driver's pedal for t and a patch of the road map's tick t may or may not be
@@ -81,6 +87,7 @@ from ..fallback import (
     FALLBACK_SHIFTED,
 )
 from ..limits import ROAD_MODELS
+from ..margins import MAX_ACTUATION_DELAY_S, MIN_FRICTION_UTILISATION, SafetyMargins, longitudinal_acceleration
 from ..planner import (
     MAX_TIME_LIMIT_S,
     TIME_LIMIT_FLOOR_S,
@@ -121,6 +128,8 @@ PATCH_HISTORY = 4
 #: id, the field descriptions) [bytes]: a raw patch longer than patch_max_points points can be is refused unread.
 PATCH_POINT_BYTES = 8 * len(ROAD_PATCH_FIELDS)
 PATCH_HEADER_BYTES = 64 * 1024
+#: The shipped margins (:class:`~nonplanar_safety.margins.SafetyMargins` defaults): the parameters' defaults.
+DEFAULT_MARGINS = SafetyMargins()
 #: Values of ``solver_budget`` (module docstring).
 SOLVER_BUDGETS = ('wall_clock', 'iterations')
 #: Diagnostic level per planner fallback (PlanResult.fallback): a shifted or constant plan is feasible (WARN);
@@ -210,6 +219,22 @@ NODE_PARAMS = (
         lo=0.1,
         hi=60.0,
     ),
+    ParamSpec(
+        'friction_utilisation',
+        DEFAULT_MARGINS.friction_utilisation,
+        'Fraction of the road mu the planned friction cone uses (a reserve for the tire and the load estimate; '
+        '1: the full cone, the paper)',
+        lo=MIN_FRICTION_UTILISATION,
+        hi=1.0,
+    ),
+    ParamSpec(
+        'actuation_delay',
+        DEFAULT_MARGINS.actuation_delay,
+        'Time until a command takes effect (brake lag plus latency) [s]: the plan starts at the state predicted this '
+        'far ahead at the IMU-measured acceleration (0: no prediction, the paper)',
+        lo=0.0,
+        hi=MAX_ACTUATION_DELAY_S,
+    ),
     ParamSpec('autostart', True, 'Configure and activate at start-up (managed node)', read_only=True),
 )
 
@@ -227,6 +252,7 @@ class SafetyConfig:
     frames: tuple[str, str]  #: (map_frame, base_frame)
     patch_limits: tuple[int, float]  #: (patch_max_points, patch_max_length [m])
     heartbeat_period: float
+    margins: SafetyMargins
 
 
 def _check_combinations(v: dict) -> None:
@@ -263,6 +289,7 @@ def build_config(v: dict) -> SafetyConfig:
         frames=(v['map_frame'], v['base_frame']),
         patch_limits=(v['patch_max_points'], v['patch_max_length']),
         heartbeat_period=v['heartbeat_period'],
+        margins=SafetyMargins(friction_utilisation=v['friction_utilisation'], actuation_delay=v['actuation_delay']),
     )
 
 
@@ -286,7 +313,7 @@ class SafetyNode(GuardedCallbacksMixin, LeanEventsMixin, LifecycleNode):
     def _apply(self, cfg: SafetyConfig) -> None:
         self.cfg = cfg
         self._sampled.window_ns = round(cfg.sample_window * 1e9)
-        self.planner = BrakingPlanner(cfg.vehicle, cfg.stage_config, cfg.settings, cfg.road_model)
+        self.planner = BrakingPlanner(cfg.vehicle, cfg.stage_config, cfg.settings, cfg.road_model, cfg.margins)
         self.inputs = {
             'odom': InputMonitor('odom', self._decode_odom, cfg.timeouts['odom']),
             'imu': InputMonitor('imu', self._decode_imu, cfg.timeouts['imu']),
@@ -480,7 +507,8 @@ class SafetyNode(GuardedCallbacksMixin, LeanEventsMixin, LifecycleNode):
                     'the lane); the lane-following plan does not apply'
                 )
             v0 = float(np.hypot(odom.linear_velocity[0], odom.linear_velocity[1]))
-            result = self.planner.plan(surface, pose.s, pose.y, pose.theta_s, v0, B)
+            accel = self._measured_accel(picked['imu'], odom)
+            result = self.planner.plan(surface, pose.s, pose.y, pose.theta_s, v0, B, accel=accel)
             self._check_output(result)
             profile = SpeedProfile(l=result.l, s=result.s, v=result.v, v_dot=result.v_dot, f1_minus_b=result.F1_minus_B)
         except (RoadError, ValueError) as exc:
@@ -533,10 +561,22 @@ class SafetyNode(GuardedCallbacksMixin, LeanEventsMixin, LifecycleNode):
                     ('odom_stamp_ns', str(odom.stamp_ns)),
                     ('patch_stamp_ns', str(patch_stamp_ns)),
                     ('b_nominal_N', repr(float(B))),
+                    ('accel_mps2', repr(float(accel))),
+                    ('plan_s_m', f'{result.s[0]:.2f}'),
+                    ('plan_v_mps', f'{result.prediction.speed:.2f}'),
                 ),
             )
         )
         self._publish_diag(now, entries)
+
+    @staticmethod
+    def _measured_accel(picked_imu, odom: OdometryState) -> float:
+        """Longitudinal acceleration [m/s^2] for the prediction: the fresh IMU sample's specific force with gravity
+        removed along the odometry's attitude; 0 (constant speed) when the IMU is stale or missing."""
+        imu, problem = picked_imu
+        if imu is None or problem:
+            return 0.0
+        return longitudinal_acceleration(imu.linear_acceleration, Rotation.from_quat(odom.orientation).as_matrix())
 
     def _check_output(self, result) -> None:
         """Raise ValueError if the plan's command is not finite or beyond :data:`MAX_CORRECTION_G` m g."""

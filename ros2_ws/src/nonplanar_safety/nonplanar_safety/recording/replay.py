@@ -190,14 +190,17 @@ def check_bag(
             if model not in planners:
                 cfg = safety_node.build_config({**values, 'road_model': model})
                 settings = replace(cfg.settings, time_limit=None)  # no wall-clock limit: load-independent
-                planners[model] = BrakingPlanner(cfg.vehicle, cfg.stage_config, settings, model)
+                planners[model] = BrakingPlanner(cfg.vehicle, cfg.stage_config, settings, model, cfg.margins)
             if patch.stamp_ns not in surfaces:
                 surface = PatchSurface(codec_to_samples(patch))
                 surfaces = {patch.stamp_ns: (surface, Localizer(surface, half_width=surface.half_width))}
             surface, localizer = surfaces[patch.stamp_ns]
             pose = localizer.update(odom.position, Rotation.from_quat(odom.orientation).as_matrix())
             v0 = float(np.hypot(odom.linear_velocity[0], odom.linear_velocity[1]))
-            result = planners[model].plan(surface, pose.s, pose.y, pose.theta_s, v0, float(v['b_nominal_N']))
+            # the acceleration the node's prediction used (absent in a bag recorded before the node predicted)
+            accel = float(v.get('accel_mps2', 0.0))
+            B = float(v['b_nominal_N'])
+            result = planners[model].plan(surface, pose.s, pose.y, pose.theta_s, v0, B, accel=accel)
         except (KeyError, ValueError) as exc:  # a diagnostic without a value, or one the core rejects
             raise BagError(
                 f'{bag}: planning cycle at {stamp} ns cannot be re-run ({describe_exception(exc)})'
