@@ -61,7 +61,9 @@ class Harness(NodeHarness):
     def clock(self):
         self.publish('clock', ClockTime(self.t_ns))
 
-    def feed(self, t, s=20.0, v=20.0, with_patch=True, with_imu=True, with_pedal=True, with_odom=True):
+    def feed(
+        self, t, s=20.0, v=20.0, with_patch=True, with_imu=True, with_pedal=True, with_odom=True, imu=(0.0, 0.0, 9.81)
+    ):
         if with_patch and self.steps % 20 == 0:  # the patch at 5 Hz of sim time
             self.patch_msg.header.stamp.sec, self.patch_msg.header.stamp.nanosec = divmod(t, 1_000_000_000)
             self.publish('road_patch', self.patch_msg)
@@ -80,7 +82,7 @@ class Harness(NodeHarness):
                 ),
             )
         if with_imu:
-            self.publish('imu', ImuSample(t, (0.0, 0.0, 0.0), (0.0, 0.0, 9.81)))
+            self.publish('imu', ImuSample(t, (0.0, 0.0, 0.0), imu))
         if with_pedal:
             self.publish('brake_pedal', BrakePedal(t, force=0.0))
 
@@ -335,3 +337,20 @@ def test_solver_budget_iterations_sets_no_wall_clock_limit(harness):
     planner = _last_status(harness.diags, 'safety_node: planner')
     assert planner.level == 0 and planner.value('fallback') == 'none', planner.message
     assert harness.corrections[-1].f1_minus_b < -100.0
+
+
+def test_the_plan_starts_at_the_state_predicted_at_the_actuation_delay(harness):
+    """Braking at 4 m/s^2 (the IMU's specific force on the flat straight at s = 20 m): with the shipped 0.15 s delay
+    the plan starts 0.15 (20 + 19.4) / 2 = 2.955 m ahead at 19.4 m/s (closed form); 0.02 m and 0.01 m/s: the
+    diagnostic's two decimals. A stale IMU gives no acceleration: constant-speed prediction, 3 m ahead."""
+    delay = harness.node.cfg.margins.actuation_delay
+    assert delay == 0.15
+    harness.advance(0.3, imu=(-4.0, 0.0, 9.81))
+    planner = _last_status(harness.diags, 'safety_node: planner')
+    assert float(planner.value('accel_mps2')) == pytest.approx(-4.0, abs=1e-6)
+    assert float(planner.value('plan_s_m')) - float(planner.value('s_m')) == pytest.approx(2.955, abs=0.02)
+    assert float(planner.value('plan_v_mps')) == pytest.approx(19.4, abs=0.01)
+    harness.advance(0.5, with_imu=False)  # the IMU goes stale (0.2 s timeout)
+    planner = _last_status(harness.diags, 'safety_node: planner')
+    assert float(planner.value('accel_mps2')) == 0.0
+    assert float(planner.value('plan_s_m')) - float(planner.value('s_m')) == pytest.approx(3.0, abs=0.02)
