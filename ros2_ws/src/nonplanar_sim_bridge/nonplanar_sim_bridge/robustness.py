@@ -194,7 +194,7 @@ def main(argv=None) -> int:
     print('| mu | driver alone holding [m/s] | largest correction [N] | outcome |')
     print('|---|---|---|---|')
     for row in rows[n_grid:]:
-        worst = float(np.max(-row.result.intervention))
+        worst = float(np.max(-row.result.intervention)) + 0.0  # no -0
         print(f'| {row.case.mu:g} | {row.case.v0:g} | {worst:g} | {_cell(row)} |')
     return 0
 
