@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from nonplanar_safety.schema import ParamSchema, field_meta
 from nonplanar_safety.vehicle import WHEEL_NAMES
 
 __all__ = ['EbdParams', 'EbdParamsError']
@@ -26,12 +27,6 @@ class EbdParamsError(ValueError):
     """Raised for an invalid or malformed EBD parameter set; the message names the field."""
 
 
-def _doc(text: str, lo: float, hi: float, why: str = '') -> dict[str, Any]:
-    """Field metadata: description with unit, inclusive range [lo, hi] (of every element of a tuple), why."""
-    return {'doc': text, 'range': (lo, hi), 'why': why}
-
-
-_BOOL = {'range': None, 'why': ''}
 _WEIGHT_WHY = 'normalised weights; ratios beyond about 1e12 leave the QP ill-conditioned'
 #: OSQP on the 4-variable allocation QP: 0.26-0.8 us per iteration (osqp 1.1.3, this machine), so the iteration
 #: limit keeps a solve that runs to it below about 0.1 s (ten 100 Hz IMU periods).
@@ -39,16 +34,19 @@ OSQP_MAX_ITER = 100_000
 
 
 @dataclass(frozen=True)
-class EbdParams:
+class EbdParams(ParamSchema):
     """EBD tuning and actuator data (SI units), validated on construction.
 
     Vehicle geometry, mass, inertia, aero coefficients and mu are *not* here: they come from
     :class:`nonplanar_safety.vehicle.VehicleParams`, shared with the safety constraints.
     """
 
+    _SCHEMA_ERROR = EbdParamsError
+    _SCHEMA_OWNER = 'EBD'
+
     rolling_radius: float = field(
         default=0.31,
-        metadata=_doc(
+        metadata=field_meta(
             'effective rolling radius r [m]; brake torque = |F_x| r (+ the wheel_inertia term)',
             0.1,
             1.0,
@@ -57,7 +55,7 @@ class EbdParams:
     )
     wheel_inertia: float = field(
         default=1.2,
-        metadata=_doc(
+        metadata=field_meta(
             'spin inertia I_w of one wheel with its brake disc [kg m^2]: a braking wheel gets I_w a / r more '
             'torque to decelerate its spin with the car (a = the deceleration the allocated force gives); 0 = off',
             0.0,
@@ -67,7 +65,7 @@ class EbdParams:
     )
     torque_limits: tuple[float, float, float, float] = field(
         default=(3000.0, 3000.0, 1500.0, 1500.0),
-        metadata=_doc(
+        metadata=field_meta(
             'per-wheel brake actuator torque limit (fl, fr, rl, rr) [N m], >= 0',
             0.0,
             50_000.0,
@@ -76,7 +74,7 @@ class EbdParams:
     )
     gyro_derivative_time_constant: float = field(
         default=0.04,
-        metadata=_doc(
+        metadata=field_meta(
             'time constant of the low-pass on the finite-difference gyro derivative [s]; 0 = unfiltered',
             0.0,
             1.0,
@@ -84,15 +82,16 @@ class EbdParams:
         ),
     )
     max_sample_gap: float = field(
-        default=0.25, metadata=_doc('IMU samples further apart than this reset the derivative filter [s]', 1e-3, 10.0)
+        default=0.25,
+        metadata=field_meta('IMU samples further apart than this reset the derivative filter [s]', 1e-3, 10.0),
     )
     rear_not_above_front: bool = field(
         default=True,
-        metadata={'doc': 'EBD rule (UN R13 / 71/320/EEC Annex II): rear axle adhesion utilisation <= front', **_BOOL},
+        metadata=field_meta('EBD rule (UN R13 / 71/320/EEC Annex II): rear axle adhesion utilisation <= front'),
     )
     rear_utilisation_margin: float = field(
         default=0.05,
-        metadata=_doc(
+        metadata=field_meta(
             'preferred split: rear utilisation = (1 - margin) x front; keeps it inside the rule [1]',
             0.0,
             0.5,
@@ -100,14 +99,15 @@ class EbdParams:
         ),
     )
     weight_force: float = field(
-        default=1.0, metadata=_doc('QP weight on the total force error (normalised) [1]', 1e-6, 1e6, _WEIGHT_WHY)
+        default=1.0, metadata=field_meta('QP weight on the total force error (normalised) [1]', 1e-6, 1e6, _WEIGHT_WHY)
     )
     weight_yaw_moment: float = field(
-        default=1.0, metadata=_doc('QP weight on the yaw moment error (normalised) [1], >= 0', 0.0, 1e6, _WEIGHT_WHY)
+        default=1.0,
+        metadata=field_meta('QP weight on the yaw moment error (normalised) [1], >= 0', 0.0, 1e6, _WEIGHT_WHY),
     )
     weight_regularisation: float = field(
         default=1e-3,
-        metadata=_doc(
+        metadata=field_meta(
             'QP weight pulling the split towards load-proportional, in the free directions [1], > 0',
             1e-9,
             1e3,
@@ -115,32 +115,31 @@ class EbdParams:
         ),
     )
     saturation_force_tolerance: float = field(
-        default=10.0, metadata=_doc('|achieved - requested| force above this flags saturation [N]', 1e-3, 1e5)
+        default=10.0, metadata=field_meta('|achieved - requested| force above this flags saturation [N]', 1e-3, 1e5)
     )
     saturation_moment_tolerance: float = field(
-        default=10.0, metadata=_doc('|achieved - requested| yaw moment above this flags saturation [N m]', 1e-3, 1e5)
+        default=10.0,
+        metadata=field_meta('|achieved - requested| yaw moment above this flags saturation [N m]', 1e-3, 1e5),
     )
     osqp_eps_abs: float = field(
-        default=1e-9, metadata=_doc('OSQP absolute tolerance (normalised units) [1]', 1e-12, 1e-2)
+        default=1e-9, metadata=field_meta('OSQP absolute tolerance (normalised units) [1]', 1e-12, 1e-2)
     )
-    osqp_eps_rel: float = field(default=1e-9, metadata=_doc('OSQP relative tolerance [1]', 0.0, 1e-2))
+    osqp_eps_rel: float = field(default=1e-9, metadata=field_meta('OSQP relative tolerance [1]', 0.0, 1e-2))
     osqp_max_iter: int = field(
         default=10000,
-        metadata=_doc(
+        metadata=field_meta(
             'OSQP iteration limit [1]; reaching it -> fallback',
             1,
             OSQP_MAX_ITER,
             'a solve that runs to the limit stays below about 0.1 s',
         ),
     )
-    osqp_time_limit: float = field(default=0.0, metadata=_doc('OSQP time limit [s]; 0 disables', 0.0, 1.0))
+    osqp_time_limit: float = field(default=0.0, metadata=field_meta('OSQP time limit [s]; 0 disables', 0.0, 1.0))
     osqp_polishing: bool = field(
         default=False,
-        metadata={'doc': 'OSQP polishing (off: prints on every solve in osqp 1.1.3, osqp/osqp#785)', **_BOOL},
+        metadata=field_meta('OSQP polishing (off: prints on every solve in osqp 1.1.3, osqp/osqp#785)'),
     )
-    osqp_warm_starting: bool = field(
-        default=True, metadata={'doc': 'OSQP warm start from the previous solution', **_BOOL}
-    )
+    osqp_warm_starting: bool = field(default=True, metadata=field_meta('OSQP warm start from the previous solution'))
 
     def __post_init__(self):
         for f in dataclasses.fields(self):
@@ -184,32 +183,6 @@ class EbdParams:
                         + (f' ({why})' if why else '')
                         + f', got {item}'
                     )
-
-    @classmethod
-    def field_names(cls) -> tuple[str, ...]:
-        return tuple(f.name for f in dataclasses.fields(cls))
-
-    @classmethod
-    def limits(cls) -> dict[str, tuple[float, float]]:
-        """Field name -> inclusive (lo, hi) range (of every element of ``torque_limits``); the bools have none."""
-        return {f.name: f.metadata['range'] for f in dataclasses.fields(cls) if f.metadata['range'] is not None}
-
-    @classmethod
-    def range_reasons(cls) -> dict[str, str]:
-        """Field name -> why its range is what it is ('' where it is not needed)."""
-        return {f.name: f.metadata['why'] for f in dataclasses.fields(cls)}
-
-    @classmethod
-    def descriptions(cls) -> dict[str, str]:
-        """Field name -> one-line description with unit (for ROS parameter descriptors)."""
-        return {f.name: f.metadata['doc'] for f in dataclasses.fields(cls)}
-
-    def replace(self, **overrides: Any) -> EbdParams:
-        """A copy with fields overridden by name; unknown names raise :class:`EbdParamsError`."""
-        unknown = set(overrides) - set(self.field_names())
-        if unknown:
-            raise EbdParamsError(f'unknown EBD parameter(s): {", ".join(sorted(unknown))}')
-        return dataclasses.replace(self, **overrides)
 
     @classmethod
     def from_mapping(cls, data: Mapping[str, Any], **overrides: Any) -> EbdParams:

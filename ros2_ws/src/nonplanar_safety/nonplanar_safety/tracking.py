@@ -56,6 +56,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+from .schema import ParamSchema, field_meta
+
 __all__ = ['DecelerationTracker', 'TrackingInputError', 'TrackingOutput', 'TrackingParams', 'TrackingParamsError']
 
 
@@ -67,19 +69,17 @@ class TrackingInputError(ValueError):
     """Non-finite or non-numeric tracker input; the message names the field."""
 
 
-def _meta(text: str, lo: float | None = None, hi: float | None = None, why: str = '') -> dict[str, Any]:
-    """Field metadata: description with unit, inclusive range [lo, hi] (None for a bool), why."""
-    return {'doc': text, 'range': None if lo is None else (lo, hi), 'why': why}
-
-
 @dataclass(frozen=True)
-class TrackingParams:
+class TrackingParams(ParamSchema):
     """Tuning of :class:`DecelerationTracker` (SI), validated on construction; ``metadata`` as EbdParams'."""
 
-    enable: bool = field(default=True, metadata=_meta('feedback on the measured brake force on (false: always 0)'))
+    _SCHEMA_ERROR = TrackingParamsError
+    _SCHEMA_OWNER = 'tracking'
+
+    enable: bool = field(default=True, metadata=field_meta('feedback on the measured brake force on (false: always 0)'))
     integral_time: float = field(
         default=0.5,
-        metadata=_meta(
+        metadata=field_meta(
             'integral time T_i [s]: du/dt = e / T_i',
             0.1,
             20.0,
@@ -88,7 +88,7 @@ class TrackingParams:
     )
     reference_time_constant: float = field(
         default=0.04,
-        metadata=_meta(
+        metadata=field_meta(
             'nominal brake actuator lag the plan is compared through [s] (the fastest the brakes have); 0 = the plan',
             0.0,
             1.0,
@@ -97,7 +97,7 @@ class TrackingParams:
     )
     authority_fraction: float = field(
         default=0.3,
-        metadata=_meta(
+        metadata=field_meta(
             'feedback bound: this fraction of |correction| [1] (plus authority_absolute, at most |correction|)',
             0.0,
             1.0,
@@ -106,7 +106,7 @@ class TrackingParams:
     )
     authority_absolute: float = field(
         default=200.0,
-        metadata=_meta(
+        metadata=field_meta(
             'feedback bound: this much on top of the fraction [N] (at most |correction| in all)',
             0.0,
             1e5,
@@ -114,7 +114,7 @@ class TrackingParams:
         ),
     )
     max_sample_gap: float = field(
-        default=0.25, metadata=_meta('samples further apart than this reset the feedback [s]', 1e-3, 10.0)
+        default=0.25, metadata=field_meta('samples further apart than this reset the feedback [s]', 1e-3, 10.0)
     )
 
     def __post_init__(self):
@@ -135,30 +135,6 @@ class TrackingParams:
                     + f', got {value}'
                 )
             object.__setattr__(self, f.name, float(value))
-
-    @classmethod
-    def field_names(cls) -> tuple[str, ...]:
-        return tuple(f.name for f in dataclasses.fields(cls))
-
-    @classmethod
-    def limits(cls) -> dict[str, tuple[float, float]]:
-        """Field name -> inclusive (lo, hi) range; the bool has none."""
-        return {f.name: f.metadata['range'] for f in dataclasses.fields(cls) if f.metadata['range'] is not None}
-
-    @classmethod
-    def range_reasons(cls) -> dict[str, str]:
-        return {f.name: f.metadata['why'] for f in dataclasses.fields(cls)}
-
-    @classmethod
-    def descriptions(cls) -> dict[str, str]:
-        return {f.name: f.metadata['doc'] for f in dataclasses.fields(cls)}
-
-    def replace(self, **overrides: Any) -> TrackingParams:
-        """A copy with fields overridden by name; unknown names raise :class:`TrackingParamsError`."""
-        unknown = set(overrides) - set(self.field_names())
-        if unknown:
-            raise TrackingParamsError(f'unknown tracking parameter(s): {", ".join(sorted(unknown))}')
-        return dataclasses.replace(self, **overrides)
 
     @classmethod
     def from_mapping(cls, data: Mapping[str, Any]) -> TrackingParams:

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from .road.surface import GRAVITY
+from .schema import ParamSchema, field_meta
 
 __all__ = [
     'VehicleParams',
@@ -61,12 +62,8 @@ _LIFT_WHY = (
 )
 
 
-def _limits(lo: float, hi: float, why: str) -> dict[str, Any]:
-    return {'range': (lo, hi), 'why': why}
-
-
 @dataclass(frozen=True)
-class VehicleParams:
+class VehicleParams(ParamSchema):
     """Rigid-body vehicle parameters (SI units), validated on construction.
 
     Defaults are a mid-size passenger car. Every field must be finite and within its physical range
@@ -74,26 +71,36 @@ class VehicleParams:
     by fractions of the weight.
     """
 
-    mass: float = field(default=1500.0, metadata=_limits(100.0, _MASS_MAX, 'a small car to a loaded truck'))  #: [kg]
+    _SCHEMA_ERROR = VehicleParamsError
+    _SCHEMA_OWNER = 'vehicle'
+
+    mass: float = field(
+        default=1500.0, metadata=field_meta('', 100.0, _MASS_MAX, 'a small car to a loaded truck')
+    )  #: [kg]
     #: I1 about body x [kg m^2]
-    inertia_roll: float = field(default=500.0, metadata=_limits(10.0, 1e6, 'a small car to a loaded truck'))
+    inertia_roll: float = field(default=500.0, metadata=field_meta('', 10.0, 1e6, 'a small car to a loaded truck'))
     #: I2 about body y [kg m^2]
-    inertia_pitch: float = field(default=2000.0, metadata=_limits(10.0, 1e6, 'a small car to a loaded truck'))
+    inertia_pitch: float = field(default=2000.0, metadata=field_meta('', 10.0, 1e6, 'a small car to a loaded truck'))
     #: I3 about body z [kg m^2]
-    inertia_yaw: float = field(default=2200.0, metadata=_limits(10.0, 1e6, 'a small car to a loaded truck'))
-    l_front: float = field(default=1.2, metadata=_limits(0.1, 10.0, 'wheelbases up to 20 m'))  #: CoM to front axle [m]
-    l_rear: float = field(default=1.5, metadata=_limits(0.1, 10.0, 'wheelbases up to 20 m'))  #: CoM to rear axle [m]
-    half_track_front: float = field(default=0.8, metadata=_limits(0.2, 1.5, 'vehicles up to 3 m wide'))  #: [m]
-    half_track_rear: float = field(default=0.8, metadata=_limits(0.2, 1.5, 'vehicles up to 3 m wide'))  #: [m]
+    inertia_yaw: float = field(default=2200.0, metadata=field_meta('', 10.0, 1e6, 'a small car to a loaded truck'))
+    l_front: float = field(
+        default=1.2, metadata=field_meta('', 0.1, 10.0, 'wheelbases up to 20 m')
+    )  #: CoM to front axle [m]
+    l_rear: float = field(
+        default=1.5, metadata=field_meta('', 0.1, 10.0, 'wheelbases up to 20 m')
+    )  #: CoM to rear axle [m]
+    half_track_front: float = field(default=0.8, metadata=field_meta('', 0.2, 1.5, 'vehicles up to 3 m wide'))  #: [m]
+    half_track_rear: float = field(default=0.8, metadata=field_meta('', 0.2, 1.5, 'vehicles up to 3 m wide'))  #: [m]
     #: CoM height above the road [m]
-    com_height: float = field(default=0.55, metadata=_limits(0.0, 5.0, 'up to a high-loaded truck'))
+    com_height: float = field(default=0.55, metadata=field_meta('', 0.0, 5.0, 'up to a high-loaded truck'))
     #: F_drag = c v^2 [N s^2/m^2]; 0 disables
-    drag_coefficient: float = field(default=0.0, metadata=_limits(0.0, _AERO_HI * MAX_DRAG_FRACTION, _DRAG_WHY))
+    drag_coefficient: float = field(default=0.0, metadata=field_meta('', 0.0, _AERO_HI * MAX_DRAG_FRACTION, _DRAG_WHY))
     #: downforce = c v^2 [N s^2/m^2] (< 0: lift); 0 disables
     lift_coefficient: float = field(
-        default=0.0, metadata=_limits(-_AERO_HI * MAX_LIFT_FRACTION, _AERO_HI * MAX_DOWNFORCE_FRACTION, _LIFT_WHY)
+        default=0.0,
+        metadata=field_meta('', -_AERO_HI * MAX_LIFT_FRACTION, _AERO_HI * MAX_DOWNFORCE_FRACTION, _LIFT_WHY),
     )
-    mu: float = field(default=1.0, metadata=_limits(0.01, 3.0, 'ice to racing slicks'))  #: road adherence [1]
+    mu: float = field(default=1.0, metadata=field_meta('', 0.01, 3.0, 'ice to racing slicks'))  #: road adherence [1]
 
     def __post_init__(self):
         for f in dataclasses.fields(self):
@@ -129,33 +136,10 @@ class VehicleParams:
                 f'{MAX_DOWNFORCE_FRACTION:g} x the weight {weight:.4g} N (mass {self.mass:g} kg)'
             )
 
-    @classmethod
-    def limits(cls) -> dict[str, tuple[float, float]]:
-        """Field name -> (lo, hi), the inclusive physical range each field is checked against on its own; the
-        aerodynamic coefficients are also checked against the mass (drag, lift and downforce at
-        :data:`SPEED_CAP` as fractions of the weight)."""
-        return {f.name: f.metadata['range'] for f in dataclasses.fields(cls)}
-
-    @classmethod
-    def range_reasons(cls) -> dict[str, str]:
-        """Field name -> why its range is what it is (for parameter descriptions)."""
-        return {f.name: f.metadata['why'] for f in dataclasses.fields(cls)}
-
     @property
     def wheelbase(self) -> float:
         """l_front + l_rear [m]."""
         return self.l_front + self.l_rear
-
-    @classmethod
-    def field_names(cls) -> tuple[str, ...]:
-        return tuple(f.name for f in dataclasses.fields(cls))
-
-    def replace(self, **overrides: Any) -> VehicleParams:
-        """A copy with fields overridden by name; unknown names raise :class:`VehicleParamsError`."""
-        unknown = set(overrides) - set(self.field_names())
-        if unknown:
-            raise VehicleParamsError(f'unknown vehicle parameter(s): {", ".join(sorted(unknown))}')
-        return dataclasses.replace(self, **overrides)
 
     @classmethod
     def from_mapping(cls, data: Mapping[str, Any], **overrides: Any) -> VehicleParams:
