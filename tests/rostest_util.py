@@ -162,3 +162,18 @@ class NodeHarness:
         self.executor.shutdown()
         self.peer.destroy_node()
         self.node.destroy_node()
+
+
+def ebd_node_harness(context, namespace: str = '/ego') -> NodeHarness:
+    """An ebd_node in ``context`` under ``namespace`` with a peer that plays its inputs (IMU, pedal, correction,
+    odometry, /clock) and records its outputs (wheel brake command, diagnostics)."""
+    from nonplanar_msgs_py import DiagnosticReport, WheelBrakeCommand
+    from nonplanar_safety.nodes.ebd_node import EbdNode
+
+    return NodeHarness(
+        context,
+        EbdNode(context=context, namespace=namespace),
+        outputs={'wheel_brake_command': WheelBrakeCommand, 'diagnostics': DiagnosticReport},
+        inputs=('imu', 'brake_pedal', 'brake_correction', 'odom', 'clock'),
+        namespace=namespace,
+    )

@@ -15,9 +15,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from rostest_util import NodeHarness
+from rostest_util import ebd_node_harness
 
-from nonplanar_msgs_py import BrakeCorrection, BrakePedal, DiagnosticReport, ImuSample, OdometryState, WheelBrakeCommand
+from nonplanar_msgs_py import BrakeCorrection, BrakePedal, ImuSample, OdometryState
 from nonplanar_safety.ebd import ElectronicBrakeforceDistribution, aero_force
 
 CONFIG = Path(__file__).resolve().parents[2] / 'ros2_ws/src/nonplanar_safety/config/ebd.yaml'
@@ -60,17 +60,9 @@ class Plant:
 def harness():
     import rclpy
 
-    from nonplanar_safety.nodes.ebd_node import EbdNode
-
     context = rclpy.context.Context()
     rclpy.init(args=['--ros-args', '--params-file', str(CONFIG), '-p', 'use_sim_time:=true'], context=context)
-    node = EbdNode(context=context, namespace='/ego')
-    h = NodeHarness(
-        context,
-        node,
-        outputs={'wheel_brake_command': WheelBrakeCommand, 'diagnostics': DiagnosticReport},
-        inputs=('imu', 'brake_pedal', 'brake_correction', 'odom', 'clock'),
-    )
+    h = ebd_node_harness(context)
     h.plant = Plant(h)
     try:
         yield h

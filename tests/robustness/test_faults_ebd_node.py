@@ -17,15 +17,13 @@ import numpy as np
 import osqp
 import pytest
 from fault_util import HUGE, NON_FINITE, float_paths, poked
-from rostest_util import NodeHarness, spin_until
+from rostest_util import ebd_node_harness, spin_until
 
 from nonplanar_msgs_py import (
     BrakeCorrection,
     BrakePedal,
-    DiagnosticReport,
     ImuSample,
     OdometryState,
-    WheelBrakeCommand,
 )
 
 CONFIG = Path(__file__).resolve().parents[2] / 'ros2_ws/src/nonplanar_safety/config/ebd.yaml'
@@ -58,15 +56,7 @@ class Feed:
 
 
 def _make(context):
-    from nonplanar_safety.nodes.ebd_node import EbdNode
-
-    node = EbdNode(context=context, namespace='/ego')
-    h = NodeHarness(
-        context,
-        node,
-        outputs={'wheel_brake_command': WheelBrakeCommand, 'diagnostics': DiagnosticReport},
-        inputs=('imu', 'brake_pedal', 'brake_correction', 'odom', 'clock'),
-    )
+    h = ebd_node_harness(context)
     h.feed = Feed(h)
     h.advance = functools.partial(h.advance, step=STEP)
     return h

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from rclpy.parameter import Parameter
-from rostest_util import NodeHarness, spin_until
+from rostest_util import NodeHarness, ebd_node_harness, spin_until
 from scipy.spatial.transform import Rotation
 
 from nonplanar_msgs_py import (
@@ -25,7 +25,6 @@ from nonplanar_msgs_py import (
     DiagnosticReport,
     ImuSample,
     OdometryState,
-    WheelBrakeCommand,
 )
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -45,18 +44,9 @@ FORCE_TOL = 1.0
 def ebd():
     import rclpy
 
-    from nonplanar_safety.nodes.ebd_node import EbdNode
-
     context = rclpy.context.Context()
     rclpy.init(args=['--ros-args', '--params-file', str(EBD_CONFIG), '-p', 'use_sim_time:=true'], context=context)
-    node = EbdNode(context=context, namespace='/ranges')
-    h = NodeHarness(
-        context,
-        node,
-        outputs={'wheel_brake_command': WheelBrakeCommand, 'diagnostics': DiagnosticReport},
-        inputs=('imu', 'brake_pedal', 'brake_correction', 'odom', 'clock'),
-        namespace='/ranges',
-    )
+    h = ebd_node_harness(context, namespace='/ranges')
     try:
         yield h
     finally:
