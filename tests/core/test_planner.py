@@ -140,7 +140,7 @@ def _miss_next_solves(planner, monkeypatch):
     """Make the planner's solves end in MaxTime from now on (after it has solved a plan)."""
     import clarabel
 
-    def solve(coeffs, l, v0, B):
+    def solve(coeffs, l, v0, B, stopped):
         return SimpleNamespace(status=clarabel.SolverStatus.MaxTime, iterations=3, x=None), 0.0, 0.0
 
     monkeypatch.setattr(planner._hard, 'solve', solve)
@@ -416,3 +416,88 @@ def test_actuation_delay_plans_from_the_predicted_state(uturn, accel):
     assert r.s[0] == pytest.approx(expected.s[0], abs=1e-9)
     assert r.correction == pytest.approx(expected.correction, abs=1.0)
     assert r.correction < -100.0  # the case brakes (16 m/s, 50 m before a 11.5 m/s turn)
+
+
+#: A car in the U-turn (its arc runs from s = 60 m), on the lane centre.
+IN_TURN = UTURN_ENTRY + 20.0
+#: Issue 17: the driver brakes at B = -3000 N (2 m/s^2 for the 1500 kg car).
+DRIVER_STOP_N = -3000.0
+
+
+#: PlannerSettings keyword arguments: the default brake_release (friction_limit), and 'always' (no clipping).
+RELEASE_DEFAULT_AND_ALWAYS = pytest.mark.parametrize(
+    'release', [{}, {'brake_release': 'always'}], ids=['default', 'always']
+)
+
+
+@RELEASE_DEFAULT_AND_ALWAYS
+@pytest.mark.parametrize('v0', [2.0, 4.0, 10.0])
+def test_braking_to_a_stop_in_the_turn_releases_no_brake(uturn, v0, release):
+    """Issue 17: braking at 2 m/s^2 in the turn stops the car within v0^2 / 4 <= 25 m, far inside the 120 m
+    horizon, and the cone allows far more braking at these speeds. With B acting at every stage the plan spread a
+    'release' of up to 2969 N back to stage 0 (the stopped car cannot keep decelerating); the driver's force
+    stops acting at the stop, so the plan follows the driver: correction exactly 0 (also with brake_release
+    'always', i.e. not by clipping), F1 - B within the force tolerance at every stage, and the car at rest from
+    within one stage (1.2 m) of the driver's stopping distance v0^2 / 4 (+5 %: grade and drag)."""
+    pl = BrakingPlanner(VEH, StageConfig(horizon=120.0, n_stages=100), PlannerSettings(time_limit=None, **release))
+    r = pl.plan(uturn, IN_TURN, 0.0, 0.0, v0, DRIVER_STOP_N)
+    assert r.status is PlanStatus.OPTIMAL, r.message
+    assert r.correction == 0.0 and r.target_force == DRIVER_STOP_N and r.release == 0.0, r.message
+    assert np.abs(r.F1_minus_B).max() <= F_TOL
+    stop = r.l[np.argmax(r.v <= V_TOL)]
+    assert r.v[-1] <= V_TOL and stop <= 1.05 * v0**2 / 4.0 + np.diff(r.l).max()
+    assert np.all(np.diff(r.v) <= V_TOL)  # slows down monotonically, no creeping after the stop
+
+
+def test_driver_braking_at_rest_gets_no_correction(uturn):
+    """v0 = 0 with the pedal pressed: the car is held, the plan is at rest and the correction is exactly 0."""
+    pl = BrakingPlanner(VEH, StageConfig(), PlannerSettings(time_limit=None))
+    r = pl.plan(uturn, IN_TURN, 0.0, 0.0, 0.0, -8000.0)
+    assert r.status is PlanStatus.OPTIMAL and r.correction == 0.0 and r.target_force == -8000.0
+    assert np.all(r.v <= V_TOL)
+
+
+def _forces_at(road, s, speed, f1):
+    """F1, F2, F3 [N] on the lane centre at s [m] and speed [m/s] with longitudinal force f1 [N] (v_dot from the
+    F1 row of the coefficients)."""
+    row = stage_coefficients(road, VEH, np.array([s]), [0.0]).F[0]
+    d0 = (f1 - row[F1, V2] * speed**2 - row[F1, CONST]) / row[F1, VDOT]
+    return row[:, V2] * speed**2 + row[:, VDOT] * d0 + row[:, CONST]
+
+
+@pytest.mark.parametrize('brake_release', [None, 'always', 'never'], ids=['default', 'always', 'never'])
+def test_brake_release_only_where_the_driver_exceeds_the_friction_cone(uturn, brake_release):
+    """10 m/s in the U-turn: the lateral force leaves about 7400 N of braking in the cone (mu = 1). A driver
+    braking at 8000 N violates it: with 'friction_limit' (default) and 'always' the command releases brake just to
+    the cone (stage 0 on the cone within the force tolerance, release > 300 N) and says why; 'never' keeps the
+    driver's command (correction exactly 0) and names the withheld release."""
+    B = -8000.0
+    release = {} if brake_release is None else {'brake_release': brake_release}  # None: the default, friction_limit
+    pl = BrakingPlanner(VEH, StageConfig(), PlannerSettings(time_limit=None, **release))
+    r = pl.plan(uturn, IN_TURN, 0.0, 0.0, 10.0, B)
+    assert r.status is PlanStatus.OPTIMAL, r.message
+    f_driver = _forces_at(uturn, r.s[0], 10.0, B)
+    assert math.hypot(f_driver[F1], f_driver[F2]) > VEH.mu * f_driver[F3] + 300.0  # the driver exceeds the cone
+    if brake_release == 'never':
+        assert r.correction == 0.0 and r.target_force == B and r.release == 0.0 and r.release_binding == ''
+        assert 'withheld' in r.message and 'brake_release=never' in r.message, r.message
+        return
+    assert r.correction > 300.0 and r.release == r.correction and r.release_binding == 'friction'
+    f = _forces_at(uturn, r.s[0], 10.0, r.target_force)
+    assert math.hypot(f[F1], f[F2]) == pytest.approx(VEH.mu * f[F3], abs=F_TOL)
+    assert 'brake release' in r.message and 'friction cone' in r.message, r.message
+
+
+def test_brake_release_setting_is_validated():
+    with pytest.raises(PlannerInputError, match='brake_release'):
+        PlannerSettings(brake_release='sometimes')
+
+
+def test_maximum_braking_fallback_prints_zero_not_minus_zero(uturn):
+    """20 m/s in the U-turn (limit 11.5 m/s): the lateral force takes the whole cone, the maximum-braking fallback
+    has F1 = 0 and says so as '0 N', never '-0 N'."""
+    settings, _ = FORCED_MISSES[0]
+    r = BrakingPlanner(VEH, StageConfig(), settings).plan(uturn, IN_TURN, 0.0, 0.0, 20.0, 0.0)
+    assert r.fallback == 'max_braking', r.message
+    assert 'F1 = 0 N' in r.message and '-0 N' not in r.message, r.message
+    assert r.correction == 0.0 and r.target_force == 0.0

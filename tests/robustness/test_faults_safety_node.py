@@ -406,7 +406,7 @@ def test_infeasible_start_gives_flagged_soft_fallback(harness):
 
 
 def _fake_failure(status):
-    def solve(coeffs, l, v0, B):
+    def solve(coeffs, l, v0, B, stopped):
         return SimpleNamespace(status=status, iterations=7, x=np.zeros(1)), 0.0, 0.0
 
     return solve

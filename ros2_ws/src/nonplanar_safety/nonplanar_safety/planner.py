@@ -5,7 +5,8 @@ helper t_k >= |F1_k - B_k| of the intervention. Constraints:
 
 * friction cone ||(F1_k, F2_k)|| <= mu F3_k (second-order cone),
 * wheel loads N_i,k >= 0 (four per stage),
-* speed continuity v^2_{k+1} = v^2_k + (v_dot_k + v_dot_{k+1}) (l_{k+1} - l_k),
+* speed continuity v^2_{k+1} = v^2_k + (v_dot_k + v_dot_{k+1}) (l_{k+1} - l_k) (into a stage where
+  the driver's braking has stopped the car: see "Stopping" below),
 * v^2_0 = v0^2, v^2_k >= 0.
 
 Objective: sum_k w_k t_k + (epsilon / 2) sum_k w_k ((F1_k - B_k) / (m g))^2 (see below).
@@ -43,6 +44,33 @@ Deviations from the printed paper, and why:
   driver's command is safe keep a zero correction: the "intervene only when necessary"
   property of the L1 objective is kept. The price is that braking starts as soon as the
   limiting feature enters the horizon (the horizon length sets how early).
+* Stopping (an extension of the paper, whose B acts at every stage): a driver who brakes
+  hard enough stops inside the horizon, and a stopped car cannot keep decelerating
+  (v^2 >= 0). With B at every stage, each stage after the stopping point needs F1 - B > 0
+  (the force that holds a car at rest is not B); integral (F1 - B) dl is then fixed by
+  v^2 >= 0, and the tie-break spreads that "release" uniformly back to stage 0, so the
+  command would release the driver's brake (on the U-turn at s = 80 m, 10 m/s, B = -3000 N:
+  +2242 N). The driver's force stops acting once the car is at rest, so the
+  planner rolls the driver-only profile out first (:func:`~nonplanar_safety.fallback.rollout`,
+  the same continuity) and, from the stage j at which it has stopped, uses as the driver's
+  force the holding force (F1 at v = 0, v_dot = 0), at j itself the force of the
+  deceleration that stops the car there, v_dot_j = -v^2_{j-1} / (2 (l_j - l_{j-1})); the
+  continuity into a stopped stage takes that stage's v_dot only,
+  v^2_{k+1} = v^2_k + 2 v_dot_{k+1} (l_{k+1} - l_k) (the trapezoid cannot stop between two
+  stages: it would need a deceleration it then cancels, or alternating v_dot at rest). A
+  plan that follows the driver to the stop then costs nothing, and stopping never causes a
+  correction. At v0 = 0 with the driver braking, every stage is stopped. ``F1_minus_B`` is
+  relative to this per-stage force.
+* Brake release: a correction F1 - B > 0 at stage 0 brakes less than the driver. It is
+  legitimate where friction really binds: a driver braking harder than the friction cone
+  allows in a turn (or unloading a wheel) loses lateral grip, and releasing brake to stay
+  within the cone is what ABS / ESC do. ``PlannerSettings.brake_release`` decides what the
+  command does with a solved plan's release: ``'friction_limit'`` (default) keeps it only
+  when the driver's command at stage 0 (v0, v_dot from F1 = B) violates the friction cone
+  or a wheel load by more than ``binding_tolerance`` (the cone the plan uses, mu times the
+  friction utilisation), else the correction is 0; ``'never'`` clips it to 0; ``'always'``
+  applies the plan as solved. :attr:`PlanResult.release` and ``release_binding`` say how
+  much and why; the message says so, and names a release that was withheld.
 * Infeasible start (already faster than the road allows, or too close to a limit to
   brake in time): the hard problem above is solved every cycle; when Clarabel reports it
   (almost) primal infeasible, a second problem, built once with the same data plus
@@ -96,7 +124,8 @@ and checked on this cycle's stages and coefficients by :mod:`nonplanar_safety.fa
    with v_dot = 0, -sqrt((mu F3)^2 - F2^2), and the profile is the constant deceleration that force
    gives on a flat road (an approximation: only the command is meant to be applied).
 
-The correction of a fallback is never positive. The planner is stateful: besides the warm solver it
+The correction of a fallback is never positive (no brake release), and a force that rounds to 0 N is printed
+as 0. The planner is stateful: besides the warm solver it
 keeps the last solved plan (stations s and F1 - B) for step 1. That plan is dropped by :meth:`reset`,
 when the vehicle is beyond its last station, and after ``shift_max_cycles`` cycles without a solve.
 """
@@ -121,6 +150,7 @@ from .fallback import (
     evaluate,
     gentlest_constant,
     max_braking_force,
+    rollout,
     shift_plan,
 )
 from .limits import (
@@ -153,6 +183,10 @@ __all__ = [
     'MAX_TIME_LIMIT_S',
     'MAX_SOLVER_ITER',
     'MAX_SHIFT_CYCLES',
+    'BRAKE_RELEASE_FRICTION_LIMIT',
+    'BRAKE_RELEASE_NEVER',
+    'BRAKE_RELEASE_ALWAYS',
+    'BRAKE_RELEASE_MODES',
     'min_time_limit',
 ]
 
@@ -192,6 +226,13 @@ TIME_LIMIT_FLOOR_S = 5e-3
 TIME_LIMIT_PER_STAGE_S = 1e-4
 #: Largest ``PlannerSettings.shift_max_cycles``.
 MAX_SHIFT_CYCLES = 10_000
+#: ``PlannerSettings.brake_release``: a positive correction (less braking than the driver asks) only when the
+#: driver's command at the current state violates the friction cone or a wheel load (to keep grip, as ABS/ESC do);
+#: never (the command clipped at <= 0); always (the plan's command as solved). Module docstring, "Brake release".
+BRAKE_RELEASE_FRICTION_LIMIT = 'friction_limit'
+BRAKE_RELEASE_NEVER = 'never'
+BRAKE_RELEASE_ALWAYS = 'always'
+BRAKE_RELEASE_MODES = (BRAKE_RELEASE_FRICTION_LIMIT, BRAKE_RELEASE_NEVER, BRAKE_RELEASE_ALWAYS)
 
 
 def min_time_limit(n_stages: int) -> float:
@@ -221,6 +262,8 @@ class PlannerSettings:
             (``correction`` 0, ``target_force`` B): the interior-point solution carries a residual of about
             1e-7 m g where no intervention is needed; 1e-4 m g (1.5 N for a 1500 kg car) is below the
             resolution of any brake actuator, so "no intervention" is an exact 0 downstream.
+        brake_release: when a solved plan's command may release the driver's brake (a positive correction), one of
+            :data:`BRAKE_RELEASE_MODES` (module docstring, "Brake release").
 
     Each value must be finite and within :attr:`LIMITS` (inclusive, lower bounds exclusive where 0).
     :func:`min_time_limit` is the time limit a node needs at N stages for the solver to finish.
@@ -235,6 +278,7 @@ class PlannerSettings:
     fallback_tolerance: float = 5e-3
     shift_max_cycles: int = 20
     correction_deadband: float = 1e-4
+    brake_release: str = BRAKE_RELEASE_FRICTION_LIMIT
 
     #: name -> (lo, hi): the floats must be > 0 and <= hi (tie_break_weight < 1), max_iter in [1, hi]
     LIMITS = {
@@ -287,6 +331,10 @@ class PlannerSettings:
             raise PlannerInputError(
                 f"planner setting 'shift_max_cycles' must be an integer in [1, {MAX_SHIFT_CYCLES}], got {cycles!r}"
             )
+        if not isinstance(self.brake_release, str) or self.brake_release not in BRAKE_RELEASE_MODES:
+            raise PlannerInputError(
+                f"planner setting 'brake_release' must be one of {BRAKE_RELEASE_MODES}, got {self.brake_release!r}"
+            )
 
 
 @dataclass(frozen=True)
@@ -316,9 +364,10 @@ class PlanResult:
         l: distance of each stage from the vehicle (centre of mass path) [m].
         s: reference-line coordinate of each stage [m].
         v: planned speed [m/s]; v_dot: planned d|v|/dt [m/s^2].
-        F1: planned longitudinal tire force [N]; F1_minus_B: intervention F1 - B [N] (< 0: brake more).
+        F1: planned longitudinal tire force [N]; F1_minus_B: intervention F1 - B [N] (< 0: brake more; B per
+            stage as the plan sees it, module docstring "Stopping").
         correction: F1_minus_B[0] [N], the command to apply now (exactly 0 within
-            ``PlannerSettings.correction_deadband``).
+            ``PlannerSettings.correction_deadband``, and for a brake release that ``brake_release`` withholds).
         target_force: B[0] + correction [N] (F1[0] outside the deadband).
         binding: per stage 'friction', the name of a wheel whose load is ~0, or 'none'.
         max_slack: largest constraint slack [N] (0 when all safety constraints hold; a shifted or constant
@@ -329,6 +378,10 @@ class PlanResult:
         prediction: the state stage 0 stands for, predicted at the actuation delay (distance 0 without one).
         fallback: which plan this is when the solve did not finish: 'shifted', 'constant', 'least_violation'
             or 'max_braking' (module docstring), 'none' for the solver's own plan.
+        release: the brake release the command contains [N]: ``correction`` when positive, else 0.
+        release_binding: what the release keeps: 'friction' or the name of a wheel whose load the driver's command
+            would make negative; 'driver_command_feasible' for a release that ``brake_release='always'`` lets
+            through although the driver's command is feasible; '' without a release.
     """
 
     status: PlanStatus
@@ -348,11 +401,19 @@ class PlanResult:
     message: str = field(default='')
     prediction: PredictedState = field(default=PredictedState(0.0, 0.0, 0.0))
     fallback: str = FALLBACK_NONE
+    release: float = 0.0
+    release_binding: str = ''
 
     @property
     def ok(self) -> bool:
         """True when the plan satisfies every safety constraint (status OPTIMAL)."""
         return self.status is PlanStatus.OPTIMAL
+
+
+def _newtons(value: float) -> str:
+    """A force [N] for a message, to 1 N: a value that rounds to zero is '0', never '-0'."""
+    text = f'{value:.0f}'
+    return '0' if text == '-0' else text
 
 
 def _check_finite_array(name: str, value, n: int) -> np.ndarray:
@@ -471,7 +532,7 @@ class _Socp:
         loads = np.zeros((n, _N_WHEELS, 3))
         loads[:, :, CONST] = self.weight / _N_WHEELS
         dummy = StageCoefficients(F=F, K_N=np.zeros((n, 2, 3)), loads=loads, rates=np.ones((n, 2)), mu=mu, weight=1.0)
-        self.fill(dummy, np.linspace(0.0, 1.0, n), 0.0, np.zeros(n))
+        self.fill(dummy, np.linspace(0.0, 1.0, n), 0.0, np.zeros(n), np.zeros(n, bool))
         self.A.data[:] = self.a_vals[self.perm]
         self.P.data[:] = self.p_vals[self.p_perm]
         self.solver = clarabel.DefaultSolver(
@@ -480,8 +541,9 @@ class _Socp:
         if not self.solver.is_data_update_allowed():  # pragma: no cover - depends on clarabel settings
             raise RuntimeError('clarabel: data updates are not allowed with these settings')
 
-    def fill(self, coeffs: StageCoefficients, l: np.ndarray, v0: float, B: np.ndarray) -> None:
-        """Write this cycle's A values (structure order), b, q and P values."""
+    def fill(self, coeffs: StageCoefficients, l: np.ndarray, v0: float, B: np.ndarray, stopped: np.ndarray) -> None:
+        """Write this cycle's A values (structure order), b, q and P values; the continuity into a ``stopped``
+        stage takes that stage's v_dot only (module docstring, "Stopping")."""
         n, W = self.n, self.weight
         mu = coeffs.mu
         sl, a = self.slices, self.a_vals
@@ -492,8 +554,9 @@ class _Socp:
         cF = coeffs.F[:, :, CONST] / W
         dl = np.diff(l)
         cont = GRAVITY * dl / _V2_SCALE
-        a[sl['cont_d0']] = -cont
-        a[sl['cont_d1']] = -cont
+        into_stop = stopped[1:]
+        a[sl['cont_d0']] = np.where(into_stop, 0.0, -cont)
+        a[sl['cont_d1']] = np.where(into_stop, -2.0 * cont, -cont)
         a[sl['epi_p_q']] = aF[:, F1]
         a[sl['epi_p_d']] = bF[:, F1]
         a[sl['epi_m_q']] = -aF[:, F1]
@@ -529,10 +592,10 @@ class _Socp:
             q[_S * n : (_S + 1) * n] = self.settings.slack_weight * max(1.0, 1.0 / mean_dl)
         self.p_vals[:] = np.concatenate([ew * aF[:, F1] ** 2, ew * aF[:, F1] * bF[:, F1], ew * bF[:, F1] ** 2])
 
-    def solve(self, coeffs, l, v0, B):
+    def solve(self, coeffs, l, v0, B, stopped):
         """Fill, update and solve; returns (solution, assembly seconds, solve seconds)."""
         t0 = time.perf_counter()
-        self.fill(coeffs, l, v0, B)
+        self.fill(coeffs, l, v0, B, stopped)
         self.solver.update(A=self.a_vals[self.perm], b=self.b, q=self.q, P=self.p_vals[self.p_perm])
         t1 = time.perf_counter()
         sol = self.solver.solve()
@@ -719,12 +782,13 @@ class BrakingPlanner:
         t_path = time.perf_counter() - t0
         if self.margins.friction_utilisation < 1.0:
             coeffs = replace(coeffs, mu=coeffs.mu * self.margins.friction_utilisation)
+        B_plan, stopped = self._driver_until_stop(coeffs, l, v0, B)
         problem = self._hard
-        sol, t_asm, t_solve = problem.solve(coeffs, l, v0, B)
+        sol, t_asm, t_solve = problem.solve(coeffs, l, v0, B_plan, stopped)
         iterations = int(sol.iterations)
         if sol.status in _INFEASIBLE:
             problem = self._soft
-            sol, t_asm2, t_solve2 = problem.solve(coeffs, l, v0, B)
+            sol, t_asm2, t_solve2 = problem.solve(coeffs, l, v0, B_plan, stopped)
             t_asm, t_solve, iterations = t_asm + t_asm2, t_solve + t_solve2, iterations + int(sol.iterations)
         timings = PlanTimings(
             build=self.build_time,
@@ -735,14 +799,35 @@ class BrakingPlanner:
         )
         status_name = str(sol.status).split('.')[-1]
         if sol.status in (clarabel.SolverStatus.Solved, clarabel.SolverStatus.AlmostSolved):
-            result = self._result(problem, sol, coeffs, s, l, v0, B, timings, status_name, iterations)
+            result = self._result(problem, sol, coeffs, s, l, v0, B, B_plan, timings, status_name, iterations)
             self._stored = _StoredPlan(s=result.s, u=result.F1_minus_B, max_slack=result.max_slack)
             return result
         status = PlanStatus.TIME_LIMIT if sol.status == clarabel.SolverStatus.MaxTime else PlanStatus.SOLVER_FAILED
         return self._fallback(status, coeffs, s, l, v0, B, timings, status_name, iterations)
 
+    @staticmethod
+    def _driver_until_stop(coeffs, l, v0, B) -> tuple[np.ndarray, np.ndarray]:
+        """The driver's force per stage as the plan sees it, and the stages at which the driver's braking alone has
+        stopped the car (module docstring, "Stopping"): B until the driver-only rollout stops; at the first stopped
+        stage j the force of the deceleration that stops it there, v_dot_j = -v^2_{j-1} / (2 (l_j - l_{j-1}));
+        after it the holding force (F1 at v = 0, v_dot = 0). At v0 = 0 stage 0 counts as stopped when the driver's
+        braking keeps the car at rest."""
+        driver = rollout(coeffs, l, v0, B, np.zeros_like(B))
+        stopped = driver.stopped[0].copy()
+        if not np.isfinite(driver.violation[0]) or not stopped.any():  # no stop (or no rollout): B throughout
+            return B, np.zeros(B.shape, bool)
+        if v0 == 0.0 and stopped.size > 1 and stopped[1]:
+            stopped[0] = True
+        hold = coeffs.F[:, F1, CONST]
+        B_plan = np.where(stopped, hold, B)
+        j = int(np.argmax(stopped))
+        if j > 0:
+            stop_decel = -driver.q[0, j - 1] / (2.0 * (l[j] - l[j - 1]))
+            B_plan[j] = hold[j] + coeffs.F[j, F1, VDOT] * stop_decel
+        return B_plan, stopped
+
     # ----------------------------------------------------------------- results
-    def _result(self, problem, sol, coeffs, s, l, v0, B, timings, status_name, iterations) -> PlanResult:
+    def _result(self, problem, sol, coeffs, s, l, v0, B, B_plan, timings, status_name, iterations) -> PlanResult:
         n, W = self.n, self._weight
         x = np.asarray(sol.x)
         q = np.maximum(x[_Q * n : (_Q + 1) * n] * _V2_SCALE, 0.0)
@@ -768,9 +853,13 @@ class BrakingPlanner:
         elif status_name != 'Solved':
             message = f'clarabel status {status_name} (reduced accuracy)'
         F1v = forces[:, F1]
-        correction = float(F1v[0] - B[0])
+        correction = float(F1v[0] - B_plan[0])
         if abs(correction) < self.settings.correction_deadband * W:
             correction = 0.0
+        release_binding = ''
+        if correction > 0.0:
+            correction, release_binding, note = self._limit_release(correction, coeffs, v0, float(B_plan[0]))
+            message = f'{message}; {note}' if message else note
         return PlanResult(
             status=status,
             l=l,
@@ -778,7 +867,7 @@ class BrakingPlanner:
             v=np.sqrt(q),
             v_dot=d,
             F1=F1v,
-            F1_minus_B=F1v - B,
+            F1_minus_B=F1v - B_plan,
             correction=correction,
             target_force=float(B[0] + correction),
             binding=binding,
@@ -787,7 +876,42 @@ class BrakingPlanner:
             iterations=iterations,
             timings=timings,
             message=message,
+            release=max(correction, 0.0),
+            release_binding=release_binding if correction > 0.0 else '',
         )
+
+    def _driver_limit(self, coeffs: StageCoefficients, v0: float, b0: float) -> str:
+        """The constraint the driver's command F1 = ``b0`` violates at stage 0 (v = v0, v_dot from the F1 row)
+        by more than ``binding_tolerance``: 'friction', a wheel name, or '' when it is feasible."""
+        row = coeffs.F[0, F1]
+        q0 = v0 * v0
+        d0 = (b0 - row[V2] * q0 - row[CONST]) / row[VDOT]
+        forces, loads = (x[0, 0] for x in evaluate(coeffs, np.array([[q0]]), np.array([[d0]])))
+        tol = self.settings.binding_tolerance * self._weight
+        if math.hypot(forces[F1], forces[F2]) - coeffs.mu * forces[F3] > tol:
+            return BINDING_FRICTION
+        wheel = int(np.argmin(loads))
+        return WHEEL_NAMES[wheel] if loads[wheel] < -tol else ''
+
+    def _limit_release(self, correction: float, coeffs, v0: float, b0: float) -> tuple[float, str, str]:
+        """Apply ``brake_release`` to a positive correction: (correction, what it keeps, diagnostic note)."""
+        mode = self.settings.brake_release
+        limit = self._driver_limit(coeffs, v0, b0)
+        amount = _newtons(correction)
+        if limit and mode != BRAKE_RELEASE_NEVER:
+            what = 'the friction cone' if limit == BINDING_FRICTION else f'wheel load {limit} >= 0'
+            note = (
+                f"brake release of {amount} N: the driver's braking violates {what} at the current state; "
+                f'released to keep grip (brake_release={mode})'
+            )
+            return correction, limit, note
+        if mode == BRAKE_RELEASE_ALWAYS:
+            note = (
+                f"brake release of {amount} N although the driver's command is within the limits (brake_release={mode})"
+            )
+            return correction, 'driver_command_feasible', note
+        why = 'brake_release=never' if limit else "the driver's command is within the limits"
+        return 0.0, '', f'planned brake release of {amount} N withheld ({why}): zero correction'
 
     def _binding(self, mu: float, forces: np.ndarray, loads: np.ndarray) -> tuple[str, ...]:
         tol = self.settings.binding_tolerance * self._weight
@@ -822,8 +946,8 @@ class BrakingPlanner:
                     status, FALLBACK_SHIFTED, shifted.plan, u, coeffs, s, l, B, timings, time.perf_counter() - t0,
                     status_name, iterations,
                     f'{head}: shifted-plan fallback (the last solved plan, {stored.age} cycle(s) old, from the '
-                    f'current state, with {shifted.braking:.0f} N of extra braking; largest violation '
-                    f'{shifted.plan.violation[0]:.0f} N)',
+                    f'current state, with {_newtons(shifted.braking)} N of extra braking; largest violation '
+                    f'{_newtons(shifted.plan.violation[0])} N)',
                 )  # fmt: skip
         choice = gentlest_constant(coeffs, l, v0, B, tol)
         if not choice.maximum:
@@ -836,10 +960,11 @@ class BrakingPlanner:
                 status, kind, choice.plan, u, coeffs, s, l, B, timings, time.perf_counter() - t0,
                 status_name, iterations,
                 f'{head}: {what} of {choice.candidates} constant extra braking levels checked, '
-                f'{choice.braking:.0f} N; largest violation {choice.plan.violation[0]:.0f} N)',
+                f'{_newtons(choice.braking)} N; largest violation {_newtons(choice.plan.violation[0])} N)',
             )  # fmt: skip
         n, m = self.n, self.vehicle.mass
         f1_max = -max_braking_force(coeffs, v0)
+        no_grip = ': the lateral force takes the whole friction cone, none is left for braking' if f1_max == 0 else ''
         decel = -f1_max / m
         q = np.maximum(v0 * v0 - 2.0 * decel * l, 0.0)
         F1v = np.minimum(f1_max, B)  # never less braking than the driver asks
@@ -858,8 +983,8 @@ class BrakingPlanner:
             solver_status=status_name,
             iterations=iterations,
             timings=replace(timings, fallback=time.perf_counter() - t0),
-            message=f'{head}: maximum-braking fallback (F1 = {f1_max:.0f} N; no shifted or constant-braking plan '
-            'is feasible, the largest braking violates least)',
+            message=f'{head}: maximum-braking fallback (F1 = {_newtons(f1_max)} N{no_grip}; no shifted or '
+            'constant-braking plan is feasible, the largest braking violates least)',
             fallback=FALLBACK_MAX_BRAKING,
         )
 
