@@ -62,7 +62,16 @@ class Harness(NodeHarness):
         self.publish('clock', ClockTime(self.t_ns))
 
     def feed(
-        self, t, s=20.0, v=20.0, with_patch=True, with_imu=True, with_pedal=True, with_odom=True, imu=(0.0, 0.0, 9.81)
+        self,
+        t,
+        s=20.0,
+        v=20.0,
+        with_patch=True,
+        with_imu=True,
+        with_pedal=True,
+        with_odom=True,
+        imu=(0.0, 0.0, 9.81),
+        pedal=0.0,
     ):
         if with_patch and self.steps % 20 == 0:  # the patch at 5 Hz of sim time
             self.patch_msg.header.stamp.sec, self.patch_msg.header.stamp.nanosec = divmod(t, 1_000_000_000)
@@ -84,7 +93,7 @@ class Harness(NodeHarness):
         if with_imu:
             self.publish('imu', ImuSample(t, (0.0, 0.0, 0.0), imu))
         if with_pedal:
-            self.publish('brake_pedal', BrakePedal(t, force=0.0))
+            self.publish('brake_pedal', BrakePedal(t, force=pedal))
 
     def advance(self, seconds, step=0.01, **feed):
         """Advance sim time in ``step`` increments, feeding inputs each step (see NodeHarness.advance)."""
@@ -354,3 +363,32 @@ def test_the_plan_starts_at_the_state_predicted_at_the_actuation_delay(harness):
     planner = _last_status(harness.diags, 'safety_node: planner')
     assert float(planner.value('accel_mps2')) == 0.0
     assert float(planner.value('plan_s_m')) - float(planner.value('s_m')) == pytest.approx(3.0, abs=0.02)
+
+
+def test_brake_release_only_to_keep_grip_and_the_diagnostic_says_why(harness):
+    """Issue 17, in the node (shipped margins: 0.95 of mu, 0.15 s delay). In the U-turn at 10 m/s the lateral force
+    leaves about 6.3 kN of braking in the planned cone: a driver braking at 8 kN exceeds it, and the default
+    brake_release friction_limit releases brake to keep grip (F1 - B > 500 N; 1.7 kN offline) and says so
+    (release_N, the binding 'friction'); brake_release never keeps the driver's command (zero correction) and names
+    the withheld release.
+    At 3 m/s braking at 3 kN stops the car inside the horizon: no release (exactly 0)."""
+    node = harness.node
+    harness.advance(0.3, s=80.0, v=10.0, pedal=-8000.0)
+    corr, planner = harness.corrections[-1], _last_status(harness.diags, 'safety_node: planner')
+    assert corr.b_nominal == -8000.0 and corr.f1_minus_b > 500.0, (corr, planner.message)
+    assert planner.value('release_binding') == 'friction', planner.message
+    assert float(planner.value('release_N')) == pytest.approx(corr.f1_minus_b, abs=0.1)
+    assert 'brake release' in planner.message and 'keep grip' in planner.message, planner.message
+    assert node.get_parameter('brake_release').value == 'friction_limit'
+    assert node.set_parameters([Parameter('brake_release', value='never')])[0].successful
+    harness.advance(0.2, s=80.0, v=10.0, pedal=-8000.0)
+    corr, planner = harness.corrections[-1], _last_status(harness.diags, 'safety_node: planner')
+    assert corr.f1_minus_b == 0.0 and corr.f1_target == -8000.0, (corr, planner.message)
+    assert planner.value('release_N') == '0.0' and planner.value('release_binding') == 'none'
+    assert 'withheld' in planner.message, planner.message
+    assert not node.set_parameters([Parameter('brake_release', value='sometimes')])[0].successful
+    assert node.set_parameters([Parameter('brake_release', value='friction_limit')])[0].successful
+    harness.advance(0.2, s=80.0, v=3.0, pedal=-3000.0)
+    corr, planner = harness.corrections[-1], _last_status(harness.diags, 'safety_node: planner')
+    assert corr.f1_minus_b == 0.0 and corr.f1_target == -3000.0, (corr, planner.message)
+    assert planner.value('release_N') == '0.0' and planner.value('status') == 'optimal', planner.message

@@ -24,3 +24,4 @@
     patch_max_points: 50000   # larger patches are refused by their size, before conversion
     patch_max_length: 5000.0  # [m] of s; longer patches are refused
     heartbeat_period: 1.0     # [s] of wall time without a cycle before an ERROR says why (e.g. no /clock)
+    brake_release: friction_limit  # release the driver's brake only to keep grip (friction_limit), never, always

@@ -17,6 +17,12 @@ Safe behaviour (documented in README, "Faults and behaviour"):
 * IMU missing or stale: planning continues (the planner needs pose and speed only); ERROR
   diagnostic, because the EBD downstream depends on it;
 * infeasible start: the planner's best achievable braking (soft fallback), WARN diagnostic;
+* a correction that releases the driver's brake (F1 - B > 0): by default (``brake_release`` ``friction_limit``)
+  only when the driver's braking violates the friction cone or a wheel load at the current state, to keep grip
+  (what ABS / ESC do); the diagnostic message says so, with values ``release_N`` and ``release_binding``
+  (``friction`` or the wheel); a planned release the setting withholds (``never``, or a feasible driver command)
+  gives a zero correction and the message names it. Braking that stops the car never causes a release
+  (:mod:`nonplanar_safety.planner`, "Stopping");
 * solver failure or time limit: the planner's graded fallback (:mod:`nonplanar_safety.planner`): the last
   solved plan shifted to the current state, else the gentlest feasible constant extra braking (zero when the
   driver's command is feasible), WARN diagnostic naming it (value ``fallback``: ``shifted`` / ``constant``);
@@ -89,6 +95,8 @@ from ..fallback import (
 from ..limits import ROAD_MODELS
 from ..margins import MAX_ACTUATION_DELAY_S, MIN_FRICTION_UTILISATION, SafetyMargins, longitudinal_acceleration
 from ..planner import (
+    BRAKE_RELEASE_FRICTION_LIMIT,
+    BRAKE_RELEASE_MODES,
     MAX_TIME_LIMIT_S,
     TIME_LIMIT_FLOOR_S,
     TIME_LIMIT_PER_STAGE_S,
@@ -235,6 +243,14 @@ NODE_PARAMS = (
         lo=0.0,
         hi=MAX_ACTUATION_DELAY_S,
     ),
+    ParamSpec(
+        'brake_release',
+        BRAKE_RELEASE_FRICTION_LIMIT,
+        "When the correction may release the driver's brake (F1 - B > 0): friction_limit (only when the driver's "
+        'command violates the friction cone or a wheel load, to keep grip as ABS/ESC do), never, or always (the plan '
+        'as solved)',
+        choices=BRAKE_RELEASE_MODES,
+    ),
     ParamSpec('autostart', True, 'Configure and activate at start-up (managed node)', read_only=True),
 )
 
@@ -280,7 +296,10 @@ def build_config(v: dict) -> SafetyConfig:
     return SafetyConfig(
         vehicle=vehicle_from_values(v),
         stage_config=StageConfig(horizon=v['horizon'], n_stages=v['stages'], follow=v['follow']),
-        settings=PlannerSettings(time_limit=v['solver_time_limit'] if v['solver_budget'] == 'wall_clock' else None),
+        settings=PlannerSettings(
+            time_limit=v['solver_time_limit'] if v['solver_budget'] == 'wall_clock' else None,
+            brake_release=v['brake_release'],
+        ),
         road_model=v['road_model'],
         rate_hz=v['rate_hz'],
         timeouts={k: v[f'{k}_timeout'] for k in ('odom', 'imu', 'pedal', 'patch')},
@@ -554,6 +573,8 @@ class SafetyNode(GuardedCallbacksMixin, LeanEventsMixin, LifecycleNode):
                     ('cycle_ms', f'{result.timings.cycle * 1e3:.3f}'),
                     ('binding', binding),
                     ('correction_N', f'{result.correction:.1f}'),
+                    ('release_N', f'{result.release:.1f}'),
+                    ('release_binding', result.release_binding or 'none'),
                     ('s_m', f'{pose.s:.2f}'),
                     ('v_mps', f'{v0:.2f}'),
                     # What this cycle used, exactly, so that nonplanar-replay --check can recompute it.
