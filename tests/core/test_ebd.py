@@ -636,3 +636,25 @@ def test_wheel_spin_heavier_than_half_the_car_is_refused():
         check_wheel_inertia(light, absurd)
     res = BrakeAllocator(light, absurd).allocate(-light.mass * G, static_loads(light))
     assert np.all(res.torques <= np.asarray(absurd.torque_limits) + 1e-9) and res.saturated
+
+
+def test_filter_reset_after_a_stale_imu_gap_says_gap_not_time_going_backwards():
+    """Issue 17: while the IMU is stale, the EBD node resets the estimator and feeds a static-load sample stamped
+    with its own clock each watchdog tick; the first IMU sample after the gap is stamped before the last of those
+    (sensor latency) and was reported as 'time went backwards'. It is a gap since the last IMU sample (0.47 s);
+    time going backwards is still reported as such, relative to the last sample before the reset."""
+    est = WheelLoadEstimator(VEH, EbdParams(gyro_derivative_time_constant=0.0))
+    est.update(1.00, [0, 0, G], [0, 0, 0], 5.0)
+    est.update(1.01, [0, 0, G], [0, 0, 0], 5.0)
+    for t_watchdog in (1.30, 1.40, 1.55):  # stale IMU: reset + static-load step at the node's time
+        est.reset()
+        assert est.update(t_watchdog, [0, 0, G], [0, 0, 0], 0.0).filter_reset == 'first sample'
+    back = est.update(1.48, [0, 0, G], [0.1, 0, 0], 5.0)  # 0.07 s before the last static step
+    assert back.filter_reset == 'gap of 0.47 s since the last sample before the filter reset', back.filter_reset
+    assert not back.derivative_valid
+    resumed = est.update(1.49, [0, 0, G], [0.11, 0, 0], 5.0)
+    assert resumed.filter_reset == '' and resumed.gyro_rate[0] == pytest.approx(1.0, rel=1e-9)
+    est.reset()
+    est.update(2.0, [0, 0, G], [0, 0, 0], 0.0)  # a static step, then a sample earlier than the IMU stream
+    rewound = est.update(0.5, [0, 0, G], [0, 0, 0], 5.0)
+    assert rewound.filter_reset == 'time went backwards by 0.99 s', rewound.filter_reset

@@ -45,7 +45,11 @@ Assumptions (each one is a modelling error source):
   On the first sample, after a filter reset, the derivative is taken as zero (steady-rate
   assumption) and ``LoadEstimate.derivative_valid`` is False. A reset happens when the time
   stamp does not increase (``dt <= 0``: time going backwards, e.g. a bag loop or sim reset, or a
-  duplicate stamp) or jumps by more than ``EbdParams.max_sample_gap``.
+  duplicate stamp) or jumps by more than ``EbdParams.max_sample_gap``. A sample that stood alone after
+  :meth:`WheelLoadEstimator.reset` (e.g. a node's static-load step while the IMU was stale, stamped with the
+  node's clock) does not count as the stream's time: a later sample stamped before it is measured against the
+  last sample before the reset, and reported as the gap since then ("gap of X s"), or as time going backwards
+  only when it is earlier than that sample too.
 
 Estimated loads may come out negative (a lifting wheel, or sensor noise); ``LoadEstimate.loads``
 keeps the raw values, ``LoadEstimate.contact_loads`` clips them at zero for the allocator and
@@ -345,11 +349,18 @@ class WheelLoadEstimator:
     def __init__(self, vehicle: VehicleParams, params: EbdParams | None = None):
         self.vehicle = vehicle
         self.params = params if params is not None else EbdParams()
+        self._t: float | None = None
+        self._lone = False  # the last sample was the first after a reset
+        self._t_before_reset: float | None = None  # the last sample before the reset(s) (module docstring)
         self.reset()
 
     def reset(self) -> None:
-        """Forget the filter state; the next sample is treated as the first."""
-        self._t: float | None = None
+        """Forget the filter state; the next sample is treated as the first. The time of the last sample before
+        the reset is kept for the filter-reset message only (module docstring)."""
+        if self._t is not None and not self._lone:
+            self._t_before_reset = self._t
+        self._t = None
+        self._lone = False
         self._w = np.zeros(3)
         self._wd = np.zeros(3)
         self._have_derivative = False
@@ -371,12 +382,21 @@ class WheelLoadEstimator:
             reason = 'first sample'
         else:
             dt = t - self._t
-            if dt < 0.0:
+            if dt < 0.0 and self._lone and self._t_before_reset is not None:
+                # the previous sample stood alone after a reset: measured against the stream before it
+                gap = t - self._t_before_reset
+                if gap < 0.0:
+                    reason = f'time went backwards by {-gap:.6g} s'
+                elif gap == 0.0:
+                    reason = 'duplicate time stamp'
+                else:
+                    reason = f'gap of {gap:.6g} s since the last sample before the filter reset'
+            elif dt < 0.0:
                 reason = f'time went backwards by {-dt:.6g} s'
             elif dt == 0.0:
                 reason = 'duplicate time stamp'
             elif dt > self.params.max_sample_gap:
-                reason = f'sample gap {dt:.6g} s > max_sample_gap'
+                reason = f'gap of {dt:.6g} s > max_sample_gap ({self.params.max_sample_gap:g} s)'
         if reason:
             self._wd = np.zeros(3)
             self._have_derivative = False
@@ -386,6 +406,7 @@ class WheelLoadEstimator:
             alpha = 1.0 if tau == 0.0 else -math.expm1(-dt / tau)
             self._wd = self._wd + alpha * ((w - self._w) / dt - self._wd)
             self._have_derivative = True
+        self._lone = self._t is None
         self._t, self._w = t, w
         est = estimate_wheel_loads(self.vehicle, accel, w, self._wd, speed, t, lateral_speed)
         return dataclasses.replace(est, derivative_valid=self._have_derivative, filter_reset=reason)
