@@ -42,11 +42,12 @@ class Feed:
     def __init__(self, h):
         self.h = h
         self.imu = self.pedal = self.correction = self.odom = True
+        self.rate = (0.0, 0.0, 0.0)
 
     def __call__(self, t):
         h = self.h
         if self.imu:
-            h.publish('imu', ImuSample(t, (0.0, 0.0, 0.0), (0.0, 0.0, G)))
+            h.publish('imu', ImuSample(t, self.rate, (0.0, 0.0, G)))
         if self.pedal:
             h.publish('brake_pedal', BrakePedal(t, force=PEDAL))
         if self.odom:
@@ -210,6 +211,22 @@ def test_each_input_going_stale_and_coming_back(harness, key, name, expected_for
     setattr(h.feed, key, True)
     h.advance(0.05, each_step=h.feed)
     assert h.last_status(STATUS).level == 0, h.last_status(STATUS).message
+
+
+def test_the_first_imu_sample_after_a_stale_episode_takes_no_derivative_against_the_static_step(harness):
+    """The watchdog's static-load step stands in for the missing IMU with a zero rate; the first real sample after
+    it must restart the gyro-derivative filter (derivative 0, flagged), not differentiate 0.5 rad/s of steady yaw
+    against that zero (which would be a 0.5 / 0.01 = 50 rad/s^2 spike through the load estimate)."""
+    h = harness
+    h.feed.rate = (0.0, 0.0, 0.5)
+    h.advance(0.1, each_step=h.feed)
+    h.feed.imu = False
+    h.advance(h.node.cfg.timeouts['imu'] + 0.02, each_step=h.feed)  # one or two watchdog steps
+    assert 'imu: stale' in h.last_status(STATUS).message
+    h.feed.imu = True
+    h.advance(STEP, each_step=h.feed)
+    est = h.node.last_output.estimate
+    assert not est.derivative_valid and np.all(est.gyro_rate == 0.0), (est.filter_reset, est.gyro_rate)
 
 
 def test_all_inputs_stop_gives_zero_brake_and_error(harness):

@@ -291,9 +291,12 @@ class EbdNode(GuardedCallbacksMixin, LeanEventsMixin, Node):
         now = self.get_clock().now().nanoseconds
         problem = self.inputs['imu'].problem(now)
         if problem:
-            # No fresh accelerometer data: distribute over the static loads (at rest on flat ground).
+            # No fresh accelerometer data: distribute over the static loads (at rest on flat ground). The estimator
+            # is reset after the step too, so that the first real sample does not take a gyro derivative against
+            # this step's zero rate.
             self.ebd.estimator.reset()
             self._step(now, now, np.array([0.0, 0.0, GRAVITY]), np.zeros(3), static=True, problem=problem)
+            self.ebd.estimator.reset()
 
     def _step(self, now, stamp_ns, accel, gyro, static: bool, problem: str = '') -> None:
         B, correction, speed, lateral, odom_ok, problems = self._targets(now, stamp_ns)
