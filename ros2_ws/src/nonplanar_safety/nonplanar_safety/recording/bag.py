@@ -18,6 +18,9 @@ message is used; damage raises :class:`BagError` naming the chunk or the summary
 :func:`read_contract` (per contract key, decoded through the codecs),
 :func:`read_raw` (bytes and both timestamps), :func:`bag_info` (summary: topics, types, counts,
 times), :func:`recover_messages` (a file cut short: every message up to the damage).
+A file without its footer (recorder killed, file cut short) is read by :func:`read_unfinished`
+(also through ``allow_truncated=True`` of :func:`read_raw`, :func:`read_bag`, :func:`read_contract`):
+every complete record, chunks CRC-checked, and where the file ends (:func:`bag_state`).
 Timestamps are integer nanoseconds.
 """
 
@@ -36,8 +39,9 @@ from typing import Any, NamedTuple
 
 import yaml
 from mcap.exceptions import McapError
+from mcap.opcode import Opcode
 from mcap.reader import FOOTER_SIZE, NonSeekingReader, SeekingReader
-from mcap.records import Chunk, Footer, Message
+from mcap.records import Channel, Chunk, Footer, Message, Schema
 from mcap.stream_reader import MAGIC_SIZE, StreamReader, breakup_chunk
 from mcap.summary import Summary
 from mcap.writer import CompressionType, IndexType, Writer
@@ -59,6 +63,11 @@ __all__ = [
     'read_contract',
     'contract_topic_name',
     'recover_messages',
+    'UnfinishedBag',
+    'BagState',
+    'is_finalized',
+    'read_unfinished',
+    'bag_state',
     'describe_exception',
     'METADATA_VERSION',
 ]
@@ -581,15 +590,20 @@ def bag_info(path: str | Path) -> BagInfo:
         )
 
 
-def read_raw(path: str | Path, topics: Iterable[str] | None = None) -> dict[str, list[RawMessage]]:
+def read_raw(
+    path: str | Path, topics: Iterable[str] | None = None, *, allow_truncated: bool = False
+) -> dict[str, list[RawMessage]]:
     """Per topic, the recorded messages in log-time order as :class:`RawMessage` (exact bytes).
 
     Every declared topic is a key, also when it has no message. The summary is checked against its
     CRC and every chunk against its index and its CRC (all chunks, also those without a wanted
     topic); a damaged file raises :class:`BagError` naming the chunk (index, file offset) or the
-    summary. Messages of equal log time keep their file order.
+    summary. Messages of equal log time keep their file order. ``allow_truncated``: a file without
+    its footer is read with :func:`read_unfinished` instead of raising.
     """
     file = bag_file(path)
+    if allow_truncated and not is_finalized(file):
+        return read_unfinished(file, topics).messages
     _check_finalized(file)
     f, reader = _open_reader(file)
     wanted = None if topics is None else set(topics)
@@ -640,19 +654,26 @@ def _schema_types(path: Path) -> dict[str, str]:
         return types
 
 
-def read_bag(path: str | Path, topics: Iterable[str] | None = None) -> dict[str, list[tuple[int, Any]]]:
+def read_bag(
+    path: str | Path, topics: Iterable[str] | None = None, *, allow_truncated: bool = False
+) -> dict[str, list[tuple[int, Any]]]:
     """Per topic, ``(log_time_ns, message)`` in log-time order; messages deserialized with rclpy.
 
     Message classes come from the schema names (``pkg/msg/Type``) and must be importable. A type
     that is not, or bytes that are not valid CDR for it, raise :class:`BagError` naming the topic
-    (and the message's log time).
+    (and the message's log time). ``allow_truncated``: as in :func:`read_raw`.
     """
     from rclpy.serialization import deserialize_message
 
     file = bag_file(path)
-    types = _schema_types(file)
+    if allow_truncated and not is_finalized(file):
+        unfinished = read_unfinished(file, topics)
+        types, raw = unfinished.types, unfinished.messages
+    else:
+        types = _schema_types(file)
+        raw = read_raw(file, topics)
     out: dict[str, list[tuple[int, Any]]] = {}
-    for topic, msgs in read_raw(file, topics).items():
+    for topic, msgs in raw.items():
         try:
             cls = message_class(types[topic])
         except LookupError as exc:  # DefinitionError (not importable) or a topic without a schema
@@ -681,19 +702,19 @@ def contract_topic_name(key: str, namespace: str = '/') -> str:
 
 
 def read_contract(
-    path: str | Path, codecs: Mapping[str, Any], namespace: str = '/'
+    path: str | Path, codecs: Mapping[str, Any], namespace: str = '/', *, allow_truncated: bool = False
 ) -> dict[str, list[tuple[int, Any]]]:
     """Per contract key, ``(log_time_ns, codec value)`` in log-time order, decoded with ``codecs[key].from_msg``.
 
     ``codecs`` maps contract keys to codec classes (e.g. ``{'odom': OdometryState}``); topic names
     are resolved under ``namespace``. A key absent from the bag gives an empty list. A message the
     codec rejects raises :class:`BagError` naming the topic, its log time and the codec's reason
-    (the field).
+    (the field). ``allow_truncated``: as in :func:`read_raw`.
     """
     from nonplanar_msgs_py import CodecError
 
     names = {key: contract_topic_name(key, namespace) for key in codecs}
-    msgs = read_bag(path, topics=names.values())
+    msgs = read_bag(path, topics=names.values(), allow_truncated=allow_truncated)
     out: dict[str, list[tuple[int, Any]]] = {}
     for key, name in names.items():
         values = out[key] = []
@@ -745,3 +766,139 @@ def recover_messages(path: str | Path) -> RecoveredBag:
         f.seek(max(0, size - len(_MAGIC)))
         finalized = error is None and f.read(len(_MAGIC)) == _MAGIC
     return RecoveredBag(messages=messages, types=types, error=error, finalized=finalized)
+
+
+#: Bytes of a record's opcode and length prefix (MCAP).
+_RECORD_PREFIX = 1 + 8
+
+
+@dataclass(frozen=True)
+class UnfinishedBag:
+    """What a file without its footer holds: every complete record, and where the file ends."""
+
+    messages: dict[str, list[RawMessage]]  #: per topic, in log-time order (every declared topic is a key)
+    types: dict[str, str]  #: per topic, the schema name (``pkg/msg/Type``)
+    truncated: str  #: where and how the file ends ('' when it ends with its footer)
+    complete_bytes: int  #: file offset after the last complete record
+    chunks: int  #: complete chunks read
+
+    @property
+    def message_count(self) -> int:
+        return sum(len(v) for v in self.messages.values())
+
+
+@dataclass(frozen=True)
+class BagState:
+    """Per topic the message count, and where a file without its footer ends ('' for a finalized one)."""
+
+    topics: dict[str, int]
+    truncated: str
+
+
+def is_finalized(path: str | Path) -> bool:
+    """True when the bag's file ends with the MCAP magic (its footer was written)."""
+    file = bag_file(path)
+    try:
+        _check_finalized(file)
+    except BagError:
+        return False
+    return True
+
+
+def _cut_record(f, end: int, size: int) -> str | None:
+    """How the record at file offset ``end`` is cut off by the end of the file, or None if it is not."""
+    f.seek(end)
+    prefix = f.read(_RECORD_PREFIX)
+    if not prefix:
+        return 'ends after a complete record'
+    if len(prefix) < _RECORD_PREFIX:
+        return f'ends {len(prefix)} bytes into the prefix of a record at offset {end}'
+    opcode, length = struct.unpack('<BQ', prefix)
+    if end + _RECORD_PREFIX + length <= size:
+        return None
+    try:
+        kind = Opcode(opcode).name.lower().replace('_', ' ')
+    except ValueError:
+        kind = f'opcode {opcode:#04x}'
+    return f'ends inside a {kind} record at offset {end} ({size - end} of its {_RECORD_PREFIX + length} bytes)'
+
+
+def read_unfinished(path: str | Path, topics: Iterable[str] | None = None) -> UnfinishedBag:
+    """Read a file without its footer (recorder killed, file cut short) up to its last complete record.
+
+    mcap's stream reader walks the records front to back (no summary or index needed); every
+    complete chunk is checked against its CRC. A record that the end of the file cuts short ends
+    the read (``truncated`` says where); damage in the complete part (a chunk failing its CRC or not
+    decompressing, a bad magic, a record that is not MCAP) raises :class:`BagError` naming the
+    offset, as in a finalized file.
+    """
+    file = bag_file(path)
+    wanted = None if topics is None else set(topics)
+    channels: dict[int, str] = {}
+    schemas: dict[int, str] = {}
+    types: dict[str, str] = {}
+    found: list[tuple[int, int, str, Message]] = []
+    chunks, truncated = 0, ''
+    try:
+        f = file.open('rb')
+    except OSError as exc:
+        raise BagError(f'cannot open {file}: {exc}') from None
+    with f:
+        size = f.seek(0, io.SEEK_END)
+        f.seek(0)
+        records = StreamReader(f, emit_chunks=True).records
+        end = MAGIC_SIZE
+        footer_seen = False
+
+        def take(rec) -> None:
+            if isinstance(rec, Schema):
+                schemas[rec.id] = rec.name
+            elif isinstance(rec, Channel):
+                channels[rec.id] = rec.topic
+                types.setdefault(rec.topic, schemas.get(rec.schema_id, ''))
+            elif isinstance(rec, Message):
+                topic = channels.get(rec.channel_id)
+                if topic is None:
+                    raise McapError(f'message at log time {rec.log_time} ns on undeclared channel {rec.channel_id}')
+                if wanted is None or topic in wanted:
+                    found.append((rec.log_time, len(found), topic, rec))
+
+        while True:
+            try:
+                rec = next(records)
+            except StopIteration:
+                break
+            except _CHUNK_ERRORS as exc:
+                if footer_seen:
+                    raise BagError(
+                        f'{file}: the magic after the footer at offset {end} is corrupt ({describe_exception(exc)})'
+                    ) from None
+                cut = _cut_record(f, end, size)
+                if cut is None:
+                    raise BagError(f'{file}: record at offset {end} is corrupt ({describe_exception(exc)})') from None
+                truncated = f'{file.name} ({size} bytes) has no footer and {cut}'
+                break
+            try:
+                if isinstance(rec, Chunk):
+                    for inner in breakup_chunk(rec, validate_crc=True):
+                        take(inner)
+                    chunks += 1
+                else:
+                    footer_seen = isinstance(rec, Footer)
+                    take(rec)
+            except _CHUNK_ERRORS as exc:
+                raise BagError(f'{file}: chunk at offset {end} is corrupt ({describe_exception(exc)})') from None
+            end = f.tell()
+    out: dict[str, list[RawMessage]] = {t: [] for t in types if wanted is None or t in wanted}
+    for _, _, topic, msg in sorted(found, key=lambda item: item[:2]):
+        out[topic].append(RawMessage(msg.log_time, msg.publish_time, msg.data))
+    return UnfinishedBag(out, types, truncated, end, chunks)
+
+
+def bag_state(path: str | Path) -> BagState:
+    """Per topic the message count (summary of a finalized bag, else :func:`read_unfinished`), and the truncation."""
+    file = bag_file(path)
+    if is_finalized(file):
+        return BagState({name: t.message_count for name, t in bag_info(file).topics.items()}, '')
+    unfinished = read_unfinished(file)
+    return BagState({name: len(msgs) for name, msgs in unfinished.messages.items()}, unfinished.truncated)
