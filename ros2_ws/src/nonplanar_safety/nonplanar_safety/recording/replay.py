@@ -13,7 +13,26 @@ inputs and compares the recomputed outputs with the recorded ones:
   recorded inputs (:func:`used_fallback`);
 * per-wheel command: re-run the EBD over the recorded IMU samples, in the order the node
   processed them (``ebd_node: allocation`` diagnostics name the IMU stamp, target force and
-  speed used), and compare the torques with the recorded ``ebd/brake_command``.
+  speed used), and compare the torques with the recorded ``ebd/brake_command``. The node's
+  gyro-derivative filter state is not in the bag, so the recomputation starts it fresh at the
+  first checked cycle: the cycles within :data:`SETTLE_TIME_CONSTANTS` filter time constants
+  of it (20 at 100 Hz with the shipped 0.04 s) are compared and reported apart (their max
+  error, how many beyond tolerance), not counted as mismatches.
+
+Bags that do not hold the whole run (a recorder started after the graph, a recording cut short):
+a cycle whose odometry, road patch or IMU sample is older than the bag's first message of that
+topic, or whose output predates the first recorded one, is skipped and counted (``before
+start``); one whose input or output lies past the last recorded message of that topic is skipped
+and counted (``after end``); the check starts at the first cycle whose inputs are all in the bag.
+An input missing between a topic's first and last recorded message is an error naming the topic
+and the stamp; a missing output there is counted (``not recorded``: a message the recorder lost).
+A file without its footer (recorder killed with SIGKILL, file cut in the middle of a chunk) is
+read up to its last complete record (:func:`.bag.read_unfinished`): the report says where the
+file ends and the complete cycles are checked; a complete chunk failing its CRC is still exit 2.
+
+The report is a table per output (safety correction, wheel torque): cycles checked, settling,
+skipped before start / after end / as fallbacks / not recorded, max error, tolerance, verdict.
+On a terminal a progress line goes to stderr every :data:`PROGRESS_EVERY` cycles.
 
 Tolerances (``--force-tol``, ``--torque-tol``): 1 N on the correction, 0.5 N m on each wheel
 torque. Both computations are deterministic, so an unchanged core reproduces the record to
@@ -24,9 +43,10 @@ Exit code 0 when everything is within tolerance, 1 with a report of the first mi
 otherwise, 2 with one line on stderr for a bag that cannot be checked: no such file; a damaged
 file (the summary or a chunk failing its CRC, a chunk that does not decompress, a message that
 does not deserialize or decode: the line names the chunk's index and file offset, or the topic
-and log time); a cycle whose inputs the bag does not hold; nothing to check (no planner/EBD
-cycle, e.g. a bag without the contract topics). Where checked topics hold no message (also a
-bag read under another ``--namespace``), the line lists them.
+and log time); a cycle whose input is missing inside the recording; nothing to check (no
+planner/EBD cycle, e.g. a bag without the contract topics). Where checked topics hold no message,
+the line lists them, and where the bag holds contract topics under another namespace it names
+them and the ``--namespace`` to try.
 
 ``nonplanar-replay BAG [--rate R]`` (without ``--check``): republishes the recorded inputs
 (odometry, IMU, pedal, road patch and /clock, exact bytes) into live nodes at R times the
@@ -41,20 +61,27 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
-from .bag import BagError, bag_info, contract_topic_name, describe_exception, read_contract, read_raw
+from .bag import BagError, bag_info, bag_state, contract_topic_name, describe_exception, read_contract, read_raw
 
-__all__ = ['Mismatch', 'CheckReport', 'check_bag', 'used_fallback', 'main']
+__all__ = ['Mismatch', 'OutputCheck', 'CheckReport', 'check_bag', 'used_fallback', 'main']
 
 REPLAYED_INPUTS = ('odom', 'imu', 'brake_pedal', 'road_patch', 'clock')
 DEFAULT_FORCE_TOL = 1.0  # [N]
 DEFAULT_TORQUE_TOL = 0.5  # [N m]
 #: Planner statuses of a cycle that did not solve (the node then commands a fallback plan).
 UNSOLVED_STATUSES = ('time_limit', 'solver_failed')
+#: EBD cycles within this many gyro-derivative time constants of the first checked one are reported apart while the
+#: recomputation's derivative filter settles (the node's filter state is not in the bag: the node may have run before
+#: the recording started); their errors are shown, not counted as mismatches.
+SETTLE_TIME_CONSTANTS = 5.0
+#: Progress line on a terminal's stderr every this many cycles.
+PROGRESS_EVERY = 200
 
 
 @dataclass(frozen=True)
@@ -64,6 +91,35 @@ class Mismatch:
     recorded: float | list
     recomputed: float | list
     error: float
+
+
+@dataclass(frozen=True)
+class OutputCheck:
+    """One checked output (safety correction or wheel torque): what was compared, skipped and how far off."""
+
+    what: str
+    unit: str
+    tolerance: float
+    checked: int = 0
+    max_error: float = 0.0
+    mismatches: int = 0
+    #: cycles whose inputs or output predate the recording's first message of that topic
+    before_start: int = 0
+    #: cycles whose input or output is past the recording's last message of that topic (bag cut at the end)
+    after_end: int = 0
+    #: planning cycles the node ended in a fallback plan (:func:`used_fallback`)
+    fallback: int = 0
+    #: cycles inside the recording whose recorded output is missing (a message the recorder lost)
+    not_recorded: int = 0
+    #: cycles compared while the EBD derivative filter settles (:data:`SETTLE_TIME_CONSTANTS`), their max error
+    #: and how many of them are beyond tolerance (reported, not counted as mismatches)
+    settling: int = 0
+    settling_max_error: float = 0.0
+    settling_beyond: int = 0
+
+    @property
+    def skipped(self) -> int:
+        return self.before_start + self.after_end + self.fallback + self.not_recorded
 
 
 @dataclass(frozen=True)
@@ -77,6 +133,13 @@ class CheckReport:
     empty_topics: tuple[str, ...] = ()
     #: Planning cycles not re-run because the node used a fallback plan (:func:`used_fallback`).
     safety_skipped: int = 0
+    #: Per output: checked, skipped (and why), max error, tolerance.
+    safety: OutputCheck | None = None
+    ebd: OutputCheck | None = None
+    #: Where a bag without its footer ends ('' for a finalized bag).
+    truncated: str = ''
+    #: Contract topics with messages under another namespace than the one checked (wrong ``--namespace``).
+    elsewhere: tuple[str, ...] = ()
 
     @property
     def nothing_checked(self) -> bool:
@@ -123,6 +186,44 @@ def _statuses(reports, name: str):
                 yield report.stamp_ns, dict(st.values)
 
 
+def _first_last(stamps) -> tuple[int, int] | None:
+    return (min(stamps), max(stamps)) if stamps else None
+
+
+def _outside(stamp: int, span: tuple[int, int] | None) -> str:
+    """'before' / 'after' when ``stamp`` lies outside the recorded ``span`` of a topic (None: topic empty), else ''."""
+    if span is None or stamp < span[0]:
+        return 'before'
+    return 'after' if stamp > span[1] else ''
+
+
+def _elsewhere(topics: dict[str, int], keys, namespace: str) -> tuple[str, ...]:
+    """Bag topics holding messages that are contract topics ``keys`` under another namespace than ``namespace``."""
+    from nonplanar_msgs_py import topic
+
+    found = []
+    for key in keys:
+        name = topic(key).name
+        if name.startswith('/'):
+            continue
+        mine = contract_topic_name(key, namespace)
+        found += [t for t, n in topics.items() if n and t != mine and t.endswith('/' + name)]
+    return tuple(sorted(set(found)))
+
+
+def namespaces_of(topics: tuple[str, ...]) -> tuple[str, ...]:
+    """The namespaces of contract topic names (``/ego2/odom`` -> ``/ego2``; ``/odom`` -> ``/``)."""
+    from nonplanar_msgs_py import TOPICS
+
+    names = sorted((s.name for s in TOPICS.values() if not s.name.startswith('/')), key=len, reverse=True)
+    out = set()
+    for t in topics:
+        rel = next((n for n in names if t.endswith('/' + n)), None)
+        if rel is not None:
+            out.add(t[: -len(rel) - 1] or '/')
+    return tuple(sorted(out))
+
+
 def check_bag(
     bag: str | Path,
     namespace: str = '/ego',
@@ -130,8 +231,12 @@ def check_bag(
     ebd_params: str | Path | None = None,
     force_tol: float = DEFAULT_FORCE_TOL,
     torque_tol: float = DEFAULT_TORQUE_TOL,
+    progress: Callable[[int, int], None] | None = None,
 ) -> CheckReport:
-    """Recompute the recorded safety corrections and wheel commands (see the module docstring)."""
+    """Recompute the recorded safety corrections and wheel commands (see the module docstring).
+
+    ``progress(done, total)``: called every :data:`PROGRESS_EVERY` cycles and at the end.
+    """
     from scipy.spatial.transform import Rotation
 
     from nonplanar_msgs_py import (
@@ -141,6 +246,7 @@ def check_bag(
         OdometryState,
         RoadPatch,
         WheelBrakeCommand,
+        topic,
     )
 
     from ..ebd import ElectronicBrakeforceDistribution
@@ -159,15 +265,48 @@ def check_bag(
         'wheel_brake_command': WheelBrakeCommand,
         'diagnostics': DiagnosticReport,
     }
-    data = read_contract(bag, codecs, namespace=namespace)
-    empty = tuple(contract_topic_name(key, namespace) for key in codecs if not data[key])
-    hint = f' (no messages on {", ".join(empty)}: recorded under another namespace than {namespace}?)' if empty else ''
+    state = bag_state(bag)
+    names = {key: contract_topic_name(key, namespace) for key in codecs}
+    namespaced = [key for key in codecs if not topic(key).name.startswith('/')]
+    if not any(state.topics.get(names[key], 0) for key in namespaced):
+        # none of the namespaced topics: nothing to re-run (say where the contract topics are instead)
+        empty = tuple(names[key] for key in codecs if not state.topics.get(names[key], 0))
+        return CheckReport(
+            0, 0, 0.0, 0.0, (), empty, truncated=state.truncated, elsewhere=_elsewhere(state.topics, codecs, namespace)
+        )
+    data = read_contract(bag, codecs, namespace=namespace, allow_truncated=True)
+    empty = tuple(names[key] for key in codecs if not data[key])
     odoms = {v.stamp_ns: v for _, v in data['odom']}
     patches = {v.stamp_ns: v for _, v in data['road_patch']}
     imus = {v.stamp_ns: v for _, v in data['imu']}
     corrections = {v.stamp_ns: v for _, v in data['brake_correction']}
     commands = {v.stamp_ns: v for _, v in data['wheel_brake_command']}
+    spans = {key: _first_last(d) for key, d in (('odom', odoms), ('road_patch', patches), ('imu', imus))}
+    spans.update(brake_correction=_first_last(corrections), wheel_brake_command=_first_last(commands))
     mismatches: list[Mismatch] = []
+    planner_cycles = list(_statuses(data['diagnostics'], 'safety_node: planner'))
+    ebd_cycles = list(_statuses(data['diagnostics'], 'ebd_node: allocation'))
+    total, done = len(planner_cycles) + len(ebd_cycles), 0
+
+    def tick() -> None:
+        nonlocal done
+        done += 1
+        if progress is not None and (done % PROGRESS_EVERY == 0 or done == total):
+            progress(done, total)
+
+    def held(key: str, stamp: int, what: str) -> str:
+        """'' when the bag holds ``key`` at ``stamp``, else 'before'/'after' the recording; BagError in its middle."""
+        held_stamps = {'odom': odoms, 'road_patch': patches, 'imu': imus}[key]
+        if stamp in held_stamps:
+            return ''
+        where = _outside(stamp, spans[key])
+        if where:
+            return where
+        first, last = spans[key]
+        raise BagError(
+            f'{bag}: {what} used {names[key]} stamped {stamp} ns, which the bag does not hold although it records '
+            f'that topic from {first} to {last} ns (a message lost by the recorder?)'
+        )
 
     # ---------------------------------------------------------------- safety corrections
     safety_specs = safety_node.NODE_PARAMS + vehicle_param_specs()
@@ -175,17 +314,31 @@ def check_bag(
     values = node_values(safety_specs, safety_file, 'safety_node')
     planners: dict[str, BrakingPlanner] = {}
     surfaces: dict[int, tuple] = {}
-    n_safety, n_skipped, max_corr = 0, 0, 0.0
-    for stamp, v in _statuses(data['diagnostics'], 'safety_node: planner'):
-        if 'odom_stamp_ns' not in v or stamp not in corrections:
-            continue
-        if used_fallback(v):
-            n_skipped += 1
+    safety = {'checked': 0, 'max_error': 0.0, 'mismatches': 0, 'fallback': 0}
+    safety.update(before_start=0, after_end=0, not_recorded=0)
+    for stamp, v in planner_cycles:
+        tick()
+        if 'odom_stamp_ns' not in v:
             continue
         try:
-            odom, patch = odoms.get(int(v['odom_stamp_ns'])), patches.get(int(v['patch_stamp_ns']))
-            if odom is None or patch is None:
-                raise BagError(f'{bag}: planning cycle at {stamp} ns used inputs the bag does not hold{hint}')
+            odom_ns, patch_ns = int(v['odom_stamp_ns']), int(v['patch_stamp_ns'])
+            cycle = f'planning cycle at {stamp} ns'
+            outside = [held('odom', odom_ns, cycle), held('road_patch', patch_ns, cycle)]
+            if stamp not in corrections:
+                outside.append(_outside(stamp, spans['brake_correction']))
+            if 'before' in outside:
+                safety['before_start'] += 1
+                continue
+            if 'after' in outside:
+                safety['after_end'] += 1
+                continue
+            if used_fallback(v):
+                safety['fallback'] += 1
+                continue
+            if stamp not in corrections:
+                safety['not_recorded'] += 1
+                continue
+            odom, patch = odoms[odom_ns], patches[patch_ns]
             model = v.get('road_model', values['road_model'])
             if model not in planners:
                 cfg = safety_node.build_config({**values, 'road_model': model})
@@ -207,9 +360,10 @@ def check_bag(
             ) from None
         recorded = corrections[stamp].f1_minus_b
         err = abs(result.correction - recorded)
-        max_corr = max(max_corr, err)
-        n_safety += 1
+        safety['max_error'] = max(safety['max_error'], err)
+        safety['checked'] += 1
         if err > force_tol:
+            safety['mismatches'] += 1
             mismatches.append(Mismatch('correction', stamp, recorded, result.correction, err))
 
     # ---------------------------------------------------------------- per-wheel commands
@@ -217,19 +371,42 @@ def check_bag(
     values = node_values(ebd_specs, ebd_params or shipped_config('nonplanar_safety', 'ebd.yaml'), 'ebd_node')
     cfg = ebd_node.build_config(values)
     ebd = ElectronicBrakeforceDistribution(cfg.vehicle, cfg.ebd)
-    n_ebd, max_torque = 0, 0.0
-    for _, v in _statuses(data['diagnostics'], 'ebd_node: allocation'):
+    counts = {'checked': 0, 'max_error': 0.0, 'mismatches': 0}
+    counts.update(before_start=0, after_end=0, not_recorded=0)
+    counts.update(settling=0, settling_max_error=0.0, settling_beyond=0)
+    settle_until: float | None = None  # [ns] end of the settling window (recording started after the node)
+    started = False
+    for _, v in ebd_cycles:
+        tick()
         if 'imu_stamp_ns' not in v:
             continue
         try:
             stamp = int(v['imu_stamp_ns'])
-            if v.get('source') == 'static':
+            static = v.get('source') == 'static'
+            cycle = f'EBD cycle for IMU sample {stamp} ns'
+            outside = [] if static else [held('imu', stamp, cycle)]
+            if stamp not in commands:
+                outside.append(_outside(stamp, spans['wheel_brake_command']))
+            if not started and 'before' in outside:
+                counts['before_start'] += 1
+                continue
+            if 'after' in outside or 'before' in outside:  # 'before' after the start: time went backwards
+                counts['after_end'] += 1
+                continue
+            if stamp not in commands:
+                counts['not_recorded'] += 1
+                continue
+            if not started:
+                # The node's derivative filter state at this cycle is not in the bag (the node may have run before
+                # the recording started): the recomputation starts it fresh and it settles within a few time
+                # constants.
+                started = True
+                settle_until = stamp + SETTLE_TIME_CONSTANTS * cfg.ebd.gyro_derivative_time_constant * 1e9
+            if static:
                 ebd.estimator.reset()
                 accel, gyro = np.array([0.0, 0.0, GRAVITY]), np.zeros(3)
             else:
-                imu = imus.get(stamp)
-                if imu is None:
-                    raise BagError(f'{bag}: EBD cycle used IMU sample {stamp} ns that the bag does not hold{hint}')
+                imu = imus[stamp]
                 accel, gyro = imu.linear_acceleration, imu.angular_velocity
             out = ebd.step(
                 stamp * 1e-9,
@@ -244,16 +421,33 @@ def check_bag(
             raise BagError(
                 f'{bag}: EBD cycle for IMU sample {v["imu_stamp_ns"]} cannot be re-run ({describe_exception(exc)})'
             ) from None
-        if stamp not in commands:
-            continue
         recorded = commands[stamp].torque
         err = float(np.max(np.abs(out.allocation.torques - recorded)))
-        max_torque = max(max_torque, err)
-        n_ebd += 1
+        if settle_until is not None and stamp < settle_until:
+            counts['settling'] += 1
+            counts['settling_max_error'] = max(counts['settling_max_error'], err)
+            counts['settling_beyond'] += err > torque_tol
+            continue
+        counts['max_error'] = max(counts['max_error'], err)
+        counts['checked'] += 1
         if err > torque_tol:
+            counts['mismatches'] += 1
             recomputed = out.allocation.torques.round(2).tolist()
             mismatches.append(Mismatch('wheel torque', stamp, recorded.round(2).tolist(), recomputed, err))
-    return CheckReport(n_safety, n_ebd, max_corr, max_torque, tuple(mismatches), empty, n_skipped)
+    safety_check = OutputCheck('safety correction', 'N', force_tol, **safety)
+    ebd_check = OutputCheck('wheel torque', 'N m', torque_tol, **counts)
+    return CheckReport(
+        safety_check.checked,
+        ebd_check.checked + ebd_check.settling,
+        safety_check.max_error,
+        ebd_check.max_error,
+        tuple(mismatches),
+        empty,
+        safety_check.fallback,
+        safety=safety_check,
+        ebd=ebd_check,
+        truncated=state.truncated,
+    )
 
 
 def republish(bag: str | Path, rate: float, namespace: str = '/ego', wait_s: float = 5.0) -> int:
@@ -293,16 +487,44 @@ def republish(bag: str | Path, rate: float, namespace: str = '/ego', wait_s: flo
         rclpy.try_shutdown()
 
 
+def _fmt(x: float) -> str:
+    return f'{x:.3g}'
+
+
 def _print_report(report: CheckReport, force_tol: float, torque_tol: float, limit: int = 10) -> None:
-    skipped = f'; {report.safety_skipped} skipped: fallback plans' if report.safety_skipped else ''
-    print(
-        f'safety cycles checked: {report.safety_cycles} (max |dF| = {report.max_correction_error:.3g} N, '
-        f'tolerance {force_tol} N{skipped})'
-    )
-    print(
-        f'EBD cycles checked:    {report.ebd_cycles} (max |dT| = {report.max_torque_error:.3g} N m, '
-        f'tolerance {torque_tol} N m)'
-    )
+    """The summary table (per output: checked, skipped and why, max error, tolerance, verdict) and the mismatches."""
+    rows = [c for c in (report.safety, report.ebd) if c is not None]
+    if report.truncated:
+        print(f'truncated: {report.truncated}; checked the complete records')
+    header = ('output', 'checked', 'settling', 'before start', 'after end', 'fallback', 'not recorded')
+    header += ('max error', 'tolerance')
+    table = [header + ('verdict',)]
+    for c in rows:
+        verdict = 'MISMATCH' if c.mismatches else ('OK' if c.checked else 'none checked')
+        cells = (c.what, c.checked, c.settling, c.before_start, c.after_end, c.fallback, c.not_recorded)
+        table.append((*map(str, cells), f'{_fmt(c.max_error)} {c.unit}', f'{c.tolerance:g} {c.unit}', verdict))
+    widths = [max(len(row[i]) for row in table) for i in range(len(header) + 1)]
+    for row in table:
+        cells = (x.ljust(w) if i == 0 else x.rjust(w) for i, (x, w) in enumerate(zip(row, widths, strict=True)))
+        print('  '.join(cells))
+    for c in rows:
+        if c.fallback:
+            print(
+                f'{c.what}: {c.fallback} skipped: fallback plans (the outcome depends on the machine and the last plan)'
+            )
+        if c.before_start:
+            print(f'{c.what}: {c.before_start} cycles skipped before the first one whose inputs are all in the bag')
+        if c.after_end:
+            print(f'{c.what}: {c.after_end} cycles skipped after the end of the recording')
+        if c.not_recorded:
+            print(f'{c.what}: {c.not_recorded} cycles inside the recording whose output the bag does not hold')
+        if c.settling:
+            print(
+                f'{c.what}: the first {c.settling} cycles compared ({SETTLE_TIME_CONSTANTS:g} gyro-derivative time '
+                f'constants) start the EBD filter fresh (its state at the start is not in the bag): max error '
+                f'{_fmt(c.settling_max_error)} {c.unit} there, {c.settling_beyond} beyond tolerance, not counted '
+                'as mismatches'
+            )
     if report.mismatches:
         n = len(report.mismatches)
         print(f'MISMATCH: {n} outputs beyond tolerance; first {min(limit, n)}:')
@@ -310,6 +532,11 @@ def _print_report(report: CheckReport, force_tol: float, torque_tol: float, limi
             print(f'  t = {m.stamp_ns * 1e-9:9.3f} s  {m.what:12s} recorded {m.recorded}  recomputed {m.recomputed}')
     else:
         print('OK: the recomputed outputs match the recording')
+
+
+def _progress_line(done: int, total: int) -> None:
+    end = '\n' if done == total else ''
+    print(f'\rnonplanar-replay: {done} of {total} cycles', end=end, file=sys.stderr, flush=True)
 
 
 def main(argv=None) -> int:
@@ -327,21 +554,27 @@ def main(argv=None) -> int:
     if not args.rate > 0:
         p.error('--rate must be > 0')
     try:
-        bag_info(args.bag)
         if not args.check:
+            bag_info(args.bag)
             print(f'republished {republish(args.bag, args.rate, args.namespace, args.wait)} messages')
             return 0
+        progress = _progress_line if sys.stderr.isatty() else None
         report = check_bag(
-            args.bag, args.namespace, args.safety_params, args.ebd_params, args.force_tol, args.torque_tol
+            args.bag, args.namespace, args.safety_params, args.ebd_params, args.force_tol, args.torque_tol, progress
         )
     except (BagError, OSError, ValueError) as exc:
         print(f'nonplanar-replay: {exc}', file=sys.stderr)
         return 2
     if report.nothing_checked:
         why = f'no messages on {", ".join(report.empty_topics)}' if report.empty_topics else 'no cycle with its inputs'
+        hint = ''
+        if report.elsewhere:
+            tries = ' or '.join(f'--namespace {ns}' for ns in namespaces_of(report.elsewhere))
+            hint = f': the bag holds {", ".join(report.elsewhere)}: try {tries}'
+        cut = f' ({report.truncated})' if report.truncated else ''
         print(
             f'nonplanar-replay: {args.bag}: nothing to check: the bag holds no planner/EBD cycle '
-            f'(namespace {args.namespace}; {why})',
+            f'(namespace {args.namespace}; {why}){hint}{cut}',
             file=sys.stderr,
         )
         return 2
