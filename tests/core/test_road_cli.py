@@ -34,7 +34,7 @@ def test_show_writes_png(tmp_path, road, params):
 
 
 def test_show_bad_param(tmp_path, capsys):
-    assert main(['show', 'uturn', '--road-param', 'radius=abc', '--png', str(tmp_path / 'x.png')]) == 1
+    assert main(['show', 'uturn', '--road-param', 'radius=abc', '--png', str(tmp_path / 'x.png')]) == 2
     assert 'road parameter radius: expected a number' in capsys.readouterr().err
 
 

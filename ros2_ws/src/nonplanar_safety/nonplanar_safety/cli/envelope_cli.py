@@ -26,12 +26,12 @@ JSON output (``--json``), one object::
 Exit codes: 0 success; 1 the profile is not 'optimal' (status 'soft_fallback': an infeasible start, the
 best achievable braking; 'time_limit' or 'solver_failed': a fallback plan, named in the message): the
 output (table or JSON) is printed all the same, and a one-line note on stderr; 2 bad input (unknown road
-or parameter, malformed vehicle file, invalid numbers), with a one-line message on stderr.
+or parameter, malformed vehicle file, invalid numbers), with a one-line message on stderr. Output into a pipe
+closed early (``| head -1``) ends quietly with exit code 1 (:func:`~nonplanar_safety.cli.cliutil.quiet_broken_pipe`).
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import sys
@@ -39,6 +39,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from ..cli.cliutil import ArgumentParser, quiet_broken_pipe
 from ..limits import LimitsError, select_surface, stage_coefficients, steady_state_limit
 from ..planner import BrakingPlanner, PlannerInputError, PlannerSettings, PlanStatus
 from ..road import RoadError, road_from_args
@@ -58,8 +59,8 @@ class _UsageError(Exception):
     pass
 
 
-def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+def _parser() -> ArgumentParser:
+    p = ArgumentParser(
         prog=PROG,
         description='Safe-speed envelope and predictive braking profile.',
         epilog=f'Exit codes: {EXIT_OK} ok; {EXIT_NOT_OPTIMAL} the braking profile is not optimal (printed all the '
@@ -220,11 +221,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (_UsageError, RoadError, VehicleParamsError, StageError, LimitsError, PlannerInputError, OSError) as exc:
         print(f'{PROG}: error: {exc}', file=sys.stderr)
         return EXIT_USAGE
-    if args.json:
-        json.dump(out, sys.stdout)
-        sys.stdout.write('\n')
-    else:
-        _print_table(out, sys.stdout)
+    with quiet_broken_pipe():
+        if args.json:
+            json.dump(out, sys.stdout)
+            sys.stdout.write('\n')
+        else:
+            _print_table(out, sys.stdout)
     why = _not_optimal(out)
     if why is not None:
         print(f'{PROG}: {why}', file=sys.stderr)

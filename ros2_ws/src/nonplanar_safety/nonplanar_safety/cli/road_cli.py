@@ -11,17 +11,20 @@ Usage::
 ROAD is a built-in name (``straight``, ``flat_turn``, ``banked_turn``, ``crest``, ``uturn``), a road
 YAML file or an OpenDRIVE ``.xodr`` file (``--road-id`` a road id or route ``1,2,3``, ``--lane`` a lane id;
 see :mod:`nonplanar_safety.road.opendrive`). Sign conventions: :mod:`nonplanar_safety.road.road`.
-Exit status 0 on success, 1 on a road error (message on stderr, no traceback), 2 on a usage error.
+Exit status 0 on success; 1 ``check``: the file is not a valid road (the check's verdict, the reason on stderr);
+2 bad input (an unknown road, a malformed or unknown road parameter, an unreadable file, a bad option), one line
+``nonplanar-road: error: ...`` on stderr, no traceback. Output into a pipe closed early ends quietly
+(:func:`~nonplanar_safety.cli.cliutil.quiet_broken_pipe`).
 """
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
 import numpy as np
 
+from nonplanar_safety.cli.cliutil import EXIT_USAGE, ArgumentParser, quiet_broken_pipe
 from nonplanar_safety.road import BUILTIN_ROADS, Road, RoadError, is_xodr, road_from_args
 
 __all__ = ['main', 'plot_road']
@@ -79,8 +82,8 @@ def plot_road(road: Road, png: str | Path, ds: float = 0.5) -> Path:
     return out
 
 
-def _parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog='nonplanar-road', description='Inspect nonplanar road definitions.')
+def _parser() -> ArgumentParser:
+    ap = ArgumentParser(prog='nonplanar-road', description='Inspect nonplanar road definitions.')
     sub = ap.add_subparsers(dest='command', required=True)
     sh = sub.add_parser('show', help='plot a road to a PNG')
     sh.add_argument('road', help='built-in road name, road YAML file or OpenDRIVE .xodr file')
@@ -122,31 +125,41 @@ def _check_xodr(args) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point; returns the exit status."""
+    """Entry point; returns the exit status (module docstring)."""
     args = _parser().parse_args(argv)
+    with quiet_broken_pipe():
+        return _run(args)
+
+
+#: Exit status of ``check`` when the file is not a valid road.
+EXIT_INVALID = 1
+
+
+def _run(args) -> int:
     try:
         if args.command == 'list':
             for name, (defaults, _) in BUILTIN_ROADS.items():
                 print(f'{name}: ' + ' '.join(f'{k}={v:g}' for k, v in defaults.items()))
             return 0
         if args.command == 'check':
-            if is_xodr(args.file):
-                return _check_xodr(args)
-            if args.road_id is not None or args.lane is not None:
-                raise RoadError('--road-id / --lane: apply to .xodr files only')
-            road = Road.from_yaml(args.file)
+            try:
+                if is_xodr(args.file):
+                    return _check_xodr(args)
+                if args.road_id is not None or args.lane is not None:
+                    raise RoadError('--road-id / --lane: apply to .xodr files only')
+                road = Road.from_yaml(args.file)
+            except RoadError as exc:
+                print(f'nonplanar-road: error: {exc}', file=sys.stderr)
+                return EXIT_INVALID
             print(f'OK {args.file}: {_summary(road)}')
             return 0
         road = road_from_args(args.road, args.road_id, args.lane, args.road_param)
         out = plot_road(road, args.png)
         print(f'wrote {out} ({_summary(road)})')
         return 0
-    except RoadError as exc:
+    except (RoadError, OSError) as exc:
         print(f'nonplanar-road: error: {exc}', file=sys.stderr)
-        return 1
-    except OSError as exc:
-        print(f'nonplanar-road: error: {exc}', file=sys.stderr)
-        return 1
+        return EXIT_USAGE
 
 
 if __name__ == '__main__':

@@ -73,6 +73,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from nonplanar_msgs_py import TOPICS
 
+from ..cli.cliutil import ArgumentParser
 from .bag import BagError, BagWriter
 from .rosbag2_format import DefinitionError, has_header, message_class, type_name_of
 
@@ -702,7 +703,7 @@ def _waiting(sub, limit: int):
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+    p = ArgumentParser(
         prog='nonplanar-record',
         description='Record the graph (raw CDR) into a rosbag2-compatible MCAP bag. SIGINT/SIGTERM finalize it.',
         epilog=_EPILOG,
@@ -740,7 +741,11 @@ def main(argv: list[str] | None = None) -> int:
     from rclpy.utilities import remove_ros_args
 
     argv = sys.argv[1:] if argv is None else list(argv)
-    args = _parser().parse_args(remove_ros_args(['nonplanar-record', *argv])[1:])
+    parser = _parser()
+    try:
+        args = parser.parse_args(remove_ros_args(['nonplanar-record', *argv])[1:])
+    except RuntimeError as exc:  # rcl cannot parse the --ros-args (e.g. a parameter file that does not exist)
+        parser.error(' '.join(str(exc).split()))
     output = args.output or f'out/rosbag2_{datetime.datetime.now():%Y_%m_%d-%H_%M_%S}'
     stop = threading.Event()
     stop_ns: list[int] = []
@@ -757,7 +762,13 @@ def main(argv: list[str] | None = None) -> int:
     # Our own handlers: rclpy's would shut the context down before the bag is finalized.
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     context = rclpy.context.Context()
-    rclpy.init(args=['nonplanar-record', *argv], context=context, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        rclpy.init(args=['nonplanar-record', *argv], context=context, signal_handler_options=SignalHandlerOptions.NO)
+    except RuntimeError as exc:  # rcl's RCLError: e.g. a --ros-args parameter file that does not exist
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        print(f'nonplanar-record: error: {" ".join(str(exc).split())}', file=sys.stderr, flush=True)
+        return EXIT_USAGE
     recorder = None
     try:
         try:
@@ -774,7 +785,7 @@ def main(argv: list[str] | None = None) -> int:
                 max_queue_bytes=args.max_queue_bytes,
             )
         except (BagError, ValueError, OSError) as exc:
-            print(f'error: {exc}', file=sys.stderr, flush=True)
+            print(f'nonplanar-record: error: {exc}', file=sys.stderr, flush=True)
             return EXIT_USAGE
         holder.append(recorder)
         executor = SingleThreadedExecutor(context=context)

@@ -1,0 +1,47 @@
+"""What the project's command-line programs share: one-line usage errors, output into a pipe that closes early.
+
+:class:`ArgumentParser` is argparse's, with a usage error printed as the single line ``<prog>: error: ...``
+(and where ``--help`` is) on stderr, exit code :data:`EXIT_USAGE`.
+
+:func:`quiet_broken_pipe` is the recipe of the Python documentation (``signal`` module, "Note on SIGPIPE"):
+on ``BrokenPipeError`` the rest of the output is sent to ``os.devnull`` (so that the interpreter's final flush
+of ``sys.stdout`` does not raise again) and the program exits with :data:`EXIT_BROKEN_PIPE`, without a
+traceback. The exit code is 1, not 0: the output was cut short, and a pipeline under ``set -o pipefail``
+should see that; a shell without ``pipefail`` (``| head``) only sees the last command's status.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import os
+import sys
+from collections.abc import Iterator
+from typing import NoReturn
+
+__all__ = ['EXIT_BROKEN_PIPE', 'EXIT_USAGE', 'ArgumentParser', 'quiet_broken_pipe']
+
+#: Exit code of a command whose standard output was closed before it had written everything.
+EXIT_BROKEN_PIPE = 1
+#: Exit code of a usage error (argparse's).
+EXIT_USAGE = 2
+
+
+class ArgumentParser(argparse.ArgumentParser):
+    """argparse's parser; a usage error is one line on stderr (no usage block), exit code :data:`EXIT_USAGE`."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(EXIT_USAGE, f'{self.prog}: error: {message} (see {self.prog} --help)\n')
+
+
+@contextlib.contextmanager
+def quiet_broken_pipe() -> Iterator[None]:
+    """Run the body; on ``BrokenPipeError`` silence stdout and ``raise SystemExit(EXIT_BROKEN_PIPE)``."""
+    try:
+        yield
+        sys.stdout.flush()  # a pipe closed after the last write shows here, not at interpreter exit
+    except BrokenPipeError:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+        raise SystemExit(EXIT_BROKEN_PIPE) from None
