@@ -13,6 +13,7 @@ import difflib
 import faulthandler
 import logging
 import math
+import os
 import re
 import signal
 import sys
@@ -30,13 +31,15 @@ from rcl_interfaces.msg import (
 )
 from rclpy.callback_groups import CallbackGroup
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
-from rclpy.exceptions import ParameterException
+from rclpy.exceptions import NotInitializedException, ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile
 
 from nonplanar_msgs_py import TOPICS, DiagnosticEntry, DiagnosticReport
+
+from ..cli.cliutil import quiet_broken_pipe
 
 __all__ = [
     'ParamSpec',
@@ -50,6 +53,7 @@ __all__ = [
     'node_key_pattern',
     'run_node',
     'run_nodes',
+    'node_help',
     'EXECUTORS',
     'make_executor',
     'spin_executor',
@@ -371,15 +375,81 @@ def run_node(
     args: list[str] | None = None,
     after_create=None,
     teardown_timeout_s: float = TEARDOWN_TIMEOUT_S,
+    param_specs: Sequence[ParamSpec] | None = None,
 ) -> int:
-    """Jazzy-style main of one node: :func:`run_nodes` with a single factory."""
+    """Jazzy-style main of one node: :func:`run_nodes` with a single factory.
+
+    ``-h`` / ``--help`` (outside ``--ros-args``) prints the usage, the node's description and its parameters
+    (:func:`node_help`; ``param_specs``, or the ``ParamSpec`` tuples of the factory's module) and returns 0
+    without initialising rclpy.
+    """
+    argv = list(sys.argv if args is None else args)
+    if _asks_for_help(argv):
+        with quiet_broken_pipe():
+            print(node_help(factory, argv[0] if argv else '', param_specs), flush=True)
+        return 0
     return run_nodes([factory], args, after_create, teardown_timeout_s)
+
+
+_HELP_FLAGS = ('-h', '--help')
+
+
+def _asks_for_help(argv: Sequence[str]) -> bool:
+    """``-h`` or ``--help`` among the program's own arguments (before ``--ros-args``, or after its ``--``)."""
+    own, in_ros = [], False
+    for arg in argv[1:]:
+        if arg == '--ros-args':
+            in_ros = True
+        elif in_ros and arg == '--':
+            in_ros = False
+        elif not in_ros:
+            own.append(arg)
+    return any(a in _HELP_FLAGS for a in own)
+
+
+def node_help(factory: Callable[[], Any], prog: str = '', param_specs: Sequence[ParamSpec] | None = None) -> str:
+    """The ``--help`` text of a node's executable: usage, the first line of its module's docstring and one line
+    per parameter (name, type, default, range or choices, description). Without ``param_specs`` the parameters
+    are the ``ParamSpec`` tuples defined at the top level of the factory's module."""
+    module = sys.modules.get(getattr(factory, '__module__', ''), None)
+    name = os.path.basename(prog) or getattr(factory, '__name__', 'node')
+    if param_specs is None:
+        found = [v for v in vars(module).values() if isinstance(v, tuple) and v] if module else []
+        param_specs = [p for v in found if all(isinstance(x, ParamSpec) for x in v) for p in v]
+    doc = (getattr(module, '__doc__', None) or '').strip().split('\n\n')[0]
+    lines = [
+        f'usage: {name} [-h] [--ros-args [-p NAME:=VALUE ...] [--params-file FILE] [-r __ns:=NAMESPACE] ...]',
+        '',
+        ' '.join(doc.split()),
+        '',
+        'parameters (set with -p NAME:=VALUE or a --params-file):',
+    ]
+    for spec in param_specs:
+        kind = _KIND_NAMES.get(_kind(spec.default), 'a value').split(' ', 1)[-1]
+        limits = ''
+        if spec.choices:
+            limits = f', one of {"/".join(spec.choices)}'
+        elif spec.lo is not None or spec.hi is not None:
+            lo = '-inf' if spec.lo is None else format(spec.lo, 'g')
+            hi = 'inf' if spec.hi is None else format(spec.hi, 'g')
+            limits = f', in [{lo}, {hi}]'
+        ro = ', read-only' if spec.read_only else ''
+        lines.append(f'  {spec.name} ({kind}, default {spec.default!r}{limits}{ro}): {spec.description}')
+    return '\n'.join(lines)
+
+
+class _SingleThreadedExecutor(SingleThreadedExecutor):
+    """rclpy's SingleThreadedExecutor; one whose constructor fails (its context shut down by a signal while it
+    was being built) is collected quietly. rclpy 7.1.6's ``Executor.__del__`` reads ``_sigint_gc``, set at the
+    end of ``__init__``, and prints an ``AttributeError`` traceback without this class-level default."""
+
+    _sigint_gc = None
 
 
 def make_executor(kind: str):
     """A new executor of ``kind`` (one of :data:`EXECUTORS`) on the default context."""
     if kind == 'single':
-        return SingleThreadedExecutor()
+        return _SingleThreadedExecutor()
     if kind == 'events':
         from rclpy.experimental import EventsExecutor
 
@@ -397,6 +467,13 @@ def spin_executor(executor, kind: str) -> None:
     context = rclpy.get_default_context()
     while context.ok():
         executor.spin_once(timeout_sec=EVENTS_SPIN_PERIOD_S)
+
+
+def _raise_if_shut_down() -> None:
+    """ExternalShutdownException if SIGINT / SIGTERM has shut the context down (rclpy's handler) during the
+    start-up: the next constructor would fail on it."""
+    if not rclpy.ok():
+        raise ExternalShutdownException()
 
 
 def run_nodes(
@@ -419,8 +496,9 @@ def run_nodes(
     (:func:`startup_error`) and returns 2. Overrides that no node uses (a misspelled key, a parameter-file
     section that matches no node) are logged as warnings with the closest valid name
     (:func:`warn_unused_overrides`). ``after_create(node)`` runs after each node is created (e.g. a lifecycle
-    autostart). A callback that fails because the context was shut down under it (SIGINT while it was
-    publishing) ends the run like the shutdown itself.
+    autostart). SIGINT or SIGTERM from ``rclpy.init`` on ends the run like the shutdown itself (teardown, exit
+    code 0, no traceback): during the start-up (a constructor that fails on the context shut down under it),
+    or a callback that fails that way while it was publishing.
 
     SIGUSR1 dumps the stack of every thread to stderr (:mod:`faulthandler`) and the nodes go on: how to see
     where a node hangs (the project's launcher sends it before escalating a stop to SIGTERM).
@@ -430,19 +508,23 @@ def run_nodes(
     faulthandler's watchdog thread, which needs no GIL, prints ``Timeout`` and every thread's stack to stderr
     and ends the process with exit code 1. A node told to stop therefore always stops, and a hang is visible.
     """
-    if hasattr(signal, 'SIGUSR1'):
-        faulthandler.register(signal.SIGUSR1, all_threads=True)
-    try:
-        rclpy.init(args=args)
-    except _rclpy.RCLError as exc:  # e.g. a parameter file that does not exist or is not YAML
-        _log.error('%s', _one_line(str(exc)))
-        print(f'error: {_one_line(str(exc))}', flush=True)
-        return 2
-    overrides = parameter_overrides(sys.argv if args is None else args)
+    overrides: list[Override] = []
     nodes = []
-    spinner = make_executor(executor)
+    spinner = None
     try:
+        try:
+            rclpy.init(args=args)
+        except _rclpy.RCLError as exc:  # e.g. a parameter file that does not exist or is not YAML
+            _log.error('%s', _one_line(str(exc)))
+            print(f'error: {_one_line(str(exc))}', flush=True)
+            return 2
+        if hasattr(signal, 'SIGUSR1'):  # after rclpy.init: a SIGUSR1 handler tells a launcher rclpy's is there too
+            faulthandler.register(signal.SIGUSR1, all_threads=True)
+        overrides = parameter_overrides(sys.argv if args is None else args)
+        _raise_if_shut_down()
+        spinner = make_executor(executor)
         for factory in factories:
+            _raise_if_shut_down()
             node = factory()
             nodes.append(node)
             if after_create is not None:
@@ -453,21 +535,26 @@ def run_nodes(
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (ValueError, ParameterException) as exc:  # invalid parameters at start-up: one line, no traceback
+        if not rclpy.ok():  # a constructor interrupted by the shutdown, not an invalid configuration
+            _log.debug('start-up interrupted by the shutdown', exc_info=True)
+            return 0
         message = startup_error(exc, overrides)
         _log.error('%s', message)
         print(f'error: {message}', flush=True)
         return 2
-    except _rclpy.RCLError:
+    except (RuntimeError, NotInitializedException):  # RCLError, pybind11's RuntimeError: a call on a shut-down context
         if rclpy.ok():
             raise
-        _log.debug('callback interrupted by the shutdown', exc_info=True)
+        _log.debug('interrupted by the shutdown', exc_info=True)
     finally:
         faulthandler.dump_traceback_later(teardown_timeout_s, exit=True)
         try:
             for node in reversed(nodes):
-                spinner.remove_node(node)
+                if spinner is not None:
+                    spinner.remove_node(node)
                 node.destroy_node()
-            spinner.shutdown()
+            if spinner is not None:
+                spinner.shutdown()
             rclpy.try_shutdown()
         finally:
             faulthandler.cancel_dump_traceback_later()
