@@ -31,7 +31,16 @@ import numpy as np
 from .graph import demo_graph
 from .launcher import InProcessGraph, use_localhost_dds
 
-__all__ = ['DemoCase', 'CASES', 'SWEEP_DELAYS', 'run_demo_case', 'summarize_bag', 'main']
+__all__ = [
+    'DemoCase',
+    'CASES',
+    'SWEEP_DELAYS',
+    'outcome_line',
+    'record_graph',
+    'run_demo_case',
+    'summarize_bag',
+    'main',
+]
 
 #: The driver's emergency brake demand [m/s^2] and the reaction time of case 1 [s].
 BRAKE_DECEL = 8.0
@@ -93,11 +102,6 @@ def run_demo_case(
     ``overrides``: per-node parameter overrides (see :func:`.graph.demo_graph`); ``topics``: contract keys
     to record (default all); ``compression``: 'none' or 'zstd'.
     """
-    import rclpy
-    from rclpy.parameter import Parameter
-
-    from nonplanar_safety.recording.recorder import Recorder
-
     specs = demo_graph(
         road=road,
         safety=case.safety,
@@ -109,7 +113,52 @@ def run_demo_case(
     )
     bag = out_dir / f'{case.name}.mcap'
     bag.unlink(missing_ok=True)
-    with InProcessGraph(specs) as graph:
+
+    # Stop 1 s of sim time after the first loss of control: what follows is the crash, not the case.
+    def finished(sim) -> bool:
+        if sim.status in ('done', 'diverged'):
+            return True
+        events = sim.sim.events
+        return bool(events) and sim.t_ns * 1e-9 - min(e.t for e in events) > 1.0
+
+    last = [time.monotonic()]
+
+    def until(sim) -> bool:
+        if progress is not None and time.monotonic() - last[0] > 1.0:
+            last[0] = time.monotonic()
+            progress(sim.t_ns * 1e-9)
+        return finished(sim)
+
+    if record_graph(specs, bag, until, timeout_s=timeout_s, topics=topics, compression=compression, name=case.name):
+        raise KeyboardInterrupt(case.name)
+    return bag
+
+
+def record_graph(
+    specs,
+    bag,
+    until,
+    timeout_s: float = float('inf'),
+    namespace: str = '/ego',
+    topics=None,
+    compression: str = 'none',
+    name: str = 'run',
+) -> bool:
+    """Run ``specs`` as an in-process graph with a recorder writing ``topics`` (contract keys, default all) to
+    ``bag`` until ``until(sim_node)`` holds; the bag is closed in every case. Returns True if the run was stopped
+    by SIGINT / SIGTERM (KeyboardInterrupt, or rclpy's shutdown of the context) before that, False otherwise.
+
+    Raises:
+        TimeoutError: ``until`` did not hold within ``timeout_s`` of wall time.
+    """
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+    from rclpy.parameter import Parameter
+
+    from nonplanar_safety.recording.recorder import Recorder
+
+    stopped = False
+    with InProcessGraph(specs, namespace) as graph:
         rec_node = rclpy.create_node(
             'recorder',
             namespace=graph.namespace,
@@ -119,30 +168,35 @@ def run_demo_case(
         recorder = Recorder(str(bag), node=rec_node, topics=topics, compression=compression)
         graph.add_node(rec_node)
         sim = graph.nodes['sim_node']
-
-        # Stop 1 s of sim time after the first loss of control: what follows is the crash, not the case.
-        def finished():
-            if sim.status in ('done', 'diverged'):
-                return True
-            events = sim.sim.events
-            return bool(events) and sim.t_ns * 1e-9 - min(e.t for e in events) > 1.0
-
-        last = [time.monotonic()]
-
-        def done():
-            if progress is not None and time.monotonic() - last[0] > 1.0:
-                last[0] = time.monotonic()
-                progress(sim.t_ns * 1e-9)
-            return finished()
-
-        ok = graph.spin_until(done, timeout_s=timeout_s)
+        try:
+            ok = graph.spin_until(lambda: until(sim), timeout_s=timeout_s)
+        except (KeyboardInterrupt, ExternalShutdownException):
+            ok, stopped = True, True
+        except RuntimeError:  # a callback on the context that a signal shut down under it (rclpy's handler)
+            if graph.context.ok():
+                raise
+            ok, stopped = True, True
         graph.executor.remove_node(rec_node)
         recorder.close()
         graph.nodes.pop('recorder', None)
         rec_node.destroy_node()
         if not ok:
-            raise TimeoutError(f'{case.name}: not finished after {timeout_s} s of wall time')
-    return bag
+            raise TimeoutError(f'{name}: not finished after {timeout_s} s of wall time')
+    return stopped
+
+
+def outcome_line(result: dict) -> str:
+    """One line of a run's outcome from :func:`summarize_bag`'s figures: loss of control or not, the largest
+    lateral offset, the lowest speed and the largest intervention (as ``nonplanar-demo`` prints each case)."""
+    if result['loss_of_control']:
+        verdict = f'LOSS OF CONTROL ({result["loss_of_control_kind"]} at {result["loss_of_control_time_s"]:.2f} s)'
+    else:
+        verdict = 'kept control'
+    return (
+        f'{verdict}: max |y| {result["max_abs_lateral_offset_m"]:.2f} m, min speed {result["min_speed_mps"]:.2f} m/s, '
+        f'max intervention {result["max_intervention_N"]:.0f} N, final s {result["final_s_m"]:.1f} m '
+        f'at sim time {result["sim_time_s"]:.2f} s'
+    )
 
 
 def summarize_bag(bag: Path, namespace: str = '/ego') -> dict:
@@ -235,15 +289,45 @@ def plot_trajectories(out: Path, road_name: str, runs: list[tuple[DemoCase, Path
     plt.close(fig)
 
 
+#: Exit code of ``nonplanar-demo`` stopped by SIGINT (128 + SIGINT, the shell's convention): the cases are
+#: not all run, so the run did not succeed.
+EXIT_INTERRUPTED = 130
+
+
+def _positive(text: str) -> float:
+    value = float(text)
+    if not (math.isfinite(value) and value > 0.0):
+        raise argparse.ArgumentTypeError(f'expected a finite number > 0, got {text!r}')
+    return value
+
+
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description="Run the paper's cases as a recorded ROS graph.")
+    """``nonplanar-demo``: 0 done; 2 bad input (one line ``nonplanar-demo: error: ...``); :data:`EXIT_INTERRUPTED`
+    after SIGINT (one line, the bags of the finished cases kept); output into a closed pipe ends quietly."""
+    from nonplanar_safety.cli.cliutil import ArgumentParser, quiet_broken_pipe
+    from nonplanar_safety.road import RoadError, road_from_args
+
+    parser = ArgumentParser(prog='nonplanar-demo', description="Run the paper's cases as a recorded ROS graph.")
     parser.add_argument('--out', default='out/demo', help='output folder')
-    parser.add_argument('--road', default='uturn')
-    parser.add_argument('--speed', type=float, default=20.0)
-    parser.add_argument('--duration', type=float, default=12.0, help='simulated seconds per case')
+    parser.add_argument('--road', default='uturn', help='built-in road name or road YAML file (default uturn)')
+    parser.add_argument('--speed', type=_positive, default=20.0, help='initial speed [m/s]')
+    parser.add_argument('--duration', type=_positive, default=12.0, help='simulated seconds per case')
     parser.add_argument('--cases', nargs='*', default=None, help='run only these case names')
     parser.add_argument('--no-sweep', action='store_true')
     args = parser.parse_args(argv)
+    try:
+        road_from_args(args.road)
+    except RoadError as exc:
+        parser.error(str(exc))
+    try:
+        with quiet_broken_pipe():
+            return _run(args)
+    except KeyboardInterrupt:
+        print('nonplanar-demo: interrupted', file=sys.stderr, flush=True)
+        return EXIT_INTERRUPTED
+
+
+def _run(args) -> int:
     use_localhost_dds()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -269,8 +353,7 @@ def main(argv=None) -> int:
         result['bag'] = str(bag)
         summary[case.name] = result
         runs.append((case, bag, result))
-        verdict = f'LOSS OF CONTROL ({result["loss_of_control_kind"]})' if result['loss_of_control'] else 'kept control'
-        print(f'    -> {verdict}, {result["wall_time_s"]} s wall', flush=True)
+        print(f'    -> {outcome_line(result)}, {result["wall_time_s"]} s wall', flush=True)
     (out / 'summary.json').write_text(json.dumps(summary, indent=2))
     plot_trajectories(out / 'trajectories.png', args.road, runs)
     columns = ('case', 'loss of control', 'max|y| m', 'max|beta| deg', 'min load N', 'min v m/s', 'max corr N')

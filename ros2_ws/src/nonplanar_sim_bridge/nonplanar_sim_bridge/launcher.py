@@ -49,6 +49,7 @@ import argparse
 import collections
 import importlib
 import logging
+import math
 import os
 import shutil
 import signal
@@ -58,6 +59,8 @@ import tempfile
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+
+from nonplanar_safety.cli.cliutil import ArgumentParser, quiet_broken_pipe
 
 from .graph import GRAPH_NODES, RESPAWN_NODES, NodeSpec, demo_graph
 
@@ -87,6 +90,9 @@ __all__ = [
     'start_containers',
     'start_processes',
     'stop_processes',
+    'start_child',
+    'still_starting',
+    'START_TIMEOUT_S',
     'ros_arg_value',
     'use_localhost_dds',
     'main',
@@ -298,33 +304,111 @@ def node_children(specs: Sequence[NodeSpec], namespace: str = '/ego') -> list[Ch
 
 def start_processes(specs: Sequence[NodeSpec], namespace: str = '/ego', env=None) -> list[subprocess.Popen]:
     """One process per node (:func:`node_children`), started without supervision."""
-    return [subprocess.Popen(list(child.argv), env=env) for child in node_children(specs, namespace)]
+    return [start_child(child.argv, env) for child in node_children(specs, namespace)]
+
+
+def _ignore_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def start_child(argv: Sequence[str], env=None) -> subprocess.Popen:
+    """Start a process of the graph with SIGINT ignored until it installs a handler of its own.
+
+    A Python process interrupted during its imports (before ``rclpy.init`` installs rclpy's handler) ends with a
+    ``KeyboardInterrupt`` traceback and exit code 1, whatever its main does: an ignored SIGINT is inherited
+    across exec, Python then installs no ``KeyboardInterrupt`` handler of its own, and rclpy's, installed by
+    ``rclpy.init``, makes SIGINT a clean shutdown from there on. :func:`stop_processes` delivers SIGINT once the
+    process has started (:func:`still_starting`). A terminal's Ctrl-C reaches the launcher, which stops them.
+    """
+    # preexec_fn runs between fork and exec; the launcher starts its processes from its one (main) thread
+    return subprocess.Popen(list(argv), env=env, preexec_fn=_ignore_sigint)
+
+
+def _signal_masks(pid: int) -> dict[str, int] | None:
+    """The SigIgn / SigCgt masks of ``/proc/<pid>/status`` (Linux), or None if unreadable."""
+    try:
+        with open(f'/proc/{pid}/status', encoding='ascii') as f:
+            fields = dict(line.split(':', 1) for line in f if ':' in line)
+        return {k: int(fields[k].strip(), 16) for k in ('SigIgn', 'SigCgt')}
+    except (OSError, KeyError, ValueError):
+        return None
+
+
+def _has(mask: int, sig: int) -> bool:
+    return bool(mask >> (sig - 1) & 1)
+
+
+def still_starting(pid: int) -> bool:
+    """True while process ``pid`` is starting (:func:`start_child`): it ignores SIGINT and has no SIGUSR1 handler
+    yet (``run_node`` registers one after ``rclpy.init``). A process that ignores SIGINT but has a SIGUSR1
+    handler has started and ignores SIGINT on purpose (or hangs); without ``/proc``: False."""
+    masks = _signal_masks(pid)
+    if masks is None:
+        return False
+    return _has(masks['SigIgn'], signal.SIGINT) and not _has(masks['SigCgt'], signal.SIGUSR1)
+
+
+#: :func:`stop_processes`: how often it looks whether a process still starting (ignoring SIGINT) has started [s].
+STOP_POLL_S = 0.05
+#: :func:`stop_processes`: how long a process may take to start (its imports and ``rclpy.init``; 5 cold
+#: processes on 2 busy cores take up to about 20 s) before it is stopped with SIGTERM [s of wall time].
+START_TIMEOUT_S = 60.0
+
+
+def _interrupt_all(procs: Sequence[subprocess.Popen], start_timeout_s: float) -> dict[int, float]:
+    """SIGINT to every running process, to one still starting (:func:`still_starting`) once it has started, for
+    at most ``start_timeout_s``; returns when (monotonic) each pid was sent SIGINT (a pid missing: never)."""
+    sent: dict[int, float] = {}
+    pending = [p for p in procs if p.poll() is None]
+    deadline = time.monotonic() + start_timeout_s
+    while pending:
+        for p in list(pending):
+            if p.poll() is not None:
+                pending.remove(p)
+            elif not still_starting(p.pid):
+                p.send_signal(signal.SIGINT)
+                sent[p.pid] = time.monotonic()
+                pending.remove(p)
+        if not pending or time.monotonic() >= deadline:
+            break
+        time.sleep(STOP_POLL_S)  # polling a child's start-up (no event exists for it), not a test wait
+    return sent
 
 
 def stop_processes(
-    procs: Sequence[subprocess.Popen], timeout_s: float = 10.0, term_timeout_s: float = 5.0
+    procs: Sequence[subprocess.Popen],
+    timeout_s: float = 10.0,
+    term_timeout_s: float = 5.0,
+    start_timeout_s: float = START_TIMEOUT_S,
 ) -> list[int]:
     """Stop the processes as ``ros2 launch`` does; returns their exit codes, in order.
 
-    SIGINT to all, then, for each one still running after ``timeout_s``: SIGUSR1 (the nodes' ``run_node``
-    registers :mod:`faulthandler` on it, so the stack of every thread goes to the process's stderr: a hang in
-    shutdown is then diagnosable), SIGTERM (a clean shutdown too, through rclpy's handler), and SIGKILL after
-    ``term_timeout_s`` more. Escalations are logged as warnings.
+    SIGINT to all (to one started by :func:`start_child` and still starting, once it has started, for at most
+    ``start_timeout_s``: an earlier SIGINT would be lost), then, for each one still running ``timeout_s`` after
+    its SIGINT: SIGUSR1 (the nodes' ``run_node`` registers :mod:`faulthandler` on it, so the stack of every
+    thread goes to the process's stderr: a hang in shutdown is then diagnosable), SIGTERM (a clean shutdown
+    too, through rclpy's handler), and SIGKILL after ``term_timeout_s`` more; one that never started gets
+    SIGTERM without the dump. Escalations are logged as warnings.
     """
-    for p in procs:
-        if p.poll() is None:
-            p.send_signal(signal.SIGINT)
-    deadline = time.monotonic() + timeout_s
+    sent = _interrupt_all(procs, start_timeout_s)
     codes = []
     for p in procs:
         try:
-            codes.append(p.wait(timeout=max(0.0, deadline - time.monotonic())))
+            since = sent.get(p.pid, time.monotonic() - timeout_s)
+            codes.append(p.wait(timeout=max(0.0, since + timeout_s - time.monotonic())))
             continue
         except subprocess.TimeoutExpired:
             pass
         name = os.path.basename(str(p.args[0])) if isinstance(p.args, list) else p.args
-        _log.warning('%s (pid %d) still running %.0f s after SIGINT: stack dump, then SIGTERM', name, p.pid, timeout_s)
-        for sig in (signal.SIGUSR1, signal.SIGTERM):
+        if p.pid in sent:
+            _log.warning(
+                '%s (pid %d) still running %.0f s after SIGINT: stack dump, then SIGTERM', name, p.pid, timeout_s
+            )
+            escalation = (signal.SIGUSR1, signal.SIGTERM)
+        else:
+            _log.warning('%s (pid %d) not started after %.0f s: SIGTERM', name, p.pid, start_timeout_s)
+            escalation = (signal.SIGTERM,)
+        for sig in escalation:
             if p.poll() is None:
                 p.send_signal(sig)
         try:
@@ -338,12 +422,48 @@ def stop_processes(
 
 def _add_graph_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--namespace', default='/ego')
-    parser.add_argument('--road', default='uturn')
-    parser.add_argument('--road-params', default='')
+    parser.add_argument('--road', default='uturn', help='built-in road name or road YAML file (default uturn)')
+    parser.add_argument(
+        '--road-param', action='append', default=[], metavar='K=V', help='built-in road parameter (repeatable)'
+    )
+    parser.add_argument('--road-params', default=None, metavar="'K=V ...'", help=argparse.SUPPRESS)
     parser.add_argument('--no-safety', action='store_true', help='without road_map_node and safety_node')
     parser.add_argument('--road-model', choices=('nonplanar', 'planar'), default='nonplanar')
-    parser.add_argument('--speed', type=float, default=20.0, help='initial speed [m/s]')
-    parser.add_argument('--duration', type=float, default=12.0, help='simulated seconds (0: forever)')
+    parser.add_argument('--speed', type=_finite_at_least_zero, default=20.0, help='initial speed [m/s]')
+    parser.add_argument(
+        '--duration',
+        type=_finite_at_least_zero,
+        default=12.0,
+        help="simulated seconds (0: until the road's end in the one-process layout, until stopped in the others)",
+    )
+
+
+def _finite_at_least_zero(text: str) -> float:
+    """argparse type: a finite number >= 0 (argparse turns the ValueError into ``<prog>: error: ...``)."""
+    value = float(text)
+    if not (math.isfinite(value) and value >= 0.0):
+        raise argparse.ArgumentTypeError(f'expected a finite number >= 0, got {text!r}')
+    return value
+
+
+def _road_params(args: argparse.Namespace, parser: argparse.ArgumentParser) -> str:
+    """The road parameters of ``args`` as the nodes' ``road_params`` string ('k=v' separated by spaces), checked
+    against the road (an unknown road or a malformed parameter is a usage error, one line, exit 2). The old
+    ``--road-params 'K=V ...'`` spelling is accepted with a deprecation note on stderr."""
+    from nonplanar_safety.road import RoadError, road_from_args
+
+    entries = list(args.road_param)
+    if args.road_params is not None:
+        note = 'warning: --road-params is deprecated, use --road-param K=V (repeatable)'
+        print(f'{parser.prog}: {note}', file=sys.stderr)
+        entries += args.road_params.split()
+    if any(' ' in e.strip() for e in entries):
+        parser.error(f'--road-param: one K=V per option, got {next(e for e in entries if " " in e.strip())!r}')
+    try:
+        road_from_args(args.road, params=entries or None)
+    except RoadError as exc:
+        parser.error(str(exc))
+    return ' '.join(e.strip() for e in entries)
 
 
 def _add_executor_argument(parser: argparse.ArgumentParser, default: str | None, help: str) -> None:
@@ -363,7 +483,9 @@ def graph_options(
     namespace='/ego', road='uturn', road_params='', road_model='nonplanar', speed=20.0, duration=12.0, safety=True
 ) -> list[str]:
     """The graph options of ``graph_container`` (and ``nonplanar-launch``) as command-line arguments."""
-    argv = ['--namespace', str(namespace), '--road', str(road), '--road-params', str(road_params)]
+    argv = ['--namespace', str(namespace), '--road', str(road)]
+    for entry in str(road_params).split():
+        argv += ['--road-param', entry]
     argv += ['--road-model', str(road_model), '--speed', str(speed), '--duration', str(duration)]
     return argv + ([] if safety else ['--no-safety'])
 
@@ -411,7 +533,7 @@ def start_containers(
     options: Sequence[str], groups: Sequence[ComposedGroup] = COMPOSED_GROUPS, env=None
 ) -> list[subprocess.Popen]:
     """One ``graph_container`` process per group (:func:`container_children`), started without supervision."""
-    return [subprocess.Popen(list(child.argv), env=env) for child in container_children(options, groups, ())]
+    return [start_child(child.argv, env) for child in container_children(options, groups, ())]
 
 
 def container_main(argv: Sequence[str] | None = None) -> int:
@@ -421,7 +543,7 @@ def container_main(argv: Sequence[str] | None = None) -> int:
     from nonplanar_safety.nodes.common import run_nodes
 
     argv = list(sys.argv if argv is None else argv)
-    parser = argparse.ArgumentParser(
+    parser = ArgumentParser(
         prog='graph_container', description='Several nodes of the nonplanar-safety graph in one process.'
     )
     parser.add_argument('nodes', nargs='+', metavar='NODE', help='node names of the graph, e.g. sim_node')
@@ -432,7 +554,11 @@ def container_main(argv: Sequence[str] | None = None) -> int:
         'EventsExecutor, C++ dispatch)',
     )
     _add_graph_arguments(parser)
-    args = parser.parse_args(remove_ros_args(argv)[1:])
+    try:
+        args = parser.parse_args(remove_ros_args(argv)[1:])
+    except RuntimeError as exc:  # rcl cannot parse the --ros-args (e.g. a parameter file that does not exist)
+        parser.error(' '.join(str(exc).split()))
+    args.road_params = _road_params(args, parser)
     specs = {s.name: s for s in _graph_specs(args, exit_on_done=True)}
     unknown = [n for n in args.nodes if n not in specs]
     if unknown or len(set(args.nodes)) != len(args.nodes):
@@ -485,7 +611,7 @@ class _Supervisor:
     def spawn(self, i: int) -> None:
         child = self.children[i]
         try:
-            proc = subprocess.Popen(list(child.argv), env=self.env)
+            proc = start_child(child.argv, self.env)
         except OSError as exc:
             _log.error('%s: cannot start %s: %s', child.name, child.argv[0], exc)
             self.failures[child.name] = f'could not be started ({exc})'
@@ -609,8 +735,15 @@ def supervise(
             signal.signal(sig, handler)
 
 
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description='Start the nonplanar-safety closed-loop graph (PyPI setup).')
+def _interrupt(signum, _frame) -> None:
+    """SIGTERM handler of :func:`main`: the same clean stop as SIGINT (KeyboardInterrupt)."""
+    raise KeyboardInterrupt(signal.Signals(signum).name)
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = ArgumentParser(
+        prog='nonplanar-launch', description='Start the nonplanar-safety closed-loop graph (PyPI setup).'
+    )
     layout = parser.add_mutually_exclusive_group()
     layout.add_argument('--processes', action='store_true', help='one process per node (default: one process)')
     layout.add_argument(
@@ -628,12 +761,43 @@ def main(argv=None) -> int:
         help='--processes / --compose: the nodes whose process is restarted when it ends '
         f"(default: {','.join(RESPAWN_NODES)}; '' for none)",
     )
+    return parser
+
+
+def main(argv=None) -> int:
+    """``nonplanar-launch``; returns the exit code: 0 (also after SIGINT or SIGTERM, in every layout), 1 a process
+    of the graph failed (see :func:`supervise`), 2 bad input (one line ``nonplanar-launch: error: ...``).
+
+    SIGTERM is handled like SIGINT from the first line on, so a signal during the imports or the start-up of the
+    graph stops it as cleanly as one while it runs. In the one-process layout the outcome of the run is printed
+    at the end (:func:`nonplanar_sim_bridge.demo.outcome_line`, as ``nonplanar-demo`` prints it).
+    """
+    previous = signal.signal(signal.SIGTERM, _interrupt)
+    try:
+        with quiet_broken_pipe():
+            return _main(argv)
+    except KeyboardInterrupt:
+        _log.info('stopped by a signal')
+        return 0
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _main(argv) -> int:
+    parser = _parser()
     args = parser.parse_args(argv)
+    args.road_params = _road_params(args, parser)
     try:
         specs = _graph_specs(args, exit_on_done=args.processes, respawn=args.respawn)
     except ValueError as exc:
         parser.error(str(exc))
     logging.basicConfig(level=logging.INFO, format='[%(levelname)s] [nonplanar-launch]: %(message)s')
+    layout = 'composed' if args.compose else 'one process per node' if args.processes else 'one-process'
+    if args.duration > 0.0:
+        until = f'{args.duration:g} s of sim time'
+    else:  # sim_node's duration 0 is "no end"; the one-process layout watches the road's end itself
+        until = 'stopped' if args.compose or args.processes else "the road's end"
+    _log.info('starting the graph (%s layout) on road %s until %s', layout, args.road, until)
     use_localhost_dds()
     if args.compose or args.processes:
         try:
@@ -652,15 +816,35 @@ def main(argv=None) -> int:
             else:
                 children = node_children(specs, args.namespace)
         except FileNotFoundError as exc:
-            _log.error('%s', exc)
+            print(f'{parser.prog}: error: {exc}', file=sys.stderr)
             return 2
         return supervise(children)
-    with InProcessGraph(specs, args.namespace) as graph:
-        sim = graph.nodes['sim_node']
+    return _run_in_process(specs, args.namespace, road_end=args.duration == 0.0)
+
+
+#: The contract topics :func:`_run_in_process` records for the outcome (what ``summarize_bag`` reads).
+OUTCOME_TOPICS = ('sim_state', 'sim_wheels', 'sim_events', 'brake_correction')
+
+
+def _run_in_process(specs: Sequence[NodeSpec], namespace: str, road_end: bool) -> int:
+    """The one-process layout: run until the simulator is done (its duration, or with ``road_end`` the road's
+    end) or diverged, recording :data:`OUTCOME_TOPICS` to a temporary bag; print the outcome."""
+    from .demo import outcome_line, record_graph, summarize_bag
+
+    def finished(sim) -> bool:
+        if sim.status in ('done', 'diverged'):
+            return True
+        return road_end and sim.sim.state.s >= sim.cfg.road.s_max
+
+    with tempfile.TemporaryDirectory(prefix='nonplanar_launch_') as tmp:
+        bag = os.path.join(tmp, 'run.mcap')
+        stopped = record_graph(specs, bag, finished, namespace=namespace, topics=OUTCOME_TOPICS)
         try:
-            graph.spin_until(lambda: sim.status in ('done', 'diverged'), timeout_s=float('inf'))
-        except KeyboardInterrupt:
-            pass
+            summary = summarize_bag(bag, namespace)
+        except RuntimeError as exc:  # stopped before the first state
+            print(f'nonplanar-launch: no outcome: {exc}', flush=True)
+            return 0
+    print(outcome_line(summary) + (' (stopped by a signal)' if stopped else ''), flush=True)
     return 0
 
 
