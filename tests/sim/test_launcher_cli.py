@@ -135,7 +135,14 @@ def test_output_into_a_closed_pipe_ends_quietly_with_exit_1(cmd):
 
 @pytest.mark.parametrize(
     ('exe', 'parameter'),
-    [('safety_node', 'rate_hz'), ('sim_node', 'lockstep_correction_period'), ('driver_node', 'brake_profile')],
+    [
+        ('safety_node', 'rate_hz'),
+        ('safety_node', 'vehicle.mass'),
+        ('ebd_node', 'ebd.wheel_inertia'),
+        ('ebd_node', 'tracking.integral_time'),
+        ('sim_node', 'lockstep_correction_period'),
+        ('driver_node', 'brake_profile'),
+    ],
 )
 def test_node_help_prints_usage_and_parameters_without_starting_the_node(exe, parameter):
     result = _run(f'{exe} --help')

@@ -392,7 +392,7 @@ class EbdNode(GuardedCallbacksMixin, LeanEventsMixin, Node):
 
 
 def main(args=None) -> int:
-    return run_node(EbdNode, args)
+    return run_node(EbdNode, args, param_specs=NODE_PARAMS + vehicle_param_specs() + _ebd_specs())
 
 
 if __name__ == '__main__':

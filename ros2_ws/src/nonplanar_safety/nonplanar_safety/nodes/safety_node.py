@@ -625,7 +625,7 @@ def _autostart(node: SafetyNode) -> None:
 
 
 def main(args=None) -> int:
-    return run_node(SafetyNode, args, after_create=_autostart)
+    return run_node(SafetyNode, args, after_create=_autostart, param_specs=NODE_PARAMS + vehicle_param_specs())
 
 
 if __name__ == '__main__':
