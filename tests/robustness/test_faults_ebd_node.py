@@ -221,7 +221,8 @@ def test_the_first_imu_sample_after_a_stale_episode_takes_no_derivative_against_
     h.feed.rate = (0.0, 0.0, 0.5)
     h.advance(0.1, each_step=h.feed)
     h.feed.imu = False
-    h.advance(h.node.cfg.timeouts['imu'] + 0.02, each_step=h.feed)  # one or two watchdog steps
+    # stale after imu_timeout; the watchdog (period imu_timeout) then fires within one more period
+    h.advance(2.0 * h.node.cfg.timeouts['imu'] + 2 * STEP, each_step=h.feed)
     assert 'imu: stale' in h.last_status(STATUS).message
     h.feed.imu = True
     h.advance(STEP, each_step=h.feed)
