@@ -518,7 +518,8 @@ class SafetyNode(GuardedCallbacksMixin, LeanEventsMixin, LifecycleNode):
             localizer.warm_start(self._last_pose.s, self._last_pose.y)
         self._last_localizer = localizer
         try:
-            pose = localizer.update(odom.position, Rotation.from_quat(odom.orientation).as_matrix())
+            R_world_body = Rotation.from_quat(odom.orientation).as_matrix()
+            pose = localizer.update(odom.position, R_world_body)
             self._last_pose = pose
             if abs(pose.theta_s) > MAX_HEADING:
                 raise RoadError(
@@ -526,7 +527,7 @@ class SafetyNode(GuardedCallbacksMixin, LeanEventsMixin, LifecycleNode):
                     'the lane); the lane-following plan does not apply'
                 )
             v0 = float(np.hypot(odom.linear_velocity[0], odom.linear_velocity[1]))
-            accel = self._measured_accel(picked['imu'], odom)
+            accel = self._measured_accel(picked['imu'], R_world_body)
             result = self.planner.plan(surface, pose.s, pose.y, pose.theta_s, v0, B, accel=accel)
             self._check_output(result)
             profile = SpeedProfile(l=result.l, s=result.s, v=result.v, v_dot=result.v_dot, f1_minus_b=result.F1_minus_B)
@@ -591,13 +592,13 @@ class SafetyNode(GuardedCallbacksMixin, LeanEventsMixin, LifecycleNode):
         self._publish_diag(now, entries)
 
     @staticmethod
-    def _measured_accel(picked_imu, odom: OdometryState) -> float:
+    def _measured_accel(picked_imu, R_world_body) -> float:
         """Longitudinal acceleration [m/s^2] for the prediction: the fresh IMU sample's specific force with gravity
         removed along the odometry's attitude; 0 (constant speed) when the IMU is stale or missing."""
         imu, problem = picked_imu
         if imu is None or problem:
             return 0.0
-        return longitudinal_acceleration(imu.linear_acceleration, Rotation.from_quat(odom.orientation).as_matrix())
+        return longitudinal_acceleration(imu.linear_acceleration, R_world_body)
 
     def _check_output(self, result) -> None:
         """Raise ValueError if the plan's command is not finite or beyond :data:`MAX_CORRECTION_G` m g."""
