@@ -450,10 +450,14 @@ def test_braking_to_a_stop_in_the_turn_releases_no_brake(uturn, v0, release):
 
 
 def test_driver_braking_at_rest_gets_no_correction(uturn):
-    """v0 = 0 with the pedal pressed: the car is held, the plan is at rest and the correction is exactly 0."""
+    """v0 = 0 with the pedal pressed: the car is held, the plan is at rest and the correction is exactly 0. The
+    planned tire force is the holding force (the pedal acts as a static brake torque, the tires carry only what
+    holds the car on the slope), within the friction cone, not the pedal's -8000 N."""
     pl = BrakingPlanner(VEH, StageConfig(), PlannerSettings(time_limit=None))
     r = pl.plan(uturn, IN_TURN, 0.0, 0.0, 0.0, -8000.0)
-    assert r.status is PlanStatus.OPTIMAL and r.correction == 0.0 and r.target_force == -8000.0
+    # 1.5 N: the correction deadband (1e-4 m g); the solved F1[0] carries the interior-point residual
+    assert r.status is PlanStatus.OPTIMAL and r.correction == 0.0 and r.target_force == pytest.approx(r.F1[0], abs=1.5)
+    assert abs(r.target_force) <= VEH.mu * VEH.mass * g
     assert np.all(r.v <= V_TOL)
 
 

@@ -869,7 +869,7 @@ class BrakingPlanner:
             F1=F1v,
             F1_minus_B=F1v - B_plan,
             correction=correction,
-            target_force=float(B[0] + correction),
+            target_force=float(B_plan[0] + correction),
             binding=binding,
             max_slack=max_slack * W,
             solver_status=status_name,
