@@ -47,9 +47,9 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.integrate import quad
-from scipy.optimize import brentq
-from scipy.special import fresnel
+
+# scipy's fresnel (spirals), quad and brentq (poly3) are imported where those elements need them: importing
+# scipy.special, scipy.integrate and scipy.optimize takes 0.3-0.8 s, and line / arc roads use none of them.
 
 __all__ = ['PlanElement', 'PlanView', 'PlanSample', 'ELEMENT_TYPES', 'POLY_TYPES', 'poly3_parameter_scale']
 
@@ -158,6 +158,8 @@ def poly3_parameter_scale(b: float, c: float, d: float, length: float) -> float:
     ``u_end`` solves ``int_0^u_end sqrt(1 + v'(u)^2) du = length`` (scipy ``quad`` + ``brentq``); since the
     integrand is >= 1 the root lies in (0, length].
     """
+    from scipy.integrate import quad
+    from scipy.optimize import brentq
 
     def excess(u_end: float) -> float:
         val, _ = quad(lambda u: math.sqrt(1.0 + (b + u * (2.0 * c + 3.0 * d * u)) ** 2), 0.0, u_end, limit=200)
@@ -195,10 +197,15 @@ class PlanView:
         self._sign = np.sign(c_safe)
         self._w0 = self._k0 / c_safe
         self._phase = self._h0 - self._k0**2 / (2.0 * c_safe)
-        t0 = self._w0 / self._scale
-        S0, C0 = fresnel(t0)
-        self._C0, self._S0 = C0, S0
         self._any_spiral = bool(self._is_spiral.any())
+        if self._any_spiral:
+            from scipy.special import fresnel
+
+            self._fresnel = fresnel
+            self._S0, self._C0 = fresnel(self._w0 / self._scale)
+        else:
+            self._fresnel = None  # never called: no element is a spiral
+            self._S0 = self._C0 = np.zeros(len(elements))
         self._is_poly = np.array([e.kind in POLY_TYPES for e in elements])
         self._any_poly = bool(self._is_poly.any())
         self._poly_rows = np.array(
@@ -239,7 +246,7 @@ class PlanView:
                 j = i[m]
                 scale = self._scale[j]
                 t = (u[m] + self._w0[j]) / scale
-                S, C = fresnel(t)
+                S, C = self._fresnel(t)
                 dc = (C - self._C0[j]) * scale
                 ds_ = self._sign[j] * (S - self._S0[j]) * scale
                 cp, sp = np.cos(self._phase[j]), np.sin(self._phase[j])
