@@ -117,7 +117,7 @@ def test_default_has_no_deadline_and_solves_the_largest_problem_optimal(capsys, 
     takes ~0.2 s idle, longer on a loaded machine, and it always hit the node's 50 ms; the planner gets no
     wall-clock limit (checked on the settings it is built with: the load itself cannot be asserted), the
     profile is optimal and the exit code says so."""
-    from nonplanar_safety.cli import envelope_cli
+    from nonplanar_safety import planner as planner_module
 
     built = []
 
@@ -126,7 +126,7 @@ def test_default_has_no_deadline_and_solves_the_largest_problem_optimal(capsys, 
         built.append(p.settings)
         return p
 
-    monkeypatch.setattr(envelope_cli, 'BrakingPlanner', planner)
+    monkeypatch.setattr(planner_module, 'BrakingPlanner', planner)  # compute() imports it when it runs
     code, out, err = _run(capsys, *LARGEST)
     assert code == 0, err
     assert [s.time_limit for s in built] == [None]

@@ -8,6 +8,9 @@ on ``BrokenPipeError`` the rest of the output is sent to ``os.devnull`` (so that
 of ``sys.stdout`` does not raise again) and the program exits with :data:`EXIT_BROKEN_PIPE`, without a
 traceback. The exit code is 1, not 0: the output was cut short, and a pipeline under ``set -o pipefail``
 should see that; a shell without ``pipefail`` (``| head``) only sees the last command's status.
+
+:func:`asks_for_help` tells a program that also takes ROS arguments whether ``-h`` / ``--help`` is among its own
+arguments, without importing rclpy: a ``--help`` answers before the slow imports.
 """
 
 from __future__ import annotations
@@ -16,15 +19,17 @@ import argparse
 import contextlib
 import os
 import sys
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from typing import NoReturn
 
-__all__ = ['EXIT_BROKEN_PIPE', 'EXIT_USAGE', 'ArgumentParser', 'quiet_broken_pipe']
+__all__ = ['EXIT_BROKEN_PIPE', 'EXIT_USAGE', 'HELP_FLAGS', 'ArgumentParser', 'asks_for_help', 'quiet_broken_pipe']
 
 #: Exit code of a command whose standard output was closed before it had written everything.
 EXIT_BROKEN_PIPE = 1
 #: Exit code of a usage error (argparse's).
 EXIT_USAGE = 2
+#: The options that ask a program for its help text.
+HELP_FLAGS = ('-h', '--help')
 
 
 class ArgumentParser(argparse.ArgumentParser):
@@ -45,3 +50,17 @@ def quiet_broken_pipe() -> Iterator[None]:
         os.dup2(devnull, sys.stdout.fileno())
         os.close(devnull)
         raise SystemExit(EXIT_BROKEN_PIPE) from None
+
+
+def asks_for_help(argv: Sequence[str]) -> bool:
+    """``-h`` or ``--help`` among the program's own arguments of ``argv`` (program name first): those before
+    ``--ros-args`` or after the ``--`` that ends a ROS arguments section (rcl's command-line syntax)."""
+    own, in_ros = [], False
+    for arg in argv[1:]:
+        if arg == '--ros-args':
+            in_ros = True
+        elif in_ros and arg == '--':
+            in_ros = False
+        elif not in_ros:
+            own.append(arg)
+    return any(a in HELP_FLAGS for a in own)

@@ -16,6 +16,11 @@ road for a coasting driver (B = 0), from the SOCP of :mod:`nonplanar_safety.plan
 wall-clock deadline (Clarabel's iteration limit is its only budget, so the result does not depend on the
 machine's load); ``--time-limit SECONDS`` sets one.
 
+``--png FILE`` plots the envelope (and the profile) over s. The envelope is drawn up to :func:`png_clip_speed`
+(1.5 x its lowest value + 10 m/s, at least 1.1 x the profile's top speed) so that the binding stretches stay
+readable: the stations above (V_CAP where nothing binds) are shaded, and the legend gives that speed and
+how many stations it clips.
+
 JSON output (``--json``), one object::
 
     {"road": str, "road_model": str, "mu": float, "v_cap": float,
@@ -36,23 +41,25 @@ import json
 import math
 import sys
 from collections.abc import Sequence
-
-import numpy as np
+from typing import TYPE_CHECKING
 
 from ..cli.cliutil import ArgumentParser, quiet_broken_pipe
-from ..limits import LimitsError, select_surface, stage_coefficients, steady_state_limit
-from ..planner import BrakingPlanner, PlannerInputError, PlannerSettings, PlanStatus
-from ..road import RoadError, road_from_args
-from ..stages import StageConfig, StageError
-from ..vehicle import VehicleParams, VehicleParamsError
 
-__all__ = ['main', 'V_CAP', 'EXIT_OK', 'EXIT_NOT_OPTIMAL', 'EXIT_USAGE']
+# numpy, the road library (scipy) and the planner (clarabel) are imported by the functions that use them, after
+# the arguments are parsed: `--help` and a usage error do not wait for them.
+if TYPE_CHECKING:
+    from ..vehicle import VehicleParams
+
+__all__ = ['main', 'V_CAP', 'EXIT_OK', 'EXIT_NOT_OPTIMAL', 'EXIT_USAGE', 'envelope_figure', 'png_clip_speed']
 
 PROG = 'nonplanar-envelope'
 #: Speed reported where no constraint binds [m/s].
 V_CAP = 100.0
 #: Exit codes (module docstring).
 EXIT_OK, EXIT_NOT_OPTIMAL, EXIT_USAGE = 0, 1, 2
+#: ``--png``: the envelope is drawn up to PNG_CLIP_FACTOR x its lowest value + PNG_CLIP_OFFSET [m/s] (so that the
+#: binding stretches are readable beside V_CAP), and at least PNG_PROFILE_HEADROOM x the profile's top speed.
+PNG_CLIP_FACTOR, PNG_CLIP_OFFSET, PNG_PROFILE_HEADROOM = 1.5, 10.0, 1.1
 
 
 class _UsageError(Exception):
@@ -104,6 +111,8 @@ def _parse_kv(entries: Sequence[str], what: str) -> dict[str, float]:
 
 
 def _vehicle(args) -> VehicleParams:
+    from ..vehicle import VehicleParams
+
     overrides = _parse_kv(args.vehicle_param, 'vehicle parameter')
     if args.mu is not None:
         overrides['mu'] = args.mu
@@ -114,6 +123,13 @@ def _vehicle(args) -> VehicleParams:
 
 def compute(args) -> dict:
     """Envelope (and profile with ``args.v0``) as the JSON-ready dict described in the module docstring."""
+    import numpy as np
+
+    from ..limits import select_surface, stage_coefficients, steady_state_limit
+    from ..planner import BrakingPlanner, PlannerSettings
+    from ..road import road_from_args
+    from ..stages import StageConfig
+
     for name in ('ds', 'horizon', 'v0', 'mu', 'time_limit'):
         value = getattr(args, name)
         if value is not None and not math.isfinite(value):
@@ -157,6 +173,8 @@ def compute(args) -> dict:
 
 def _not_optimal(out: dict) -> str | None:
     """Why the exit code is EXIT_NOT_OPTIMAL, or None."""
+    from ..planner import PlanStatus
+
     prof = out['profile']
     if prof is None or prof['status'] == PlanStatus.OPTIMAL.value:
         return None
@@ -164,6 +182,8 @@ def _not_optimal(out: dict) -> str | None:
 
 
 def _print_table(out: dict, stream) -> None:
+    import numpy as np
+
     st = out['stations']
     s, v, b = np.asarray(st['s']), np.asarray(st['v_max']), st['binding']
     print(f'road {out["road"]} ({out["road_model"]} model), mu = {out["mu"]:g}', file=stream)
@@ -186,25 +206,62 @@ def _print_table(out: dict, stream) -> None:
             )
 
 
-def _plot(out: dict, path: str) -> None:
+def png_clip_speed(out: dict) -> float:
+    """The speed [m/s] at which ``--png`` clips the envelope of ``out`` (:data:`PNG_CLIP_FACTOR`, ...)."""
+    clip = PNG_CLIP_FACTOR * max(min(out['stations']['v_max']), 1.0) + PNG_CLIP_OFFSET
+    if out['profile'] is not None and out['profile']['v']:
+        clip = max(clip, PNG_PROFILE_HEADROOM * max(out['profile']['v']))
+    return clip
+
+
+def envelope_figure(out: dict):
+    """The ``--png`` figure of ``out`` (:func:`compute`; the caller closes it). The envelope is drawn up to
+    :func:`png_clip_speed`; where it is above (at V_CAP where nothing binds), the stations are shaded and the
+    legend says so. Artists carry a ``gid``: ``envelope``, ``clipped``, ``profile``."""
     import matplotlib
+    import numpy as np
 
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(8, 4))
     st = out['stations']
-    ax.plot(st['s'], np.minimum(st['v_max'], 1.5 * max(min(st['v_max']), 1.0) + 10.0), label='steady-state v_max')
+    s, v_max = np.asarray(st['s']), np.asarray(st['v_max'])
+    clip = png_clip_speed(out)
+    clipped = v_max > clip
+    ax.plot(s, np.minimum(v_max, clip), label='steady-state v_max', gid='envelope')
+    if clipped.any():
+        capped = int(np.count_nonzero(v_max[clipped] >= out['v_cap']))
+        note = f'; {capped} at {out["v_cap"]:g} m/s: nothing binds' if capped else ''
+        ax.fill_between(
+            s,
+            0.0,
+            1.0,
+            where=clipped,
+            transform=ax.get_xaxis_transform(),
+            color='0.9',
+            gid='clipped',
+            label=f'v_max above {clip:.1f} m/s, drawn at it ({np.count_nonzero(clipped)} stations{note})',
+        )
     if out['profile'] is not None:
-        ax.plot(out['profile']['s'], out['profile']['v'], label='braking profile (B = 0)')
+        ax.plot(out['profile']['s'], out['profile']['v'], label='braking profile (B = 0)', gid='profile')
     ax.set_xlabel('s [m]')
     ax.set_ylabel('speed [m/s]')
     ax.set_title(f'{out["road"]} ({out["road_model"]}), mu = {out["mu"]:g}')
     ax.grid(True)
-    ax.legend()
+    ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
+    return fig
+
+
+def _plot(out: dict, path: str) -> None:
+    import matplotlib.pyplot as plt
+
+    fig = envelope_figure(out)
+    try:
+        fig.savefig(path)
+    finally:
+        plt.close(fig)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -214,6 +271,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # argparse prints its own message
         return int(exc.code) if isinstance(exc.code, int) else 2
+    from ..limits import LimitsError
+    from ..planner import PlannerInputError
+    from ..road import RoadError
+    from ..stages import StageError
+    from ..vehicle import VehicleParamsError
+
     try:
         out = compute(args)
         if args.png:

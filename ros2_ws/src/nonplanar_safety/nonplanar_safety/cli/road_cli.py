@@ -21,11 +21,14 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
-
-import numpy as np
+from typing import TYPE_CHECKING
 
 from nonplanar_safety.cli.cliutil import EXIT_USAGE, ArgumentParser, quiet_broken_pipe
-from nonplanar_safety.road import BUILTIN_ROADS, Road, RoadError, is_xodr, road_from_args
+
+# The road library (numpy, scipy) is imported by the functions that use it, after the arguments are parsed:
+# `--help` and a usage error do not wait for it.
+if TYPE_CHECKING:
+    from nonplanar_safety.road import Road
 
 __all__ = ['main', 'plot_road']
 
@@ -33,6 +36,7 @@ __all__ = ['main', 'plot_road']
 def plot_road(road: Road, png: str | Path, ds: float = 0.5) -> Path:
     """Plot the plan view (reference line, lane edges, road edges), elevation and bank along s to ``png``."""
     import matplotlib
+    import numpy as np
 
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
@@ -108,6 +112,7 @@ def _summary(road: Road) -> str:
 
 def _check_xodr(args) -> int:
     """Import the chosen road (route) or, without --road-id, every road of the file; 1 if any fails."""
+    from nonplanar_safety.road import RoadError, road_from_args
     from nonplanar_safety.road.opendrive import xodr_road_ids
 
     routes = [args.road_id] if args.road_id is not None else xodr_road_ids(args.file)
@@ -136,6 +141,8 @@ EXIT_INVALID = 1
 
 
 def _run(args) -> int:
+    from nonplanar_safety.road import BUILTIN_ROADS, Road, RoadError, is_xodr, road_from_args
+
     try:
         if args.command == 'list':
             for name, (defaults, _) in BUILTIN_ROADS.items():

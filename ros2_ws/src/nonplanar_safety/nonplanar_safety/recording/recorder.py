@@ -65,17 +65,16 @@ import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import rclpy
-from rclpy.clock import Clock, ClockType
-from rclpy.exceptions import InvalidHandle
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-
-from nonplanar_msgs_py import TOPICS
-
-from ..cli.cliutil import ArgumentParser
+from ..cli.cliutil import ArgumentParser, asks_for_help
 from .bag import BagError, BagWriter
 from .rosbag2_format import DefinitionError, has_header, message_class, type_name_of
+
+# rclpy and the contract (nonplanar_msgs_py: numpy and the message packages) are imported where they are used:
+# `nonplanar-record --help` answers without them.
+if TYPE_CHECKING:
+    from rclpy.qos import QoSProfile
 
 __all__ = [
     'Recorder',
@@ -272,6 +271,8 @@ def _stamp_from_cdr(data: bytes) -> int | None:
 
 
 def _subscription_qos(base: QoSProfile, depth: int) -> QoSProfile:
+    from rclpy.qos import HistoryPolicy, QoSProfile
+
     return QoSProfile(
         history=HistoryPolicy.KEEP_LAST,
         depth=max(int(base.depth), int(depth)),
@@ -327,6 +328,11 @@ class Recorder:
             raise ValueError(f'max_queue_bytes must be >= 1, got {max_queue_bytes}')
         if not discovery_period_s > 0:
             raise ValueError(f'discovery_period_s must be > 0, got {discovery_period_s}')
+        import rclpy
+        from rclpy.clock import Clock, ClockType
+
+        from nonplanar_msgs_py import TOPICS
+
         self.writer = BagWriter(output, chunk_size=chunk_size, compression=compression)  # fails before a node exists
         self._owns_node = node is None
         if node is None:
@@ -366,6 +372,8 @@ class Recorder:
     # ------------------------------------------------------------------ topics
 
     def _resolve_requests(self, requests: Iterable[str]):
+        from nonplanar_msgs_py import TOPICS
+
         by_name = {}
         for spec in TOPICS.values():
             by_name[spec.name] = spec
@@ -404,6 +412,8 @@ class Recorder:
             return []
 
     def _discover(self) -> None:
+        from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
         if self._closed:
             return
         for name, types in self.node.get_topic_names_and_types():
@@ -436,6 +446,8 @@ class Recorder:
         Taking the waiting ones directly (the rclpy executor's own take call) costs a fraction of one
         executor round per message, which is what lets the recorder keep up on a loaded machine.
         """
+        from rclpy.exceptions import InvalidHandle
+
         self._on_message(topic, data, info)
         sub = topic.subscription
         if sub is None or self._closed:
@@ -736,12 +748,16 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = _parser()
+    if asks_for_help(['nonplanar-record', *argv]):  # before rclpy is imported
+        parser.print_help()
+        return EXIT_OK
+    import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
     from rclpy.utilities import remove_ros_args
 
-    argv = sys.argv[1:] if argv is None else list(argv)
-    parser = _parser()
     try:
         args = parser.parse_args(remove_ros_args(['nonplanar-record', *argv])[1:])
     except RuntimeError as exc:  # rcl cannot parse the --ros-args (e.g. a parameter file that does not exist)
