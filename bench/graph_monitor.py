@@ -2,7 +2,8 @@
 
 Started by bench_graph.py beside the nodes (a fresh shell with the overlay sourced). Subscribes
 ``<ns>/safety/brake_correction`` (stamps: count and largest gap in sim time) and ``/diagnostics`` (entries
-above OK, per status name). On SIGINT writes the summary as JSON to the path given and exits.
+above OK, per status name: the node's fully qualified name and the component, ``/ego/safety_node: planner``).
+On SIGINT writes the summary as JSON to the path given and exits.
 
     python bench/graph_monitor.py OUT.json [--namespace /ego]
 """

@@ -22,6 +22,18 @@ def spin_until(executor, predicate, timeout_s: float = 10.0, step_s: float = 0.0
     return True
 
 
+def statuses_named(reports, name: str) -> list:
+    """Every status named ``name`` in ``reports`` (DiagnosticReport values), oldest first. The project's nodes name
+    a status ``'<fully qualified node name>: <component>'``, e.g. ``'/ego/safety_node: planner'``."""
+    return [st for report in reports for st in report.statuses if st.name == name]
+
+
+def last_status(reports, name: str):
+    """The latest status named ``name`` in ``reports`` (see :func:`statuses_named`), or None."""
+    found = statuses_named(reports, name)
+    return found[-1] if found else None
+
+
 def fault_test_args(config, rate_hz: float) -> list[str]:
     """``--ros-args`` for a node under the per-message fault tests: the shipped parameter file, sim time, its rate,
     and ``sample_window`` 0 so that every input message is decoded as it arrives (the sampled reading of the

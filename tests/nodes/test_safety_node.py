@@ -156,11 +156,11 @@ def test_corrections_at_the_configured_rate_and_braking_before_the_turn(harness)
     np.testing.assert_allclose(np.diff(stamps), 1.0 / RATE_HZ, atol=0.011)  # within one 10 ms clock step
     last = harness.corrections[-1]
     # 20 m/s towards a 25 m, 30 % off-camber U-turn: the planner must brake now (F1 - B < 0).
-    why = [_last_status(harness.diags, f'safety_node: {n}').message for n in ('inputs', 'planner')]
+    why = [_last_status(harness.diags, f'/ego/safety_node: {n}').message for n in ('inputs', 'planner')]
     assert last.f1_minus_b < -100.0, (last, why)
     assert last.f1_target == pytest.approx(last.b_nominal + last.f1_minus_b)
     assert harness.profiles and harness.profiles[-1].v[0] == pytest.approx(20.0, abs=1e-6)
-    planner = _last_status(harness.diags, 'safety_node: planner')
+    planner = _last_status(harness.diags, '/ego/safety_node: planner')
     assert planner.level == 0 and planner.value('status') == 'optimal'
     assert float(planner.value('solve_ms')) > 0.0
 
@@ -201,7 +201,7 @@ def test_streaming_inputs_are_read_just_before_each_cycle_and_still_fresh(harnes
         float(st.value(f'{name}_age_s'))
         for report in harness.diags
         for st in report.statuses
-        if st.name == 'safety_node: inputs'
+        if st.name == '/ego/safety_node: inputs'
         for name in ('odom', 'imu', 'brake_pedal')
     ]
     assert len(ages) >= 3 * (RATE_HZ - 1) and max(ages) <= 0.0101, ages
@@ -220,7 +220,7 @@ def test_a_clock_coarser_than_the_sample_window_still_plans_on_inputs_one_step_o
     harness.advance(1.0, step=0.05)
     assert len(harness.corrections) >= RATE_HZ - 1
     assert all(c.f1_minus_b < -100.0 for c in harness.corrections[2:]), harness.corrections
-    inputs = [st for report in harness.diags for st in report.statuses if st.name == 'safety_node: inputs']
+    inputs = [st for report in harness.diags for st in report.statuses if st.name == '/ego/safety_node: inputs']
     assert inputs and all(st.level == 0 for st in inputs[2:]), [st.message for st in inputs]
     assert max(float(st.value('odom_age_s')) for st in inputs[2:]) <= 0.0501
 
@@ -229,19 +229,19 @@ def test_stale_odometry_gives_error_diagnostic_and_zero_correction_then_recovers
     harness.advance(0.3)
     assert harness.corrections[-1].f1_minus_b < -100.0
     harness.advance(0.5, with_odom=False)  # odometry stops: stale after 0.2 s
-    inputs = _last_status(harness.diags, 'safety_node: inputs')
+    inputs = _last_status(harness.diags, '/ego/safety_node: inputs')
     assert inputs.level == 2 and 'odom: stale' in inputs.message
-    assert _last_status(harness.diags, 'safety_node: planner').level == 2
+    assert _last_status(harness.diags, '/ego/safety_node: planner').level == 2
     assert harness.corrections[-1].f1_minus_b == 0.0  # never a stale correction held
     harness.advance(0.3)  # odometry comes back
-    assert _last_status(harness.diags, 'safety_node: inputs').level == 0
+    assert _last_status(harness.diags, '/ego/safety_node: inputs').level == 0
     assert harness.corrections[-1].f1_minus_b < -100.0
 
 
 def test_stale_pedal_plans_with_coasting_and_reports_error(harness):
     harness.advance(0.2)
     harness.advance(0.8, with_pedal=False)
-    inputs = _last_status(harness.diags, 'safety_node: inputs')
+    inputs = _last_status(harness.diags, '/ego/safety_node: inputs')
     assert inputs.level == 2 and 'brake_pedal: stale' in inputs.message
     assert harness.corrections[-1].b_nominal == 0.0
     assert harness.corrections[-1].f1_minus_b < -100.0  # still protected
@@ -288,7 +288,7 @@ def test_input_delays_plan_with_the_pedal_and_the_patch_stamped_that_long_before
         (report.stamp_ns, st)
         for report in harness.diags
         for st in report.statuses
-        if st.name == 'safety_node: planner' and 'patch_stamp_ns' in dict(st.values)
+        if st.name == '/ego/safety_node: planner' and 'patch_stamp_ns' in dict(st.values)
     ]
     assert len(cycles) >= 10
     patch_period = 20 * 10_000_000  # the harness's patches: every 20th 10 ms step
@@ -322,7 +322,7 @@ def test_missed_solves_never_brake_a_coasting_car_on_a_straight(straight_harness
     h.advance(1.0, v=5.0)
     assert len(h.corrections) >= 15  # ~20 cycles in 1 s of sim time
     assert all(c.f1_minus_b == 0.0 and c.f1_target == c.b_nominal for c in h.corrections), h.corrections
-    planner = [st for report in h.diags for st in report.statuses if st.name == 'safety_node: planner']
+    planner = [st for report in h.diags for st in report.statuses if st.name == '/ego/safety_node: planner']
     assert planner and all(st.level == 1 for st in planner), [st.message for st in planner]
     assert {st.value('status') for st in planner} == {'time_limit'}
     assert {st.value('fallback') for st in planner} == {'constant'}
@@ -343,7 +343,7 @@ def test_solver_budget_iterations_sets_no_wall_clock_limit(harness):
     refused = node.set_parameters([Parameter('solver_budget', value='cpu')])[0]
     assert not refused.successful and 'solver_budget' in refused.reason
     harness.advance(0.3)
-    planner = _last_status(harness.diags, 'safety_node: planner')
+    planner = _last_status(harness.diags, '/ego/safety_node: planner')
     assert planner.level == 0 and planner.value('fallback') == 'none', planner.message
     assert harness.corrections[-1].f1_minus_b < -100.0
 
@@ -355,12 +355,12 @@ def test_the_plan_starts_at_the_state_predicted_at_the_actuation_delay(harness):
     delay = harness.node.cfg.margins.actuation_delay
     assert delay == 0.15
     harness.advance(0.3, imu=(-4.0, 0.0, 9.81))
-    planner = _last_status(harness.diags, 'safety_node: planner')
+    planner = _last_status(harness.diags, '/ego/safety_node: planner')
     assert float(planner.value('accel_mps2')) == pytest.approx(-4.0, abs=1e-6)
     assert float(planner.value('plan_s_m')) - float(planner.value('s_m')) == pytest.approx(2.955, abs=0.02)
     assert float(planner.value('plan_v_mps')) == pytest.approx(19.4, abs=0.01)
     harness.advance(0.5, with_imu=False)  # the IMU goes stale (0.2 s timeout)
-    planner = _last_status(harness.diags, 'safety_node: planner')
+    planner = _last_status(harness.diags, '/ego/safety_node: planner')
     assert float(planner.value('accel_mps2')) == 0.0
     assert float(planner.value('plan_s_m')) - float(planner.value('s_m')) == pytest.approx(3.0, abs=0.02)
 
@@ -374,7 +374,7 @@ def test_brake_release_only_to_keep_grip_and_the_diagnostic_says_why(harness):
     At 3 m/s braking at 3 kN stops the car inside the horizon: no release (exactly 0)."""
     node = harness.node
     harness.advance(0.3, s=80.0, v=10.0, pedal=-8000.0)
-    corr, planner = harness.corrections[-1], _last_status(harness.diags, 'safety_node: planner')
+    corr, planner = harness.corrections[-1], _last_status(harness.diags, '/ego/safety_node: planner')
     assert corr.b_nominal == -8000.0 and corr.f1_minus_b > 500.0, (corr, planner.message)
     assert planner.value('release_binding') == 'friction', planner.message
     assert float(planner.value('release_N')) == pytest.approx(corr.f1_minus_b, abs=0.1)
@@ -382,13 +382,13 @@ def test_brake_release_only_to_keep_grip_and_the_diagnostic_says_why(harness):
     assert node.get_parameter('brake_release').value == 'friction_limit'
     assert node.set_parameters([Parameter('brake_release', value='never')])[0].successful
     harness.advance(0.2, s=80.0, v=10.0, pedal=-8000.0)
-    corr, planner = harness.corrections[-1], _last_status(harness.diags, 'safety_node: planner')
+    corr, planner = harness.corrections[-1], _last_status(harness.diags, '/ego/safety_node: planner')
     assert corr.f1_minus_b == 0.0 and corr.f1_target == -8000.0, (corr, planner.message)
     assert planner.value('release_N') == '0.0' and planner.value('release_binding') == 'none'
     assert 'withheld' in planner.message, planner.message
     assert not node.set_parameters([Parameter('brake_release', value='sometimes')])[0].successful
     assert node.set_parameters([Parameter('brake_release', value='friction_limit')])[0].successful
     harness.advance(0.2, s=80.0, v=3.0, pedal=-3000.0)
-    corr, planner = harness.corrections[-1], _last_status(harness.diags, 'safety_node: planner')
+    corr, planner = harness.corrections[-1], _last_status(harness.diags, '/ego/safety_node: planner')
     assert corr.f1_minus_b == 0.0 and corr.f1_target == -3000.0, (corr, planner.message)
     assert planner.value('release_N') == '0.0' and planner.value('status') == 'optimal', planner.message

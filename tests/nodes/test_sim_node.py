@@ -251,7 +251,7 @@ def test_an_invalid_correction_neither_joins_nor_releases_the_lockstep(make_harn
     bad.effort[0] = float('nan')
     h.pubs['brake_correction'].publish(bad)
     assert spin_until(h.executor, lambda: h.node.inputs['brake_correction'].rejected == 1, 5.0)
-    st = h.wait_status('sim_node: inputs', lambda st: 'invalid message rejected' in st.message)
+    st = h.wait_status('/ego/sim_node: inputs', lambda st: 'invalid message rejected' in st.message)
     assert st is not None and st.level == 1 and 'safety/brake_correction' in st.message, st
     assert not h.node.planner_in_lockstep  # a rejected message is no answer
     correct(0)
@@ -277,7 +277,7 @@ def test_a_planner_that_stops_answering_costs_one_timeout_and_rejoins_with_its_n
     h.pubs['steering'].publish(SteeringCommand(6 * PERIOD_NS, 0.0).to_msg())
     assert spin_until(h.executor, lambda: h.got['odom'][-1].stamp_ns == 7 * PERIOD_NS, 5.0)
     assert h.node.lockstep_timeouts == 1 and h.node.planner_dropouts == 1 and not h.node.planner_in_lockstep
-    st = h.wait_status('sim_node: simulator', lambda st: dict(st.values)['planner_dropouts'] == '1')
+    st = h.wait_status('/ego/sim_node: simulator', lambda st: dict(st.values)['planner_dropouts'] == '1')
     assert st is not None and st.level == 1 and dict(st.values)['planner_in_lockstep'] == 'False'
     _answer_until(h, 16 * PERIOD_NS)  # nine more periods, none waits for the planner
     assert h.node.lockstep_timeouts == 1
@@ -295,7 +295,7 @@ def test_lockstep_timeout_advances_with_a_warning(make_harness):
     h = make_harness(lockstep_timeout=0.05)
     assert spin_until(h.executor, lambda: len(h.got['odom']) >= 3, 5.0), 'did not advance after the timeout'
     assert h.node.lockstep_timeouts >= 2
-    st = _last_status(h.got['diagnostics'], 'sim_node: simulator')
+    st = _last_status(h.got['diagnostics'], '/ego/sim_node: simulator')
     assert st.level == 1 and 'without an answer' in st.message
 
 
@@ -429,7 +429,7 @@ def test_nan_brake_command_is_rejected_with_a_diagnostic_and_the_run_continues(m
     msg.effort[2] = float('nan')
     h.pubs['wheel_brake_command'].publish(msg)
     assert spin_until(h.executor, lambda: h.node.inputs['wheel_brake_command'].rejected == 1, 5.0)
-    st = h.wait_status('sim_node: inputs', lambda st: 'invalid message rejected' in st.message)
+    st = h.wait_status('/ego/sim_node: inputs', lambda st: 'invalid message rejected' in st.message)
     assert st is not None and st.level == 1 and 'NaN' in st.message, st
     msg = WheelBrakeCommand(0, (0.0,) * 4).to_msg()
     msg.effort = msg.effort[:3]  # wrong size
@@ -465,7 +465,7 @@ def test_divergence_stops_stepping_with_an_error_and_the_node_stays_alive(make_h
     stamp = h.got['odom'][-1].stamp_ns
     h.pubs['brake_pedal'].publish(BrakePedal(stamp, force=0.0).to_msg())
     h.pubs['steering'].publish(SteeringCommand(stamp, 0.0).to_msg())
-    st = h.wait_status('sim_node: simulator', lambda st: st.level == 2)
+    st = h.wait_status('/ego/sim_node: simulator', lambda st: st.level == 2)
     assert st is not None and 'non-finite' in st.message and h.node.status == 'diverged'
     n = len(h.got['odom'])
     h.drain(0.1)

@@ -83,8 +83,10 @@ def test_a_bag_recorded_from_3_s_into_the_run_passes_the_check_with_the_skipped_
     assert report.safety.checked >= 5 and report.ebd.checked >= 20, (report.safety, report.ebd)
     # Every cycle the bag holds a diagnostic of is accounted for: checked, settling or skipped with a reason.
     statuses = [st for _, r in data['diagnostics'] for st in r.statuses]
-    planner = [st for st in statuses if st.name == 'safety_node: planner' and 'odom_stamp_ns' in dict(st.values)]
-    ebd = [st for st in statuses if st.name == 'ebd_node: allocation' and 'imu_stamp_ns' in dict(st.values)]
+    # Each status is named after its node's fully qualified name under NS, with a hardware_id (issue 17).
+    assert all(st.name.startswith(f'{NS}/') and st.hardware_id for st in statuses), {st.name for st in statuses}
+    planner = [st for st in statuses if st.name == f'{NS}/safety_node: planner' and 'odom_stamp_ns' in dict(st.values)]
+    ebd = [st for st in statuses if st.name == f'{NS}/ebd_node: allocation' and 'imu_stamp_ns' in dict(st.values)]
     assert report.safety.checked + report.safety.skipped == len(planner)
     assert report.ebd.checked + report.ebd.settling + report.ebd.skipped == len(ebd)
     for check in (report.safety, report.ebd):

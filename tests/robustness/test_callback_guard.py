@@ -70,7 +70,7 @@ class NodeUnderTest:
     args: tuple[str, ...] = ()
     managed: bool = False
     outputs: tuple[str, ...] = ('diagnostics',)
-    status: str = ''  #: the diagnostic status that reports a fault
+    status: str = ''  #: the diagnostic status that reports a fault (the node's fully qualified name: component)
 
 
 NODES = (
@@ -81,7 +81,7 @@ NODES = (
         ('use_sim_time:=true', 'rate_hz:=20.0', 'sample_window:=0.0', 'heartbeat_period:=0.1'),
         managed=True,
         outputs=('diagnostics', 'brake_correction'),
-        status='safety_node: planner',
+        status='/ego/safety_node: planner',
     ),
     NodeUnderTest(
         'ebd_node',
@@ -89,28 +89,28 @@ NODES = (
         SAFETY_CONFIG / 'ebd.yaml',
         ('use_sim_time:=true',),
         outputs=('diagnostics', 'wheel_brake_command'),
-        status='ebd_node: allocation',
+        status='/ego/ebd_node: allocation',
     ),
     NodeUnderTest(
         'road_map_node',
         'nonplanar_safety.nodes.road_map_node:RoadMapNode',
         SAFETY_CONFIG / 'road_map_node.yaml',
         ('use_sim_time:=true', 'road:=straight', 'sample_window:=0.0'),
-        status='road_map_node: patch',
+        status='/ego/road_map_node: patch',
     ),
     NodeUnderTest(
         'driver_node',
         'nonplanar_sim_bridge.nodes.driver_node:DriverNode',
         SIM_CONFIG / 'driver_node.yaml',
         ('use_sim_time:=true', 'road:=straight'),
-        status='driver_node: fault',
+        status='/ego/driver_node: fault',
     ),
     NodeUnderTest(
         'sim_node',
         'nonplanar_sim_bridge.nodes.sim_node:SimNode',
         SIM_CONFIG / 'sim_node.yaml',
         ('road:=straight', 'lockstep_timeout:=30.0'),
-        status='sim_node: fault',
+        status='/ego/sim_node: fault',
     ),
 )
 
@@ -211,7 +211,12 @@ def _fault_reported(h, where, kind) -> bool:
     for report in h.received['diagnostics']:
         for st in report.statuses:
             values = dict(st.values)
-            if st.level == 2 and values.get('fault_callback') == where and values.get('fault_type') == kind:
+            if (
+                st.name == h.spec.status
+                and st.level == 2
+                and values.get('fault_callback') == where
+                and values.get('fault_type') == kind
+            ):
                 return True
     return False
 

@@ -20,7 +20,7 @@ from nonplanar_msgs_py import DiagnosticReport, OdometryState, RoadPatch
 from nonplanar_safety.road import load_road
 
 CONFIG = Path(__file__).resolve().parents[2] / 'ros2_ws/src/nonplanar_safety/config/road_map_node.yaml'
-STATUS = 'road_map_node: patch'
+STATUS = '/ego/road_map_node: patch'
 RATE_HZ = 20.0
 STEP = 0.05  # one patch period of sim time per step
 ROAD = load_road('uturn')

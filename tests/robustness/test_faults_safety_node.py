@@ -37,8 +37,8 @@ PERIOD = 1.0 / RATE_HZ
 #: Sim-time step of the harness [s]: half a planning period (the timer fires every second step).
 STEP = 0.025
 ODOM_TIMEOUT = 0.2  # config/safety_node.yaml
-INPUTS = 'safety_node: inputs'
-PLANNER = 'safety_node: planner'
+INPUTS = '/ego/safety_node: inputs'
+PLANNER = '/ego/safety_node: planner'
 ROAD = load_road('uturn')
 # Braking threshold: 20 m/s towards the 25 m off-camber U-turn needs well over 100 N of extra braking (see
 # tests/nodes/test_safety_node.py); a zero correction is exactly 0.0 (no arithmetic on it).

@@ -19,7 +19,7 @@ from rostest_util import spin_until
 from nonplanar_msgs_py import TOPICS, BrakePedal, DiagnosticReport, OdometryState, SteeringCommand, WheelBrakeCommand
 
 CONFIG = Path(__file__).resolve().parents[2] / 'ros2_ws/src/nonplanar_sim_bridge/config/sim_node.yaml'
-INPUTS = 'sim_node: inputs'
+INPUTS = '/ego/sim_node: inputs'
 
 
 class Harness:
@@ -131,7 +131,7 @@ def test_absurd_input_value_is_rejected_or_keeps_the_physics_finite(sim, topic, 
                 break
             h.answer()
         if h.node.status == 'diverged':  # allowed only when reported: ERROR, node alive
-            st = h.status('sim_node: simulator')
+            st = h.status('/ego/sim_node: simulator')
             assert st is not None and st.level == 2 and h.node.context.ok(), st
             pytest.fail(f'{topic}.{path} = {value:g} made the simulator diverge: {st.message}')
         assert _state_finite(h), (topic, path, value)

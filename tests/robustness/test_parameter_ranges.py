@@ -227,7 +227,7 @@ def _assert_safety_plans(h):
     vp = h.node.cfg.vehicle
     last = corrections[-1]
     assert math.isfinite(last.f1_minus_b) and abs(last.f1_minus_b) <= vp.mu * vp.mass * G * 1.5
-    planner = h.last_status('safety_node: planner')
+    planner = h.last_status('/ranges/safety_node: planner')
     status = dict(planner.values).get('status')
     assert status in ('optimal', 'soft_fallback'), (status, planner.message)
 

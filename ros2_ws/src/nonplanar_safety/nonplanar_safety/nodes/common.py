@@ -16,10 +16,11 @@ import math
 import os
 import re
 import signal
+import socket
 import sys
 from collections import deque
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import rclpy
@@ -39,7 +40,7 @@ from rclpy.qos import QoSProfile
 
 from nonplanar_msgs_py import TOPICS, DiagnosticEntry, DiagnosticReport
 
-from ..cli.cliutil import quiet_broken_pipe
+from ..cli.cliutil import asks_for_help, quiet_broken_pipe
 
 __all__ = [
     'ParamSpec',
@@ -58,6 +59,9 @@ __all__ = [
     'make_executor',
     'spin_executor',
     'publish_diagnostics',
+    'status_name',
+    'hardware_id',
+    'HARDWARE_ID_PARAM',
     'DiagnosticEntry',
     'contract_publisher',
     'contract_subscription',
@@ -237,9 +241,36 @@ def check_delays(values: dict[str, Any], inputs: Sequence[str]) -> None:
             )
 
 
-def publish_diagnostics(publisher, stamp_ns: int, entries: Sequence[DiagnosticEntry]) -> None:
-    """Publish one /diagnostics array."""
-    publisher.publish(DiagnosticReport(stamp_ns=stamp_ns, statuses=tuple(entries)).to_msg())
+#: The ``hardware_id`` parameter of every node: the ``hardware_id`` of its /diagnostics statuses. Read-only: the
+#: identity of the unit a node runs for does not change while it runs.
+HARDWARE_ID_PARAM = ParamSpec(
+    'hardware_id',
+    '',
+    "hardware_id of the node's /diagnostics statuses ('' = '<hostname>:<node namespace>', e.g. 'ci-box:/ego')",
+    read_only=True,
+)
+
+
+def status_name(node, component: str) -> str:
+    """Name of the /diagnostics status ``component`` of ``node``: ``'<fully qualified node name>: <component>'``,
+    e.g. ``'/ego/safety_node: planner'`` (what ``diagnostic_updater`` does: each instance of a node has its own)."""
+    return f'{node.get_fully_qualified_name()}: {component}'
+
+
+def hardware_id(node) -> str:
+    """The ``hardware_id`` of ``node``'s statuses: its ``hardware_id`` parameter, or ``'<hostname>:<namespace>'``
+    when that is '' or not declared."""
+    value = node.get_parameter(HARDWARE_ID_PARAM.name).value if node.has_parameter(HARDWARE_ID_PARAM.name) else ''
+    return value or f'{socket.gethostname()}:{node.get_namespace()}'
+
+
+def publish_diagnostics(node, publisher, stamp_ns: int, entries: Sequence[DiagnosticEntry]) -> None:
+    """Publish one /diagnostics array of ``node``. Each entry is named by its component (``'planner'``): it is
+    published as :func:`status_name` (``'/ego/safety_node: planner'``) with :func:`hardware_id` (unless the entry
+    has a hardware_id of its own)."""
+    hw = hardware_id(node)
+    statuses = tuple(replace(e, name=status_name(node, e.name), hardware_id=e.hardware_id or hw) for e in entries)
+    publisher.publish(DiagnosticReport(stamp_ns=stamp_ns, statuses=statuses).to_msg())
 
 
 def diagnostics_publisher(node):
@@ -375,36 +406,22 @@ def run_node(
     args: list[str] | None = None,
     after_create=None,
     teardown_timeout_s: float = TEARDOWN_TIMEOUT_S,
-    param_specs: Sequence[ParamSpec] | None = None,
+    param_specs: Sequence[ParamSpec] | Callable[[], Sequence[ParamSpec]] | None = None,
 ) -> int:
     """Jazzy-style main of one node: :func:`run_nodes` with a single factory.
 
     ``-h`` / ``--help`` (outside ``--ros-args``) prints the usage, the node's description and its parameters
     (:func:`node_help`; ``param_specs``, or the ``ParamSpec`` tuples of the factory's module) and returns 0
-    without initialising rclpy.
+    without initialising rclpy. ``param_specs`` may be a function that returns them: it is called for the help
+    only (e.g. :func:`vehicle_param_specs` reads the shipped vehicle file, which the node itself does again).
     """
     argv = list(sys.argv if args is None else args)
-    if _asks_for_help(argv):
+    if asks_for_help(argv):
+        specs = param_specs() if callable(param_specs) else param_specs
         with quiet_broken_pipe():
-            print(node_help(factory, argv[0] if argv else '', param_specs), flush=True)
+            print(node_help(factory, argv[0] if argv else '', specs), flush=True)
         return 0
     return run_nodes([factory], args, after_create, teardown_timeout_s)
-
-
-_HELP_FLAGS = ('-h', '--help')
-
-
-def _asks_for_help(argv: Sequence[str]) -> bool:
-    """``-h`` or ``--help`` among the program's own arguments (before ``--ros-args``, or after its ``--``)."""
-    own, in_ros = [], False
-    for arg in argv[1:]:
-        if arg == '--ros-args':
-            in_ros = True
-        elif in_ros and arg == '--':
-            in_ros = False
-        elif not in_ros:
-            own.append(arg)
-    return any(a in _HELP_FLAGS for a in own)
 
 
 def node_help(factory: Callable[[], Any], prog: str = '', param_specs: Sequence[ParamSpec] | None = None) -> str:

@@ -51,11 +51,12 @@ def _origin(exc: BaseException) -> str:
     return f'{f.filename.rsplit("/", 1)[-1]}:{f.lineno} in {f.name}'
 
 
-def fault_entry(status_name: str, where: str, exc: Exception, consequence: str) -> DiagnosticEntry:
-    """The ERROR diagnostic of a contained fault: ``status_name`` (e.g. ``'ebd_node: allocation'``), the callback,
+def fault_entry(component: str, where: str, exc: Exception, consequence: str) -> DiagnosticEntry:
+    """The ERROR diagnostic of a contained fault: the status ``component`` (e.g. ``'allocation'``; published as
+    ``'/ego/ebd_node: allocation'`` by :func:`~nonplanar_safety.nodes.common.publish_diagnostics`), the callback,
     the exception and what the node did about it (``consequence``)."""
     return DiagnosticEntry(
-        status_name,
+        component,
         DiagnosticEntry.ERROR,
         f'fault in {where}: {type(exc).__name__}: {str(exc)[:200]}; {consequence}',
         values=(('fault_callback', where), ('fault_type', type(exc).__name__)),

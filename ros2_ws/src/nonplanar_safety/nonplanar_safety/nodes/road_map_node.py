@@ -39,6 +39,7 @@ from nonplanar_msgs_py import ROAD_PATCH_MAX_POINTS, DiagnosticEntry, OdometrySt
 from ..road import Localizer, OffRoadError, Road, RoadError, road_from_args, sample_patch
 from ..road.patch import PatchSamples, patch_start
 from .common import (
+    HARDWARE_ID_PARAM,
     LeanEventsMixin,
     ParameterSet,
     ParamSpec,
@@ -64,7 +65,14 @@ PARAMS = (
     ParamSpec('half_width', 6.0, 'Patch lateral half width [m]', lo=0.1, hi=50.0),
     ParamSpec('map_resolution_s', 2.0, 'Station spacing of the whole-road message on road/map [m]', lo=0.1, hi=50.0),
     ParamSpec('rate_hz', 10.0, 'Patch publish rate [Hz]', lo=0.1, hi=200.0),
-    ParamSpec('odom_timeout', 0.5, 'Odometry older than this is stale [s]', lo=0.01, hi=60.0),
+    ParamSpec(
+        'odom_timeout',
+        0.5,
+        'Odometry older than this is stale [s]; 0.5: 5 patch periods at 10 Hz, 25-50 periods of 50-100 Hz odometry '
+        '(a stale one only holds the patch at the last station)',
+        lo=0.01,
+        hi=60.0,
+    ),
     ParamSpec(
         'sample_window',
         0.02,
@@ -73,6 +81,7 @@ PARAMS = (
         hi=1.0,
     ),
     ParamSpec('frame_id', 'map', 'World frame of the patch', read_only=True),
+    HARDWARE_ID_PARAM,
 )
 
 
@@ -277,18 +286,17 @@ class RoadMapNode(GuardedCallbacksMixin, LeanEventsMixin, Node):
             length = cfg.lookahead + cfg.lookbehind + cfg.ds  # >= lookahead ahead of the vehicle from a grid start
             samples = sample_patch(cfg.road, start, length, cfg.ds, cfg.half_width, cfg.dy)
         except RoadError as exc:
-            publish_diagnostics(
-                self._diag_pub, now, [DiagnosticEntry('road_map_node: patch', DiagnosticEntry.ERROR, str(exc))]
-            )
+            publish_diagnostics(self, self._diag_pub, now, [DiagnosticEntry('patch', DiagnosticEntry.ERROR, str(exc))])
             return
         self._patch_pub.publish(patch_to_codec(samples, now, cfg.frame_id).to_msg())
         level = DiagnosticEntry.WARN if problem else DiagnosticEntry.OK
         publish_diagnostics(
+            self,
             self._diag_pub,
             now,
             [
                 DiagnosticEntry(
-                    'road_map_node: patch',
+                    'patch',
                     level,
                     problem or 'following odometry',
                     values=(
@@ -303,8 +311,8 @@ class RoadMapNode(GuardedCallbacksMixin, LeanEventsMixin, Node):
 
     def on_callback_fault(self, where: str, exc: Exception) -> None:
         """A callback raised (contained by :mod:`nonplanar_safety.nodes.guard`): an ERROR diagnostic."""
-        entry = fault_entry('road_map_node: patch', where, exc, 'patch kept at the last station')
-        publish_diagnostics(self._diag_pub, self.get_clock().now().nanoseconds, [entry])
+        entry = fault_entry('patch', where, exc, 'patch kept at the last station')
+        publish_diagnostics(self, self._diag_pub, self.get_clock().now().nanoseconds, [entry])
 
 
 def main(args=None) -> int:

@@ -109,6 +109,7 @@ from ..road import Localizer, PatchSurface, RoadError
 from ..road.surface import GRAVITY
 from ..stages import FOLLOW_MODES, MAX_HORIZON, REALTIME_MAX_STAGES, StageConfig
 from .common import (
+    HARDWARE_ID_PARAM,
     InputMonitor,
     LeanEventsMixin,
     ParameterSet,
@@ -171,10 +172,36 @@ NODE_PARAMS = (
     ),
     ParamSpec('road_model', 'nonplanar', 'Road model of the constraints', choices=ROAD_MODELS),
     ParamSpec('follow', 'lane', 'Stages along the lane centre or the current lateral offset', choices=FOLLOW_MODES),
-    ParamSpec('odom_timeout', 0.2, 'Odometry older than this is stale [s]', lo=0.001, hi=60.0),
-    ParamSpec('imu_timeout', 0.2, 'IMU older than this is stale [s]', lo=0.001, hi=60.0),
-    ParamSpec('pedal_timeout', 0.5, 'Brake pedal older than this is stale [s]', lo=0.001, hi=60.0),
-    ParamSpec('patch_timeout', 1.0, 'Road patch older than this is stale [s]', lo=0.001, hi=600.0),
+    ParamSpec(
+        'odom_timeout',
+        0.2,
+        'Odometry older than this is stale [s]; 0.2: 10-20 periods of 50-100 Hz odometry plus tens of ms of jitter',
+        lo=0.001,
+        hi=60.0,
+    ),
+    ParamSpec(
+        'imu_timeout',
+        0.2,
+        'IMU older than this is stale [s]; 0.2: 20-80 periods of a 100-400 Hz IMU, above the 50-90 ms gaps of a '
+        'Python publisher',
+        lo=0.001,
+        hi=60.0,
+    ),
+    ParamSpec(
+        'pedal_timeout',
+        0.5,
+        'Brake pedal older than this is stale [s]; 0.5: 25-50 periods of a 50-100 Hz pedal/CAN signal, long '
+        "because a stale pedal drops the driver's brake (B = 0)",
+        lo=0.001,
+        hi=60.0,
+    ),
+    ParamSpec(
+        'patch_timeout',
+        1.0,
+        'Road patch older than this is stale [s]; 1.0: 10 periods of the 10 Hz road_map_node',
+        lo=0.001,
+        hi=600.0,
+    ),
     ParamSpec('pedal_delay', 0.0, 'Plan with the latest pedal stamped <= cycle time - this [s]', lo=0.0, hi=1.0),
     ParamSpec('patch_delay', 0.0, 'Plan on the latest patch stamped <= cycle time - this [s]', lo=0.0, hi=1.0),
     ParamSpec(
@@ -252,6 +279,7 @@ NODE_PARAMS = (
         choices=BRAKE_RELEASE_MODES,
     ),
     ParamSpec('autostart', True, 'Configure and activate at start-up (managed node)', read_only=True),
+    HARDWARE_ID_PARAM,
 )
 
 
@@ -448,7 +476,7 @@ class SafetyNode(GuardedCallbacksMixin, LeanEventsMixin, LifecycleNode):
         pedal = self.inputs['pedal'].value
         B = pedal.force if pedal is not None else 0.0
         self._publish_correction(now, 0.0, B)
-        self._publish_diag(now, [fault_entry('safety_node: planner', where, exc, 'zero correction')])
+        self._publish_diag(now, [fault_entry('planner', where, exc, 'zero correction')])
 
     def _on_heartbeat(self) -> None:
         """Wall-clock check (steady clock) that the planning cycle runs; says why not on /diagnostics."""
@@ -469,7 +497,7 @@ class SafetyNode(GuardedCallbacksMixin, LeanEventsMixin, LifecycleNode):
             now,
             [
                 DiagnosticEntry(
-                    'safety_node: planner',
+                    'planner',
                     DiagnosticEntry.ERROR,
                     f'no planning cycle for {idle:.1f} s of wall time: {why}; no correction is published',
                     values=(('wall_idle_s', f'{idle:.1f}'),),
@@ -488,7 +516,7 @@ class SafetyNode(GuardedCallbacksMixin, LeanEventsMixin, LifecycleNode):
         B = pedal.force if pedal is not None else 0.0
         entries = [
             DiagnosticEntry(
-                'safety_node: inputs',
+                'inputs',
                 DiagnosticEntry.ERROR if any(problems.values()) else DiagnosticEntry.OK,
                 '; '.join(p for p in problems.values() if p) or 'all inputs fresh',
                 values=tuple(
@@ -503,7 +531,7 @@ class SafetyNode(GuardedCallbacksMixin, LeanEventsMixin, LifecycleNode):
             self._publish_correction(now, 0.0, B)
             entries.append(
                 DiagnosticEntry(
-                    'safety_node: planner',
+                    'planner',
                     DiagnosticEntry.ERROR,
                     'no plan (odometry or road patch unavailable): zero correction, driver keeps authority',
                 )
@@ -534,9 +562,7 @@ class SafetyNode(GuardedCallbacksMixin, LeanEventsMixin, LifecycleNode):
         except (RoadError, ValueError) as exc:
             self.planner.reset()
             self._publish_correction(now, 0.0, B)
-            entries.append(
-                DiagnosticEntry('safety_node: planner', DiagnosticEntry.ERROR, f'no plan: {exc}; zero correction')
-            )
+            entries.append(DiagnosticEntry('planner', DiagnosticEntry.ERROR, f'no plan: {exc}; zero correction'))
             self._publish_diag(now, entries)
             return
         except Exception as exc:  # a solver crash must not stop the node: fail-safe zero correction, ERROR
@@ -545,7 +571,7 @@ class SafetyNode(GuardedCallbacksMixin, LeanEventsMixin, LifecycleNode):
             self._publish_correction(now, 0.0, B)
             entries.append(
                 DiagnosticEntry(
-                    'safety_node: planner',
+                    'planner',
                     DiagnosticEntry.ERROR,
                     f'no plan: planner raised {type(exc).__name__}: {exc}; zero correction',
                 )
@@ -563,7 +589,7 @@ class SafetyNode(GuardedCallbacksMixin, LeanEventsMixin, LifecycleNode):
         binding = next((b for b in result.binding if b != 'none'), 'none')
         entries.append(
             DiagnosticEntry(
-                'safety_node: planner',
+                'planner',
                 level,
                 result.message or result.status.value,
                 values=(
@@ -616,7 +642,7 @@ class SafetyNode(GuardedCallbacksMixin, LeanEventsMixin, LifecycleNode):
 
     def _publish_diag(self, now: int, entries) -> None:
         if 'diagnostics' in self._pubs:
-            publish_diagnostics(self._pubs['diagnostics'], now, entries)
+            publish_diagnostics(self, self._pubs['diagnostics'], now, entries)
 
 
 def _autostart(node: SafetyNode) -> None:
@@ -626,7 +652,7 @@ def _autostart(node: SafetyNode) -> None:
 
 
 def main(args=None) -> int:
-    return run_node(SafetyNode, args, after_create=_autostart, param_specs=NODE_PARAMS + vehicle_param_specs())
+    return run_node(SafetyNode, args, after_create=_autostart, param_specs=lambda: NODE_PARAMS + vehicle_param_specs())
 
 
 if __name__ == '__main__':

@@ -3,7 +3,7 @@
 ``nonplanar-replay BAG --check``: runs the safety core and the EBD core directly on the recorded
 inputs and compares the recomputed outputs with the recorded ones:
 
-* safety correction: for every planning cycle the bag holds (the ``safety_node: planner``
+* safety correction: for every planning cycle the bag holds (the ``<namespace>/safety_node: planner``
   diagnostic names the odometry and road-patch stamps and the B it used), re-plan from exactly
   those recorded messages and compare F1 - B with the recorded ``safety/brake_correction``. The
   re-plan has no wall-clock solver time limit (under CPU load a cut-short solve would report a
@@ -12,12 +12,17 @@ inputs and compares the recomputed outputs with the recorded ones:
   and counted: that outcome depends on the machine and on the previous cycle's plan, not only on the
   recorded inputs (:func:`used_fallback`);
 * per-wheel command: re-run the EBD over the recorded IMU samples, in the order the node
-  processed them (``ebd_node: allocation`` diagnostics name the IMU stamp, target force and
+  processed them (``<namespace>/ebd_node: allocation`` diagnostics name the IMU stamp, target force and
   speed used), and compare the torques with the recorded ``ebd/brake_command``. The node's
   gyro-derivative filter state is not in the bag, so the recomputation starts it fresh at the
   first checked cycle: the cycles within :data:`SETTLE_TIME_CONSTANTS` filter time constants
   of it (20 at 100 Hz with the shipped 0.04 s) are compared and reported apart (their max
   error, how many beyond tolerance), not counted as mismatches.
+
+The cycles' statuses are found by name: the node's fully qualified name under ``--namespace``
+(``/ego/safety_node: planner``, what the nodes publish; the statuses another namespace's nodes publish on the
+same ``/diagnostics`` are not this namespace's cycles), or the bare name of bags recorded before the nodes
+qualified it (``safety_node: planner``; the golden bags hold these) (:func:`status_names`).
 
 Bags that do not hold the whole run (a recorder started after the graph, a recording cut short):
 a cycle whose odometry, road patch or IMU sample is older than the bag's first message of that
@@ -65,11 +70,9 @@ from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
 
-import numpy as np
-
 from .bag import BagError, bag_info, bag_state, contract_topic_name, describe_exception, read_contract, read_raw
 
-__all__ = ['Mismatch', 'OutputCheck', 'CheckReport', 'check_bag', 'used_fallback', 'main']
+__all__ = ['Mismatch', 'OutputCheck', 'CheckReport', 'check_bag', 'used_fallback', 'status_names', 'main']
 
 REPLAYED_INPUTS = ('odom', 'imu', 'brake_pedal', 'road_patch', 'clock')
 DEFAULT_FORCE_TOL = 1.0  # [N]
@@ -82,6 +85,9 @@ UNSOLVED_STATUSES = ('time_limit', 'solver_failed')
 SETTLE_TIME_CONSTANTS = 5.0
 #: Progress line on a terminal's stderr every this many cycles.
 PROGRESS_EVERY = 200
+#: (node name, status component) of the diagnostics that name the planning cycles and the EBD cycles.
+PLANNER_STATUS = ('safety_node', 'planner')
+EBD_STATUS = ('ebd_node', 'allocation')
 
 
 @dataclass(frozen=True)
@@ -174,15 +180,22 @@ def _flatten(d: dict, prefix: str = '') -> dict:
 
 
 def used_fallback(values: dict) -> bool:
-    """True when a recorded ``safety_node: planner`` diagnostic (its values) says the cycle's command came from
-    a fallback plan rather than a finished solve."""
+    """True when a recorded planner diagnostic (``/ego/safety_node: planner``, its values) says the cycle's command
+    came from a fallback plan rather than a finished solve."""
     return values.get('fallback', 'none') != 'none' or values.get('status') in UNSOLVED_STATUSES
 
 
-def _statuses(reports, name: str):
+def status_names(namespace: str, node: str, component: str) -> tuple[str, str]:
+    """The names status ``component`` of ``node`` under ``namespace`` has in a bag: ``'<ns>/<node>: <component>'``
+    (the node's fully qualified name, what the nodes publish) and the bare legacy ``'<node>: <component>'``."""
+    ns = '/' + namespace.strip('/') if namespace.strip('/') else ''
+    return f'{ns}/{node}: {component}', f'{node}: {component}'
+
+
+def _statuses(reports, names: tuple[str, ...]):
     for _, report in reports:
         for st in report.statuses:
-            if st.name == name:
+            if st.name in names:
                 yield report.stamp_ns, dict(st.values)
 
 
@@ -237,6 +250,8 @@ def check_bag(
 
     ``progress(done, total)``: called every :data:`PROGRESS_EVERY` cycles and at the end.
     """
+    # The cores, numpy and scipy are imported here, not at the top: `--help` and the republish mode do not use them.
+    import numpy as np
     from scipy.spatial.transform import Rotation
 
     from nonplanar_msgs_py import (
@@ -284,8 +299,8 @@ def check_bag(
     spans = {key: _first_last(d) for key, d in (('odom', odoms), ('road_patch', patches), ('imu', imus))}
     spans.update(brake_correction=_first_last(corrections), wheel_brake_command=_first_last(commands))
     mismatches: list[Mismatch] = []
-    planner_cycles = list(_statuses(data['diagnostics'], 'safety_node: planner'))
-    ebd_cycles = list(_statuses(data['diagnostics'], 'ebd_node: allocation'))
+    planner_cycles = list(_statuses(data['diagnostics'], status_names(namespace, *PLANNER_STATUS)))
+    ebd_cycles = list(_statuses(data['diagnostics'], status_names(namespace, *EBD_STATUS)))
     total, done = len(planner_cycles) + len(ebd_cycles), 0
 
     def tick() -> None:

@@ -26,6 +26,7 @@ from scipy.spatial.transform import Rotation
 
 from nonplanar_msgs_py import BrakePedal, CodecError, DiagnosticEntry, OdometryState, SteeringCommand
 from nonplanar_safety.nodes.common import (
+    HARDWARE_ID_PARAM,
     LeanEventsMixin,
     ParameterSet,
     ParamSpec,
@@ -95,6 +96,7 @@ PARAMS = (
         for name in ('brake_force', 'brake_decel', 'brake_delay', 'brake_duration')
     ),
     ParamSpec('diagnostics_period', 1.0, 'Diagnostics period [s, odometry time]', 0.01, 60.0),
+    HARDWARE_ID_PARAM,
 )
 _DRIVER_FIELDS = tuple(f.name for f in dataclasses.fields(DriverParams) if f.name in _DESCRIPTIONS)
 
@@ -199,7 +201,7 @@ class DriverNode(GuardedCallbacksMixin, LeanEventsMixin, Node):
         if self._problem.startswith('off the road'):
             level = DiagnosticEntry.ERROR
         entry = DiagnosticEntry(
-            'driver_node: driver',
+            'driver',
             level,
             self._problem or 'following the lane',
             values=(
@@ -209,12 +211,12 @@ class DriverNode(GuardedCallbacksMixin, LeanEventsMixin, Node):
                 ('steer_rad', f'{self._steer:.4f}'),
             ),
         )
-        publish_diagnostics(self._diag_pub, stamp, [entry])
+        publish_diagnostics(self, self._diag_pub, stamp, [entry])
 
     def on_callback_fault(self, where: str, exc: Exception) -> None:
         """A callback raised (contained by :mod:`nonplanar_safety.nodes.guard`): an ERROR diagnostic."""
-        entry = fault_entry('driver_node: fault', where, exc, 'commands unchanged until the next odometry')
-        publish_diagnostics(self._diag_pub, self.get_clock().now().nanoseconds, [entry])
+        entry = fault_entry('fault', where, exc, 'commands unchanged until the next odometry')
+        publish_diagnostics(self, self._diag_pub, self.get_clock().now().nanoseconds, [entry])
 
 
 def main(args=None) -> int:
