@@ -333,7 +333,7 @@ SPECS = {
         ('imu', 'brake_pedal', 'brake_correction', 'odom'),
         {'wheel_brake_command': check_torques},
         'wheel_brake_command',
-        # a command per IMU sample (every step), else the static-load watchdog every imu_timeout
+        # a command per IMU sample (every step), else the static-load watchdog within 1.25 imu_timeout
         lambda node: max(STEP, float(_param(node, 'imu_timeout', 0.05))),
     ),
     'road_map_node': NodeSpec(

@@ -51,7 +51,7 @@ def test_shipped_yaml_is_loaded(harness):
     node = harness.node
     assert node.get_parameter('ebd.rolling_radius').value == 0.31
     assert list(node.get_parameter('ebd.torque_limits').value) == [3000.0, 3000.0, 1500.0, 1500.0]
-    assert node.get_parameter('imu_timeout').value == 0.05
+    assert node.get_parameter('imu_timeout').value == 0.2
 
 
 def test_straight_braking_command_follows_the_load_transfer(harness):
@@ -69,7 +69,7 @@ def test_straight_braking_command_follows_the_load_transfer(harness):
     assert est.contact_loads[:2].sum() == pytest.approx(static_front + shift, rel=1e-6)
     assert cmd.torque[0] > cmd.torque[2] and cmd.torque[1] > cmd.torque[3]
     assert cmd.stamp_ns == harness.t_ns  # stamped with the IMU sample it answers
-    status = harness.last_status('ebd_node: allocation')
+    status = harness.last_status('/ego/ebd_node: allocation')
     assert status.level == 0, status.message
 
 
@@ -82,8 +82,10 @@ def test_safety_correction_is_added_to_the_pedal(harness):
 def test_stale_imu_triggers_static_split_with_error_then_recovers(harness):
     harness.advance(0.2, each_step=_feeder(harness, decel=3.0, pedal=-4000.0, correction=0.0))
     harness.received['wheel_brake_command'].clear()
-    harness.advance(0.3, each_step=_feeder(harness, pedal=-4000.0, correction=0.0, imu=False))
-    status = harness.last_status('ebd_node: allocation')
+    timeout, period = harness.node.cfg.timeouts['imu'], harness.node.watchdog_period
+    # stale after imu_timeout, a static-load command within one watchdog period (and a step), then one per period
+    harness.advance(timeout + 5 * period, each_step=_feeder(harness, pedal=-4000.0, correction=0.0, imu=False))
+    status = harness.last_status('/ego/ebd_node: allocation')
     assert status.level == 2 and 'imu: stale' in status.message and 'static-load split' in status.message
     cmds = harness.received['wheel_brake_command']
     assert len(cmds) >= 4  # the watchdog keeps commanding (never holds an old command)
@@ -92,7 +94,24 @@ def test_stale_imu_triggers_static_split_with_error_then_recovers(harness):
     # Static loads: the front share of the adherence-proportional split is l_r / L (rear rule margin 5 %).
     assert front_share == pytest.approx(vp.l_rear / vp.wheelbase, abs=0.05)
     harness.advance(0.1, each_step=_feeder(harness, decel=3.0, pedal=-4000.0, correction=0.0))
-    assert harness.last_status('ebd_node: allocation').level == 0
+    assert harness.last_status('/ego/ebd_node: allocation').level == 0
+
+
+def test_static_load_watchdog_checks_every_quarter_imu_timeout_and_follows_a_change(harness):
+    """The watchdog's period is imu_timeout / 4, not the timeout itself: a timeout long enough for a jittery
+    publisher does not make the static-load commands sparse, and a run-time change of imu_timeout moves it."""
+    step, timeout = 0.01, 0.4
+    assert harness.node.set_parameters([Parameter('imu_timeout', value=timeout)])[0].successful
+    harness.advance(0.2, step=step, each_step=_feeder(harness, pedal=-4000.0, correction=0.0))
+    last_imu_ns = harness.t_ns
+    harness.received['wheel_brake_command'].clear()
+    harness.advance(timeout + 5 * timeout / 4, step=step, each_step=_feeder(harness, pedal=-4000.0, imu=False))
+    stamps = np.array([c.stamp_ns for c in harness.received['wheel_brake_command']]) * 1e-9
+    assert len(stamps) >= 4, stamps
+    # Stale strictly after the timeout, then one command per period; the clock moves in steps of 0.01 s, so each
+    # firing is up to one step late: spacing timeout / 4 within a step, the first within a period and a step.
+    assert np.allclose(np.diff(stamps), timeout / 4, atol=step + 1e-9), np.diff(stamps)
+    assert stamps[0] - last_imu_ns * 1e-9 <= timeout + timeout / 4 + step + 1e-9
 
 
 def test_nan_imu_is_rejected_with_error_and_the_node_keeps_running(harness):
@@ -103,10 +122,10 @@ def test_nan_imu_is_rejected_with_error_and_the_node_keeps_running(harness):
     bad.linear_acceleration.z = math.nan
     harness.publish('imu', bad)
     harness.drain()
-    status = harness.last_status('ebd_node: allocation')
+    status = harness.last_status('/ego/ebd_node: allocation')
     assert status.level == 2 and 'linear_acceleration' in status.message
     harness.advance(0.1, each_step=_feeder(harness, pedal=-1000.0, correction=0.0))
-    assert harness.last_status('ebd_node: allocation').level == 0
+    assert harness.last_status('/ego/ebd_node: allocation').level == 0
     assert np.isfinite(harness.received['wheel_brake_command'][-1].torque).all()
 
 
@@ -150,7 +169,7 @@ def test_input_delays_take_the_pedal_and_the_correction_stamped_that_long_before
         expected = -(pedal_at(t - 10_000_000) + correction_at(t - 20_000_000))
         force = -node.ebd.allocator.force_of_torques(cmd.torque)
         assert force == pytest.approx(expected, abs=1.0)  # a step off would be 100-200 N
-    assert harness.last_status('ebd_node: allocation').level == 0
+    assert harness.last_status('/ego/ebd_node: allocation').level == 0
     # a pedal stream that starts late: nothing stamped 10 ms before the first sample -> B = 0, WARN, no crash
     assert node.inputs['pedal'].pick(harness.t_ns, 10_000_000, harness.t_ns - 10**9) == (
         None,

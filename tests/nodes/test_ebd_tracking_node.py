@@ -22,8 +22,8 @@ from nonplanar_safety.ebd import ElectronicBrakeforceDistribution, aero_force
 
 CONFIG = Path(__file__).resolve().parents[2] / 'ros2_ws/src/nonplanar_safety/config/ebd.yaml'
 G = 9.80665
-STATUS = 'ebd_node: allocation'
-STEP = 0.02  # [s] sim-time step: IMU at 50 Hz, inside imu_timeout = 0.05 s
+STATUS = '/ego/ebd_node: allocation'
+STEP = 0.02  # [s] sim-time step: IMU at 50 Hz, inside the shipped imu_timeout = 0.2 s
 TAU = 0.12  # [s] brake actuator lag of the plant
 GAIN = 0.9  # plant gives 90 % of the commanded force
 SPEED = 15.0  # [m/s]

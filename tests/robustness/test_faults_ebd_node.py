@@ -28,8 +28,8 @@ from nonplanar_msgs_py import (
 
 CONFIG = Path(__file__).resolve().parents[2] / 'ros2_ws/src/nonplanar_safety/config/ebd.yaml'
 G = 9.80665
-STATUS = 'ebd_node: allocation'
-STEP = 0.02  # [s] sim-time step of the harness; the IMU at 50 Hz, inside imu_timeout = 0.05 s
+STATUS = '/ego/ebd_node: allocation'
+STEP = 0.02  # [s] sim-time step of the harness; the IMU at 50 Hz, inside the shipped imu_timeout = 0.2 s
 PEDAL, CORRECTION = -1000.0, -2500.0
 # Torque sum / rolling radius = total brake force; OSQP solves to 1e-9 and torques are rounded to 0.1 N m in
 # nothing: 1 N tolerance as in tests/nodes/test_ebd_node.py.
@@ -195,19 +195,21 @@ def test_out_of_range_field_gives_bounded_command(shared, topic, path):
 def test_each_input_going_stale_and_coming_back(harness, key, name, expected_force, level):
     h = harness
     timeout = h.node.cfg.timeouts[key]
+    # once stale, the next command comes within one watchdog period (imu_timeout / 4) and a clock step
+    settle = h.node.watchdog_period + STEP
     setattr(h.feed, key, False)
     stop_ns = h.t_ns
     h.received['wheel_brake_command'].clear()
-    h.advance(timeout + 0.1, each_step=h.feed)
+    h.advance(timeout + 2.0 * settle + STEP, each_step=h.feed)
     st = h.last_status(STATUS)
     assert st.level == level and name in st.message, st.message
     cmds = h.received['wheel_brake_command']
-    late = [c for c in cmds if (c.stamp_ns - stop_ns) * 1e-9 > timeout + h.node.cfg.timeouts['imu'] + STEP]
+    late = [c for c in cmds if (c.stamp_ns - stop_ns) * 1e-9 > timeout + settle]
     assert late, 'no command after the timeout: an old command would be held'
     for c in late:
         assert _force(c, h) == pytest.approx(expected_force, abs=FORCE_TOL), (key, _force(c, h))
-    # Never an old command: the newest command is at most one watchdog period (imu_timeout) + a step old.
-    assert (h.t_ns - cmds[-1].stamp_ns) * 1e-9 <= h.node.cfg.timeouts['imu'] + STEP + 1e-9
+    # Never an old command: the newest command is at most one watchdog period (imu_timeout / 4) + a step old.
+    assert (h.t_ns - cmds[-1].stamp_ns) * 1e-9 <= h.node.watchdog_period + STEP + 1e-9
     setattr(h.feed, key, True)
     h.advance(0.05, each_step=h.feed)
     assert h.last_status(STATUS).level == 0, h.last_status(STATUS).message
@@ -221,8 +223,8 @@ def test_the_first_imu_sample_after_a_stale_episode_takes_no_derivative_against_
     h.feed.rate = (0.0, 0.0, 0.5)
     h.advance(0.1, each_step=h.feed)
     h.feed.imu = False
-    # stale after imu_timeout; the watchdog (period imu_timeout) then fires within one more period
-    h.advance(2.0 * h.node.cfg.timeouts['imu'] + 2 * STEP, each_step=h.feed)
+    # stale after imu_timeout; the watchdog (period imu_timeout / 4) then fires within one more period and a step
+    h.advance(h.node.cfg.timeouts['imu'] + h.node.watchdog_period + 2 * STEP, each_step=h.feed)
     assert 'imu: stale' in h.last_status(STATUS).message
     h.feed.imu = True
     h.advance(STEP, each_step=h.feed)
@@ -240,7 +242,7 @@ def test_all_inputs_stop_gives_zero_brake_and_error(harness):
     assert st.level == 2 and 'imu: stale' in st.message, st.message
     cmd = h.received['wheel_brake_command'][-1]
     # Zero to OSQP accuracy (eps 1e-9 relative to forces of 1e4 N: 1e-6 N m is far above that, far below a brake).
-    assert np.all(cmd.torque < 1e-6) and (h.t_ns - cmd.stamp_ns) * 1e-9 <= 0.05 + STEP, cmd
+    assert np.all(cmd.torque < 1e-6) and (h.t_ns - cmd.stamp_ns) * 1e-9 <= h.node.watchdog_period + STEP, cmd
 
 
 # ----------------------------------------------------------------------------- time, solver, restart
@@ -315,3 +317,35 @@ def test_implausible_pedal_force_is_rejected_and_braked_on_the_correction_only(s
     assert 'implausible' in st.message and 'B = 0' in st.message, st.message
     assert _force(h.received['wheel_brake_command'][-1], h) == pytest.approx(-CORRECTION, abs=FORCE_TOL)
     _restore(h, 'brake_pedal')
+
+
+def _reframed(msg, frame=None, child=None):
+    out = copy.deepcopy(msg)
+    if frame is not None:
+        out.header.frame_id = frame
+    if child is not None:
+        out.child_frame_id = child
+    return out
+
+
+def test_imu_in_another_frame_is_rejected_and_gives_no_command(shared):
+    """No transform is configured: an IMU in imu_link read as base_link would put the mounting rotation into every
+    load estimate. The sample is rejected like an invalid one (ERROR naming the frame, no command from it)."""
+    h = shared
+    n_cmd = len(h.received['wheel_brake_command'])
+    st = _deliver_then_imu(h, 'imu', _reframed(_stamped(_TEMPLATES['imu'], h.t_ns), frame='imu_link'))
+    assert st.level == 2 and 'no transform is configured' in st.message and 'imu_link' in st.message, st.message
+    assert len(h.received['wheel_brake_command']) == n_cmd
+    _restore(h, 'imu')
+
+
+def test_odometry_twist_in_another_child_frame_is_rejected_and_its_pose_frame_is_not_checked(shared):
+    """The EBD uses only the odometry twist, which nav_msgs defines in child_frame_id: a twist in another body frame is
+    rejected (the odometry is then missing: no aero term, WARN); the pose's frame (header.frame_id) is not used."""
+    h = shared
+    st = _deliver_then_imu(h, 'odom', _reframed(_stamped(_TEMPLATES['odom'], h.t_ns), child='camera'))
+    assert st.level >= 1 and 'no transform is configured' in st.message and 'camera' in st.message, st.message
+    _restore(h, 'odom')
+    st = _deliver_then_imu(h, 'odom', _reframed(_stamped(_TEMPLATES['odom'], h.t_ns), frame='odom'))
+    assert st.level == 0, st.message
+    assert _force(h.received['wheel_brake_command'][-1], h) == pytest.approx(-(PEDAL + CORRECTION), abs=FORCE_TOL)

@@ -11,7 +11,7 @@
     pedal_delay: 0.0                       # [s] use the pedal stamped <= t - this for the IMU sample t (0: latest)
     correction_delay: 0.0                  # [s] the same for the safety correction (demo_graph: lockstep delays)
     odom_timeout: 0.2                      # [s]
-    imu_timeout: 0.05                      # [s] static-load watchdog
+    imu_timeout: 0.2                       # [s] static-load watchdog (checks every imu_timeout / 4); 20 periods at 100 Hz
     imu_max_accel: 100.0                   # [m/s^2] larger |a| samples are implausible: dropped
     imu_max_rate: 10.0                     # [rad/s] larger |w| samples are implausible: dropped
     mu: 1.0

@@ -17,11 +17,14 @@ Safe behaviour with stale or invalid inputs (README, "Faults and behaviour"):
 * safety correction missing or stale: target = the driver's B alone (the driver's brake always
   passes through), WARN diagnostic;
 * pedal missing or stale: B = 0, the safety correction alone; WARN diagnostic;
-* IMU invalid (NaN/Inf, or implausible: |a| > ``imu_max_accel``, |w| > ``imu_max_rate``): the sample is
-  dropped (no command from it), ERROR diagnostic; IMU stale: a
-  watchdog timer publishes commands split over the *static* loads (no load-transfer estimate)
-  and an ERROR diagnostic, so the brakes never hold an old command;
-* odometry missing or stale: speed taken as 0 (no aero correction of the estimate), WARN;
+* IMU invalid (NaN/Inf, implausible: |a| > ``imu_max_accel``, |w| > ``imu_max_rate``, or not in ``base_frame``: no
+  transform is applied): the sample is
+  dropped (no command from it), ERROR diagnostic; IMU stale (older than ``imu_timeout``, 0.2 s: 20 periods of a
+  100 Hz IMU, above the gaps a Python publisher's jitter makes): a watchdog timer, which checks every
+  ``imu_timeout`` / 4, publishes commands split over the *static* loads (no load-transfer estimate) at that period
+  and an ERROR diagnostic, so the brakes never hold an old command longer than 1.25 ``imu_timeout``;
+* odometry missing, stale or with a twist not in ``base_frame`` (``child_frame_id``; the pose and its frame are not
+  used): speed taken as 0 (no aero correction of the estimate), WARN;
 * IMU time going backwards, a duplicate stamp or a gap > ``ebd.max_sample_gap``: the gyro-derivative
   filter restarts (that sample's loads without the angular-acceleration term), WARN diagnostic.
 
@@ -48,6 +51,7 @@ from nonplanar_msgs_py import (
     OdometryState,
     WheelBrakeCommand,
 )
+from nonplanar_msgs_py.contract import BODY_FRAME
 
 from ..brake_control import TrackedBrakeControl
 from ..ebd import EbdInputError, check_wheel_inertia
@@ -56,6 +60,7 @@ from ..road.surface import GRAVITY
 from ..tracking import TrackingInputError, TrackingParams
 from ..vehicle import WHEEL_NAMES
 from .common import (
+    HARDWARE_ID_PARAM,
     InputMonitor,
     LeanEventsMixin,
     ParameterSet,
@@ -70,11 +75,18 @@ from .common import (
     vehicle_param_specs,
 )
 from .guard import GuardedCallbacksMixin, fault_entry
-from .plausibility import plausible_pedal
+from .plausibility import check_frame, plausible_pedal
 
 #: Bound of yaw_moment_target's declared range [N m] (the heaviest vehicle, mu = 3, all the friction on one side
 #: 1.5 m from the centre); the vehicle's own bound, mu m g max(half track), is checked with the other parameters.
 MAX_YAW_MOMENT = 2.5e6
+#: The static-load watchdog checks the IMU's age this many times per ``imu_timeout``: a stale IMU is caught within
+#: imu_timeout (1 + 1 / WATCHDOG_CHECKS_PER_TIMEOUT), and its static-load commands follow at that period (20 Hz at
+#: the default 0.2 s), so that an old command is never held longer.
+WATCHDOG_CHECKS_PER_TIMEOUT = 4
+#: [s] shortest watchdog period (the period of a 400 Hz IMU, the fastest a vehicle IMU publishes at): a tiny
+#: imu_timeout does not make the timer spin
+WATCHDOG_MIN_PERIOD = 0.0025
 
 NODE_PARAMS = (
     ParamSpec(
@@ -85,8 +97,21 @@ NODE_PARAMS = (
         lo=-MAX_YAW_MOMENT,
         hi=MAX_YAW_MOMENT,
     ),
-    ParamSpec('correction_timeout', 0.2, 'Safety correction older than this is stale [s]', lo=0.001, hi=60.0),
-    ParamSpec('pedal_timeout', 0.5, 'Brake pedal older than this is stale [s]', lo=0.001, hi=60.0),
+    ParamSpec(
+        'correction_timeout',
+        0.2,
+        'Safety correction older than this is stale [s]; 0.2: 4 periods of the 20 Hz planner',
+        lo=0.001,
+        hi=60.0,
+    ),
+    ParamSpec(
+        'pedal_timeout',
+        0.5,
+        'Brake pedal older than this is stale [s]; 0.5: 25-50 periods of a 50-100 Hz pedal/CAN signal, long '
+        "because a stale pedal drops the driver's brake (B = 0)",
+        lo=0.001,
+        hi=60.0,
+    ),
     ParamSpec(
         'pedal_delay', 0.0, 'Use the latest pedal stamped at least this long before the IMU sample [s]', lo=0.0, hi=1.0
     ),
@@ -97,8 +122,28 @@ NODE_PARAMS = (
         lo=0.0,
         hi=1.0,
     ),
-    ParamSpec('odom_timeout', 0.2, 'Odometry older than this is stale [s]', lo=0.001, hi=60.0),
-    ParamSpec('imu_timeout', 0.05, 'IMU older than this triggers the static-load watchdog [s]', lo=0.001, hi=60.0),
+    ParamSpec(
+        'odom_timeout',
+        0.2,
+        'Odometry older than this is stale [s]; 0.2: 10-20 periods of 50-100 Hz odometry plus tens of ms of jitter',
+        lo=0.001,
+        hi=60.0,
+    ),
+    ParamSpec(
+        'imu_timeout',
+        0.2,
+        'IMU older than this triggers the static-load watchdog [s], which checks every imu_timeout / '
+        f'{WATCHDOG_CHECKS_PER_TIMEOUT} (not more often than every {WATCHDOG_MIN_PERIOD * 1e3:g} ms); 0.2: 20-80 '
+        'periods of a 100-400 Hz IMU, above the 50-90 ms gaps of a Python publisher',
+        lo=0.001,
+        hi=60.0,
+    ),
+    ParamSpec(
+        'base_frame',
+        BODY_FRAME,
+        'Body frame of the IMU and of the odometry twist (child_frame_id): other frames are rejected (no transform)',
+        read_only=True,
+    ),
     ParamSpec(
         'imu_max_accel',
         100.0,
@@ -115,6 +160,7 @@ NODE_PARAMS = (
         lo=0.1,
         hi=100.0,
     ),
+    HARDWARE_ID_PARAM,
 )
 
 
@@ -167,6 +213,7 @@ class EbdNodeConfig:
     yaw_moment_target: float
     timeouts: dict
     imu_limits: tuple[float, float]
+    base_frame: str
     delays_ns: dict
     tracking: TrackingParams
 
@@ -191,6 +238,7 @@ def build_config(v: dict) -> EbdNodeConfig:
         yaw_moment_target=v['yaw_moment_target'],
         timeouts={k: v[f'{k}_timeout'] for k in ('correction', 'pedal', 'odom', 'imu')},
         imu_limits=(v['imu_max_accel'], v['imu_max_rate']),
+        base_frame=v['base_frame'],
         delays_ns={k: round(v[f'{k}_delay'] * 1e9) for k in ('correction', 'pedal')},
         tracking=TrackingParams.from_mapping({n: v[f'tracking.{n}'] for n in TrackingParams.field_names()}),
     )
@@ -210,9 +258,25 @@ def plausible_imu(sample: ImuSample, max_accel: float, max_rate: float) -> ImuSa
     return sample
 
 
+def body_frame_odometry(odom: OdometryState, base_frame: str) -> OdometryState:
+    """``odom`` if its twist is in ``base_frame`` (its ``child_frame_id``), else ValueError: the EBD uses only the
+    twist, so the pose's frame (``header.frame_id``) does not matter here."""
+    check_frame('odometry', 'child_frame_id', odom.child_frame_id, base_frame)
+    return odom
+
+
+def body_frame_imu(sample: ImuSample, base_frame: str) -> ImuSample:
+    """``sample`` if it is in ``base_frame``, else ValueError (an IMU in ``imu_link`` read as base_link would put its
+    mounting rotation into every load estimate)."""
+    check_frame('IMU', 'header.frame_id', sample.frame_id, base_frame)
+    return sample
+
+
 class EbdNode(GuardedCallbacksMixin, LeanEventsMixin, Node):
     def __init__(self, **kwargs):
         super().__init__('ebd_node', **kwargs)
+        self._watchdog = None
+        self.watchdog_period = 0.0  # [s] of the node clock: imu_timeout / WATCHDOG_CHECKS_PER_TIMEOUT (bounded below)
         self.params = ParameterSet(self, NODE_PARAMS + vehicle_param_specs() + _ebd_specs(), build_config, self._apply)
         self._cmd_pub = contract_publisher(self, 'wheel_brake_command')
         self._diag_pub = diagnostics_publisher(self)
@@ -224,7 +288,6 @@ class EbdNode(GuardedCallbacksMixin, LeanEventsMixin, Node):
         for key, topic in (('correction', 'brake_correction'), ('pedal', 'brake_pedal'), ('odom', 'odom')):
             contract_subscription(self, topic, lambda m, k=key: self.inputs[k].on_msg(m))
         contract_subscription(self, 'imu', self._on_imu)
-        self._watchdog = self.create_timer(self.cfg.timeouts['imu'], self._on_watchdog)
 
     def _apply(self, cfg: EbdNodeConfig) -> None:
         self.cfg = cfg
@@ -242,14 +305,24 @@ class EbdNode(GuardedCallbacksMixin, LeanEventsMixin, Node):
                 cfg.timeouts['pedal'],
                 keep=HISTORY,
             ),
-            'odom': InputMonitor('odom', OdometryState.from_msg, cfg.timeouts['odom']),
+            'odom': InputMonitor(
+                'odom', lambda m: body_frame_odometry(OdometryState.from_msg(m), cfg.base_frame), cfg.timeouts['odom']
+            ),
             'imu': InputMonitor(
-                'imu', lambda m: plausible_imu(ImuSample.from_msg(m), *cfg.imu_limits), cfg.timeouts['imu']
+                'imu',
+                lambda m: plausible_imu(body_frame_imu(ImuSample.from_msg(m), cfg.base_frame), *cfg.imu_limits),
+                cfg.timeouts['imu'],
             ),
         }
         for key, monitor in self.inputs.items():
             if key in old:
                 monitor.adopt(old[key])
+        period = max(cfg.timeouts['imu'] / WATCHDOG_CHECKS_PER_TIMEOUT, WATCHDOG_MIN_PERIOD)
+        if period != self.watchdog_period:
+            if self._watchdog is not None:
+                self.destroy_timer(self._watchdog)
+            self._watchdog = self.create_timer(period, self._on_watchdog)
+            self.watchdog_period = period
 
     # ------------------------------------------------------------------ inputs
     def _targets(self, now_ns: int, stamp_ns: int) -> tuple[float, float, float, float, bool, list[str]]:
@@ -370,7 +443,7 @@ class EbdNode(GuardedCallbacksMixin, LeanEventsMixin, Node):
         if alloc.saturated and level == DiagnosticEntry.OK:
             level = DiagnosticEntry.WARN
         publish_diagnostics(
-            self._diag_pub, now, [DiagnosticEntry('ebd_node: allocation', level, message, values=tuple(values))]
+            self, self._diag_pub, now, [DiagnosticEntry('allocation', level, message, values=tuple(values))]
         )
 
     def on_callback_fault(self, where: str, exc: Exception) -> None:
@@ -382,17 +455,17 @@ class EbdNode(GuardedCallbacksMixin, LeanEventsMixin, Node):
         cmd = WheelBrakeCommand(stamp_ns=now, torque=torques)
         self.last_command = cmd
         self._cmd_pub.publish(cmd.to_msg())
-        entry = fault_entry('ebd_node: allocation', where, exc, "driver's brake only, split over the static loads")
-        publish_diagnostics(self._diag_pub, now, [entry])
+        entry = fault_entry('allocation', where, exc, "driver's brake only, split over the static loads")
+        publish_diagnostics(self, self._diag_pub, now, [entry])
 
     def _diag(self, now, level, message, problems) -> None:
         publish_diagnostics(
-            self._diag_pub, now, [DiagnosticEntry('ebd_node: allocation', level, '; '.join([message, *problems]))]
+            self, self._diag_pub, now, [DiagnosticEntry('allocation', level, '; '.join([message, *problems]))]
         )
 
 
 def main(args=None) -> int:
-    return run_node(EbdNode, args, param_specs=NODE_PARAMS + vehicle_param_specs() + _ebd_specs())
+    return run_node(EbdNode, args, param_specs=lambda: NODE_PARAMS + vehicle_param_specs() + _ebd_specs())
 
 
 if __name__ == '__main__':
