@@ -35,6 +35,7 @@
     lockstep_startup_timeout: 10.0   # [s wall] wait for the driver before the first step
     lockstep_start_subscribers: 1    # ... and for this many odom subscribers (driver, safety, recorder)
     brake_command_timeout: 0.1   # [s sim] EBD command / pedal older than this is not used
-    duration: 0.0                # [s sim] 0 = forever
-    exit_on_done: false
+    duration: 0.0                # [s sim] 0 = no end by time
+    stop_at_road_end: false      # true: stop at the road's end (s >= its s_max), e.g. nonplanar-launch --duration 0
+    exit_on_done: false          # exit the process when the run is done (duration or road's end)
     diagnostics_period: 1.0      # [s sim]

@@ -52,8 +52,10 @@ Modes:
 Fail-safe: invalid input messages (NaN, wrong sizes, names) are rejected by the codecs, never reach the
 physics, and give a WARN diagnostic; if the physics diverges (``SimDivergedError``) the node stops
 stepping, reports ERROR and stays alive (its outputs stop, which every consumer detects as stale).
-With ``duration`` > 0 it stops stepping at that sim time, re-publishes ``sim/events`` (latched, stamped
-with the final time) and, if ``exit_on_done``, shuts its context down (the process exits with code 0).
+With ``duration`` > 0 it stops stepping at that sim time, and with ``stop_at_road_end`` once the vehicle's station
+reaches the road's end (s >= the road's s_max; whichever comes first); then it re-publishes ``sim/events``
+(latched, stamped with the final time) and, if ``exit_on_done``, shuts its context down (the process exits with
+code 0).
 """
 
 from __future__ import annotations
@@ -84,6 +86,7 @@ from nonplanar_msgs_py import (
     WheelGroundTruth,
 )
 from nonplanar_safety.nodes.common import (
+    HARDWARE_ID_PARAM,
     InputMonitor,
     LeanEventsMixin,
     ParameterSet,
@@ -271,9 +274,21 @@ PARAMS = (
         1e-3,
         10.0,
     ),
-    ParamSpec('duration', 0.0, 'Stop stepping at this sim time [s]; 0 = run forever; at most 10 days', 0.0, 864_000.0),
-    ParamSpec('exit_on_done', False, 'Exit the process when duration is reached'),
+    ParamSpec(
+        'duration',
+        0.0,
+        'Stop stepping at this sim time [s]; 0 = no end by time (see stop_at_road_end); at most 10 days',
+        0.0,
+        864_000.0,
+    ),
+    ParamSpec(
+        'stop_at_road_end',
+        False,
+        "Stop stepping once the vehicle's station reaches the road's end (s >= the road's s_max), as at duration",
+    ),
+    ParamSpec('exit_on_done', False, "Exit the process when the run is done (duration or the road's end reached)"),
     ParamSpec('diagnostics_period', 1.0, 'Diagnostics publication period [s sim time]', 0.01, 60.0),
+    HARDWARE_ID_PARAM,
 )
 
 
@@ -300,6 +315,7 @@ class SimNodeConfig:
     start_subscribers: int
     brake_timeout: float
     duration: float
+    stop_at_road_end: bool
     exit_on_done: bool
     diagnostics_period: float
 
@@ -391,6 +407,7 @@ def build_config(v: dict) -> SimNodeConfig:
         start_subscribers=int(v['lockstep_start_subscribers']),
         brake_timeout=float(v['brake_command_timeout']),
         duration=float(v['duration']),
+        stop_at_road_end=bool(v['stop_at_road_end']),
         exit_on_done=bool(v['exit_on_done']),
         diagnostics_period=float(v['diagnostics_period']),
     )
@@ -417,6 +434,7 @@ class SimNode(GuardedCallbacksMixin, LeanEventsMixin, Node):
         self.steps = 0  # physics steps taken; sim time = steps * dt exactly
         self.periods = 0
         self.status = 'starting' if cfg.mode == 'lockstep' else 'running'
+        self.done_reason = ''  #: why the run is over (status 'done')
         self.error = ''
         self.lockstep_timeouts = 0
         self.lockstep_answered = 0
@@ -529,8 +547,20 @@ class SimNode(GuardedCallbacksMixin, LeanEventsMixin, Node):
         return Inputs(steer=angle, brake_torque=torque)
 
     # ------------------------------------------------------------------ stepping
-    def _done(self) -> bool:
+    def _duration_reached(self) -> bool:
         return self.cfg.duration > 0.0 and self.t_ns >= round(self.cfg.duration * _NS)
+
+    def _road_end_reached(self) -> bool:
+        return self.cfg.stop_at_road_end and self.sim.state.s >= self.cfg.road.s_max
+
+    def _done(self) -> bool:
+        """The run is over: ``duration`` reached, or with ``stop_at_road_end`` the road's end."""
+        return self._duration_reached() or self._road_end_reached()
+
+    def _done_reason(self) -> str:
+        if self._duration_reached():
+            return 'duration reached'
+        return f"road's end reached (s {self.sim.state.s:.2f} m >= {self.cfg.road.s_max:g} m)"
 
     def _advance(self) -> bool:
         """Advance one output period; False if the run is over or the physics failed."""
@@ -563,9 +593,10 @@ class SimNode(GuardedCallbacksMixin, LeanEventsMixin, Node):
     def _finish(self) -> None:
         if self.status != 'done':
             self.status = 'done'
+            self.done_reason = self._done_reason()
             wall = time.monotonic() - self._run_wall0
             self.get_logger().info(
-                f'duration reached at sim time {self.t_ns * 1e-9:.3f} s after {wall:.3f} s wall: '
+                f'{self.done_reason} at sim time {self.t_ns * 1e-9:.3f} s after {wall:.3f} s wall: '
                 f'real-time factor {self.t_ns * 1e-9 / max(wall, 1e-9):.2f} '
                 f'({self.lockstep_timeouts} lockstep timeouts)'
             )
@@ -573,7 +604,7 @@ class SimNode(GuardedCallbacksMixin, LeanEventsMixin, Node):
             self._publish_events(force=True)  # latched, stamped with the final sim time
         if self.cfg.exit_on_done:
             # reliable topics: let the last samples reach their readers before the process goes (bounded)
-            for key in ('odom', 'sim_events', 'clock'):
+            for key in ('odom', 'sim_state', 'sim_events', 'clock'):
                 self._pubs[key].wait_for_all_acked(Duration(seconds=1.0))
             # end the process as an external shutdown does: every executor returns from spinning and the
             # node's main tears down (an exception out of a callback would be reported as a failure by some)
@@ -724,7 +755,8 @@ class SimNode(GuardedCallbacksMixin, LeanEventsMixin, Node):
         if self.status == 'diverged':
             level, message = DiagnosticEntry.ERROR, f'stopped: {self.error}'
         elif self.status == 'done':
-            level, message = DiagnosticEntry.OK, f'done: duration {cfg.duration:g} s reached'
+            reason = f'duration {cfg.duration:g} s reached' if self._duration_reached() else self.done_reason
+            level, message = DiagnosticEntry.OK, f'done: {reason}'
         elif self.lockstep_timeouts:
             level = DiagnosticEntry.WARN
             message = f'lockstep: {self.lockstep_timeouts} periods advanced without an answer (timeout)'
@@ -733,7 +765,7 @@ class SimNode(GuardedCallbacksMixin, LeanEventsMixin, Node):
         else:
             level, message = DiagnosticEntry.OK, f'{cfg.mode}: running'
         sim_entry = DiagnosticEntry(
-            'sim_node: simulator',
+            'simulator',
             level,
             message,
             values=(
@@ -757,18 +789,18 @@ class SimNode(GuardedCallbacksMixin, LeanEventsMixin, Node):
             elif key == 'steering' and monitor.stamp_ns is None:
                 problems.append('steering: no valid message received yet (steering held at 0)')
         input_entry = DiagnosticEntry(
-            'sim_node: inputs',
+            'inputs',
             DiagnosticEntry.WARN if problems else DiagnosticEntry.OK,
             '; '.join(problems) or 'ok',
             values=tuple((f'{m.name}_rejected', str(m.rejected)) for m in self.inputs.values())
             + tuple((f'{m.name}_received', str(m.received)) for m in self.inputs.values()),
         )
-        publish_diagnostics(self._diag_pub, t, [sim_entry, input_entry])
+        publish_diagnostics(self, self._diag_pub, t, [sim_entry, input_entry])
 
     def on_callback_fault(self, where: str, exc: Exception) -> None:
         """A callback raised (contained by :mod:`nonplanar_safety.nodes.guard`): an ERROR diagnostic."""
-        entry = fault_entry('sim_node: fault', where, exc, 'the simulation goes on with the next tick')
-        publish_diagnostics(self._diag_pub, self.get_clock().now().nanoseconds, [entry])
+        entry = fault_entry('fault', where, exc, 'the simulation goes on with the next tick')
+        publish_diagnostics(self, self._diag_pub, self.get_clock().now().nanoseconds, [entry])
 
 
 def main(args=None) -> int:
