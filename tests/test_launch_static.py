@@ -7,11 +7,14 @@ from pathlib import Path
 
 import pytest
 
+from nonplanar_msgs_py.contract import TOPICS
 from nonplanar_sim_bridge.graph import GRAPH_NODES, demo_graph
 
 ROOT = Path(__file__).resolve().parents[1]
 SRC = ROOT / 'ros2_ws' / 'src'
 LAUNCH_FILES = sorted(SRC.glob('*/launch/*.launch.py'))
+#: Launch files that take their nodes from the graph description: file name -> the graph.py function they call.
+GRAPH_LAUNCH_FILES = {'demo.launch.py': 'demo_graph', 'safety_stack.launch.py': 'safety_stack'}
 
 
 def _entry_points(pkg: str) -> set[str]:
@@ -38,10 +41,10 @@ def test_launch_file_parses_and_names_existing_executables_and_parameter_files(p
         pkg, exe, params = (a.value for a in call.args[:3])
         assert exe in _entry_points(pkg), f'{path.name}: {pkg} has no executable {exe}'
         assert (SRC / pkg / 'config' / params).is_file(), f'{path.name}: {pkg}/config/{params} missing'
-    if path.name != 'demo.launch.py':
+    if path.name not in GRAPH_LAUNCH_FILES:
         assert len(singles) == 1, path.name
-    else:  # the demo takes its nodes from the graph description (checked below)
-        assert 'demo_graph' in path.read_text()
+    else:  # the demo and the safety stack take their nodes from the graph description (checked below)
+        assert f'{GRAPH_LAUNCH_FILES[path.name]}(' in path.read_text()
 
 
 def test_single_node_launch_helper_builds_a_node_with_the_shipped_parameters():
@@ -204,3 +207,176 @@ def test_launcher_refuses_respawn_names_that_are_not_nodes_of_the_graph(capsys):
         main(['--processes', '--respawn', 'safety_node,sim_nod'])
     assert exit_info.value.code == 2
     assert "respawn: not nodes of the graph: ['sim_nod']" in capsys.readouterr().err
+
+
+def _load_launch_file(path: Path, values: dict[str, str], monkeypatch):
+    """The launch file at ``path`` loaded with stand-ins for the launch API (not on PyPI): LaunchDescription is a
+    list, DeclareLaunchArgument, OpaqueFunction and Node are dicts of their arguments (the argument's name under
+    ``name``), and LaunchConfiguration performs to ``values[name]``."""
+    import importlib.util
+    import sys
+    import types
+
+    def declare(name, **kwargs):
+        return {'name': name, **kwargs}
+
+    class LaunchConfiguration:
+        def __init__(self, name):
+            self.name = name
+
+        def perform(self, context):
+            return values[self.name]
+
+    stand_ins = {
+        'launch': types.SimpleNamespace(LaunchDescription=list),
+        'launch.actions': types.SimpleNamespace(DeclareLaunchArgument=declare, OpaqueFunction=dict),
+        'launch.substitutions': types.SimpleNamespace(LaunchConfiguration=LaunchConfiguration),
+        'launch_ros': types.SimpleNamespace(),
+        'launch_ros.actions': types.SimpleNamespace(Node=dict),
+    }
+    for name, module in stand_ins.items():
+        monkeypatch.setitem(sys.modules, name, module)
+    spec = importlib.util.spec_from_file_location(path.stem.replace('.', '_'), path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+SAFETY_STACK_LAUNCH = SRC / 'nonplanar_sim_bridge/launch/safety_stack.launch.py'
+
+
+def _safety_stack_defaults(monkeypatch) -> dict[str, str]:
+    """The default value of every launch argument safety_stack.launch.py declares."""
+    module = _load_launch_file(SAFETY_STACK_LAUNCH, {}, monkeypatch)
+    return {a['name']: a['default_value'] for a in module.generate_launch_description() if 'name' in a}
+
+
+def test_safety_stack_launch_declares_namespace_sim_time_road_remaps_and_parameter_files(monkeypatch):
+    declared = _safety_stack_defaults(monkeypatch)
+    # an existing stack runs on its own clock: wall time unless told otherwise
+    assert declared['use_sim_time'] == 'false' and declared['namespace'] == 'ego' and declared['road'] == 'uturn'
+    # the remap arguments default to the contract's names, so that leaving them out remaps nothing
+    assert {declared[k] for k in ('odom_topic', 'imu_topic', 'brake_pedal_topic')} == {
+        TOPICS['odom'].name,
+        TOPICS['imu'].name,
+        TOPICS['brake_pedal'].name,
+    }
+    assert {'road_map_params_file', 'safety_params_file', 'ebd_params_file', 'road_params', 'road_model'} <= set(
+        declared
+    )
+
+
+def test_safety_stack_launch_starts_the_three_nodes_of_the_graph_description_with_shipped_files(monkeypatch):
+    from nonplanar_sim_bridge.graph import RESPAWN_DELAY, safety_stack
+
+    values = _safety_stack_defaults(monkeypatch)
+    module = _load_launch_file(SAFETY_STACK_LAUNCH, values, monkeypatch)
+    actions = module._nodes(None)
+    specs = safety_stack()
+    assert [a['name'] for a in actions] == [s.name for s in specs] == ['road_map_node', 'safety_node', 'ebd_node']
+    for action, spec in zip(actions, specs, strict=True):
+        assert action['executable'] in _entry_points(action['package'])
+        shipped, values_of_node = action['parameters']
+        assert Path(shipped).name == spec.params_file and Path(shipped).is_file()
+        assert values_of_node['use_sim_time'] is False
+        assert action['namespace'] == 'ego' and action['remappings'] == []
+    assert {a['name']: a['respawn_delay'] for a in actions if a['respawn']} == {
+        'safety_node': RESPAWN_DELAY,
+        'ebd_node': RESPAWN_DELAY,
+    }
+    assert actions[0]['parameters'][1]['road'] == 'uturn'
+
+
+def test_safety_stack_launch_remaps_inputs_and_takes_sim_time_road_and_parameter_files_from_its_arguments(
+    monkeypatch, tmp_path
+):
+    values = _safety_stack_defaults(monkeypatch)
+    custom = tmp_path / 'my_safety.yaml'
+    values |= {
+        'namespace': 'car1',
+        'use_sim_time': 'true',
+        'road': 'crest',
+        'road_params': 'length=300',
+        'road_model': 'planar',
+        'odom_topic': '/localization/odometry',
+        'imu_topic': 'sensing/imu',
+        'safety_params_file': str(custom),
+    }
+    actions = {a['name']: a for a in _load_launch_file(SAFETY_STACK_LAUNCH, values, monkeypatch)._nodes(None)}
+    expected = [('odom', '/localization/odometry'), ('imu', 'sensing/imu')]  # the pedal keeps its name
+    for action in actions.values():
+        assert action['remappings'] == expected and action['namespace'] == 'car1'
+        assert action['parameters'][1]['use_sim_time'] is True
+    assert actions['safety_node']['parameters'][0] == str(custom)
+    assert Path(actions['ebd_node']['parameters'][0]).name == 'ebd.yaml'
+    road_map = actions['road_map_node']['parameters'][1]
+    assert (road_map['road'], road_map['road_params']) == ('crest', 'length=300')
+    assert actions['safety_node']['parameters'][1]['road_model'] == 'planar'
+
+
+def test_safety_stack_has_no_simulator_values_and_refuses_names_outside_it():
+    from nonplanar_sim_bridge.graph import safety_stack
+
+    specs = {s.name: s for s in safety_stack(use_sim_time=True)}
+    assert all(s.use_sim_time for s in specs.values())
+    # none of the lockstep values of demo_graph: the stack's inputs come whenever the vehicle sends them
+    assert not {'pedal_delay', 'patch_delay', 'solver_budget'} & set(specs['safety_node'].parameters)
+    assert not {'pedal_delay', 'correction_delay'} & set(specs['ebd_node'].parameters)
+    with pytest.raises(ValueError, match=r"respawn: nodes not in the safety stack .*\['driver_node'\]"):
+        safety_stack(respawn=['driver_node'])
+    with pytest.raises(ValueError, match=r"overrides for nodes not in the safety stack .*\['sim_node'\]"):
+        safety_stack(overrides={'sim_node': {}})
+
+
+@pytest.mark.parametrize(
+    'argv, message',
+    [
+        (['--safety-only', '--no-safety'], '--safety-only and --no-safety exclude each other'),
+        (['--use-sim-time'], '--use-sim-time: only with --safety-only'),
+        (['--safety-only', '--respawn', 'sim_node'], 'respawn: nodes not in the safety stack'),
+        (['--remap', 'odom:=/loc/odom'], '--remap: only with --safety-only'),
+        (['--safety-only', '--remap', 'odom'], "--remap: expected FROM:=TO with two topic names, got 'odom'"),
+        (['--safety-only', '--remap', 'odom:=/a//b'], "--remap: expected FROM:=TO with two topic names, got 'odom:="),
+    ],
+)
+def test_launcher_refuses_safety_only_combinations_that_mean_nothing(argv, message, capsys):
+    from nonplanar_sim_bridge.launcher import main
+
+    with pytest.raises(SystemExit) as exit_info:
+        main(argv)
+    assert exit_info.value.code == 2
+    assert message in capsys.readouterr().err
+
+
+def test_safety_only_graph_options_reach_the_containers():
+    """--compose --safety-only: the containers get --safety-only (and --use-sim-time), so graph_container builds
+    the safety stack's nodes, not the closed loop's; the groups keep only the stack's nodes."""
+    from nonplanar_sim_bridge.graph import safety_stack
+    from nonplanar_sim_bridge.launcher import composed_groups, graph_options
+
+    options = graph_options(safety_only=True, use_sim_time=True)
+    assert '--safety-only' in options and '--use-sim-time' in options
+    assert '--safety-only' not in graph_options()
+    groups = composed_groups({s.name for s in safety_stack()})
+    assert [g.nodes for g in groups] == [('ebd_node',), ('road_map_node', 'safety_node')]
+
+
+#: Modules a launch file may import besides the workspace's packages: the launch system and the standard library.
+LAUNCH_SYSTEM_MODULES = {'launch', 'launch_ros', 'ament_index_python', 'os', 'sys', 'pathlib', '__future__'}
+
+
+def test_launch_files_import_only_their_package_and_its_declared_dependencies():
+    """A launch file of package P that imports package Q needs Q in P's package.xml, or `ros2 launch P ...` breaks
+    in an install that has P without Q (nonplanar_safety must not need the simulator package)."""
+    from catkin_pkg.package import parse_package
+
+    for path in LAUNCH_FILES:
+        pkg = path.parent.parent.name
+        manifest = parse_package(str(SRC / pkg / 'package.xml'))
+        allowed = {pkg, *(d.name for d in manifest.exec_depends)} | LAUNCH_SYSTEM_MODULES
+        tree = ast.parse(path.read_text())
+        imported = {a.name.split('.')[0] for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
+        imported |= {n.module.split('.')[0] for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.module}
+        assert imported <= allowed, (
+            f'{path.relative_to(ROOT)} imports {sorted(imported - allowed)} ({pkg} does not depend on it)'
+        )

@@ -22,6 +22,8 @@ __all__ = [
     'PLANNER_RATE_HZ',
     'RESPAWN_DELAY',
     'RESPAWN_NODES',
+    'SAFETY_STACK_NODES',
+    'safety_stack',
 ]
 
 #: The safety planner's rate in the demo graph [Hz of sim time] (the shipped safety_node.yaml's rate_hz).
@@ -159,3 +161,39 @@ def demo_graph(
     if not_nodes:  # a node left out of this graph (safety_node with safety=False) may be named
         raise ValueError(f'respawn: not nodes of the graph: {sorted(not_nodes)}')
     return [replace(n.with_parameters(**extra.get(n.name, {})), respawn=n.name in respawning) for n in nodes]
+
+
+#: The nodes an existing vehicle stack adds for predictive braking (keys of :data:`GRAPH_NODES`), in start order.
+SAFETY_STACK_NODES = ('road_map', 'safety', 'ebd')
+
+
+def safety_stack(
+    road: str = 'uturn',
+    road_params: str = '',
+    road_model: str = 'nonplanar',
+    use_sim_time: bool = False,
+    overrides: dict[str, dict[str, Any]] | None = None,
+    respawn: Collection[str] = RESPAWN_NODES,
+) -> list[NodeSpec]:
+    """road_map_node, safety_node and ebd_node alone, for a stack that publishes odometry, IMU and pedal itself.
+
+    No simulator and no driver: the nodes run on their shipped parameter files with the road (``road``,
+    ``road_params``) and safety_node's ``road_model``; none of the demo's lockstep values (input delays, iteration
+    budget) is set. ``use_sim_time`` (default False: the vehicle's wall clock) is set on all three, for a stack that
+    publishes /clock (a bag replay, an external simulator). ``overrides`` maps node names to extra parameter
+    values; ``respawn`` names the nodes whose process a launcher restarts when it ends (default
+    :data:`RESPAWN_NODES`). Raises ValueError for a name in ``overrides`` or ``respawn`` that is not a node of
+    the stack.
+    """
+    extra = overrides or {}
+    given = {'road_map_node': {'road': road, 'road_params': road_params}, 'safety_node': {'road_model': road_model}}
+    nodes = [GRAPH_NODES[key] for key in SAFETY_STACK_NODES]
+    nodes = [n.with_parameters(**given.get(n.name, {})) for n in nodes]
+    names = {n.name for n in nodes}
+    for what, named in (('overrides for nodes', set(extra)), ('respawn: nodes', set(respawn))):
+        if named - names:
+            raise ValueError(f'{what} not in the safety stack {sorted(names)}: {sorted(named - names)}')
+    return [
+        replace(n.with_parameters(**extra.get(n.name, {})), use_sim_time=bool(use_sim_time), respawn=n.name in respawn)
+        for n in nodes
+    ]

@@ -22,10 +22,15 @@ the run over at t = 0, and its exit code 0 is the run's end, which ``ros2 launch
 process whatever its exit code) could not tell from a crash. In the demo's layout the planner
 container (road_map_node, safety_node) is restarted; the EBD, beside the simulator, only in the
 one-process-per-node layout. The simulator's process ending with exit code 0 (``exit_on_done``: the
-run's duration reached) ends the run: the rest of the graph is stopped. The launcher exits when
-every process has ended; its exit code is 0, or 1 if a process ended abnormally and was not
-restarted (the log names it) or did not stop cleanly. SIGINT and SIGTERM stop the whole graph
+run's duration, or with ``--duration 0`` the road's end, reached) ends the run: the rest of the graph is
+stopped. The launcher exits when every process has ended; its exit code is 0, or 1 if a process ended
+abnormally and was not restarted (the log names it) or did not stop cleanly. SIGINT and SIGTERM stop the whole graph
 (:func:`stop_processes`), as with ``ros2 launch``. The one-process mode has nothing to restart.
+
+Every layout prints the run's outcome at its end (:func:`nonplanar_sim_bridge.demo.outcome_line`, as
+``nonplanar-demo`` prints each case), also after SIGINT / SIGTERM: with ``--processes`` and ``--compose``
+the launcher records the outcome's topics itself while it supervises (:func:`_supervise_with_outcome`).
+With ``--duration 0`` the simulator stops at the road's end (its ``stop_at_road_end``), in every layout.
 
 ``graph_container NODE [NODE ...] [graph options] [--ros-args ...]`` is the composition host
 (rclpy has no component container): the named nodes of the graph, built from their
@@ -39,6 +44,12 @@ message); :data:`COMPOSED_GROUPS` says which container uses which. The single-no
 from the shipped files, the graph's values (:func:`overrides_file_args`) and the container's own
 ``--ros-args`` (:func:`container_init_args`), as with ``ros2 run``.
 
+``--safety-only`` starts :func:`~.graph.safety_stack` instead of the closed loop: road_map_node, safety_node and
+ebd_node, without simulator and driver, for a stack that publishes the inputs itself (docs/integration.md), in
+each of the three layouts (composed: ebd_node in one container, road_map_node and safety_node in the other).
+Nothing ends that run: it stops on SIGINT or SIGTERM like the full graph. The nodes run on wall time unless
+``--use-sim-time``; ``--remap FROM:=TO`` (repeatable) gives every node a remap rule, e.g. ``odom:=/loc/odom``.
+
 This is deliberately not a re-implementation of ros2 launch: no substitutions or events,
 just the graph of this project.
 """
@@ -47,22 +58,25 @@ from __future__ import annotations
 
 import argparse
 import collections
+import contextlib
 import importlib
 import logging
 import math
 import os
+import re
 import shutil
 import signal
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
-from nonplanar_safety.cli.cliutil import ArgumentParser, quiet_broken_pipe
+from nonplanar_safety.cli.cliutil import ArgumentParser, asks_for_help, quiet_broken_pipe
 
-from .graph import GRAPH_NODES, RESPAWN_NODES, NodeSpec, demo_graph
+from .graph import GRAPH_NODES, RESPAWN_NODES, NodeSpec, demo_graph, safety_stack
 
 _log = logging.getLogger(__name__)
 
@@ -226,6 +240,7 @@ class InProcessGraph:
     specs: Sequence[NodeSpec]
     namespace: str = '/ego'
     domain_id: int | None = None
+    ros_args: Sequence[str] = ()  #: more rules for rclpy.init after the parameter files, e.g. ('-r', 'odom:=/x')
 
     def __enter__(self) -> InProcessGraph:
         import rclpy
@@ -233,7 +248,7 @@ class InProcessGraph:
 
         self.context = rclpy.context.Context()
         init_kwargs = {} if self.domain_id is None else {'domain_id': self.domain_id}
-        rclpy.init(args=params_file_args(self.specs), context=self.context, **init_kwargs)
+        rclpy.init(args=[*params_file_args(self.specs), *self.ros_args], context=self.context, **init_kwargs)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.nodes = {}
         try:
@@ -428,13 +443,22 @@ def _add_graph_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument('--road-params', default=None, metavar="'K=V ...'", help=argparse.SUPPRESS)
     parser.add_argument('--no-safety', action='store_true', help='without road_map_node and safety_node')
+    parser.add_argument(
+        '--safety-only',
+        action='store_true',
+        help='road_map_node, safety_node and ebd_node alone (graph.safety_stack: no simulator, no driver), for a '
+        'stack that publishes odom, imu and driver/brake_pedal; runs until stopped',
+    )
+    parser.add_argument(
+        '--use-sim-time', action='store_true', help='--safety-only: the nodes follow /clock (default: wall time)'
+    )
     parser.add_argument('--road-model', choices=('nonplanar', 'planar'), default='nonplanar')
     parser.add_argument('--speed', type=_finite_at_least_zero, default=20.0, help='initial speed [m/s]')
     parser.add_argument(
         '--duration',
         type=_finite_at_least_zero,
         default=12.0,
-        help="simulated seconds (0: until the road's end in the one-process layout, until stopped in the others)",
+        help="simulated seconds (0: until the road's end)",
     )
 
 
@@ -466,28 +490,50 @@ def _road_params(args: argparse.Namespace, parser: argparse.ArgumentParser) -> s
     return ' '.join(e.strip() for e in entries)
 
 
+def _check_safety_only(args: argparse.Namespace, parser: argparse.ArgumentParser) -> None:
+    """Usage errors (one line, exit 2) of ``--safety-only`` and ``--use-sim-time``."""
+    if args.safety_only and args.no_safety:
+        parser.error('--safety-only and --no-safety exclude each other')
+    if args.use_sim_time and not args.safety_only:
+        parser.error('--use-sim-time: only with --safety-only (the closed-loop graph always follows the simulator)')
+
+
 def _add_executor_argument(parser: argparse.ArgumentParser, default: str | None, help: str) -> None:
     parser.add_argument('--executor', choices=('single', 'events'), default=default, help=help)
 
 
 def _graph_specs(args: argparse.Namespace, exit_on_done: bool, respawn: Sequence[str] = ()) -> list[NodeSpec]:
+    if args.safety_only:  # no simulator: nothing ends the run
+        return safety_stack(args.road, args.road_params, args.road_model, args.use_sim_time, respawn=respawn)
     specs = demo_graph(
         args.road, args.road_params, not args.no_safety, args.road_model, args.speed, args.duration, respawn=respawn
     )
-    if exit_on_done:  # the simulator's process ends the run when its duration is reached
+    if exit_on_done:  # the simulator's process ends the run when it is done (its duration or the road's end)
         specs = [s.with_parameters(exit_on_done=True) if s.name == 'sim_node' else s for s in specs]
+    if args.duration == 0.0:  # no duration: the simulator stops at the road's end, in every layout
+        specs = [s.with_parameters(stop_at_road_end=True) if s.name == 'sim_node' else s for s in specs]
     return specs
 
 
 def graph_options(
-    namespace='/ego', road='uturn', road_params='', road_model='nonplanar', speed=20.0, duration=12.0, safety=True
+    namespace='/ego',
+    road='uturn',
+    road_params='',
+    road_model='nonplanar',
+    speed=20.0,
+    duration=12.0,
+    safety=True,
+    safety_only=False,
+    use_sim_time=False,
 ) -> list[str]:
     """The graph options of ``graph_container`` (and ``nonplanar-launch``) as command-line arguments."""
     argv = ['--namespace', str(namespace), '--road', str(road)]
     for entry in str(road_params).split():
         argv += ['--road-param', entry]
     argv += ['--road-model', str(road_model), '--speed', str(speed), '--duration', str(duration)]
-    return argv + ([] if safety else ['--no-safety'])
+    argv += [] if safety else ['--no-safety']
+    argv += ['--safety-only'] if safety_only else []
+    return argv + (['--use-sim-time'] if use_sim_time else [])
 
 
 def composed_groups(present, executor: str | None = None) -> list[ComposedGroup]:
@@ -538,10 +584,6 @@ def start_containers(
 
 def container_main(argv: Sequence[str] | None = None) -> int:
     """``graph_container``: the named nodes of the graph composed in this process (see the module docstring)."""
-    from rclpy.utilities import remove_ros_args
-
-    from nonplanar_safety.nodes.common import run_nodes
-
     argv = list(sys.argv if argv is None else argv)
     parser = ArgumentParser(
         prog='graph_container', description='Several nodes of the nonplanar-safety graph in one process.'
@@ -554,11 +596,19 @@ def container_main(argv: Sequence[str] | None = None) -> int:
         'EventsExecutor, C++ dispatch)',
     )
     _add_graph_arguments(parser)
+    if asks_for_help(argv):  # answered before rclpy and the nodes' modules are imported (seconds)
+        parser.print_help()
+        return 0
+    from rclpy.utilities import remove_ros_args
+
+    from nonplanar_safety.nodes.common import run_nodes
+
     try:
         args = parser.parse_args(remove_ros_args(argv)[1:])
     except RuntimeError as exc:  # rcl cannot parse the --ros-args (e.g. a parameter file that does not exist)
         parser.error(' '.join(str(exc).split()))
     args.road_params = _road_params(args, parser)
+    _check_safety_only(args, parser)
     specs = {s.name: s for s in _graph_specs(args, exit_on_done=True)}
     unknown = [n for n in args.nodes if n not in specs]
     if unknown or len(set(args.nodes)) != len(args.nodes):
@@ -697,6 +747,7 @@ def supervise(
     env=None,
     respawn_limit: int = RESPAWN_LIMIT,
     respawn_window_s: float = RESPAWN_WINDOW_S,
+    on_signal: Callable[[int], None] | None = None,
 ) -> int:
     """Start ``children`` and supervise them as ``ros2 launch`` does; returns the launcher's exit code.
 
@@ -707,6 +758,7 @@ def supervise(
     SIGTERM (:data:`STOP_SIGNALS`) stop the whole graph with :func:`stop_processes` (SIGINT, then the
     escalation); the previous handlers are restored afterwards. Returns when every process has ended: 0,
     or 1 if a process ended abnormally and was not restarted, or did not stop cleanly (each logged).
+    ``on_signal`` is called with the number of the signal that stopped the graph, if one did.
     Must run in the main thread (signal handlers).
     """
     received: list[int] = []
@@ -726,6 +778,8 @@ def supervise(
             time.sleep(SUPERVISE_POLL_S)  # a supervisor loop, not a test wait: it only watches the children
         if received:
             _log.info('%s: stopping the graph', signal.Signals(received[0]).name)
+            if on_signal is not None:
+                on_signal(received[0])
         return state.stop()
     except BaseException:
         stop_processes([p for p in state.procs if p is not None])
@@ -761,7 +815,26 @@ def _parser() -> argparse.ArgumentParser:
         help='--processes / --compose: the nodes whose process is restarted when it ends '
         f"(default: {','.join(RESPAWN_NODES)}; '' for none)",
     )
+    parser.add_argument(
+        '--remap',
+        action='append',
+        default=[],
+        type=_remap_rule,
+        metavar='FROM:=TO',
+        help="--safety-only: a ROS remap rule for every node, e.g. 'odom:=/localization/odometry' (repeatable)",
+    )
     return parser
+
+
+#: A remap rule as ``--remap`` takes it: a topic name (optionally ``node:`` before it) ``:=`` a topic name.
+_REMAP_RULE = re.compile(r'(?:[A-Za-z_]\w*:)?[~/A-Za-z_][\w/~{}]*:=[~/A-Za-z_][\w/~{}]*')
+
+
+def _remap_rule(text: str) -> str:
+    """argparse type of ``--remap``: ``FROM:=TO`` with two valid topic names (rcl would refuse others at init)."""
+    if not _REMAP_RULE.fullmatch(text) or '//' in text or text.endswith('/'):
+        raise argparse.ArgumentTypeError(f'expected FROM:=TO with two topic names, got {text!r} (e.g. odom:=/loc/odom)')
+    return text
 
 
 def main(argv=None) -> int:
@@ -769,8 +842,8 @@ def main(argv=None) -> int:
     of the graph failed (see :func:`supervise`), 2 bad input (one line ``nonplanar-launch: error: ...``).
 
     SIGTERM is handled like SIGINT from the first line on, so a signal during the imports or the start-up of the
-    graph stops it as cleanly as one while it runs. In the one-process layout the outcome of the run is printed
-    at the end (:func:`nonplanar_sim_bridge.demo.outcome_line`, as ``nonplanar-demo`` prints it).
+    graph stops it as cleanly as one while it runs. In every layout the outcome of the run is printed at the end
+    (:func:`nonplanar_sim_bridge.demo.outcome_line`, as ``nonplanar-demo`` prints it).
     """
     previous = signal.signal(signal.SIGTERM, _interrupt)
     try:
@@ -787,16 +860,22 @@ def _main(argv) -> int:
     parser = _parser()
     args = parser.parse_args(argv)
     args.road_params = _road_params(args, parser)
+    _check_safety_only(args, parser)
+    if args.remap and not args.safety_only:
+        parser.error('--remap: only with --safety-only (the closed-loop graph uses the contract names)')
+    remaps = [arg for rule in args.remap for arg in ('-r', rule)]
     try:
         specs = _graph_specs(args, exit_on_done=args.processes, respawn=args.respawn)
     except ValueError as exc:
         parser.error(str(exc))
     logging.basicConfig(level=logging.INFO, format='[%(levelname)s] [nonplanar-launch]: %(message)s')
     layout = 'composed' if args.compose else 'one process per node' if args.processes else 'one-process'
-    if args.duration > 0.0:
+    if args.safety_only:  # no simulator: no duration, no road's end
+        until = 'stopped (safety stack only)'
+    elif args.duration > 0.0:
         until = f'{args.duration:g} s of sim time'
-    else:  # sim_node's duration 0 is "no end"; the one-process layout watches the road's end itself
-        until = 'stopped' if args.compose or args.processes else "the road's end"
+    else:  # sim_node's stop_at_road_end (_graph_specs)
+        until = "the road's end"
     _log.info('starting the graph (%s layout) on road %s until %s', layout, args.road, until)
     use_localhost_dds()
     if args.compose or args.processes:
@@ -811,6 +890,8 @@ def _main(argv) -> int:
                     args.speed,
                     args.duration,
                     not args.no_safety,
+                    args.safety_only,
+                    args.use_sim_time,
                 )
                 children = container_children(options, groups, specs)
             else:
@@ -818,34 +899,183 @@ def _main(argv) -> int:
         except FileNotFoundError as exc:
             print(f'{parser.prog}: error: {exc}', file=sys.stderr)
             return 2
-        return supervise(children)
-    return _run_in_process(specs, args.namespace, road_end=args.duration == 0.0)
+        if remaps:  # after a node's --ros-args; a container's own --ros-args come after its graph options
+            ros_args = () if args.processes else ('--ros-args',)
+            children = [replace(c, argv=(*c.argv, *ros_args, *remaps)) for c in children]
+        return _supervise_with_outcome(children, specs, args.namespace)
+    if args.safety_only:
+        return _run_until_stopped(specs, args.namespace, remaps)
+    return _run_in_process(specs, args.namespace)
+
+
+def _run_until_stopped(specs: Sequence[NodeSpec], namespace: str, ros_args: Sequence[str] = ()) -> int:
+    """The one-process layout without a simulator (``--safety-only``): spin the nodes (with the rules ``ros_args``,
+    e.g. remaps) until SIGINT or SIGTERM."""
+    with _stop_signals_held():  # rclpy's C extension is imported here: see _stop_signals_held
+        from rclpy.executors import ExternalShutdownException
+
+    with InProcessGraph(specs, namespace, ros_args=ros_args) as graph:
+        try:
+            while graph.context.ok():
+                graph.executor.spin_once(timeout_sec=SUPERVISE_POLL_S)
+        except ExternalShutdownException:  # rclpy's SIGINT handler shut the context down
+            pass
+        except RuntimeError:  # a callback on the context that a signal shut down under it (rclpy's handler)
+            if graph.context.ok():
+                raise
+    _log.info('stopped by a signal')
+    return 0
 
 
 #: The contract topics :func:`_run_in_process` records for the outcome (what ``summarize_bag`` reads).
 OUTCOME_TOPICS = ('sim_state', 'sim_wheels', 'sim_events', 'brake_correction')
 
 
-def _run_in_process(specs: Sequence[NodeSpec], namespace: str, road_end: bool) -> int:
-    """The one-process layout: run until the simulator is done (its duration, or with ``road_end`` the road's
-    end) or diverged, recording :data:`OUTCOME_TOPICS` to a temporary bag; print the outcome."""
-    from .demo import outcome_line, record_graph, summarize_bag
+def _run_in_process(specs: Sequence[NodeSpec], namespace: str) -> int:
+    """The one-process layout: run until the simulator is done (its duration, or the road's end) or diverged,
+    recording :data:`OUTCOME_TOPICS` to a temporary bag; print the outcome."""
+    with _stop_signals_held():  # rclpy's C extension is imported here: see _stop_signals_held
+        import rclpy.executors  # noqa: F401  (what InProcessGraph imports)
 
-    def finished(sim) -> bool:
-        if sim.status in ('done', 'diverged'):
-            return True
-        return road_end and sim.sim.state.s >= sim.cfg.road.s_max
+        from .demo import record_graph
 
     with tempfile.TemporaryDirectory(prefix='nonplanar_launch_') as tmp:
         bag = os.path.join(tmp, 'run.mcap')
-        stopped = record_graph(specs, bag, finished, namespace=namespace, topics=OUTCOME_TOPICS)
-        try:
-            summary = summarize_bag(bag, namespace)
-        except RuntimeError as exc:  # stopped before the first state
-            print(f'nonplanar-launch: no outcome: {exc}', flush=True)
-            return 0
-    print(outcome_line(summary) + (' (stopped by a signal)' if stopped else ''), flush=True)
+        stopped = record_graph(
+            specs, bag, lambda sim: sim.status in ('done', 'diverged'), namespace=namespace, topics=OUTCOME_TOPICS
+        )
+        _print_outcome(bag, namespace, stopped)
     return 0
+
+
+def _print_outcome(bag: str, namespace: str, stopped: bool) -> None:
+    """The run's outcome line (:func:`nonplanar_sim_bridge.demo.outcome_line`) from ``bag``, on stdout."""
+    try:
+        with _stop_signals_held():  # the imports of the bag reading: see _stop_signals_held
+            from .demo import outcome_line, summarize_bag
+
+            summary = summarize_bag(bag, namespace)
+    except RuntimeError as exc:  # stopped before the first state (BagError is a RuntimeError too)
+        print(f'nonplanar-launch: no outcome: {exc}', flush=True)
+        return
+    print(outcome_line(summary) + (' (stopped by a signal)' if stopped else ''), flush=True)
+
+
+@contextlib.contextmanager
+def _stop_signals_held():
+    """SIGINT and SIGTERM that arrive meanwhile are held, and raised again once the previous handlers are back (so
+    they act at the block's end). A KeyboardInterrupt raised inside the import of a C extension (rclpy's pybind11
+    module) comes out as an ImportError, which some imports catch: the signal would be lost and the graph would
+    run on. Blocking the signals (``pthread_sigmask``) is not enough: numpy's threads would still take them.
+    Main thread only."""
+    held: list[int] = []
+    previous = {sig: signal.signal(sig, lambda signum, _frame: held.append(signum)) for sig in STOP_SIGNALS}
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        if held:
+            signal.raise_signal(held[0])
+
+
+#: ``--processes`` / ``--compose``: what :class:`_OutcomeRecording` records. odom, and /clock (its node is on sim
+#: time), make the recorder one of the subscribers the simulator waits for before its first step.
+SUPERVISED_OUTCOME_TOPICS = (*OUTCOME_TOPICS, 'odom')
+
+
+class _OutcomeRecording:
+    """While the graph's processes run: :data:`SUPERVISED_OUTCOME_TOPICS` recorded in the launcher's process into
+    ``bag`` by the project's :class:`~nonplanar_safety.recording.recorder.Recorder`, on a private context
+    without rclpy's signal handlers (the supervisor's own handle SIGINT and SIGTERM), spun in a thread of its
+    own. A context manager: the bag is closed at its exit."""
+
+    def __init__(self, bag: str, namespace: str):
+        self.bag, self.namespace = bag, namespace
+        self.context = self.node = self.executor = self.recorder = self._thread = None
+        self._stop = threading.Event()
+
+    def __enter__(self) -> _OutcomeRecording:
+        try:
+            with _stop_signals_held():
+                self._start()
+        except BaseException:
+            self.__exit__(None, None, None)
+            raise
+        return self
+
+    def _start(self) -> None:
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.parameter import Parameter
+        from rclpy.signals import SignalHandlerOptions
+
+        from nonplanar_safety.recording.recorder import Recorder
+
+        self.context = rclpy.context.Context()
+        rclpy.init(context=self.context, signal_handler_options=SignalHandlerOptions.NO)
+        self.node = rclpy.create_node(
+            'outcome_recorder',
+            namespace=self.namespace,
+            context=self.context,
+            parameter_overrides=[Parameter('use_sim_time', value=True)],
+        )
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.recorder = Recorder(self.bag, node=self.node, topics=SUPERVISED_OUTCOME_TOPICS)
+        self.executor.add_node(self.node)
+        self._thread = threading.Thread(target=self._spin, name='outcome-recorder', daemon=True)
+        self._thread.start()
+
+    def _spin(self) -> None:
+        try:
+            while not self._stop.is_set() and self.context.ok():
+                self.executor.spin_once(timeout_sec=SUPERVISE_POLL_S)
+        except Exception as exc:  # the run goes on; its outcome is then partial, and said so
+            name = type(exc).__name__
+            _log.error('outcome recorder stopped: %s: %s (the outcome covers the run until then)', name, exc)
+
+    def __exit__(self, *exc) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join()
+        if self.executor is not None and self.node is not None:
+            self.executor.remove_node(self.node)
+        if self.recorder is not None:
+            self.recorder.close()
+        if self.node is not None:
+            self.node.destroy_node()
+        if self.executor is not None:
+            self.executor.shutdown()
+        if self.context is not None:
+            self.context.try_shutdown()
+
+
+def _supervise_with_outcome(children: Sequence[Child], specs: Sequence[NodeSpec], namespace: str) -> int:
+    """:func:`supervise` the processes of ``--processes`` / ``--compose`` and print the run's outcome at the end,
+    as the one-process layout does: meanwhile the launcher records the outcome's topics itself
+    (:class:`_OutcomeRecording`), and the simulator's process (``ends_run``) gets one more
+    ``lockstep_start_subscribers`` in a parameter file, so that its first step waits for that recorder too.
+    Without a simulator in ``specs`` it only supervises."""
+    sim = next((spec for spec in specs if spec.name == _SIMULATOR), None)
+    if sim is None:
+        return supervise(children)
+    import yaml
+
+    signals: list[int] = []
+    with tempfile.TemporaryDirectory(prefix='nonplanar_launch_') as tmp:
+        params = os.path.join(tmp, 'outcome_recorder.yaml')
+        start_subscribers = int(sim.parameters.get('lockstep_start_subscribers', 1)) + 1
+        with open(params, 'w', encoding='utf-8') as f:
+            yaml.safe_dump(
+                {f'/**/{_SIMULATOR}': {'ros__parameters': {'lockstep_start_subscribers': start_subscribers}}}, f
+            )
+        extra = ('--ros-args', '--params-file', params)
+        children = [replace(c, argv=(*c.argv, *extra)) if c.ends_run else c for c in children]
+        bag = os.path.join(tmp, 'run.mcap')
+        with _OutcomeRecording(bag, namespace):
+            code = supervise(children, on_signal=signals.append)
+        _print_outcome(bag, namespace, bool(signals))
+    return code
 
 
 if __name__ == '__main__':
