@@ -13,7 +13,9 @@ with an in-process :class:`~nonplanar_safety.recording.recorder.Recorder` writin
 4. ``delay_sweep_<d>s``: no safety system, the same driver with delays 0 to 2.5 s, showing from
    which delay the unassisted driver loses control.
 
-Writes ``out/demo/summary.json``, ``out/demo/trajectories.png`` and prints a table.
+Writes ``out/demo/summary.json``, ``out/demo/trajectories.png`` (top view, :func:`plot_trajectories`),
+``out/demo/speed_envelope.png`` (speed over s against the steady-state envelope, one panel per case and one
+for the sweep, :func:`plot_speed_envelopes`) and prints a table.
 """
 
 from __future__ import annotations
@@ -25,17 +27,27 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-
-import numpy as np
+from typing import TYPE_CHECKING
 
 from .graph import demo_graph
 from .launcher import InProcessGraph, use_localhost_dds
 
+# numpy is imported by the functions that compute with it: `nonplanar-demo --help` does not wait for it.
+if TYPE_CHECKING:
+    import numpy as np
+
 __all__ = [
     'DemoCase',
     'CASES',
+    'ENVELOPE_DS',
     'SWEEP_DELAYS',
+    'SpeedEnvelopePanel',
+    'SpeedTrace',
     'outcome_line',
+    'plot_speed_envelopes',
+    'plot_trajectories',
+    'speed_envelope_figure',
+    'speed_envelope_panels',
     'record_graph',
     'run_demo_case',
     'summarize_bag',
@@ -220,6 +232,7 @@ def summarize_bag(bag: Path, namespace: str = '/ego') -> dict:
     events = data['sim_events'][-1][1].events if data['sim_events'] else ()
     first = min(events, key=lambda e: e.t_ns) if events else None
     corrections = [v.f1_minus_b for _, v in data['brake_correction']]
+    loads = [float(w.load.min()) for _, w in data['sim_wheels']]
     return {
         'loss_of_control': first is not None,
         'loss_of_control_time_s': None if first is None else round(first.t_ns * 1e-9, 3),
@@ -228,7 +241,7 @@ def summarize_bag(bag: Path, namespace: str = '/ego') -> dict:
         'max_abs_lateral_offset_m': round(max(abs(s.y) for s in states), 3),
         # Sideslip is undefined at standstill (a driver who stopped before the turn): moving states only.
         'max_abs_sideslip_deg': round(math.degrees(max([0.0] + [abs(s.sideslip) for s in states if s.speed > 1.0])), 2),
-        'min_wheel_load_N': round(float(min(w.load.min() for _, w in data['sim_wheels'])), 1),
+        'min_wheel_load_N': round(min(loads), 1) if loads else None,  # None: no sim/wheels recorded
         'min_speed_mps': round(min(s.speed for s in states), 2),
         'max_intervention_N': round(max([0.0] + [-c for c in corrections]), 1),
         'final_s_m': round(states[-1].s, 1),
@@ -237,6 +250,8 @@ def summarize_bag(bag: Path, namespace: str = '/ego') -> dict:
 
 
 def _trajectory(bag: Path, namespace: str = '/ego'):
+    import numpy as np
+
     from nonplanar_msgs_py import OdometryState
     from nonplanar_safety.recording.bag import read_contract
 
@@ -249,6 +264,7 @@ def _trajectory(bag: Path, namespace: str = '/ego'):
 def plot_trajectories(out: Path, road_name: str, runs: list[tuple[DemoCase, Path, dict]]) -> None:
     """Top view of the road with lane edges and each run's trajectory coloured by speed (cf. the paper's Fig. 3)."""
     import matplotlib
+    import numpy as np
 
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
@@ -268,14 +284,20 @@ def plot_trajectories(out: Path, road_name: str, runs: list[tuple[DemoCase, Path
     for ax, group in zip(axes[0], panels, strict=True):
         for e in edges:
             ax.plot(e[:, 0], e[:, 1], color='0.3', lw=1.0)
-        for _case, bag, summary in group:
+        sweep_panel = len(group) > 1
+        for k, (case, bag, summary) in enumerate(group):
             xy, v = _trajectory(bag)
             seg = np.stack([xy[:-1], xy[1:]], axis=1)
             lc = LineCollection(seg, cmap='viridis', norm=norm, lw=2.0)
             lc.set_array(v[:-1])
             ax.add_collection(lc)
-            if summary['loss_of_control']:
+            if sweep_panel:  # the runs overlap until they brake: each one's end, in a colour of its own
+                marker = 'x' if summary['loss_of_control'] else 'o'
+                ax.plot(*xy[-1], marker, color=plt.cm.tab10(k % 10), ms=7, mew=2, label=_run_label(case, summary))
+            elif summary['loss_of_control']:
                 ax.plot(*xy[-1], 'rx', ms=8)
+        if sweep_panel:
+            ax.legend(title='driver delay: end of the run', fontsize=7, title_fontsize=7, loc='best')
         title = group[0][0].title if len(group) == 1 else 'unassisted driver, delay sweep'
         verdict = '' if len(group) > 1 else (' - LOSS OF CONTROL' if group[0][2]['loss_of_control'] else ' - in lane')
         ax.set_title(title + verdict, fontsize=9)
@@ -287,6 +309,236 @@ def plot_trajectories(out: Path, road_name: str, runs: list[tuple[DemoCase, Path
     fig.suptitle(f'{road_name}: trajectories from the bottom left, coloured by speed (x: loss of control)')
     fig.savefig(out, dpi=110)
     plt.close(fig)
+
+
+def _run_label(case: DemoCase, summary: dict) -> str:
+    """A sweep run's legend entry: its driver's delay and its outcome."""
+    delay = f'{case.driver.get("brake_delay", 0.0):.2f} s'
+    if summary['loss_of_control']:
+        return f'{delay}: {summary["loss_of_control_kind"]} at {summary["loss_of_control_time_s"]:.2f} s'
+    return f'{delay}: kept control'
+
+
+#: speed_envelope.png: station spacing of the steady-state envelope [m] (nonplanar-envelope's default is 1 m).
+ENVELOPE_DS = 0.5
+#: speed_envelope.png: the speed axis ends at this multiple of the fastest recorded speed; the envelope above
+#: it (where nothing binds it is V_CAP, 100 m/s: the straights) is clipped there and those stations are shaded.
+SPEED_AXIS_HEADROOM = 1.5
+
+
+@dataclass(frozen=True, eq=False)
+class SpeedTrace:
+    """One run's speed over the station from its recorded ``sim/state`` (arrays in recording order) [m, m/s];
+    ``loss``: (s, speed) at the first loss of control (interpolated at the event's sim time), or None."""
+
+    label: str
+    s: np.ndarray
+    speed: np.ndarray
+    loss: tuple[float, float] | None
+
+
+@dataclass(frozen=True, eq=False)
+class SpeedEnvelopePanel:
+    """One panel of speed_envelope.png: the runs against the steady-state envelope of the case's road model.
+
+    ``envelope_v``: v_max at ``envelope_s`` (every :data:`ENVELOPE_DS` m, lane centre) from the core of
+    ``nonplanar-envelope`` (:func:`nonplanar_safety.limits.steady_state_limit`, capped at its V_CAP), for the
+    simulated vehicle (the simulator's config/sim.yaml); ``true_envelope_v``: with the planar model, the nonplanar
+    one (the road as the simulator drives it), else None; ``profile``: (s, v) of the planner's first recorded
+    ``safety/speed_profile`` (the prediction from the start), or None without the safety system.
+    """
+
+    title: str
+    road_model: str
+    envelope_s: np.ndarray
+    envelope_v: np.ndarray
+    traces: tuple[SpeedTrace, ...]
+    true_envelope_v: np.ndarray | None = None
+    profile: tuple[np.ndarray, np.ndarray] | None = None
+
+
+def _steady_state_envelope(road, vehicle, road_model: str) -> tuple[np.ndarray, np.ndarray]:
+    """(s, v_max) as ``nonplanar-envelope --ds ENVELOPE_DS`` computes them: lane centre, capped at its V_CAP."""
+    import numpy as np
+
+    from nonplanar_safety.cli.envelope_cli import V_CAP
+    from nonplanar_safety.limits import select_surface, stage_coefficients, steady_state_limit
+
+    s = np.arange(road.s_min, road.s_max + 1e-9, ENVELOPE_DS)
+    y = np.asarray(road.lane_center_y(s), float) * np.ones_like(s)
+    v_max, _binding = steady_state_limit(
+        stage_coefficients(select_surface(road, road_model), vehicle, s, y), v_cap=V_CAP
+    )
+    return s, np.asarray(v_max, float)
+
+
+def _speed_trace(label: str, bag: Path, namespace: str) -> SpeedTrace:
+    import numpy as np
+
+    from nonplanar_msgs_py import LossOfControlReport, VehicleGroundTruth
+    from nonplanar_safety.recording.bag import read_contract
+
+    data = read_contract(bag, {'sim_state': VehicleGroundTruth, 'sim_events': LossOfControlReport}, namespace)
+    states = [v for _, v in data['sim_state']]
+    if not states:
+        raise RuntimeError(f'{bag}: no sim/state recorded')
+    t = np.array([x.stamp_ns for x in states], float) * 1e-9
+    s = np.array([x.s for x in states])
+    speed = np.array([x.speed for x in states])
+    events = data['sim_events'][-1][1].events if data['sim_events'] else ()
+    loss = None
+    if events:
+        t_loss = min(e.t_ns for e in events) * 1e-9
+        loss = (float(np.interp(t_loss, t, s)), float(np.interp(t_loss, t, speed)))
+    return SpeedTrace(label, s, speed, loss)
+
+
+def _first_profile(bag: Path, namespace: str) -> tuple[np.ndarray, np.ndarray] | None:
+    from nonplanar_msgs_py import SpeedProfile
+    from nonplanar_safety.recording.bag import read_contract
+
+    profiles = read_contract(bag, {'speed_profile': SpeedProfile}, namespace)['speed_profile']
+    return (profiles[0][1].s, profiles[0][1].v) if profiles else None
+
+
+def speed_envelope_panels(
+    road_name: str, runs: list[tuple[DemoCase, Path, dict]], namespace: str = '/ego'
+) -> list[SpeedEnvelopePanel]:
+    """The panels of speed_envelope.png: one per case, and one for the delay sweep's runs together."""
+    from nonplanar_safety.road import load_road
+
+    from .scenario import load_config
+
+    road, vehicle = load_road(road_name), load_config()[0]
+    envelopes: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+
+    def envelope(model: str) -> tuple[np.ndarray, np.ndarray]:
+        if model not in envelopes:
+            envelopes[model] = _steady_state_envelope(road, vehicle, model)
+        return envelopes[model]
+
+    panels = []
+    main = [r for r in runs if not r[0].name.startswith('delay_sweep')]
+    sweep = [r for r in runs if r[0].name.startswith('delay_sweep')]
+    for case, bag, summary in main:
+        s, v_max = envelope(case.road_model)
+        verdict = 'LOSS OF CONTROL' if summary['loss_of_control'] else 'kept control'
+        panels.append(
+            SpeedEnvelopePanel(
+                f'{case.title} - {verdict}',
+                case.road_model,
+                s,
+                v_max,
+                (_speed_trace(case.name, bag, namespace),),
+                true_envelope_v=envelope('nonplanar')[1] if case.road_model != 'nonplanar' else None,
+                profile=_first_profile(bag, namespace) if case.safety else None,
+            )
+        )
+    if sweep:
+        s, v_max = envelope('nonplanar')
+        traces = tuple(_speed_trace(_run_label(case, summary), bag, namespace) for case, bag, summary in sweep)
+        panels.append(SpeedEnvelopePanel('unassisted driver, delay sweep', 'nonplanar', s, v_max, traces))
+    return panels
+
+
+def speed_envelope_figure(road_name: str, panels: list[SpeedEnvelopePanel]):
+    """The matplotlib figure of ``panels`` (the caller closes it). Lines carry a ``gid``: ``envelope``,
+    ``true_envelope``, ``profile``, ``speed:<k>`` and ``loss:<k>`` for the k-th trace of the panel; the shading
+    of the stations where the envelope is above the speed axis (clipped) is ``clipped``."""
+    import matplotlib
+
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    from nonplanar_safety.cli.envelope_cli import V_CAP
+
+    fastest = max([1.0] + [float(tr.speed.max()) for p in panels for tr in p.traces])
+    top = SPEED_AXIS_HEADROOM * fastest
+    fig, axes = plt.subplots(
+        1, len(panels), figsize=(5 * len(panels), 4.4), squeeze=False, layout='constrained', sharey=True
+    )
+    for ax, panel in zip(axes[0], panels, strict=True):
+        clipped = panel.envelope_v > top
+        if clipped.any():
+            ax.fill_between(
+                panel.envelope_s,
+                0.0,
+                1.0,
+                where=clipped,
+                transform=ax.get_xaxis_transform(),
+                color='0.92',
+                gid='clipped',
+                label=f'v_max > {top:.0f} m/s, off the axis ({V_CAP:.0f} m/s where nothing binds)',
+            )
+        ax.plot(
+            panel.envelope_s,
+            panel.envelope_v,
+            color='k',
+            lw=1.3,
+            gid='envelope',
+            label=f'steady-state v_max ({panel.road_model})',
+        )
+        if panel.true_envelope_v is not None:
+            ax.plot(
+                panel.envelope_s,
+                panel.true_envelope_v,
+                color='k',
+                ls=':',
+                lw=1.3,
+                gid='true_envelope',
+                label='steady-state v_max (nonplanar: the road driven)',
+            )
+        if panel.profile is not None:
+            ax.plot(*panel.profile, color='tab:orange', ls='--', gid='profile', label="planner's first profile")
+        single = len(panel.traces) == 1
+        for k, trace in enumerate(panel.traces):
+            colour = 'tab:blue' if single else plt.cm.tab10(k % 10)
+            ax.plot(
+                trace.s,
+                trace.speed,
+                color=colour,
+                lw=1.6,
+                gid=f'speed:{k}',
+                label='speed (sim/state)' if single else trace.label,
+            )
+            if trace.loss is not None:
+                ax.plot(
+                    *trace.loss,
+                    'x',
+                    color='red' if single else colour,
+                    ms=9,
+                    mew=2,
+                    gid=f'loss:{k}',
+                    label='loss of control' if single else None,
+                )
+        ax.set_xlim(panel.envelope_s[0], panel.envelope_s[-1])
+        ax.set_ylim(0.0, top)
+        ax.set_title(panel.title, fontsize=9)
+        ax.set_xlabel('s [m]')
+        ax.grid(True, alpha=0.4)
+        ax.legend(
+            fontsize=7,
+            loc='upper right',
+            title=None if single else 'driver delay (x: loss of control)',
+            title_fontsize=7,
+        )
+    axes[0][0].set_ylabel('speed [m/s]')
+    fig.suptitle(f'{road_name}: speed over the station against the steady-state envelope v_max(s)')
+    return fig
+
+
+def plot_speed_envelopes(out: Path, road_name: str, runs: list[tuple[DemoCase, Path, dict]], namespace: str = '/ego'):
+    """Write speed_envelope.png (:func:`speed_envelope_figure` of :func:`speed_envelope_panels`, the paper's
+    view: each run's speed over s against the envelope); returns the panels."""
+    import matplotlib.pyplot as plt
+
+    panels = speed_envelope_panels(road_name, runs, namespace)
+    fig = speed_envelope_figure(road_name, panels)
+    try:
+        fig.savefig(out, dpi=110)
+    finally:
+        plt.close(fig)
+    return panels
 
 
 #: Exit code of ``nonplanar-demo`` stopped by SIGINT (128 + SIGINT, the shell's convention): the cases are
@@ -305,7 +557,6 @@ def main(argv=None) -> int:
     """``nonplanar-demo``: 0 done; 2 bad input (one line ``nonplanar-demo: error: ...``); :data:`EXIT_INTERRUPTED`
     after SIGINT (one line, the bags of the finished cases kept); output into a closed pipe ends quietly."""
     from nonplanar_safety.cli.cliutil import ArgumentParser, quiet_broken_pipe
-    from nonplanar_safety.road import RoadError, road_from_args
 
     parser = ArgumentParser(prog='nonplanar-demo', description="Run the paper's cases as a recorded ROS graph.")
     parser.add_argument('--out', default='out/demo', help='output folder')
@@ -315,6 +566,8 @@ def main(argv=None) -> int:
     parser.add_argument('--cases', nargs='*', default=None, help='run only these case names')
     parser.add_argument('--no-sweep', action='store_true')
     args = parser.parse_args(argv)
+    from nonplanar_safety.road import RoadError, road_from_args  # after the parse: `--help` does not wait for it
+
     try:
         road_from_args(args.road)
     except RoadError as exc:
@@ -356,6 +609,7 @@ def _run(args) -> int:
         print(f'    -> {outcome_line(result)}, {result["wall_time_s"]} s wall', flush=True)
     (out / 'summary.json').write_text(json.dumps(summary, indent=2))
     plot_trajectories(out / 'trajectories.png', args.road, runs)
+    plot_speed_envelopes(out / 'speed_envelope.png', args.road, runs)
     columns = ('case', 'loss of control', 'max|y| m', 'max|beta| deg', 'min load N', 'min v m/s', 'max corr N')
     widths = (24, 22, 9, 13, 10, 9, 10)
     header = ' '.join(
@@ -366,7 +620,8 @@ def _run(args) -> int:
         loc = f'{r["loss_of_control_kind"]} @ {r["loss_of_control_time_s"]:.2f} s' if r['loss_of_control'] else 'no'
         print(
             f'{name:24s} {loc:>22s} {r["max_abs_lateral_offset_m"]:9.2f} {r["max_abs_sideslip_deg"]:13.1f} '
-            f'{r["min_wheel_load_N"]:10.0f} {r["min_speed_mps"]:9.2f} {r["max_intervention_N"]:10.0f}'
+            f'{r["min_wheel_load_N"] if r["min_wheel_load_N"] is not None else math.nan:10.0f} '
+            f'{r["min_speed_mps"]:9.2f} {r["max_intervention_N"]:10.0f}'
         )
     lost = [d for d in SWEEP_DELAYS if summary.get(f'delay_sweep_{d:.2f}s', {}).get('loss_of_control')]
     if any(n.startswith('delay_sweep') for n in summary):
@@ -375,7 +630,10 @@ def _run(args) -> int:
             if lost
             else '\nunassisted driver kept control at every delay of the sweep'
         )
-    print(f'\nwrote {out}/summary.json, {out}/trajectories.png and one .mcap per case ({time.monotonic() - t0:.0f} s)')
+    print(
+        f'\nwrote {out}/summary.json, {out}/trajectories.png, {out}/speed_envelope.png and one .mcap per case '
+        f'({time.monotonic() - t0:.0f} s)'
+    )
     return 0
 
 
