@@ -33,6 +33,11 @@ demo: setup
 fuzz: setup
 	@$(OVERLAY) && HYPOTHESIS_PROFILE=fuzz python -m pytest tests/fuzz -m fuzz
 
+# docs/parameters.md and the generated tables of docs/integration.md, from the nodes' declarations.
+.PHONY: docs
+docs: setup
+	@$(OVERLAY) && python tools/gen_param_docs.py
+
 bench: setup
 	@$(OVERLAY) && mkdir -p out/bench && python bench/run_all.py
 
