@@ -21,7 +21,7 @@ def _node_specs():
 
     return {
         'safety_node': safety_node.NODE_PARAMS + vehicle_param_specs(),
-        'ebd_node': ebd_node.NODE_PARAMS + vehicle_param_specs() + ebd_node._ebd_specs(),
+        'ebd_node': ebd_node.NODE_PARAMS + vehicle_param_specs() + ebd_node.ebd_param_specs(),
         'road_map_node': road_map_node.PARAMS,
     }
 
@@ -135,7 +135,7 @@ def test_ranges_mirror_the_core_dataclasses():
 
     vehicle = {s.name.removeprefix('vehicle.'): (s.lo, s.hi) for s in vehicle_param_specs()}
     assert vehicle == VehicleParams.limits()
-    ebd = {s.name.removeprefix('ebd.'): (s.lo, s.hi) for s in ebd_node._ebd_specs() if s.lo is not None}
+    ebd = {s.name.removeprefix('ebd.'): (s.lo, s.hi) for s in ebd_node.ebd_param_specs() if s.lo is not None}
     assert ebd == EbdParams.limits()
     safety = {s.name: (s.lo, s.hi) for s in safety_node.NODE_PARAMS}
     assert safety['stages'][1] == REALTIME_MAX_STAGES and safety['horizon'][1] == MAX_HORIZON

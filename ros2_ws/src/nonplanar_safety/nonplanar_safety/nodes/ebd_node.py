@@ -12,7 +12,7 @@ when the IMU time goes backwards or jumps. It publishes
 ``ebd/brake_command`` (per-wheel brake torque, stamped with the IMU stamp, which is what the
 lockstep simulator waits for) and ``/diagnostics`` (estimated loads, saturation, solver status).
 
-Safe behaviour with stale or invalid inputs (README, "Faults and behaviour"):
+Safe behaviour with stale or invalid inputs (docs/faults.md):
 
 * safety correction missing or stale: target = the driver's B alone (the driver's brake always
   passes through), WARN diagnostic;
@@ -32,13 +32,11 @@ Input delays (``pedal_delay``, ``correction_delay``, default 0: the latest sampl
 takes the latest pedal stamped <= t - pedal_delay and the latest correction stamped <= t - correction_delay.
 In the lockstep graph (demo_graph) these are the delays after which the simulator guarantees that the
 sample is in (pedal: one output period; correction: one output period after the planner's allowed
-latency), so the command no longer depends on the order in which the driver's, the planner's and the
+latency), so the command does not depend on the order in which the driver's, the planner's and the
 simulator's messages arrive, and a run repeats exactly across processes.
 """
 
 from __future__ import annotations
-
-from dataclasses import dataclass
 
 import numpy as np
 from rclpy.node import Node
@@ -51,197 +49,39 @@ from nonplanar_msgs_py import (
     OdometryState,
     WheelBrakeCommand,
 )
-from nonplanar_msgs_py.contract import BODY_FRAME
 
 from ..brake_control import TrackedBrakeControl
-from ..ebd import EbdInputError, check_wheel_inertia
-from ..ebd_params import EbdParams
+from ..ebd import EbdInputError
 from ..road.surface import GRAVITY
-from ..tracking import TrackingInputError, TrackingParams
+from ..tracking import TrackingInputError
 from ..vehicle import WHEEL_NAMES
 from .common import (
-    HARDWARE_ID_PARAM,
     InputMonitor,
     LeanEventsMixin,
     ParameterSet,
-    ParamSpec,
-    check_delays,
     contract_publisher,
     contract_subscription,
     diagnostics_publisher,
     publish_diagnostics,
     run_node,
-    vehicle_from_values,
     vehicle_param_specs,
+)
+from .ebd_config import (
+    NODE_PARAMS,
+    WATCHDOG_CHECKS_PER_TIMEOUT,
+    WATCHDOG_MIN_PERIOD,
+    EbdNodeConfig,
+    build_config,
+    ebd_param_specs,
 )
 from .guard import GuardedCallbacksMixin, fault_entry
 from .plausibility import check_frame, plausible_pedal
-
-#: Bound of yaw_moment_target's declared range [N m] (the heaviest vehicle, mu = 3, all the friction on one side
-#: 1.5 m from the centre); the vehicle's own bound, mu m g max(half track), is checked with the other parameters.
-MAX_YAW_MOMENT = 2.5e6
-#: The static-load watchdog checks the IMU's age this many times per ``imu_timeout``: a stale IMU is caught within
-#: imu_timeout (1 + 1 / WATCHDOG_CHECKS_PER_TIMEOUT), and its static-load commands follow at that period (20 Hz at
-#: the default 0.2 s), so that an old command is never held longer.
-WATCHDOG_CHECKS_PER_TIMEOUT = 4
-#: [s] shortest watchdog period (the period of a 400 Hz IMU, the fastest a vehicle IMU publishes at): a tiny
-#: imu_timeout does not make the timer spin
-WATCHDOG_MIN_PERIOD = 0.0025
-
-NODE_PARAMS = (
-    ParamSpec(
-        'yaw_moment_target',
-        0.0,
-        'Target yaw moment from the brakes [N m] (0: straight-line balance); |M| <= mu m g max(half_track_front, '
-        'half_track_rear), the largest the brakes can make',
-        lo=-MAX_YAW_MOMENT,
-        hi=MAX_YAW_MOMENT,
-    ),
-    ParamSpec(
-        'correction_timeout',
-        0.2,
-        'Safety correction older than this is stale [s]; 0.2: 4 periods of the 20 Hz planner',
-        lo=0.001,
-        hi=60.0,
-    ),
-    ParamSpec(
-        'pedal_timeout',
-        0.5,
-        'Brake pedal older than this is stale [s]; 0.5: 25-50 periods of a 50-100 Hz pedal/CAN signal, long '
-        "because a stale pedal drops the driver's brake (B = 0)",
-        lo=0.001,
-        hi=60.0,
-    ),
-    ParamSpec(
-        'pedal_delay', 0.0, 'Use the latest pedal stamped at least this long before the IMU sample [s]', lo=0.0, hi=1.0
-    ),
-    ParamSpec(
-        'correction_delay',
-        0.0,
-        'Use the latest safety correction stamped at least this long before the IMU sample [s]',
-        lo=0.0,
-        hi=1.0,
-    ),
-    ParamSpec(
-        'odom_timeout',
-        0.2,
-        'Odometry older than this is stale [s]; 0.2: 10-20 periods of 50-100 Hz odometry plus tens of ms of jitter',
-        lo=0.001,
-        hi=60.0,
-    ),
-    ParamSpec(
-        'imu_timeout',
-        0.2,
-        'IMU older than this triggers the static-load watchdog [s], which checks every imu_timeout / '
-        f'{WATCHDOG_CHECKS_PER_TIMEOUT} (not more often than every {WATCHDOG_MIN_PERIOD * 1e3:g} ms); 0.2: 20-80 '
-        'periods of a 100-400 Hz IMU, above the 50-90 ms gaps of a Python publisher',
-        lo=0.001,
-        hi=60.0,
-    ),
-    ParamSpec(
-        'base_frame',
-        BODY_FRAME,
-        'Body frame of the IMU and of the odometry twist (child_frame_id): other frames are rejected (no transform)',
-        read_only=True,
-    ),
-    ParamSpec(
-        'imu_max_accel',
-        100.0,
-        'IMU specific force above this norm is implausible: sample rejected [m/s^2]; at most 1000 (100 g, beyond '
-        'any vehicle motion)',
-        lo=1.0,
-        hi=1000.0,
-    ),
-    ParamSpec(
-        'imu_max_rate',
-        10.0,
-        'IMU angular rate above this norm is implausible: sample rejected [rad/s]; at most 100 (beyond any vehicle '
-        'motion)',
-        lo=0.1,
-        hi=100.0,
-    ),
-    HARDWARE_ID_PARAM,
-)
-
-
-def _tracking_specs() -> tuple[ParamSpec, ...]:
-    """One ParamSpec ``tracking.<field>`` per TrackingParams field, with its range and reason from the dataclass."""
-    defaults, docs = TrackingParams(), TrackingParams.descriptions()
-    limits, reasons = TrackingParams.limits(), TrackingParams.range_reasons()
-    specs = []
-    for name in TrackingParams.field_names():
-        lo, hi = limits.get(name, (None, None))
-        doc = docs[name]
-        if name in limits:
-            doc += f'; range {lo:g}..{hi:g}' + (f': {reasons[name]}' if reasons[name] else '')
-        specs.append(ParamSpec(f'tracking.{name}', getattr(defaults, name), doc, lo, hi))
-    return tuple(specs)
-
-
-NODE_PARAMS += _tracking_specs()
-
 
 #: Every sample's diagnostic names the inputs it used; the loads, torques and solver figures are added on
 #: every FULL_DIAGNOSTICS_EVERY-th sample and on every sample that is not OK.
 FULL_DIAGNOSTICS_EVERY = 10
 #: samples kept of the pedal and of the correction for their delays
 HISTORY = 128
-
-
-def _ebd_specs() -> tuple[ParamSpec, ...]:
-    """One ParamSpec per EbdParams field: its description, and its range (``EbdParams.limits()``, of every
-    element of a list) with the reason where the dataclass gives one."""
-    defaults, docs = EbdParams(), EbdParams.descriptions()
-    limits, reasons = EbdParams.limits(), EbdParams.range_reasons()
-    specs = []
-    for name in EbdParams.field_names():
-        value = getattr(defaults, name)
-        if isinstance(value, tuple):
-            value = [float(v) for v in value]
-        lo, hi = limits.get(name, (None, None))
-        doc = docs[name]
-        if name in limits:
-            doc += f'; range {lo:g}..{hi:g}' + (f': {reasons[name]}' if reasons[name] else '')
-        specs.append(ParamSpec(f'ebd.{name}', value, doc, lo, hi))
-    return tuple(specs)
-
-
-@dataclass(frozen=True)
-class EbdNodeConfig:
-    vehicle: object
-    ebd: EbdParams
-    yaw_moment_target: float
-    timeouts: dict
-    imu_limits: tuple[float, float]
-    base_frame: str
-    delays_ns: dict
-    tracking: TrackingParams
-
-
-def build_config(v: dict) -> EbdNodeConfig:
-    """EbdNodeConfig from parameter values; ValueError naming the parameter(s) when invalid or useless together."""
-    ebd_values = {n: v[f'ebd.{n}'] for n in EbdParams.field_names()}
-    ebd_values['torque_limits'] = tuple(ebd_values['torque_limits'])
-    vehicle = vehicle_from_values(v)
-    yaw_max = vehicle.mu * vehicle.mass * GRAVITY * max(vehicle.half_track_front, vehicle.half_track_rear)
-    if not abs(v['yaw_moment_target']) <= yaw_max:
-        raise ValueError(
-            f'yaw_moment_target: |{v["yaw_moment_target"]:g}| N m is more than the brakes can make, mu m g '
-            f'max(half track) = {yaw_max:.6g} N m'
-        )
-    check_delays(v, ('pedal', 'correction'))
-    ebd = EbdParams.from_mapping(ebd_values)
-    check_wheel_inertia(vehicle, ebd)
-    return EbdNodeConfig(
-        vehicle=vehicle,
-        ebd=ebd,
-        yaw_moment_target=v['yaw_moment_target'],
-        timeouts={k: v[f'{k}_timeout'] for k in ('correction', 'pedal', 'odom', 'imu')},
-        imu_limits=(v['imu_max_accel'], v['imu_max_rate']),
-        base_frame=v['base_frame'],
-        delays_ns={k: round(v[f'{k}_delay'] * 1e9) for k in ('correction', 'pedal')},
-        tracking=TrackingParams.from_mapping({n: v[f'tracking.{n}'] for n in TrackingParams.field_names()}),
-    )
 
 
 def plausible_imu(sample: ImuSample, max_accel: float, max_rate: float) -> ImuSample:
@@ -277,7 +117,9 @@ class EbdNode(GuardedCallbacksMixin, LeanEventsMixin, Node):
         super().__init__('ebd_node', **kwargs)
         self._watchdog = None
         self.watchdog_period = 0.0  # [s] of the node clock: imu_timeout / WATCHDOG_CHECKS_PER_TIMEOUT (bounded below)
-        self.params = ParameterSet(self, NODE_PARAMS + vehicle_param_specs() + _ebd_specs(), build_config, self._apply)
+        self.params = ParameterSet(
+            self, NODE_PARAMS + vehicle_param_specs() + ebd_param_specs(), build_config, self._apply
+        )
         self._cmd_pub = contract_publisher(self, 'wheel_brake_command')
         self._diag_pub = diagnostics_publisher(self)
         self.last_output = None
@@ -465,7 +307,7 @@ class EbdNode(GuardedCallbacksMixin, LeanEventsMixin, Node):
 
 
 def main(args=None) -> int:
-    return run_node(EbdNode, args, param_specs=lambda: NODE_PARAMS + vehicle_param_specs() + _ebd_specs())
+    return run_node(EbdNode, args, param_specs=lambda: NODE_PARAMS + vehicle_param_specs() + ebd_param_specs())
 
 
 if __name__ == '__main__':

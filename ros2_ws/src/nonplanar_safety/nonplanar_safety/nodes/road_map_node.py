@@ -34,10 +34,11 @@ import numpy as np
 from rclpy.node import Node
 from scipy.spatial.transform import Rotation
 
-from nonplanar_msgs_py import ROAD_PATCH_MAX_POINTS, DiagnosticEntry, OdometryState, RoadPatch
+from nonplanar_msgs_py import ROAD_PATCH_MAX_POINTS, DiagnosticEntry, OdometryState
 
+from ..adapters import patch_to_codec
 from ..road import Localizer, OffRoadError, Road, RoadError, road_from_args, sample_patch
-from ..road.patch import PatchSamples, patch_start
+from ..road.patch import patch_start
 from .common import (
     HARDWARE_ID_PARAM,
     LeanEventsMixin,
@@ -173,27 +174,6 @@ def build_config(v: dict) -> RoadMapConfig:
         frame_id=v['frame_id'],
         sample_window=v['sample_window'],
         map_ds_requested=map_ds,
-    )
-
-
-def patch_to_codec(samples: PatchSamples, stamp_ns: int, frame_id: str) -> RoadPatch:
-    return RoadPatch(
-        stamp_ns=stamp_ns,
-        frame_id=frame_id,
-        s=samples.s,
-        y=samples.y,
-        x=samples.x,
-        xs=samples.xs,
-        xy=samples.xy,
-        xss=samples.xss,
-        xsy=samples.xsy,
-        xyy=samples.xyy,
-    )
-
-
-def codec_to_samples(patch: RoadPatch) -> PatchSamples:
-    return PatchSamples(
-        s=patch.s, y=patch.y, x=patch.x, xs=patch.xs, xy=patch.xy, xss=patch.xss, xsy=patch.xsy, xyy=patch.xyy
     )
 
 

@@ -264,10 +264,10 @@ def check_bag(
         topic,
     )
 
+    from ..adapters import codec_to_samples
     from ..ebd import ElectronicBrakeforceDistribution
-    from ..nodes import ebd_node, safety_node
+    from ..nodes import ebd_config, safety_config
     from ..nodes.common import shipped_config, vehicle_param_specs
-    from ..nodes.road_map_node import codec_to_samples
     from ..planner import BrakingPlanner
     from ..road import Localizer, PatchSurface
     from ..road.surface import GRAVITY
@@ -324,7 +324,7 @@ def check_bag(
         )
 
     # ---------------------------------------------------------------- safety corrections
-    safety_specs = safety_node.NODE_PARAMS + vehicle_param_specs()
+    safety_specs = safety_config.NODE_PARAMS + vehicle_param_specs()
     safety_file = safety_params or shipped_config('nonplanar_safety', 'safety_node.yaml')
     values = node_values(safety_specs, safety_file, 'safety_node')
     planners: dict[str, BrakingPlanner] = {}
@@ -356,7 +356,7 @@ def check_bag(
             odom, patch = odoms[odom_ns], patches[patch_ns]
             model = v.get('road_model', values['road_model'])
             if model not in planners:
-                cfg = safety_node.build_config({**values, 'road_model': model})
+                cfg = safety_config.build_config({**values, 'road_model': model})
                 settings = replace(cfg.settings, time_limit=None)  # no wall-clock limit: load-independent
                 planners[model] = BrakingPlanner(cfg.vehicle, cfg.stage_config, settings, model, cfg.margins)
             if patch.stamp_ns not in surfaces:
@@ -382,9 +382,9 @@ def check_bag(
             mismatches.append(Mismatch('correction', stamp, recorded, result.correction, err))
 
     # ---------------------------------------------------------------- per-wheel commands
-    ebd_specs = ebd_node.NODE_PARAMS + vehicle_param_specs() + ebd_node._ebd_specs()
+    ebd_specs = ebd_config.NODE_PARAMS + vehicle_param_specs() + ebd_config.ebd_param_specs()
     values = node_values(ebd_specs, ebd_params or shipped_config('nonplanar_safety', 'ebd.yaml'), 'ebd_node')
-    cfg = ebd_node.build_config(values)
+    cfg = ebd_config.build_config(values)
     ebd = ElectronicBrakeforceDistribution(cfg.vehicle, cfg.ebd)
     counts = {'checked': 0, 'max_error': 0.0, 'mismatches': 0}
     counts.update(before_start=0, after_end=0, not_recorded=0)
