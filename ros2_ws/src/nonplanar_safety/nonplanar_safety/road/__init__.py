@@ -1,9 +1,11 @@
 """Road surfaces: the surface geometry core, OpenDRIVE-like roads, localization and patches.
 
-Sign conventions: see :mod:`nonplanar_safety.road.road` (module docstring), the one place they are documented.
+Sign conventions: ``docs/conventions.md``, the one place they are documented (summary in
+:mod:`nonplanar_safety.road.road`).
 """
 
 from .errors import OffRoadError, RoadError
+from .loading import is_xodr, load_road, road_from_args
 from .localize import Localizer, SurfacePose
 from .patch import (
     DEFAULT_PATCH_DS,
@@ -14,7 +16,7 @@ from .patch import (
     PatchSurface,
     sample_patch,
 )
-from .road import BUILTIN_ROADS, Road, builtin_road_defaults, is_xodr, load_road, parse_road_params, road_from_args
+from .road import BUILTIN_ROADS, Road, builtin_road_defaults, parse_road_params
 from .surface import GRAVITY, PlaneSurface, Surface, SurfaceGeometry, SurfacePartials, geometry, rotation_2d
 
 __all__ = [

@@ -1,6 +1,6 @@
 """ASAM OpenDRIVE (.xodr) import: one road, or a chain of roads along a route, as a :class:`~.road.Road`.
 
-Sign conventions: the docstring of :mod:`nonplanar_safety.road.road` (OpenDRIVE semantics throughout:
+Sign conventions: ``docs/conventions.md`` (OpenDRIVE semantics throughout:
 ``s`` along the reference line, ``t`` = ``y`` positive left, superelevation positive = left edge up).
 
 The importer translates the XML (standard-library :mod:`xml.etree.ElementTree`) into the road definition
@@ -50,11 +50,11 @@ import numpy as np
 
 from .bounds import MAX_HALF_WIDTH, MAX_ROAD_LENGTH, MAX_XODR_BYTES, read_bounded, shown_path
 from .errors import RoadError
-from .road import Road, _parse_plan_view
+from .road import Road, parse_plan_view
 
 __all__ = ['load_xodr', 'xodr_definition', 'xodr_road_ids', 'parse_route', 'parse_lane_id', 'XODR_PARAMS']
 
-#: Parameters accepted by :func:`~nonplanar_safety.road.road.load_road` for an .xodr file.
+#: Parameters accepted by :func:`~nonplanar_safety.road.loading.load_road` for an .xodr file.
 XODR_PARAMS = ('road_id', 'lane', 'half_width')
 
 _GEOMETRY_ATTRS = {
@@ -562,7 +562,7 @@ def _dedupe(recs: list[tuple[float, np.ndarray]]) -> list[tuple[float, np.ndarra
 def _end_pose(items: list[dict], rw: str) -> tuple[float, float, float]:
     """(x, y, heading) at the end of one road's plan view (validated like road.py does)."""
     try:
-        elements = _parse_plan_view([{k: v for k, v in it.items() if k != 's'} for it in items])
+        elements = parse_plan_view([{k: v for k, v in it.items() if k != 's'} for it in items])
     except RoadError as exc:
         raise RoadError(f'{rw} / planView: {exc}') from None
     return elements[-1].end_pose()

@@ -1,6 +1,6 @@
 """Plan view of a road: line / arc / spiral (clothoid) / poly3 / paramPoly3 elements (OpenDRIVE ``planView``).
 
-Sign conventions are documented in one place, the docstring of :mod:`nonplanar_safety.road.road`.
+Sign conventions are documented in one place, ``docs/conventions.md`` (summary in :mod:`nonplanar_safety.road.road`).
 In short: ``s`` [m] is the plan-view (horizontal) arc length, heading ``hdg`` [rad] is measured
 counter-clockwise from the world x axis, curvature [1/m] is positive for a left turn.
 

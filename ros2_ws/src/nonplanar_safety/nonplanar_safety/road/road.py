@@ -1,103 +1,11 @@
 """Road surfaces defined like one ASAM OpenDRIVE road: YAML format, built-in roads, and :class:`Road`.
 
-SIGN CONVENTIONS (the one place they are documented; every other road module refers here)
-=========================================================================================
-
-World frame ``map``: ENU, z up, gravity ``(0, 0, -g)``. All quantities SI (m, rad, 1/m).
-
-* ``s`` [m]: **plan-view** arc length of the reference line (as in OpenDRIVE), from ``s_min = 0`` to
-  ``s_max`` = sum of the element lengths. On slopes, banks and lateral offsets ``|x_s| != 1``; the
-  surface geometry (``Q``, ``I``) accounts for that. On ``poly3`` / ``paramPoly3`` elements ``s`` is the
-  OpenDRIVE s mapped linearly to the curve parameter, so there the plan-view speed
-  ``sigma = |d(x_plan, y_plan)/ds|`` is close to but not exactly 1 (:mod:`~nonplanar_safety.road.planview`).
-* ``y`` [m]: lateral coordinate (OpenDRIVE ``t``), positive to the LEFT looking along +s, measured
-  along the banked cross-section (so ``|x_y| = 1`` without a cross-section shape).
-* ``heading`` / ``hdg`` [rad]: plan-view direction of the reference line, counter-clockwise from the
-  world x axis.
-* ``curvature`` [1/m]: plan-view curvature ``d heading / ds``; POSITIVE = LEFT turn (on polynomial
-  elements ``d heading / ds`` = sigma x the geometric curvature). Spirals
-  (clothoids) have curvature linear in s from ``curvStart`` to ``curvEnd``.
-* ``elevation`` z(s) [m]: height of the reference line, cubic records ``a + b ds + c ds^2 + d ds^3``
-  with ``ds = s - s_record`` (OpenDRIVE ``elevationProfile``).
-* ``superelevation`` phi(s) [rad] (bank angle), cubic records like the elevation (OpenDRIVE
-  ``lateralProfile/superelevation``): POSITIVE phi rolls the cross-section about the reference line so
-  that the LEFT edge RISES, looking along +s.
-* ``shape`` h(y) [m] (OpenDRIVE ``lateralProfile/shape``, one section for the whole road): height of
-  the cross-section above the banked cross-section line, along its up direction, as piecewise cubics
-  ``a + b dt + c dt^2 + d dt^3`` with ``dt = y - t_record``. A crowned road has ``h = -c y^2`` (c > 0).
-* Built-in ``cross_slope`` = tan(|bank|) with POSITIVE = ON-CAMBER (tilted toward the turn centre,
-  e.g. ``phi < 0`` on a left turn) and NEGATIVE = OFF-CAMBER (tilted away from the centre). Hence
-  ``phi = -sign(turn) * atan(cross_slope)``; the U-turn (left, cross_slope -0.30) has ``phi = +0.2915``.
-* Vertical curvature: a crest (hill top) has ``z'' < 0`` and ``II_ss = x_ss . e_n = -1/R`` at the apex.
-
-Surface (the OpenDRIVE cross-section construction, written as a closed-form map)::
-
-    x(s, y) = c(s) + y a(s) + h(y) b(s)
-    c(s) = (x_plan(s), y_plan(s), z(s))
-    t(s) = (cos psi, sin psi, 0)          horizontal tangent, psi = heading
-    l(s) = (-sin psi, cos psi, 0)         horizontal left normal
-    a(s) = cos phi l + sin phi z_hat      banked lateral direction
-    b(s) = -sin phi l + cos phi z_hat     banked cross-section up direction
-
-Equivalently ``x = c(s) + Y l(s) + Z z_hat`` with the horizontal and vertical offsets
-``Y = y cos(phi) - h sin(phi)``, ``Z = y sin(phi) + h cos(phi)``, whose s-derivatives are
-``Y' = -phi' Z``, ``Z' = phi' Y``. With ``c_plan' = sigma t`` (sigma = 1 except on polynomial elements),
-``t' = k l``, ``l' = -k t`` (k = curvature, k' = dk/ds) the partials are, exactly, in the basis (t, l, z_hat)::
-
-    x_s  = (sigma - k Y,                    -phi' Z,                              z' + phi' Y)
-    x_ss = (sigma' + 2 k phi' Z - k' Y,     sigma k - phi'' Z - (phi'^2 + k^2) Y, z'' + phi'' Y - phi'^2 Z)
-    x_y  = (0,                    Y_y,                              Z_y)
-    x_sy = (-k Y_y,               -phi' Z_y,                        phi' Y_y)
-    x_yy = (0,                    -h'' sin(phi),                    h'' cos(phi))
-
-with ``Y_y = cos(phi) - h' sin(phi)``, ``Z_y = sin(phi) + h' cos(phi)``.
-The normal ``x_s x x_y`` points up (``t x l = z_hat``). The surface is only C1 in s where the
-curvature, the slope or the bank rate jump (element / record boundaries, e.g. line -> arc): x_ss is
-one-sided there (right-continuous), which is intrinsic to the OpenDRIVE description.
-
-Outside ``[s_min, s_max]`` the first / last plan element and profile records continue analytically
-(so patches and plots near the ends are defined); the localizer raises :class:`OffRoadError` there.
-
-YAML format (top-level keys; unknown keys are errors)::
-
-    name: demo                    # optional, default: file stem
-    lane_width: 3.5               # [m] driving lane width, default 3.5
-    lane_offset: 0.0              # [m] y of the driving lane centre, default 0
-    # instead of lane_width / lane_offset (both or neither; used by the OpenDRIVE importer):
-    # lane_center_profile: [{s: 0, a: -1.75, b: 0, c: 0, d: 0}]   # y(s) of the lane centre, cubic records
-    # lane_width_profile: [{s: 0, a: 3.5}]                        # lane width w(s), cubic records
-    half_width: 6.0               # [m] |y| limit of the drivable surface, default 6
-    planView:                     # OpenDRIVE <planView>: list of geometry records
-      - {type: line, length: 30, x: 0, y: 0, hdg: 0}        # x, y, hdg, s optional on every element:
-      - {type: spiral, length: 20, curvStart: 0, curvEnd: 0.025}   # if given they must match the
-      - {type: arc, length: 40, curvature: 0.025}                  # end of the previous element
-      # also {type: poly3, length, a, b, c, d} and
-      # {type: paramPoly3, length, aU, bU, cU, dU, aV, bV, cV, dV, pRange: arcLength | normalized}
-    elevationProfile:             # OpenDRIVE <elevation s a b c d>; b, c, d default 0; first s = 0
-      - {s: 0, a: 0, b: 0.02}
-    lateralProfile:
-      superelevation:             # OpenDRIVE <superelevation s a b c d> [rad]
-        - {s: 0, a: 0}
-      shape:                      # OpenDRIVE <shape t a b c d> (single section, constant in s)
-        - {t: -6, a: -0.144, b: 0.048, c: -0.004}
-
-Mapping from OpenDRIVE (.xodr, implemented by :mod:`nonplanar_safety.road.opendrive`):
-``<geometry s x y hdg length>`` with ``<line/>``, ``<arc curvature>``, ``<spiral curvStart curvEnd>``,
-``<poly3 a b c d>``, ``<paramPoly3 aU .. dV pRange>`` -> ``planView`` items (``type``, same attribute
-names); ``<elevation s a b c d>`` -> ``elevationProfile``; ``<superelevation s a b c d>`` and
-``<shape s t a b c d>`` -> ``lateralProfile`` (only ONE shape section, i.e. one s, is supported; its
-``t`` records map 1:1); ``laneOffset`` + the lane widths of the chosen lane's section(s) ->
-``lane_center_profile`` / ``lane_width_profile`` (y stays the lateral coordinate of the reference line).
-
-Limits (:mod:`~nonplanar_safety.road.bounds`, each with its reason in the error): road length, coordinates, lane
-width, half width, curvature, elevation, grade, bank and shape slope (exact extremes of every cubic record), the
-number of elements / records, and the size of a road YAML file (read with
-:func:`~nonplanar_safety.road.bounds.read_bounded`; integers of more than 30 digits are a YAML error at their line).
-
-Continuity enforced: plan-view position (1e-3 m) and heading (1e-3 rad) between elements, and the
-value (C0, 1e-4 m / 1e-4 rad) of elevation, superelevation and shape between records. Profile records
-must be sorted by strictly increasing s (t), start at s = 0 (first t <= -half_width is not required:
-the first shape record extends to -infinity) and lie inside the road.
+Conventions (world ``map`` ENU, z up, SI units): ``s`` is the plan-view arc length of the reference line
+(OpenDRIVE's s), ``y`` the lateral coordinate along the banked cross-section, positive to the left; curvature
+positive for a left turn; superelevation ``phi`` positive raises the left edge; the built-in ``cross_slope`` is
+positive on-camber; the surface is ``x(s, y) = c(s) + y a(s) + h(y) b(s)`` with closed-form partials. The full
+conventions, the partials, the road YAML format, the mapping from OpenDRIVE and the limits are in
+``docs/conventions.md``, the one place they are documented.
 """
 
 from __future__ import annotations
@@ -132,17 +40,17 @@ from .bounds import (
     shown_path,
 )
 from .errors import RoadError
+from .errors import short_repr as _short
 from .planview import ELEMENT_TYPES, PlanElement, PlanView, poly3_parameter_scale
 from .surface import Surface, SurfacePartials
 
 __all__ = [
     'Road',
     'Poly3Profile',
-    'load_road',
+    'parse_plan_view',
     'parse_road_params',
-    'road_from_args',
-    'is_xodr',
     'BUILTIN_ROADS',
+    'BUILTIN_LENGTH_PARAMS',
     'builtin_road_defaults',
 ]
 
@@ -229,12 +137,6 @@ def _looks_numeric(text: str) -> bool:
     return _YAML_TEXT_EXPONENT.fullmatch(text.strip()) is not None
 
 
-def _short(v: Any) -> str:
-    """repr of ``v`` for a message, at most about 80 characters."""
-    text = repr(v)
-    return text if len(text) <= 80 else f'{text[:60]}... ({len(text)} characters)'
-
-
 def _check_keys(rec: Any, allowed: set[str], where: str) -> Mapping:
     if not isinstance(rec, Mapping):
         raise RoadError(f'{where}: expected a mapping, got {type(rec).__name__}')
@@ -262,7 +164,8 @@ def _wrap(a: float) -> float:
     return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
-def _parse_plan_view(items: list) -> list[PlanElement]:
+def parse_plan_view(items: list) -> list[PlanElement]:
+    """Validated plan-view elements of a ``planView`` list (RoadError naming the element and field)."""
     if not items:
         raise RoadError('planView: expected at least one element')
     if len(items) > MAX_PLAN_ELEMENTS:
@@ -530,7 +433,7 @@ _TOP_KEYS = {
 class Road(Surface):
     """One road built from an OpenDRIVE-like definition (see the module docstring for all conventions).
 
-    Construct with :meth:`from_mapping`, :meth:`from_yaml` or :func:`load_road`.
+    Construct with :meth:`from_mapping`, :meth:`from_yaml` or :func:`~nonplanar_safety.road.loading.load_road`.
 
     Attributes:
         name: road name.
@@ -604,7 +507,7 @@ class Road(Surface):
             raise RoadError(
                 f'half_width: {half_width} m is wider than {MAX_HALF_WIDTH} m (more than 25 lanes on each side)'
             )
-        elements = _parse_plan_view(_list(data, 'planView', '', required=True))
+        elements = parse_plan_view(_list(data, 'planView', '', required=True))
         s_plan = elements[-1].s0 + elements[-1].length
         center_items = _list(data, 'lane_center_profile', '', False)
         width_items = _list(data, 'lane_width_profile', '', False)
@@ -950,7 +853,7 @@ def _uturn(p) -> dict:
 
 
 #: Built-in road parameters that are lengths [m] (bounded by MAX_ROAD_LENGTH before any road is built).
-_BUILTIN_LENGTHS = frozenset(
+BUILTIN_LENGTH_PARAMS = frozenset(
     {'length', 'radius', 'spiral_length', 'lead_in', 'lead_out', 'straight_before', 'straight_after', 'bank_blend'}
 )
 
@@ -1025,118 +928,3 @@ def parse_road_params(params: Mapping[str, Any] | list[str] | None) -> dict[str,
             raise RoadError(f'road parameter {str(k)[:80]}: expected a finite number, got {_short(v)}')
         out[str(k)] = f
     return out
-
-
-def _raw_params(params: Mapping[str, Any] | list[str] | None) -> dict[str, Any]:
-    """``params`` as a dict of raw (unparsed) values; ``'k=v'`` strings split."""
-    if params is None:
-        return {}
-    if isinstance(params, Mapping):
-        return {str(k): v for k, v in params.items()}
-    out = {}
-    for entry in params:
-        if not isinstance(entry, str) or '=' not in entry:
-            raise RoadError(f'road parameter {_short(entry)}: expected key=value')
-        k, v = entry.split('=', 1)
-        out[k.strip()] = v.strip()
-    return out
-
-
-def is_xodr(name_or_path: str | Path) -> bool:
-    """True if ``name_or_path`` names an OpenDRIVE file (suffix ``.xodr``, any case)."""
-    return Path(str(name_or_path)).suffix.lower() == '.xodr'
-
-
-#: Suffixes of road YAML files (OpenDRIVE: ``.xodr``); other paths are refused without being opened.
-ROAD_FILE_SUFFIXES = ('.yaml', '.yml')
-
-
-def load_road(
-    name_or_path: str | Path,
-    params: Mapping[str, Any] | list[str] | None = None,
-    *,
-    road_id: Any = None,
-    lane: Any = None,
-) -> Road:
-    """A built-in road by name (with parameter overrides), a road YAML file, or a road of an OpenDRIVE file.
-
-    Args:
-        name_or_path: one of :data:`BUILTIN_ROADS`, a path to a ``.yaml`` road file or to an ``.xodr`` file.
-        params: overrides for a built-in road, key -> float or numeric string (or ``'k=v'`` strings). For an
-            ``.xodr`` file: ``road_id`` (string id, or a route ``'1,2,3'``), ``lane`` (lane id, e.g. ``'-1'``)
-            and ``half_width`` [m] (see :func:`nonplanar_safety.road.opendrive.xodr_definition`); ids are
-            kept as strings (not parsed to float).
-        road_id, lane: the same for an ``.xodr`` file as keyword arguments (they win over ``params``);
-            an error for other roads.
-
-    Raises:
-        RoadError: unknown road, unknown / non-numeric parameter (named), invalid parameter values,
-            malformed file (field / element named), or parameters given for a YAML file road.
-    """
-    key = str(name_or_path)
-    if is_xodr(key):
-        from .opendrive import XODR_PARAMS, load_xodr
-
-        raw = _raw_params(params)
-        unknown = sorted(set(raw) - set(XODR_PARAMS))
-        if unknown:
-            raise RoadError(
-                f'road parameter {unknown[0][:80]}: unknown for an OpenDRIVE file (known: {", ".join(XODR_PARAMS)})'
-            )
-        hw = parse_road_params({'half_width': raw['half_width']})['half_width'] if 'half_width' in raw else None
-        return load_xodr(
-            key,
-            road_id if road_id is not None else raw.get('road_id'),
-            lane if lane is not None else raw.get('lane'),
-            half_width=hw,
-        )
-    if road_id is not None or lane is not None:
-        raise RoadError(f'road_id / lane: apply to OpenDRIVE (.xodr) files only, not {key!r}')
-    parsed = parse_road_params(params)
-    if key in BUILTIN_ROADS:
-        defaults, build = BUILTIN_ROADS[key]
-        unknown = sorted(set(parsed) - set(defaults))
-        if unknown:
-            raise RoadError(
-                f'road parameter {unknown[0][:80]}: unknown for road {key!r} (known: {", ".join(defaults)})'
-            )
-        for name in sorted(set(parsed) & _BUILTIN_LENGTHS):
-            if parsed[name] > MAX_ROAD_LENGTH:
-                raise RoadError(
-                    f'road parameter {name}: {parsed[name]:.6g} m is longer than the longest road '
-                    f'({MAX_ROAD_LENGTH:.0f} m, see road.bounds)'
-                )
-        p = {**defaults, **parsed}
-        try:
-            return Road.from_mapping(build(p), default_name=key)
-        except RoadError as exc:
-            raise RoadError(f'road {key!r}: {exc}') from None
-    path = Path(key)
-    if path.suffix.lower() not in ROAD_FILE_SUFFIXES:
-        # any other path is refused unread: a road set at run time must not make the node read (and echo in its
-        # refusal) an arbitrary file, e.g. road:=/etc/shadow
-        raise RoadError(
-            f'unknown road {_short(key)}: not a built-in ({", ".join(BUILTIN_ROADS)}) and not a road file '
-            f'(road files end in {", ".join(ROAD_FILE_SUFFIXES)} or .xodr)'
-        )
-    if parsed:
-        raise RoadError(
-            f'road parameter {next(iter(parsed))}: parameters apply to built-in roads only, not {shown_path(key)}'
-        )
-    return Road.from_yaml(path)
-
-
-def road_from_args(
-    road: str | Path,
-    road_id: Any = None,
-    lane: Any = None,
-    params: Mapping[str, Any] | list[str] | None = None,
-) -> Road:
-    """The road of command-line / node arguments (``--road``, ``--road-id``, ``--lane``, ``--road-param``).
-
-    ``road_id`` / ``lane`` given as None or ``''`` mean "not given" (ROS string parameters default to '').
-    Same errors as :func:`load_road`.
-    """
-    road_id = None if road_id is None or (isinstance(road_id, str) and not road_id.strip()) else road_id
-    lane = None if lane is None or (isinstance(lane, str) and not lane.strip()) else lane
-    return load_road(road, params, road_id=road_id, lane=lane)
