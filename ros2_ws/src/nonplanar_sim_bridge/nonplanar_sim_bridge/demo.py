@@ -30,7 +30,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from .graph import demo_graph
-from .launcher import InProcessGraph, use_localhost_dds
+from .graph_runtime import InProcessGraph, use_localhost_dds
 
 # numpy is imported by the functions that compute with it: `nonplanar-demo --help` does not wait for it.
 if TYPE_CHECKING:

@@ -18,7 +18,7 @@ from typing import Any
 from nonplanar_safety.road.surface import GRAVITY
 from nonplanar_safety.vehicle import VehicleParams, wheel_loads
 
-from .params import SimParams, SimParamsError, _check_number, _from_mapping
+from .params import SimParams, SimParamsError, check_number, params_from_mapping
 
 __all__ = [
     'BRAKE_PROFILES',
@@ -71,7 +71,7 @@ class DriverParams:
                 if not isinstance(value, bool):
                     raise SimParamsError(f"driver parameter 'speed_hold' must be a bool, got {value!r}")
             else:
-                object.__setattr__(self, f.name, _check_number('driver', f.name, value))
+                object.__setattr__(self, f.name, check_number('driver', f.name, value))
         if self.brake_force > 0.0:
             raise SimParamsError(
                 f"driver parameter 'brake_force' must be <= 0 (negative = braking), got {self.brake_force}"
@@ -92,10 +92,10 @@ class DriverParams:
 
     @classmethod
     def from_mapping(cls, data: Mapping[str, Any] | None, **overrides: Any) -> DriverParams:
-        return _from_mapping(cls, 'driver', data, overrides)
+        return params_from_mapping(cls, 'driver', data, overrides)
 
     def replace(self, **overrides: Any) -> DriverParams:
-        return _from_mapping(type(self), 'driver', dataclasses.asdict(self), overrides)
+        return params_from_mapping(type(self), 'driver', dataclasses.asdict(self), overrides)
 
 
 @dataclass(frozen=True)

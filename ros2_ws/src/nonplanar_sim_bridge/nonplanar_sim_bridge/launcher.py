@@ -59,7 +59,6 @@ from __future__ import annotations
 import argparse
 import collections
 import contextlib
-import importlib
 import logging
 import math
 import os
@@ -77,6 +76,16 @@ from dataclasses import dataclass, replace
 from nonplanar_safety.cli.cliutil import ArgumentParser, asks_for_help, quiet_broken_pipe
 
 from .graph import GRAPH_NODES, RESPAWN_NODES, NodeSpec, demo_graph, safety_stack
+from .graph_runtime import (
+    InProcessGraph,
+    create_node,
+    overrides_file_args,
+    params_file_args,
+    ros_arg_value,
+    share_config,
+    spec_parameters,
+    use_localhost_dds,
+)
 
 _log = logging.getLogger(__name__)
 
@@ -155,138 +164,11 @@ class Child:
     ends_run: bool = False  #: the simulator's process: its exit code 0 is the end of the run
 
 
-def use_localhost_dds() -> None:
-    """Loopback discovery and the project's Fast DDS profile (16 MiB SHM), unless the caller chose."""
-    from ament_index_python.packages import get_package_share_directory
-
-    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    profile = os.path.join(get_package_share_directory('nonplanar_msgs_py'), 'config', 'fastdds_localhost.xml')
-    os.environ.setdefault('FASTRTPS_DEFAULT_PROFILES_FILE', profile)
-
-
-def _share_config(spec: NodeSpec) -> str:
-    from ament_index_python.packages import get_package_share_directory
-
-    return os.path.join(get_package_share_directory(spec.package), 'config', spec.params_file)
-
-
-def ros_arg_value(value) -> str:
-    """A parameter value as ``-p name:=value`` expects it (YAML)."""
-    if isinstance(value, bool):
-        return 'true' if value else 'false'
-    if isinstance(value, str):
-        return "''" if value == '' else value
-    if isinstance(value, (list, tuple)):
-        return '[' + ', '.join(ros_arg_value(v) for v in value) + ']'
-    return repr(value)
-
-
-def params_file_args(specs: Sequence[NodeSpec]) -> list[str]:
-    """``--ros-args --params-file ...`` with the shipped file of every spec (each file is keyed by its node)."""
-    args = ['--ros-args']
-    for spec in specs:
-        args += ['--params-file', _share_config(spec)]
-    return args
-
-
-def _spec_parameters(spec: NodeSpec) -> dict:
-    """The values ``spec`` sets on top of its shipped file (its overrides, and sim time)."""
-    return {**spec.parameters, **({'use_sim_time': True} if spec.use_sim_time else {})}
-
-
-def overrides_file_args(specs: Sequence[NodeSpec], directory) -> list[str]:
-    """``--params-file`` of a file, written in ``directory``, with the values every spec sets, keyed by node.
-
-    rcl applies parameter files and ``-p`` rules in the order given, the last one winning: placed after the
-    shipped files (:func:`params_file_args`) and before the user's ``--ros-args``, the graph's values beat the
-    shipped defaults and the command line beats both, as with ``ros2 run``. rcl reads the file at init.
-    """
-    import yaml
-
-    path = os.path.join(os.fspath(directory), 'graph_overrides.yaml')
-    content = {f'/**/{spec.name}': {'ros__parameters': _spec_parameters(spec)} for spec in specs}
-    with open(path, 'w', encoding='utf-8') as f:
-        yaml.safe_dump(content, f)
-    return ['--params-file', path]
-
-
-def create_node(spec: NodeSpec, namespace: str, context=None, overrides_in_arguments: bool = False):
-    """The node of ``spec`` (its class, overrides, sim time) in ``context``; a managed node is also activated.
-
-    The shipped parameter file must be among the context's arguments (:func:`params_file_args`). With
-    ``overrides_in_arguments`` the spec's values are there too (:func:`overrides_file_args`), so that the
-    command line can override them; otherwise they are passed to the node, and win over the arguments.
-    """
-    from rclpy.parameter import Parameter
-
-    module, cls = spec.factory.split(':')
-    factory = getattr(importlib.import_module(module), cls)
-    values = {} if overrides_in_arguments else _spec_parameters(spec)
-    overrides = [Parameter(k, value=v) for k, v in values.items()]
-    node = factory(context=context, namespace=namespace, parameter_overrides=overrides)
-    if spec.managed:
-        node.trigger_configure()
-        node.trigger_activate()
-    return node
-
-
-@dataclass
-class InProcessGraph:
-    """All nodes of ``specs`` in one process and one executor (private Context).
-
-    Use as a context manager; :meth:`spin_until` spins in bounded steps.
-    """
-
-    specs: Sequence[NodeSpec]
-    namespace: str = '/ego'
-    domain_id: int | None = None
-    ros_args: Sequence[str] = ()  #: more rules for rclpy.init after the parameter files, e.g. ('-r', 'odom:=/x')
-
-    def __enter__(self) -> InProcessGraph:
-        import rclpy
-        from rclpy.executors import SingleThreadedExecutor
-
-        self.context = rclpy.context.Context()
-        init_kwargs = {} if self.domain_id is None else {'domain_id': self.domain_id}
-        rclpy.init(args=[*params_file_args(self.specs), *self.ros_args], context=self.context, **init_kwargs)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.nodes = {}
-        try:
-            for spec in self.specs:
-                node = create_node(spec, self.namespace, self.context)
-                self.nodes[spec.name] = node
-                self.executor.add_node(node)
-        except BaseException:
-            self.__exit__(None, None, None)
-            raise
-        return self
-
-    def add_node(self, node) -> None:
-        self.executor.add_node(node)
-        self.nodes[node.get_name()] = node
-
-    def spin_until(self, done: Callable[[], bool], timeout_s: float, step_s: float = 0.05) -> bool:
-        """Spin until ``done()`` (checked between callbacks) or ``timeout_s`` of wall time."""
-        deadline = time.monotonic() + timeout_s
-        while not done():
-            if time.monotonic() > deadline:
-                return False
-            self.executor.spin_once(timeout_sec=step_s)
-        return True
-
-    def __exit__(self, *exc) -> None:
-        for node in list(getattr(self, 'nodes', {}).values())[::-1]:
-            self.executor.remove_node(node)
-            node.destroy_node()
-        self.executor.shutdown()
-        self.context.try_shutdown()
-
-
 def process_arguments(spec: NodeSpec, namespace: str = '/ego') -> list[str]:
     """The ``--ros-args`` of ``spec``'s executable run as a process of its own: the namespace, the shipped
     parameter file and the graph's values (which win over the file)."""
-    args = ['--ros-args', '-r', f'__ns:={namespace}', '--params-file', _share_config(spec)]
-    for k, v in _spec_parameters(spec).items():
+    args = ['--ros-args', '-r', f'__ns:={namespace}', '--params-file', share_config(spec)]
+    for k, v in spec_parameters(spec).items():
         args += ['-p', f'{k}:={ros_arg_value(v)}']
     return args
 

@@ -13,7 +13,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from .params import SimParamsError, _check_number, _from_mapping
+from .params import SimParamsError, check_number, params_from_mapping
 
 __all__ = ['LocParams', 'LossOfControlEvent', 'LossOfControlDetector', 'LOC_KINDS']
 
@@ -37,7 +37,7 @@ class LocParams:
 
     def __post_init__(self):
         for f in dataclasses.fields(self):
-            value = _check_number('loc', f.name, getattr(self, f.name))
+            value = check_number('loc', f.name, getattr(self, f.name))
             if value < 0.0:
                 raise SimParamsError(f'loc parameter {f.name!r} must be >= 0, got {value}')
             object.__setattr__(self, f.name, value)
@@ -46,7 +46,7 @@ class LocParams:
 
     @classmethod
     def from_mapping(cls, data: Mapping[str, Any] | None, **overrides: Any) -> LocParams:
-        return _from_mapping(cls, 'loc', data, overrides)
+        return params_from_mapping(cls, 'loc', data, overrides)
 
 
 @dataclass(frozen=True)

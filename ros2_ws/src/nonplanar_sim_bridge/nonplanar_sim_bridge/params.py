@@ -27,6 +27,8 @@ __all__ = [
     'TIRE_SCALE_RANGE',
     'MAX_BRAKE_TAU',
     'MAX_BRAKE_RATE',
+    'check_number',
+    'params_from_mapping',
 ]
 
 #: Longest brake actuator lag accepted [s] (a slow hydraulic brake: ~0.1-0.2 s; beyond 1 s it is no actuator).
@@ -46,7 +48,8 @@ class SimParamsError(ValueError):
     """Invalid or malformed simulator parameters; the message names the field."""
 
 
-def _check_number(owner: str, name: str, value: Any) -> float:
+def check_number(owner: str, name: str, value: Any) -> float:
+    """``value`` as a float; SimParamsError naming ``owner`` and ``name`` unless a finite number (not a bool)."""
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise SimParamsError(f'{owner} parameter {name!r} must be a number, got {value!r}')
     if not math.isfinite(value):
@@ -54,7 +57,9 @@ def _check_number(owner: str, name: str, value: Any) -> float:
     return float(value)
 
 
-def _from_mapping(cls, owner: str, data: Mapping[str, Any] | None, overrides: Mapping[str, Any]):
+def params_from_mapping(cls, owner: str, data: Mapping[str, Any] | None, overrides: Mapping[str, Any]):
+    """Frozen dataclass ``cls`` from ``data`` updated by ``overrides``; SimParamsError for a non-mapping or an
+    unknown key (named, with ``owner``); the fields are checked by ``cls`` itself."""
     if data is None:
         data = {}
     if not isinstance(data, Mapping):
@@ -109,7 +114,7 @@ class TireParams:
 
     def __post_init__(self):
         for f in dataclasses.fields(self):
-            object.__setattr__(self, f.name, _check_number('tire', f.name, getattr(self, f.name)))
+            object.__setattr__(self, f.name, check_number('tire', f.name, getattr(self, f.name)))
         for name in ('fz0', 'pCx1', 'pDx1', 'pKx1', 'pCy1', 'pDy1', 'pKy1', 'pKy2', 'rBx1', 'rCx1', 'rBy1', 'rCy1'):
             if getattr(self, name) <= 0.0:
                 raise SimParamsError(f'tire parameter {name!r} must be > 0, got {getattr(self, name)}')
@@ -118,7 +123,7 @@ class TireParams:
 
     @classmethod
     def from_mapping(cls, data: Mapping[str, Any] | None, **overrides: Any) -> TireParams:
-        return _from_mapping(cls, 'tire', data, overrides)
+        return params_from_mapping(cls, 'tire', data, overrides)
 
     def scaled(self, stiffness: float = 1.0, combined: float = 1.0) -> TireParams:
         """A tire that differs from this one in its slip stiffnesses and combined-slip behaviour, not in its peak.
@@ -133,7 +138,7 @@ class TireParams:
         """
         lo, hi = TIRE_SCALE_RANGE
         for name, value in (('stiffness', stiffness), ('combined', combined)):
-            factor = _check_number('tire', name, value)
+            factor = check_number('tire', name, value)
             if not lo <= factor <= hi:
                 raise SimParamsError(f'tire scale factor {name!r} must be in [{lo:g}, {hi:g}], got {value!r}')
         return dataclasses.replace(
@@ -223,12 +228,12 @@ class SimParams:
                     value = (value,) * 4
                 if not isinstance(value, (list, tuple)) or len(value) != 4:
                     raise SimParamsError(f'sim parameter {f.name!r} must be 4 numbers (fl, fr, rl, rr), got {value!r}')
-                vals = tuple(_check_number('sim', f.name, v) for v in value)
+                vals = tuple(check_number('sim', f.name, v) for v in value)
                 if any(v <= 0.0 for v in vals):
                     raise SimParamsError(f'sim parameter {f.name!r} must be > 0 at every corner, got {vals}')
                 object.__setattr__(self, f.name, vals)
             else:
-                object.__setattr__(self, f.name, _check_number('sim', f.name, value))
+                object.__setattr__(self, f.name, check_number('sim', f.name, value))
         for name in self._POSITIVE:
             if getattr(self, name) <= 0.0:
                 raise SimParamsError(f'sim parameter {name!r} must be > 0, got {getattr(self, name)}')
@@ -248,7 +253,7 @@ class SimParams:
 
     @classmethod
     def from_mapping(cls, data: Mapping[str, Any] | None, **overrides: Any) -> SimParams:
-        return _from_mapping(cls, 'sim', data, overrides)
+        return params_from_mapping(cls, 'sim', data, overrides)
 
     def replace(self, **overrides: Any) -> SimParams:
         unknown = set(overrides) - {f.name for f in dataclasses.fields(self)}
@@ -278,7 +283,7 @@ def _mu_profile(value: Any) -> tuple:
     for k, seg in enumerate(value):
         if isinstance(seg, (str, bytes)) or not isinstance(seg, (list, tuple)) or len(seg) != 3:
             raise SimParamsError(f"sim parameter 'mu_profile' segment {k} must be (s_start, s_end, mu), got {seg!r}")
-        s0, s1, mu = (_check_number('sim', f'mu_profile[{k}]', v) for v in seg)
+        s0, s1, mu = (check_number('sim', f'mu_profile[{k}]', v) for v in seg)
         if not s0 < s1:
             raise SimParamsError(f"sim parameter 'mu_profile' segment {k}: s_start {s0} must be < s_end {s1}")
         if not 0.0 < mu <= MU_PROFILE_MAX:
