@@ -109,3 +109,50 @@ def test_compose_runs_declared_executables_with_shipped_parameter_files_on_one_d
     for profile in profiles:
         m = re.fullmatch(r'.*/install/([^/]+)/share/\1/(config/.+)', profile)
         assert m and (ROOT / 'ros2_ws' / 'src' / m.group(1) / m.group(2)).is_file(), profile
+
+
+#: What the image installs with apt besides rosdep: tools of the image, not dependencies of a package (pip for the
+#: pip-only libraries, the MCAP storage plugin of `ros2 bag`).
+IMAGE_APT_TOOLS = frozenset({'python3-pip', 'ros-jazzy-rosbag2-storage-mcap'})
+
+
+def _runs() -> list[str]:
+    return [rest for op, rest in _instructions() if op == 'RUN']
+
+
+def test_ros_dependencies_come_from_the_package_manifests_via_rosdep():
+    from catkin_pkg.package import parse_package
+
+    ops = list(_instructions())
+    install = [i for i, (op, rest) in enumerate(ops) if op == 'RUN' and 'rosdep install' in rest]
+    assert len(install) == 1, 'one RUN with rosdep install'
+    run = ops[install[0]][1]
+    argv = shlex.split(run.split('rosdep install', 1)[1].split('&&', 1)[0])
+    assert argv[:2] == ['--from-paths', 'ros2_ws/src'] and '--ignore-src' in argv and '-y' in argv, argv
+    assert run.index('rosdep update') < run.index('rosdep install')
+    assert run.index('apt-get update') < run.index('rosdep install')  # rosdep installs with apt
+    # the manifests are in the image before rosdep reads them
+    copy = next(i for i, (op, rest) in enumerate(ops) if op == 'COPY' and shlex.split(rest)[0] == 'ros2_ws/src')
+    assert copy < install[0]
+    # no hand-kept list of what the manifests declare: apt installs only the image's own tools
+    apt = []
+    for rest in _runs():
+        for part in rest.split('&&'):
+            words = shlex.split(part)
+            if words[:2] == ['apt-get', 'install']:
+                apt += [w for w in words[2:] if not w.startswith('-')]
+    assert set(apt) == IMAGE_APT_TOOLS, apt
+    declared = set()
+    for pkg in ('nonplanar_msgs_py', 'nonplanar_safety', 'nonplanar_sim_bridge'):
+        manifest = parse_package(str(ROOT / 'ros2_ws' / 'src' / pkg / 'package.xml'))
+        declared |= {d.name for d in manifest.exec_depends}
+    assert not {a.removeprefix('ros-jazzy-').replace('-', '_') for a in apt} & declared
+    assert not set(apt) & declared
+
+
+def test_pip_only_libraries_are_what_the_image_installs_with_pip():
+    from test_manifests import PIP_ONLY  # tests/ is on sys.path (conftest.py)
+
+    image = _pins(ROOT / 'docker' / 'requirements-image.txt')
+    missing = sorted(dist for dist, _why in PIP_ONLY.values() if dist not in image)
+    assert not missing, f'docker/requirements-image.txt lacks the pip-only libraries {missing}'

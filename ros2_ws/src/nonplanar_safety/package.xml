@@ -7,17 +7,19 @@
   <maintainer email="maintainers@nonplanar-safety.dev">nonplanar-safety maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <!-- What the package's Python files and launch files import, one key each (tests/test_manifests.py) -->
   <exec_depend>nonplanar_msgs_py</exec_depend>
   <exec_depend>rclpy</exec_depend>
-  <exec_depend>lifecycle_msgs</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
-  <exec_depend>nav_msgs</exec_depend>
-  <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <!-- osqp, clarabel, mcap, mcap-ros2-support have no rosdep keys: pip, pinned in requirements/runtime.txt -->
+  <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
+  <!-- osqp, clarabel, mcap, zstandard have no rosdep keys: pip, pinned in requirements/runtime.txt -->
 
   <test_depend>python3-pytest</test_depend>
 

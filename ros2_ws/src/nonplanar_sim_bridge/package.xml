@@ -7,14 +7,18 @@
   <maintainer email="maintainers@nonplanar-safety.dev">nonplanar-safety maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <!-- What the package's Python files and launch files import, one key each (tests/test_manifests.py) -->
   <exec_depend>nonplanar_safety</exec_depend>
   <exec_depend>nonplanar_msgs_py</exec_depend>
   <exec_depend>rclpy</exec_depend>
-  <exec_depend>rosgraph_msgs</exec_depend>
-  <exec_depend>sensor_msgs</exec_depend>
-  <exec_depend>nav_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
+  <!-- foxglove-sdk has no rosdep key: pip, pinned in requirements/runtime.txt -->
 
   <test_depend>python3-pytest</test_depend>
 
