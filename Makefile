@@ -25,6 +25,18 @@ pytest: setup
 
 test: lint pytest
 
+# The core, contract and in-process node tests without the slow ones: under a minute on 2 cores
+# (markers: see tests/conftest.py).
+FAST_TESTS := tests/core tests/contract tests/nodes
+FAST_MARKERS := not multiprocess and not slow and not fuzz
+.PHONY: test-fast test-loaded
+test-fast: setup
+	@$(OVERLAY) && python -m pytest $(FAST_TESTS) -m "$(FAST_MARKERS)"
+
+# The whole suite (make pytest's command) with one busy process per core beside it.
+test-loaded: setup
+	@$(OVERLAY) && bash tools/loaded_test.sh
+
 demo: setup
 	@$(OVERLAY) && nonplanar-demo --out out/demo
 
