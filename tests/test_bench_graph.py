@@ -8,11 +8,14 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'bench'))
 
 import bench_graph
 
 
+@pytest.mark.multiprocess
 def test_stop_reports_a_process_that_exited_before_it_was_stopped():
     proc = subprocess.Popen([sys.executable, '-c', 'raise SystemExit(3)'])
     os.waitid(os.P_PID, proc.pid, os.WEXITED | os.WNOWAIT)  # exited, not reaped: a node failed at start-up
@@ -21,12 +24,14 @@ def test_stop_reports_a_process_that_exited_before_it_was_stopped():
     assert cpu > 0.0
 
 
+@pytest.mark.multiprocess
 def test_stop_interrupts_a_running_process():
     proc = subprocess.Popen([sys.executable, '-c', 'import time; time.sleep(60)'])
     rc, _ = bench_graph._stop(proc)
     assert rc == -signal.SIGINT
 
 
+@pytest.mark.multiprocess
 def test_wait_for_line_sees_a_line_written_later_and_gives_up_after_its_deadline(tmp_path, capsys):
     log = tmp_path / 'monitor.log'
     writer = subprocess.Popen(

@@ -12,6 +12,8 @@ import os
 import sys
 from pathlib import Path
 
+import pytest
+
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'bench'))
 
 import bench_startup
@@ -26,6 +28,7 @@ def test_console_scripts_are_read_from_every_setup_file():
     assert all(target.count(':') == 1 for target in scripts.values()), scripts
 
 
+@pytest.mark.multiprocess
 def test_time_help_measures_each_run_of_a_cli_and_derives_the_verdict_from_the_median():
     r = bench_startup.time_help('nonplanar-launch', runs=3)
     assert r['installed'] and r['ok'], r
@@ -65,6 +68,7 @@ def test_time_help_stops_a_program_that_does_not_end_after_its_bound(tmp_path, m
     assert r['runs_s'] == [] and r['median_s'] is None
 
 
+@pytest.mark.multiprocess
 def test_main_writes_the_result_file_and_prints_the_table(tmp_path, capsys):
     out = tmp_path / 'startup.json'
     assert bench_startup.main(['--no-nodes', '--only', 'nonplanar-launch', '--runs', '1', '--out', str(out)]) == 0

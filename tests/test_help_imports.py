@@ -53,6 +53,7 @@ def _probe(*args: str) -> dict:
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
+@pytest.mark.multiprocess
 @pytest.mark.parametrize(('module', 'function'), CLI_MAINS, ids=[f'{m}:{f}' for m, f in CLI_MAINS])
 def test_help_prints_usage_without_importing_the_heavy_modules(module, function):
     result = _probe(module, function, ','.join(HEAVY))
@@ -79,6 +80,7 @@ def _scipy_after_road(name: str, *params: str) -> list[str]:
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
+@pytest.mark.multiprocess
 def test_a_road_of_lines_and_arcs_imports_no_scipy_function_and_a_spiral_imports_fresnel():
     """The uturn is lines and arcs (its spiral_length is 0): no scipy at all. flat_turn has 10 m clothoids:
     scipy.special (Fresnel integrals) is imported for them, and still not the quadrature or the root finder,

@@ -50,6 +50,7 @@ def test_package_manifests_are_valid_ament_python_format_3():
         assert manifest.exec_depends, f'{pkg} declares no run dependencies'
 
 
+@pytest.mark.multiprocess
 def test_fresh_shell_finds_packages_std_msgs_executables_and_rclpy():
     script = (
         'python -c "import rclpy, numpy, osqp, clarabel, mcap_ros2; '
@@ -69,6 +70,7 @@ def test_fresh_shell_finds_packages_std_msgs_executables_and_rclpy():
             assert any(p.endswith(f'lib/{pkg}/{exe}') for p in lines[4:]), f'{exe} not on PATH'
 
 
+@pytest.mark.multiprocess
 def test_cli_runs_from_a_fresh_shell():
     out = _fresh_shell('nonplanar-road check no_such_file.yaml')
     assert out.returncode != 0

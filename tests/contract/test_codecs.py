@@ -361,7 +361,7 @@ def test_patch_coordinates_and_span_are_bounded(s, match):
 
 
 def test_stamps_beyond_a_builtin_interfaces_time_are_rejected():
-    """A stamp the codec accepted used to be echoed by the nodes into outputs whose int32 seconds then wrapped."""
+    """A stamp the codec accepted would be echoed by the nodes into outputs whose int32 seconds then wrap."""
     from nonplanar_msgs_py.codecs import MAX_STAMP_NS
 
     msg = OdometryState(1, (0, 0, 0), (0, 0, 0, 1), (0, 0, 0), (0, 0, 0)).to_msg()

@@ -81,7 +81,7 @@ LATCHED_QOS = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
-#: README, "Nodes and parameters": the default vehicle (config/vehicle.yaml).
+#: docs/nodes.md: the default vehicle (config/vehicle.yaml).
 DEFAULT_MASS = 1500.0  # [kg]
 DEFAULT_COM_HEIGHT = 0.55  # [m]
 #: pedal travel per newton of brake force (any monotone map: the nodes use the force)

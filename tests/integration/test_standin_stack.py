@@ -39,7 +39,7 @@ STANDIN = HERE / 'standin_stack.py'
 sys.path.insert(0, str(HERE))
 import standin_stack  # noqa: E402  (its speed profile, to know each vehicle's state at a stamp)
 
-pytestmark = [pytest.mark.multiprocess, pytest.mark.slow]
+pytestmark = [pytest.mark.multiprocess, pytest.mark.ros, pytest.mark.slow]
 
 NAMESPACES = ('/ego', '/ego2')
 #: /ego2's inputs under the names a localization / sensing stack of its own publishes (relative: under /ego2)

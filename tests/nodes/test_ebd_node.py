@@ -97,6 +97,7 @@ def test_stale_imu_triggers_static_split_with_error_then_recovers(harness):
     assert harness.last_status('/ego/ebd_node: allocation').level == 0
 
 
+@pytest.mark.slow
 def test_static_load_watchdog_checks_every_quarter_imu_timeout_and_follows_a_change(harness):
     """The watchdog's period is imu_timeout / 4, not the timeout itself: a timeout long enough for a jittery
     publisher does not make the static-load commands sparse, and a run-time change of imu_timeout moves it."""

@@ -81,6 +81,7 @@ def _values(h):
     return out
 
 
+@pytest.mark.slow
 def test_the_feedback_removes_the_gain_error_and_replay_recomputes_the_torques(harness):
     """Open loop the plant brakes 10 % short (400 N of 4 kN); with the tracker (T_i 0.5 s) the measured force is
     within 1 % (40 N) of the plan after 3 s (the pole near -1.8/s: 400 N x exp(-1.8 x 2.5) = 4 N, with 10x margin
@@ -136,6 +137,7 @@ def test_no_feedback_without_a_correction(harness):
 
 
 @pytest.mark.parametrize('lost', ['correction', 'odom'])
+@pytest.mark.slow
 def test_stale_correction_or_odometry_switches_the_feedback_off_and_resets_it(harness, lost):
     h = harness
     h.advance(1.5, step=STEP, each_step=h.plant)

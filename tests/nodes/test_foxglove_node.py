@@ -228,6 +228,7 @@ def test_a_port_in_use_is_a_start_up_error_naming_the_address(graph, ros_context
         FoxgloveNode(context=ros_context, namespace='/other', parameter_overrides=[Parameter('port', value=node.port)])
 
 
+@pytest.mark.multiprocess
 def test_the_node_process_exits_2_with_one_error_line_when_its_port_is_taken():
     with socket.socket() as taken:
         taken.bind(('127.0.0.1', 0))

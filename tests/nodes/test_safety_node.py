@@ -145,6 +145,7 @@ def test_shipped_yaml_is_loaded(harness):
     assert node.get_parameter('use_sim_time').value is True
 
 
+@pytest.mark.slow
 def test_corrections_at_the_configured_rate_and_braking_before_the_turn(harness):
     harness.advance(0.2)  # inputs arrive, clock runs
     harness.corrections.clear()
@@ -165,6 +166,7 @@ def test_corrections_at_the_configured_rate_and_braking_before_the_turn(harness)
     assert float(planner.value('solve_ms')) > 0.0
 
 
+@pytest.mark.slow
 def test_a_new_patch_is_localized_from_the_last_pose_not_by_global_search(harness, monkeypatch):
     """Each patch brings its own localizer; the cycle after a new patch warm-starts it from the last pose."""
     from nonplanar_safety.road.localize import Localizer
@@ -184,6 +186,7 @@ def test_a_new_patch_is_localized_from_the_last_pose_not_by_global_search(harnes
     assert not any(first_updates.values()), first_updates
 
 
+@pytest.mark.slow
 def test_streaming_inputs_are_read_just_before_each_cycle_and_still_fresh(harness):
     """SampledInputs on sim time: of the 100 odometry / IMU / pedal messages a second only those within
     sample_window (0.02 s) before a 20 Hz cycle are taken and decoded, and every cycle still plans on inputs at
@@ -225,6 +228,7 @@ def test_a_clock_coarser_than_the_sample_window_still_plans_on_inputs_one_step_o
     assert max(float(st.value('odom_age_s')) for st in inputs[2:]) <= 0.0501
 
 
+@pytest.mark.slow
 def test_stale_odometry_gives_error_diagnostic_and_zero_correction_then_recovers(harness):
     harness.advance(0.3)
     assert harness.corrections[-1].f1_minus_b < -100.0
@@ -238,6 +242,7 @@ def test_stale_odometry_gives_error_diagnostic_and_zero_correction_then_recovers
     assert harness.corrections[-1].f1_minus_b < -100.0
 
 
+@pytest.mark.slow
 def test_stale_pedal_plans_with_coasting_and_reports_error(harness):
     harness.advance(0.2)
     harness.advance(0.8, with_pedal=False)
@@ -259,6 +264,7 @@ def test_invalid_parameters_are_refused_and_previous_config_kept(harness):
     assert node.cfg.vehicle.mu == 0.8
 
 
+@pytest.mark.slow
 def test_input_delays_plan_with_the_pedal_and_the_patch_stamped_that_long_before_the_cycle(harness):
     """pedal_delay and patch_delay 10 ms (what demo_graph sets): the cycle at t plans with B(t - 10 ms) and the
     latest patch stamped <= t - 10 ms, even when the pedal and a patch of t itself are already in."""
@@ -311,6 +317,7 @@ def _missing_planner(node):
     return BrakingPlanner(cfg.vehicle, cfg.stage_config, PlannerSettings(time_limit=1e-9), cfg.road_model)
 
 
+@pytest.mark.slow
 def test_missed_solves_never_brake_a_coasting_car_on_a_straight(straight_harness):
     """Issue 19: coasting at 5 m/s on a straight, every solve missing its deadline (and so no solved plan to
     shift): every correction is exactly 0 (the driver's command is feasible), WARN naming the fallback."""
@@ -348,6 +355,7 @@ def test_solver_budget_iterations_sets_no_wall_clock_limit(harness):
     assert harness.corrections[-1].f1_minus_b < -100.0
 
 
+@pytest.mark.slow
 def test_the_plan_starts_at_the_state_predicted_at_the_actuation_delay(harness):
     """Braking at 4 m/s^2 (the IMU's specific force on the flat straight at s = 20 m): with the shipped 0.15 s delay
     the plan starts 0.15 (20 + 19.4) / 2 = 2.955 m ahead at 19.4 m/s (closed form); 0.02 m and 0.01 m/s: the
@@ -365,6 +373,7 @@ def test_the_plan_starts_at_the_state_predicted_at_the_actuation_delay(harness):
     assert float(planner.value('plan_s_m')) - float(planner.value('s_m')) == pytest.approx(3.0, abs=0.02)
 
 
+@pytest.mark.slow
 def test_brake_release_only_to_keep_grip_and_the_diagnostic_says_why(harness):
     """Issue 17, in the node (shipped margins: 0.95 of mu, 0.15 s delay). In the U-turn at 10 m/s the lateral force
     leaves about 6.3 kN of braking in the planned cone: a driver braking at 8 kN exceeds it, and the default

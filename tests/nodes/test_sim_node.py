@@ -484,35 +484,74 @@ def test_duration_stops_the_run(make_harness):
     assert h.node.t_ns == 3 * PERIOD_NS
 
 
-def test_realtime_mode_advances_at_the_wall_rate_without_answers(make_harness):
-    import time
+class _SteppedClock:
+    """Stands in for the ``time`` module of sim_node: ``monotonic()`` returns ``now`` [s], which only the test
+    moves, and counts its reads (each realtime timer tick reads it once, so reads show that ticks ran)."""
 
-    h = make_harness(mode='realtime')
-    node = h.node
-    period = PERIOD_NS * 1e-9
-    # (sim time [s], wall time before the spin that moved it, wall time after it), one row per advance
-    moves = []
-    deadline = time.monotonic() + 5.0
-    last = node.t_ns
-    while time.monotonic() < deadline and len(moves) < 40:
-        before = time.monotonic()
-        h.executor.spin_once(timeout_sec=0.02)
-        if node.t_ns != last:
-            last = node.t_ns
-            moves.append((last * 1e-9, before, time.monotonic()))
-    assert len(moves) == 40, f'realtime mode advanced {len(moves)} times in 5 s'
-    # The node paces sim time against its own start, so the first ticks catch up the periods that the
-    # harness's discovery wait took: measure from the third advance on. A tick sets sim time to the whole
-    # periods elapsed at its own wall instant, which lies between the two wall stamps of its row, so over
-    # any span sim time may run ahead of the wall clock by at most one period (timer phase).
-    sim0, before0, _ = moves[2]
-    ahead = [(sim - sim0) - (after - before0) for sim, _, after in moves[3:]]
-    assert max(ahead) <= period + 1e-6, max(ahead)
-    # ... and it keeps up: over the span (>= 0.3 s) the sim rate is within 20 % of the wall rate
-    span_sim, span_wall = moves[-1][0] - sim0, moves[-1][1] - before0
-    assert span_sim >= 0.3 and span_sim >= 0.8 * span_wall - period, (span_sim, span_wall)
-    assert all(o.stamp_ns % PERIOD_NS == 0 for o in h.got['odom'])
-    assert node.lockstep_timeouts == 0 and node.status == 'running'
+    def __init__(self, now: float):
+        self.now = now
+        self.reads = 0
+
+    def monotonic(self) -> float:
+        self.reads += 1
+        return self.now
+
+
+def test_realtime_mode_paces_sim_time_by_its_wall_clock_without_answers(monkeypatch):
+    # The pacing logic against an injected wall clock: what the node does with the time it reads, independent of
+    # how fast this machine runs the timer (rclpy's timer only decides when the node looks at its clock). Real-time
+    # figures on a real clock are in `make bench`.
+    from nonplanar_sim_bridge.nodes import sim_node
+    from nonplanar_sim_bridge.nodes.sim_node import MAX_CATCH_UP, SimNode
+
+    start = 1000.0
+    clock = _SteppedClock(start)  # the node's start (its first read) is `start`; it stands until the test moves it
+    monkeypatch.setattr(sim_node, 'time', clock)
+    context = _make({'road': 'straight', 'initial_speed': 10.0, 'mode': 'realtime'})
+    h = None
+    try:
+        node = SimNode(context=context, namespace='/ego')
+        # The t = 0 outputs go out in the constructor, before the peer matches: the test reads from t = 1 period.
+        h = NodeHarness(context, node, outputs=OUTPUTS, inputs=('steering', 'brake_pedal', 'wheel_brake_command'))
+        period = PERIOD_NS * 1e-9
+
+        def ticks(n: int) -> None:
+            target = clock.reads + n
+            assert spin_until(h.executor, lambda: clock.reads >= target, 10.0), f'the timer did not tick {n} times'
+
+        def wall_at(periods: int) -> None:
+            # mid-period, so that the node's floor(elapsed / period) is half a period from a rounding boundary
+            clock.now = start + (periods + 0.5) * period
+
+        def sim_reaches(periods: int) -> None:
+            assert spin_until(h.executor, lambda: node.t_ns >= periods * PERIOD_NS, 10.0), (node.t_ns, periods)
+            assert node.t_ns == periods * PERIOD_NS
+            ticks(3)  # and it stays there while the wall clock stands
+            assert node.t_ns == periods * PERIOD_NS
+
+        # The wall clock stands: timer ticks alone never advance sim time (no answers are ever published).
+        ticks(5)
+        assert node.t_ns == 0
+        # One period of wall time: one period of sim time, never ahead of the clock.
+        wall_at(1)
+        sim_reaches(1)
+        # Three periods behind (<= MAX_CATCH_UP): the node catches up, publishing every period on the way.
+        assert MAX_CATCH_UP >= 3
+        wall_at(4)
+        sim_reaches(4)
+        # Further behind than MAX_CATCH_UP: it advances one period and re-bases on the clock, no burst of steps ...
+        wall_at(4 + MAX_CATCH_UP + 10)
+        sim_reaches(5)
+        # ... and from there it follows the clock again, one period per period of wall time.
+        wall_at(4 + MAX_CATCH_UP + 11)
+        sim_reaches(6)
+        spin_until(h.executor, lambda: len(h.received['odom']) >= 6, 5.0)
+        assert [o.stamp_ns for o in h.received['odom']] == [k * PERIOD_NS for k in range(1, 7)]
+        assert node.lockstep_timeouts == 0 and node.status == 'running'
+    finally:
+        if h is not None:
+            h.close()
+        context.try_shutdown()
 
 
 def test_lockstep_is_deterministic_given_the_same_answers(make_harness):

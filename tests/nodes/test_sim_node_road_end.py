@@ -88,6 +88,7 @@ def run():
             item.try_shutdown()
 
 
+@pytest.mark.slow
 def test_stop_at_road_end_stops_at_the_first_state_beyond_the_end(run):
     """Final s in [LENGTH, LENGTH + one period's travel] (0.1 m at 10 m/s; coasting only slows the car), status
     'done' with the reason in the diagnostic, and no period after it (the next answer gets no output)."""

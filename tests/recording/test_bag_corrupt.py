@@ -87,6 +87,7 @@ def golden():
     return data, records, chunks, summary_start
 
 
+@pytest.mark.slow  # replays the bag once per flipped bit: about 30 s
 def test_single_bit_flips_over_the_whole_file_never_pass_as_ok(golden, tmp_path, capsys):
     """~150 seeded single-bit flips: exit 2 naming where, or exit 0 with the clean bag's exact report.
 
@@ -133,6 +134,7 @@ def test_single_bit_flips_over_the_whole_file_never_pass_as_ok(golden, tmp_path,
     assert tally['chunk data'] >= 100 and tally['summary'] >= 3, tally
 
 
+@pytest.mark.slow  # about 70 s
 def test_structural_bytes_flipped_give_a_bag_error_or_exactly_the_clean_messages(golden, tmp_path):
     """Every byte outside the chunk payloads and message indexes, one seeded bit each, through the reader.
 
@@ -220,6 +222,7 @@ def test_a_damaged_chunk_is_exit_2_naming_the_chunk(golden, tmp_path, capsys, de
         read_raw(path)
 
 
+@pytest.mark.multiprocess
 def test_the_cli_exits_2_with_one_line_for_a_damaged_chunk(golden, tmp_path):
     data, _, chunks, _ = golden
     path = tmp_path / 'flipped.mcap'

@@ -4,9 +4,13 @@ from __future__ import annotations
 
 import json
 
+import pytest
+
 from nonplanar_sim_bridge.demo import DemoCase, plot_trajectories, run_demo_case, summarize_bag
 
 
+@pytest.mark.ros
+@pytest.mark.slow
 def test_short_safety_case_is_recorded_summarized_and_plotted(tmp_path):
     case = DemoCase('short_safety', 'safety system, 2 s', True)
     bag = run_demo_case(case, tmp_path, duration=2.0, compression='zstd')

@@ -12,7 +12,7 @@ from nonplanar_msgs_py import TOPICS
 from nonplanar_sim_bridge.graph import demo_graph
 from nonplanar_sim_bridge.launcher import start_processes, stop_processes
 
-pytestmark = pytest.mark.multiprocess
+pytestmark = [pytest.mark.multiprocess, pytest.mark.ros, pytest.mark.slow]
 NS = '/ego'
 SIM_SECONDS = 2.0
 RATE_HZ = 100.0  # sim_node publish_rate_hz

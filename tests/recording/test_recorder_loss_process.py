@@ -4,7 +4,7 @@ Synthetic load: the recorder process is frozen (SIGSTOP) while load_publisher.py
 schedule at 1 kHz, with a reader history of 10; after SIGCONT the burst overwrites most of it before the
 recorder can take it. The accounting is exact per topic: published = in the bag + reported lost. The same
 run without the freeze loses nothing and exits 0. And at SIGINT with a publisher still going the recorder
-takes nothing published after the signal and exits within its close budgets (it used to go on for 30 s).
+takes nothing published after the signal and exits within its close budgets (not after the 30 s limit).
 """
 
 from __future__ import annotations
@@ -150,8 +150,8 @@ def test_sigint_stops_taking_messages_at_once_while_the_graph_publishes(dds_env,
         assert wait_for(lambda: recover_messages(path).message_count >= n_before, 20.0)
         t_signal = time.time_ns()
         rec.send_signal(signal.SIGINT)
-        # Bounded by the close budgets (< 1 s); 10 s leaves room for a loaded machine. The old recorder
-        # drained until the graph went quiet for 0.2 s, i.e. for its 30 s limit here.
+        # Bounded by the close budgets (< 1 s); 10 s leaves room for a loaded machine. A recorder
+        # draining until the graph goes quiet for 0.2 s would run to its 30 s limit here.
         code, out = wait_exit(rec, 10.0, ' after SIGINT')
         assert pub.poll() is None, 'the publisher must still be running: the recorder stopped on its own'
     finally:
@@ -166,7 +166,8 @@ def test_sigint_stops_taking_messages_at_once_while_the_graph_publishes(dds_env,
     raw = read_raw(path)
     # log_time is the take time. After the signal the recorder only takes what was published before it, for
     # STOP_TAKE_BUDGET_S (0.3 s); 1 s ("close within a second") leaves 0.7 s for the executor round that was
-    # running and for the signal's delivery on a loaded machine. The old recorder took messages for 30 s here.
+    # running and for the signal's delivery on a loaded machine. A recorder draining until quiet would take messages
+    # for 30 s here.
     last = max(m.log_time_ns for msgs in raw.values() for m in msgs)
     assert last - t_signal < 1_000_000_000, f'a message taken {(last - t_signal) / 1e9:.2f} s after the signal'
     assert sum(len(v) for v in raw.values()) >= n_before

@@ -159,6 +159,8 @@ def test_a_bag_without_its_summary_is_checked_whole(tmp_path, clean):
     bag.write_bytes(data[:data_end])
     report = check_bag(bag)
     assert report.ok and 'no footer and ends after a complete record' in report.truncated
+    # Exact, max errors included: both replays re-solve the same messages in this process, on this CPU, in the same
+    # order, so the arithmetic is the same (only a replay against a recording from another CPU differs, ~1e-5 N).
     assert (report.safety, report.ebd) == (clean.safety, clean.ebd)
 
 

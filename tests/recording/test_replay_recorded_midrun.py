@@ -21,7 +21,7 @@ from nonplanar_safety.recording.replay import check_bag
 from nonplanar_sim_bridge.graph import demo_graph
 from nonplanar_sim_bridge.launcher import start_processes, stop_processes
 
-pytestmark = pytest.mark.multiprocess
+pytestmark = [pytest.mark.multiprocess, pytest.mark.ros, pytest.mark.slow]
 NS = '/ego'
 RECORD_FROM_S = 3.0  # [s] sim time at which the recorder is started
 SIM_SECONDS = 5.0  # [s] the simulator runs this long, then exits (about 0.3 x real time on 2 busy cores)

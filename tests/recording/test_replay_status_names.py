@@ -67,6 +67,7 @@ def test_a_bag_with_the_new_names_checks_like_the_legacy_one_and_ignores_another
     # The same cycles are found and checked (the decoys, which would be mismatches, are not among them).
     assert report.ok, report.mismatches[:3]
     assert legacy.ok and legacy.safety.checked >= 40 and legacy.ebd.checked >= 200, (legacy.safety, legacy.ebd)
+    # Exact, max errors included: the same messages re-solved in this process, on this CPU, in the same order.
     assert (report.safety, report.ebd) == (legacy.safety, legacy.ebd)
     assert main([str(renamed_bag), '--check']) == 0
     assert capsys.readouterr().out.splitlines()[-1] == 'OK: the recomputed outputs match the recording'

@@ -221,6 +221,7 @@ def _fault_reported(h, where, kind) -> bool:
     return False
 
 
+@pytest.mark.slow  # 5-9 s per node
 def test_an_exception_of_every_kind_in_every_callback_is_contained(harness):
     h = harness
     triggers = _triggers(h)

@@ -311,7 +311,7 @@ def test_node_destroyed_and_recreated_while_peer_publishes(harness):
 
 def test_implausible_pedal_force_is_rejected_and_braked_on_the_correction_only(shared):
     """-3.4e16 N of driver brake (the fuzz suite's find) is a sensor fault, not a request: rejected like NaN,
-    B = 0, the safety correction alone is braked (it used to reach the allocation as a full-brake request)."""
+    B = 0, the safety correction alone is braked (it never reaches the allocation as a full-brake request)."""
     h = shared
     st = _deliver_then_imu(h, 'brake_pedal', _stamped(BrakePedal(1, force=-3.4e16, travel=1.0).to_msg(), h.t_ns))
     assert 'implausible' in st.message and 'B = 0' in st.message, st.message

@@ -218,8 +218,8 @@ def test_node_destroyed_and_recreated_while_peer_publishes(harness):
 
 MOUNTAIN = Path(__file__).resolve().parents[2] / 'ros2_ws/src/nonplanar_safety/config/roads/mountain_s_curve.yaml'
 
-#: Parameter sets any local process could send at run time, each refused with its reason (regex). The first four
-#: used to raise out of the parameter callback (OSError, MemoryError) or be accepted (the rest).
+#: Parameter sets any local process could send at run time, each refused with its reason (regex): the first four
+#: would raise out of an unguarded parameter callback (OSError, MemoryError), the rest are plausible-looking values.
 BAD_AT_RUN_TIME = [
     ('name_too_long', {'road': 'x' * 300}, r'unknown road .x+\.\.\. \(\d+ characters\): not a built-in'),
     ('name_too_long_yaml', {'road': 'x' * 300 + '.yaml'}, r'\(305 characters\): cannot read road file \(File name too'),

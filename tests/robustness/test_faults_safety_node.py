@@ -194,8 +194,7 @@ FIELD_CASES = (
     + [('imu', 'imu', p) for p in float_paths(_IMU_MSG)]
     + [('brake_pedal', 'pedal', p) for p in float_paths(_PEDAL_MSG)]
 )
-# Every float field is decoded and checked: ImuSample validates orientation_covariance too (it used to be
-# skipped, which this file found).
+# Every float field is decoded and checked, ImuSample's orientation_covariance included.
 _TEMPLATES = {'odom': _ODOM_MSG, 'imu': _IMU_MSG, 'brake_pedal': _PEDAL_MSG}
 
 
@@ -551,8 +550,8 @@ def test_patch_with_an_absurd_s_span_is_rejected_and_the_node_goes_on(harness, s
 
 
 def test_odometry_at_1e200_mps_gives_zero_correction_and_error(harness):
-    """One odometry message at 1e200 m/s (finite, so the codec passes it) used to end the node: its speed profile
-    overflowed to Inf and the SpeedProfile codec raised outside the planner's try-block."""
+    """One odometry message at 1e200 m/s (finite, so the codec passes it) gives a speed profile that overflows to
+    Inf unless the planner refuses it: the node answers with a zero correction and an ERROR, and keeps running."""
     h = harness
     _deliver(h, 'odom', 'odom', _odom(h.t_ns, v=1e200).to_msg())
     corr, _, planner = _cycle_now(h)

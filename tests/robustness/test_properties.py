@@ -324,7 +324,7 @@ def surfaces(draw):
         radius = draw(st.floats(20.0, 200.0))
         angle = draw(st.floats(30.0, 180.0))
         # The two clothoids turn by spiral_length / radius together, which must stay below the total angle;
-        # lengths below 1e-6 m are refused by the road library (a denormal one used to give NaN geometry).
+        # lengths below 1e-6 m are refused by the road library (a denormal one would give NaN geometry).
         longest = min(20.0, 0.9 * radius * math.radians(angle))
         params = {
             'radius': radius,

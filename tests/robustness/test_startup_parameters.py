@@ -51,6 +51,7 @@ def _assert_one_clear_error(rc: int, out: str, *named: str) -> None:
         assert text in errors[0], (text, errors[0])
 
 
+@pytest.mark.multiprocess
 @pytest.mark.parametrize(('exe', 'content', 'name'), BAD, ids=[f'{b[0]}:{b[2]}:{i}' for i, b in enumerate(BAD)])
 def test_invalid_value_in_a_params_file_is_one_line_and_exit_code_2(tmp_path, exe, content, name):
     path = tmp_path / 'bad.yaml'
@@ -60,12 +61,14 @@ def test_invalid_value_in_a_params_file_is_one_line_and_exit_code_2(tmp_path, ex
     _assert_one_clear_error(rc, out, name, str(path))
 
 
+@pytest.mark.multiprocess
 def test_invalid_value_with_dash_p_names_the_rule():
     proc = start_in_fresh_shell('safety_node --ros-args -p stages:=1', fresh_domain_id())
     rc, out = wait_exit(proc, EXIT_TIMEOUT_S)
     _assert_one_clear_error(rc, out, 'stages', '-p stages:=1')
 
 
+@pytest.mark.multiprocess
 def test_unreadable_params_file_is_one_line_and_exit_code_2(tmp_path):
     path = tmp_path / 'broken.yaml'
     path.write_text('/**/safety_node:\n  ros__parameters:\n    stages: [1,\n')
@@ -106,6 +109,7 @@ class _Lines:
         return rc
 
 
+@pytest.mark.multiprocess
 def test_misspelled_keys_and_a_node_key_matching_no_node_are_warned_about(tmp_path):
     path = tmp_path / 'typos.yaml'
     path.write_text(

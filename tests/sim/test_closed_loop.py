@@ -35,6 +35,7 @@ def test_unassisted_coasting_driver_loses_control(setup):
     assert r.summary()['loss_of_control_time_s'] > 2.5  # in the turn, not on the straight (turn at s = 60 m)
 
 
+@pytest.mark.slow  # about 9 s
 def test_nonplanar_safety_system_keeps_the_car_in_the_lane_without_driver_braking(setup):
     r = _run(setup, CaseConfig('safety_nonplanar', safety=True, duration=16.0))
     summary = r.summary()

@@ -11,6 +11,9 @@ from rostest_util import fresh_domain_id, spin_until, start_in_fresh_shell, stop
 
 from nonplanar_msgs_py import TOPICS, BrakeCorrection
 
+# Most tests run the nodes in a child python; the others start rclpy in this process.
+pytestmark = [pytest.mark.multiprocess, pytest.mark.ros]
+
 SIM_SECONDS = 2.0
 
 
@@ -179,6 +182,7 @@ def test_container_command_line_parameters_win_over_the_graph_values_and_the_shi
 
 
 @pytest.mark.multiprocess
+@pytest.mark.slow
 def test_composed_graph_runs_the_lockstep_to_the_end_with_the_planner_in_the_other_process(
     ros_context_on_fresh_domain,
 ):
@@ -258,6 +262,7 @@ def test_parameters_of_a_node_in_an_events_container_are_set_and_refused_over_ro
 
 
 @pytest.mark.multiprocess
+@pytest.mark.slow
 def test_composed_lockstep_loop_is_deterministic_on_either_executor():
     """The loop container without the planner (which the lockstep does not wait for): the coasting car leaves
     the uturn, and every loss-of-control event has the same time and value on both executors and on a rerun."""

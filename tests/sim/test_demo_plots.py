@@ -148,7 +148,7 @@ def test_plotted_envelope_is_nonplanar_envelopes_and_the_speed_curve_the_recorde
             np.testing.assert_allclose(_at(lines['envelope'], CHECK_STATIONS), expected[model], atol=1e-9)
             np.testing.assert_array_equal(lines['speed:0'].get_xdata(), s)
             np.testing.assert_array_equal(lines['speed:0'].get_ydata(), v)
-        # the turn limits of the README (nonplanar-envelope --road uturn): 11.53 m/s nonplanar, 15.66 m/s planar
+        # the turn limits of docs/tools.md (nonplanar-envelope --road uturn): 11.53 m/s nonplanar, 15.66 m/s planar
         assert _at(_lines(axes[0])['envelope'], [100.0])[0] == pytest.approx(11.53, abs=0.01)
         assert _at(_lines(axes[1])['envelope'], [100.0])[0] == pytest.approx(15.66, abs=0.01)
         # the planar case also shows the road as it is driven, and the planner's recorded profile

@@ -27,7 +27,7 @@ VEHICLE = Path(__file__).resolve().parents[2] / 'ros2_ws/src/nonplanar_safety/co
 @pytest.mark.parametrize(
     'case',
     [
-        CaseConfig('safety_in_the_off_camber_turn', safety=True, duration=14.0),
+        pytest.param(CaseConfig('safety_in_the_off_camber_turn', safety=True, duration=14.0), marks=pytest.mark.slow),
         CaseConfig(
             'driver_braking_hard', driver={'brake_profile': 'impulsive', 'brake_decel': 6.0, 'brake_delay': 0.5}
         ),

@@ -12,6 +12,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from nonplanar_safety.planner import PlannerSettings
 from nonplanar_safety.road import GRAVITY, load_road
@@ -47,6 +48,7 @@ def test_coasting_on_a_straight_never_gets_a_braking_command():
     assert missed >= 0.5 * cycles > 0, r.plan_status  # the deadline was missed (most cycles)
 
 
+@pytest.mark.slow  # about 8 s
 def test_uturn_with_missed_deadlines_stays_in_lane_without_a_maximum_braking_pulse():
     model = VehicleParams.from_yaml(VEHICLE)
     r = _run(load_road('uturn'), CaseConfig('uturn', speed=20.0, safety=True, duration=16.0))

@@ -21,7 +21,7 @@ import time
 import pytest
 from rostest_util import SETUP, fresh_domain_id
 
-pytestmark = [pytest.mark.multiprocess, pytest.mark.slow]
+pytestmark = [pytest.mark.multiprocess, pytest.mark.ros, pytest.mark.slow]
 
 #: Wall time for the first status of all three nodes: three cold processes on 2 busy cores (0.4-0.5 s each idle,
 #: up to about 20 s loaded) plus DDS discovery (up to 3 s), with a wide margin [s].

@@ -73,6 +73,7 @@ def test_a_driver_on_a_safe_trajectory_gets_no_correction(mu):
     assert np.all(row.result.intervention == 0.0), float(row.result.intervention.min())
 
 
+@pytest.mark.multiprocess
 def test_a_loaded_machine_gives_the_same_outcome_as_an_idle_one():
     """The loop has no wall-clock deadline and seeded noise: with both cores kept busy by two spinning processes
     the run is the same, sample for sample (same machine, same binary: exact equality is the claim)."""
