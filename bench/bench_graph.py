@@ -14,7 +14,7 @@ their ratio is measured on the same machine state and one slow minute does not d
 
 With the EBD in the graph the simulator also waits for its brake command every period
 (``lockstep_wait_for_brake``), and with the planner for its correction every planner period
-(``lockstep_correction_period``; ``--planner-outside-lockstep``: not, as before 2026-12-15). The wall
+(``lockstep_correction_period``; ``--planner-outside-lockstep``: not). The wall
 time is the simulator's own, from its first step to the end (discovery excluded), parsed from its final
 log line. Target: >= 2x real time, with the graph doing its job: no loss of control, and
 bench/graph_monitor.py (started beside the nodes) checks that the safety node publishes its correction
