@@ -189,3 +189,19 @@ def ebd_node_harness(context, namespace: str = '/ego') -> NodeHarness:
         inputs=('imu', 'brake_pedal', 'brake_correction', 'odom', 'clock'),
         namespace=namespace,
     )
+
+
+def process_group_members(pgid: int) -> list[int]:
+    """The pids of the live processes of process group ``pgid`` (a /proc scan; zombies do not count)."""
+    members = []
+    for entry in os.listdir('/proc'):
+        if not entry.isdigit():
+            continue
+        try:
+            with open(f'/proc/{entry}/stat', encoding='ascii', errors='replace') as f:
+                fields = f.read().rsplit(')', 1)[1].split()
+        except OSError:
+            continue
+        if fields[0] != 'Z' and int(fields[2]) == pgid:  # state, ppid, pgrp
+            members.append(int(entry))
+    return members

@@ -19,7 +19,7 @@ import subprocess
 import time
 
 import pytest
-from rostest_util import SETUP, fresh_domain_id
+from rostest_util import SETUP, fresh_domain_id, process_group_members
 
 pytestmark = [pytest.mark.multiprocess, pytest.mark.ros, pytest.mark.slow]
 
@@ -34,22 +34,6 @@ STACK = ('road_map_node', 'safety_node', 'ebd_node')
 EXPECTED_LEVEL = {'road_map_node': 1, 'safety_node': 2, 'ebd_node': 2}
 #: Where ``--remap odom:=/loc/odom`` puts the odometry subscription of every node.
 REMAPPED = '/loc/odom'
-
-
-def _group_members(pgid: int) -> list[int]:
-    """The pids of the live processes of process group ``pgid`` (a /proc scan; zombies do not count)."""
-    members = []
-    for entry in os.listdir('/proc'):
-        if not entry.isdigit():
-            continue
-        try:
-            with open(f'/proc/{entry}/stat', encoding='ascii', errors='replace') as f:
-                fields = f.read().rsplit(')', 1)[1].split()
-        except OSError:
-            continue
-        if fields[0] != 'Z' and int(fields[2]) == pgid:  # state, ppid, pgrp
-            members.append(int(entry))
-    return members
 
 
 def _node_of(status_name: str, hardware_id: str) -> str | None:
@@ -130,10 +114,10 @@ def test_safety_only_starts_the_three_nodes_alone_and_stops_cleanly(layout, sig,
         levels, counts = _first_statuses(context, DIAGNOSTICS_TIMEOUT_S, launcher)
         launcher.send_signal(sig)
         code = launcher.wait(timeout=STOP_TIMEOUT_S)
-        left = _group_members(launcher.pid)
+        left = process_group_members(launcher.pid)
     finally:
         context.try_shutdown()
-        if launcher.poll() is None or _group_members(launcher.pid):
+        if launcher.poll() is None or process_group_members(launcher.pid):
             try:
                 os.killpg(launcher.pid, signal.SIGKILL)
             except ProcessLookupError:

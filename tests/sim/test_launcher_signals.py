@@ -21,7 +21,7 @@ import subprocess
 import threading
 
 import pytest
-from rostest_util import SETUP, fresh_domain_id
+from rostest_util import SETUP, fresh_domain_id, process_group_members
 
 pytestmark = [pytest.mark.multiprocess, pytest.mark.slow]
 
@@ -34,22 +34,6 @@ STOP_TIMEOUT_S = 120.0
 GRAPH = '--road straight --road-param length=3000 --duration 0'
 
 STARTING, CREATING, RUNNING = 'starting the graph', '[ego.', 'configured:'
-
-
-def _group_members(pgid: int) -> list[int]:
-    """The pids of the live processes of process group ``pgid`` (a /proc scan; zombies do not count)."""
-    members = []
-    for entry in os.listdir('/proc'):
-        if not entry.isdigit():
-            continue
-        try:
-            with open(f'/proc/{entry}/stat', encoding='ascii', errors='replace') as f:
-                fields = f.read().rsplit(')', 1)[1].split()
-        except OSError:
-            continue
-        if fields[0] != 'Z' and int(fields[2]) == pgid:  # state, ppid, pgrp
-            members.append(int(entry))
-    return members
 
 
 class _Launch:
@@ -98,7 +82,7 @@ class _Launch:
         self.proc.send_signal(sig)
         code = self.proc.wait(timeout=STOP_TIMEOUT_S)
         self._reader.join(timeout=10.0)
-        return code, _group_members(self.proc.pid)
+        return code, process_group_members(self.proc.pid)
 
     def kill_group(self) -> None:
         try:
@@ -115,7 +99,7 @@ def _stop_cleanly_at(layout: str, plan) -> None:
             assert launch.wait_line(instant, LINE_TIMEOUT_S), f'no {instant!r} line:\n{launch.text()}'
             code, left = launch.stop(sig)
         finally:
-            if launch.proc.poll() is None or _group_members(launch.proc.pid):
+            if launch.proc.poll() is None or process_group_members(launch.proc.pid):
                 launch.kill_group()
         what = f'{layout or "one process"}, {sig.name} at {instant!r}'
         text = launch.text()
