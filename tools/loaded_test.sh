@@ -24,8 +24,8 @@ stop_busy() {
   BUSY_PIDS=()
 }
 trap stop_busy EXIT
-# pytest runs in the background and the script waits for it, so that a signal is handled at once: pytest gets
-# SIGTERM (a background job of a script ignores SIGINT), then the busy processes stop.
+# pytest runs in the background (its own process group, job control below) and the script waits for it, so that a
+# signal is handled at once: pytest gets SIGTERM, then the busy processes stop.
 on_signal() {
   if [ -n "$PYTEST_PID" ]; then
     kill -TERM "$PYTEST_PID" 2>/dev/null || true
@@ -44,6 +44,9 @@ done
 echo "test-loaded: ${CORES} busy processes (pids ${BUSY_PIDS[*]}) beside the suite"
 
 if [ "$#" -eq 0 ]; then set -- tests; fi
+# Job control on: without it bash starts a background job with SIGINT ignored, every process the suite starts
+# inherits that, and the tests that stop a launcher or a node with SIGINT would see it ignored.
+set -m
 python -m pytest "$@" &
 PYTEST_PID=$!
 wait "$PYTEST_PID"
