@@ -62,6 +62,8 @@ __all__ = [
     'status_name',
     'hardware_id',
     'HARDWARE_ID_PARAM',
+    'PEDAL_TIMEOUT_PARAM',
+    'ODOM_TIMEOUT_PARAM',
     'DiagnosticEntry',
     'contract_publisher',
     'contract_subscription',
@@ -248,6 +250,25 @@ HARDWARE_ID_PARAM = ParamSpec(
     '',
     "hardware_id of the node's /diagnostics statuses ('' = '<hostname>:<node namespace>', e.g. 'ci-box:/ego')",
     read_only=True,
+)
+
+
+#: Input timeouts that safety_node and ebd_node share, each several periods of what real stacks publish plus the
+#: tens of ms a Python publisher jitters. The pedal's is longer: a stale pedal drops the driver's brake (B = 0).
+PEDAL_TIMEOUT_PARAM = ParamSpec(
+    'pedal_timeout',
+    0.5,
+    'Brake pedal older than this is stale [s]; 0.5: 25-50 periods of a 50-100 Hz pedal/CAN signal, long '
+    "because a stale pedal drops the driver's brake (B = 0)",
+    lo=0.001,
+    hi=60.0,
+)
+ODOM_TIMEOUT_PARAM = ParamSpec(
+    'odom_timeout',
+    0.2,
+    'Odometry older than this is stale [s]; 0.2: 10-20 periods of 50-100 Hz odometry plus tens of ms of jitter',
+    lo=0.001,
+    hi=60.0,
 )
 
 

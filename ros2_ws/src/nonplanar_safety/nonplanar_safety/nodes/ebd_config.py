@@ -14,7 +14,14 @@ from ..ebd import check_wheel_inertia
 from ..ebd_params import EbdParams
 from ..road.surface import GRAVITY
 from ..tracking import TrackingParams
-from .common import HARDWARE_ID_PARAM, ParamSpec, check_delays, vehicle_from_values
+from .common import (
+    HARDWARE_ID_PARAM,
+    ODOM_TIMEOUT_PARAM,
+    PEDAL_TIMEOUT_PARAM,
+    ParamSpec,
+    check_delays,
+    vehicle_from_values,
+)
 
 __all__ = [
     'MAX_YAW_MOMENT',
@@ -53,14 +60,7 @@ NODE_PARAMS = (
         lo=0.001,
         hi=60.0,
     ),
-    ParamSpec(
-        'pedal_timeout',
-        0.5,
-        'Brake pedal older than this is stale [s]; 0.5: 25-50 periods of a 50-100 Hz pedal/CAN signal, long '
-        "because a stale pedal drops the driver's brake (B = 0)",
-        lo=0.001,
-        hi=60.0,
-    ),
+    PEDAL_TIMEOUT_PARAM,
     ParamSpec(
         'pedal_delay', 0.0, 'Use the latest pedal stamped at least this long before the IMU sample [s]', lo=0.0, hi=1.0
     ),
@@ -71,13 +71,7 @@ NODE_PARAMS = (
         lo=0.0,
         hi=1.0,
     ),
-    ParamSpec(
-        'odom_timeout',
-        0.2,
-        'Odometry older than this is stale [s]; 0.2: 10-20 periods of 50-100 Hz odometry plus tens of ms of jitter',
-        lo=0.001,
-        hi=60.0,
-    ),
+    ODOM_TIMEOUT_PARAM,
     ParamSpec(
         'imu_timeout',
         0.2,

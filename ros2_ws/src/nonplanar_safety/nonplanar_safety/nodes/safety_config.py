@@ -22,7 +22,14 @@ from ..planner import (
     min_time_limit,
 )
 from ..stages import FOLLOW_MODES, MAX_HORIZON, REALTIME_MAX_STAGES, StageConfig
-from .common import HARDWARE_ID_PARAM, ParamSpec, check_delays, vehicle_from_values
+from .common import (
+    HARDWARE_ID_PARAM,
+    ODOM_TIMEOUT_PARAM,
+    PEDAL_TIMEOUT_PARAM,
+    ParamSpec,
+    check_delays,
+    vehicle_from_values,
+)
 
 __all__ = ['DEFAULT_MARGINS', 'NODE_PARAMS', 'SOLVER_BUDGETS', 'SafetyConfig', 'build_config']
 
@@ -49,13 +56,7 @@ NODE_PARAMS = (
     ),
     ParamSpec('road_model', 'nonplanar', 'Road model of the constraints', choices=ROAD_MODELS),
     ParamSpec('follow', 'lane', 'Stages along the lane centre or the current lateral offset', choices=FOLLOW_MODES),
-    ParamSpec(
-        'odom_timeout',
-        0.2,
-        'Odometry older than this is stale [s]; 0.2: 10-20 periods of 50-100 Hz odometry plus tens of ms of jitter',
-        lo=0.001,
-        hi=60.0,
-    ),
+    ODOM_TIMEOUT_PARAM,
     ParamSpec(
         'imu_timeout',
         0.2,
@@ -64,14 +65,7 @@ NODE_PARAMS = (
         lo=0.001,
         hi=60.0,
     ),
-    ParamSpec(
-        'pedal_timeout',
-        0.5,
-        'Brake pedal older than this is stale [s]; 0.5: 25-50 periods of a 50-100 Hz pedal/CAN signal, long '
-        "because a stale pedal drops the driver's brake (B = 0)",
-        lo=0.001,
-        hi=60.0,
-    ),
+    PEDAL_TIMEOUT_PARAM,
     ParamSpec(
         'patch_timeout',
         1.0,
