@@ -132,8 +132,8 @@ def _processes_layout(args) -> tuple[dict[str, str], str, bool]:
     """(commands of the nodes but the simulator, the simulator's command, wait for the EBD) of one process per
     node: demo_graph's nodes with the commands of ``nonplanar-launch --processes`` (launcher.process_arguments),
     less ``--without``, each under ``nice`` if ``--nice`` says so."""
-    from nonplanar_sim_bridge.graph import demo_graph
-    from nonplanar_sim_bridge.launcher import process_arguments
+    from nonplanar_bringup.graph import demo_graph
+    from nonplanar_bringup.launcher import process_arguments
 
     sim = {'exit_on_done': True, 'lockstep_startup_timeout': 30.0}
     if args.planner_outside_lockstep:
@@ -164,8 +164,8 @@ def _processes_layout(args) -> tuple[dict[str, str], str, bool]:
 def _composed_layout(args) -> tuple[dict[str, str], str, bool]:
     """The same graph in the graph_container processes of ``--compose`` (the simulator's container ends the run),
     each on its group's executor unless ``--executor`` names one for all."""
-    from nonplanar_sim_bridge.graph import GRAPH_NODES
-    from nonplanar_sim_bridge.launcher import composed_groups, container_arguments, graph_options
+    from nonplanar_bringup.graph import GRAPH_NODES
+    from nonplanar_bringup.launcher import composed_groups, container_arguments, graph_options
 
     options = graph_options(road=args.road, speed=args.speed, duration=args.seconds)
     commands = {}

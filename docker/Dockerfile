@@ -1,7 +1,7 @@
 # nonplanar-safety on a real ROS 2 Jazzy install (apt ROS, Ubuntu 24.04, Python 3.12).
 #   docker build -f docker/Dockerfile -t nonplanar-safety .
 #   docker run --rm nonplanar-safety ros2 run nonplanar_safety safety_node
-#   docker run --rm nonplanar-safety ros2 launch nonplanar_sim_bridge demo.launch.py
+#   docker run --rm nonplanar-safety ros2 launch nonplanar_bringup demo.launch.py
 FROM ros:jazzy
 
 SHELL ["/bin/bash", "-o", "pipefail", "-c"]

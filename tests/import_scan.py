@@ -1,4 +1,4 @@
-"""The import graph of the three ROS packages, read with ``ast`` (nothing is imported or executed).
+"""The import graph of the four ROS packages, read with ``ast`` (nothing is imported or executed).
 
 Used by tests/test_imports.py (boundaries, cycles, private names) and tests/test_manifests.py (package.xml
 against what each package imports). ``scan(src)`` reads ``src/<package>/<package>/**/*.py`` as modules and
@@ -14,7 +14,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 SRC = ROOT / 'ros2_ws' / 'src'
-PACKAGES = ('nonplanar_msgs_py', 'nonplanar_safety', 'nonplanar_sim_bridge')
+PACKAGES = ('nonplanar_msgs_py', 'nonplanar_safety', 'nonplanar_sim_bridge', 'nonplanar_bringup')
 #: Fully qualified rclpy classes whose subclasses are ROS nodes: a module defining one is a node module.
 NODE_BASES = frozenset({'rclpy.node.Node', 'rclpy.lifecycle.LifecycleNode', 'rclpy.lifecycle.node.LifecycleNode'})
 

@@ -143,7 +143,7 @@ def test_ros_dependencies_come_from_the_package_manifests_via_rosdep():
                 apt += [w for w in words[2:] if not w.startswith('-')]
     assert set(apt) == IMAGE_APT_TOOLS, apt
     declared = set()
-    for pkg in ('nonplanar_msgs_py', 'nonplanar_safety', 'nonplanar_sim_bridge'):
+    for pkg in ('nonplanar_msgs_py', 'nonplanar_safety', 'nonplanar_sim_bridge', 'nonplanar_bringup'):
         manifest = parse_package(str(ROOT / 'ros2_ws' / 'src' / pkg / 'package.xml'))
         declared |= {d.name for d in manifest.exec_depends}
     assert not {a.removeprefix('ros-jazzy-').replace('-', '_') for a in apt} & declared

@@ -25,9 +25,9 @@ CLI_MAINS = (
     ('nonplanar_safety.cli.road_cli', 'main'),
     ('nonplanar_safety.recording.recorder', 'main'),
     ('nonplanar_safety.recording.replay', 'main'),
-    ('nonplanar_sim_bridge.demo', 'main'),
-    ('nonplanar_sim_bridge.launcher', 'main'),
-    ('nonplanar_sim_bridge.launcher', 'container_main'),
+    ('nonplanar_bringup.demo', 'main'),
+    ('nonplanar_bringup.launcher', 'main'),
+    ('nonplanar_bringup.launcher', 'container_main'),
 )
 
 _PROBE = """

@@ -1,11 +1,15 @@
-"""Import boundaries of the three packages, from their source (``ast``: nothing is imported).
+"""Import boundaries of the four packages, from their source (``ast``: nothing is imported).
 
 * A node module is a module that defines a subclass of rclpy's ``Node`` or ``LifecycleNode`` (what ``ros2 run`` or
   the launcher's graph starts). Node modules are leaves: no module imports one, at module or function level, so a
   node is changed without touching another node, the replay check or a tool. What they share lives in node support
   modules (``nonplanar_safety.nodes.{common, guard, plausibility, safety_config, ebd_config}``), in the adapters
   (``nonplanar_safety.adapters``: contract codecs <-> core types) or in the core. The launcher starts nodes by the
-  ``module:Class`` name of their :class:`~nonplanar_sim_bridge.graph.NodeSpec`, not by an import.
+  ``module:Class`` name of their :class:`~nonplanar_bringup.graph.NodeSpec`, not by an import.
+* The packages are layers: ``nonplanar_msgs_py`` (the contract) < ``nonplanar_safety`` (the safety core and its
+  nodes) < ``nonplanar_sim_bridge`` (the simulator and its nodes) < ``nonplanar_bringup`` (the wiring); a package
+  imports only packages below it, so the safety stack installs and runs without the simulator and the simulator
+  without the launchers.
 * No import cycle, counting function-level imports too (a cycle hidden in a function is still two modules that
   cannot be understood, tested or moved apart); ``if TYPE_CHECKING:`` imports do not count (never executed).
 * No module takes a private name (``_x``) from another module of the packages, by ``from m import _x`` or ``m._x``.
@@ -25,9 +29,9 @@ import import_scan
 import pytest
 from import_scan import Scan, scan
 
-#: Modules at the top of nonplanar_safety that are not numerical core: the contract<->core conversions and the
-#: launch files' helper (both exist to talk to ROS).
-NOT_CORE = frozenset({'nonplanar_safety.adapters', 'nonplanar_safety.launch_support'})
+#: Modules at the top of nonplanar_safety that are not numerical core: the contract<->core conversions (they exist to
+#: talk to ROS).
+NOT_CORE = frozenset({'nonplanar_safety.adapters'})
 CORE_EXCLUDED_SUBPACKAGES = ('nonplanar_safety.nodes', 'nonplanar_safety.cli', 'nonplanar_safety.recording')
 
 
@@ -94,6 +98,21 @@ def core_ros_imports(s: Scan) -> list[str]:
     return sorted(out)
 
 
+#: The packages from the bottom layer up: a package imports only the packages below it.
+LAYERS = ('nonplanar_msgs_py', 'nonplanar_safety', 'nonplanar_sim_bridge', 'nonplanar_bringup')
+
+
+def layer_violations(s: Scan) -> list[str]:
+    rank = {pkg: k for k, pkg in enumerate(LAYERS)}
+    out = []
+    for i in s.imports:
+        importer = i.importer.split('/')[0].split('.')[0]  # a module or 'pkg/launch/x.launch.py'
+        target = i.target.split('.')[0]
+        if importer in rank and target in rank and rank[target] > rank[importer]:
+            out.append(f'{i.where} imports {i.target}: {target} is a layer above {importer}')
+    return sorted(out)
+
+
 @pytest.fixture(scope='module')
 def tree() -> Scan:
     return scan()
@@ -117,6 +136,12 @@ def test_no_node_module_imports_another_node_module(tree):
 def test_no_module_imports_a_node_module(tree):
     bad = node_module_imports(tree)
     assert not bad, 'node modules are leaves of the import graph:\n' + '\n'.join(bad)
+
+
+def test_each_package_imports_only_the_packages_below_it(tree):
+    assert set(LAYERS) == set(import_scan.PACKAGES)
+    bad = layer_violations(tree)
+    assert not bad, 'imports against the package layers:\n' + '\n'.join(bad)
 
 
 def test_the_import_graph_has_no_cycle(tree):
@@ -210,4 +235,22 @@ def test_each_check_catches_a_synthetic_violation(tmp_path):
         'nonplanar_safety.road.core:2 imports nav_msgs.msg',
         'nonplanar_safety.road.core:3 imports nonplanar_safety.nodes.common, which is not core',
         'nonplanar_safety.tool:3 imports nonplanar_safety.nodes.a_node, which is not core',
+    ]
+
+
+def test_the_layer_check_catches_an_import_upwards(tmp_path):
+    s = scan(
+        _write_tree(
+            tmp_path,
+            {
+                'nonplanar_msgs_py/nonplanar_msgs_py/codec.py': 'from nonplanar_safety.road import Road\n',
+                'nonplanar_safety/nonplanar_safety/tool.py': 'def f():\n    from nonplanar_bringup import graph\n',
+                'nonplanar_sim_bridge/nonplanar_sim_bridge/model.py': 'import nonplanar_safety.planner\n',
+                'nonplanar_bringup/nonplanar_bringup/graph.py': 'from nonplanar_sim_bridge import model\n',
+            },
+        )
+    )
+    assert layer_violations(s) == [
+        'nonplanar_msgs_py.codec:1 imports nonplanar_safety.road: nonplanar_safety is a layer above nonplanar_msgs_py',
+        'nonplanar_safety.tool:2 imports nonplanar_bringup.graph: nonplanar_bringup is a layer above nonplanar_safety',
     ]

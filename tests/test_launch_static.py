@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
+from nonplanar_bringup.graph import GRAPH_NODES, demo_graph
 from nonplanar_msgs_py.contract import TOPICS
-from nonplanar_sim_bridge.graph import GRAPH_NODES, demo_graph
 
 ROOT = Path(__file__).resolve().parents[1]
 SRC = ROOT / 'ros2_ws' / 'src'
@@ -26,9 +26,16 @@ def _entry_points(pkg: str) -> set[str]:
     }
 
 
-def test_every_package_with_nodes_ships_launch_files():
-    assert {p.parent.parent.name for p in LAUNCH_FILES} == {'nonplanar_safety', 'nonplanar_sim_bridge'}
-    assert (SRC / 'nonplanar_sim_bridge/launch/demo.launch.py') in LAUNCH_FILES
+def test_every_launch_file_is_in_the_bringup_package_and_every_node_has_one():
+    assert {p.parent.parent.name for p in LAUNCH_FILES} == {'nonplanar_bringup'}
+    launched = {exe for path in LAUNCH_FILES for exe in _single_node_executables(path)}
+    assert launched == {spec.executable for spec in GRAPH_NODES.values()}
+    assert (SRC / 'nonplanar_bringup/launch/demo.launch.py') in LAUNCH_FILES
+
+
+def _single_node_executables(path: Path) -> list[str]:
+    calls = [n for n in ast.walk(ast.parse(path.read_text())) if isinstance(n, ast.Call)]
+    return [c.args[1].value for c in calls if getattr(c.func, 'id', '') == 'single_node_launch']
 
 
 @pytest.mark.parametrize('path', LAUNCH_FILES, ids=lambda p: p.name)
@@ -47,14 +54,44 @@ def test_launch_file_parses_and_names_existing_executables_and_parameter_files(p
         assert f'{GRAPH_LAUNCH_FILES[path.name]}(' in path.read_text()
 
 
-def test_single_node_launch_helper_builds_a_node_with_the_shipped_parameters():
-    src = (SRC / 'nonplanar_safety/nonplanar_safety/launch_support.py').read_text()
-    tree = ast.parse(src)
-    node_calls = [n for n in ast.walk(tree) if isinstance(n, ast.Call) and getattr(n.func, 'id', '') == 'Node']
-    assert len(node_calls) == 1
-    kwargs = {k.arg for k in node_calls[0].keywords}
-    assert {'package', 'executable', 'name', 'namespace', 'parameters'} <= kwargs
-    assert "get_package_share_directory(package), 'config', params_file" in src
+def test_single_node_launch_builds_one_node_with_the_shipped_parameters_and_its_arguments(monkeypatch):
+    from nonplanar_bringup.launch_support import single_node_launch
+
+    _install_launch_stand_ins({}, monkeypatch)
+    *declared, node = single_node_launch('nonplanar_safety', 'ebd_node', 'ebd.yaml')
+    defaults = {a['name']: a['default_value'] for a in declared}
+    assert defaults['namespace'] == 'ego' and defaults['use_sim_time'] == 'true'
+    assert Path(defaults['params_file']).resolve() == (SRC / 'nonplanar_safety/config/ebd.yaml').resolve()
+    assert (node['package'], node['executable'], node['name']) == ('nonplanar_safety', 'ebd_node', 'ebd_node')
+    params_file, overrides = node['parameters']
+    assert (params_file.name, node['namespace'].name, overrides['use_sim_time'].name) == (
+        'params_file',
+        'namespace',
+        'use_sim_time',
+    )
+    sim = single_node_launch('nonplanar_sim_bridge', 'sim_node', 'sim_node.yaml', use_sim_time=False)
+    assert {a['name']: a['default_value'] for a in sim[:3]}['use_sim_time'] == 'false'
+
+
+def test_graph_node_runs_a_spec_with_its_parameters_over_the_parameter_file(monkeypatch):
+    from nonplanar_bringup.launch_support import graph_node
+
+    _install_launch_stand_ins({}, monkeypatch)
+    spec = GRAPH_NODES['safety'].with_parameters(road='crest')
+    node = graph_node(spec, 'ego')
+    shipped, overrides = node['parameters']
+    assert Path(shipped).resolve() == (SRC / 'nonplanar_safety/config/safety_node.yaml').resolve()
+    assert overrides == {'road': 'crest', 'use_sim_time': True}
+    assert (node['executable'], node['name'], node['namespace'], node['remappings']) == (
+        'safety_node',
+        'safety_node',
+        'ego',
+        [],
+    )
+    assert (node['respawn'], node['respawn_delay']) == (spec.respawn, spec.respawn_delay)
+    given = graph_node(GRAPH_NODES['sim'], 'ego', '/tmp/mine.yaml', [('odom', '/loc/odom')])
+    assert given['parameters'] == ['/tmp/mine.yaml', {'use_sim_time': False}]
+    assert given['remappings'] == [('odom', '/loc/odom')]
 
 
 def test_graph_nodes_point_to_installed_executables_and_shipped_parameter_files():
@@ -71,7 +108,7 @@ def test_graph_nodes_point_to_installed_executables_and_shipped_parameter_files(
 def test_demo_graph_puts_the_planner_in_the_lockstep_at_its_own_rate():
     import yaml
 
-    from nonplanar_sim_bridge.graph import PLANNER_RATE_HZ
+    from nonplanar_bringup.graph import PLANNER_RATE_HZ
 
     shipped = yaml.safe_load((SRC / 'nonplanar_safety/config/safety_node.yaml').read_text())
     assert shipped['/**/safety_node']['ros__parameters']['rate_hz'] == PLANNER_RATE_HZ
@@ -86,7 +123,7 @@ def test_demo_graph_puts_the_planner_in_the_lockstep_at_its_own_rate():
 def test_demo_graph_input_delays_are_those_after_which_the_lockstep_guarantees_the_inputs():
     import yaml
 
-    from nonplanar_sim_bridge.graph import OUTPUT_PERIOD, PLANNER_LATENCY
+    from nonplanar_bringup.graph import OUTPUT_PERIOD, PLANNER_LATENCY
 
     sim_yaml = yaml.safe_load((SRC / 'nonplanar_sim_bridge/config/sim_node.yaml').read_text())
     assert next(iter(sim_yaml.values()))['ros__parameters']['publish_rate_hz'] == pytest.approx(1.0 / OUTPUT_PERIOD)
@@ -108,13 +145,13 @@ def test_the_lockstep_planner_has_an_iteration_budget_not_a_wall_clock_deadline(
 
 
 def test_composed_layout_hosts_every_node_of_the_graph_once_in_an_installed_container():
-    from nonplanar_sim_bridge.launcher import COMPOSED_GROUPS
+    from nonplanar_bringup.launcher import COMPOSED_GROUPS
 
     hosted = [name for group in COMPOSED_GROUPS for name in group.nodes]
     assert {group.executor for group in COMPOSED_GROUPS} <= {'single', 'events'}
     assert sorted(hosted) == sorted(spec.name for spec in GRAPH_NODES.values())
-    assert 'graph_container' in _entry_points('nonplanar_sim_bridge')
-    demo = (SRC / 'nonplanar_sim_bridge/launch/demo.launch.py').read_text()
+    assert 'graph_container' in _entry_points('nonplanar_bringup')
+    demo = (SRC / 'nonplanar_bringup/launch/demo.launch.py').read_text()
     assert "executable='graph_container'" in demo and 'composed_groups(' in demo  # the groups of the launcher
     assert "DeclareLaunchArgument('compose'" in demo
 
@@ -123,35 +160,12 @@ def test_composed_layout_hosts_every_node_of_the_graph_once_in_an_installed_cont
 def test_demo_launch_builds_the_graph_per_node_or_composed(compose, monkeypatch):
     """demo.launch.py's node builder run with stand-ins for the launch API (not on PyPI): one Node per graph
     node, or with compose:=true one graph_container per composed group with its executor and the graph options."""
-    import importlib.util
-    import sys
-    import types
-
-    from nonplanar_sim_bridge.graph import RESPAWN_DELAY
-    from nonplanar_sim_bridge.launcher import COMPOSED_GROUPS
+    from nonplanar_bringup.graph import RESPAWN_DELAY
+    from nonplanar_bringup.launcher import COMPOSED_GROUPS
 
     values = {'namespace': 'ego', 'road': 'crest', 'road_model': 'planar', 'safety': 'true', 'speed': '15.0'}
     values |= {'duration': '3.0', 'compose': compose}
-
-    class LaunchConfiguration:
-        def __init__(self, name):
-            self.name = name
-
-        def perform(self, context):
-            return values[self.name]
-
-    stand_ins = {
-        'launch': types.SimpleNamespace(LaunchDescription=list),
-        'launch.actions': types.SimpleNamespace(DeclareLaunchArgument=dict, OpaqueFunction=dict),
-        'launch.substitutions': types.SimpleNamespace(LaunchConfiguration=LaunchConfiguration),
-        'launch_ros': types.SimpleNamespace(),
-        'launch_ros.actions': types.SimpleNamespace(Node=dict),
-    }
-    for name, module in stand_ins.items():
-        monkeypatch.setitem(sys.modules, name, module)
-    spec = importlib.util.spec_from_file_location('demo_launch', SRC / 'nonplanar_sim_bridge/launch/demo.launch.py')
-    demo = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(demo)
+    demo = _load_launch_file(SRC / 'nonplanar_bringup/launch/demo.launch.py', values, monkeypatch)
     actions = demo._nodes(None)
     if compose == 'false':
         assert [a['executable'] for a in actions] == [s.executable for s in demo_graph()]
@@ -171,7 +185,7 @@ def test_demo_launch_builds_the_graph_per_node_or_composed(compose, monkeypatch)
 
 
 def test_demo_graph_respawns_the_safety_and_ebd_nodes_unless_told_otherwise():
-    from nonplanar_sim_bridge.graph import RESPAWN_NODES
+    from nonplanar_bringup.graph import RESPAWN_NODES
 
     assert RESPAWN_NODES == ('safety_node', 'ebd_node')
     assert {s.name for s in demo_graph() if s.respawn} == set(RESPAWN_NODES)
@@ -187,7 +201,7 @@ def test_a_container_respawns_when_one_of_its_nodes_does_unless_it_hosts_the_sim
     the largest delay of their respawn nodes; never the simulator's, whose restart would start the run over."""
     from dataclasses import replace
 
-    from nonplanar_sim_bridge.launcher import ComposedGroup, group_respawn
+    from nonplanar_bringup.launcher import ComposedGroup, group_respawn
 
     specs = {s.name: s for s in demo_graph()}
     planner = ComposedGroup(('road_map_node', 'safety_node'), 'single')
@@ -201,7 +215,7 @@ def test_a_container_respawns_when_one_of_its_nodes_does_unless_it_hosts_the_sim
 
 
 def test_launcher_refuses_respawn_names_that_are_not_nodes_of_the_graph(capsys):
-    from nonplanar_sim_bridge.launcher import main
+    from nonplanar_bringup.launcher import main
 
     with pytest.raises(SystemExit) as exit_info:
         main(['--processes', '--respawn', 'safety_node,sim_nod'])
@@ -209,11 +223,10 @@ def test_launcher_refuses_respawn_names_that_are_not_nodes_of_the_graph(capsys):
     assert "respawn: not nodes of the graph: ['sim_nod']" in capsys.readouterr().err
 
 
-def _load_launch_file(path: Path, values: dict[str, str], monkeypatch):
-    """The launch file at ``path`` loaded with stand-ins for the launch API (not on PyPI): LaunchDescription is a
-    list, DeclareLaunchArgument, OpaqueFunction and Node are dicts of their arguments (the argument's name under
-    ``name``), and LaunchConfiguration performs to ``values[name]``."""
-    import importlib.util
+def _install_launch_stand_ins(values: dict[str, str], monkeypatch) -> None:
+    """Stand-ins for the launch API (not on PyPI) in ``sys.modules``: LaunchDescription is a list,
+    DeclareLaunchArgument, OpaqueFunction and Node are dicts of their arguments (the argument's name under
+    ``name``), and LaunchConfiguration(name) performs to ``values[name]``."""
     import sys
     import types
 
@@ -236,13 +249,20 @@ def _load_launch_file(path: Path, values: dict[str, str], monkeypatch):
     }
     for name, module in stand_ins.items():
         monkeypatch.setitem(sys.modules, name, module)
+
+
+def _load_launch_file(path: Path, values: dict[str, str], monkeypatch):
+    """The launch file at ``path`` loaded with :func:`_install_launch_stand_ins` of ``values``."""
+    import importlib.util
+
+    _install_launch_stand_ins(values, monkeypatch)
     spec = importlib.util.spec_from_file_location(path.stem.replace('.', '_'), path)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
 
 
-SAFETY_STACK_LAUNCH = SRC / 'nonplanar_sim_bridge/launch/safety_stack.launch.py'
+SAFETY_STACK_LAUNCH = SRC / 'nonplanar_bringup/launch/safety_stack.launch.py'
 
 
 def _safety_stack_defaults(monkeypatch) -> dict[str, str]:
@@ -267,7 +287,7 @@ def test_safety_stack_launch_declares_namespace_sim_time_road_remaps_and_paramet
 
 
 def test_safety_stack_launch_starts_the_three_nodes_of_the_graph_description_with_shipped_files(monkeypatch):
-    from nonplanar_sim_bridge.graph import RESPAWN_DELAY, safety_stack
+    from nonplanar_bringup.graph import RESPAWN_DELAY, safety_stack
 
     values = _safety_stack_defaults(monkeypatch)
     module = _load_launch_file(SAFETY_STACK_LAUNCH, values, monkeypatch)
@@ -315,7 +335,7 @@ def test_safety_stack_launch_remaps_inputs_and_takes_sim_time_road_and_parameter
 
 
 def test_safety_stack_has_no_simulator_values_and_refuses_names_outside_it():
-    from nonplanar_sim_bridge.graph import safety_stack
+    from nonplanar_bringup.graph import safety_stack
 
     specs = {s.name: s for s in safety_stack(use_sim_time=True)}
     assert all(s.use_sim_time for s in specs.values())
@@ -340,7 +360,7 @@ def test_safety_stack_has_no_simulator_values_and_refuses_names_outside_it():
     ],
 )
 def test_launcher_refuses_safety_only_combinations_that_mean_nothing(argv, message, capsys):
-    from nonplanar_sim_bridge.launcher import main
+    from nonplanar_bringup.launcher import main
 
     with pytest.raises(SystemExit) as exit_info:
         main(argv)
@@ -351,8 +371,8 @@ def test_launcher_refuses_safety_only_combinations_that_mean_nothing(argv, messa
 def test_safety_only_graph_options_reach_the_containers():
     """--compose --safety-only: the containers get --safety-only (and --use-sim-time), so graph_container builds
     the safety stack's nodes, not the closed loop's; the groups keep only the stack's nodes."""
-    from nonplanar_sim_bridge.graph import safety_stack
-    from nonplanar_sim_bridge.launcher import composed_groups, graph_options
+    from nonplanar_bringup.graph import safety_stack
+    from nonplanar_bringup.launcher import composed_groups, graph_options
 
     options = graph_options(safety_only=True, use_sim_time=True)
     assert '--safety-only' in options and '--use-sim-time' in options

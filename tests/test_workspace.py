@@ -11,7 +11,7 @@ from rostest_util import spin_until, start_in_fresh_shell, stop_process
 
 ROOT = Path(__file__).resolve().parents[1]
 SETUP = ROOT / 'ros2_ws' / 'install' / 'setup.bash'
-PACKAGES = ('nonplanar_msgs_py', 'nonplanar_safety', 'nonplanar_sim_bridge')
+PACKAGES = ('nonplanar_msgs_py', 'nonplanar_safety', 'nonplanar_sim_bridge', 'nonplanar_bringup')
 EXECUTABLES = {
     'nonplanar_safety': (
         'safety_node',
@@ -22,7 +22,8 @@ EXECUTABLES = {
         'nonplanar-envelope',
         'nonplanar-record',
     ),
-    'nonplanar_sim_bridge': ('sim_node', 'driver_node', 'nonplanar-launch', 'graph_container'),
+    'nonplanar_sim_bridge': ('sim_node', 'driver_node'),
+    'nonplanar_bringup': ('nonplanar-launch', 'graph_container', 'nonplanar-demo', 'foxglove_node'),
 }
 
 
@@ -55,19 +56,19 @@ def test_fresh_shell_finds_packages_std_msgs_executables_and_rclpy():
     script = (
         'python -c "import rclpy, numpy, osqp, clarabel, mcap_ros2; '
         'from ament_index_python.packages import get_package_share_directory as g; '
-        "print(*[g(p) for p in ('std_msgs', 'nonplanar_msgs_py', 'nonplanar_safety', 'nonplanar_sim_bridge')])\""
+        f'print(*[g(p) for p in {("std_msgs", *PACKAGES)!r}])"'
         ' && command -v ' + ' '.join(e for exes in EXECUTABLES.values() for e in exes)
     )
     out = _fresh_shell(script)
     assert out.returncode == 0, out.stderr
     lines = out.stdout.split()
-    shares = lines[:4]
+    shares = lines[: 1 + len(PACKAGES)]
     assert shares[0].endswith('share/std_msgs')
     for pkg, share in zip(PACKAGES, shares[1:], strict=True):
         assert Path(share).is_dir() and share.endswith(f'share/{pkg}')
     for pkg, exes in EXECUTABLES.items():
         for exe in exes:
-            assert any(p.endswith(f'lib/{pkg}/{exe}') for p in lines[4:]), f'{exe} not on PATH'
+            assert any(p.endswith(f'lib/{pkg}/{exe}') for p in lines[1 + len(PACKAGES) :]), f'{exe} not on PATH'
 
 
 @pytest.mark.multiprocess

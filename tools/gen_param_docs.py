@@ -4,7 +4,7 @@
 1 naming each file that differs from what would be written (tests/test_docs_generated.py runs it, so the docs
 cannot drift from the code).
 
-Everything comes from the nodes themselves: each node of the graph (nonplanar_sim_bridge.graph.GRAPH_NODES) is
+Everything comes from the nodes themselves: each node of the graph (nonplanar_bringup.graph.GRAPH_NODES) is
 created in a private rclpy Context without a parameter file (a managed node is configured, so that its topics
 exist), and its declared parameters are read back through the ROS parameter API (name, type, declared default,
 range or choices, read-only, description: what `ros2 param describe` shows), its subscriptions and publications
@@ -139,8 +139,8 @@ def declarations(key: str, context) -> NodeDeclarations:
     """What the graph node ``key`` declares, created in ``context`` without a parameter file."""
     import rclpy
 
-    from nonplanar_sim_bridge.graph import GRAPH_NODES
-    from nonplanar_sim_bridge.launcher import create_node
+    from nonplanar_bringup.graph import GRAPH_NODES
+    from nonplanar_bringup.launcher import create_node
 
     spec = GRAPH_NODES[key]
     plain = rclpy.create_node('gen_param_docs_plain', context=context)
@@ -246,7 +246,7 @@ def render_parameters(nodes: dict[str, NodeDeclarations]) -> str:
         '',
         'Every parameter each node declares, read back from the node through the ROS parameter API: its type, the',
         'declared default (the value without a parameter file; the shipped `config/*.yaml` files set the same',
-        'values, the demo graph overrides a few, see `nonplanar_sim_bridge/graph.py`), its range or choices and',
+        'values, the demo graph overrides a few, see `nonplanar_bringup/graph.py`), its range or choices and',
         'its description. A value outside the range, of another type, NaN or infinite is refused (at start-up:',
         'one `error:` line, exit code 2; at run time: the set-parameters call fails with the reason). `read-only`',
         'parameters can only be set at start-up. Every node also has `use_sim_time`.',
@@ -341,7 +341,7 @@ def render_io_table(node: NodeDeclarations, everyone: dict[str, NodeDeclarations
 
 def render_blocks(nodes: dict[str, NodeDeclarations]) -> dict[str, str]:
     """The generated blocks of docs/integration.md: ``io-<node name>`` per I/O node."""
-    from nonplanar_sim_bridge.graph import GRAPH_NODES
+    from nonplanar_bringup.graph import GRAPH_NODES
 
     return {f'io-{GRAPH_NODES[k].name}': render_io_table(nodes[k], nodes) for k in IO_NODES}
 

@@ -15,8 +15,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from nonplanar_sim_bridge.demo import DemoCase, run_demo_case
-from nonplanar_sim_bridge.launcher import use_localhost_dds
+from nonplanar_bringup.demo import DemoCase, run_demo_case
+from nonplanar_bringup.launcher import use_localhost_dds
 
 ROOT = Path(__file__).resolve().parents[1]
 TOPICS = ['odom', 'imu', 'brake_pedal', 'road_patch', 'clock', 'brake_correction', 'wheel_brake_command', 'diagnostics']

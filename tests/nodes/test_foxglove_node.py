@@ -29,9 +29,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from websockets.sync.client import connect
 
-from nonplanar_msgs_py import TOPICS
-from nonplanar_safety.recording.rosbag2_format import message_definition, type_name_of
-from nonplanar_sim_bridge.nodes.foxglove_node import (
+from nonplanar_bringup.nodes.foxglove_node import (
     DEFAULT_TOPICS,
     MESSAGE_ENCODING,
     SCHEMA_ENCODING,
@@ -39,9 +37,11 @@ from nonplanar_sim_bridge.nodes.foxglove_node import (
     FoxgloveNode,
     build_config,
 )
+from nonplanar_msgs_py import TOPICS
+from nonplanar_safety.recording.rosbag2_format import message_definition, type_name_of
 
 NAMESPACE = '/ego'
-LAYOUT = ROOT / 'ros2_ws' / 'src' / 'nonplanar_sim_bridge' / 'config' / 'foxglove_layout.json'
+LAYOUT = ROOT / 'ros2_ws' / 'src' / 'nonplanar_bringup' / 'config' / 'foxglove_layout.json'
 #: Foxglove WebSocket protocol: opcode of a binary server frame carrying one message.
 MESSAGE_DATA = 0x01
 _HEADER = struct.Struct('<BIQ')  # opcode, subscription id, log time [ns]
@@ -234,7 +234,7 @@ def test_the_node_process_exits_2_with_one_error_line_when_its_port_is_taken():
         taken.bind(('127.0.0.1', 0))
         taken.listen()
         port = taken.getsockname()[1]
-        cmd = f'python -m nonplanar_sim_bridge.nodes.foxglove_node --ros-args -r __ns:=/ego -p port:={port}'
+        cmd = f'python -m nonplanar_bringup.nodes.foxglove_node --ros-args -r __ns:=/ego -p port:={port}'
         rc, out = wait_exit(start_in_fresh_shell(cmd, fresh_domain_id()), EXIT_TIMEOUT_S)
     assert rc == 2, out
     assert 'Traceback' not in out, out

@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from nonplanar_sim_bridge.demo import DemoCase, plot_trajectories, run_demo_case, summarize_bag
+from nonplanar_bringup.demo import DemoCase, plot_trajectories, run_demo_case, summarize_bag
 
 
 @pytest.mark.ros

@@ -8,9 +8,9 @@ from pathlib import Path
 import pytest
 from rostest_util import fresh_domain_id, spin_until
 
+from nonplanar_bringup.graph import demo_graph
+from nonplanar_bringup.launcher import start_processes, stop_processes
 from nonplanar_msgs_py import TOPICS
-from nonplanar_sim_bridge.graph import demo_graph
-from nonplanar_sim_bridge.launcher import start_processes, stop_processes
 
 pytestmark = [pytest.mark.multiprocess, pytest.mark.ros, pytest.mark.slow]
 NS = '/ego'

@@ -15,11 +15,11 @@ import pytest
 from recording_util import start_recorder
 from rostest_util import fresh_domain_id, spin_until, stop_process
 
+from nonplanar_bringup.graph import demo_graph
+from nonplanar_bringup.launcher import start_processes, stop_processes
 from nonplanar_msgs_py import TOPICS, DiagnosticReport, OdometryState
 from nonplanar_safety.recording.bag import read_contract
 from nonplanar_safety.recording.replay import check_bag
-from nonplanar_sim_bridge.graph import demo_graph
-from nonplanar_sim_bridge.launcher import start_processes, stop_processes
 
 pytestmark = [pytest.mark.multiprocess, pytest.mark.ros, pytest.mark.slow]
 NS = '/ego'

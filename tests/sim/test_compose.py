@@ -156,8 +156,8 @@ def test_container_command_line_parameters_win_over_the_graph_values_and_the_shi
     """As with ros2 run: shipped file < the graph's values (demo_graph) < the container's own --ros-args -p."""
     import rclpy
 
-    from nonplanar_sim_bridge.graph import demo_graph
-    from nonplanar_sim_bridge.launcher import container_init_args, create_node
+    from nonplanar_bringup.graph import demo_graph
+    from nonplanar_bringup.launcher import container_init_args, create_node
 
     specs = {s.name: s for s in demo_graph(duration=3.0)}
     chosen = [specs['sim_node'], specs['driver_node']]

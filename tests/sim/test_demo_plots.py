@@ -19,6 +19,16 @@ import numpy as np
 import pytest
 from rclpy.serialization import serialize_message
 
+from nonplanar_bringup.demo import (
+    CASES,
+    ENVELOPE_DS,
+    plot_speed_envelopes,
+    plot_trajectories,
+    speed_envelope_figure,
+    speed_envelope_panels,
+    summarize_bag,
+    sweep_cases,
+)
 from nonplanar_msgs_py import (
     TOPICS,
     LossOfControlEntry,
@@ -31,16 +41,6 @@ from nonplanar_safety.cli import envelope_cli
 from nonplanar_safety.recording.bag import BagWriter, contract_topic_name
 from nonplanar_safety.recording.rosbag2_format import type_name_of
 from nonplanar_safety.vehicle import VehicleParams
-from nonplanar_sim_bridge.demo import (
-    CASES,
-    ENVELOPE_DS,
-    plot_speed_envelopes,
-    plot_trajectories,
-    speed_envelope_figure,
-    speed_envelope_panels,
-    summarize_bag,
-    sweep_cases,
-)
 from nonplanar_sim_bridge.scenario import load_config
 
 matplotlib.use('Agg')

@@ -11,7 +11,7 @@ import time
 
 import pytest
 
-from nonplanar_sim_bridge.launcher import stop_processes
+from nonplanar_bringup.launcher import stop_processes
 
 pytestmark = pytest.mark.multiprocess
 

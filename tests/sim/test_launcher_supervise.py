@@ -132,7 +132,7 @@ _STUB = textwrap.dedent(
 _SUPERVISOR = textwrap.dedent(
     """
     import json, logging, signal, sys
-    from nonplanar_sim_bridge.launcher import Child, supervise
+    from nonplanar_bringup.launcher import Child, supervise
     logging.basicConfig(level=logging.INFO, stream=sys.stdout, format='%(levelname)s %(message)s')
     conf = json.loads(sys.argv[1])
     children = [Child(c['name'], tuple(c['argv']), c['respawn'], c['delay'], c['ends_run']) for c in conf['children']]

@@ -17,8 +17,6 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
-  <exec_depend>launch</exec_depend>
-  <exec_depend>launch_ros</exec_depend>
   <!-- osqp, clarabel, mcap, zstandard have no rosdep keys: pip, pinned in requirements/runtime.txt -->
 
   <test_depend>python3-pytest</test_depend>

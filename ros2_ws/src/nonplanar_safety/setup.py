@@ -14,7 +14,6 @@ setup(
         ('share/' + package_name + '/hook', ['hook/executables_on_path.dsv']),
         ('share/' + package_name + '/config', glob('config/*.yaml')),
         ('share/' + package_name + '/config/roads', glob('config/roads/*.yaml')),
-        ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
     ],
     install_requires=['setuptools'],
     zip_safe=True,

@@ -12,8 +12,7 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/hook', ['hook/executables_on_path.dsv']),
-        ('share/' + package_name + '/config', glob('config/*.yaml') + glob('config/*.json')),
-        ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
+        ('share/' + package_name + '/config', glob('config/*.yaml')),
     ],
     install_requires=['setuptools'],
     zip_safe=True,
@@ -26,10 +25,6 @@ setup(
         'console_scripts': [
             'sim_node = nonplanar_sim_bridge.nodes.sim_node:main',
             'driver_node = nonplanar_sim_bridge.nodes.driver_node:main',
-            'foxglove_node = nonplanar_sim_bridge.nodes.foxglove_node:main',
-            'nonplanar-launch = nonplanar_sim_bridge.launcher:main',
-            'graph_container = nonplanar_sim_bridge.launcher:container_main',
-            'nonplanar-demo = nonplanar_sim_bridge.demo:main',
         ],
     },
 )

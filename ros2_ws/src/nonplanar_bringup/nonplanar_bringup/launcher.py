@@ -27,7 +27,7 @@ stopped. The launcher exits when every process has ended; its exit code is 0, or
 abnormally and was not restarted (the log names it) or did not stop cleanly. SIGINT and SIGTERM stop the whole graph
 (:func:`stop_processes`), as with ``ros2 launch``. The one-process mode has nothing to restart.
 
-Every layout prints the run's outcome at its end (:func:`nonplanar_sim_bridge.demo.outcome_line`, as
+Every layout prints the run's outcome at its end (:func:`nonplanar_bringup.demo.outcome_line`, as
 ``nonplanar-demo`` prints each case), also after SIGINT / SIGTERM: with ``--processes`` and ``--compose``
 the launcher records the outcome's topics itself while it supervises (:func:`_supervise_with_outcome`).
 With ``--duration 0`` the simulator stops at the road's end (its ``stop_at_road_end``), in every layout.
@@ -725,7 +725,7 @@ def main(argv=None) -> int:
 
     SIGTERM is handled like SIGINT from the first line on, so a signal during the imports or the start-up of the
     graph stops it as cleanly as one while it runs. In every layout the outcome of the run is printed at the end
-    (:func:`nonplanar_sim_bridge.demo.outcome_line`, as ``nonplanar-demo`` prints it).
+    (:func:`nonplanar_bringup.demo.outcome_line`, as ``nonplanar-demo`` prints it).
     """
     previous = signal.signal(signal.SIGTERM, _interrupt)
     try:
@@ -831,7 +831,7 @@ def _run_in_process(specs: Sequence[NodeSpec], namespace: str) -> int:
 
 
 def _print_outcome(bag: str, namespace: str, stopped: bool) -> None:
-    """The run's outcome line (:func:`nonplanar_sim_bridge.demo.outcome_line`) from ``bag``, on stdout."""
+    """The run's outcome line (:func:`nonplanar_bringup.demo.outcome_line`) from ``bag``, on stdout."""
     try:
         with _stop_signals_held():  # the imports of the bag reading: see _stop_signals_held
             from .demo import outcome_line, summarize_bag

@@ -1,26 +1,23 @@
 """The safety stack alone in a real ROS 2 install: road_map_node + safety_node + ebd_node, no simulator, no driver.
 
-`ros2 launch nonplanar_sim_bridge safety_stack.launch.py [namespace:=ego] [use_sim_time:=false] [road:=uturn]
+`ros2 launch nonplanar_bringup safety_stack.launch.py [namespace:=ego] [use_sim_time:=false] [road:=uturn]
 [road_params:=''] [road_model:=nonplanar] [odom_topic:=odom] [imu_topic:=imu] [brake_pedal_topic:=driver/brake_pedal]
 [road_map_params_file:=...] [safety_params_file:=...] [ebd_params_file:=...]`
 
 For a vehicle stack that publishes odometry, IMU and the driver's brake pedal itself (docs/integration.md). The
-nodes come from nonplanar_sim_bridge.graph.safety_stack, the description ``nonplanar-launch --safety-only``
+nodes come from nonplanar_bringup.graph.safety_stack, the description ``nonplanar-launch --safety-only``
 starts on the PyPI setup: each with its shipped parameter file (or the one given), the road on road_map_node,
 the road model on safety_node, ``use_sim_time`` on all three, and the respawn of the graph (safety_node and
 ebd_node are restarted when their process ends). ``*_topic`` remap the three inputs, relative to the namespace
 unless they start with ``/``: e.g. ``odom_topic:=/localization/odometry``.
 """
 
-import os
-
-from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
-from launch_ros.actions import Node
 
-from nonplanar_sim_bridge.graph import safety_stack
+from nonplanar_bringup.graph import safety_stack
+from nonplanar_bringup.launch_support import graph_node
 
 #: Launch argument -> the contract topic name it remaps (nonplanar_msgs_py.contract.TOPICS: odom, imu, brake_pedal).
 INPUT_REMAPS = {'odom_topic': 'odom', 'imu_topic': 'imu', 'brake_pedal_topic': 'driver/brake_pedal'}
@@ -32,10 +29,6 @@ PARAMS_FILE_ARGS = {
 }
 
 
-def _shipped(spec) -> str:
-    return os.path.join(get_package_share_directory(spec.package), 'config', spec.params_file)
-
-
 def _nodes(context):
     arg = lambda name: LaunchConfiguration(name).perform(context)  # noqa: E731
     specs = safety_stack(
@@ -45,23 +38,7 @@ def _nodes(context):
         use_sim_time=arg('use_sim_time').lower() == 'true',
     )
     remappings = [(topic, arg(name)) for name, topic in INPUT_REMAPS.items() if arg(name) != topic]
-    actions = []
-    for spec in specs:
-        params_file = arg(PARAMS_FILE_ARGS[spec.name]) or _shipped(spec)
-        actions.append(
-            Node(
-                package=spec.package,
-                executable=spec.executable,
-                name=spec.name,
-                namespace=arg('namespace'),
-                parameters=[params_file, {**spec.parameters, 'use_sim_time': spec.use_sim_time}],
-                remappings=remappings,
-                respawn=spec.respawn,
-                respawn_delay=spec.respawn_delay,
-                output='screen',
-            )
-        )
-    return actions
+    return [graph_node(spec, arg('namespace'), arg(PARAMS_FILE_ARGS[spec.name]) or None, remappings) for spec in specs]
 
 
 def generate_launch_description():

@@ -406,8 +406,7 @@ def speed_envelope_panels(
 ) -> list[SpeedEnvelopePanel]:
     """The panels of speed_envelope.png: one per case, and one for the delay sweep's runs together."""
     from nonplanar_safety.road import load_road
-
-    from .scenario import load_config
+    from nonplanar_sim_bridge.scenario import load_config
 
     road, vehicle = load_road(road_name), load_config()[0]
     envelopes: dict[str, tuple[np.ndarray, np.ndarray]] = {}

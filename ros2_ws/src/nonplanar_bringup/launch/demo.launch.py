@@ -1,6 +1,6 @@
-"""The closed-loop demo graph in a real ROS 2 install: `ros2 launch nonplanar_sim_bridge demo.launch.py`.
+"""The closed-loop demo graph in a real ROS 2 install: `ros2 launch nonplanar_bringup demo.launch.py`.
 
-The graph (nodes, parameter files, overrides) comes from nonplanar_sim_bridge.graph, the same
+The graph (nodes, parameter files, overrides) comes from nonplanar_bringup.graph, the same
 description the PyPI launcher (nonplanar-launch) starts. Arguments: namespace, road, road_model,
 safety (true/false), speed, duration, compose (true/false).
 
@@ -13,16 +13,14 @@ ros2 launch when its process ends, after its ``respawn_delay``; a graph_containe
 has it, unless it hosts the simulator (launcher.group_respawn), as with nonplanar-launch.
 """
 
-import os
-
-from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-from nonplanar_sim_bridge.graph import demo_graph
-from nonplanar_sim_bridge.launcher import composed_groups, container_arguments, graph_options, group_respawn
+from nonplanar_bringup.graph import demo_graph
+from nonplanar_bringup.launch_support import graph_node
+from nonplanar_bringup.launcher import composed_groups, container_arguments, graph_options, group_respawn
 
 
 def _nodes(context):
@@ -36,32 +34,13 @@ def _nodes(context):
     )
     if arg('compose').lower() == 'true':
         return _containers(arg, specs)
-    actions = []
-    for spec in specs:
-        params = [os.path.join(get_package_share_directory(spec.package), 'config', spec.params_file)]
-        overrides = dict(spec.parameters)
-        if spec.use_sim_time:
-            overrides['use_sim_time'] = True
-        params.append(overrides)
-        actions.append(
-            Node(
-                package=spec.package,
-                executable=spec.executable,
-                name=spec.name,
-                namespace=arg('namespace'),
-                parameters=params,
-                respawn=spec.respawn,
-                respawn_delay=spec.respawn_delay,
-                output='screen',
-            )
-        )
-    return actions
+    return [graph_node(spec, arg('namespace')) for spec in specs]
 
 
 def _container(arg, group, options, specs):
     respawn, delay = group_respawn(group, specs)
     return Node(
-        package='nonplanar_sim_bridge',
+        package='nonplanar_bringup',
         executable='graph_container',
         namespace=arg('namespace'),
         arguments=container_arguments(group, options),

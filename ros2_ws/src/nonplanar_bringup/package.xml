@@ -1,0 +1,28 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>nonplanar_bringup</name>
+  <version>0.1.0</version>
+  <description>The wiring of nonplanar-safety: the graph description, the PyPI launcher and graph_container, every launch file, the closed-loop demo and the Foxglove bridge.</description>
+  <maintainer email="maintainers@nonplanar-safety.dev">nonplanar-safety maintainers</maintainer>
+  <license>Apache-2.0</license>
+
+  <!-- What the package's Python files and launch files import, one key each (tests/test_manifests.py) -->
+  <exec_depend>nonplanar_msgs_py</exec_depend>
+  <exec_depend>nonplanar_safety</exec_depend>
+  <exec_depend>nonplanar_sim_bridge</exec_depend>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
+  <!-- foxglove-sdk has no rosdep key: pip, pinned in requirements/runtime.txt -->
+
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>
