@@ -1,5 +1,5 @@
-# Example road in the OpenDRIVE-like format of nonplanar_safety.road.road (sign conventions: that module's
-# docstring). A two-lane mountain road: clothoid into a left curve, an S-bend through a spiral whose curvature
+# Example road in the OpenDRIVE-like format of nonplanar_safety.road.road_yaml (sign conventions:
+# docs/conventions.md). A two-lane mountain road: clothoid into a left curve, an S-bend through a spiral whose curvature
 # changes sign, a right curve, clothoid out; a grade that steepens and then eases (cubic elevation); on-camber
 # superelevation that rolls over between the curves (C1 cubic ramps); and a parabolic crown (shape).
 name: mountain_s_curve

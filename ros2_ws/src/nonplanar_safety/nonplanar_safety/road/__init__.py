@@ -4,6 +4,7 @@ Sign conventions: ``docs/conventions.md``, the one place they are documented (su
 :mod:`nonplanar_safety.road.road`).
 """
 
+from .builtin import BUILTIN_ROADS, builtin_road_defaults, parse_road_params
 from .errors import OffRoadError, RoadError
 from .loading import is_xodr, load_road, road_from_args
 from .localize import Localizer, SurfacePose
@@ -16,7 +17,7 @@ from .patch import (
     PatchSurface,
     sample_patch,
 )
-from .road import BUILTIN_ROADS, Road, builtin_road_defaults, parse_road_params
+from .road import Road
 from .surface import GRAVITY, PlaneSurface, Surface, SurfaceGeometry, SurfacePartials, geometry, rotation_2d
 
 __all__ = [

@@ -1,8 +1,8 @@
 """Loading a road by name or path: a built-in road, a road YAML file or a road of an OpenDRIVE file.
 
 :func:`load_road` dispatches on the name: ``.xodr`` files go to :mod:`.opendrive`, ``.yaml`` / ``.yml``
-files and the built-in roads to :mod:`.road`. Both of those modules are below this one in the import graph
-(:mod:`.opendrive` builds on :class:`~.road.Road`).
+files to :class:`~.road.Road` and the built-in roads to :mod:`.builtin`. All of those modules are below this one
+in the import graph (:mod:`.opendrive` builds on :class:`~.road.Road`).
 """
 
 from __future__ import annotations
@@ -12,9 +12,10 @@ from pathlib import Path
 from typing import Any
 
 from .bounds import MAX_ROAD_LENGTH, shown_path
+from .builtin import BUILTIN_LENGTH_PARAMS, BUILTIN_ROADS, parse_road_params
 from .errors import RoadError, short_repr
 from .opendrive import XODR_PARAMS, load_xodr
-from .road import BUILTIN_LENGTH_PARAMS, BUILTIN_ROADS, Road, parse_road_params
+from .road import Road
 
 __all__ = ['ROAD_FILE_SUFFIXES', 'is_xodr', 'load_road', 'road_from_args']
 

@@ -50,7 +50,8 @@ import numpy as np
 
 from .bounds import MAX_HALF_WIDTH, MAX_ROAD_LENGTH, MAX_XODR_BYTES, read_bounded, shown_path
 from .errors import RoadError
-from .road import Road, parse_plan_view
+from .road import Road
+from .road_yaml import HDG_TOL, POS_TOL, parse_plan_view
 
 __all__ = ['load_xodr', 'xodr_definition', 'xodr_road_ids', 'parse_route', 'parse_lane_id', 'XODR_PARAMS']
 
@@ -64,8 +65,6 @@ _GEOMETRY_ATTRS = {
     'poly3': ('a', 'b', 'c', 'd'),
     'paramPoly3': ('aU', 'bU', 'cU', 'dU', 'aV', 'bV', 'cV', 'dV'),
 }
-_POS_TOL = 1e-3  # [m] end-to-start continuity of the roads of a route (as road.py's plan-view check)
-_HDG_TOL = 1e-3  # [rad]
 _LANE_TOL = 1e-3  # [m] continuity of the lane centre / width at lane section and road boundaries
 #: Most lanes in one lane section (public maps: 12). Bounds the work per section, which is lanes x samples.
 MAX_LANES_PER_SECTION = 200
@@ -486,7 +485,8 @@ def _definition(p: Path, root: ET.Element, road_id: Any, lane: Any, half_width: 
             raise RoadError(f'{rw}.length: {declared} != sum of the geometry lengths {length:.6f}')
         if prev_end is not None:
             x, y, h = items[0]['x'], items[0]['y'], items[0]['hdg']
-            if math.hypot(x - prev_end[0], y - prev_end[1]) > _POS_TOL or abs(_wrap(h - prev_end[2])) > _HDG_TOL:
+            # end-to-start continuity of the roads of a route: the plan-view tolerances between elements
+            if math.hypot(x - prev_end[0], y - prev_end[1]) > POS_TOL or abs(_wrap(h - prev_end[2])) > HDG_TOL:
                 raise RoadError(
                     f'{rw}: does not continue road {route[n - 1]} end-to-start (start ({x:.3f}, {y:.3f}, hdg {h:.4f}) '
                     f'vs end ({prev_end[0]:.3f}, {prev_end[1]:.3f}, hdg {prev_end[2]:.4f})); routes must follow '
@@ -560,7 +560,7 @@ def _dedupe(recs: list[tuple[float, np.ndarray]]) -> list[tuple[float, np.ndarra
 
 
 def _end_pose(items: list[dict], rw: str) -> tuple[float, float, float]:
-    """(x, y, heading) at the end of one road's plan view (validated like road.py does)."""
+    """(x, y, heading) at the end of one road's plan view (validated by :func:`~.road_yaml.parse_plan_view`)."""
     try:
         elements = parse_plan_view([{k: v for k, v in it.items() if k != 's'} for it in items])
     except RoadError as exc:

@@ -1,0 +1,497 @@
+"""The road definition format (the road YAML schema): validation of a definition mapping into a :class:`ParsedRoad`.
+
+A road definition is the mapping of a road YAML file, of a built-in road (:mod:`~nonplanar_safety.road.builtin`)
+or of an OpenDRIVE road (:mod:`~nonplanar_safety.road.opendrive`). :func:`parse_road_mapping` checks every field
+(numbers, known keys, a continuous plan view, sorted and continuous profile records, the lanes, the limits of
+:mod:`~nonplanar_safety.road.bounds`) and returns the parts :class:`~nonplanar_safety.road.road.Road` is built
+from; :func:`read_road_yaml` reads and parses a road YAML file first. Every error is a :class:`RoadError` naming
+the field. The format and its conventions are documented in ``docs/conventions.md``.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import re
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .bounds import (
+    MAX_COORDINATE,
+    MAX_CURVATURE,
+    MAX_ELEVATION,
+    MAX_HALF_WIDTH,
+    MAX_INT_DIGITS,
+    MAX_LANE_WIDTH,
+    MAX_PLAN_ELEMENTS,
+    MAX_POLY3_SLOPE,
+    MAX_POLY_SPEED,
+    MAX_PROFILE_RECORDS,
+    MAX_ROAD_LENGTH,
+    MAX_SHAPE_HEIGHT,
+    MAX_SLOPE,
+    MAX_SLOPE_ANGLE,
+    MAX_YAML_BYTES,
+    read_bounded,
+    shown_path,
+)
+from .errors import RoadError
+from .errors import short_repr as _short
+from .planview import ELEMENT_TYPES, PlanElement, PlanView, poly3_parameter_scale
+from .profiles import Poly3Profile, record_extremes
+
+__all__ = ['HDG_TOL', 'POS_TOL', 'ParsedRoad', 'parse_plan_view', 'parse_road_mapping', 'read_road_yaml']
+
+#: [m] plan-view position continuity
+POS_TOL = 1e-3
+#: [rad] plan-view heading continuity
+HDG_TOL = 1e-3
+_MIN_ELEMENT_LENGTH = 1e-6  # [m] shortest plan-view element
+_PROFILE_TOL = 1e-4  # [m] or [rad] profile value continuity
+
+
+# --------------------------------------------------------------------------------------------------
+# validation helpers (every error names the field)
+# --------------------------------------------------------------------------------------------------
+def _num(rec: Mapping, key: str, where: str, default: float | None = None) -> float:
+    if key not in rec or rec[key] is None:
+        if default is None:
+            raise RoadError(f'{where}.{key}: missing required field')
+        return float(default)
+    v = rec[key]
+    if isinstance(v, bool) or not isinstance(v, int | float):
+        hint = ''
+        if isinstance(v, str) and _looks_numeric(v):
+            hint = ' (YAML reads an exponent without a dot as text: write 1.0e+9, not 1e9)'
+        raise RoadError(f'{where}.{key}: expected a number, got {type(v).__name__} {_short(v)}{hint}')
+    try:
+        v = float(v)
+    except OverflowError:
+        digits = int(v.bit_length() * math.log10(2.0)) + 1
+        raise RoadError(f'{where}.{key}: expected a finite number, got an integer of {digits} digits') from None
+    if not math.isfinite(v):
+        raise RoadError(f'{where}.{key}: expected a finite number, got {v}')
+    return v
+
+
+#: A number in exponent notation that YAML 1.1 (PyYAML) reads as a string: no dot, or no sign in the exponent.
+_YAML_TEXT_EXPONENT = re.compile(r'[-+]?(\d+\.?\d*|\.\d+)[eE][-+]?\d+')
+
+
+def _looks_numeric(text: str) -> bool:
+    return _YAML_TEXT_EXPONENT.fullmatch(text.strip()) is not None
+
+
+def _check_keys(rec: Any, allowed: set[str], where: str) -> Mapping:
+    if not isinstance(rec, Mapping):
+        raise RoadError(f'{where}: expected a mapping, got {type(rec).__name__}')
+    unknown = sorted(str(k) for k in rec if k not in allowed)
+    if unknown:
+        raise RoadError(f'{where}.{unknown[0][:80]}: unknown field (allowed: {", ".join(sorted(allowed))})')
+    return rec
+
+
+def _list(rec: Mapping, key: str, where: str, required: bool) -> list:
+    if key not in rec or rec[key] is None:
+        if required:
+            raise RoadError(f'{where}{key}: missing required field')
+        return []
+    v = rec[key]
+    if not isinstance(v, list):
+        raise RoadError(f'{where}{key}: expected a list, got {type(v).__name__}')
+    limit = MAX_PLAN_ELEMENTS if key == 'planView' else MAX_PROFILE_RECORDS
+    if len(v) > limit:
+        raise RoadError(f'{where}{key}: {len(v)} entries, more than the limit of {limit} (see road.bounds)')
+    return v
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def parse_plan_view(items: list) -> list[PlanElement]:
+    """Validated plan-view elements of a ``planView`` list (RoadError naming the element and field)."""
+    if not items:
+        raise RoadError('planView: expected at least one element')
+    if len(items) > MAX_PLAN_ELEMENTS:
+        raise RoadError(f'planView: {len(items)} elements, more than the limit of {MAX_PLAN_ELEMENTS}')
+    elements: list[PlanElement] = []
+    common = {'type', 'length', 's', 'x', 'y', 'hdg'}
+    total = 0.0
+    for i, raw in enumerate(items):
+        where = f'planView[{i}]'
+        if not isinstance(raw, Mapping):
+            raise RoadError(f'{where}: expected a mapping, got {type(raw).__name__}')
+        if 'type' not in raw:
+            raise RoadError(f'{where}.type: missing required field (one of {", ".join(ELEMENT_TYPES)})')
+        kind = raw['type']
+        if kind not in ELEMENT_TYPES:
+            raise RoadError(
+                f'{where}.type: unknown element type {_short(kind)} (expected one of {", ".join(ELEMENT_TYPES)})'
+            )
+        extra = {
+            'line': set(),
+            'arc': {'curvature'},
+            'spiral': {'curvStart', 'curvEnd'},
+            'poly3': {'a', 'b', 'c', 'd'},
+            'paramPoly3': {'aU', 'bU', 'cU', 'dU', 'aV', 'bV', 'cV', 'dV', 'pRange'},
+        }[kind]
+        _check_keys(raw, common | extra, where)
+        length = _num(raw, 'length', where)
+        if not length >= _MIN_ELEMENT_LENGTH:
+            # Shorter elements (down to denormals) make a spiral's curvature rate overflow to inf/NaN.
+            raise RoadError(f'{where}.length: must be >= {_MIN_ELEMENT_LENGTH} m, got {length}')
+        total += length
+        if total > MAX_ROAD_LENGTH:
+            # checked before anything is sized by the length (samples, tables, patches)
+            raise RoadError(
+                f'{where}.length: the road reaches {total:.6g} m, longer than the limit of {MAX_ROAD_LENGTH:.0f} m '
+                '(the longest road the library and the RoadPatch contract handle)'
+            )
+        coeffs: tuple[float, ...] = ()
+        p_scale = 1.0
+        if kind == 'line':
+            k0 = k1 = 0.0
+        elif kind in ('arc', 'spiral'):
+            keys = ('curvature',) if kind == 'arc' else ('curvStart', 'curvEnd')
+            for key in keys:
+                _check_curvature(_num(raw, key, where), f'{where}.{key}')
+            k0, k1 = _num(raw, keys[0], where), _num(raw, keys[-1], where)
+        else:
+            coeffs, p_scale = _poly_coeffs(raw, kind, length, where)
+            k0 = k1 = 0.0
+        if i == 0:
+            s0 = _num(raw, 's', where, 0.0)
+            if s0 != 0.0:
+                raise RoadError(f'{where}.s: the first element must start at s = 0, got {s0}')
+            x0, y0, h0 = _num(raw, 'x', where, 0.0), _num(raw, 'y', where, 0.0), _num(raw, 'hdg', where, 0.0)
+            for key, val in (('x', x0), ('y', y0)):
+                if abs(val) > MAX_COORDINATE:
+                    raise RoadError(
+                        f'{where}.{key}: {val:.6g} m is beyond +-{MAX_COORDINATE:.0e} m '
+                        '(projected map coordinates such as UTM stay below 1e7 m)'
+                    )
+        else:
+            prev = elements[-1]
+            s0 = prev.s0 + prev.length
+            x0, y0, h0 = prev.end_pose()
+            if 's' in raw and abs(_num(raw, 's', where) - s0) > POS_TOL:
+                raise RoadError(f'{where}.s: discontinuous plan view: {raw["s"]} != end of previous element {s0:.6f}')
+            for key, val in (('x', x0), ('y', y0)):
+                if key in raw and abs(_num(raw, key, where) - val) > POS_TOL:
+                    raise RoadError(
+                        f'{where}.{key}: discontinuous plan view: {raw[key]} != end of previous element {val:.6f}'
+                    )
+            if 'hdg' in raw and abs(_wrap(_num(raw, 'hdg', where) - h0)) > HDG_TOL:
+                raise RoadError(
+                    f'{where}.hdg: discontinuous plan view: {raw["hdg"]} != end heading of previous element {h0:.6f}'
+                )
+        elem = PlanElement(kind, s0, length, x0, y0, h0, k0, k1, coeffs, p_scale)
+        if coeffs:
+            pv = PlanView([elem]).evaluate(np.array([s0, s0 + length]))
+            elem = PlanElement(kind, s0, length, x0, y0, h0, *map(float, pv.curvature), coeffs, p_scale)
+            _check_curvature(elem.max_abs_curvature, f'{where}: {kind} curvature')
+        elements.append(elem)
+    return elements
+
+
+def _check_curvature(k: float, where: str) -> None:
+    if not abs(k) <= MAX_CURVATURE:
+        raise RoadError(
+            f'{where}: {k:.6g} 1/m is beyond +-{MAX_CURVATURE} 1/m (a radius below '
+            f'{1.0 / MAX_CURVATURE:g} m: no vehicle turns that tight)'
+        )
+
+
+def _poly_coeffs(raw: Mapping, kind: str, length: float, where: str) -> tuple[tuple[float, ...], float]:
+    """(aU..dV, p_scale) of a poly3 / paramPoly3 record (planview module docstring), validated."""
+    if kind == 'poly3':
+        a, b, c, d = (_num(raw, k, where, 0.0) for k in 'abcd')
+        coeffs = (0.0, 1.0, 0.0, 0.0, a, b, c, d)
+        u = np.linspace(0.0, length, 257)
+        with np.errstate(over='ignore', invalid='ignore'):
+            slope = float(np.max(np.abs(b + u * (2.0 * c + 3.0 * d * u))))
+        if not slope <= MAX_POLY3_SLOPE:  # also NaN
+            raise RoadError(
+                f'{where}: poly3 slope |dv/du| reaches {slope:.3g} on [0, length], above {MAX_POLY3_SLOPE:.0e} '
+                '(the cubic runs perpendicular to the element heading)'
+            )
+        p_scale = poly3_parameter_scale(b, c, d, length)
+        p_end = p_scale * length
+    else:
+        coeffs = tuple(_num(raw, k, where, 0.0) for k in ('aU', 'bU', 'cU', 'dU', 'aV', 'bV', 'cV', 'dV'))
+        p_range = raw.get('pRange', 'normalized')  # OpenDRIVE default
+        if p_range not in ('arcLength', 'normalized'):
+            raise RoadError(f"{where}.pRange: expected 'arcLength' or 'normalized', got {p_range!r}")
+        p_scale = 1.0 if p_range == 'arcLength' else 1.0 / length
+        p_end = 1.0 if p_range == 'normalized' else length
+    # r'(p) must not vanish on [0, p_end] (heading undefined there): check densely
+    p = np.linspace(0.0, p_end, 257)
+    _, bu, cu, du, _, bv, cv, dv = coeffs
+    with np.errstate(over='ignore', invalid='ignore'):
+        speed = np.hypot(bu + p * (2.0 * cu + 3.0 * du * p), bv + p * (2.0 * cv + 3.0 * dv * p)) * p_scale
+    if speed.min() < 1e-3:
+        raise RoadError(f'{where}: degenerate {kind}: |d(x, y)/ds| = {speed.min():.3g} (curve has a cusp or stops)')
+    if not speed.max() <= MAX_POLY_SPEED:  # also NaN
+        raise RoadError(
+            f'{where}: {kind} plan-view speed |d(x, y)/ds| reaches {speed.max():.3g}, above {MAX_POLY_SPEED}: '
+            'the curve is much longer than its length says'
+        )
+    if kind == 'paramPoly3' and (abs(coeffs[0]) > POS_TOL or abs(coeffs[4]) > POS_TOL):
+        raise RoadError(
+            f'{where}.aU: paramPoly3 must start at its element origin (aU = aV = 0), got {coeffs[0]}, {coeffs[4]}'
+        )
+    if kind == 'poly3' and abs(coeffs[4]) > POS_TOL:
+        raise RoadError(f'{where}.a: poly3 must start at its element origin (a = 0), got {coeffs[4]}')
+    return coeffs, p_scale
+
+
+def _parse_profile(items: list, where: str, key: str, lo: float, hi: float) -> Poly3Profile:
+    """Parse OpenDRIVE-style cubic records; ``key`` is the start field ('s' or 't')."""
+    if not items:
+        return Poly3Profile.zero()
+    starts, coeffs = [], []
+    for i, raw in enumerate(items):
+        w = f'{where}[{i}]'
+        _check_keys(raw, {key, 'a', 'b', 'c', 'd'}, w)
+        st = _num(raw, key, w)
+        if i == 0 and key == 's' and st != 0.0:
+            raise RoadError(f'{w}.s: the first record must start at s = 0, got {st}')
+        if starts and st <= starts[-1]:
+            raise RoadError(f'{w}.{key}: records must be sorted by strictly increasing {key} ({st} <= {starts[-1]})')
+        if not lo - 1e-9 <= st < hi:
+            raise RoadError(f'{w}.{key}: {st} outside the road [{lo}, {hi})')
+        starts.append(st)
+        coeffs.append([_num(raw, 'a', w), _num(raw, 'b', w, 0.0), _num(raw, 'c', w, 0.0), _num(raw, 'd', w, 0.0)])
+    prof = Poly3Profile(np.array(starts), np.array(coeffs))
+    for i in range(len(starts) - 1):
+        end = prof.end_value(i)
+        if abs(end - coeffs[i + 1][0]) > _PROFILE_TOL:
+            raise RoadError(
+                f'{where}[{i + 1}].a: discontinuous profile: {coeffs[i + 1][0]} != end of previous record {end:.6f}'
+            )
+    return prof
+
+
+#: (limit, quantity, reason) of a profile's |value| and of its |slope|
+_Limit = tuple[float, str, str]
+_STEEP = f'{math.degrees(MAX_SLOPE_ANGLE):.0f} deg: steeper is nearer a wall than a road'
+_ELEVATION_LIMITS: tuple[_Limit, _Limit] = (
+    (MAX_ELEVATION, 'elevation |z| [m]', 'no road is 10 km above or below sea level'),
+    (MAX_SLOPE, 'grade |dz/ds|', _STEEP),
+)
+_BANK_LIMITS: tuple[_Limit, _Limit] = (
+    (MAX_SLOPE_ANGLE, 'bank angle |phi| [rad]', _STEEP),
+    (math.inf, 'bank rate', ''),
+)
+_SHAPE_LIMITS: tuple[_Limit, _Limit] = (
+    (MAX_SHAPE_HEIGHT, 'shape height |h| [m]', 'crowns and gutters are centimetres to decimetres high'),
+    (MAX_SLOPE, 'shape slope |dh/dy|', _STEEP),
+)
+
+
+def _check_profile_bounds(prof: Poly3Profile, where: str, lo: float, hi: float, limits: tuple[_Limit, _Limit]) -> None:
+    """RoadError naming the first record of ``prof`` whose exact |value| or |slope| over [lo, hi] is beyond
+    ``limits`` (for the value, for the slope)."""
+    if prof.is_zero:
+        return
+    for values, (limit, what, why) in zip(record_extremes(prof, lo, hi), limits, strict=True):
+        bad = np.flatnonzero(~(values <= limit))
+        if bad.size:
+            i = int(bad[0])
+            raise RoadError(f'{where}[{i}]: {what} reaches {values[i]:.4g}, above the limit {limit:.4g} ({why})')
+
+
+@functools.cache
+def _road_yaml_loader():
+    """yaml's SafeLoader (the C one if built) whose integers have at most MAX_INT_DIGITS digits: a longer one
+    is a YAML error at its line (Python's int() refuses more than 4300 digits with a bare ValueError)."""
+    import yaml
+
+    base = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
+
+    class RoadYamlLoader(base):  # type: ignore[misc, valid-type]
+        pass
+
+    def construct_int(loader, node):
+        text = loader.construct_scalar(node)
+        digits = sum(ch.isdigit() for ch in text)
+        if digits > MAX_INT_DIGITS:
+            raise yaml.constructor.ConstructorError(
+                None,
+                None,
+                f'an integer of {digits} digits (at most {MAX_INT_DIGITS}: no road quantity needs more)',
+                node.start_mark,
+            )
+        return yaml.constructor.SafeConstructor.construct_yaml_int(loader, node)
+
+    RoadYamlLoader.add_constructor('tag:yaml.org,2002:int', construct_int)
+    return RoadYamlLoader
+
+
+_TOP_KEYS = {
+    'name',
+    'lane_width',
+    'lane_offset',
+    'half_width',
+    'planView',
+    'elevationProfile',
+    'lateralProfile',
+    'lane_center_profile',
+    'lane_width_profile',
+}
+
+
+# --------------------------------------------------------------------------------------------------
+# the whole definition
+# --------------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class ParsedRoad:
+    """A validated road definition: the arguments of :class:`~nonplanar_safety.road.road.Road` (same names)."""
+
+    name: str
+    plan: PlanView
+    elevation: Poly3Profile
+    superelevation: Poly3Profile
+    shape: Poly3Profile
+    lane_width: float  #: [m] (with lane profiles: the minimum width over the road)
+    lane_offset: float  #: [m] (with lane profiles: the lane centre at s = 0)
+    half_width: float  #: [m]
+    definition: dict  #: the normalised definition mapping (round-trips through :func:`parse_road_mapping`)
+    lane_center: Poly3Profile | None
+    lane_width_profile: Poly3Profile | None
+
+
+def parse_road_mapping(data: Any, default_name: str = 'road') -> ParsedRoad:
+    """Validate an OpenDRIVE-like definition mapping (the YAML document); ``default_name`` if it has no name.
+
+    Raises:
+        RoadError: naming the field, for any malformed content.
+    """
+    data = _check_keys(data, _TOP_KEYS, 'road')
+    name = data.get('name', default_name)
+    if not isinstance(name, str) or not name:
+        raise RoadError(f'name: expected a non-empty string, got {name!r}')
+    lane_width = _num(data, 'lane_width', 'road', 3.5)
+    lane_offset = _num(data, 'lane_offset', 'road', 0.0)
+    half_width = _num(data, 'half_width', 'road', 6.0)
+    if lane_width <= 0.0:
+        raise RoadError(f'lane_width: must be > 0, got {lane_width}')
+    if lane_width > MAX_LANE_WIDTH:
+        raise RoadError(f'lane_width: {lane_width} m is wider than {MAX_LANE_WIDTH} m (lanes are 2.5-5 m wide)')
+    if half_width <= 0.0:
+        raise RoadError(f'half_width: must be > 0, got {half_width}')
+    if half_width > MAX_HALF_WIDTH:
+        raise RoadError(
+            f'half_width: {half_width} m is wider than {MAX_HALF_WIDTH} m (more than 25 lanes on each side)'
+        )
+    elements = parse_plan_view(_list(data, 'planView', '', required=True))
+    s_plan = elements[-1].s0 + elements[-1].length
+    center_items = _list(data, 'lane_center_profile', '', False)
+    width_items = _list(data, 'lane_width_profile', '', False)
+    center = width = None
+    if not (center_items or width_items):
+        if abs(lane_offset) + 0.5 * lane_width > half_width + 1e-9:
+            raise RoadError(f'lane_offset: the lane (offset {lane_offset}, width {lane_width}) exceeds half_width')
+    else:
+        if 'lane_offset' in data or 'lane_width' in data:
+            key = 'lane_offset' if 'lane_offset' in data else 'lane_width'
+            raise RoadError(f'{key}: give either lane_offset/lane_width or lane_center_profile/lane_width_profile')
+        if not (center_items and width_items):
+            raise RoadError('lane_center_profile: lane_center_profile and lane_width_profile go together')
+        center = _parse_profile(center_items, 'lane_center_profile', 's', 0.0, s_plan)
+        width = _parse_profile(width_items, 'lane_width_profile', 's', 0.0, s_plan)
+        probe = np.linspace(0.0, s_plan, max(2, int(4 * s_plan) + 1))
+        with np.errstate(over='ignore', invalid='ignore'):  # huge coefficients: inf, refused below
+            wv = width.evaluate(probe)[0]
+            cv = center.evaluate(probe)[0]
+        if wv.min() <= 0.0:
+            i = int(np.argmin(wv))
+            raise RoadError(f'lane_width_profile: lane width {wv[i]:.4g} m <= 0 at s = {probe[i]:.3f}')
+        if not wv.max() <= MAX_LANE_WIDTH:
+            i = int(np.argmax(wv))
+            raise RoadError(
+                f'lane_width_profile: lane width {wv[i]:.4g} m at s = {probe[i]:.3f} is wider than '
+                f'{MAX_LANE_WIDTH} m (lanes are 2.5-5 m wide)'
+            )
+        reach = float(np.max(np.abs(cv) + 0.5 * wv))
+        if not reach <= half_width + 1e-9:
+            raise RoadError(f'lane_center_profile: the lane reaches |y| = {reach:.4g} m > half_width {half_width}')
+        lane_width, lane_offset = float(wv.min()), float(cv[0])
+    kmax = max(e.max_abs_curvature for e in elements)
+    if kmax * half_width >= 0.95:
+        raise RoadError(
+            f'half_width: {half_width} m is too wide for the tightest curvature {kmax:.4g} 1/m '
+            '(the surface would fold over itself; need half_width * |curvature| < 0.95)'
+        )
+    plan = PlanView(elements)
+    s_end = plan.s_end
+    elev = _parse_profile(_list(data, 'elevationProfile', '', False), 'elevationProfile', 's', 0.0, s_end)
+    lateral = data.get('lateralProfile') or {}
+    lateral = _check_keys(lateral, {'superelevation', 'shape'}, 'lateralProfile')
+    sup = _parse_profile(
+        _list(lateral, 'superelevation', 'lateralProfile.', False),
+        'lateralProfile.superelevation',
+        's',
+        0.0,
+        s_end,
+    )
+    shape = _parse_profile(
+        _list(lateral, 'shape', 'lateralProfile.', False), 'lateralProfile.shape', 't', -np.inf, half_width
+    )
+    # bank must stay well below vertical
+    probe = np.linspace(0.0, s_end, max(2, int(s_end) + 1))
+    with np.errstate(over='ignore', invalid='ignore'):  # huge coefficients: refused below
+        phi_max = float(np.max(np.abs(sup.evaluate(probe)[0])))
+    if phi_max >= 1.2:
+        raise RoadError(f'lateralProfile.superelevation: bank angle reaches {phi_max:.3f} rad (limit 1.2 rad)')
+    # exact extremes per record (also between the samples above)
+    _check_profile_bounds(elev, 'elevationProfile', 0.0, s_end, _ELEVATION_LIMITS)
+    _check_profile_bounds(sup, 'lateralProfile.superelevation', 0.0, s_end, _BANK_LIMITS)
+    _check_profile_bounds(shape, 'lateralProfile.shape', -half_width, half_width, _SHAPE_LIMITS)
+    definition = {
+        'name': name,
+        'lane_width': lane_width,
+        'lane_offset': lane_offset,
+        'half_width': half_width,
+        'planView': [dict(r) for r in data['planView']],
+        'elevationProfile': [dict(r) for r in data.get('elevationProfile') or []],
+        'lateralProfile': {k: [dict(r) for r in v or []] for k, v in lateral.items()},
+    }
+    if center is not None:
+        del definition['lane_width'], definition['lane_offset']
+        definition['lane_center_profile'] = [dict(r) for r in center_items]
+        definition['lane_width_profile'] = [dict(r) for r in width_items]
+    return ParsedRoad(name, plan, elev, sup, shape, lane_width, lane_offset, half_width, definition, center, width)
+
+
+def read_road_yaml(path: str | Path) -> ParsedRoad:
+    """Read and validate a road YAML file (at most :data:`~.bounds.MAX_YAML_BYTES`, read with
+    :func:`~.bounds.read_bounded`); the road is named after the file unless it names itself.
+
+    Raises:
+        RoadError: also for an unreadable file or bad YAML; the message names the path.
+    """
+    import yaml
+
+    p = Path(path)
+    name = shown_path(path)
+    raw = read_bounded(path, MAX_YAML_BYTES, 'road file')
+    try:
+        data = yaml.load(raw, Loader=_road_yaml_loader())  # a SafeLoader subclass
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, 'problem_mark', None)
+        at = f' at line {mark.line + 1}, column {mark.column + 1}' if mark is not None else ''
+        raise RoadError(f'{name}: bad YAML{at}: {getattr(exc, "problem", None) or exc}') from None
+    except RecursionError:
+        raise RoadError(f'{name}: bad YAML: nested too deeply') from None
+    if data is None:
+        raise RoadError(f'{name}: empty road file')
+    try:
+        return parse_road_mapping(data, default_name=p.stem)
+    except RoadError as exc:
+        raise RoadError(f'{name}: {exc}') from None
