@@ -1,61 +1,11 @@
-"""Electronic brakeforce distribution (EBD) from accelerometer data: ROS-free core.
+"""Brake allocation: a target total brake force and yaw moment distributed over the four wheels as a QP solved with
+OSQP (ROS-free).
 
-Two parts, after the EBD paragraph of the paper (../shared/paper, section "Simulation Environment"):
+:class:`BrakeAllocator` solves it for given wheel loads (e.g. ``LoadEstimate.contact_loads``) and returns a
+:class:`BrakeAllocation`, whose :class:`AllocationStatus` says whether the forces are the QP optimum or the fallback
+split.
 
-1. :class:`WheelLoadEstimator` - the four wheel normal loads from the IMU.
-2. :class:`BrakeAllocator` - a target total brake force and yaw moment distributed over the four
-   wheels as a QP solved with OSQP.
-
-:class:`ElectronicBrakeforceDistribution` chains the two for a node.
-
-Wheel-load estimation
----------------------
-An accelerometer measures proper acceleration (specific force), ``a = a_coord - g_vec``; with
-Newton ``m a_coord = F_nongrav + m g_vec`` this is ``a = F_nongrav / m``: the accelerometer sees
-every force but gravity. (The paper prints ``a_proper = a_coord - g = F^b/m - g``; that holds
-with ``F^b`` the *total* force including gravity, so both readings agree: ``m a = F_nongrav``.)
-The non-gravity force is tire force plus aero, so the net tire force in body axes is::
-
-    F_tire = m a - F_aero(v),   F_aero = (-c_d v|v|, 0, -c_l v^2)   (no lateral speed)
-
-(drag opposing the motion, downforce along -e3; ``c_d``, ``c_l`` are
-``VehicleParams.drag_coefficient`` / ``lift_coefficient``). The Euler equations of the rigid
-body (paper eq. 6; gravity has no moment about the CoM, aero is assumed to act at the CoM)
-give the roll and pitch moments of the tire forces about the CoM::
-
-    K1 = I1 w1_dot + (I3 - I2) w2 w3,      K2 = I2 w2_dot + (I1 - I3) w3 w1
-
-and removing the moments of the tangential tire forces acting at the contact patches, a
-height ``h`` below the CoM (paper eq. 11): ``K1N = K1 - F2 h``, ``K2N = K2 + F1 h``.
-:func:`nonplanar_safety.vehicle.wheel_loads` (the one load-transfer model shared with the
-safety constraints) then gives the four normal loads from ``(F3, K1N, K2N)``.
-
-Assumptions (each one is a modelling error source):
-
-* rigid body, principal axes of inertia along the body axes (no products of inertia);
-* no suspension travel: the body frame stays the road-tangent frame (ISO: x forward, y left,
-  z along the surface normal) and ``h`` = ``VehicleParams.com_height`` is constant;
-* the IMU sits at the centre of mass with its axes along the body axes (no lever-arm or
-  mounting-angle compensation), outputs specific force [m/s^2] and angular rate [rad/s];
-* aero: drag opposing the body velocity and downforce along -e3 (:func:`aero_force`), acting at
-  the CoM (no aero moments, no wind); ``v`` is the signed longitudinal speed [m/s], the lateral
-  speed is optional (default 0: drag along body x only);
-* the gyro derivative ``w_dot`` comes from a first-order low-pass (time constant
-  ``EbdParams.gyro_derivative_time_constant``) on the finite difference of successive rates.
-  On the first sample, after a filter reset, the derivative is taken as zero (steady-rate
-  assumption) and ``LoadEstimate.derivative_valid`` is False. A reset happens when the time
-  stamp does not increase (``dt <= 0``: time going backwards, e.g. a bag loop or sim reset, or a
-  duplicate stamp) or jumps by more than ``EbdParams.max_sample_gap``. A sample that stood alone after
-  :meth:`WheelLoadEstimator.reset` (e.g. a node's static-load step while the IMU was stale, stamped with the
-  node's clock) does not count as the stream's time: a later sample stamped before it is measured against the
-  last sample before the reset, and reported as the gap since then ("gap of X s"), or as time going backwards
-  only when it is earlier than that sample too.
-
-Estimated loads may come out negative (a lifting wheel, or sensor noise); ``LoadEstimate.loads``
-keeps the raw values, ``LoadEstimate.contact_loads`` clips them at zero for the allocator and
-``wheel_lift`` flags it.
-
-Brake allocation
+Signs and limits
 ----------------
 Sign convention (as the planner's F1): a brake force is *negative* along body x. ``F_x,i <= 0``;
 the brake torque reported per wheel is ``T_i = -F_x,i r + I_w a / r >= 0`` (N m; JointState effort
@@ -135,7 +85,6 @@ starts cold (zero primal and dual iterates), not from the failed iterate.
 
 from __future__ import annotations
 
-import dataclasses
 import enum
 import math
 import time
@@ -145,274 +94,14 @@ import numpy as np
 import osqp
 import scipy.sparse as sp
 
-from nonplanar_safety.ebd_params import EbdParams, EbdParamsError
+from nonplanar_safety.ebd_params import EbdParams
 from nonplanar_safety.road.surface import GRAVITY
-from nonplanar_safety.vehicle import FL, FR, RL, RR, WHEEL_NAMES, VehicleParams, wheel_loads
+from nonplanar_safety.vehicle import FL, FR, RL, RR, WHEEL_NAMES, VehicleParams
 
-__all__ = [
-    'AllocationStatus',
-    'BrakeAllocation',
-    'BrakeAllocator',
-    'EbdInputError',
-    'EbdOutput',
-    'EbdParams',
-    'EbdParamsError',
-    'ElectronicBrakeforceDistribution',
-    'LoadEstimate',
-    'WheelLoadEstimator',
-    'MAX_WHEEL_INERTIA_MASS_FRACTION',
-    'aero_force',
-    'check_wheel_inertia',
-    'estimate_wheel_loads',
-    'tire_force',
-    'wheel_positions',
-]
+from .inputs import EbdInputError, checked_scalar, checked_vector
+from .wheels import REAR, Y, wheel_positions
 
-#: Indices into body-frame 3-vectors.
-X, Y, Z = range(3)
-FRONT = (FL, FR)
-REAR = (RL, RR)
-#: Largest equivalent mass of the four wheels' spin, 4 I_w / r^2, as a fraction of the vehicle mass (a car's is
-#: about 3 %: 4 x 1.2 kg m^2 / 0.31^2 m^2 = 50 kg of 1500 kg); beyond it the rigid-body force balance the
-#: allocation rests on no longer describes the vehicle.
-MAX_WHEEL_INERTIA_MASS_FRACTION = 0.5
-
-
-class EbdInputError(ValueError):
-    """Raised for invalid EBD input (NaN/Inf, wrong shape, negative load, mu out of range); names the field."""
-
-
-def _vector(name: str, value, size: int) -> np.ndarray:
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise EbdInputError(f'{name} must be numeric, got {value!r}') from exc
-    if arr.shape != (size,):
-        raise EbdInputError(f'{name} must have shape ({size},), got {arr.shape}')
-    if not np.isfinite(arr).all():
-        raise EbdInputError(f'{name} must be finite, got {arr.tolist()}')
-    return arr
-
-
-def _scalar(name: str, value) -> float:
-    if isinstance(value, bool):
-        raise EbdInputError(f'{name} must be a number, got {value!r}')
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise EbdInputError(f'{name} must be a number, got {value!r}') from exc
-    if arr.shape != ():
-        raise EbdInputError(f'{name} must be a scalar, got shape {arr.shape}')
-    x = float(arr)
-    if not math.isfinite(x):
-        raise EbdInputError(f'{name} must be finite, got {x}')
-    return x
-
-
-def check_wheel_inertia(vehicle: VehicleParams, params: EbdParams) -> None:
-    """Raise :class:`EbdParamsError` naming ``wheel_inertia`` when 4 I_w / r^2 exceeds
-    :data:`MAX_WHEEL_INERTIA_MASS_FRACTION` of the vehicle mass (the ebd_node refuses such a parameter set; the
-    allocator itself accepts it and still keeps every torque within its limit)."""
-    equivalent = 4.0 * params.wheel_inertia / params.rolling_radius**2
-    if equivalent > MAX_WHEEL_INERTIA_MASS_FRACTION * vehicle.mass:
-        raise EbdParamsError(
-            f'wheel_inertia: {params.wheel_inertia:g} kg m^2 on a {params.rolling_radius:g} m wheel is an equivalent '
-            f'mass 4 I_w / r^2 = {equivalent:.4g} kg, more than {MAX_WHEEL_INERTIA_MASS_FRACTION:g} x the vehicle '
-            f'mass {vehicle.mass:g} kg'
-        )
-
-
-def wheel_positions(vehicle: VehicleParams) -> np.ndarray:
-    """Contact-patch positions relative to the CoM in body axes, shape (4, 3) [m], order fl, fr, rl, rr."""
-    lf, lr, tf, tr, h = (
-        vehicle.l_front,
-        vehicle.l_rear,
-        vehicle.half_track_front,
-        vehicle.half_track_rear,
-        vehicle.com_height,
-    )
-    pos = np.empty((4, 3))
-    pos[FL] = (lf, tf, -h)
-    pos[FR] = (lf, -tf, -h)
-    pos[RL] = (-lr, tr, -h)
-    pos[RR] = (-lr, -tr, -h)
-    return pos
-
-
-def aero_force(vehicle: VehicleParams, speed: float, lateral_speed: float = 0.0) -> np.ndarray:
-    """Aero force on the body in body axes, shape (3,) [N].
-
-    With body velocity ``(v1, v2) = (speed, lateral_speed)`` [m/s]: drag ``-c_d |v| (v1, v2, 0)``
-    opposing the velocity, downforce ``-c_l |v|^2`` along e3 (the model of the operating limits and
-    of the simulator). With ``lateral_speed = 0`` the drag is ``-c_d v|v|`` along body x.
-    """
-    mag = math.hypot(speed, lateral_speed)
-    cd = vehicle.drag_coefficient * mag
-    return np.array([-cd * speed, -cd * lateral_speed, -vehicle.lift_coefficient * mag * mag])
-
-
-def tire_force(vehicle: VehicleParams, accel, speed: float, lateral_speed: float = 0.0) -> np.ndarray:
-    """Net tire force in body axes (3,) [N] from the specific force ``accel`` (3,) [m/s^2] and the body speeds
-    [m/s]: ``m a - F_aero`` (what :class:`LoadEstimate` carries as ``tire_force``). Raises :class:`EbdInputError`
-    on NaN/Inf or a wrong shape."""
-    a = _vector('accel', accel, 3)
-    return vehicle.mass * a - aero_force(vehicle, _scalar('speed', speed), _scalar('lateral_speed', lateral_speed))
-
-
-# ----------------------------------------------------------------------------- load estimation
-
-
-@dataclass(frozen=True)
-class LoadEstimate:
-    """Wheel loads estimated from one IMU sample (body axes, SI).
-
-    ``tire_force`` (3,) [N] net tire force (F1, F2, F3); ``roll_moment``/``pitch_moment`` [N m] the
-    Euler moments K1, K2; ``roll_moment_normal``/``pitch_moment_normal`` [N m] K1N, K2N;
-    ``loads`` (4,) [N] raw normal loads fl, fr, rl, rr (may be negative); ``contact_loads`` (4,)
-    [N] the same clipped at 0; ``gyro_rate`` (3,) [rad/s^2] the filtered derivative used.
-    """
-
-    t: float
-    tire_force: np.ndarray
-    roll_moment: float
-    pitch_moment: float
-    roll_moment_normal: float
-    pitch_moment_normal: float
-    loads: np.ndarray
-    contact_loads: np.ndarray
-    gyro_rate: np.ndarray
-    derivative_valid: bool = True
-    filter_reset: str = ''  #: '' or why the derivative filter was reset on this sample
-
-    @property
-    def wheel_lift(self) -> bool:
-        """True when at least one raw load is negative (wheel off the ground per the model)."""
-        return bool(np.any(self.loads < 0.0))
-
-    @property
-    def lateral_force(self) -> float:
-        """F2 [N], the measured net lateral tire force."""
-        return float(self.tire_force[Y])
-
-    def as_dict(self) -> dict[str, object]:
-        """Flat, JSON-friendly view (for diagnostics): loads per wheel [N], F1..F3 [N], K1N, K2N [N m], flags."""
-        out: dict[str, object] = {f'load_{w}': float(self.loads[k]) for k, w in enumerate(WHEEL_NAMES)}
-        out.update({f'F{i + 1}': float(self.tire_force[i]) for i in range(3)})
-        out.update(
-            K1N=self.roll_moment_normal,
-            K2N=self.pitch_moment_normal,
-            wheel_lift=self.wheel_lift,
-            derivative_valid=self.derivative_valid,
-            filter_reset=self.filter_reset,
-        )
-        return out
-
-
-def estimate_wheel_loads(
-    vehicle: VehicleParams, accel, gyro, gyro_rate, speed: float, t: float = 0.0, lateral_speed: float = 0.0
-) -> LoadEstimate:
-    """Stateless estimate: loads from specific force ``accel`` (3,) [m/s^2], rate ``gyro`` (3,) [rad/s],
-    rate derivative ``gyro_rate`` (3,) [rad/s^2], signed speed and lateral speed [m/s] (for aero).
-    See the module docstring.
-
-    Raises :class:`EbdInputError` on NaN/Inf or wrong shapes.
-    """
-    a = _vector('accel', accel, 3)
-    w = _vector('gyro', gyro, 3)
-    wd = _vector('gyro_rate', gyro_rate, 3)
-    v = _scalar('speed', speed)
-    v2 = _scalar('lateral_speed', lateral_speed)
-    h = vehicle.com_height
-    I1, I2, I3 = vehicle.inertia_roll, vehicle.inertia_pitch, vehicle.inertia_yaw
-    F = tire_force(vehicle, a, v, v2)
-    K1 = I1 * wd[X] + (I3 - I2) * w[Y] * w[Z]
-    K2 = I2 * wd[Y] + (I1 - I3) * w[Z] * w[X]
-    K1N = K1 - F[Y] * h
-    K2N = K2 + F[X] * h
-    loads = wheel_loads(vehicle, F[Z], K1N, K2N)
-    return LoadEstimate(
-        t=float(t),
-        tire_force=F,
-        roll_moment=float(K1),
-        pitch_moment=float(K2),
-        roll_moment_normal=float(K1N),
-        pitch_moment_normal=float(K2N),
-        loads=loads,
-        contact_loads=np.maximum(loads, 0.0),
-        gyro_rate=wd,
-    )
-
-
-class WheelLoadEstimator:
-    """Stateful estimator: holds the gyro-derivative filter. Call :meth:`update` per IMU sample."""
-
-    def __init__(self, vehicle: VehicleParams, params: EbdParams | None = None):
-        self.vehicle = vehicle
-        self.params = params if params is not None else EbdParams()
-        self._t: float | None = None
-        self._lone = False  # the last sample was the first after a reset
-        self._t_before_reset: float | None = None  # the last sample before the reset(s) (module docstring)
-        self.reset()
-
-    def reset(self) -> None:
-        """Forget the filter state; the next sample is treated as the first. The time of the last sample before
-        the reset is kept for the filter-reset message only (module docstring)."""
-        if self._t is not None and not self._lone:
-            self._t_before_reset = self._t
-        self._t = None
-        self._lone = False
-        self._w = np.zeros(3)
-        self._wd = np.zeros(3)
-        self._have_derivative = False
-
-    def update(self, t: float, accel, gyro, speed: float, lateral_speed: float = 0.0) -> LoadEstimate:
-        """One IMU sample at time ``t`` [s]: specific force (3,) [m/s^2], rate (3,) [rad/s], speed [m/s]
-        (and optionally the lateral speed [m/s], for the aero drag).
-
-        Inputs are validated before the filter state changes: a bad sample raises
-        :class:`EbdInputError` and leaves the estimator as it was.
-        """
-        t = _scalar('t', t)
-        w = _vector('gyro', gyro, 3)
-        _vector('accel', accel, 3)
-        _scalar('speed', speed)
-        _scalar('lateral_speed', lateral_speed)
-        reason = ''
-        if self._t is None:
-            reason = 'first sample'
-        else:
-            dt = t - self._t
-            if dt < 0.0 and self._lone and self._t_before_reset is not None:
-                # the previous sample stood alone after a reset: measured against the stream before it
-                gap = t - self._t_before_reset
-                if gap < 0.0:
-                    reason = f'time went backwards by {-gap:.6g} s'
-                elif gap == 0.0:
-                    reason = 'duplicate time stamp'
-                else:
-                    reason = f'gap of {gap:.6g} s since the last sample before the filter reset'
-            elif dt < 0.0:
-                reason = f'time went backwards by {-dt:.6g} s'
-            elif dt == 0.0:
-                reason = 'duplicate time stamp'
-            elif dt > self.params.max_sample_gap:
-                reason = f'gap of {dt:.6g} s > max_sample_gap ({self.params.max_sample_gap:g} s)'
-        if reason:
-            self._wd = np.zeros(3)
-            self._have_derivative = False
-        else:
-            dt = t - self._t
-            tau = self.params.gyro_derivative_time_constant
-            alpha = 1.0 if tau == 0.0 else -math.expm1(-dt / tau)
-            self._wd = self._wd + alpha * ((w - self._w) / dt - self._wd)
-            self._have_derivative = True
-        self._lone = self._t is None
-        self._t, self._w = t, w
-        est = estimate_wheel_loads(self.vehicle, accel, w, self._wd, speed, t, lateral_speed)
-        return dataclasses.replace(est, derivative_valid=self._have_derivative, filter_reset=reason)
-
-
-# ----------------------------------------------------------------------------- allocation
+__all__ = ['AllocationStatus', 'BrakeAllocation', 'BrakeAllocator']
 
 
 class AllocationStatus(enum.Enum):
@@ -542,13 +231,13 @@ class BrakeAllocator:
     def inertia_torque(self, force: float) -> float:
         """``I_w a / r`` [N m] with ``a = max(-force, 0) / m``: the torque each braking wheel needs, on top of
         ``|F_x,i| r``, to decelerate its spin with the car when the total tire force is ``force`` [N]."""
-        decel = max(-_scalar('force', force), 0.0) / self.vehicle.mass
+        decel = max(-checked_scalar('force', force), 0.0) / self.vehicle.mass
         return self.params.wheel_inertia * decel / self.params.rolling_radius
 
     def brake_torques(self, forces) -> np.ndarray:
         """Brake torques (4,) [N m] for wheel forces (4,) [N] (<= 0): ``|F_i| r`` plus
         :meth:`inertia_torque` of their sum on the braking wheels, clipped to the torque limits."""
-        F = _vector('forces', forces, 4)
+        F = checked_vector('forces', forces, 4)
         braking = F < 0.0
         torques = np.abs(F) * self.params.rolling_radius + np.where(braking, self.inertia_torque(F.sum()), 0.0)
         return np.minimum(torques, self._torque_limits)
@@ -557,13 +246,13 @@ class BrakeAllocator:
         """Total tire force [N] (braking < 0) that brake torques (4,) [N m] from :meth:`brake_torques` stand for: the
         inverse of ``T_i = |F_i| r + I_w a / r`` summed over the n wheels with ``T_i > 0``,
         ``-sum(T) / (r + n I_w / (m r))`` (exact unless a torque was clipped at its limit)."""
-        T = _vector('torques', torques, 4)
+        T = checked_vector('torques', torques, 4)
         r, n = self.params.rolling_radius, int(np.count_nonzero(T > 0.0))
         return -float(T.sum()) / (r + n * self.params.wheel_inertia / (self.vehicle.mass * r))
 
     def actuator_limits(self, force_target: float = 0.0) -> np.ndarray:
         """Per-wheel actuator force limits (4,) [N]: ``(torque_limit_i - inertia_torque(force_target)) / r``, >= 0."""
-        reserve = self.inertia_torque(min(_scalar('force_target', force_target), 0.0))
+        reserve = self.inertia_torque(min(checked_scalar('force_target', force_target), 0.0))
         return np.maximum(self._torque_limits - reserve, 0.0) / self.params.rolling_radius
 
     def wheel_limits(self, loads, lateral_force: float = 0.0, mu: float | None = None, force_target: float = 0.0):
@@ -574,7 +263,7 @@ class BrakeAllocator:
         and a bool. See the module docstring for the load-proportional lateral share.
         """
         N = self._check_loads(loads)
-        F2 = _scalar('lateral_force', lateral_force)
+        F2 = checked_scalar('lateral_force', lateral_force)
         mu = self._check_mu(mu)
         total = float(N.sum())
         if total > 0.0:
@@ -606,8 +295,8 @@ class BrakeAllocator:
         saturated. Raises :class:`EbdInputError` on bad input.
         """
         wall0 = time.perf_counter()
-        F_t = _scalar('force_target', force_target)
-        M_t = _scalar('yaw_moment_target', yaw_moment_target)
+        F_t = checked_scalar('force_target', force_target)
+        M_t = checked_scalar('yaw_moment_target', yaw_moment_target)
         N = self._check_loads(loads)
         limits, friction, shares, lat_sat = self.wheel_limits(N, lateral_force, mu, F_t)
         mu_v = self._check_mu(mu)
@@ -678,7 +367,7 @@ class BrakeAllocator:
 
     def fallback_split(self, force_target: float, loads, lateral_force: float = 0.0, mu: float | None = None):
         """The documented fallback forces (4,) [N] (also used when OSQP fails)."""
-        F_t = _scalar('force_target', force_target)
+        F_t = checked_scalar('force_target', force_target)
         limits = self.wheel_limits(loads, lateral_force, mu, F_t)[0]
         return self._fallback(F_t, self._check_loads(loads), limits)
 
@@ -724,7 +413,7 @@ class BrakeAllocator:
         return out
 
     def _check_loads(self, loads) -> np.ndarray:
-        N = _vector('loads', loads, 4)
+        N = checked_vector('loads', loads, 4)
         if np.any(N < 0.0):
             bad = ', '.join(f'{WHEEL_NAMES[k]}={N[k]:.6g}' for k in np.flatnonzero(N < 0.0))
             raise EbdInputError(f'loads must be >= 0 (clip estimates first, see LoadEstimate.contact_loads): {bad}')
@@ -733,51 +422,7 @@ class BrakeAllocator:
     def _check_mu(self, mu) -> float:
         if mu is None:
             return self.vehicle.mu
-        mu = _scalar('mu', mu)
+        mu = checked_scalar('mu', mu)
         if not 0.0 < mu <= 3.0:
             raise EbdInputError(f'mu must be in (0, 3], got {mu}')
         return mu
-
-
-# ----------------------------------------------------------------------------- both together
-
-
-@dataclass(frozen=True)
-class EbdOutput:
-    estimate: LoadEstimate
-    allocation: BrakeAllocation
-
-
-class ElectronicBrakeforceDistribution:
-    """Estimator + allocator for one vehicle: what the ebd_node calls per IMU sample."""
-
-    def __init__(self, vehicle: VehicleParams, params: EbdParams | None = None):
-        self.vehicle = vehicle
-        self.params = params if params is not None else EbdParams()
-        self.estimator = WheelLoadEstimator(vehicle, self.params)
-        self.allocator = BrakeAllocator(vehicle, self.params)
-
-    def driver_only_torques(self, force_target: float) -> np.ndarray:
-        """Brake torques (4,) [N m] >= 0 for ``force_target`` [N] (braking < 0) over the static loads (at rest on
-        flat ground), by the documented fallback split, without the estimator's state or the QP: what the node
-        commands when its own cycle has failed (the driver's brake still reaches the wheels). The braking wheels
-        get the wheel-inertia term as in :meth:`BrakeAllocator.brake_torques`."""
-        static = estimate_wheel_loads(self.vehicle, np.array([0.0, 0.0, GRAVITY]), np.zeros(3), np.zeros(3), 0.0)
-        forces = self.allocator.fallback_split(min(_scalar('force_target', force_target), 0.0), static.contact_loads)
-        return self.allocator.brake_torques(forces)
-
-    def step(
-        self,
-        t: float,
-        accel,
-        gyro,
-        speed: float,
-        force_target: float,
-        yaw_moment_target: float = 0.0,
-        mu: float | None = None,
-        lateral_speed: float = 0.0,
-    ) -> EbdOutput:
-        """Estimate loads from the IMU sample at ``t`` [s] and allocate ``force_target`` [N] (braking < 0)."""
-        est = self.estimator.update(t, accel, gyro, speed, lateral_speed)
-        alloc = self.allocator.allocate(force_target, est.contact_loads, est.lateral_force, yaw_moment_target, mu)
-        return EbdOutput(est, alloc)
