@@ -26,7 +26,7 @@ from nonplanar_msgs_py import (
     WheelBrakeCommand,
     WheelGroundTruth,
 )
-from nonplanar_msgs_py.codecs import ROAD_PATCH_FIELDS
+from nonplanar_msgs_py.codecs import ROAD_PATCH_ARRAYS, ROAD_PATCH_FIELDS
 
 RNG = np.random.default_rng(42)
 
@@ -36,7 +36,7 @@ def _patch(ns=4, ny=3, **kw):
         stamp_ns=1_700_000_000_123_456_789,
         s=np.linspace(10.0, 13.0, ns),
         y=np.linspace(-1.0, 1.0, ny),
-        **{k: RNG.normal(size=(ns, ny, 3)) for k in ('x', 'xs', 'xy', 'xss', 'xsy', 'xyy')},
+        **{k: RNG.normal(size=(ns, ny, 3)) for k in ROAD_PATCH_ARRAYS},
     )
     args.update(kw)
     return RoadPatch(**args)
@@ -343,7 +343,7 @@ def test_a_grid_beyond_the_contract_limit_is_refused_before_its_data_is_read():
     good = EXAMPLES['road_patch']
     ns = ROAD_PATCH_MAX_POINTS // good.y.size + 1
     s = np.arange(ns, dtype=float)
-    big = {k: np.zeros((ns, good.y.size, 3)) for k in ('x', 'xs', 'xy', 'xss', 'xsy', 'xyy')}
+    big = {k: np.zeros((ns, good.y.size, 3)) for k in ROAD_PATCH_ARRAYS}
     with pytest.raises(CodecError, match='beyond the contract limit'):
         RoadPatch(stamp_ns=1, s=s, y=good.y, **big)
 
@@ -355,7 +355,7 @@ def test_a_grid_beyond_the_contract_limit_is_refused_before_its_data_is_read():
 def test_patch_coordinates_and_span_are_bounded(s, match):
     good = EXAMPLES['road_patch']
     y = good.y
-    arrays = {k: np.zeros((2, y.size, 3)) for k in ('x', 'xs', 'xy', 'xss', 'xsy', 'xyy')}
+    arrays = {k: np.zeros((2, y.size, 3)) for k in ROAD_PATCH_ARRAYS}
     with pytest.raises(CodecError, match=match):
         RoadPatch(stamp_ns=1, s=np.array(s), y=y, **arrays)
 

@@ -30,6 +30,7 @@ __all__ = [
     'CodecError',
     'RoadPatch',
     'ROAD_PATCH_SCHEMA_VERSION',
+    'ROAD_PATCH_ARRAYS',
     'ROAD_PATCH_FIELDS',
     'OdometryState',
     'ImuSample',
@@ -161,11 +162,15 @@ def _set(obj, **values):
 # ----------------------------------------------------------------------------- road patch
 
 ROAD_PATCH_SCHEMA_VERSION = 1
-_VECTOR_FIELDS = ('xs', 'xy', 'xss', 'xsy', 'xyy')
+#: The surface arrays of a :class:`RoadPatch`, in order, each (ns, ny, 3) on the (s, y) grid: the position x [m], its
+#: first partials xs, xy [1] and its second partials xss, xsy, xyy [1/m].
+ROAD_PATCH_ARRAYS = ('x', 'xs', 'xy', 'xss', 'xsy', 'xyy')
+#: The partials: in the PointCloud2 after the position (x, y, z) and the grid coordinates, three columns each.
+_PARTIAL_ARRAYS = ROAD_PATCH_ARRAYS[1:]
 #: PointCloud2 field names, in order, all FLOAT64 little-endian, count 1.
 ROAD_PATCH_FIELDS = (
     ('x', 'y', 'z', 'coord_s', 'coord_y')
-    + tuple(f'{v}_{c}' for v in _VECTOR_FIELDS for c in 'xyz')
+    + tuple(f'{v}_{c}' for v in _PARTIAL_ARRAYS for c in 'xyz')
     + ('schema_version',)
 )
 
@@ -220,14 +225,14 @@ class RoadPatch(_Codec):
                     f'{ROAD_PATCH_MAX_SPAN:.3g} m'
                 )
         _set(self, s=s, y=y)
-        for name in ('x', *_VECTOR_FIELDS):
+        for name in ROAD_PATCH_ARRAYS:
             _set(self, **{name: _array(c, name, getattr(self, name), (s.size, y.size, 3))})
 
     def to_msg(self) -> PointCloud2:
         ns, ny = self.s.size, self.y.size
         S, Y = np.meshgrid(self.s, self.y, indexing='ij')
         cols = [self.x[..., 0], self.x[..., 1], self.x[..., 2], S, Y]
-        for v in _VECTOR_FIELDS:
+        for v in _PARTIAL_ARRAYS:
             arr = getattr(self, v)
             cols += [arr[..., 0], arr[..., 1], arr[..., 2]]
         cols.append(np.full((ns, ny), float(self.schema_version)))
@@ -290,7 +295,7 @@ class RoadPatch(_Codec):
         S, Y = grid[..., 3], grid[..., 4]
         if not (np.all(S == S[:, :1]) and np.all(Y == Y[:1, :])):
             raise CodecError(f'{c}: coord_s / coord_y do not form a rectilinear (s, y) grid')
-        vec = {v: grid[..., 5 + 3 * i : 8 + 3 * i] for i, v in enumerate(_VECTOR_FIELDS)}
+        vec = {v: grid[..., 5 + 3 * i : 8 + 3 * i] for i, v in enumerate(_PARTIAL_ARRAYS)}
         return cls(
             stamp_ns=stamp_from_msg(msg.header.stamp),
             frame_id=msg.header.frame_id,

@@ -9,29 +9,24 @@ from __future__ import annotations
 
 from nonplanar_msgs_py import RoadPatch
 
-from .road.patch import PatchSamples
+from .road.patch import PATCH_ARRAYS, PatchSamples
 
 __all__ = ['patch_to_codec', 'codec_to_samples']
+
+#: What a PatchSamples and a RoadPatch both hold, by the same names: the grid (s, y) and the surface arrays.
+_PATCH_GRID_AND_ARRAYS = ('s', 'y', *PATCH_ARRAYS)
+
+
+def _patch_arrays(patch: PatchSamples | RoadPatch) -> dict[str, object]:
+    """The grid and surface arrays of ``patch`` by name (not copied)."""
+    return {name: getattr(patch, name) for name in _PATCH_GRID_AND_ARRAYS}
 
 
 def patch_to_codec(samples: PatchSamples, stamp_ns: int, frame_id: str) -> RoadPatch:
     """The RoadPatch codec of sampled surface ``samples`` (stamp [ns], frame id); the arrays are not copied."""
-    return RoadPatch(
-        stamp_ns=stamp_ns,
-        frame_id=frame_id,
-        s=samples.s,
-        y=samples.y,
-        x=samples.x,
-        xs=samples.xs,
-        xy=samples.xy,
-        xss=samples.xss,
-        xsy=samples.xsy,
-        xyy=samples.xyy,
-    )
+    return RoadPatch(stamp_ns=stamp_ns, frame_id=frame_id, **_patch_arrays(samples))
 
 
 def codec_to_samples(patch: RoadPatch) -> PatchSamples:
     """The core's :class:`~nonplanar_safety.road.patch.PatchSamples` of a decoded RoadPatch (arrays not copied)."""
-    return PatchSamples(
-        s=patch.s, y=patch.y, x=patch.x, xs=patch.xs, xy=patch.xy, xss=patch.xss, xsy=patch.xsy, xyy=patch.xyy
-    )
+    return PatchSamples(**_patch_arrays(patch))

@@ -45,6 +45,7 @@ and ``config/roads/mountain_s_curve.yaml`` (measured / asserted bound in ``tests
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -54,6 +55,7 @@ from .errors import RoadError
 from .surface import HorizontalProjection, Surface, SurfacePartials
 
 __all__ = [
+    'PATCH_ARRAYS',
     'PatchSamples',
     'PatchSurface',
     'sample_patch',
@@ -73,7 +75,8 @@ DEFAULT_PATCH_LENGTH = 100.0
 #: Default lateral half width of a patch [m] when the surface has no ``half_width``.
 DEFAULT_PATCH_HALF_WIDTH = 6.0
 
-_FIELDS = ('x', 'xs', 'xy', 'xss', 'xsy', 'xyy')
+#: The surface arrays of a patch, each (ns, ny, 3) at the grid nodes: the fields of :class:`SurfacePartials`, in order.
+PATCH_ARRAYS = tuple(f.name for f in dataclasses.fields(SurfacePartials))
 
 
 @dataclass(frozen=True)
@@ -103,7 +106,7 @@ class PatchSamples:
                 raise RoadError(f'PatchSamples.{name}: must be finite and strictly increasing')
             object.__setattr__(self, name, v)
         shape = (self.s.size, self.y.size, 3)
-        for name in _FIELDS:
+        for name in PATCH_ARRAYS:
             v = np.ascontiguousarray(getattr(self, name), dtype=np.float64)
             if v.shape != shape:
                 raise RoadError(f'PatchSamples.{name}: expected shape {shape}, got {v.shape}')
@@ -152,7 +155,7 @@ def sample_patch(
     y = dy * np.arange(-m, m + 1, dtype=float)
     S, Y = np.meshgrid(s, y, indexing='ij')
     p = surface.partials(S, Y)
-    return PatchSamples(s=s, y=y, x=p.x, xs=p.xs, xy=p.xy, xss=p.xss, xsy=p.xsy, xyy=p.xyy)
+    return PatchSamples(s=s, y=y, **{name: getattr(p, name) for name in PATCH_ARRAYS})
 
 
 def patch_start(surface: Surface, s: float, ds: float) -> float:
