@@ -11,7 +11,6 @@ descriptors and ranges from one schema.
 from __future__ import annotations
 
 import dataclasses
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -34,15 +33,12 @@ OSQP_MAX_ITER = 100_000
 
 
 @dataclass(frozen=True)
-class EbdParams(ParamSchema):
+class EbdParams(ParamSchema, error=EbdParamsError, owner='EBD'):
     """EBD tuning and actuator data (SI units), validated on construction.
 
     Vehicle geometry, mass, inertia, aero coefficients and mu are *not* here: they come from
     :class:`nonplanar_safety.vehicle.VehicleParams`, shared with the safety constraints.
     """
-
-    _SCHEMA_ERROR = EbdParamsError
-    _SCHEMA_OWNER = 'EBD'
 
     rolling_radius: float = field(
         default=0.31,
@@ -70,6 +66,7 @@ class EbdParams(ParamSchema):
             0.0,
             50_000.0,
             'up to a truck wheel brake',
+            labels=WHEEL_NAMES,
         ),
     )
     gyro_derivative_time_constant: float = field(
@@ -141,58 +138,6 @@ class EbdParams(ParamSchema):
     )
     osqp_warm_starting: bool = field(default=True, metadata=field_meta('OSQP warm start from the previous solution'))
 
-    def __post_init__(self):
-        for f in dataclasses.fields(self):
-            value = getattr(self, f.name)
-            default = f.default
-            if isinstance(default, bool):
-                if not isinstance(value, bool):
-                    raise EbdParamsError(f'EBD parameter {f.name!r} must be a bool, got {value!r}')
-            elif isinstance(default, int):
-                if (
-                    isinstance(value, bool)
-                    or not isinstance(value, int)
-                    and not (isinstance(value, float) and value.is_integer())
-                ):
-                    raise EbdParamsError(f'EBD parameter {f.name!r} must be an integer, got {value!r}')
-                object.__setattr__(self, f.name, int(value))
-            elif isinstance(default, tuple):
-                if isinstance(value, (str, bytes)) or not hasattr(value, '__len__') or len(value) != len(default):
-                    raise EbdParamsError(
-                        f'EBD parameter {f.name!r} must be a sequence of {len(default)} numbers '
-                        f'({", ".join(WHEEL_NAMES)}), got {value!r}'
-                    )
-                items = []
-                for k, item in enumerate(value):
-                    if isinstance(item, bool) or not isinstance(item, (int, float)) or not math.isfinite(item):
-                        raise EbdParamsError(f'EBD parameter {f.name!r}[{k}] must be a finite number, got {item!r}')
-                    items.append(float(item))
-                object.__setattr__(self, f.name, tuple(items))
-            else:
-                if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-                    raise EbdParamsError(f'EBD parameter {f.name!r} must be a finite number, got {value!r}')
-                object.__setattr__(self, f.name, float(value))
-        for name, (lo, hi) in self.limits().items():
-            value = getattr(self, name)
-            for k, item in enumerate(value if isinstance(value, tuple) else (value,)):
-                if not lo <= item <= hi:
-                    where = f'[{k}] ({WHEEL_NAMES[k]})' if isinstance(value, tuple) else ''
-                    why = self.range_reasons()[name]
-                    raise EbdParamsError(
-                        f'EBD parameter {name!r}{where} must be in [{lo:g}, {hi:g}]'
-                        + (f' ({why})' if why else '')
-                        + f', got {item}'
-                    )
-
-    @classmethod
-    def from_mapping(cls, data: Mapping[str, Any], **overrides: Any) -> EbdParams:
-        """Build from a mapping (e.g. parsed YAML); missing fields take the defaults."""
-        if not isinstance(data, Mapping):
-            raise EbdParamsError(f'EBD parameters must be a mapping, got {type(data).__name__}')
-        merged = dict(data)
-        merged.update(overrides)
-        return cls().replace(**merged)
-
     @classmethod
     def from_yaml(cls, path: str | Path, **overrides: Any) -> EbdParams:
         """Load from YAML.
@@ -201,12 +146,7 @@ class EbdParams(ParamSchema):
         file ``<node>: {ros__parameters: {ebd: {...}}}`` (the shipped ``config/ebd.yaml``), where
         the node's other parameters sit beside ``ebd`` and are ignored here.
         """
-        import yaml
-
-        try:
-            data = yaml.safe_load(Path(path).read_text())
-        except (OSError, yaml.YAMLError) as exc:
-            raise EbdParamsError(f'cannot read EBD parameter file {path}: {exc}') from exc
+        data = cls.read_yaml(path)
         if data is None:
             data = {}
         if isinstance(data, Mapping):

@@ -50,11 +50,8 @@ Law (per sample at time t, step dt)::
 
 from __future__ import annotations
 
-import dataclasses
 import math
-from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any
 
 from .schema import ParamSchema, field_meta
 
@@ -70,11 +67,8 @@ class TrackingInputError(ValueError):
 
 
 @dataclass(frozen=True)
-class TrackingParams(ParamSchema):
+class TrackingParams(ParamSchema, error=TrackingParamsError, owner='tracking'):
     """Tuning of :class:`DecelerationTracker` (SI), validated on construction; ``metadata`` as EbdParams'."""
-
-    _SCHEMA_ERROR = TrackingParamsError
-    _SCHEMA_OWNER = 'tracking'
 
     enable: bool = field(default=True, metadata=field_meta('feedback on the measured brake force on (false: always 0)'))
     integral_time: float = field(
@@ -116,31 +110,6 @@ class TrackingParams(ParamSchema):
     max_sample_gap: float = field(
         default=0.25, metadata=field_meta('samples further apart than this reset the feedback [s]', 1e-3, 10.0)
     )
-
-    def __post_init__(self):
-        for f in dataclasses.fields(self):
-            value = getattr(self, f.name)
-            if isinstance(f.default, bool):
-                if not isinstance(value, bool):
-                    raise TrackingParamsError(f'tracking parameter {f.name!r} must be a bool, got {value!r}')
-                continue
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-                raise TrackingParamsError(f'tracking parameter {f.name!r} must be a finite number, got {value!r}')
-            lo, hi = f.metadata['range']
-            if not lo <= value <= hi:
-                why = f.metadata['why']
-                raise TrackingParamsError(
-                    f'tracking parameter {f.name!r} must be in [{lo:g}, {hi:g}]'
-                    + (f' ({why})' if why else '')
-                    + f', got {value}'
-                )
-            object.__setattr__(self, f.name, float(value))
-
-    @classmethod
-    def from_mapping(cls, data: Mapping[str, Any]) -> TrackingParams:
-        if not isinstance(data, Mapping):
-            raise TrackingParamsError(f'tracking parameters must be a mapping, got {type(data).__name__}')
-        return cls().replace(**dict(data))
 
 
 @dataclass(frozen=True)

@@ -7,7 +7,6 @@ here; the operating limits, the EBD estimator and the simulator's checks all cal
 from __future__ import annotations
 
 import dataclasses
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -63,16 +62,13 @@ _LIFT_WHY = (
 
 
 @dataclass(frozen=True)
-class VehicleParams(ParamSchema):
+class VehicleParams(ParamSchema, error=VehicleParamsError, owner='vehicle'):
     """Rigid-body vehicle parameters (SI units), validated on construction.
 
     Defaults are a mid-size passenger car. Every field must be finite and within its physical range
     (:meth:`limits`, reason in :meth:`range_reasons`); drag, lift and downforce at :data:`SPEED_CAP` are bounded
     by fractions of the weight.
     """
-
-    _SCHEMA_ERROR = VehicleParamsError
-    _SCHEMA_OWNER = 'vehicle'
 
     mass: float = field(
         default=1500.0, metadata=field_meta('', 100.0, _MASS_MAX, 'a small car to a loaded truck')
@@ -102,19 +98,8 @@ class VehicleParams(ParamSchema):
     )
     mu: float = field(default=1.0, metadata=field_meta('', 0.01, 3.0, 'ice to racing slicks'))  #: road adherence [1]
 
-    def __post_init__(self):
-        for f in dataclasses.fields(self):
-            value = getattr(self, f.name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise VehicleParamsError(f'vehicle parameter {f.name!r} must be a number, got {value!r}')
-            if not math.isfinite(value):
-                raise VehicleParamsError(f'vehicle parameter {f.name!r} must be finite, got {value!r}')
-            object.__setattr__(self, f.name, float(value))
-            lo, hi = f.metadata['range']
-            if not lo <= float(value) <= hi:
-                raise VehicleParamsError(
-                    f'vehicle parameter {f.name!r} must be in [{lo:g}, {hi:g}] ({f.metadata["why"]}), got {value:g}'
-                )
+    def _check_relations(self) -> None:
+        """Drag, lift and downforce at SPEED_CAP within their fractions of the weight."""
         weight = self.mass * GRAVITY
         cap2 = SPEED_CAP**2
         if self.drag_coefficient * cap2 > MAX_DRAG_FRACTION * weight:
@@ -142,26 +127,12 @@ class VehicleParams(ParamSchema):
         return self.l_front + self.l_rear
 
     @classmethod
-    def from_mapping(cls, data: Mapping[str, Any], **overrides: Any) -> VehicleParams:
-        """Build from a mapping (e.g. parsed YAML); missing fields take the defaults."""
-        if not isinstance(data, Mapping):
-            raise VehicleParamsError(f'vehicle parameters must be a mapping, got {type(data).__name__}')
-        merged = dict(data)
-        merged.update(overrides)
-        return cls().replace(**merged)
-
-    @classmethod
     def from_yaml(cls, path: str | Path, **overrides: Any) -> VehicleParams:
         """Load from a YAML file holding the fields at top level or under a ``vehicle:`` key."""
-        import yaml
-
-        try:
-            data = yaml.safe_load(Path(path).read_text())
-        except (OSError, yaml.YAMLError) as exc:
-            raise VehicleParamsError(f'cannot read vehicle file {path}: {exc}') from exc
+        data = cls.read_yaml(path)
         if isinstance(data, Mapping) and 'vehicle' in data:
             data = data['vehicle']
-        return cls.from_mapping(data if data is not None else {}, **overrides)
+        return cls.from_mapping(data, **overrides)
 
     def to_dict(self) -> dict[str, float]:
         return dataclasses.asdict(self)
