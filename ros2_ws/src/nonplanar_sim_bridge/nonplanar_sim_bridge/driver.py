@@ -9,16 +9,14 @@ turns B into per-wheel torques; :func:`brake_torques_from_force` is a simple sta
 
 from __future__ import annotations
 
-import dataclasses
 import math
-from collections.abc import Mapping
-from dataclasses import dataclass
-from typing import Any
+from dataclasses import dataclass, field
 
 from nonplanar_safety.road.surface import GRAVITY
+from nonplanar_safety.schema import NON_NEGATIVE, POSITIVE, ParamSchema, field_meta
 from nonplanar_safety.vehicle import VehicleParams, wheel_loads
 
-from .params import SimParams, SimParamsError, check_number, params_from_mapping
+from .params import SimParams, SimParamsError
 
 __all__ = [
     'BRAKE_PROFILES',
@@ -35,8 +33,8 @@ BRAKE_PROFILES = ('none', 'impulsive', 'constant')
 
 
 @dataclass(frozen=True)
-class DriverParams:
-    """Driver gains and pedal profile (SI).
+class DriverParams(ParamSchema, error=SimParamsError, owner='driver'):
+    """Driver gains and pedal profile (SI), validated on construction.
 
     Steering (road-wheel angle): delta = L kappa(s + v t_preview) - k_y (y - y_ref)
     - k_i integral(y - y_ref) dt - k_theta theta_s, clipped to +-steer_max.
@@ -47,55 +45,19 @@ class DriverParams:
     k_y: float = 0.12  #: [rad/m]
     k_i: float = 0.02  #: [rad/(m s)]
     k_theta: float = 0.9  #: [rad/rad]
-    preview_time: float = 0.3  #: curvature feedforward preview [s]
-    integral_limit: float = 5.0  #: anti-windup bound on the integral [m s]
-    steer_max: float = 0.6  #: [rad]
-    brake_profile: str = 'none'
-    brake_force: float = 0.0  #: [N], <= 0
-    brake_decel: float = 0.0  #: [m/s^2], >= 0; overrides brake_force when > 0
-    brake_delay: float = 0.0  #: [s] for the impulsive profile
-    brake_duration: float = 0.0  #: [s] impulsive profile releases after this long; 0: held to the end
+    preview_time: float = field(default=0.3, metadata=NON_NEGATIVE)  #: curvature feedforward preview [s]
+    integral_limit: float = field(default=5.0, metadata=NON_NEGATIVE)  #: anti-windup bound on the integral [m s]
+    steer_max: float = field(default=0.6, metadata=POSITIVE)  #: [rad]
+    brake_profile: str = field(default='none', metadata=field_meta(choices=BRAKE_PROFILES))
+    #: [N], <= 0
+    brake_force: float = field(default=0.0, metadata=field_meta('', None, 0.0, 'negative = braking'))
+    brake_decel: float = field(default=0.0, metadata=NON_NEGATIVE)  #: [m/s^2], >= 0; overrides brake_force when > 0
+    brake_delay: float = field(default=0.0, metadata=NON_NEGATIVE)  #: [s] for the impulsive profile
+    #: [s] impulsive profile releases after this long; 0: held to the end
+    brake_duration: float = field(default=0.0, metadata=NON_NEGATIVE)
     speed_hold: bool = False  #: hold ``speed_target`` with a drive-torque P controller (no braking)
-    speed_target: float = 0.0  #: [m/s]
-    speed_kp: float = 2000.0  #: drive force per speed error [N/(m/s)]
-
-    def __post_init__(self):
-        for f in dataclasses.fields(self):
-            value = getattr(self, f.name)
-            if f.name == 'brake_profile':
-                if value not in BRAKE_PROFILES:
-                    raise SimParamsError(
-                        f'driver parameter brake_profile must be one of {BRAKE_PROFILES}, got {value!r}'
-                    )
-            elif f.name == 'speed_hold':
-                if not isinstance(value, bool):
-                    raise SimParamsError(f"driver parameter 'speed_hold' must be a bool, got {value!r}")
-            else:
-                object.__setattr__(self, f.name, check_number('driver', f.name, value))
-        if self.brake_force > 0.0:
-            raise SimParamsError(
-                f"driver parameter 'brake_force' must be <= 0 (negative = braking), got {self.brake_force}"
-            )
-        for name in (
-            'brake_decel',
-            'brake_delay',
-            'brake_duration',
-            'preview_time',
-            'integral_limit',
-            'speed_target',
-            'speed_kp',
-        ):
-            if getattr(self, name) < 0.0:
-                raise SimParamsError(f'driver parameter {name!r} must be >= 0, got {getattr(self, name)}')
-        if self.steer_max <= 0.0:
-            raise SimParamsError("driver parameter 'steer_max' must be > 0")
-
-    @classmethod
-    def from_mapping(cls, data: Mapping[str, Any] | None, **overrides: Any) -> DriverParams:
-        return params_from_mapping(cls, 'driver', data, overrides)
-
-    def replace(self, **overrides: Any) -> DriverParams:
-        return params_from_mapping(type(self), 'driver', dataclasses.asdict(self), overrides)
+    speed_target: float = field(default=0.0, metadata=NON_NEGATIVE)  #: [m/s]
+    speed_kp: float = field(default=2000.0, metadata=NON_NEGATIVE)  #: drive force per speed error [N/(m/s)]
 
 
 @dataclass(frozen=True)

@@ -7,13 +7,12 @@ runs every simulator step.
 
 from __future__ import annotations
 
-import dataclasses
 import math
-from collections.abc import Mapping
-from dataclasses import dataclass
-from typing import Any
+from dataclasses import dataclass, field
 
-from .params import SimParamsError, check_number, params_from_mapping
+from nonplanar_safety.schema import NON_NEGATIVE, POSITIVE, ParamSchema
+
+from .params import SimParamsError
 
 __all__ = ['LocParams', 'LossOfControlEvent', 'LossOfControlDetector', 'LOC_KINDS']
 
@@ -22,31 +21,22 @@ LOC_KINDS = ('lane_departure', 'sideslip', 'spin', 'wheel_lift')
 
 
 @dataclass(frozen=True)
-class LocParams:
+class LocParams(ParamSchema, error=SimParamsError, owner='loc'):
     """Thresholds for loss-of-control detection (SI, angles in degrees where named ``_deg``)."""
 
-    lane_width: float = 3.5  #: used when the road does not provide ``lane_width`` [m]
-    vehicle_half_width: float = 0.9  #: half the body width [m]
-    lane_margin: float = 0.0  #: extra tolerance beyond the lane edge [m]
-    sideslip_max_deg: float = 10.0  #: |beta| at the CoM beyond which control is lost [deg]
-    heading_error_max_deg: float = 45.0  #: |theta_s| beyond which the car has spun [deg]
-    yaw_rate_excess: float = 0.6  #: |w3 - v kappa_road| beyond which the car has spun [rad/s]
-    min_speed: float = 3.0  #: sideslip/spin checks only above this speed [m/s]
-    lift_load: float = 50.0  #: a wheel load below this counts as lifted [N]
-    lift_time: float = 0.05  #: a lift must last this long to be reported [s]
-
-    def __post_init__(self):
-        for f in dataclasses.fields(self):
-            value = check_number('loc', f.name, getattr(self, f.name))
-            if value < 0.0:
-                raise SimParamsError(f'loc parameter {f.name!r} must be >= 0, got {value}')
-            object.__setattr__(self, f.name, value)
-        if self.lane_width <= 0.0:
-            raise SimParamsError("loc parameter 'lane_width' must be > 0")
-
-    @classmethod
-    def from_mapping(cls, data: Mapping[str, Any] | None, **overrides: Any) -> LocParams:
-        return params_from_mapping(cls, 'loc', data, overrides)
+    #: used when the road does not provide ``lane_width`` [m]
+    lane_width: float = field(default=3.5, metadata=POSITIVE)
+    vehicle_half_width: float = field(default=0.9, metadata=NON_NEGATIVE)  #: half the body width [m]
+    lane_margin: float = field(default=0.0, metadata=NON_NEGATIVE)  #: extra tolerance beyond the lane edge [m]
+    #: |beta| at the CoM beyond which control is lost [deg]
+    sideslip_max_deg: float = field(default=10.0, metadata=NON_NEGATIVE)
+    #: |theta_s| beyond which the car has spun [deg]
+    heading_error_max_deg: float = field(default=45.0, metadata=NON_NEGATIVE)
+    #: |w3 - v kappa_road| beyond which the car has spun [rad/s]
+    yaw_rate_excess: float = field(default=0.6, metadata=NON_NEGATIVE)
+    min_speed: float = field(default=3.0, metadata=NON_NEGATIVE)  #: sideslip/spin checks only above this speed [m/s]
+    lift_load: float = field(default=50.0, metadata=NON_NEGATIVE)  #: a wheel load below this counts as lifted [N]
+    lift_time: float = field(default=0.05, metadata=NON_NEGATIVE)  #: a lift must last this long to be reported [s]
 
 
 @dataclass(frozen=True)

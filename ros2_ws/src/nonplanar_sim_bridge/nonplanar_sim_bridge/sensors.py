@@ -24,10 +24,12 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+from nonplanar_safety.schema import ParamSchema, field_meta
 
 if TYPE_CHECKING:
     from .model import SimOutputs
@@ -64,29 +66,11 @@ class SensorNoiseError(ValueError):
     """Invalid sensor noise parameters; the message names the field."""
 
 
-def _number(name: str, value: Any, hi: float) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise SensorNoiseError(f'sensor noise {name!r} must be a number, got {value!r}')
-    if not (math.isfinite(value) and 0.0 <= value <= hi):
-        raise SensorNoiseError(f'sensor noise {name!r} must be finite and in [0, {hi:g}], got {value!r}')
-    return float(value)
-
-
-def _vector3(name: str, value: Any, hi: float) -> tuple[float, float, float]:
-    if not isinstance(value, (list, tuple, np.ndarray)) or len(value) != 3:
-        raise SensorNoiseError(f'sensor noise {name!r} must be 3 numbers (x, y, z), got {value!r}')
-    out = []
-    for v in value:
-        if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)):
-            raise SensorNoiseError(f'sensor noise {name!r} must be 3 numbers (x, y, z), got {value!r}')
-        if not (math.isfinite(v) and abs(v) <= hi):
-            raise SensorNoiseError(f'sensor noise {name!r} entries must be finite with |value| <= {hi:g}, got {v!r}')
-        out.append(float(v))
-    return tuple(out)
+_AXES = ('x', 'y', 'z')
 
 
 @dataclass(frozen=True)
-class SensorNoise:
+class SensorNoise(ParamSchema, error=SensorNoiseError, owner='sensor noise'):
     """Sensor noise (std of white Gaussian noise per axis) and constant biases, SI; all 0 = perfect sensors.
 
     accel_std [m/s^2], accel_bias (3,) [m/s^2] (body x, y, z): accelerometer (specific force).
@@ -95,39 +79,17 @@ class SensorNoise:
     world vertical): odometry. See the module docstring for how each is applied.
     """
 
-    accel_std: float = 0.0
-    accel_bias: tuple = (0.0, 0.0, 0.0)
-    gyro_std: float = 0.0
-    gyro_bias: tuple = (0.0, 0.0, 0.0)
-    position_std: float = 0.0
-    velocity_std: float = 0.0
-    heading_std: float = 0.0
-
-    def __post_init__(self):
-        stds = {
-            'accel_std': MAX_ACCEL_STD,
-            'gyro_std': MAX_GYRO_STD,
-            'position_std': MAX_POSITION_STD,
-            'velocity_std': MAX_VELOCITY_STD,
-            'heading_std': MAX_HEADING_STD,
-        }
-        for name, hi in stds.items():
-            object.__setattr__(self, name, _number(name, getattr(self, name), hi))
-        object.__setattr__(self, 'accel_bias', _vector3('accel_bias', self.accel_bias, MAX_ACCEL_BIAS))
-        object.__setattr__(self, 'gyro_bias', _vector3('gyro_bias', self.gyro_bias, MAX_GYRO_BIAS))
-
-    @classmethod
-    def from_mapping(cls, data: Any) -> SensorNoise:
-        """From a mapping of field names (e.g. the ``sensor_noise:`` entry of sim.yaml); unknown keys are refused."""
-        if data is None:
-            return cls()
-        if not hasattr(data, 'keys'):
-            raise SensorNoiseError(f'sensor noise must be a mapping, got {type(data).__name__}')
-        names = {f.name for f in dataclasses.fields(cls)}
-        unknown = set(data) - names
-        if unknown:
-            raise SensorNoiseError(f'unknown sensor noise parameter(s): {", ".join(sorted(map(str, unknown)))}')
-        return cls(**data)
+    accel_std: float = field(default=0.0, metadata=field_meta('', 0.0, MAX_ACCEL_STD))
+    accel_bias: tuple = field(
+        default=(0.0, 0.0, 0.0), metadata=field_meta('', -MAX_ACCEL_BIAS, MAX_ACCEL_BIAS, labels=_AXES)
+    )
+    gyro_std: float = field(default=0.0, metadata=field_meta('', 0.0, MAX_GYRO_STD))
+    gyro_bias: tuple = field(
+        default=(0.0, 0.0, 0.0), metadata=field_meta('', -MAX_GYRO_BIAS, MAX_GYRO_BIAS, labels=_AXES)
+    )
+    position_std: float = field(default=0.0, metadata=field_meta('', 0.0, MAX_POSITION_STD))
+    velocity_std: float = field(default=0.0, metadata=field_meta('', 0.0, MAX_VELOCITY_STD))
+    heading_std: float = field(default=0.0, metadata=field_meta('', 0.0, MAX_HEADING_STD))
 
     @property
     def imu_enabled(self) -> bool:
