@@ -20,7 +20,8 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
 from nonplanar_msgs_py import BrakeCorrection, CodecError, DiagnosticReport
-from nonplanar_safety.nodes.common import contract_subscription, make_executor, spin_executor
+from nonplanar_safety.nodes.endpoints import contract_subscription
+from nonplanar_safety.nodes.runtime import make_executor, spin_executor
 
 
 def main(argv=None) -> int:

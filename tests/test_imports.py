@@ -3,9 +3,10 @@
 * A node module is a module that defines a subclass of rclpy's ``Node`` or ``LifecycleNode`` (what ``ros2 run`` or
   the launcher's graph starts). Node modules are leaves: no module imports one, at module or function level, so a
   node is changed without touching another node, the replay check or a tool. What they share lives in node support
-  modules (``nonplanar_safety.nodes.{common, guard, plausibility, safety_config, ebd_config}``), in the adapters
-  (``nonplanar_safety.adapters``: contract codecs <-> core types) or in the core. The launcher starts nodes by the
-  ``module:Class`` name of their :class:`~nonplanar_bringup.graph.NodeSpec`, not by an import.
+  modules (``nonplanar_safety.nodes.{parameters, startup, diagnostics, endpoints, runtime, input_monitor, guard,
+  plausibility, safety_config, ebd_config}``), in the adapters (``nonplanar_safety.adapters``: contract codecs <->
+  core types) or in the core. The launcher starts nodes by the ``module:Class`` name of their
+  :class:`~nonplanar_bringup.graph.NodeSpec`, not by an import.
 * The packages are layers: ``nonplanar_msgs_py`` (the contract) < ``nonplanar_safety`` (the safety core and its
   nodes) < ``nonplanar_sim_bridge`` (the simulator and its nodes) < ``nonplanar_bringup`` (the wiring); a package
   imports only packages below it, so the safety stack installs and runs without the simulator and the simulator
@@ -213,9 +214,9 @@ def test_each_check_catches_a_synthetic_violation(tmp_path):
                 """,
                 'nonplanar_safety/nonplanar_safety/road/core.py': """
                     from nav_msgs.msg import Odometry
-                    from ..nodes import common
+                    from ..nodes import runtime
                 """,
-                'nonplanar_safety/nonplanar_safety/nodes/common.py': '',
+                'nonplanar_safety/nonplanar_safety/nodes/runtime.py': '',
             },
         )
     )
@@ -233,7 +234,7 @@ def test_each_check_catches_a_synthetic_violation(tmp_path):
     ]
     assert core_ros_imports(s) == [
         'nonplanar_safety.road.core:2 imports nav_msgs.msg',
-        'nonplanar_safety.road.core:3 imports nonplanar_safety.nodes.common, which is not core',
+        'nonplanar_safety.road.core:3 imports nonplanar_safety.nodes.runtime, which is not core',
         'nonplanar_safety.tool:3 imports nonplanar_safety.nodes.a_node, which is not core',
     ]
 

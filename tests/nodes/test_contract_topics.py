@@ -10,7 +10,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rostest_util import spin_until
 
 from nonplanar_msgs_py import TOPICS
-from nonplanar_safety.nodes.common import LeanEventsMixin, contract_publisher, contract_subscription
+from nonplanar_safety.nodes.endpoints import LeanEventsMixin, contract_publisher, contract_subscription
 
 
 class _Probe(LeanEventsMixin, Node):

@@ -98,7 +98,7 @@ def test_every_node_declares_hardware_id_and_lists_it_in_its_help(factory, capsy
     """The parameter is among each node's ParamSpec tuples (declared by its ParameterSet) and in its ``--help``."""
     import importlib
 
-    from nonplanar_safety.nodes.common import HARDWARE_ID_PARAM, ParamSpec
+    from nonplanar_safety.nodes.parameters import HARDWARE_ID_PARAM, ParamSpec
 
     module_name, cls = factory.split(':')
     module = importlib.import_module(module_name)

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import pytest
 
-from nonplanar_safety.nodes.common import InputMonitor
+from nonplanar_safety.nodes.input_monitor import InputMonitor
 
 MS = 1_000_000
 

@@ -71,7 +71,7 @@ def test_graph_processes_recorded_and_read_back_with_rosbags_and_mcap_ros2(tmp_p
         )
     finally:
         # one at a time, in start order (several Fast DDS participants leaving at once is where a rare
-        # teardown hang was seen; run_node bounds it, see nonplanar_safety.nodes.common.run_node)
+        # teardown hang was seen; run_node bounds it, see nonplanar_safety.nodes.runtime.run_node)
         codes = [c for p in procs[1:] for c in stop_processes([p])]
         executor.remove_node(node)
         counts_written = recorder.close()

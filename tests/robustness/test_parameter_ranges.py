@@ -271,7 +271,7 @@ def test_post_set_callback_never_raises_and_restores_the_previous_values(ros_con
     failure is logged."""
     import rclpy
 
-    from nonplanar_safety.nodes.common import ParameterSet, ParamSpec
+    from nonplanar_safety.nodes.parameters import ParameterSet, ParamSpec
 
     applied = []
 
@@ -297,7 +297,7 @@ def test_post_set_callback_never_raises_and_restores_the_previous_values(ros_con
 def test_build_raising_an_unexpected_exception_is_a_refusal(ros_context):
     import rclpy
 
-    from nonplanar_safety.nodes.common import ParameterSet, ParamSpec
+    from nonplanar_safety.nodes.parameters import ParameterSet, ParamSpec
 
     def build(values):
         if values['gain'] == 7.0:

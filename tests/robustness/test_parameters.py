@@ -17,7 +17,7 @@ from rclpy.parameter import Parameter
 
 def _node_specs():
     from nonplanar_safety.nodes import ebd_node, road_map_node, safety_node
-    from nonplanar_safety.nodes.common import vehicle_param_specs
+    from nonplanar_safety.nodes.parameters import vehicle_param_specs
 
     return {
         'safety_node': safety_node.NODE_PARAMS + vehicle_param_specs(),
@@ -128,7 +128,7 @@ def test_ranges_mirror_the_core_dataclasses():
     dataclass checks, so the core refuses what the node refuses."""
     from nonplanar_safety.ebd_params import EbdParams
     from nonplanar_safety.nodes import ebd_node, safety_node
-    from nonplanar_safety.nodes.common import vehicle_param_specs
+    from nonplanar_safety.nodes.parameters import vehicle_param_specs
     from nonplanar_safety.planner import MAX_TIME_LIMIT_S, TIME_LIMIT_FLOOR_S
     from nonplanar_safety.stages import MAX_HORIZON, REALTIME_MAX_STAGES
     from nonplanar_safety.vehicle import VehicleParams
@@ -187,7 +187,7 @@ def test_core_dataclasses_refuse_what_the_nodes_refuse(cls, kwargs, named):
     ],
 )
 def test_param_spec_check_refuses_non_finite_and_wrong_types(default, value, why):
-    from nonplanar_safety.nodes.common import ParamSpec
+    from nonplanar_safety.nodes.parameters import ParamSpec
 
     reason = ParamSpec('p', default, 'a parameter').check(value)
     assert reason is not None and why in reason, reason

@@ -155,7 +155,7 @@ def test_shipped_params_files_give_no_warning(module, cls, config):
 
     import rclpy
 
-    from nonplanar_safety.nodes.common import parameter_overrides, warn_unused_overrides
+    from nonplanar_safety.nodes.startup import parameter_overrides, warn_unused_overrides
 
     args = ['--ros-args', '--params-file', str(config)]
     overrides = parameter_overrides(args)
@@ -186,6 +186,6 @@ def test_shipped_params_files_give_no_warning(module, cls, config):
     ],
 )
 def test_node_keys_follow_rcl_wildcards(key, fqn, matches):
-    from nonplanar_safety.nodes.common import node_key_pattern
+    from nonplanar_safety.nodes.startup import node_key_pattern
 
     assert (node_key_pattern(key).fullmatch(fqn) is not None) is matches

@@ -31,7 +31,7 @@ def test_run_nodes_composes_nodes_on_one_executor_and_stops_cleanly(executor):
         import rclpy
         from rclpy.node import Node
         from std_msgs.msg import String
-        from nonplanar_safety.nodes.common import run_nodes
+        from nonplanar_safety.nodes.runtime import run_nodes
 
         got = []
 
@@ -68,7 +68,7 @@ def test_a_callback_cut_off_by_the_shutdown_ends_the_run_cleanly(executor):
         f"""
         import rclpy
         from std_msgs.msg import String
-        from nonplanar_safety.nodes.common import run_nodes
+        from nonplanar_safety.nodes.runtime import run_nodes
 
         def node():
             n = rclpy.create_node('cut_off')
@@ -95,8 +95,9 @@ def test_idle_nodes_wait_without_burning_a_core_and_stop_on_sigint(executor):
     code = textwrap.dedent(
         f"""
         import resource, signal, threading, os, time
+        import numpy  # imported by rclpy's node creation (service_msgs) and every node module: not idle time
         import rclpy
-        from nonplanar_safety.nodes.common import run_nodes
+        from nonplanar_safety.nodes.runtime import run_nodes
 
         def node():
             n = rclpy.create_node('idle')
@@ -124,7 +125,7 @@ def test_run_nodes_reports_an_invalid_node_and_destroys_the_ones_already_created
     out = _python(
         """
         from rclpy.node import Node
-        from nonplanar_safety.nodes.common import run_nodes
+        from nonplanar_safety.nodes.runtime import run_nodes
 
         created = []
 

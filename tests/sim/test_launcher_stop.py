@@ -92,7 +92,7 @@ def test_node_main_dumps_stacks_on_sigusr1_and_keeps_running():
     script = textwrap.dedent(
         """
         import rclpy.node
-        from nonplanar_safety.nodes.common import run_node
+        from nonplanar_safety.nodes.runtime import run_node
         raise SystemExit(run_node(lambda: rclpy.node.Node('stack_probe'), [], lambda n: print('ready', flush=True)))
         """
     )
@@ -118,7 +118,7 @@ def test_node_teardown_that_hangs_is_bounded():
         """
         import threading
         import rclpy.node
-        from nonplanar_safety.nodes.common import run_node
+        from nonplanar_safety.nodes.runtime import run_node
 
         class Stuck(rclpy.node.Node):
             def destroy_node(self):

@@ -35,7 +35,7 @@ With ``--duration 0`` the simulator stops at the road's end (its ``stop_at_road_
 ``graph_container NODE [NODE ...] [graph options] [--ros-args ...]`` is the composition host
 (rclpy has no component container): the named nodes of the graph, built from their
 :class:`~.graph.NodeSpec` (shipped parameter file and overrides), on one executor in one
-process; :func:`nonplanar_safety.nodes.common.run_nodes` gives it the nodes' main (clean
+process; :func:`nonplanar_safety.nodes.runtime.run_nodes` gives it the nodes' main (clean
 SIGINT, bounded teardown, stack dump on SIGUSR1). ``--executor single`` (the default) spins the
 SingleThreadedExecutor, ``--executor events`` rclpy's EventsExecutor (experimental in Jazzy;
 callbacks dispatched from C++, a fraction of the SingleThreadedExecutor's Python cost per
@@ -483,7 +483,7 @@ def container_main(argv: Sequence[str] | None = None) -> int:
         return 0
     from rclpy.utilities import remove_ros_args
 
-    from nonplanar_safety.nodes.common import run_nodes
+    from nonplanar_safety.nodes.runtime import run_nodes
 
     try:
         args = parser.parse_args(remove_ros_args(argv)[1:])

@@ -35,14 +35,10 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy
 
 from nonplanar_msgs_py import TOPICS
-from nonplanar_safety.nodes.common import (
-    LeanEventsMixin,
-    ParameterSet,
-    ParamSpec,
-    contract_subscription,
-    run_node,
-)
+from nonplanar_safety.nodes.endpoints import LeanEventsMixin, contract_subscription
 from nonplanar_safety.nodes.guard import GuardedCallbacksMixin
+from nonplanar_safety.nodes.parameters import ParameterSet, ParamSpec
+from nonplanar_safety.nodes.runtime import run_node
 from nonplanar_safety.recording.rosbag2_format import DefinitionError, message_definition, type_name_of
 
 __all__ = [

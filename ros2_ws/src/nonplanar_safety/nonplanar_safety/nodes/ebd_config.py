@@ -14,7 +14,7 @@ from ..ebd import check_wheel_inertia
 from ..ebd_params import EbdParams
 from ..road.surface import GRAVITY
 from ..tracking import TrackingParams
-from .common import (
+from .parameters import (
     HARDWARE_ID_PARAM,
     ODOM_TIMEOUT_PARAM,
     PEDAL_TIMEOUT_PARAM,

@@ -55,17 +55,7 @@ from ..ebd import EbdInputError
 from ..road.surface import GRAVITY
 from ..tracking import TrackingInputError
 from ..vehicle import WHEEL_NAMES
-from .common import (
-    InputMonitor,
-    LeanEventsMixin,
-    ParameterSet,
-    contract_publisher,
-    contract_subscription,
-    diagnostics_publisher,
-    publish_diagnostics,
-    run_node,
-    vehicle_param_specs,
-)
+from .diagnostics import diagnostics_publisher, publish_diagnostics
 from .ebd_config import (
     NODE_PARAMS,
     WATCHDOG_CHECKS_PER_TIMEOUT,
@@ -74,8 +64,12 @@ from .ebd_config import (
     build_config,
     ebd_param_specs,
 )
+from .endpoints import LeanEventsMixin, contract_publisher, contract_subscription
 from .guard import GuardedCallbacksMixin, fault_entry
+from .input_monitor import InputMonitor
+from .parameters import ParameterSet, vehicle_param_specs
 from .plausibility import check_frame, plausible_pedal
+from .runtime import run_node
 
 #: Every sample's diagnostic names the inputs it used; the loads, torques and solver figures are added on
 #: every FULL_DIAGNOSTICS_EVERY-th sample and on every sample that is not OK.

@@ -16,7 +16,7 @@ that is not a ``BaseException`` of the process such as ``KeyboardInterrupt`` / `
 * the node keeps running: the next message or timer tick runs the callback again.
 
 The one exception let through is a failure because the context was shut down under the callback (SIGINT
-while it was publishing): :func:`~nonplanar_safety.nodes.common.run_nodes` ends the run on it.
+while it was publishing): :func:`~nonplanar_safety.nodes.runtime.run_nodes` ends the run on it.
 
 :attr:`GuardedCallbacksMixin.callback_faults` counts the faults per callback name (diagnostics, tests).
 """
@@ -53,7 +53,7 @@ def _origin(exc: BaseException) -> str:
 
 def fault_entry(component: str, where: str, exc: Exception, consequence: str) -> DiagnosticEntry:
     """The ERROR diagnostic of a contained fault: the status ``component`` (e.g. ``'allocation'``; published as
-    ``'/ego/ebd_node: allocation'`` by :func:`~nonplanar_safety.nodes.common.publish_diagnostics`), the callback,
+    ``'/ego/ebd_node: allocation'`` by :func:`~nonplanar_safety.nodes.diagnostics.publish_diagnostics`), the callback,
     the exception and what the node did about it (``consequence``)."""
     return DiagnosticEntry(
         component,
@@ -99,7 +99,7 @@ class GuardedCallback:
 
 
 class GuardedCallbacksMixin:
-    """Node mixin (before ``Node`` / ``LifecycleNode``; after :class:`~.common.LeanEventsMixin` is fine): every
+    """Node mixin (before ``Node`` / ``LifecycleNode``; after :class:`~.endpoints.LeanEventsMixin` is fine): every
     subscription, timer and service callback runs in a :class:`GuardedCallback` (module docstring).
 
     Nodes override :meth:`on_callback_fault` to publish their safe output.

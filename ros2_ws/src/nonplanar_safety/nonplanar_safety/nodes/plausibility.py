@@ -1,6 +1,6 @@
 """Plausibility of decoded inputs beyond what the topic contract's codecs check: the frames a node is configured
 for, and physical bounds that depend on the vehicle. Each check returns its input or raises ``ValueError``, which
-an :class:`~.common.InputMonitor` counts as a rejected message (the node then behaves as for an invalid one)."""
+an :class:`~.input_monitor.InputMonitor` counts as a rejected message (the node then behaves as for an invalid one)."""
 
 from __future__ import annotations
 

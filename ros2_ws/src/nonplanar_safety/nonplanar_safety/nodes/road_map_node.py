@@ -39,20 +39,12 @@ from nonplanar_msgs_py import ROAD_PATCH_MAX_POINTS, DiagnosticEntry, OdometrySt
 from ..adapters import patch_to_codec
 from ..road import Localizer, OffRoadError, Road, RoadError, road_from_args, sample_patch
 from ..road.patch import patch_start
-from .common import (
-    HARDWARE_ID_PARAM,
-    LeanEventsMixin,
-    ParameterSet,
-    ParamSpec,
-    SampledInputs,
-    contract_publisher,
-    contract_subscription,
-    diagnostics_publisher,
-    publish_diagnostics,
-    run_node,
-)
+from .diagnostics import diagnostics_publisher, publish_diagnostics
+from .endpoints import LeanEventsMixin, SampledInputs, contract_publisher, contract_subscription
 from .guard import GuardedCallbacksMixin, fault_entry
+from .parameters import HARDWARE_ID_PARAM, ParameterSet, ParamSpec
 from .plausibility import check_frame
+from .runtime import run_node
 
 PARAMS = (
     ParamSpec('road', 'uturn', 'Built-in road name (straight, flat_turn, banked_turn, crest, uturn) or road YAML path'),

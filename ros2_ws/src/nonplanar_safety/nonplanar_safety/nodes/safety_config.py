@@ -22,7 +22,7 @@ from ..planner import (
     min_time_limit,
 )
 from ..stages import FOLLOW_MODES, MAX_HORIZON, REALTIME_MAX_STAGES, StageConfig
-from .common import (
+from .parameters import (
     HARDWARE_ID_PARAM,
     ODOM_TIMEOUT_PARAM,
     PEDAL_TIMEOUT_PARAM,

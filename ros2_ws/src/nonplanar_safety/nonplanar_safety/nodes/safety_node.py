@@ -98,19 +98,13 @@ from ..planner import (
 )
 from ..road import Localizer, PatchSurface, RoadError
 from ..road.surface import GRAVITY
-from .common import (
-    InputMonitor,
-    LeanEventsMixin,
-    ParameterSet,
-    SampledInputs,
-    contract_publisher,
-    contract_subscription,
-    publish_diagnostics,
-    run_node,
-    vehicle_param_specs,
-)
+from .diagnostics import publish_diagnostics
+from .endpoints import LeanEventsMixin, SampledInputs, contract_publisher, contract_subscription
 from .guard import GuardedCallbacksMixin, fault_entry
+from .input_monitor import InputMonitor
+from .parameters import ParameterSet, vehicle_param_specs
 from .plausibility import check_frame, plausible_pedal
+from .runtime import run_node
 from .safety_config import NODE_PARAMS, SafetyConfig, build_config
 
 #: Largest |theta_s| [rad] (heading relative to the road direction x_s) for which the lane-following plan

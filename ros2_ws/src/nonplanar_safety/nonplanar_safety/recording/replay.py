@@ -267,7 +267,7 @@ def check_bag(
     from ..adapters import codec_to_samples
     from ..ebd import ElectronicBrakeforceDistribution
     from ..nodes import ebd_config, safety_config
-    from ..nodes.common import shipped_config, vehicle_param_specs
+    from ..nodes.parameters import shipped_config, vehicle_param_specs
     from ..planner import BrakingPlanner
     from ..road import Localizer, PatchSurface
     from ..road.surface import GRAVITY

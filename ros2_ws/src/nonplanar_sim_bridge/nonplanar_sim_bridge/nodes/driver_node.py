@@ -25,18 +25,11 @@ from rclpy.node import Node
 from scipy.spatial.transform import Rotation
 
 from nonplanar_msgs_py import BrakePedal, CodecError, DiagnosticEntry, OdometryState, SteeringCommand
-from nonplanar_safety.nodes.common import (
-    HARDWARE_ID_PARAM,
-    LeanEventsMixin,
-    ParameterSet,
-    ParamSpec,
-    contract_publisher,
-    contract_subscription,
-    diagnostics_publisher,
-    publish_diagnostics,
-    run_node,
-)
+from nonplanar_safety.nodes.diagnostics import diagnostics_publisher, publish_diagnostics
+from nonplanar_safety.nodes.endpoints import LeanEventsMixin, contract_publisher, contract_subscription
 from nonplanar_safety.nodes.guard import GuardedCallbacksMixin, fault_entry
+from nonplanar_safety.nodes.parameters import HARDWARE_ID_PARAM, ParameterSet, ParamSpec
+from nonplanar_safety.nodes.runtime import run_node
 from nonplanar_safety.road import Localizer, OffRoadError, Road, RoadError
 from nonplanar_safety.road.surface import GRAVITY
 from nonplanar_safety.vehicle import VehicleParams
