@@ -49,7 +49,8 @@ def fresh_domain_id() -> int:
 
 def start_in_fresh_shell(cmd: str, domain: int, extra_env: dict[str, str] | None = None) -> subprocess.Popen:
     """``exec CMD`` in a shell with a minimal environment that only sources the overlay, on ``domain``, loopback
-    only; stdout and stderr together in ``proc.stdout`` (text)."""
+    only; stdout and stderr together in ``proc.stdout`` (text). The process leads a session of its own (its process
+    group id is its pid), so :func:`wait_exit` finds and kills whatever of it is left."""
     env = {
         'HOME': os.environ.get('HOME', '/tmp'),
         'PATH': '/usr/local/bin:/usr/bin:/bin',
@@ -63,6 +64,7 @@ def start_in_fresh_shell(cmd: str, domain: int, extra_env: dict[str, str] | None
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
         text=True,
+        start_new_session=True,
     )
 
 
@@ -73,14 +75,48 @@ def stop_process(proc: subprocess.Popen, sig=signal.SIGINT, timeout_s: float = 2
     return wait_exit(proc, timeout_s, f' after {sig!r}')
 
 
+#: Wall time to collect the output of a killed process group [s].
+KILL_DRAIN_TIMEOUT_S = 10.0
+
+
+def _kill_group(proc: subprocess.Popen) -> None:
+    """SIGKILL to the process group ``proc`` leads (or to ``proc`` alone if it leads none)."""
+    try:
+        os.killpg(proc.pid, signal.SIGKILL)
+    except (ProcessLookupError, PermissionError):
+        if proc.poll() is None:
+            proc.kill()
+
+
+def _drain(proc: subprocess.Popen) -> str:
+    """The rest of ``proc``'s output after a kill, bounded: a process outside its group may still hold the pipe."""
+    try:
+        out, _ = proc.communicate(timeout=KILL_DRAIN_TIMEOUT_S)
+        return out or ''
+    except subprocess.TimeoutExpired:
+        if proc.stdout is not None:
+            proc.stdout.close()
+        proc.wait(timeout=KILL_DRAIN_TIMEOUT_S)
+        return '(output not collected: a process outside its group holds the pipe)'
+
+
 def wait_exit(proc: subprocess.Popen, timeout_s: float = 30.0, after: str = '') -> tuple[int, str]:
-    """Wait (bounded) for the process to exit; returns (exit code, output). Kills it and fails on timeout."""
+    """Wait (bounded) for the process to exit and its output to end; returns (exit code, output).
+
+    Fails, after killing them, when the process has not exited within ``timeout_s`` or when processes of the group
+    it leads outlive it (they would keep its output pipe open and run on after the test)."""
     try:
         out, _ = proc.communicate(timeout=timeout_s)
     except subprocess.TimeoutExpired:
-        proc.kill()
-        out, _ = proc.communicate()
-        raise AssertionError(f'process did not exit within {timeout_s} s{after}:\n{out}') from None
+        running = proc.poll() is None
+        _kill_group(proc)
+        out = _drain(proc)
+        what = 'did not exit' if running else 'exited, but processes of its group kept its output open,'
+        raise AssertionError(f'process {what} within {timeout_s} s{after}:\n{out}') from None
+    left = process_group_members(proc.pid)  # a group with the id of an exited process: it led it
+    if left:
+        _kill_group(proc)
+        raise AssertionError(f'processes {left} of its group outlived it{after}:\n{out}')
     return proc.returncode, out
 
 
