@@ -323,8 +323,8 @@ def test_no_intervention_below_the_limit(run):
 
 def test_the_ebd_commands_every_imu_sample_and_passes_the_drivers_brake(run):
     """Each EBD answers the IMU samples with a command stamped like the sample; the driver's brake passes through,
-    never reduced, plus at most the wheels' spin inertia (ebd/allocation.py: T = |F| r + I_w a / r per wheel at the planned
-    deceleration); /ego2 (no braking) gets zero torque."""
+    never reduced, plus at most the wheels' spin inertia (ebd/allocation.py: T = |F| r + I_w a / r per wheel at the
+    planned deceleration); /ego2 (no braking) gets zero torque."""
     ebd = yaml.safe_load(_shipped_config('ebd.yaml').read_text())['/**/ebd_node']['ros__parameters']['ebd']
     r, inertia = ebd['rolling_radius'], ebd['wheel_inertia']
     spin = 4 * inertia * abs(BRAKE / standin_stack.DEFAULT_MASS) / r**2  # [N] of force: 4 I_w a / r^2
