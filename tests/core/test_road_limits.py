@@ -98,7 +98,7 @@ LIMITS = [
     # a poly3 turning at 2 1/m (v = u^2) is refused as an arc of radius 0.5 m would be
     (
         {('planView',): [{'type': 'poly3', 'length': 1.0, 'c': 1.0}], ('half_width',): 0.3, ('lane_width',): 0.5},
-        r'planView\[0\]: poly3 curvature: 1\.[\d]+ 1/m is beyond \+-1\.0 1/m',
+        r'planView\[0\]: poly3 curvature: 2 1/m is beyond \+-1\.0 1/m',  # exact: 2 at u = 0
     ),
 ]
 

@@ -133,6 +133,19 @@ def _pp_expected(coeffs, x0, y0, h0, p):
     return x0 + u * math.cos(h0) - v * math.sin(h0), y0 + u * math.sin(h0) + v * math.cos(h0), h0 + np.arctan2(vp, up)
 
 
+def _pp_parameter(coeffs, p_end, length, ds):
+    """p at local stations ``ds`` where s runs along the curve: ``ds = a(p) length / a(p_end)`` with the arc
+    length ``a`` by scipy quad and the inversion by brentq (planview module docstring)."""
+    from scipy.integrate import quad
+    from scipy.optimize import brentq
+
+    _, bu, cu, du, _, bv, cv, dv = coeffs
+    speed = lambda q: math.hypot(bu + q * (2 * cu + 3 * du * q), bv + q * (2 * cv + 3 * dv * q))  # noqa: E731
+    arc = lambda q: quad(speed, 0.0, q, epsabs=1e-13, epsrel=1e-13, limit=200)[0]  # noqa: E731
+    scale = length / arc(p_end)
+    return np.array([brentq(lambda q, d=d: arc(q) * scale - d, 0.0, 1.001 * p_end, xtol=1e-14) for d in ds])
+
+
 @pytest.mark.parametrize(('coeffs', 'prange', 'length'), [(PP_ARC, 'arcLength', 30.0), (PP_NORM, 'normalized', 31.0)])
 def test_param_poly3_matches_tool(tmp_path, coeffs, prange, length):
     road = xodr.create_road(
@@ -140,11 +153,12 @@ def test_param_poly3_matches_tool(tmp_path, coeffs, prange, length):
     )
     path = _write(tmp_path, [road])
     imp = load_road(path, road_id='3', lane=1)
-    # the tool writes its own arc-length estimate as the length of a normalized curve (31.3056 m here);
-    # p = (s - s0) / length uses the written length
+    # the tool writes its own arc-length estimate as the length of a normalized curve (31.3056 m here); s runs
+    # along the curve, scaled so that the element ends at p_end at the written length (PP_ARC's curve is
+    # 0.79 m longer than its length 30)
     length = imp.s_max - 20.0
     s = np.linspace(20.0, 20.0 + length, 31)
-    p = (s - 20.0) if prange == 'arcLength' else (s - 20.0) / length
+    p = _pp_parameter(coeffs, length if prange == 'arcLength' else 1.0, length, s - 20.0)
     x, y, h = _pp_expected(coeffs, 20.0, 0.0, 0.0, p)
     pos = imp.position(s, np.zeros_like(s))
     np.testing.assert_allclose(pos[:, 0], x, atol=POS_TOL)
@@ -200,7 +214,7 @@ def test_poly_plan_derivatives_by_finite_differences(case):
     np.testing.assert_allclose(fd(m.heading, p.heading), c.curvature, **tol)
     np.testing.assert_allclose(fd(m.curvature, p.curvature), c.curvature_rate, **tol)
     np.testing.assert_allclose(fd(m.speed, p.speed), c.speed_rate, **tol)
-    assert np.ptp(c.speed) > 1e-3  # the speed really varies along the element (a non-trivial case)
+    assert np.ptp(c.curvature) > 1e-3  # the curvature really varies along the element (a non-trivial case)
 
 
 @pytest.mark.parametrize('case', list(POLY_CASES))
@@ -238,7 +252,7 @@ def test_poly_surface_partials_by_finite_differences(case):
 
 
 def test_poly3_ends_at_its_arc_length():
-    """poly3: s is mapped linearly to u so that the curve's exact arc length over the element is its length."""
+    """poly3: s is the arc length along the curve, which ends at u_end where that arc length is the length."""
     from scipy.integrate import quad
 
     e = POLY_CASES['poly3']()
