@@ -26,6 +26,7 @@ ROSDEP_KEYS = {
     'scipy': 'python3-scipy',
     'yaml': 'python3-yaml',
     'matplotlib': 'python3-matplotlib',
+    'networkx': 'python3-networkx',
 }
 #: ROS packages imported under their package name (the rosdep key is the name): client library, launch, index.
 ROS_PACKAGES = frozenset({'rclpy', 'ament_index_python', 'launch', 'launch_ros'})

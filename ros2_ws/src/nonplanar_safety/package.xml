@@ -16,6 +16,7 @@
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-networkx</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
   <!-- osqp, clarabel, mcap, zstandard have no rosdep keys: pip, pinned in requirements/runtime.txt -->
 
