@@ -7,10 +7,15 @@ Usage::
     nonplanar-road check FILE                                   # validate a road YAML or .xodr file
     nonplanar-road check MAP.xodr [--road-id 1,2] [--lane -1]   # .xodr: every road unless --road-id
     nonplanar-road list                                         # built-in roads and their parameters
+    nonplanar-road route MAP.xodr --from 0:-1 --to 2:-1 [--json] # shortest lane route between two lanes
 
 ROAD is a built-in name (``straight``, ``flat_turn``, ``banked_turn``, ``crest``, ``uturn``), a road
 YAML file or an OpenDRIVE ``.xodr`` file (``--road-id`` a road id or route ``1,2,3``, ``--lane`` a lane id;
 see :mod:`nonplanar_safety.road.opendrive`). Sign conventions: :mod:`nonplanar_safety.road.road`.
+``route``: ``ROAD:LANE`` a road id and the lane id at the road's entry (where a vehicle in that lane enters
+it); the lane route of :func:`nonplanar_safety.road.lane_graph.shortest_lane_path`, one line per road (road id,
+direction ``+s`` / ``-s``, junction, the lane ids along the road, length) and the total length (every road
+of the route counted in full).
 Exit status 0 on success; 1 ``check``: the file is not a valid road (the check's verdict, the reason on stderr);
 2 bad input (an unknown road, a malformed or unknown road parameter, an unreadable file, a bad option), one line
 ``nonplanar-road: error: ...`` on stderr, no traceback. Output into a pipe closed early ends quietly
@@ -99,7 +104,65 @@ def _parser() -> ArgumentParser:
         p.add_argument('--road-id', default=None, help='.xodr: road id or route of road ids (comma-separated)')
         p.add_argument('--lane', default=None, help='.xodr: lane id (negative = right of the reference line)')
     sub.add_parser('list', help='list built-in roads and their default parameters')
+    rt = sub.add_parser('route', help='shortest lane route through an OpenDRIVE map')
+    rt.add_argument('map', help='OpenDRIVE .xodr file')
+    rt.add_argument('--from', dest='start', required=True, metavar='ROAD:LANE', help='start road and lane')
+    rt.add_argument('--to', dest='goal', required=True, metavar='ROAD:LANE', help='goal road and lane')
+    rt.add_argument('--json', action='store_true', help='print the route as one JSON object')
     return ap
+
+
+def _road_lane(text: str, option: str) -> tuple[str, int]:
+    """``ROAD:LANE`` -> (road id, lane id); RoadError naming ``option``."""
+    from nonplanar_safety.road import RoadError
+
+    road, sep, lane = text.rpartition(':')
+    try:
+        lane_id = int(lane) if sep and road.strip() else 0
+    except ValueError:
+        lane_id = 0
+    if lane_id == 0:
+        raise RoadError(f'{option}: expected ROAD:LANE (a road id and a nonzero lane id, e.g. 12:-1), got {text!r}')
+    return road.strip(), lane_id
+
+
+def _route(args) -> int:
+    """Print the shortest lane route (text or JSON)."""
+    import json
+
+    from nonplanar_safety.road.lane_graph import lane_graph, path_steps, route_length, shortest_lane_path
+    from nonplanar_safety.road.xodr_map import load_xodr_map
+
+    start, goal = _road_lane(args.start, '--from'), _road_lane(args.goal, '--to')
+    xmap = load_xodr_map(args.map)
+    path = shortest_lane_path(xmap, start, goal, lane_graph(xmap))
+    steps = path_steps(xmap, path)
+    rows = []
+    for step in steps:
+        road = xmap.roads[step.road_id]
+        lanes = [lid for rid, _k, lid in path if rid == step.road_id]
+        rows.append(
+            {
+                'road': step.road_id,
+                'reverse': step.reverse,
+                'lane': step.lane_id,
+                'lanes': lanes,
+                'junction': road.junction,
+                'length': road.length,
+            }
+        )
+    total = route_length(xmap, steps)
+    if args.json:
+        print(json.dumps({'map': args.map, 'from': list(start), 'to': list(goal), 'length': total, 'steps': rows}))
+        return 0
+    print(f'route {args.map}: road {start[0]} lane {start[1]} -> road {goal[0]} lane {goal[1]}')
+    for row in rows:
+        where = f'junction {row["junction"]}' if row['junction'] != '-1' else 'road'
+        lanes = ' '.join(str(x) for x in row['lanes'])
+        direction = '-s' if row['reverse'] else '+s'
+        print(f'  road {row["road"]:>6} {direction} {where:<14} lanes {lanes:<12} {row["length"]:10.3f} m')
+    print(f'{len(rows)} roads, length {total:.3f} m')
+    return 0
 
 
 def _summary(road: Road) -> str:
@@ -160,6 +223,8 @@ def _run(args) -> int:
                 return EXIT_INVALID
             print(f'OK {args.file}: {_summary(road)}')
             return 0
+        if args.command == 'route':
+            return _route(args)
         road = road_from_args(args.road, args.road_id, args.lane, args.road_param)
         out = plot_road(road, args.png)
         print(f'wrote {out} ({_summary(road)})')
