@@ -4,7 +4,8 @@ For stages k = 0..N-1 with motion parameters (s, y, theta_s, beta, kappa_s, kapp
 the tire forces F1, F2, F3 (body frame) and the four wheel normal loads are affine in
 the decision variables (v^2, v_dot). :func:`stage_coefficients` returns those affine
 coefficients for all stages at once (vectorised, no loop over stages); the planner
-and the steady-state envelope (:func:`steady_state_limit`) consume them.
+and the steady-state envelope (:func:`steady_state_limit`, and the window of safe speeds
+v_min <= v <= v_max of :func:`steady_state_window`) consume them.
 
 Model (paper eqs 1-12, with the conventions of :mod:`nonplanar_safety.road.surface`):
 
@@ -39,6 +40,7 @@ speed of the centre of mass (not of the velocity vector, whose turning is the w 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -61,6 +63,9 @@ __all__ = [
     'stage_coefficients',
     'evaluate',
     'steady_state_limit',
+    'SpeedWindow',
+    'steady_state_window',
+    'holds_at_standstill',
     'select_surface',
 ]
 
@@ -271,7 +276,8 @@ def steady_state_limit(coeffs: StageCoefficients, v_cap: float = 100.0) -> tuple
     ``binding[k]`` is ``'friction'``, the name of the wheel that lifts first, or ``'none'``
     when no constraint binds below ``v_cap`` [m/s] (then ``v_max = v_cap``). Where the stage
     is infeasible even at standstill (slope too steep for mu, or a wheel unloaded),
-    ``v_max = 0`` and ``binding`` names the violated constraint.
+    ``v_max = 0`` and ``binding`` names the violated constraint; :func:`steady_state_window` gives the speeds that
+    are safe there (v_min <= v <= v_max, e.g. on a steep bank).
     """
     a = coeffs.F[:, :, V2]
     c = coeffs.F[:, :, CONST]
@@ -285,3 +291,137 @@ def steady_state_limit(coeffs: StageCoefficients, v_cap: float = 100.0) -> tuple
     q = bounds[np.arange(bounds.shape[0]), which]
     binding = tuple(names[i] if qk < q_cap else BINDING_NONE for i, qk in zip(which, q, strict=True))
     return np.sqrt(np.minimum(q, q_cap)), binding
+
+
+def _linear_interval(a: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """{q >= 0 : a q + c >= 0} as (lo, hi) per row; an empty set is (inf, -inf)."""
+    with np.errstate(divide='ignore', invalid='ignore'):
+        root = -c / np.where(a != 0.0, a, 1.0)
+    lo = np.where(c >= 0.0, 0.0, np.where(a > 0.0, root, np.inf))
+    hi = np.where(c >= 0.0, _linear_upper(a, c), np.where(a > 0.0, np.inf, -np.inf))
+    return lo, hi
+
+
+def _cone_interval(a: np.ndarray, c: np.ndarray, mu: float) -> tuple[np.ndarray, np.ndarray]:
+    """{q >= 0 : ||(a1 q + c1, a2 q + c2)|| <= mu (a3 q + c3)} as (lo, hi) per row of (a, c) (N, 3).
+
+    The set is an interval (a line meets the convex cone in an interval). Where it contains q = 0 (the
+    standstill test of :func:`_cone_upper`), ``lo = 0`` and ``hi`` is :func:`_cone_upper`'s bound, so the upper
+    end is the same number as the standstill limit. Elsewhere, with f(q) = A q^2 + B q + C and g(q) = a3 q + c3
+    as in :func:`_cone_upper`: f <= 0 is the segment between the roots (A > 0), the two rays outside them
+    (A < 0; the ray on the side where g grows is the nappe g >= 0), or a ray (A = 0); the result is that set
+    intersected with g >= 0 and q >= 0. An empty set is (inf, -inf).
+    """
+    a1, a2, a3 = a[:, F1], a[:, F2], a[:, F3]
+    c1, c2, c3 = c[:, F1], c[:, F2], c[:, F3]
+    mu2 = mu * mu
+    A = a1 * a1 + a2 * a2 - mu2 * a3 * a3
+    B = 2.0 * (a1 * c1 + a2 * c2 - mu2 * a3 * c3)
+    C = c1 * c1 + c2 * c2 - mu2 * c3 * c3
+    tiny = np.abs(A) <= 1e-12 * (np.abs(B) + np.abs(C) + 1e-300)
+    inf = np.full(A.shape, np.inf)
+    with np.errstate(divide='ignore', invalid='ignore', over='ignore'):
+        disc2 = B * B - 4.0 * A * C
+        disc = np.sqrt(np.maximum(disc2, 0.0))
+        t = -0.5 * (B + np.copysign(disc, B))
+        r_a = t / np.where(tiny, 1.0, A)
+        r_b = np.where(t != 0.0, C / np.where(t != 0.0, t, 1.0), r_a)
+        r_lo, r_hi = np.minimum(r_a, r_b), np.maximum(r_a, r_b)
+        lin_root = -C / np.where(B != 0.0, B, 1.0)
+        # f <= 0 as [f_lo, f_hi].
+        seg = (A > 0.0) & ~tiny
+        rays = (A < 0.0) & ~tiny
+        upper_ray = a3 > 0.0  # A < 0: g >= 0 on the ray that goes to +inf iff a3 > 0
+        f_lo = np.where(seg, np.where(disc2 >= 0.0, r_lo, inf), np.where(rays, np.where(upper_ray, r_hi, -inf), 0.0))
+        f_hi = np.where(seg, np.where(disc2 >= 0.0, r_hi, -inf), np.where(rays, np.where(upper_ray, inf, r_lo), 0.0))
+        f_lo = np.where(rays & (disc2 < 0.0), -inf, f_lo)
+        f_hi = np.where(rays & (disc2 < 0.0), inf, f_hi)
+        lin_lo = np.where(B < 0.0, lin_root, np.where((B == 0.0) & (C <= 0.0), -inf, np.where(B > 0.0, -inf, inf)))
+        lin_hi = np.where(B > 0.0, lin_root, np.where((B == 0.0) & (C <= 0.0), inf, np.where(B < 0.0, inf, -inf)))
+        f_lo = np.where(tiny, lin_lo, f_lo)
+        f_hi = np.where(tiny, lin_hi, f_hi)
+        g_root = -c3 / np.where(a3 != 0.0, a3, 1.0)
+        g_lo = np.where(a3 > 0.0, g_root, np.where((a3 < 0.0) | (c3 >= 0.0), -inf, inf))
+        g_hi = np.where(a3 < 0.0, g_root, np.where((a3 > 0.0) | (c3 >= 0.0), inf, -inf))
+    lo = np.maximum(np.maximum(f_lo, g_lo), 0.0)
+    hi = np.minimum(f_hi, g_hi)
+    empty = lo > hi
+    lo, hi = np.where(empty, np.inf, lo), np.where(empty, -np.inf, hi)
+    feasible0 = (C <= 1e-12 * (c1 * c1 + c2 * c2 + mu2 * c3 * c3 + 1e-300)) & (c3 >= 0.0)
+    return np.where(feasible0, 0.0, lo), np.where(feasible0, _cone_upper(a, c, mu), hi)
+
+
+def holds_at_standstill(coeffs: StageCoefficients) -> np.ndarray:
+    """(N,) bool: the friction cone and the four wheel loads hold at v = 0, v_dot = 0 (the standstill test of
+    :func:`steady_state_limit`), i.e. the stage's window starts at v_min = 0. Cheaper than
+    :func:`steady_state_window` (no roots), for callers that need the window only where it does not."""
+    c = coeffs.F[:, :, CONST]
+    c1, c2, c3 = c[:, F1], c[:, F2], c[:, F3]
+    mu2 = coeffs.mu * coeffs.mu
+    C = c1 * c1 + c2 * c2 - mu2 * c3 * c3
+    cone = (C <= 1e-12 * (c1 * c1 + c2 * c2 + mu2 * c3 * c3 + 1e-300)) & (c3 >= 0.0)
+    return cone & np.all(coeffs.loads[:, :, CONST] >= 0.0, axis=1)
+
+
+@dataclass(frozen=True)
+class SpeedWindow:
+    """Steady-state safe speeds per stage: the window v_min <= v <= v_max (:func:`steady_state_window`).
+
+    Attributes:
+        v_min: lowest safe steady speed, shape (N,) [m/s]; 0 where the stage can be held at standstill, > 0 on a
+            bank (or slope) too steep for mu at rest, where the car slides (or tips) below it.
+        v_max: highest safe steady speed, shape (N,) [m/s], capped at ``v_cap``; 0 where no speed is safe.
+        binding_min: the constraint that sets ``v_min`` ('friction' or a wheel name), 'none' where v_min = 0.
+        binding_max: the constraint that sets ``v_max``, 'none' where nothing binds below ``v_cap``; where no
+            speed is safe, the constraint whose upper end is lowest (for a cone that holds at no speed:
+            'friction').
+        v_cap: the cap [m/s].
+    """
+
+    v_min: np.ndarray
+    v_max: np.ndarray
+    binding_min: tuple[str, ...]
+    binding_max: tuple[str, ...]
+    v_cap: float
+
+    @property
+    def safe(self) -> np.ndarray:
+        """(N,) bool: some steady speed in [0, v_cap] is safe (v_min <= v_max); where not, v_min > v_max = 0."""
+        return self.v_min <= self.v_max
+
+
+def steady_state_window(coeffs: StageCoefficients, v_cap: float = 100.0) -> SpeedWindow:
+    """Steady-state safe-speed window per stage (v_dot = 0), closed form from the coefficients.
+
+    The same conditions as :func:`steady_state_limit` (friction cone, four wheel loads >= 0), without
+    requiring them at standstill: each holds on an interval of v^2 >= 0 (the cone: a line through a convex
+    cone; a load: a half-line), and the safe speeds are their intersection [v_min^2, v_max^2], limited to
+    [0, v_cap^2]. Where the stage holds at standstill, ``v_min = 0`` and ``v_max`` is :func:`steady_state_limit`'s
+    value (the same number). Where the intersection is empty or lies above ``v_cap`` (no safe speed),
+    ``v_max = 0`` and ``v_min`` is the lowest speed at which the constraints with a lower bound hold (capped
+    at ``v_cap``), so ``v_min > v_max`` (:attr:`SpeedWindow.safe`).
+
+    A point mass on a circle of radius R banked at theta has the window
+    v^2 = g R (sin(theta) -/+ mu cos(theta)) / (cos(theta) +/- mu sin(theta)) (v_min = 0 for mu >= tan(theta),
+    v_max unbounded for mu >= cot(theta)); with the centre-of-mass height h the radius is R - h sin(theta).
+    """
+    if not (isinstance(v_cap, (int, float)) and math.isfinite(v_cap) and v_cap > 0.0):
+        raise LimitsError(f'v_cap must be a finite number > 0 [m/s], got {v_cap!r}')
+    intervals = [_cone_interval(coeffs.F[:, :, V2], coeffs.F[:, :, CONST], coeffs.mu)] + [
+        _linear_interval(coeffs.loads[:, i, V2], coeffs.loads[:, i, CONST]) for i in range(len(WHEEL_NAMES))
+    ]
+    lo = np.column_stack([iv[0] for iv in intervals])
+    hi = np.column_stack([iv[1] for iv in intervals])
+    names = (BINDING_FRICTION, *WHEEL_NAMES)
+    rows = np.arange(lo.shape[0])
+    i_lo, i_hi = np.argmax(lo, axis=1), np.argmin(hi, axis=1)
+    q_lo, q_hi = lo[rows, i_lo], hi[rows, i_hi]
+    q_cap = float(v_cap) ** 2
+    safe = (q_lo <= q_hi) & (q_lo <= q_cap)
+    v_min = np.sqrt(np.minimum(q_lo, q_cap))
+    v_max = np.where(safe, np.sqrt(np.clip(q_hi, 0.0, q_cap)), 0.0)
+    binding_min = tuple(names[i] if q > 0.0 else BINDING_NONE for i, q in zip(i_lo, q_lo, strict=True))
+    binding_max = tuple(
+        names[i] if (q < q_cap or not ok) else BINDING_NONE for i, q, ok in zip(i_hi, q_hi, safe, strict=True)
+    )
+    return SpeedWindow(v_min=v_min, v_max=v_max, binding_min=binding_min, binding_max=binding_max, v_cap=float(v_cap))
