@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -30,7 +31,8 @@ def test_uturn_profile_starts_at_v0_stays_below_envelope_and_enters_turn_at_limi
     assert code == 0
     data = json.loads(out)
     st, prof = data['stations'], data['profile']
-    assert set(st) == {'s', 'v_max', 'binding'}
+    assert set(st) == {'s', 'v_min', 'v_max', 'binding', 'binding_min', 'safe'}
+    assert all(st['safe']) and not any(st['v_min'])  # the U-turn holds at standstill: v_min = 0 everywhere
     assert {'l', 's', 'v', 'v_dot', 'F1_minus_B'} <= set(prof)
     s, v_max = np.array(st['s']), np.array(st['v_max'])
     ps, pv = np.array(prof['s']), np.array(prof['v'])
@@ -91,7 +93,7 @@ def test_text_table_and_png(capsys, tmp_path):
         (['--road', 'uturn', '--road-param', 'radius'], 'key=value'),
         (['--road', 'uturn', '--vehicle-param', 'mass=-3'], 'mass'),
         (['--road', 'uturn', '--vehicle-param', 'wings=2'], 'wings'),
-        (['--road', 'uturn', '--vehicle', '/nonexistent/car.yaml'], 'vehicle file'),
+        (['--road', 'uturn', '--vehicle', '/nonexistent/car.yaml'], 'vehicle parameter file'),
         (['--road', 'uturn', '--mu', 'nan'], 'mu'),
         (['--road', 'uturn', '--v0', '-1'], 'v0'),
         (['--road', 'uturn', '--v0', '10', '--stages', '1'], 'n_stages'),
@@ -164,3 +166,60 @@ def test_bad_time_limit_exits_2(capsys, value, needle):
     code, out, err = _run(capsys, '--road', 'uturn', '--v0', '10', '--time-limit', value)
     assert code == 2 and out == ''
     assert needle in err
+
+
+VELODROME = Path(__file__).resolve().parents[1] / 'data' / 'maps' / 'xodr__velodrome.xodr'
+#: A straight OpenDRIVE road on a crest with an 80 % grade (tan^-1 0.8 = 38.7 deg): at mu = 0.5 the car slides at
+#: rest, and speed only unloads the tires on the crest: no speed is safe.
+STEEP_CREST = """<?xml version='1.0' encoding='utf-8'?>
+<OpenDRIVE>
+  <header name="steep_crest" revMajor="1" revMinor="5"/>
+  <road id="1" junction="-1" length="100.0">
+    <planView><geometry s="0" x="0" y="0" hdg="0" length="100.0"><line/></geometry></planView>
+    <elevationProfile><elevation s="0" a="0" b="0.8" c="-0.001" d="0"/></elevationProfile>
+    <lanes><laneSection s="0">
+      <center><lane id="0" type="none" level="false"/></center>
+      <right><lane id="-1" type="driving" level="false"><width sOffset="0" a="3.0" b="0" c="0" d="0"/></lane></right>
+    </laneSection></lanes>
+  </road>
+</OpenDRIVE>
+"""
+
+
+def test_velodrome_reports_the_speed_window(capsys):
+    """60 degree bank at mu = 1 < tan(60 deg): on 354 of the 1001 stations (ds = 2 m) the car slides at rest, and
+    the JSON gives v_min > 0 there (before: v_max = 0 on exactly these stations); the arc's v_min is the closed form
+    of test_limits_window (18.143 m/s; up to 19.02 m/s where the spirals join the arc, steeply banked and less
+    curved), nothing binds above it (v_max = V_CAP), and every station is safe."""
+    code, out, _ = _run(capsys, '--road', str(VELODROME), '--ds', '2', '--json')
+    assert code == 0
+    st = json.loads(out)['stations']
+    v_min, v_max = np.array(st['v_min']), np.array(st['v_max'])
+    sliding = v_min > 0.0
+    assert v_min.size == 1001 and np.count_nonzero(sliding) == 354
+    s = np.array(st['s'])
+    arc = (s > 607.31) & (s < 892.69)
+    np.testing.assert_allclose(v_min[arc], 18.143, atol=1e-3)
+    assert all(st['safe']) and np.all(v_max[sliding] == 100.0)
+    assert {b for b, sl in zip(st['binding_min'], sliding, strict=True) if sl} == {'friction'}
+    assert {b for b, sl in zip(st['binding_min'], sliding, strict=True) if not sl} == {'none'}
+    code, out, _ = _run(capsys, '--road', str(VELODROME), '--ds', '2')
+    assert code == 0
+    assert 'minimum speed v_min > 0 on 354 of 1001 stations' in out
+    assert '   700.0        18.14       100.00  none, friction\n' in out
+
+
+def test_no_safe_speed_is_reported(capsys, tmp_path):
+    """Where no speed is safe the JSON has v_min > v_max = 0 and safe false, the table says so per station, and the
+    PNG shades the stations."""
+    road = tmp_path / 'steep_crest.xodr'
+    road.write_text(STEEP_CREST)
+    code, out, _ = _run(capsys, '--road', str(road), '--mu', '0.5', '--ds', '25', '--json')
+    assert code == 0
+    st = json.loads(out)['stations']
+    assert st['safe'] == [False] * 5 and st['v_max'] == [0.0] * 5
+    assert all(lo > hi for lo, hi in zip(st['v_min'], st['v_max'], strict=True))
+    code, out, _ = _run(capsys, '--road', str(road), '--mu', '0.5', '--ds', '25')
+    assert code == 0
+    assert 'no safe speed on 5 of 5 stations (first at s = 0.0 m: friction holds at no speed up to 100 m/s)' in out
+    assert out.count('no safe speed\n') == 5 and 'minimum steady-state safe speed' not in out

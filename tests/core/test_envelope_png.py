@@ -94,3 +94,43 @@ def test_nothing_clipped_nothing_shaded():
         assert [t.get_text() for t in ax.get_legend().get_texts()] == ['steady-state v_max']
     finally:
         matplotlib.pyplot.close(fig)
+
+
+def test_the_plot_draws_the_lower_bound_and_shades_stations_without_a_safe_speed():
+    """A window written by hand: v_min > 0 on some stations, none safe on others (v_min > v_max = 0). The lower bound
+    is drawn where a speed is safe (NaN elsewhere), the unsafe stations are shaded, and the legend says both."""
+    s = np.arange(0.0, 50.0, 1.0)
+    v_max = np.full(s.shape, 40.0)
+    v_min = np.where(s >= 10.0, 18.0, 0.0)
+    safe = s < 40.0
+    v_max[~safe], v_min[~safe] = 0.0, 25.0
+    out = {
+        'road': 'hand-made',
+        'road_model': 'nonplanar',
+        'mu': 1.0,
+        'v_cap': envelope_cli.V_CAP,
+        'stations': {
+            's': s.tolist(),
+            'v_min': v_min.tolist(),
+            'v_max': v_max.tolist(),
+            'binding': ['friction'] * len(s),
+            'binding_min': ['friction'] * len(s),
+            'safe': safe.tolist(),
+        },
+        'profile': None,
+    }
+    assert envelope_cli.png_clip_speed(out) == pytest.approx(1.5 * 40.0 + 10.0)  # the unsafe zeros do not count
+    fig = envelope_cli.envelope_figure(out)
+    try:
+        ax = fig.axes[0]
+        lines = {line.get_gid(): line for line in ax.get_lines()}
+        np.testing.assert_array_equal(lines['envelope_min'].get_ydata(), np.where(safe, v_min, np.nan))
+        assert [c.get_gid() for c in ax.collections] == ['no_safe_speed']
+        texts = [t.get_text() for t in ax.get_legend().get_texts()]
+        assert texts == [
+            'steady-state v_max',
+            'steady-state v_min (below it the car slides)',
+            'no safe speed (10 stations)',
+        ]
+    finally:
+        matplotlib.pyplot.close(fig)

@@ -8,10 +8,12 @@ Usage::
                        [--png FILE]
 
 Per station along the lane (every ``--ds`` m of s, lane centre, lane-following motion), the
-steady-state maximum safe speed (v_dot = 0; the largest speed at which the friction cone
-and all four wheel loads hold, closed form from the affine coefficients, capped at
-100 m/s when nothing binds) and the binding constraint ('friction', the wheel that lifts
-first, or 'none'). With ``--v0`` also the predictive braking profile from the start of the
+steady-state window of safe speeds v_min <= v <= v_max (v_dot = 0; the speeds at which the friction cone
+and all four wheel loads hold, closed form from the affine coefficients,
+:func:`~nonplanar_safety.limits.steady_state_window`; v_max capped at 100 m/s when nothing binds) and the
+binding constraints ('friction', the wheel that lifts first, or 'none'). v_min is 0 wherever the car can stand
+still; on a bank too steep for mu (mu < tan(bank)) the car slides down below v_min. Where no speed is safe,
+v_max = 0 < v_min (``safe`` false). With ``--v0`` also the predictive braking profile from the start of the
 road for a coasting driver (B = 0), from the SOCP of :mod:`nonplanar_safety.planner`. The solve has no
 wall-clock deadline (Clarabel's iteration limit is its only budget, so the result does not depend on the
 machine's load); ``--time-limit SECONDS`` sets one.
@@ -19,17 +21,23 @@ machine's load); ``--time-limit SECONDS`` sets one.
 ``--png FILE`` plots the envelope (and the profile) over s. The envelope is drawn up to :func:`png_clip_speed`
 (1.5 x its lowest value + 10 m/s, at least 1.1 x the profile's top speed) so that the binding stretches stay
 readable: the stations above (V_CAP where nothing binds) are shaded, and the legend gives that speed and
-how many stations it clips.
+how many stations it clips. Where some v_min > 0 the lower bound is drawn too, and stations with no safe
+speed are shaded red.
 
 JSON output (``--json``), one object::
 
     {"road": str, "road_model": str, "mu": float, "v_cap": float,
-     "stations": {"s": [m], "v_max": [m/s], "binding": [str]},
+     "stations": {"s": [m], "v_min": [m/s], "v_max": [m/s], "binding": [str], "binding_min": [str],
+                  "safe": [bool]},
      "profile": {"l": [m], "s": [m], "v": [m/s], "v_dot": [m/s^2], "F1_minus_B": [N],
                  "status": str, "message": str} or null (without --v0)}
 
+``binding`` is the constraint that sets v_max, ``binding_min`` the one that sets v_min ('none' where v_min = 0),
+``safe`` is v_min <= v_max (false: no steady speed up to v_cap is safe, and then v_max = 0).
+
 Exit codes: 0 success; 1 the profile is not 'optimal' (status 'soft_fallback': an infeasible start, the
-best achievable braking; 'time_limit' or 'solver_failed': a fallback plan, named in the message): the
+best achievable braking; 'below_min_speed': slower than the lowest safe speed of a steep bank, no extra braking;
+'time_limit' or 'solver_failed': a fallback plan, named in the message): the
 output (table or JSON) is printed all the same, and a one-line note on stderr; 2 bad input (unknown road
 or parameter, malformed vehicle file, invalid numbers), with a one-line message on stderr. Output into a pipe
 closed early (``| head -1``) ends quietly with exit code 1 (:func:`~nonplanar_safety.cli.cliutil.quiet_broken_pipe`).
@@ -125,7 +133,7 @@ def compute(args) -> dict:
     """Envelope (and profile with ``args.v0``) as the JSON-ready dict described in the module docstring."""
     import numpy as np
 
-    from ..limits import select_surface, stage_coefficients, steady_state_limit
+    from ..limits import select_surface, stage_coefficients, steady_state_window
     from ..planner import BrakingPlanner, PlannerSettings
     from ..road import road_from_args
     from ..stages import StageConfig
@@ -142,13 +150,20 @@ def compute(args) -> dict:
     s = np.arange(road.s_min, road.s_max + 1e-9, args.ds)
     y = np.asarray(road.lane_center_y(s), float) * np.ones_like(s)
     coeffs = stage_coefficients(surface, vehicle, s, y)
-    v_max, binding = steady_state_limit(coeffs, v_cap=V_CAP)
+    window = steady_state_window(coeffs, v_cap=V_CAP)
     out = {
         'road': road.name,
         'road_model': args.road_model,
         'mu': vehicle.mu,
         'v_cap': V_CAP,
-        'stations': {'s': s.tolist(), 'v_max': v_max.tolist(), 'binding': list(binding)},
+        'stations': {
+            's': s.tolist(),
+            'v_min': window.v_min.tolist(),
+            'v_max': window.v_max.tolist(),
+            'binding': list(window.binding_max),
+            'binding_min': list(window.binding_min),
+            'safe': window.safe.tolist(),
+        },
         'profile': None,
     }
     if args.v0 is not None:
@@ -186,13 +201,34 @@ def _print_table(out: dict, stream) -> None:
 
     st = out['stations']
     s, v, b = np.asarray(st['s']), np.asarray(st['v_max']), st['binding']
+    v_lo, b_lo, safe = np.asarray(st['v_min']), st['binding_min'], np.asarray(st['safe'], bool)
     print(f'road {out["road"]} ({out["road_model"]} model), mu = {out["mu"]:g}', file=stream)
-    i = int(np.argmin(v))
-    print(f'minimum steady-state safe speed {v[i]:.2f} m/s at s = {s[i]:.1f} m ({b[i]})', file=stream)
-    print(f'{"s [m]":>8} {"v_max [m/s]":>12}  binding', file=stream)
+    if safe.any():
+        i = int(np.flatnonzero(safe)[np.argmin(v[safe])])
+        print(f'minimum steady-state safe speed {v[i]:.2f} m/s at s = {s[i]:.1f} m ({b[i]})', file=stream)
+    sliding = safe & (v_lo > 0.0)
+    if sliding.any():
+        i = int(np.flatnonzero(sliding)[np.argmax(v_lo[sliding])])
+        print(
+            f'minimum speed v_min > 0 on {np.count_nonzero(sliding)} of {len(s)} stations (below it the car slides '
+            f'or tips down the slope): highest {v_lo[i]:.2f} m/s at s = {s[i]:.1f} m ({b_lo[i]})',
+            file=stream,
+        )
+    if not safe.all():
+        i = int(np.argmax(~safe))
+        if v_lo[i] >= out['v_cap']:
+            why = f'{b_lo[i]} holds at no speed up to {out["v_cap"]:g} m/s'
+        else:
+            why = f'{b_lo[i]} needs at least {v_lo[i]:.2f} m/s, more than {b[i]} allows'
+        print(
+            f'no safe speed on {np.count_nonzero(~safe)} of {len(s)} stations (first at s = {s[i]:.1f} m: {why})',
+            file=stream,
+        )
+    print(f'{"s [m]":>8} {"v_min [m/s]":>12} {"v_max [m/s]":>12}  binding (v_max, v_min)', file=stream)
     step = max(1, len(s) // 40)
     for k in range(0, len(s), step):
-        print(f'{s[k]:8.1f} {v[k]:12.2f}  {b[k]}', file=stream)
+        note = '' if safe[k] else '  no safe speed'
+        print(f'{s[k]:8.1f} {v_lo[k]:12.2f} {v[k]:12.2f}  {b[k]}, {b_lo[k]}{note}', file=stream)
     prof = out['profile']
     if prof is not None:
         print(f'braking profile: status {prof["status"]} {prof["message"]}', file=stream)
@@ -207,8 +243,12 @@ def _print_table(out: dict, stream) -> None:
 
 
 def png_clip_speed(out: dict) -> float:
-    """The speed [m/s] at which ``--png`` clips the envelope of ``out`` (:data:`PNG_CLIP_FACTOR`, ...)."""
-    clip = PNG_CLIP_FACTOR * max(min(out['stations']['v_max']), 1.0) + PNG_CLIP_OFFSET
+    """The speed [m/s] at which ``--png`` clips the envelope of ``out`` (:data:`PNG_CLIP_FACTOR`, ...); the lowest
+    value is taken over the stations with a safe speed (``safe``; all stations when ``out`` has no such key)."""
+    st = out['stations']
+    safe = st.get('safe', [True] * len(st['v_max']))
+    lowest = min((v for v, ok in zip(st['v_max'], safe, strict=True) if ok), default=0.0)
+    clip = PNG_CLIP_FACTOR * max(lowest, 1.0) + PNG_CLIP_OFFSET
     if out['profile'] is not None and out['profile']['v']:
         clip = max(clip, PNG_PROFILE_HEADROOM * max(out['profile']['v']))
     return clip
@@ -217,7 +257,9 @@ def png_clip_speed(out: dict) -> float:
 def envelope_figure(out: dict):
     """The ``--png`` figure of ``out`` (:func:`compute`; the caller closes it). The envelope is drawn up to
     :func:`png_clip_speed`; where it is above (at V_CAP where nothing binds), the stations are shaded and the
-    legend says so. Artists carry a ``gid``: ``envelope``, ``clipped``, ``profile``."""
+    legend says so. Where some v_min > 0 it is drawn (``envelope_min``), and stations with no safe speed are shaded
+    (``no_safe_speed``). Artists carry a ``gid``: ``envelope``, ``envelope_min``, ``clipped``, ``no_safe_speed``,
+    ``profile``."""
     import matplotlib
     import numpy as np
 
@@ -242,6 +284,27 @@ def envelope_figure(out: dict):
             color='0.9',
             gid='clipped',
             label=f'v_max above {clip:.1f} m/s, drawn at it ({np.count_nonzero(clipped)} stations{note})',
+        )
+    safe = np.asarray(st.get('safe', np.ones(s.shape, bool)), bool)
+    v_min = np.asarray(st.get('v_min', np.zeros(s.shape)), float)
+    if np.any(safe & (v_min > 0.0)):
+        ax.plot(
+            s,
+            np.where(safe, np.minimum(v_min, clip), np.nan),
+            label='steady-state v_min (below it the car slides)',
+            gid='envelope_min',
+        )
+    if not safe.all():
+        ax.fill_between(
+            s,
+            0.0,
+            1.0,
+            where=~safe,
+            transform=ax.get_xaxis_transform(),
+            color='tab:red',
+            alpha=0.25,
+            gid='no_safe_speed',
+            label=f'no safe speed ({np.count_nonzero(~safe)} stations)',
         )
     if out['profile'] is not None:
         ax.plot(out['profile']['s'], out['profile']['v'], label='braking profile (B = 0)', gid='profile')
