@@ -401,3 +401,17 @@ def test_brake_release_only_to_keep_grip_and_the_diagnostic_says_why(harness):
     corr, planner = harness.corrections[-1], _last_status(harness.diags, '/ego/safety_node: planner')
     assert corr.f1_minus_b == 0.0 and corr.f1_target == -3000.0, (corr, planner.message)
     assert planner.value('release_N') == '0.0' and planner.value('status') == 'optimal', planner.message
+
+
+def test_every_finished_plan_status_has_a_diagnostic_level():
+    """A plan below the lowest safe speed of a steep bank (planner status below_min_speed: zero correction, the
+    message says why) is a WARN, as an infeasible start; the statuses without a level are exactly those whose solve
+    did not finish, which take their fallback's level."""
+    from nonplanar_msgs_py import DiagnosticEntry
+    from nonplanar_safety.nodes.safety_node import STATUS_LEVELS
+    from nonplanar_safety.planner import PlanStatus
+
+    assert STATUS_LEVELS[PlanStatus.BELOW_MIN_SPEED] == DiagnosticEntry.WARN
+    assert STATUS_LEVELS[PlanStatus.SOFT_FALLBACK] == DiagnosticEntry.WARN
+    assert STATUS_LEVELS[PlanStatus.OPTIMAL] == DiagnosticEntry.OK
+    assert set(PlanStatus) - set(STATUS_LEVELS) == {PlanStatus.TIME_LIMIT, PlanStatus.SOLVER_FAILED}

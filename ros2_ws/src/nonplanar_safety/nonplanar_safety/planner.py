@@ -68,9 +68,25 @@ Deviations from the printed paper, and why:
   command does with a solved plan's release: ``'friction_limit'`` (default) keeps it only
   when the driver's command at stage 0 (v0, v_dot from F1 = B) violates the friction cone
   or a wheel load by more than ``binding_tolerance`` (the cone the plan uses, mu times the
-  friction utilisation), else the correction is 0; ``'never'`` clips it to 0; ``'always'``
+  friction utilisation), or when it keeps the speed above the lowest safe speed of a steep bank ("Lowest safe
+  speed" below), else the correction is 0; ``'never'`` clips it to 0; ``'always'``
   applies the plan as solved. :attr:`PlanResult.release` and ``release_binding`` say how
   much and why; the message says so, and names a release that was withheld.
+* Lowest safe speed (an extension of the paper): on a bank too steep for mu (mu < tan(bank)) the friction cone
+  and the wheel loads hold only in a window v_min <= v <= v_max
+  (:func:`~nonplanar_safety.limits.steady_state_window`); below v_min the car slides (or tips) down the bank. The
+  stage constraints keep a solved plan inside the window, but the planner is a brake-only safety function: it
+  cannot raise the speed, and braking deepens the slide. Hence, with v_min per stage from the steady-state window
+  (with the cone the plan uses) and :data:`MIN_SPEED_TOLERANCE`: (1) when v0 is below v_min at stage 0 the
+  problem is not solved: the command is a zero correction (the driver's force), the profile is the driver's own
+  rollout, and the status is :attr:`PlanStatus.BELOW_MIN_SPEED` with the message naming v0, v_min and its
+  constraint; (2) when the problem is infeasible and the best achievable braking (below) would brake the speed
+  below v_min at some stage, the command is a zero correction (not harder braking into the slide), status
+  BELOW_MIN_SPEED, and the message names the stage; (3) a planned brake release that keeps the speed above
+  v_min where the driver's braking would take it below (the driver's rollout) is kept under
+  ``brake_release='friction_limit'``, up to the driver's braking (never a driving force),
+  ``release_binding`` :data:`RELEASE_MIN_SPEED`. Where v_min = 0 (every road the car can stand still on) none of
+  this applies and the behaviour is that of the paper.
 * Infeasible start (already faster than the road allows, or too close to a limit to
   brake in time): the hard problem above is solved every cycle; when Clarabel reports it
   (almost) primal infeasible, a second problem, built once with the same data plus
@@ -164,7 +180,9 @@ from .limits import (
     V2,
     VDOT,
     StageCoefficients,
+    holds_at_standstill,
     select_surface,
+    steady_state_window,
 )
 from .limits import stage_coefficients as _stage_coefficients
 from .margins import PAPER_MARGINS, PredictedState, SafetyMargins, predict_state
@@ -183,6 +201,8 @@ __all__ = [
     'MAX_TIME_LIMIT_S',
     'MAX_SOLVER_ITER',
     'MAX_SHIFT_CYCLES',
+    'MIN_SPEED_TOLERANCE',
+    'RELEASE_MIN_SPEED',
     'BRAKE_RELEASE_FRICTION_LIMIT',
     'BRAKE_RELEASE_NEVER',
     'BRAKE_RELEASE_ALWAYS',
@@ -209,6 +229,7 @@ class PlanStatus(enum.Enum):
     SOFT_FALLBACK = 'soft_fallback'  #: infeasible start: best achievable braking (slacks > 0)
     TIME_LIMIT = 'time_limit'  #: solver time limit hit: graded fallback (:attr:`PlanResult.fallback`)
     SOLVER_FAILED = 'solver_failed'  #: numerical failure or iteration limit: graded fallback
+    BELOW_MIN_SPEED = 'below_min_speed'  #: below the lowest safe speed (steep bank): no extra braking
 
 
 class PlannerInputError(ValueError):
@@ -224,10 +245,17 @@ MAX_SOLVER_ITER = 10_000
 #: the floor and the per-stage allowance are 4x that, so a busy machine does not hit the limit.
 TIME_LIMIT_FLOOR_S = 5e-3
 TIME_LIMIT_PER_STAGE_S = 1e-4
+#: A speed this far [m/s] below a stage's steady-state lowest safe speed v_min counts as below it: well under any
+#: speed sensor's resolution, and 1000 x the solver's accuracy on the speed (~1e-6 m/s).
+MIN_SPEED_TOLERANCE = 1e-3
+#: ``PlanResult.release_binding`` of a brake release that keeps the speed above v_min (module docstring, "Lowest
+#: safe speed").
+RELEASE_MIN_SPEED = 'min_speed'
 #: Largest ``PlannerSettings.shift_max_cycles``.
 MAX_SHIFT_CYCLES = 10_000
 #: ``PlannerSettings.brake_release``: a positive correction (less braking than the driver asks) only when the
-#: driver's command at the current state violates the friction cone or a wheel load (to keep grip, as ABS/ESC do);
+#: driver's command at the current state violates the friction cone or a wheel load (to keep grip, as ABS/ESC do), or
+#: where the driver's braking would take the speed below the lowest safe speed of a steep bank;
 #: never (the command clipped at <= 0); always (the plan's command as solved). Module docstring, "Brake release".
 BRAKE_RELEASE_FRICTION_LIMIT = 'friction_limit'
 BRAKE_RELEASE_NEVER = 'never'
@@ -371,8 +399,10 @@ class PlanResult:
         target_force: B[0] + correction [N] (F1[0] outside the deadband).
         binding: per stage 'friction', the name of a wheel whose load is ~0, or 'none'.
         max_slack: largest constraint slack [N] (0 when all safety constraints hold; a shifted or constant
-            fallback: its largest violation; NaN for maximum braking).
-        solver_status: Clarabel status name; iterations: Clarabel iterations.
+            fallback: its largest violation; NaN for maximum braking; below v_min at stage 0: the largest violation
+            of the driver's rollout).
+        solver_status: Clarabel status name ('not_solved' below v_min at stage 0); iterations: Clarabel
+            iterations.
         timings: see :class:`PlanTimings`.
         message: human-readable diagnostic ('' when OPTIMAL).
         prediction: the state stage 0 stands for, predicted at the actuation delay (distance 0 without one).
@@ -380,7 +410,8 @@ class PlanResult:
             or 'max_braking' (module docstring), 'none' for the solver's own plan.
         release: the brake release the command contains [N]: ``correction`` when positive, else 0.
         release_binding: what the release keeps: 'friction' or the name of a wheel whose load the driver's command
-            would make negative; 'driver_command_feasible' for a release that ``brake_release='always'`` lets
+            would make negative; :data:`RELEASE_MIN_SPEED` for a release that keeps the speed above the lowest
+            safe speed; 'driver_command_feasible' for a release that ``brake_release='always'`` lets
             through although the driver's command is feasible; '' without a release.
     """
 
@@ -783,6 +814,12 @@ class BrakingPlanner:
         if self.margins.friction_utilisation < 1.0:
             coeffs = replace(coeffs, mu=coeffs.mu * self.margins.friction_utilisation)
         B_plan, stopped = self._driver_until_stop(coeffs, l, v0, B)
+        # Lowest safe speed: the window's roots only where some stage cannot be held at rest (v_min > 0).
+        window = None if holds_at_standstill(coeffs).all() else steady_state_window(coeffs, v_cap=MAX_SPEED)
+        v_min = np.zeros(n) if window is None else window.v_min
+        if window is not None and v0 < v_min[0] - MIN_SPEED_TOLERANCE:
+            timings = PlanTimings(self.build_time, _stage_time, _coeff_time, t_path, 0.0)
+            return self._below_min_speed(coeffs, s, l, v0, B, B_plan, window, timings)
         problem = self._hard
         sol, t_asm, t_solve = problem.solve(coeffs, l, v0, B_plan, stopped)
         iterations = int(sol.iterations)
@@ -799,7 +836,7 @@ class BrakingPlanner:
         )
         status_name = str(sol.status).split('.')[-1]
         if sol.status in (clarabel.SolverStatus.Solved, clarabel.SolverStatus.AlmostSolved):
-            result = self._result(problem, sol, coeffs, s, l, v0, B, B_plan, timings, status_name, iterations)
+            result = self._result(problem, sol, coeffs, s, l, v0, B, B_plan, timings, status_name, iterations, v_min)
             self._stored = _StoredPlan(s=result.s, u=result.F1_minus_B, max_slack=result.max_slack)
             return result
         status = PlanStatus.TIME_LIMIT if sol.status == clarabel.SolverStatus.MaxTime else PlanStatus.SOLVER_FAILED
@@ -827,7 +864,7 @@ class BrakingPlanner:
         return B_plan, stopped
 
     # ----------------------------------------------------------------- results
-    def _result(self, problem, sol, coeffs, s, l, v0, B, B_plan, timings, status_name, iterations) -> PlanResult:
+    def _result(self, problem, sol, coeffs, s, l, v0, B, B_plan, timings, status_name, iterations, v_min) -> PlanResult:
         n, W = self.n, self._weight
         x = np.asarray(sol.x)
         q = np.maximum(x[_Q * n : (_Q + 1) * n] * _V2_SCALE, 0.0)
@@ -857,14 +894,28 @@ class BrakingPlanner:
         if abs(correction) < self.settings.correction_deadband * W:
             correction = 0.0
         release_binding = ''
-        if correction > 0.0:
-            correction, release_binding, note = self._limit_release(correction, coeffs, v0, float(B_plan[0]))
+        v_plan = np.sqrt(q)
+        under = np.flatnonzero(v_plan < v_min - MIN_SPEED_TOLERANCE)
+        if soft and correction < 0.0 and under.size:
+            # Lowest safe speed (2): the best achievable braking would brake the car into the slide.
+            k = int(under[0])
+            status = PlanStatus.BELOW_MIN_SPEED
+            message = (
+                f'below the lowest safe speed ahead: the best achievable braking ({_newtons(correction)} N now) '
+                f'would take the speed to {v_plan[k]:.2f} m/s at stage {k} (s = {s[k]:.1f} m), below its lowest '
+                f'safe speed v_min = {v_min[k]:.2f} m/s, where the car slides down the slope; the constraints are '
+                f'violated by up to {max_slack * W:.0f} N either way; no extra braking (zero correction)'
+            )
+            correction = 0.0
+        elif correction > 0.0:
+            slide = self._driver_slide(coeffs, l, v0, B_plan, v_min)
+            correction, release_binding, note = self._limit_release(correction, coeffs, v0, float(B_plan[0]), slide)
             message = f'{message}; {note}' if message else note
         return PlanResult(
             status=status,
             l=l,
             s=s.copy(),
-            v=np.sqrt(q),
+            v=v_plan,
             v_dot=d,
             F1=F1v,
             F1_minus_B=F1v - B_plan,
@@ -893,8 +944,11 @@ class BrakingPlanner:
         wheel = int(np.argmin(loads))
         return WHEEL_NAMES[wheel] if loads[wheel] < -tol else ''
 
-    def _limit_release(self, correction: float, coeffs, v0: float, b0: float) -> tuple[float, str, str]:
-        """Apply ``brake_release`` to a positive correction: (correction, what it keeps, diagnostic note)."""
+    def _limit_release(
+        self, correction: float, coeffs, v0: float, b0: float, slide: str = ''
+    ) -> tuple[float, str, str]:
+        """Apply ``brake_release`` to a positive correction: (correction, what it keeps, diagnostic note).
+        ``slide`` (:meth:`_driver_slide`) says where the driver's braking would take the speed below v_min."""
         mode = self.settings.brake_release
         limit = self._driver_limit(coeffs, v0, b0)
         amount = _newtons(correction)
@@ -910,8 +964,65 @@ class BrakingPlanner:
                 f"brake release of {amount} N although the driver's command is within the limits (brake_release={mode})"
             )
             return correction, 'driver_command_feasible', note
+        driver_braking = max(-b0, 0.0)
+        if slide and mode == BRAKE_RELEASE_FRICTION_LIMIT and driver_braking > 0.0:
+            # Lowest safe speed (3): release the driver's braking, never more (no driving force).
+            kept = min(correction, driver_braking)
+            note = (
+                f"brake release of {_newtons(kept)} N: the driver's braking would take the speed below the lowest "
+                f'safe speed ({slide}); released to keep the speed in the safe window (brake_release={mode})'
+            )
+            return kept, RELEASE_MIN_SPEED, note
         why = 'brake_release=never' if limit else "the driver's command is within the limits"
         return 0.0, '', f'planned brake release of {amount} N withheld ({why}): zero correction'
+
+    @staticmethod
+    def _driver_slide(coeffs, l, v0: float, B_plan, v_min) -> str:
+        """Where the driver's own rollout (no correction) falls below the lowest safe speed ``v_min`` (N,) [m/s]:
+        a short description of the first such stage, or '' when it never does."""
+        if not np.any(v_min > MIN_SPEED_TOLERANCE):
+            return ''
+        driver = rollout(coeffs, l, v0, B_plan, np.zeros_like(B_plan))
+        if not np.isfinite(driver.violation[0]):
+            return ''
+        v = np.sqrt(driver.q[0])
+        under = np.flatnonzero(v < v_min - MIN_SPEED_TOLERANCE)
+        if not under.size:
+            return ''
+        k = int(under[0])
+        return f'{v[k]:.2f} m/s at l = {l[k]:.1f} m, v_min = {v_min[k]:.2f} m/s'
+
+    def _below_min_speed(self, coeffs, s, l, v0, B, B_plan, window, timings) -> PlanResult:
+        """Lowest safe speed (1) of the module docstring: v0 below v_min at stage 0; zero correction, the driver's
+        rollout as the profile, no solve."""
+        driver = rollout(coeffs, l, v0, B_plan, np.zeros_like(B_plan))
+        q, d = driver.q[0], driver.d[0]
+        forces, loads = (x[0] for x in evaluate(coeffs, q[None], d[None]))
+        v_min, which = float(window.v_min[0]), window.binding_min[0]
+        what = 'the friction cone' if which == BINDING_FRICTION else f'wheel load {which} >= 0'
+        message = (
+            f'below the lowest safe speed: v = {v0:.2f} m/s < v_min = {v_min:.2f} m/s ({what} holds only above it: '
+            'the slope is too steep for mu at this speed and the car slides down it); a brake-only function cannot '
+            'raise the speed and more braking deepens the slide: no extra braking (zero correction)'
+        )
+        F1v = forces[:, F1]
+        return PlanResult(
+            status=PlanStatus.BELOW_MIN_SPEED,
+            l=l,
+            s=s.copy(),
+            v=np.sqrt(q),
+            v_dot=d,
+            F1=F1v,
+            F1_minus_B=F1v - B_plan,
+            correction=0.0,
+            target_force=float(B[0]),
+            binding=self._binding(coeffs.mu, forces, loads),
+            max_slack=float(driver.violation[0]),
+            solver_status='not_solved',
+            iterations=0,
+            timings=timings,
+            message=message,
+        )
 
     def _binding(self, mu: float, forces: np.ndarray, loads: np.ndarray) -> tuple[str, ...]:
         tol = self.settings.binding_tolerance * self._weight

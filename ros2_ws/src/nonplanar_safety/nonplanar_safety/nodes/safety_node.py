@@ -126,6 +126,13 @@ FALLBACK_LEVELS = {
     FALLBACK_LEAST_VIOLATION: DiagnosticEntry.ERROR,
     FALLBACK_MAX_BRAKING: DiagnosticEntry.ERROR,
 }
+#: Diagnostic level per status of a plan the planner finished (the others take FALLBACK_LEVELS): an infeasible
+#: start and a speed below the lowest safe speed of a steep bank (no extra braking, the message says why) WARN.
+STATUS_LEVELS = {
+    PlanStatus.OPTIMAL: DiagnosticEntry.OK,
+    PlanStatus.SOFT_FALLBACK: DiagnosticEntry.WARN,
+    PlanStatus.BELOW_MIN_SPEED: DiagnosticEntry.WARN,
+}
 #: Largest |F1 - B| [m g] a plan may command: the tires give at most mu F3, with mu <= 3 and F3 a few m g even
 #: with downforce on a banked crest; beyond it the plan is a numerical fault, not braking.
 MAX_CORRECTION_G = 10.0
@@ -373,8 +380,8 @@ class SafetyNode(GuardedCallbacksMixin, LeanEventsMixin, LifecycleNode):
         self._publish_correction(now, result.correction, B)
         if 'speed_profile' in self._pubs:
             self._pubs['speed_profile'].publish(profile.to_msg())
-        if result.status in (PlanStatus.OPTIMAL, PlanStatus.SOFT_FALLBACK):
-            level = DiagnosticEntry.OK if result.status is PlanStatus.OPTIMAL else DiagnosticEntry.WARN
+        if result.status in STATUS_LEVELS:
+            level = STATUS_LEVELS[result.status]
         else:  # the solve did not finish: the level of the fallback used
             level = FALLBACK_LEVELS.get(result.fallback, DiagnosticEntry.ERROR)
         binding = next((b for b in result.binding if b != 'none'), 'none')
