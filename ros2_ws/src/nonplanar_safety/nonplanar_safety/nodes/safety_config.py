@@ -145,8 +145,8 @@ NODE_PARAMS = (
         'brake_release',
         BRAKE_RELEASE_FRICTION_LIMIT,
         "When the correction may release the driver's brake (F1 - B > 0): friction_limit (only when the driver's "
-        'command violates the friction cone or a wheel load, to keep grip as ABS/ESC do), never, or always (the plan '
-        'as solved)',
+        'command violates the friction cone or a wheel load, to keep grip as ABS/ESC do, or would brake below the '
+        "bank's lowest safe speed v_min; never more than the driver's braking), never, or always (the plan as solved)",
         choices=BRAKE_RELEASE_MODES,
     ),
     ParamSpec('autostart', True, 'Configure and activate at start-up (managed node)', read_only=True),
