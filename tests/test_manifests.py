@@ -39,6 +39,7 @@ PIP_ONLY = {
     'mcap': ('mcap', 'MCAP reader/writer of the recorder and the replay'),
     'zstandard': ('zstandard', 'zstd chunks of the MCAP files (recording/bag.py catches its ZstdError)'),
     'foxglove': ('foxglove-sdk', 'Foxglove WebSocket server of foxglove_node'),
+    'lanelet2': ('lanelet2', 'Lanelet2 (.osm) map reader of road/lanelet2_map.py'),
 }
 
 
