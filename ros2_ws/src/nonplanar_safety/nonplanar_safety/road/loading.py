@@ -1,8 +1,10 @@
-"""Loading a road by name or path: a built-in road, a road YAML file or a road of an OpenDRIVE file.
+"""Loading a road by name or path: a built-in road, a road YAML file, a road of an OpenDRIVE file or a lanelet
+sequence of a Lanelet2 map.
 
-:func:`load_road` dispatches on the name: ``.xodr`` files go to :mod:`.opendrive`, ``.yaml`` / ``.yml``
-files to :class:`~.road.Road` and the built-in roads to :mod:`.builtin`. All of those modules are below this one
-in the import graph (:mod:`.opendrive` builds on :class:`~.road.Road`).
+:func:`load_road` dispatches on the name: ``.xodr`` files go to :mod:`.opendrive`, ``.osm`` files to
+:mod:`.lanelet2_map`, ``.yaml`` / ``.yml`` files to :class:`~.road.Road` and the built-in roads to :mod:`.builtin`.
+All of those modules are below this one in the import graph (:mod:`.opendrive` and :mod:`.lanelet2_map` build on
+:class:`~.road.Road`).
 """
 
 from __future__ import annotations
@@ -14,10 +16,11 @@ from typing import Any
 from .bounds import MAX_ROAD_LENGTH, shown_path
 from .builtin import BUILTIN_LENGTH_PARAMS, BUILTIN_ROADS, parse_road_params
 from .errors import RoadError, short_repr
+from .lanelet2_map import LANELET2_PARAMS, is_lanelet2, load_lanelet2
 from .opendrive import XODR_PARAMS, load_xodr
 from .road import Road
 
-__all__ = ['ROAD_FILE_SUFFIXES', 'is_xodr', 'load_road', 'road_from_args']
+__all__ = ['ROAD_FILE_SUFFIXES', 'is_lanelet2', 'is_xodr', 'load_road', 'road_from_args']
 
 
 def _raw_params(params: Mapping[str, Any] | list[str] | None) -> dict[str, Any]:
@@ -40,7 +43,8 @@ def is_xodr(name_or_path: str | Path) -> bool:
     return Path(str(name_or_path)).suffix.lower() == '.xodr'
 
 
-#: Suffixes of road YAML files (OpenDRIVE: ``.xodr``); other paths are refused without being opened.
+#: Suffixes of road YAML files (OpenDRIVE: ``.xodr``, Lanelet2: ``.osm``); other paths are refused without being
+#: opened.
 ROAD_FILE_SUFFIXES = ('.yaml', '.yml')
 
 
@@ -51,16 +55,20 @@ def load_road(
     road_id: Any = None,
     lane: Any = None,
 ) -> Road:
-    """A built-in road by name (with parameter overrides), a road YAML file, or a road of an OpenDRIVE file.
+    """A built-in road by name (with parameter overrides), a road YAML file, a road of an OpenDRIVE file, or a
+    lanelet sequence of a Lanelet2 map.
 
     Args:
-        name_or_path: one of :data:`BUILTIN_ROADS`, a path to a ``.yaml`` road file or to an ``.xodr`` file.
+        name_or_path: one of :data:`BUILTIN_ROADS`, a path to a ``.yaml`` road file, to an ``.xodr`` file or to a
+            Lanelet2 ``.osm`` file.
         params: overrides for a built-in road, key -> float or numeric string (or ``'k=v'`` strings). For an
             ``.xodr`` file: ``road_id`` (string id, or a route ``'1,2,3'``), ``lane`` (lane id, e.g. ``'-1'``)
             and ``half_width`` [m] (see :func:`nonplanar_safety.road.opendrive.xodr_definition`); ids are
-            kept as strings (not parsed to float).
-        road_id, lane: the same for an ``.xodr`` file as keyword arguments (they win over ``params``);
-            an error for other roads.
+            kept as strings (not parsed to float). For an ``.osm`` file: ``road_id`` (lanelet ids in driving
+            order ``'101,102'``, or one id: it and its unique successors), ``origin`` (``'lat,lon'`` of the
+            projection) and ``half_width`` [m] (see :func:`nonplanar_safety.road.lanelet2_map.lanelet2_definition`).
+        road_id, lane: the same for an ``.xodr`` file as keyword arguments (they win over ``params``; an ``.osm``
+            file takes ``road_id`` only); an error for other roads.
 
     Raises:
         RoadError: unknown road, unknown / non-numeric parameter (named), invalid parameter values,
@@ -81,8 +89,23 @@ def load_road(
             lane if lane is not None else raw.get('lane'),
             half_width=hw,
         )
+    if is_lanelet2(key):
+        raw = _raw_params(params)
+        unknown = sorted(set(raw) - set(LANELET2_PARAMS))
+        if unknown:
+            raise RoadError(
+                f'road parameter {unknown[0][:80]}: unknown for a Lanelet2 map (known: {", ".join(LANELET2_PARAMS)})'
+            )
+        if lane is not None:
+            raise RoadError('lane: a Lanelet2 map takes lanelet ids as road_id, not a lane id')
+        hw = parse_road_params({'half_width': raw['half_width']})['half_width'] if 'half_width' in raw else None
+        return load_lanelet2(
+            key, road_id if road_id is not None else raw.get('road_id'), raw.get('origin'), half_width=hw
+        )
     if road_id is not None or lane is not None:
-        raise RoadError(f'road_id / lane: apply to OpenDRIVE (.xodr) files only, not {key!r}')
+        raise RoadError(
+            f'road_id / lane: apply to OpenDRIVE (.xodr) files only (road_id also to Lanelet2 .osm maps), not {key!r}'
+        )
     parsed = parse_road_params(params)
     if key in BUILTIN_ROADS:
         defaults, build = BUILTIN_ROADS[key]
@@ -108,7 +131,7 @@ def load_road(
         # refusal) an arbitrary file, e.g. road:=/etc/shadow
         raise RoadError(
             f'unknown road {short_repr(key)}: not a built-in ({", ".join(BUILTIN_ROADS)}) and not a road file '
-            f'(road files end in {", ".join(ROAD_FILE_SUFFIXES)} or .xodr)'
+            f'(road files end in {", ".join(ROAD_FILE_SUFFIXES)}, .xodr or .osm)'
         )
     if parsed:
         raise RoadError(
