@@ -3,7 +3,9 @@
 Conventions (world ``map`` ENU, z up, SI units): ``s`` is the plan-view arc length of the reference line
 (OpenDRIVE's s), ``y`` the lateral coordinate along the banked cross-section, positive to the left; curvature
 positive for a left turn; superelevation ``phi`` positive raises the left edge; the built-in ``cross_slope`` is
-positive on-camber; the surface is ``x(s, y) = c(s) + y a(s) + h(y) b(s)`` with closed-form partials. The full
+positive on-camber; the surface is ``x(s, y) = c(s) + y a(s) + h(y) b(s)`` with closed-form partials. A route of
+roads joined with lateral offsets has a piecewise constant ``reference_shift`` c(s): every quantity of the
+segment is then evaluated at ``y + c(s)`` (y is the route's lateral coordinate). The full
 conventions, the partials, the road YAML format, the mapping from OpenDRIVE and the limits are in
 ``docs/conventions.md``, the one place they are documented.
 """
@@ -42,6 +44,9 @@ class Road(Surface):
         half_width: |y| limit of the drivable surface [m].
         plan: the :class:`~nonplanar_safety.road.planview.PlanView`.
         elevation_profile, superelevation_profile, shape_profile: :class:`Poly3Profile`.
+        reference_shift: piecewise constant :class:`Poly3Profile` c(s) [m] (``a`` only) or None: the surface
+            point at ``(s, y)`` is the cross-section point at ``y + c(s)`` of the reference line (the lane
+            profiles are in y).
         definition: the normalised definition mapping (round-trips through :meth:`from_mapping`).
     """
 
@@ -58,6 +63,7 @@ class Road(Surface):
         definition: Mapping | None = None,
         lane_center: Poly3Profile | None = None,
         lane_width_profile: Poly3Profile | None = None,
+        reference_shift: Poly3Profile | None = None,
     ):
         self.name = name
         self.plan = plan
@@ -72,6 +78,7 @@ class Road(Surface):
         self.definition = dict(definition) if definition is not None else {}
         self.lane_center_profile = lane_center
         self.lane_width_profile = lane_width_profile
+        self.reference_shift = None if reference_shift is None or reference_shift.is_zero else reference_shift
         self._zero_elevation = elevation.is_zero
         self._zero_bank = superelevation.is_zero
         self._zero_shape = shape.is_zero
@@ -108,6 +115,7 @@ class Road(Surface):
             p.definition,
             p.lane_center,
             p.lane_width_profile,
+            p.reference_shift,
         )
 
     # ---------------------------------------------------------------- 1-D road quantities
@@ -153,16 +161,20 @@ class Road(Surface):
 
     @property
     def breakpoints(self) -> np.ndarray:
-        """Sorted s [m] where x_ss may jump (plan elements, elevation and superelevation records)."""
-        pts = np.concatenate(
-            [self.plan.breakpoints, self.elevation_profile.start, self.superelevation_profile.start, [self.s_max]]
-        )
+        """Sorted s [m] where x_ss may jump (plan elements, elevation, superelevation and shift records)."""
+        shift = self.reference_shift.start if self.reference_shift is not None else np.zeros(0)
+        profiles = [self.elevation_profile.start, self.superelevation_profile.start, shift]
+        pts = np.concatenate([self.plan.breakpoints, *profiles, [self.s_max]])
         return np.unique(pts[(pts >= self.s_min) & (pts <= self.s_max)])
 
     @property
     def lateral_breakpoints(self) -> np.ndarray:
-        """y [m] where x_yy may jump (shape record starts)."""
-        return self.shape_profile.start[1:].copy() if not self.shape_profile.is_zero else np.zeros(0)
+        """y [m] where x_yy may jump (shape record starts, for every value of the reference shift)."""
+        if self.shape_profile.is_zero:
+            return np.zeros(0)
+        if self.reference_shift is None:
+            return self.shape_profile.start[1:].copy()
+        return np.unique(self.shape_profile.start[1:, None] - self.reference_shift.coeffs[None, :, 0])
 
     def planar(self) -> Road:
         """Same plan view and lanes on flat ground (z = 0, no bank, no shape): the planar road model."""
@@ -183,6 +195,7 @@ class Road(Surface):
             definition=d,
             lane_center=self.lane_center_profile,
             lane_width_profile=self.lane_width_profile,
+            reference_shift=self.reference_shift,
         )
 
     # ---------------------------------------------------------------- the surface
@@ -201,6 +214,8 @@ class Road(Surface):
         y1 = y.reshape(-1)
         if not (np.isfinite(s1).all() and np.isfinite(y1).all()):
             raise RoadError(f'{self.name}: partials(s, y) got non-finite coordinates')
+        if self.reference_shift is not None:  # y of the segment's own reference line (piecewise constant shift)
+            y1 = y1 + self.reference_shift.evaluate(s1)[0]
         pv = self.plan.evaluate(s1)
         cp, sp = np.cos(pv.heading), np.sin(pv.heading)
         k, kp = pv.curvature, pv.curvature_rate

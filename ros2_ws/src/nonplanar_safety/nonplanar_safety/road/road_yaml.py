@@ -41,7 +41,7 @@ from .bounds import (
 )
 from .errors import RoadError
 from .errors import short_repr as _short
-from .planview import ELEMENT_TYPES, PlanElement, PlanView, poly3_parameter_scale
+from .planview import ELEMENT_TYPES, POLY_TYPES, PlanElement, PlanView, poly3_parameter_scale
 from .profiles import Poly3Profile, record_extremes
 
 __all__ = ['HDG_TOL', 'POS_TOL', 'ParsedRoad', 'parse_plan_view', 'parse_road_mapping', 'read_road_yaml']
@@ -51,6 +51,9 @@ POS_TOL = 1e-3
 #: [rad] plan-view heading continuity
 HDG_TOL = 1e-3
 _MIN_ELEMENT_LENGTH = 1e-6  # [m] shortest plan-view element
+#: [m] a reference_shift joint matches an element start within this (both are sums of the element lengths,
+#: in different order: rounding only; well below the shortest element)
+_JOINT_S_TOL = 1e-7
 _PROFILE_TOL = 1e-4  # [m] or [rad] profile value continuity
 
 
@@ -113,8 +116,16 @@ def _wrap(a: float) -> float:
     return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
-def parse_plan_view(items: list) -> list[PlanElement]:
-    """Validated plan-view elements of a ``planView`` list (RoadError naming the element and field)."""
+def parse_plan_view(items: list, shift: Poly3Profile | None = None) -> list[PlanElement]:
+    """Validated plan-view elements of a ``planView`` list (RoadError naming the element and field).
+
+    With a ``reference_shift`` c(s), an element starting at a shift joint starts at its own ``x``, ``y``
+    (required there: the reference line jumps; the surface's continuity across the joint is checked with the
+    profiles, by :func:`parse_road_mapping`), with the previous end heading (its ``hdg`` within HDG_TOL of it).
+    Every joint must be at an element start.
+    """
+    joints = {} if shift is None else {float(s): i for i, s in enumerate(shift.start) if i > 0}
+    matched: set[int] = set()
     if not items:
         raise RoadError('planView: expected at least one element')
     if len(items) > MAX_PLAN_ELEMENTS:
@@ -179,10 +190,14 @@ def parse_plan_view(items: list) -> list[PlanElement]:
             prev = elements[-1]
             s0 = prev.s0 + prev.length
             x0, y0, h0 = prev.end_pose()
+            j = next((j for s_j, j in joints.items() if abs(s_j - s0) <= _JOINT_S_TOL), None)
+            if j is not None:  # a shift joint: the next reference line starts where it says
+                matched.add(j)
+                x0, y0 = _num(raw, 'x', where), _num(raw, 'y', where)
             if 's' in raw and abs(_num(raw, 's', where) - s0) > POS_TOL:
                 raise RoadError(f'{where}.s: discontinuous plan view: {raw["s"]} != end of previous element {s0:.6f}')
             for key, val in (('x', x0), ('y', y0)):
-                if key in raw and abs(_num(raw, key, where) - val) > POS_TOL:
+                if key in raw and j is None and abs(_num(raw, key, where) - val) > POS_TOL:
                     raise RoadError(
                         f'{where}.{key}: discontinuous plan view: {raw[key]} != end of previous element {val:.6f}'
                     )
@@ -196,6 +211,13 @@ def parse_plan_view(items: list) -> list[PlanElement]:
             elem = PlanElement(kind, s0, length, x0, y0, h0, *map(float, pv.curvature), coeffs, p_scale)
             _check_curvature(elem.max_abs_curvature, f'{where}: {kind} curvature')
         elements.append(elem)
+    missing = sorted(set(joints.values()) - matched)
+    if missing:
+        j = missing[0]
+        raise RoadError(
+            f'reference_shift[{j}].s: {shift.start[j]} is not at the start of a planView element '  # type: ignore[union-attr]
+            '(a shift joins two reference lines: it must be where one element ends and the next starts)'
+        )
     return elements
 
 
@@ -250,8 +272,12 @@ def _poly_coeffs(raw: Mapping, kind: str, length: float, where: str) -> tuple[tu
     return coeffs, p_scale
 
 
-def _parse_profile(items: list, where: str, key: str, lo: float, hi: float) -> Poly3Profile:
-    """Parse OpenDRIVE-style cubic records; ``key`` is the start field ('s' or 't')."""
+def _parse_profile(
+    items: list, where: str, key: str, lo: float, hi: float, jumps: tuple[float, ...] = ()
+) -> Poly3Profile:
+    """Parse OpenDRIVE-style cubic records; ``key`` is the start field ('s' or 't'). A record starting at one
+    of ``jumps`` (the ``reference_shift`` joints) is not required to continue the previous one: the surface
+    continuity across those joints is checked instead (:func:`_check_shift_joints`)."""
     if not items:
         return Poly3Profile.zero()
     starts, coeffs = [], []
@@ -270,7 +296,8 @@ def _parse_profile(items: list, where: str, key: str, lo: float, hi: float) -> P
     prof = Poly3Profile(np.array(starts), np.array(coeffs))
     for i in range(len(starts) - 1):
         end = prof.end_value(i)
-        if abs(end - coeffs[i + 1][0]) > _PROFILE_TOL:
+        at_joint = any(abs(starts[i + 1] - s_j) <= _JOINT_S_TOL for s_j in jumps)
+        if not at_joint and abs(end - coeffs[i + 1][0]) > _PROFILE_TOL:
             raise RoadError(
                 f'{where}[{i + 1}].a: discontinuous profile: {coeffs[i + 1][0]} != end of previous record {end:.6f}'
             )
@@ -343,6 +370,7 @@ _TOP_KEYS = {
     'lateralProfile',
     'lane_center_profile',
     'lane_width_profile',
+    'reference_shift',
 }
 
 
@@ -364,6 +392,7 @@ class ParsedRoad:
     definition: dict  #: the normalised definition mapping (round-trips through :func:`parse_road_mapping`)
     lane_center: Poly3Profile | None
     lane_width_profile: Poly3Profile | None
+    reference_shift: Poly3Profile | None = None  #: piecewise constant c(s) [m] (``a`` only), None: no shift
 
 
 def parse_road_mapping(data: Any, default_name: str = 'road') -> ParsedRoad:
@@ -389,8 +418,16 @@ def parse_road_mapping(data: Any, default_name: str = 'road') -> ParsedRoad:
         raise RoadError(
             f'half_width: {half_width} m is wider than {MAX_HALF_WIDTH} m (more than 25 lanes on each side)'
         )
-    elements = parse_plan_view(_list(data, 'planView', '', required=True))
+    plan_items = _list(data, 'planView', '', required=True)
+    shift = _parse_shift(_list(data, 'reference_shift', '', False))
+    elements = parse_plan_view(plan_items, shift)
     s_plan = elements[-1].s0 + elements[-1].length
+    if shift is not None:  # each joint exactly at its element's start (both are sums of lengths: rounding)
+        s0s = np.array([e.s0 for e in elements])
+        snapped = np.array([s0s[np.argmin(np.abs(s0s - s))] for s in shift.start])
+        shift = Poly3Profile(snapped, shift.coeffs)
+    if shift is not None and not shift.start[-1] < s_plan:
+        raise RoadError(f'reference_shift[{len(shift.start) - 1}].s: {shift.start[-1]} outside the road [0, {s_plan})')
     center_items = _list(data, 'lane_center_profile', '', False)
     width_items = _list(data, 'lane_width_profile', '', False)
     center = width = None
@@ -422,15 +459,27 @@ def parse_road_mapping(data: Any, default_name: str = 'road') -> ParsedRoad:
         if not reach <= half_width + 1e-9:
             raise RoadError(f'lane_center_profile: the lane reaches |y| = {reach:.4g} m > half_width {half_width}')
         lane_width, lane_offset = float(wv.min()), float(cv[0])
-    kmax = max(e.max_abs_curvature for e in elements)
-    if kmax * half_width >= 0.95:
-        raise RoadError(
-            f'half_width: {half_width} m is too wide for the tightest curvature {kmax:.4g} 1/m '
-            '(the surface would fold over itself; need half_width * |curvature| < 0.95)'
-        )
+    jumps = tuple(float(s) for s in shift.start[1:]) if shift is not None else ()
+    for i, e in enumerate(elements):
+        # the surface spans y_k = y + c in [c - half_width, c + half_width] about the reference line of its segment
+        # (c: reference_shift); it folds where k y_k reaches 1. max over y_k of k y_k = |k| half_width + k c, which
+        # is convex in k: its largest value is at the curvature's end values (linear along line / arc / spiral);
+        # polynomial elements: |k|max (half_width + |c|). Without a shift this is |k|max half_width.
+        c = 0.0 if shift is None else float(shift.evaluate(np.array([e.s0]))[0][0])
+        if e.kind in POLY_TYPES:
+            reach = e.max_abs_curvature * (half_width + abs(c))
+        else:
+            reach = max(abs(k) * half_width + k * c for k in (e.curv_start, e.curv_end))
+        if reach >= 0.95:
+            kmax = e.max_abs_curvature
+            where = 'half_width' if c == 0.0 else f'half_width (planView[{i}], reference shift {c:g} m)'
+            raise RoadError(
+                f'{where}: {half_width} m is too wide for the tightest curvature {kmax:.4g} 1/m '
+                '(the surface would fold over itself; need curvature * (y + shift) < 0.95 across the surface)'
+            )
     plan = PlanView(elements)
     s_end = plan.s_end
-    elev = _parse_profile(_list(data, 'elevationProfile', '', False), 'elevationProfile', 's', 0.0, s_end)
+    elev = _parse_profile(_list(data, 'elevationProfile', '', False), 'elevationProfile', 's', 0.0, s_end, jumps)
     lateral = data.get('lateralProfile') or {}
     lateral = _check_keys(lateral, {'superelevation', 'shape'}, 'lateralProfile')
     sup = _parse_profile(
@@ -439,6 +488,7 @@ def parse_road_mapping(data: Any, default_name: str = 'road') -> ParsedRoad:
         's',
         0.0,
         s_end,
+        jumps,
     )
     shape = _parse_profile(
         _list(lateral, 'shape', 'lateralProfile.', False), 'lateralProfile.shape', 't', -np.inf, half_width
@@ -453,6 +503,8 @@ def parse_road_mapping(data: Any, default_name: str = 'road') -> ParsedRoad:
     _check_profile_bounds(elev, 'elevationProfile', 0.0, s_end, _ELEVATION_LIMITS)
     _check_profile_bounds(sup, 'lateralProfile.superelevation', 0.0, s_end, _BANK_LIMITS)
     _check_profile_bounds(shape, 'lateralProfile.shape', -half_width, half_width, _SHAPE_LIMITS)
+    if shift is not None:
+        _check_shift_joints(elements, elev, sup, shape, shift, half_width)
     definition = {
         'name': name,
         'lane_width': lane_width,
@@ -466,7 +518,95 @@ def parse_road_mapping(data: Any, default_name: str = 'road') -> ParsedRoad:
         del definition['lane_width'], definition['lane_offset']
         definition['lane_center_profile'] = [dict(r) for r in center_items]
         definition['lane_width_profile'] = [dict(r) for r in width_items]
-    return ParsedRoad(name, plan, elev, sup, shape, lane_width, lane_offset, half_width, definition, center, width)
+    if shift is not None:
+        definition['reference_shift'] = [dict(r) for r in data['reference_shift']]
+    return ParsedRoad(
+        name, plan, elev, sup, shape, lane_width, lane_offset, half_width, definition, center, width, shift
+    )
+
+
+def _parse_shift(items: list) -> Poly3Profile | None:
+    """The ``reference_shift`` records ``{s, c}``: a piecewise constant shift c(s) [m] of the lateral coordinate
+    (the surface point of route coordinates (s, y) is the cross-section point at ``y + c(s)`` of the reference
+    line), as a :class:`Poly3Profile` with only ``a``; None without records."""
+    if not items:
+        return None
+    starts: list[float] = []
+    values: list[float] = []
+    for i, raw in enumerate(items):
+        w = f'reference_shift[{i}]'
+        _check_keys(raw, {'s', 'c'}, w)
+        st, c = _num(raw, 's', w), _num(raw, 'c', w)
+        if i == 0 and st != 0.0:
+            raise RoadError(f'{w}.s: the first record must start at s = 0, got {st}')
+        if starts and st <= starts[-1]:
+            raise RoadError(f'{w}.s: records must be sorted by strictly increasing s ({st} <= {starts[-1]})')
+        if not abs(c) <= MAX_HALF_WIDTH:
+            raise RoadError(
+                f'{w}.c: |c| = {abs(c):.6g} m is beyond {MAX_HALF_WIDTH} m (the shift moves y = 0 to another point '
+                'of the same cross-section, which is at most that wide)'
+            )
+        starts.append(st)
+        values.append(c)
+    coeffs = np.zeros((len(values), 4))
+    coeffs[:, 0] = values
+    return Poly3Profile(np.array(starts), coeffs)
+
+
+#: Points across the surface where the continuity at a reference-shift joint is checked.
+_SHIFT_CHECK_POINTS = 9
+
+
+def _check_shift_joints(
+    elements: list[PlanElement],
+    elev: Poly3Profile,
+    sup: Poly3Profile,
+    shape: Poly3Profile,
+    shift: Poly3Profile,
+    half_width: float,
+) -> None:
+    """RoadError naming the ``reference_shift`` record if the surface jumps at its joint.
+
+    The surface point at ``(s, y)`` is evaluated from both sides of each joint ``s_j`` (the left side with the
+    plan elements and profile records that start before ``s_j``, continued to ``s_j``) at
+    :data:`_SHIFT_CHECK_POINTS` y in ``[-half_width, half_width]``. Tolerance: ``POS_TOL + HDG_TOL * 2 half_width``,
+    the plan-view position tolerance plus the heading tolerance over the largest lever arm across the surface
+    (a joint matched at one lateral point, within HDG_TOL in heading, opens by that much at the far edge).
+    """
+    y = np.linspace(-half_width, half_width, _SHIFT_CHECK_POINTS)
+    tol = POS_TOL + HDG_TOL * 2.0 * half_width
+    for j in range(1, len(shift.start)):
+        s_j = float(shift.start[j])
+        at = np.full_like(y, s_j)
+        n_el = sum(1 for e in elements if e.s0 < s_j - _JOINT_S_TOL)  # the elements before the joint
+        sides = []
+        for left in (True, False):
+            pv = PlanView(elements[:n_el] if left else elements[n_el:]).evaluate(at)
+            vals = []
+            for prof in (elev, sup, shift):
+                # the records before the joint (continued to it), or from it on
+                m = int(np.sum(prof.start < s_j - _JOINT_S_TOL))
+                keep = slice(0, max(m, 1)) if left else slice(m if m < len(prof.start) else m - 1, None)
+                part = Poly3Profile(prof.start[keep], prof.coeffs[keep])
+                vals.append(part.evaluate(at)[0])
+            z, phi, c = vals
+            yk = y + c
+            h = shape.evaluate(yk)[0]
+            big_y = yk * np.cos(phi) - h * np.sin(phi)
+            big_z = yk * np.sin(phi) + h * np.cos(phi)
+            sides.append(
+                np.stack([pv.x - big_y * np.sin(pv.heading), pv.y + big_y * np.cos(pv.heading), z + big_z], -1)
+            )
+        jump = np.linalg.norm(sides[1] - sides[0], axis=-1)
+        i = int(np.argmax(jump))
+        if not jump[i] <= tol:
+            dc = shift.coeffs[j, 0] - shift.coeffs[j - 1, 0]
+            raise RoadError(
+                f'reference_shift[{j}]: the surface jumps by {jump[i]:.4g} m at s = {s_j:.6g}, y = {y[i]:.4g} '
+                f'(tolerance {tol:.3g} m): with the shift c changing by {dc:.6g} m '
+                'the next reference line must start (old c - new c) along the left normal of the previous one, '
+                'with the same heading'
+            )
 
 
 def read_road_yaml(path: str | Path) -> ParsedRoad:
