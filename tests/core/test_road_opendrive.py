@@ -363,7 +363,9 @@ def test_route_of_two_roads(tmp_path):
     np.testing.assert_allclose(x[:, 2], np.where(s <= 50, 0.04 * s, 2.0 + 0.04 * u - 5e-4 * u**2), atol=POS_TOL)
     np.testing.assert_allclose(road.lane_center_y(s), -1.75, atol=1e-12)
     assert load_road(path, road_id=['1', '2']).s_max == road.s_max
-    with pytest.raises(RoadError, match=r'road 1: does not continue road 2 end-to-start.*reverse traversal'):
+    # road 1 does not start where road 2 ends, but road 2 starts where road 1 ends: the error says so
+    gap = r'road 1 lane -1 does not continue road 2 lane -1: the lane centres are [0-9.]+ m apart .* both the other'
+    with pytest.raises(RoadError, match=gap):
         load_road(path, road_id='2,1')
 
 

@@ -1,5 +1,11 @@
 """ASAM OpenDRIVE (.xodr) import: one road, or a chain of roads along a route, as a :class:`~.road.Road`.
 
+Routes: :func:`load_xodr` takes road ids (each road along its s, the lane carried by the lane successor links);
+:func:`load_xodr_route` takes :class:`~.route.RouteStep` s (road id, direction, entry lane), which follows a lane
+across junctions (a connecting road laterally offset from the road before it gets a constant
+``reference_shift``, the lane id changes) and drives roads against s (reverse traversal). The construction and
+its tolerances: ``docs/conventions.md`` (Mapping from OpenDRIVE).
+
 Sign conventions: ``docs/conventions.md`` (OpenDRIVE semantics throughout:
 ``s`` along the reference line, ``t`` = ``y`` positive left, superelevation positive = left edge up).
 
@@ -20,13 +26,15 @@ What is imported, per road of the route (all s shifted by the length of the road
   width(lane) / 2)`` and the lane width become the piecewise cubic ``lane_center_profile`` /
   ``lane_width_profile`` of the road (re-expanded exactly at every record start): y keeps its meaning,
   the lateral coordinate of the REFERENCE line, and :meth:`Road.lane_center_y` returns ``y_c(s)``.
-  The lane id is followed across lane sections and roads by the lane ``link/successor`` (same id if no
-  link). ``half_width`` (the |y| limit of the surface) is the largest |t| reached by any lane's outer
-  border (all lane types), unless given.
+  The lane id is followed across lane sections by the lane ``link/successor`` (against s: ``predecessor``;
+  same id if no link), across roads by the successor link (:func:`load_xodr`) or the next step's lane
+  (:func:`load_xodr_route`). ``half_width`` (the |y| limit of the surface) is the largest |y| (route y)
+  reached by any lane's outer border (all lane types), unless given.
 
 Not supported (a :class:`RoadError` naming the element, e.g.
-``road 7 / lateralProfile / shape[3]: ...``): a junction id as the chosen road; roads of a route that
-do not continue end-to-start (reverse traversal); geometry types other than the five above; lane
+``road 7 / lateralProfile / shape[3]: ...``): a junction id as the chosen road; a road of a route whose
+followed lane does not continue the previous road's (the error names both roads and lanes, the gap, and
+which road to drive the other way when that is what fits); geometry types other than the five above; lane
 ``border`` records; ``singleSide`` lane sections; ``lateralProfile/crossfall`` (OpenDRIVE 1.4);
 ``lateralProfile/crossSectionSurface`` (1.8); shapes varying along s; ``surface/CRG``; a nonzero
 ``header/offset``.
@@ -43,6 +51,7 @@ from __future__ import annotations
 import math
 import xml.etree.ElementTree as ET
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -50,10 +59,21 @@ import numpy as np
 
 from .bounds import MAX_HALF_WIDTH, MAX_ROAD_LENGTH, MAX_XODR_BYTES, read_bounded, shown_path
 from .errors import RoadError
+from .planview import poly3_parameter_scale
 from .road import Road
 from .road_yaml import HDG_TOL, POS_TOL, parse_plan_view
+from .route import RouteStep
 
-__all__ = ['load_xodr', 'xodr_definition', 'xodr_road_ids', 'parse_route', 'parse_lane_id', 'XODR_PARAMS']
+__all__ = [
+    'load_xodr',
+    'load_xodr_route',
+    'xodr_definition',
+    'xodr_route_definition',
+    'xodr_road_ids',
+    'parse_route',
+    'parse_lane_id',
+    'XODR_PARAMS',
+]
 
 #: Parameters accepted by :func:`~nonplanar_safety.road.loading.load_road` for an .xodr file.
 XODR_PARAMS = ('road_id', 'lane', 'half_width')
@@ -308,18 +328,22 @@ class _Sections:
         right = [lid for lid in driving if lid < 0]
         return max(right) if right else min(driving)
 
-    def lane_chain(self, lid: int) -> list[int]:
-        """Lane id in each section, following the lane successor links."""
+    def lane_chain(self, lid: int, reverse: bool = False) -> list[int]:
+        """Lane id in each section (in s order), following the lane successor links from the first section;
+        ``reverse``: ``lid`` is the lane of the LAST section, followed by the predecessor links towards s = 0."""
         out = []
-        for k, (_, by_id, where) in enumerate(self.sections):
+        order = range(len(self.sections) - 1, -1, -1) if reverse else range(len(self.sections))
+        link = 'predecessor' if reverse else 'successor'
+        for n, k in enumerate(order):
+            _, by_id, where = self.sections[k]
             if lid not in by_id or lid == 0:
                 known = ', '.join(str(i) for i in sorted(by_id) if i != 0)
                 raise RoadError(f'{where}: lane {lid} not found (lanes: {known})')
             out.append(lid)
-            succ = by_id[lid].find('link/successor')
-            if succ is not None and k + 1 < len(self.sections):
-                lid = _lane_id_attr(succ, f'{where} / lane[{lid}] / link / successor')
-        return out
+            nxt = by_id[lid].find(f'link/{link}')
+            if nxt is not None and n + 1 < len(self.sections):
+                lid = _lane_id_attr(nxt, f'{where} / lane[{lid}] / link / {link}')
+        return out[::-1] if reverse else out
 
     def successor_lane(self, lid_last: int) -> int:
         succ = self.sections[-1][1][lid_last].find('link/successor')
@@ -357,10 +381,10 @@ def _piecewise(pieces: list[list[tuple[float, np.ndarray]]], lo: float, hi: floa
 
 
 def _lane_profiles(sec: _Sections, lanes: list[int], s_shift: float):
-    """(centre records, width records, max |t| of any lane border) of one road, in route s."""
+    """(centre records, width records, (min t, max t) of the lane borders (all lanes)) of one road, in route s."""
     offset = [(s, np.array(c)) for s, c in sorted(sec.offsets, key=lambda r: r[0])] or [(0.0, np.zeros(4))]
     center, width = [], []
-    reach = 0.0
+    t_min = t_max = 0.0
     for k, lid in enumerate(lanes):
         lo, hi = sec.sections[k][0], sec.section_end(k)
         sign = 1.0 if lid > 0 else -1.0
@@ -392,8 +416,9 @@ def _lane_profiles(sec: _Sections, lanes: list[int], s_shift: float):
                 recs = sec.width_records(k, j)
                 edge += _eval_records(recs, probe)
             off = _eval_records(off_recs, probe)
-            reach = max(reach, float(np.max(np.abs(off + side * edge))))
-    return center, width, reach
+            t_min = min(t_min, float(np.min(off + side * edge)))
+            t_max = max(t_max, float(np.max(off + side * edge)))
+    return center, width, (t_min, t_max)
 
 
 def _eval_records(recs: list[tuple[float, np.ndarray]], s: np.ndarray) -> np.ndarray:
@@ -440,112 +465,363 @@ def xodr_definition(
 
 
 def _definition(p: Path, root: ET.Element, road_id: Any, lane: Any, half_width: float | None) -> dict[str, Any]:
-    roads = {r.get('id', ''): r for r in root.findall('road')}
-    if not roads:
-        raise RoadError('no <road> element')
+    roads = _roads(root)
     route = parse_route(road_id)
     if not route:
         if len(roads) != 1:
             raise RoadError(f'road_id: the file has {len(roads)} roads, choose one (ids: {_ids(roads)})')
         route = list(roads)
     for rid in route:
-        if rid not in roads:
-            junction = root.find(f"junction[@id='{rid}']") if "'" not in rid else None
-            if junction is not None:
-                conn = sorted({c.get('connectingRoad', '?') for c in junction.findall('connection')})
-                raise RoadError(
-                    f'junction {rid}: a junction is not a road; choose one of its connecting roads '
-                    f'({", ".join(conn) or "none"}) or a road id ({_ids(roads)})'
-                )
-            raise RoadError(f'road_id: no road {rid!r} in the file (ids: {_ids(roads)})')
-    lane_id = parse_lane_id(lane)
+        _check_road_id(root, roads, rid)
+    return _compose(p, roads, [(rid, False) for rid in route], parse_lane_id(lane), None, half_width)
+
+
+def _roads(root: ET.Element) -> dict[str, ET.Element]:
+    roads = {r.get('id', ''): r for r in root.findall('road')}
+    if not roads:
+        raise RoadError('no <road> element')
+    return roads
+
+
+def _check_road_id(root: ET.Element, roads: Mapping[str, ET.Element], rid: str) -> None:
+    if rid in roads:
+        return
+    junction = root.find(f"junction[@id='{rid}']") if "'" not in rid else None
+    if junction is not None:
+        conn = sorted({c.get('connectingRoad', '?') for c in junction.findall('connection')})
+        raise RoadError(
+            f'junction {rid}: a junction is not a road; choose one of its connecting roads '
+            f'({", ".join(conn) or "none"}) or a road id ({_ids(roads)})'
+        )
+    raise RoadError(f'road_id: no road {rid!r} in the file (ids: {_ids(roads)})')
+
+
+@dataclass(frozen=True)
+class _Piece:
+    """One road of a route in its driving direction, in the road's own s from 0 (``lateral``: the driving
+    direction's y, i.e. ``-t`` on a reversed road). Records are (s, cubic coefficients about s)."""
+
+    rid: str
+    reverse: bool
+    length: float
+    plan: list[dict]  #: planView items, driving direction, s from 0
+    elevation: list[tuple[float, np.ndarray]]
+    superelevation: list[tuple[float, np.ndarray]]
+    shape: list[dict]  #: lateralProfile shape records in the driving direction's y
+    center: list[tuple[float, np.ndarray]]  #: followed lane centre y_c(s) [m]
+    width: list[tuple[float, np.ndarray]]
+    extent: tuple[float, float]  #: (min y, max y) of all lane borders [m]
+    lanes: tuple[int, ...]  #: lane id per lane section, in the driving direction
+    start: tuple[float, float, float]  #: (x, y, heading) of the reference line at the entry
+    end: tuple[float, float, float]  #: ... at the exit
+    exit_lane: int  #: the lane successor link of the last section's lane (forward pieces; same id if none)
+
+    @property
+    def where(self) -> str:
+        return f'road {self.rid}{" (driven against s)" if self.reverse else ""}'
+
+
+def _piece(roads: Mapping[str, ET.Element], rid: str, reverse: bool, lane_id: int | None) -> _Piece:
+    road = roads[rid]
+    rw = f'road {rid}'
+    if road.find('surface/CRG') is not None:
+        raise RoadError(f'{rw} / surface / CRG[0]: OpenDRIVE CRG road surfaces are not supported')
+    items = _plan_items(road, rw, 0.0)
+    length = sum(it['length'] for it in items)
+    if not length <= MAX_ROAD_LENGTH:  # before anything is sized by the length (also NaN)
+        raise RoadError(
+            f'{rw} / planView: the route reaches {length:.6g} m, longer than the limit of '
+            f'{MAX_ROAD_LENGTH:.0f} m (the longest road the library and the RoadPatch contract handle)'
+        )
+    declared = road.get('length')
+    if declared is not None and abs(_num(road, 'length', rw) - length) > 1e-2:
+        raise RoadError(f'{rw}.length: {declared} != sum of the geometry lengths {length:.6f}')
+    elements = _elements(items, rw)
+    elev = _cubic_records(_profile_records(road.find('elevationProfile'), 'elevation', rw, 0.0, length))
+    lat, shape = _lateral(road, rw)
+    sup = _cubic_records(_profile_records(lat, 'superelevation', rw, 0.0, length))
+    sec = _Sections(road, rw, length)
+    if lane_id is None:
+        lane_id = sec.default_lane()
+    chain = sec.lane_chain(lane_id, reverse)
+    center, width, (t_min, t_max) = _lane_profiles(sec, chain, 0.0)
+    x0, y0, h0 = elements[0].x0, elements[0].y0, elements[0].hdg0
+    end = elements[-1].end_pose()
+    if not reverse:
+        return _Piece(
+            rid, False, length, items, elev, sup, shape,
+            center, width, (t_min, t_max), tuple(chain), (x0, y0, h0), end, sec.successor_lane(chain[-1]),
+        )  # fmt: skip
+    return _Piece(
+        rid, True, length, _reverse_plan(elements, items), _reverse_records(elev, length, 1.0),
+        _reverse_records(sup, length, -1.0), _mirror_shape(shape), _reverse_records(center, length, -1.0),
+        _reverse_records(width, length, 1.0), (-t_max, -t_min), tuple(chain[::-1]),
+        (end[0], end[1], _wrap(end[2] + math.pi)), (x0, y0, _wrap(h0 + math.pi)), chain[0],
+    )  # fmt: skip
+
+
+def _elements(items: list[dict], rw: str) -> list:
+    """Validated plan elements of one road (:func:`~.road_yaml.parse_plan_view`), errors named by the road."""
+    try:
+        return parse_plan_view([{k: v for k, v in it.items() if k != 's'} for it in items])
+    except RoadError as exc:
+        raise RoadError(f'{rw} / planView: {exc}') from None
+
+
+def _cubic_records(recs: list[dict]) -> list[tuple[float, np.ndarray]]:
+    return [(r['s'], np.array([r['a'], r['b'], r['c'], r['d']])) for r in recs]
+
+
+def _reverse_records(recs: list[tuple[float, np.ndarray]], length: float, sign: float) -> list:
+    """``sign * f(length - s')`` as records in s' of a piecewise cubic ``f`` on ``[0, length]`` (records in s, the
+    first extending down to 0): record i on ``[s_i, s_i+1]`` becomes the record starting at ``length - s_i+1``
+    with ``g(w) = f_i(s_i+1 - s_i - w)`` (``_shift`` to the record end, odd powers negated)."""
+    out = []
+    ends = [r[0] for r in recs[1:]] + [length]
+    for (st, co), en in zip(recs, ends, strict=True):
+        a, b, c, d = _shift(co, en - st)
+        out.append((length - en, sign * np.array([a, -b, c, -d])))
+    out.reverse()
+    if out:
+        out[0] = (0.0, out[0][1])  # the first record (forward: extending below its start) starts at 0
+    return _dedupe(out)
+
+
+def _mirror_shape(shape: list[dict]) -> list[dict]:
+    """Shape records ``h'(y) = h(-y)`` (a road driven against s: y = -t). Forward record i applies on
+    ``[t_i, t_i+1)`` (the first also below t_0, the last above): mirrored, the last one applies below
+    ``-t_last`` and is expanded about ``-t_last - 1`` (any start below the next one would do)."""
+    if not shape:
+        return []
+    ts = [r['t'] for r in shape]
+    recs = [(t, np.array([r['a'], r['b'], r['c'], r['d']])) for t, r in zip(ts, shape, strict=True)]
+    out = []
+    for i in range(len(recs) - 1, -1, -1):
+        t_i, co = recs[i]
+        top = ts[i + 1] if i + 1 < len(recs) else t_i + 1.0  # the mirrored start: -top
+        a, b, c, d = _shift(co, top - t_i)
+        out.append({'t': float(-top), 'a': float(a), 'b': float(-b), 'c': float(c), 'd': float(-d)})
+    return out
+
+
+def _reverse_plan(elements: list, items: list[dict]) -> list[dict]:
+    """The plan view driven from s = length to 0, as forward items (OpenDRIVE semantics of each type):
+
+    * each element starts at the end pose of its forward element, heading + pi;
+    * line: unchanged; arc: curvature negated; spiral: ``curvStart' = -curvEnd``, ``curvEnd' = -curvStart``;
+    * poly3 / paramPoly3: the same cubic curve run backwards, re-expressed as a ``paramPoly3`` with
+      ``pRange="normalized"`` in the new start frame. With the forward curve ``r(p)``, ``p`` in ``[0, P]``
+      (``P = 1`` normalized, ``length`` arcLength, ``u_end`` for a poly3), the reversed curve is
+      ``R(q) = Rot(hdg0 - hdg') (r(P (1 - q)) - r(P))`` for ``q`` in ``[0, 1]``: still cubic, with aU' = aV' = 0.
+
+    How s maps onto q: the reversal is at the level of the curve parameter, ``q = 1 - p / P``. Both s maps of
+    :mod:`~.planview` (s linear in p, or s the arc length) then give ``s' = length - s`` at the same curve point,
+    whichever the plan view uses: linear in p is linear in q; the arc length from the end is ``length - s``.
+    """
+    out = []
+    for e, it in zip(elements[::-1], items[::-1], strict=True):
+        x, y, h = e.end_pose()
+        s_new = out[-1]['s'] + out[-1]['length'] if out else 0.0
+        new = {'type': it['type'], 's': s_new, 'x': x, 'y': y, 'hdg': _wrap(h + math.pi), 'length': it['length']}
+        if it['type'] == 'arc':
+            new['curvature'] = -it['curvature']
+        elif it['type'] == 'spiral':
+            new['curvStart'], new['curvEnd'] = -it['curvEnd'], -it['curvStart']
+        elif it['type'] in ('poly3', 'paramPoly3'):
+            new.update(_reverse_cubic(it, e.hdg0, new['hdg']))
+            new['type'] = 'paramPoly3'
+        out.append(new)
+    return out
+
+
+def _reverse_cubic(it: dict, hdg0: float, hdg_new: float) -> dict:
+    if it['type'] == 'poly3':
+        span = poly3_parameter_scale(it['b'], it['c'], it['d'], it['length']) * it['length']  # u at the end
+        cu, cv = (0.0, 1.0, 0.0, 0.0), tuple(it[k] for k in 'abcd')
+    else:
+        span = 1.0 if it.get('pRange', 'normalized') == 'normalized' else it['length']
+        cu = tuple(it[k] for k in ('aU', 'bU', 'cU', 'dU'))
+        cv = tuple(it[k] for k in ('aV', 'bV', 'cV', 'dV'))
+    # r(P - P q) - r(P): shift to p = P, then w = -P q (constant term dropped: the curve starts at the origin)
+    powers = np.array([-span, span**2, -(span**3)])
+    du = _shift(cu, span)[1:] * powers
+    dv = _shift(cv, span)[1:] * powers
+    ang = hdg0 - hdg_new
+    ca, sa = math.cos(ang), math.sin(ang)
+    nu, nv = ca * du - sa * dv, sa * du + ca * dv
+    return {
+        'aU': 0.0, 'bU': float(nu[0]), 'cU': float(nu[1]), 'dU': float(nu[2]),
+        'aV': 0.0, 'bV': float(nv[0]), 'cV': float(nv[1]), 'dV': float(nv[2]),
+        'pRange': 'normalized',
+    }  # fmt: skip
+
+
+def _lane_point(piece: _Piece, at_end: bool) -> np.ndarray:
+    """World position (3,) of the followed lane's centre at the piece's entry or exit (bank included: y is
+    measured along the banked cross-section; the shape is not, it is the same on every road of a route)."""
+    s = np.array([piece.length if at_end else 0.0])
+    x, y, h = piece.end if at_end else piece.start
+    yc = float(_eval_records(piece.center, s)[0])
+    z = float(_eval_records(piece.elevation, s)[0]) if piece.elevation else 0.0
+    phi = float(_eval_records(piece.superelevation, s)[0]) if piece.superelevation else 0.0
+    horiz = yc * math.cos(phi)
+    return np.array([x - horiz * math.sin(h), y + horiz * math.cos(h), z + yc * math.sin(phi)])
+
+
+def _joint_shift(prev: _Piece, nxt: _Piece, legacy: bool) -> float | None:
+    """The change of the reference shift at the joint ``prev`` -> ``nxt``: None when the reference lines
+    continue each other (today's end-to-start route, no shift), else ``y_c,next(0) - y_c,prev(end)`` after
+    checking that the followed lane continues physically (RoadError naming both roads and lanes)."""
+    (xe, ye, he), (xs, ys, hs) = prev.end, nxt.start
+    if math.hypot(xs - xe, ys - ye) <= POS_TOL and abs(_wrap(hs - he)) <= HDG_TOL:
+        return None
+    lane_prev, lane_next = prev.lanes[-1], nxt.lanes[0]
+    gap = _lane_point(nxt, False) - _lane_point(prev, True)
+    turn = _wrap(hs - he)
+    if float(np.linalg.norm(gap)) <= _LANE_TOL and abs(turn) <= HDG_TOL:
+        return float(_eval_records(nxt.center, np.zeros(1))[0] - _eval_records(prev.center, np.array([prev.length]))[0])
+    t_hat = np.array([math.cos(he), math.sin(he), 0.0])
+    along = float(gap @ t_hat)
+    hint = ''
+    other = _other_direction(prev, nxt)
+    if other:
+        hint = f'; {other} (RouteStep(road_id, reverse=True, lane_id), xodr_route_definition)'
+    elif legacy and abs(along) <= _LANE_TOL and abs(turn) <= HDG_TOL:
+        hint = (
+            '; across a junction the lane id changes (junction / connection / laneLink): give the lane of '
+            'every road with RouteStep(road_id, reverse, lane_id) and xodr_route_definition'
+        )
+    raise RoadError(
+        f'{nxt.where} lane {lane_next} does not continue {prev.where} lane {lane_prev}: the lane centres are '
+        f'{float(np.linalg.norm(gap)):.4g} m apart at the joint ({along:.4g} m along, '
+        f'{float(np.linalg.norm(gap - along * t_hat)):.4g} m across the road; tolerance {_LANE_TOL} m) and the '
+        f'headings differ by {turn:.4g} rad (tolerance {HDG_TOL} rad){hint}'
+    )
+
+
+#: [m] how far apart two reference-line ends may be for :func:`_other_direction` to suggest the other direction
+#: (junction offsets on public maps: up to 14 m)
+_HINT_DISTANCE = 20.0
+#: [rad] heading agreement for that suggestion (looser than HDG_TOL: it only chooses the wording of an error)
+_HINT_HEADING = 0.05
+
+
+def _other_direction(prev: _Piece, nxt: _Piece) -> str:
+    """For an error message: which road of a failed joint would continue the other if driven the other way
+    ('' if none): the ends that meet, tangent (within _HINT_HEADING) and at most _HINT_DISTANCE apart."""
+    flip = math.pi
+
+    def meets(a: tuple[float, float, float], b: tuple[float, float, float], turn: float) -> bool:
+        near = math.hypot(a[0] - b[0], a[1] - b[1]) <= _HINT_DISTANCE
+        return near and abs(_wrap(b[2] - a[2] - turn)) <= _HINT_HEADING
+
+    if meets(prev.end, nxt.end, flip):
+        return f'road {nxt.rid} ends here: drive it {"along" if nxt.reverse else "against"} its s direction'
+    if meets(prev.start, nxt.start, flip):
+        return f'road {prev.rid} starts here: drive it {"along" if prev.reverse else "against"} its s direction'
+    if meets(prev.start, nxt.end, 0.0):
+        return f'roads {prev.rid} and {nxt.rid} meet start to end: drive both the other way'
+    return ''
+
+
+def _compose(
+    p: Path,
+    roads: Mapping[str, ET.Element],
+    route: list[tuple[str, bool]],
+    first_lane: int | None,
+    lanes: list[int] | None,
+    half_width: float | None,
+) -> dict[str, Any]:
+    """The definition of a route: (road id, reverse) per road; the entry lanes are ``lanes`` (one per road),
+    or with ``lanes=None`` ``first_lane`` on the first road (None: its default lane) and then each road's
+    lane successor link (``load_xodr``'s route)."""
     plan: list[dict] = []
-    elev: list[dict] = []
-    sup: list[dict] = []
+    elev: list[tuple[float, np.ndarray]] = []
+    sup: list[tuple[float, np.ndarray]] = []
     center: list[tuple[float, np.ndarray]] = []
     width: list[tuple[float, np.ndarray]] = []
+    shifts: list[dict] = []
     shape_ref: list[dict] | None = None
     reach = 0.0
     s_shift = 0.0
-    prev_end: tuple[float, float, float] | None = None
-    for n, rid in enumerate(route):
-        road = roads[rid]
-        rw = f'road {rid}'
-        if road.find('surface/CRG') is not None:
-            raise RoadError(f'{rw} / surface / CRG[0]: OpenDRIVE CRG road surfaces are not supported')
-        items = _plan_items(road, rw, s_shift)
-        length = sum(it['length'] for it in items)
-        if not s_shift + length <= MAX_ROAD_LENGTH:  # before anything is sized by the length (also NaN)
+    c = 0.0
+    prev: _Piece | None = None
+    for n, (rid, reverse) in enumerate(route):
+        if lanes is not None:
+            lane_id: int | None = lanes[n]
+        else:
+            lane_id = first_lane if prev is None else prev.exit_lane
+        piece = _piece(roads, rid, reverse, lane_id)
+        if n == 0:
+            first_lane = piece.lanes[0]
+        if not s_shift + piece.length <= MAX_ROAD_LENGTH:
             raise RoadError(
-                f'{rw} / planView: the route reaches {s_shift + length:.6g} m, longer than the limit of '
+                f'road {rid} / planView: the route reaches {s_shift + piece.length:.6g} m, longer than the limit of '
                 f'{MAX_ROAD_LENGTH:.0f} m (the longest road the library and the RoadPatch contract handle)'
             )
-        declared = road.get('length')
-        if declared is not None and abs(_num(road, 'length', rw) - length) > 1e-2:
-            raise RoadError(f'{rw}.length: {declared} != sum of the geometry lengths {length:.6f}')
-        if prev_end is not None:
-            x, y, h = items[0]['x'], items[0]['y'], items[0]['hdg']
-            # end-to-start continuity of the roads of a route: the plan-view tolerances between elements
-            if math.hypot(x - prev_end[0], y - prev_end[1]) > POS_TOL or abs(_wrap(h - prev_end[2])) > HDG_TOL:
+        if prev is not None:
+            dc = _joint_shift(prev, piece, legacy=lanes is None)
+            if dc is not None:
+                c += dc
+            if piece.shape != shape_ref and not _same_shape(piece.shape, shape_ref or []):
                 raise RoadError(
-                    f'{rw}: does not continue road {route[n - 1]} end-to-start (start ({x:.3f}, {y:.3f}, hdg {h:.4f}) '
-                    f'vs end ({prev_end[0]:.3f}, {prev_end[1]:.3f}, hdg {prev_end[2]:.4f})); routes must follow '
-                    'each road in its own s direction (reverse traversal is not supported)'
-                )
-        plan += items
-        prev_end = _end_pose(items, rw)
-        e = _profile_records(road.find('elevationProfile'), 'elevation', rw, s_shift, length)
-        lat, shape = _lateral(road, rw)
-        sp = _profile_records(lat, 'superelevation', rw, s_shift, length)
-        if n > 0:
-            e = e or [{'s': s_shift, 'a': 0.0}]
-            sp = sp or [{'s': s_shift, 'a': 0.0}]
-            if shape != shape_ref:
-                raise RoadError(
-                    f'{rw} / lateralProfile / shape: differs from road {route[0]}: '
+                    f'{piece.where} / lateralProfile / shape: differs from road {route[0][0]}: '
                     'the roads of a route must share one shape'
                 )
-        shape_ref = shape
-        elev += e
-        sup += sp
-        sec = _Sections(road, rw, length)
-        if n == 0:
-            lane_id = sec.default_lane() if lane_id is None else lane_id
-            first_lane = lane_id
-        chain = sec.lane_chain(lane_id)
-        c, w, r = _lane_profiles(sec, chain, s_shift)
-        for name, old, new in (('lane centre', center, c), ('lane width', width, w)):
+        shape_ref = piece.shape if prev is None else shape_ref
+        shifts.append({'s': s_shift, 'c': c})
+        plan += [{**it, 's': it['s'] + s_shift} for it in piece.plan]
+        e = piece.elevation or ([(0.0, np.zeros(4))] if n > 0 else [])
+        sp = piece.superelevation or ([(0.0, np.zeros(4))] if n > 0 else [])
+        elev += [(s + s_shift, co) for s, co in e]
+        sup += [(s + s_shift, co) for s, co in sp]
+        # the lane centre in the route's y = (the road's y) - c
+        cen = [(s + s_shift, co - np.array([c, 0.0, 0.0, 0.0])) for s, co in piece.center]
+        wid = [(s + s_shift, co) for s, co in piece.width]
+        for name, old, new in (('lane centre', center, cen), ('lane width', width, wid)):
             if old:
                 end = _eval_records(old, np.array([s_shift]))[0]
                 start = _eval_records(new, np.array([s_shift]))[0]
                 if abs(end - start) > _LANE_TOL:
                     raise RoadError(
-                        f'{rw}: {name} jumps by {start - end:.4g} m from road {route[n - 1]} (lane {lane_id})'
+                        f'{piece.where}: {name} jumps by {start - end:.4g} m from road {prev.rid} '  # type: ignore[union-attr]
+                        f'(lane {prev.lanes[-1]} -> lane {piece.lanes[0]})'  # type: ignore[union-attr]
                     )
-        center += c
-        width += w
-        reach = max(reach, r)
-        lane_id = sec.successor_lane(chain[-1])
-        s_shift += length
+        center += cen
+        width += wid
+        reach = max(reach, abs(piece.extent[0] - c), abs(piece.extent[1] - c))
+        s_shift += piece.length
+        prev = piece
     # OpenDRIVE leaves the profiles undefined before their first record: zero there (continuity is checked)
     for recs in (elev, sup):
-        if recs and recs[0]['s'] > 1e-9:
-            recs.insert(0, {'s': 0.0, 'a': 0.0})
+        if recs and recs[0][0] > 1e-9:
+            recs.insert(0, (0.0, np.zeros(4)))
     if half_width is None and not reach <= MAX_HALF_WIDTH:
         raise RoadError(
             f'lanes: the outermost lane border reaches |t| = {reach:.4g} m, beyond the half-width limit of '
             f'{MAX_HALF_WIDTH} m (give half_width for a narrower surface)'
         )
-    name = f'{p.stem}_road{"-".join(route)}_lane{first_lane}'
-    return {
-        'name': name,
+    ids = '-'.join(f'{rid}{"r" if rev else ""}' for rid, rev in route)
+    out = {
+        'name': f'{p.stem}_road{ids}_lane{first_lane}',
         'half_width': float(half_width) if half_width is not None else reach,
         'planView': plan,
-        'elevationProfile': elev,
-        'lateralProfile': {'superelevation': sup, 'shape': shape_ref or []},
+        'elevationProfile': _records(elev),
+        'lateralProfile': {'superelevation': _records(sup), 'shape': shape_ref or []},
         'lane_center_profile': _records(_dedupe(center)),
         'lane_width_profile': _records(_dedupe(width)),
     }
+    if any(r['c'] != 0.0 for r in shifts):
+        out['reference_shift'] = shifts
+    return out
+
+
+def _same_shape(a: list[dict], b: list[dict]) -> bool:
+    """Shape records equal to rounding (a mirrored shape is recomputed: :func:`_mirror_shape`)."""
+    if len(a) != len(b):
+        return False
+    keys = ('t', 'a', 'b', 'c', 'd')
+    return bool(np.allclose([[r[k] for k in keys] for r in a], [[r[k] for k in keys] for r in b], rtol=0, atol=1e-9))
 
 
 def _dedupe(recs: list[tuple[float, np.ndarray]]) -> list[tuple[float, np.ndarray]]:
@@ -557,15 +833,6 @@ def _dedupe(recs: list[tuple[float, np.ndarray]]) -> list[tuple[float, np.ndarra
         else:
             out.append((st, co))
     return out
-
-
-def _end_pose(items: list[dict], rw: str) -> tuple[float, float, float]:
-    """(x, y, heading) at the end of one road's plan view (validated by :func:`~.road_yaml.parse_plan_view`)."""
-    try:
-        elements = parse_plan_view([{k: v for k, v in it.items() if k != 's'} for it in items])
-    except RoadError as exc:
-        raise RoadError(f'{rw} / planView: {exc}') from None
-    return elements[-1].end_pose()
 
 
 def _ids(roads: Mapping[str, Any]) -> str:
@@ -585,3 +852,54 @@ def load_xodr(path: str | Path, road_id: Any = None, lane: Any = None, half_widt
         return Road.from_mapping(definition, default_name=p.stem)
     except RoadError as exc:
         raise RoadError(f'{p} (road {",".join(parse_route(road_id)) or "?"}): {exc}') from None
+
+
+def xodr_route_definition(path: str | Path, steps: Sequence[RouteStep], half_width: float | None = None) -> dict:
+    """The :meth:`Road.from_mapping` definition of a route given road by road (module docstring).
+
+    Args:
+        path: the .xodr file.
+        steps: the roads in driving order (:class:`~.route.RouteStep`: road id, direction, entry lane). Inside a
+            road the lane is followed through its lane sections by the lane links (against s: the predecessor
+            links); each road's entry lane is its step's (across a junction the id changes).
+        half_width: |y| limit of the surface [m]; None: the outermost lane border of the route (in the route's y).
+
+    Raises:
+        RoadError: naming the file and the element (a joint where the followed lane does not continue names
+            both roads and lanes and the measured gap).
+    """
+    p = Path(path)
+    if isinstance(steps, RouteStep) or not isinstance(steps, Sequence) or not steps:
+        raise RoadError(f'steps: expected a non-empty sequence of RouteStep, got {_short_type(steps)}')
+    for i, st in enumerate(steps):
+        if not isinstance(st, RouteStep):
+            raise RoadError(f'steps[{i}]: expected a RouteStep, got {_short_type(st)}')
+    root = _parse_file(p)
+    try:
+        roads = _roads(root)
+        for st in steps:
+            _check_road_id(root, roads, st.road_id)
+        return _compose(
+            p, roads, [(st.road_id, st.reverse) for st in steps], None, [st.lane_id for st in steps], half_width
+        )
+    except RoadError as exc:
+        raise RoadError(f'{p}: {exc}') from None
+
+
+def load_xodr_route(path: str | Path, steps: Sequence[RouteStep], half_width: float | None = None) -> Road:
+    """Import a route of an .xodr file given road by road as one :class:`Road` (args:
+    :func:`xodr_route_definition`).
+
+    Raises:
+        RoadError: naming the file and the element.
+    """
+    p = Path(path)
+    definition = xodr_route_definition(p, steps, half_width)
+    try:
+        return Road.from_mapping(definition, default_name=p.stem)
+    except RoadError as exc:
+        raise RoadError(f'{p} (route {" ".join(str(s) for s in steps)}): {exc}') from None
+
+
+def _short_type(v: Any) -> str:
+    return f'{type(v).__name__} {str(v)[:60]!r}'
