@@ -259,6 +259,17 @@ def test_envelope_cli_agrees_with_opendrive(banked, tmp_path, capsys):
     np.testing.assert_allclose(v_l2[:n], v_odr[:n], rtol=ENVELOPE_RTOL)
 
 
+def test_road_check_takes_a_lanelet2_map_with_the_options_of_the_other_clis(banked, capsys):
+    from nonplanar_safety.cli.road_cli import main as road_cli
+
+    path, ids = banked
+    argv = ['check', str(path), '--road-id', _ids(ids), '--road-param', f'origin={ORIGIN_PARAM}']
+    assert road_cli(argv) == 0
+    assert capsys.readouterr().out.startswith(f'OK {path} lanelets {_ids(ids)}: ')
+    assert road_cli(['check', str(path), '--road-id', '999999']) == 1  # the check's verdict: not a valid road
+    assert 'lanelet 999999: not in the map' in capsys.readouterr().err
+
+
 # ------------------------------------------------------------------------------------------------ errors
 def test_unknown_lanelet_is_named(banked):
     path, ids = banked

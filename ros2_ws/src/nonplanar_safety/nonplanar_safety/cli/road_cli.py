@@ -6,6 +6,7 @@ Usage::
     nonplanar-road show MAP.xodr --road-id 1 --lane -1 --png FILE
     nonplanar-road check FILE                                   # validate a road YAML or .xodr file
     nonplanar-road check MAP.xodr [--road-id 1,2] [--lane -1]   # .xodr: every road unless --road-id
+    nonplanar-road check MAP.osm --road-id 101,102 [--road-param origin=LAT,LON]   # Lanelet2 lanelets
     nonplanar-road list                                         # built-in roads and their parameters
     nonplanar-road route MAP.xodr --from 0:-1 --to 2:-1 [--json] # shortest lane route between two lanes
 
@@ -98,10 +99,15 @@ def _parser() -> ArgumentParser:
     sh.add_argument('road', help='built-in road name, road YAML file or OpenDRIVE .xodr file')
     sh.add_argument('--road-param', action='append', default=[], metavar='K=V', help='built-in road parameter')
     sh.add_argument('--png', required=True, help='output PNG file')
-    ck = sub.add_parser('check', help='validate a road YAML or OpenDRIVE .xodr file')
-    ck.add_argument('file', help='road YAML file or .xodr file')
+    ck = sub.add_parser('check', help='validate a road YAML, OpenDRIVE .xodr or Lanelet2 .osm file')
+    ck.add_argument('file', help='road YAML, .xodr or .osm file')
+    ck.add_argument(
+        '--road-param', action='append', default=[], metavar='K=V', help='map parameter, e.g. origin=LAT,LON (.osm)'
+    )
     for p in (sh, ck):
-        p.add_argument('--road-id', default=None, help='.xodr: road id or route of road ids (comma-separated)')
+        p.add_argument(
+            '--road-id', default=None, help='.xodr: road id or route of road ids; .osm: lanelet ids (comma-separated)'
+        )
         p.add_argument('--lane', default=None, help='.xodr: lane id (negative = right of the reference line)')
     sub.add_parser('list', help='list built-in roads and their default parameters')
     rt = sub.add_parser('route', help='shortest lane route through an OpenDRIVE map')
@@ -205,6 +211,7 @@ EXIT_INVALID = 1
 
 def _run(args) -> int:
     from nonplanar_safety.road import BUILTIN_ROADS, Road, RoadError, is_xodr, road_from_args
+    from nonplanar_safety.road.loading import is_lanelet2
 
     try:
         if args.command == 'list':
@@ -214,9 +221,15 @@ def _run(args) -> int:
         if args.command == 'check':
             try:
                 if is_xodr(args.file):
+                    if args.road_param:
+                        raise RoadError('--road-param: does not apply to .xodr files (use --road-id, --lane)')
                     return _check_xodr(args)
-                if args.road_id is not None or args.lane is not None:
-                    raise RoadError('--road-id / --lane: apply to .xodr files only')
+                if is_lanelet2(args.file):
+                    road = road_from_args(args.file, args.road_id, args.lane, args.road_param)
+                    print(f'OK {args.file} lanelets {args.road_id}: {_summary(road)}')
+                    return 0
+                if args.road_id is not None or args.lane is not None or args.road_param:
+                    raise RoadError('--road-id / --lane / --road-param: apply to .xodr and .osm maps only')
                 road = Road.from_yaml(args.file)
             except RoadError as exc:
                 print(f'nonplanar-road: error: {exc}', file=sys.stderr)
