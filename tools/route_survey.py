@@ -33,7 +33,7 @@ from pathlib import Path
 
 from nonplanar_safety.road import RoadError
 from nonplanar_safety.road.lane_graph import continuations, lane_graph, lane_travels_forward
-from nonplanar_safety.road.opendrive import load_xodr
+from nonplanar_safety.road.opendrive import load_xodr_route
 from nonplanar_safety.road.route import RouteStep
 from nonplanar_safety.road.xodr_map import XodrMap, load_xodr_map
 
@@ -46,11 +46,8 @@ KIND_WORDS = 12
 
 
 def import_route(path: str, steps: list[RouteStep]) -> None:
-    """Import the route ``steps`` of the map ``path`` as one road surface (RoadError if the importer cannot).
-
-    Today the importer takes road ids and the first lane, and follows the lane by itself.
-    """
-    load_xodr(path, road_id=','.join(s.road_id for s in steps), lane=steps[0].lane_id)
+    """Import the route ``steps`` of the map ``path`` as one road surface (RoadError if the importer cannot)."""
+    load_xodr_route(path, steps)
 
 
 def error_kind(message: str, path: str = '') -> str:

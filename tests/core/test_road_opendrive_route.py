@@ -411,3 +411,19 @@ def test_load_road_still_imports_plain_routes(tmp_path):
     path = _tool_road(GEOMETRIES['line_arc'](), tmp_path, 'plain')
     d = load_road(path, {'road_id': '1', 'lane': -1}).definition
     assert 'reference_shift' not in d
+
+
+def test_a_reversed_road_without_elevation_records_imports_flat():
+    """esmini's 4-way intersection: its roads have no elevation records. Driven against s, road 3 is flat as it is
+    forward (no records: a zero profile), and the route through connecting road 105 imports: its length is the sum
+    of the three roads' lengths (100 + 26.4 + 100 m, from the XML, to 1e-6 m)."""
+    import xml.etree.ElementTree as ET
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / 'data' / 'maps' / 'xodr__simple_4way_intersection.xodr'
+    steps = [RouteStep('3', True, 1), RouteStep('105', True, 1), RouteStep('2', False, -1)]
+    road = load_xodr_route(path, steps)
+    lengths = {r.get('id'): float(r.get('length')) for r in ET.parse(path).getroot().findall('road')}
+    assert road.s_max == pytest.approx(sum(lengths[s.road_id] for s in steps), abs=1e-6)
+    s = np.linspace(0.0, road.s_max, 201)
+    assert np.allclose(road.partials(s, np.zeros_like(s)).x[..., 2], 0.0, atol=1e-12)  # flat: z = 0 everywhere

@@ -576,6 +576,8 @@ def _reverse_records(recs: list[tuple[float, np.ndarray]], length: float, sign: 
     """``sign * f(length - s')`` as records in s' of a piecewise cubic ``f`` on ``[0, length]`` (records in s, the
     first extending down to 0): record i on ``[s_i, s_i+1]`` becomes the record starting at ``length - s_i+1``
     with ``g(w) = f_i(s_i+1 - s_i - w)`` (``_shift`` to the record end, odd powers negated)."""
+    if not recs:  # no records: the profile is zero, as forward
+        return []
     out = []
     ends = [r[0] for r in recs[1:]] + [length]
     for (st, co), en in zip(recs, ends, strict=True):
