@@ -300,10 +300,24 @@ def _wrap(a: float) -> float:
     return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
+def _inside_road(g: nx.DiGraph, start: LaneNode) -> set[LaneNode]:
+    """The nodes reachable from ``start`` without leaving its road (over ``section`` edges), ``start`` included."""
+    frontier, inside = [start], {start}
+    while frontier:
+        node = frontier.pop()
+        for nxt in g.successors(node):
+            if nxt[0] == start[0] and g.edges[node, nxt]['kind'] == 'section' and nxt not in inside:
+                inside.add(nxt)
+                frontier.append(nxt)
+    return inside
+
+
 def continuations(xmap: XodrMap, step: RouteStep, graph: nx.DiGraph | None = None) -> list[Continuation]:
     """The possible next roads after ``step`` (every lane reachable from the step's lane inside its road and the
     links out of the road's exit), straightest first (smallest ``|heading_change|``, then by road id and lane).
-    Empty at a dead end.
+    A next road whose entry lane ends inside it (no lane link reaches the road's exit section: a lane that
+    opens or closes mid-road without a link, e.g. the added lane of a merge) is left out: a
+    :class:`~.route.RouteStep` follows one lane through its whole road. Empty at a dead end.
 
     Raises:
         RoadError: unknown road or lane (as :func:`entry_node`), or ``step.reverse`` is not the direction its
@@ -318,14 +332,7 @@ def continuations(xmap: XodrMap, step: RouteStep, graph: nx.DiGraph | None = Non
             f'step {step}: lane {step.lane_id} of road {r.id} is driven {driven} s under rule {r.rule}, '
             f'not {claimed} it'
         )
-    # the nodes reachable from start without leaving the road
-    frontier, inside = [start], {start}
-    while frontier:
-        node = frontier.pop()
-        for nxt in g.successors(node):
-            if nxt[0] == r.id and g.edges[node, nxt]['kind'] == 'section' and nxt not in inside:
-                inside.add(nxt)
-                frontier.append(nxt)
+    inside = _inside_road(g, start)
     h_out = _exit_heading(r, not step.reverse)
     out: dict[RouteStep, Continuation] = {}
     for node in sorted(inside):
@@ -335,6 +342,9 @@ def continuations(xmap: XodrMap, step: RouteStep, graph: nx.DiGraph | None = Non
                 continue
             nr = xmap.roads[nxt[0]]
             fwd = lane_travels_forward(nr, nxt[2])
+            exit_section = len(nr.sections) - 1 if fwd else 0
+            if not any(k == exit_section for _, k, _ in _inside_road(g, nxt)):
+                continue  # the lane ends inside that road (a lane without link ends): no step can follow it there
             s = RouteStep(nr.id, not fwd, nxt[2])
             out.setdefault(s, Continuation(s, _wrap(_exit_heading(nr, fwd) - h_out), e['kind'], e['source']))
     return sorted(out.values(), key=lambda c: (abs(c.heading_change), c.step.road_id, c.step.lane_id))
