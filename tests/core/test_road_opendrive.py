@@ -89,7 +89,9 @@ def test_line_arc_geometry_matches_tool(line_arc):
     xc = road.position(s, yc)
     left = np.stack([-np.sin(hdg_exp) * np.cos(phi), np.cos(hdg_exp) * np.cos(phi), np.sin(phi)], -1)
     np.testing.assert_allclose(xc, p.x - 1.5 * left, atol=POS_TOL)
-    assert road.half_width == pytest.approx(6.0)  # two right lanes of 3 m
+    # default half width: the followed lane's outer edge (3 m) plus half its width (LANE_EXCURSION_FRACTION),
+    # inside the two right lanes' 6 m (2e-6: the importer's 1e-6 m rounding guard on the lane's reach)
+    assert road.half_width == pytest.approx(3.0 + 0.5 * 3.0, abs=2e-6)
     np.testing.assert_allclose(road.lane_edges(s), (np.full_like(s, -3.0), np.zeros_like(s)), atol=1e-12)
 
 
@@ -328,8 +330,9 @@ def test_lane_centre_of_varying_lanes(tmp_path):
     np.testing.assert_allclose(road2.lane_center_y(s), exp2, atol=1e-12)
     yr, yl = road2.lane_edges(s)
     np.testing.assert_allclose(yl - yr, np.where(sec0, _w2_first(s), 3.5), atol=1e-12)
-    # half width: the outermost border over the road (right side at s = 80: 0.8 - (3 + 4 + 3.5))
-    assert road2.half_width == pytest.approx(abs(0.8 - (0.1 * 30 + 4.0 + 3.5)), abs=1e-9)
+    # half width: the followed lane is the outermost one, so its border (right side at s = 80:
+    # 0.8 - (3 + 4 + 3.5)) and no margin beyond the road (2e-6: the importer's 1e-6 m rounding guard)
+    assert road2.half_width == pytest.approx(abs(0.8 - (0.1 * 30 + 4.0 + 3.5)), abs=2e-6)
     assert road.lane_width == pytest.approx(3.0)  # minimum width of the lane, conservative
 
 
@@ -572,7 +575,7 @@ _PLAN = [{'type': 'line', 'length': 20.0}]
         ),
         (
             {'lane_center_profile': [{'s': 0, 'a': 0}], 'lane_width_profile': [{'s': 0, 'a': 3, 'b': -0.2}]},
-            r'lane_width_profile: lane width -1 m <= 0 at s = 20',
+            r'lane_width_profile: lane width -1 m < 0 at s = 20',
         ),
         (
             {'lane_center_profile': [{'s': 0, 'a': 0, 'b': 0.3}], 'lane_width_profile': [{'s': 0, 'a': 3}]},

@@ -61,9 +61,12 @@ CASES = [
         r'lane_width_profile: lane width 30 m at s = 0\.000 is wider than 20\.0 m',
     ),
     (
-        'lane_reach',
-        {'right': RIGHT_LANE + '<lane id="-2" type="sidewalk"><width sOffset="0" a="1e300"/></lane>'},
-        r'lanes: the outermost lane border reaches \|t\| = 1e\+300 m, beyond the half-width limit of 100',
+        'lane_reach',  # an inner lane of 1e300 m puts the followed (default: the driving) lane beyond the limit
+        {
+            'right': '<lane id="-1" type="border"><width sOffset="0" a="1e300"/></lane>'
+            '<lane id="-2" type="driving"><width sOffset="0" a="3.5"/></lane>'
+        },
+        r'lanes: the followed lane reaches \|y\| = 1e\+300 m, beyond the half-width limit of 100',
     ),
     (
         'too_many_lanes',

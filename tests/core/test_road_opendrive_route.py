@@ -122,9 +122,10 @@ def test_junction_with_lateral_offset_and_lane_change(tmp_path):
     # (-1.5 about its own reference line = -5.0 in the route's y): constant
     np.testing.assert_allclose(road.lane_center_y(s), -5.0, atol=1e-12)
     np.testing.assert_allclose(road.lane_width_at(s), 3.0, atol=1e-12)
-    # default half_width: the outermost lane border in the route's y (road 1's lane -2 edge at -3.5 - 3.0 = -6.5,
-    # road 10's lane edge at -3.5 - 3.0 = -6.5 too; road 1's left lane at +3.5)
-    assert road.half_width == pytest.approx(6.5, abs=1e-12)
+    # default half_width: the followed lane's reach, |-5.0| + 1.5 = 6.5 in the route's y, plus half a lane, but no
+    # wider than the outermost lane border (road 1's lane -2 edge at -3.5 - 3.0 = -6.5, road 10's at -6.5 too):
+    # 6.5 (2e-6: the importer's 1e-6 m rounding guard on the lane's reach)
+    assert road.half_width == pytest.approx(6.5, abs=2e-6)
     assert 'reference_shift' in Road.from_mapping(d).definition  # round-trips
 
 

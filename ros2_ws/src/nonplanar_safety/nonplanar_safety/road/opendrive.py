@@ -28,8 +28,14 @@ What is imported, per road of the route (all s shifted by the length of the road
   the lateral coordinate of the REFERENCE line, and :meth:`Road.lane_center_y` returns ``y_c(s)``.
   The lane id is followed across lane sections by the lane ``link/successor`` (against s: ``predecessor``;
   same id if no link), across roads by the successor link (:func:`load_xodr`) or the next step's lane
-  (:func:`load_xodr_route`). ``half_width`` (the |y| limit of the surface) is the largest |y| (route y)
-  reached by any lane's outer border (all lane types), unless given.
+  (:func:`load_xodr_route`). ``half_width`` (the |y| limit of the surface), unless given: the followed lane
+  bounds the surface, its largest ``|y_c(s)| + w(s) / 2`` (route y) plus :data:`LANE_EXCURSION_FRACTION` of its
+  largest width, but no wider than the outermost border of all lanes (and never narrower than the lane).
+  A followed lane may open from or close to zero width (:data:`~.road_yaml.LANE_WIDTH_TOL`), and its centre or
+  width may step by up to :data:`LANE_STEP_TOL` (at a lane-section boundary or a width / laneOffset record that
+  does not continue the one before; blended out over :data:`LANE_STEP_BLEND`): accepted, and noted in
+  :attr:`Road.warnings <nonplanar_safety.road.road.Road.warnings>`. A larger step is refused naming the lane
+  section (a merge or a split named as such), as is a lane that ends inside its road.
 
 Not supported (a :class:`RoadError` naming the element, e.g.
 ``road 7 / lateralProfile / shape[3]: ...``): a junction id as the chosen road; a road of a route whose
@@ -61,7 +67,7 @@ from .bounds import MAX_HALF_WIDTH, MAX_ROAD_LENGTH, MAX_XODR_BYTES, read_bounde
 from .errors import RoadError
 from .planview import poly3_parameter_scale
 from .road import Road
-from .road_yaml import HDG_TOL, POS_TOL, parse_plan_view
+from .road_yaml import HDG_TOL, LANE_WIDTH_TOL, POS_TOL, parse_plan_view
 from .route import RouteStep
 
 __all__ = [
@@ -86,6 +92,27 @@ _GEOMETRY_ATTRS = {
     'paramPoly3': ('aU', 'bU', 'cU', 'dU', 'aV', 'bV', 'cV', 'dV'),
 }
 _LANE_TOL = 1e-3  # [m] continuity of the lane centre / width at lane section and road boundaries
+#: [m] largest step of the followed lane's centre or width that is accepted (and smoothed out over LANE_STEP_BLEND),
+#: at a lane-section boundary or where a width / laneOffset record does not continue the one before: maps leave
+#: steps of a few cm there (CARLA Town06 road 810: 2 cm). 5 cm is
+#: a tenth of road_map_node's default lateral patch spacing (0.5 m) and below a lane marking's width (10-15 cm);
+#: the surface itself does not depend on the lane (the localizer and the patch sample the surface, not the lane).
+LANE_STEP_TOL = 0.05
+#: [m] length after the boundary over which an accepted step is blended out (C1 cubic): at LANE_STEP_TOL the lane
+#: centre then turns by at most 1.5 * 0.05 / 10 = 0.0075 rad and bends by at most 6 * 0.05 / 100 = 0.003 1/m.
+LANE_STEP_BLEND = 10.0
+#: [m] a step of the followed lane's centre or width below this is rounding, kept as is (the road library's profile
+#: continuity tolerance is 1e-4 m); above it, up to LANE_STEP_TOL, it is blended out (noted above _LANE_TOL)
+_STEP_ROUNDING = 1e-6
+#: Share of the followed lane's largest width added to its reach for the default ``half_width``: the surface
+#: (the localizer's |y| limit, road_map_node's lane check) covers the vehicle's centre up to half a lane outside
+#: its lane (to the neighbouring lane's centre), e.g. while it drifts or changes lanes, and no more, so that a
+#: tight junction turn is not refused for lanes (sidewalks, the other direction) the vehicle does not drive on.
+LANE_EXCURSION_FRACTION = 0.5
+_HALF_WIDTH_PROBE_PER_M = 8  # probes per metre for the default half_width (road_yaml checks the lane at 4 per metre)
+#: [m] added to the lane's sampled reach: the composed road's s_end (a sum of element lengths in another order)
+#: may differ by rounding, which moves road_yaml's probes by ~1e-12 m
+_HALF_WIDTH_ROUNDING = 1e-6
 #: Most lanes in one lane section (public maps: 12). Bounds the work per section, which is lanes x samples.
 MAX_LANES_PER_SECTION = 200
 
@@ -334,13 +361,21 @@ class _Sections:
         out = []
         order = range(len(self.sections) - 1, -1, -1) if reverse else range(len(self.sections))
         link = 'predecessor' if reverse else 'successor'
+        unlinked = ''  # the previous section's lane, when it had no link (then the id is carried)
         for n, k in enumerate(order):
             _, by_id, where = self.sections[k]
             if lid not in by_id or lid == 0:
                 known = ', '.join(str(i) for i in sorted(by_id) if i != 0)
-                raise RoadError(f'{where}: lane {lid} not found (lanes: {known})')
+                ends = (
+                    f'; {unlinked} has no link / {link}: the lane ends there (a route step follows one lane '
+                    'through its whole road: choose a lane that continues)'
+                    if unlinked
+                    else ''
+                )
+                raise RoadError(f'{where}: lane {lid} not found (lanes: {known}){ends}')
             out.append(lid)
             nxt = by_id[lid].find(f'link/{link}')
+            unlinked = f'{where} / lane[{lid}]' if nxt is None else ''
             if nxt is not None and n + 1 < len(self.sections):
                 lid = _lane_id_attr(nxt, f'{where} / lane[{lid}] / link / {link}')
         return out[::-1] if reverse else out
@@ -380,8 +415,15 @@ def _piecewise(pieces: list[list[tuple[float, np.ndarray]]], lo: float, hi: floa
     return out
 
 
-def _lane_profiles(sec: _Sections, lanes: list[int], s_shift: float):
-    """(centre records, width records, (min t, max t) of the lane borders (all lanes)) of one road, in route s."""
+def _lane_profiles(sec: _Sections, lanes: list[int], s_shift: float, notes: list[str] | None = None):
+    """(centre records, width records, (min t, max t) of the lane borders (all lanes)) of one road, in route s.
+
+    At a lane-section boundary (and inside a section: :func:`_smooth_steps`) a step of the followed lane's centre
+    or width above ``_STEP_ROUNDING`` and up to :data:`LANE_STEP_TOL` is smoothed out over :data:`LANE_STEP_BLEND`
+    (a note appended to ``notes`` above ``_LANE_TOL``); a larger one is a RoadError naming the section (a lane
+    that closes to zero width and continues as its neighbour, a merge, or one that opens from zero width off the
+    previous lane, a split, is named as such).
+    """
     offset = [(s, np.array(c)) for s, c in sorted(sec.offsets, key=lambda r: r[0])] or [(0.0, np.zeros(4))]
     center, width = [], []
     t_min = t_max = 0.0
@@ -393,17 +435,28 @@ def _lane_profiles(sec: _Sections, lanes: list[int], s_shift: float):
         half_own = [(st, 0.5 * co) for st, co in own]
         off_recs = [(st, co) for st, co in offset]
         signed = [[(st, sign * co) for st, co in recs] for recs in [*inner, half_own]]
-        c_new = [(b + s_shift, co) for b, co in _piecewise([off_recs, *signed], lo, hi)]
-        w_new = [(b + s_shift, co) for b, co in _piecewise([own], lo, hi)]
+        c_pieces: list[list[tuple[float, np.ndarray]]] = [off_recs, *signed]
+        w_pieces: list[list[tuple[float, np.ndarray]]] = [own]
         if k > 0:
             at = np.array([lo + s_shift])
-            for what, old, new in (('centre', center, c_new), ('width', width, w_new)):
-                jump = new[0][1][0] - _eval_records(old, at)[0]
-                if abs(jump) > _LANE_TOL:
-                    raise RoadError(
-                        f'{sec.sections[k][2]}: the {what} of lane {lid} (lane {lanes[k - 1]} of the previous section) '
-                        f'jumps by {jump:.4g} m at s = {lo:g}'
+            w_old = float(_eval_records(width, at)[0])
+            for what, old, pieces in (('centre', center, c_pieces), ('width', width, w_pieces)):
+                jump = float(_piecewise(pieces, lo, hi)[0][1][0] - _eval_records(old, at)[0])
+                if abs(jump) <= _STEP_ROUNDING:
+                    continue
+                w_new = float(_piecewise(w_pieces, lo, hi)[0][1][0])
+                if abs(jump) > LANE_STEP_TOL:
+                    raise RoadError(_step_message(sec, k, lanes, what, jump, lo, w_old, w_new))
+                pieces.append(_blend(-jump, lo, hi))
+                if notes is not None and abs(jump) > _LANE_TOL:
+                    notes.append(
+                        f'{sec.sections[k][2]} / lane[{lid}]: the {what} of the followed lane steps by {jump:.4g} m '
+                        f'at s = {lo:g} (tolerance {LANE_STEP_TOL} m): smoothed out over '
+                        f'{min(LANE_STEP_BLEND, hi - lo):.4g} m after it'
                     )
+        where = f'{sec.sections[k][2]} / lane[{lid}]'
+        c_new = [(b + s_shift, co) for b, co in _smooth_steps(_piecewise(c_pieces, lo, hi), hi, 'centre', where, notes)]
+        w_new = [(b + s_shift, co) for b, co in _smooth_steps(_piecewise(w_pieces, lo, hi), hi, 'width', where, notes)]
         center += c_new
         width += w_new
         # extent of all lanes of the section (for half_width)
@@ -419,6 +472,67 @@ def _lane_profiles(sec: _Sections, lanes: list[int], s_shift: float):
             t_min = min(t_min, float(np.min(off + side * edge)))
             t_max = max(t_max, float(np.max(off + side * edge)))
     return center, width, (t_min, t_max)
+
+
+def _smooth_steps(
+    recs: list[tuple[float, np.ndarray]], hi: float, what: str, where: str, notes: list[str] | None
+) -> list[tuple[float, np.ndarray]]:
+    """The records of one lane section's centre or width (``recs`` on ``[recs[0] start, hi)``) with the steps at
+    their record starts (a ``width`` or ``laneOffset`` record that does not continue the one before) blended out
+    as at a section boundary (:func:`_blend`): above ``_LANE_TOL`` noted, above :data:`LANE_STEP_TOL` a RoadError
+    naming ``where`` (the lane of the section) and s."""
+    lo = recs[0][0]
+    i = 1
+    while i < len(recs):
+        (s_prev, co_prev), (s_i, co_i) = recs[i - 1], recs[i]
+        jump = float(co_i[0] - _shift(co_prev, s_i - s_prev)[0])
+        if abs(jump) > _STEP_ROUNDING:
+            if abs(jump) > LANE_STEP_TOL:
+                raise RoadError(
+                    f'{where}: the {what} of the followed lane jumps by {jump:.4g} m at s = {s_i:g} inside the lane '
+                    f'section, where a width or laneOffset record starts (tolerance {LANE_STEP_TOL} m)'
+                )
+            recs = _piecewise([recs, [(lo, np.zeros(4)), *_blend(-jump, s_i, hi)]], lo, hi)
+            if notes is not None and abs(jump) > _LANE_TOL:
+                notes.append(
+                    f'{where}: the {what} of the followed lane steps by {jump:.4g} m at s = {s_i:g} (a width or '
+                    f'laneOffset record; tolerance {LANE_STEP_TOL} m): smoothed out over '
+                    f'{min(LANE_STEP_BLEND, hi - s_i):.4g} m after it'
+                )
+        i += 1
+    return recs
+
+
+def _blend(step: float, lo: float, hi: float) -> list[tuple[float, np.ndarray]]:
+    """Records of ``step (1 - 3 u^2 + 2 u^3)``, ``u = (s - lo) / L`` on ``[lo, lo + L]``, zero after it
+    (``L = min(LANE_STEP_BLEND, hi - lo)``): C1, from ``step`` with zero slope to 0 with zero slope; its largest
+    slope is ``1.5 |step| / L``, its largest curvature ``6 |step| / L^2``."""
+    span = min(LANE_STEP_BLEND, hi - lo)
+    recs = [(lo, np.array([step, 0.0, -3.0 * step / span**2, 2.0 * step / span**3]))]
+    if lo + span < hi:
+        recs.append((lo + span, np.zeros(4)))
+    return recs
+
+
+def _step_message(sec: _Sections, k: int, lanes: list[int], what: str, jump: float, lo: float, w_old, w_new) -> str:
+    """The RoadError text of a step of the followed lane's ``what`` (centre / width) at lane section ``k``."""
+    lid, before = lanes[k], lanes[k - 1]
+    prev_where = sec.sections[k - 1][2]
+    head = (
+        f'{sec.sections[k][2]}: the {what} of lane {lid} (lane {before} of the previous section) jumps by '
+        f'{jump:.4g} m at s = {lo:g} (tolerance {LANE_STEP_TOL} m)'
+    )
+    if w_old <= LANE_WIDTH_TOL:
+        return (
+            f'{head}: {prev_where} / lane[{before}] closes to zero width there and continues as lane {lid} (a merge): '
+            f'a route step follows one lane through its road; follow lane {lid} from the road entry instead'
+        )
+    if w_new <= LANE_WIDTH_TOL:
+        return (
+            f'{head}: lane {lid} opens from zero width there off lane {before} (a split): a route step follows one '
+            f'lane through its road; follow the lane that continues lane {before} instead'
+        )
+    return head
 
 
 def _eval_records(recs: list[tuple[float, np.ndarray]], s: np.ndarray) -> np.ndarray:
@@ -451,20 +565,27 @@ def xodr_definition(
         lane: lane id (negative = right of the reference line; ``'-1'`` / -1.0 accepted) on the FIRST road of
             the route (followed by the lane links); None: the driving lane next to the reference line
             (right side first).
-        half_width: |y| limit of the surface [m]; None: the outermost lane border of the route.
+        half_width: |y| limit of the surface [m]; None: the followed lane's reach plus a margin (module
+            docstring).
 
     Raises:
         RoadError: naming the file and the element, for anything unsupported or malformed.
     """
-    p = Path(path)
+    return _xodr_definition(Path(path), road_id, lane, half_width, [])
+
+
+def _xodr_definition(p: Path, road_id: Any, lane: Any, half_width: float | None, notes: list[str]) -> dict:
+    """:func:`xodr_definition`, appending to ``notes`` what was accepted within a tolerance (:attr:`Road.warnings`)."""
     root = _parse_file(p)
     try:
-        return _definition(p, root, road_id, lane, half_width)
+        return _definition(p, root, road_id, lane, half_width, notes)
     except RoadError as exc:
         raise RoadError(f'{p}: {exc}') from None
 
 
-def _definition(p: Path, root: ET.Element, road_id: Any, lane: Any, half_width: float | None) -> dict[str, Any]:
+def _definition(
+    p: Path, root: ET.Element, road_id: Any, lane: Any, half_width: float | None, notes: list[str]
+) -> dict[str, Any]:
     roads = _roads(root)
     route = parse_route(road_id)
     if not route:
@@ -473,7 +594,7 @@ def _definition(p: Path, root: ET.Element, road_id: Any, lane: Any, half_width: 
         route = list(roads)
     for rid in route:
         _check_road_id(root, roads, rid)
-    return _compose(p, roads, [(rid, False) for rid in route], parse_lane_id(lane), None, half_width)
+    return _compose(p, roads, [(rid, False) for rid in route], parse_lane_id(lane), None, half_width, notes)
 
 
 def _roads(root: ET.Element) -> dict[str, ET.Element]:
@@ -521,7 +642,9 @@ class _Piece:
         return f'road {self.rid}{" (driven against s)" if self.reverse else ""}'
 
 
-def _piece(roads: Mapping[str, ET.Element], rid: str, reverse: bool, lane_id: int | None) -> _Piece:
+def _piece(
+    roads: Mapping[str, ET.Element], rid: str, reverse: bool, lane_id: int | None, notes: list[str] | None = None
+) -> _Piece:
     road = roads[rid]
     rw = f'road {rid}'
     if road.find('surface/CRG') is not None:
@@ -544,7 +667,7 @@ def _piece(roads: Mapping[str, ET.Element], rid: str, reverse: bool, lane_id: in
     if lane_id is None:
         lane_id = sec.default_lane()
     chain = sec.lane_chain(lane_id, reverse)
-    center, width, (t_min, t_max) = _lane_profiles(sec, chain, 0.0)
+    center, width, (t_min, t_max) = _lane_profiles(sec, chain, 0.0, notes)
     x0, y0, h0 = elements[0].x0, elements[0].y0, elements[0].hdg0
     end = elements[-1].end_pose()
     if not reverse:
@@ -733,10 +856,11 @@ def _compose(
     first_lane: int | None,
     lanes: list[int] | None,
     half_width: float | None,
+    notes: list[str],
 ) -> dict[str, Any]:
     """The definition of a route: (road id, reverse) per road; the entry lanes are ``lanes`` (one per road),
     or with ``lanes=None`` ``first_lane`` on the first road (None: its default lane) and then each road's
-    lane successor link (``load_xodr``'s route)."""
+    lane successor link (``load_xodr``'s route). What was accepted within a tolerance is appended to ``notes``."""
     plan: list[dict] = []
     elev: list[tuple[float, np.ndarray]] = []
     sup: list[tuple[float, np.ndarray]] = []
@@ -748,12 +872,13 @@ def _compose(
     s_shift = 0.0
     c = 0.0
     prev: _Piece | None = None
+    spans: list[tuple[float, _Piece]] = []  # (route s of the road's entry, road)
     for n, (rid, reverse) in enumerate(route):
         if lanes is not None:
             lane_id: int | None = lanes[n]
         else:
             lane_id = first_lane if prev is None else prev.exit_lane
-        piece = _piece(roads, rid, reverse, lane_id)
+        piece = _piece(roads, rid, reverse, lane_id, notes)
         if n == 0:
             first_lane = piece.lanes[0]
         if not s_shift + piece.length <= MAX_ROAD_LENGTH:
@@ -792,21 +917,20 @@ def _compose(
         center += cen
         width += wid
         reach = max(reach, abs(piece.extent[0] - c), abs(piece.extent[1] - c))
+        spans.append((s_shift, piece))
         s_shift += piece.length
         prev = piece
     # OpenDRIVE leaves the profiles undefined before their first record: zero there (continuity is checked)
     for recs in (elev, sup):
         if recs and recs[0][0] > 1e-9:
             recs.insert(0, (0.0, np.zeros(4)))
-    if half_width is None and not reach <= MAX_HALF_WIDTH:
-        raise RoadError(
-            f'lanes: the outermost lane border reaches |t| = {reach:.4g} m, beyond the half-width limit of '
-            f'{MAX_HALF_WIDTH} m (give half_width for a narrower surface)'
-        )
+    notes += _zero_width_notes(width, spans, s_shift)
+    if half_width is None:
+        half_width = _default_half_width(center, width, s_shift, reach)
     ids = '-'.join(f'{rid}{"r" if rev else ""}' for rid, rev in route)
     out = {
         'name': f'{p.stem}_road{ids}_lane{first_lane}',
-        'half_width': float(half_width) if half_width is not None else reach,
+        'half_width': float(half_width),
         'planView': plan,
         'elevationProfile': _records(elev),
         'lateralProfile': {'superelevation': _records(sup), 'shape': shape_ref or []},
@@ -816,6 +940,50 @@ def _compose(
     if any(r['c'] != 0.0 for r in shifts):
         out['reference_shift'] = shifts
     return out
+
+
+def _zero_width_notes(
+    width: list[tuple[float, np.ndarray]], spans: list[tuple[float, _Piece]], s_end: float
+) -> list[str]:
+    """One note per stretch of the route where the followed lane's width is at most
+    :data:`~.road_yaml.LANE_WIDTH_TOL` (a lane that opens from or closes to zero width), sampled at
+    :data:`_HALF_WIDTH_PROBE_PER_M` per metre; naming the road and its lanes and the route s range [m]."""
+    probe = np.linspace(0.0, s_end, int(_HALF_WIDTH_PROBE_PER_M * s_end) + 2)
+    closed = _eval_records(width, probe) <= LANE_WIDTH_TOL
+    notes = []
+    edges = np.flatnonzero(np.diff(np.r_[0, closed.astype(int), 0]))
+    for a, b in zip(edges[::2], edges[1::2] - 1, strict=True):
+        s0 = float(probe[a])
+        entry, piece = next((e, pc) for e, pc in reversed(spans) if e <= s0)
+        lanes = '/'.join(str(x) for x in dict.fromkeys(piece.lanes))
+        notes.append(
+            f'{piece.where} lane {lanes}: the followed lane has zero width (below {LANE_WIDTH_TOL} m) from route '
+            f's = {s0:.3f} to {float(probe[b]):.3f} m (road s {s0 - entry:.3f} to {float(probe[b]) - entry:.3f} m as '
+            'driven): it opens or closes there; a vehicle cannot be in it there (its centre is its border)'
+        )
+    return notes
+
+
+def _default_half_width(
+    center: list[tuple[float, np.ndarray]], width: list[tuple[float, np.ndarray]], s_end: float, road_reach: float
+) -> float:
+    """The default ``half_width`` [m] of a route: the followed lane's reach ``max |y_c(s)| + w(s) / 2`` (route y,
+    at the probes road_yaml checks the lane against and :data:`_HALF_WIDTH_PROBE_PER_M` per metre) plus
+    :data:`LANE_EXCURSION_FRACTION` of the lane's largest width, but no wider than ``road_reach`` (the outermost
+    border of all lanes, sidewalks included: beyond the road there is no surface to drive on) and never narrower
+    than the lane itself. RoadError if the lane reaches beyond :data:`~.bounds.MAX_HALF_WIDTH`."""
+    probe = np.union1d(
+        np.linspace(0.0, s_end, int(_HALF_WIDTH_PROBE_PER_M * s_end) + 2),
+        np.r_[[st for st, _ in center], [st for st, _ in width], np.linspace(0.0, s_end, max(2, int(4 * s_end) + 1))],
+    )
+    w = _eval_records(width, probe)
+    lane_reach = float(np.max(np.abs(_eval_records(center, probe)) + 0.5 * w)) + _HALF_WIDTH_ROUNDING
+    if not lane_reach <= MAX_HALF_WIDTH:
+        raise RoadError(
+            f'lanes: the followed lane reaches |y| = {lane_reach:.4g} m, beyond the half-width limit of '
+            f'{MAX_HALF_WIDTH} m'
+        )
+    return max(lane_reach, min(lane_reach + LANE_EXCURSION_FRACTION * float(np.max(w)), road_reach))
 
 
 def _same_shape(a: list[dict], b: list[dict]) -> bool:
@@ -849,11 +1017,14 @@ def load_xodr(path: str | Path, road_id: Any = None, lane: Any = None, half_widt
         RoadError: naming the file and the element.
     """
     p = Path(path)
-    definition = xodr_definition(p, road_id, lane, half_width)
+    notes: list[str] = []
+    definition = _xodr_definition(p, road_id, lane, half_width, notes)
     try:
-        return Road.from_mapping(definition, default_name=p.stem)
+        road = Road.from_mapping(definition, default_name=p.stem)
     except RoadError as exc:
         raise RoadError(f'{p} (road {",".join(parse_route(road_id)) or "?"}): {exc}') from None
+    road.warnings = tuple(notes)
+    return road
 
 
 def xodr_route_definition(path: str | Path, steps: Sequence[RouteStep], half_width: float | None = None) -> dict:
@@ -864,13 +1035,18 @@ def xodr_route_definition(path: str | Path, steps: Sequence[RouteStep], half_wid
         steps: the roads in driving order (:class:`~.route.RouteStep`: road id, direction, entry lane). Inside a
             road the lane is followed through its lane sections by the lane links (against s: the predecessor
             links); each road's entry lane is its step's (across a junction the id changes).
-        half_width: |y| limit of the surface [m]; None: the outermost lane border of the route (in the route's y).
+        half_width: |y| limit of the surface [m]; None: the followed lane's reach plus a margin (module
+            docstring; in the route's y).
 
     Raises:
         RoadError: naming the file and the element (a joint where the followed lane does not continue names
             both roads and lanes and the measured gap).
     """
-    p = Path(path)
+    return _xodr_route_definition(Path(path), steps, half_width, [])
+
+
+def _xodr_route_definition(p: Path, steps: Sequence[RouteStep], half_width: float | None, notes: list[str]) -> dict:
+    """:func:`xodr_route_definition`, appending to ``notes`` what was accepted within a tolerance."""
     if isinstance(steps, RouteStep) or not isinstance(steps, Sequence) or not steps:
         raise RoadError(f'steps: expected a non-empty sequence of RouteStep, got {_short_type(steps)}')
     for i, st in enumerate(steps):
@@ -882,7 +1058,7 @@ def xodr_route_definition(path: str | Path, steps: Sequence[RouteStep], half_wid
         for st in steps:
             _check_road_id(root, roads, st.road_id)
         return _compose(
-            p, roads, [(st.road_id, st.reverse) for st in steps], None, [st.lane_id for st in steps], half_width
+            p, roads, [(st.road_id, st.reverse) for st in steps], None, [st.lane_id for st in steps], half_width, notes
         )
     except RoadError as exc:
         raise RoadError(f'{p}: {exc}') from None
@@ -896,11 +1072,14 @@ def load_xodr_route(path: str | Path, steps: Sequence[RouteStep], half_width: fl
         RoadError: naming the file and the element.
     """
     p = Path(path)
-    definition = xodr_route_definition(p, steps, half_width)
+    notes: list[str] = []
+    definition = _xodr_route_definition(p, steps, half_width, notes)
     try:
-        return Road.from_mapping(definition, default_name=p.stem)
+        road = Road.from_mapping(definition, default_name=p.stem)
     except RoadError as exc:
         raise RoadError(f'{p} (route {" ".join(str(s) for s in steps)}): {exc}') from None
+    road.warnings = tuple(notes)
+    return road
 
 
 def _short_type(v: Any) -> str:

@@ -40,7 +40,8 @@ class Road(Surface):
             its value at s = 0.
         lane_center_profile, lane_width_profile: :class:`Poly3Profile` of the lane centre y(s) [m] and
             lane width w(s) [m] when they vary along s (OpenDRIVE import), else None; ``lane_width`` is
-            then the MINIMUM width over the road (conservative for scalar consumers).
+            then the MINIMUM width over the road (conservative for scalar consumers; 0 where the lane opens
+            from or closes to zero width).
         half_width: |y| limit of the drivable surface [m].
         plan: the :class:`~nonplanar_safety.road.planview.PlanView`.
         elevation_profile, superelevation_profile, shape_profile: :class:`Poly3Profile`.
@@ -48,6 +49,8 @@ class Road(Surface):
             point at ``(s, y)`` is the cross-section point at ``y + c(s)`` of the reference line (the lane
             profiles are in y).
         definition: the normalised definition mapping (round-trips through :meth:`from_mapping`).
+        warnings: what an importer accepted within its tolerances and smoothed or noted (one sentence each,
+            naming the element; e.g. a followed lane of zero width), empty for a road read as defined.
     """
 
     def __init__(
@@ -83,6 +86,7 @@ class Road(Surface):
         self._zero_bank = superelevation.is_zero
         self._zero_shape = shape.is_zero
         self._flat = self._zero_elevation and self._zero_bank and self._zero_shape
+        self.warnings: tuple[str, ...] = ()
 
     # ---------------------------------------------------------------- construction
     @classmethod
@@ -183,7 +187,7 @@ class Road(Surface):
         d['elevationProfile'] = []
         d['lateralProfile'] = {}
         zero = Poly3Profile.zero()
-        return Road(
+        out = Road(
             d['name'],
             self.plan,
             zero,
@@ -197,6 +201,8 @@ class Road(Surface):
             lane_width_profile=self.lane_width_profile,
             reference_shift=self.reference_shift,
         )
+        out.warnings = self.warnings
+        return out
 
     # ---------------------------------------------------------------- the surface
     def partials(self, s, y) -> SurfacePartials:

@@ -44,7 +44,15 @@ from .errors import short_repr as _short
 from .planview import ELEMENT_TYPES, POLY_TYPES, PlanElement, PlanView, poly3_parameter_scale
 from .profiles import Poly3Profile, record_extremes
 
-__all__ = ['HDG_TOL', 'POS_TOL', 'ParsedRoad', 'parse_plan_view', 'parse_road_mapping', 'read_road_yaml']
+__all__ = [
+    'HDG_TOL',
+    'LANE_WIDTH_TOL',
+    'POS_TOL',
+    'ParsedRoad',
+    'parse_plan_view',
+    'parse_road_mapping',
+    'read_road_yaml',
+]
 
 #: [m] plan-view position continuity
 POS_TOL = 1e-3
@@ -55,6 +63,10 @@ _MIN_ELEMENT_LENGTH = 1e-6  # [m] shortest plan-view element
 #: in different order: rounding only; well below the shortest element)
 _JOINT_S_TOL = 1e-7
 _PROFILE_TOL = 1e-4  # [m] or [rad] profile value continuity
+#: [m] a ``lane_width_profile`` may be this far below zero (a lane opening from or closing to zero width: the
+#: re-expanded cubic records round about zero); narrower than this a lane has zero width. Zero width is accepted
+#: (the surface does not depend on the lane; where the lane is closed its centre is its border), negative refused.
+LANE_WIDTH_TOL = 1e-3
 
 
 # --------------------------------------------------------------------------------------------------
@@ -386,7 +398,7 @@ class ParsedRoad:
     elevation: Poly3Profile
     superelevation: Poly3Profile
     shape: Poly3Profile
-    lane_width: float  #: [m] (with lane profiles: the minimum width over the road)
+    lane_width: float  #: [m] (with lane profiles: the minimum width over the road, 0 where the lane opens / closes)
     lane_offset: float  #: [m] (with lane profiles: the lane centre at s = 0)
     half_width: float  #: [m]
     definition: dict  #: the normalised definition mapping (round-trips through :func:`parse_road_mapping`)
@@ -446,9 +458,14 @@ def parse_road_mapping(data: Any, default_name: str = 'road') -> ParsedRoad:
         with np.errstate(over='ignore', invalid='ignore'):  # huge coefficients: inf, refused below
             wv = width.evaluate(probe)[0]
             cv = center.evaluate(probe)[0]
-        if wv.min() <= 0.0:
-            i = int(np.argmin(wv))
-            raise RoadError(f'lane_width_profile: lane width {wv[i]:.4g} m <= 0 at s = {probe[i]:.3f}')
+        if not wv.min() >= -LANE_WIDTH_TOL:  # also NaN
+            i = int(np.nanargmin(wv)) if not np.isnan(wv).all() else 0
+            raise RoadError(
+                f'lane_width_profile: lane width {wv[i]:.4g} m < 0 at s = {probe[i]:.3f} '
+                f'(tolerance {LANE_WIDTH_TOL} m: a lane may open from or close to zero width, not below)'
+            )
+        if not wv.max() > LANE_WIDTH_TOL:
+            raise RoadError(f'lane_width_profile: the lane has zero width (below {LANE_WIDTH_TOL} m) everywhere')
         if not wv.max() <= MAX_LANE_WIDTH:
             i = int(np.argmax(wv))
             raise RoadError(
@@ -458,7 +475,7 @@ def parse_road_mapping(data: Any, default_name: str = 'road') -> ParsedRoad:
         reach = float(np.max(np.abs(cv) + 0.5 * wv))
         if not reach <= half_width + 1e-9:
             raise RoadError(f'lane_center_profile: the lane reaches |y| = {reach:.4g} m > half_width {half_width}')
-        lane_width, lane_offset = float(wv.min()), float(cv[0])
+        lane_width, lane_offset = max(float(wv.min()), 0.0), float(cv[0])
     jumps = tuple(float(s) for s in shift.start[1:]) if shift is not None else ()
     for i, e in enumerate(elements):
         # the surface spans y_k = y + c in [c - half_width, c + half_width] about the reference line of its segment
