@@ -41,3 +41,14 @@ def test_show_bad_param(tmp_path, capsys):
 def test_list(capsys):
     assert main(['list']) == 0
     assert 'uturn: radius=25' in capsys.readouterr().out
+
+
+def test_check_prints_what_the_importer_smoothed(capsys):
+    """Town06 road 810 lane -3: a 2 cm lane step the importer blends out (tests/core/test_road_opendrive_tolerances.py);
+    `check` says so, one note per smoothed step, after the OK line."""
+    town06 = Path(__file__).resolve().parents[1] / 'data' / 'maps' / 'CARLA__Town06.xodr'
+    assert main(['check', str(town06), '--road-id', '810', '--lane', '-3']) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].startswith(f'OK {town06} road 810: ')
+    notes = [line for line in lines[1:] if line.startswith('  note: road 810 / lanes / laneSection[0] / lane[-3]: ')]
+    assert len(notes) == 2 and len(lines) == 3, lines

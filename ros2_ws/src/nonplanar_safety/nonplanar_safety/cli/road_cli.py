@@ -179,6 +179,12 @@ def _summary(road: Road) -> str:
     )
 
 
+def _print_notes(road) -> None:
+    """One ``  note:`` line per tolerance the importer applied (``Road.warnings``: what it smoothed or accepted)."""
+    for note in getattr(road, 'warnings', ()):
+        print(f'  note: {note}')
+
+
 def _check_xodr(args) -> int:
     """Import the chosen road (route) or, without --road-id, every road of the file; 1 if any fails."""
     from nonplanar_safety.road import RoadError, road_from_args
@@ -192,6 +198,7 @@ def _check_xodr(args) -> int:
         try:
             road = road_from_args(args.file, rid, args.lane)
             print(f'OK {args.file} road {rid}: {_summary(road)}')
+            _print_notes(road)
         except RoadError as exc:
             failed += 1
             print(f'nonplanar-road: error: {exc}', file=sys.stderr)
@@ -227,6 +234,7 @@ def _run(args) -> int:
                 if is_lanelet2(args.file):
                     road = road_from_args(args.file, args.road_id, args.lane, args.road_param)
                     print(f'OK {args.file} lanelets {args.road_id}: {_summary(road)}')
+                    _print_notes(road)
                     return 0
                 if args.road_id is not None or args.lane is not None or args.road_param:
                     raise RoadError('--road-id / --lane / --road-param: apply to .xodr and .osm maps only')
