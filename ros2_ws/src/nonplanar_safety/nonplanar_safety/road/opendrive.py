@@ -69,6 +69,7 @@ from .planview import poly3_parameter_scale
 from .road import Road
 from .road_yaml import HDG_TOL, LANE_WIDTH_TOL, POS_TOL, parse_plan_view
 from .route import RouteStep
+from .xodr_attrs import lane_id_attr, number_attr
 
 __all__ = [
     'load_xodr',
@@ -120,23 +121,8 @@ MAX_LANES_PER_SECTION = 200
 # --------------------------------------------------------------------------------------------------
 # small helpers
 # --------------------------------------------------------------------------------------------------
-def _num(el: ET.Element, key: str, where: str, default: float | None = None) -> float:
-    raw = el.get(key)
-    if raw is None:
-        if default is None:
-            raise RoadError(f'{where}.{key}: missing required attribute')
-        return float(default)
-    try:
-        v = float(raw)
-    except ValueError:
-        raise RoadError(f'{where}.{key}: expected a number, got {raw!r}') from None
-    if not math.isfinite(v):
-        raise RoadError(f'{where}.{key}: expected a finite number, got {raw!r}')
-    return v
-
-
 def _cubic(el: ET.Element, where: str) -> tuple[float, float, float, float]:
-    return tuple(_num(el, k, where, 0.0 if k != 'a' else None) for k in 'abcd')  # type: ignore[return-value]
+    return tuple(number_attr(el, k, where, 0.0 if k != 'a' else None) for k in 'abcd')  # type: ignore[return-value]
 
 
 def _shift(coeffs, e: float) -> np.ndarray:
@@ -204,7 +190,7 @@ def _parse_file(path: Path) -> ET.Element:
     offset = root.find('header/offset')
     if offset is not None:
         for key in ('x', 'y', 'z', 'hdg'):
-            if _num(offset, key, 'header / offset', 0.0) != 0.0:
+            if number_attr(offset, key, 'header / offset', 0.0) != 0.0:
                 raise RoadError(f'header / offset.{key}: a nonzero header offset is not supported')
     return root
 
@@ -233,10 +219,10 @@ def _plan_items(road: ET.Element, rw: str, s_shift: float) -> list[dict]:
             raise RoadError(f'{where}: <{kind}> geometry is not supported (supported: {", ".join(_GEOMETRY_ATTRS)})')
         item: dict[str, Any] = {'type': kind}
         for key in ('s', 'x', 'y', 'hdg', 'length'):
-            item[key] = _num(g, key, where)
+            item[key] = number_attr(g, key, where)
         item['s'] += s_shift
         for key in _GEOMETRY_ATTRS[kind]:
-            item[key] = _num(kids[0], key, f'{where} / {kind}', 0.0 if kind in ('poly3', 'paramPoly3') else None)
+            item[key] = number_attr(kids[0], key, f'{where} / {kind}', 0.0 if kind in ('poly3', 'paramPoly3') else None)
         if kind == 'paramPoly3':
             item['pRange'] = kids[0].get('pRange', 'normalized')
         items.append(item)
@@ -249,7 +235,7 @@ def _profile_records(parent: ET.Element | None, tag: str, rw: str, s_shift: floa
     out = []
     for i, el in enumerate(parent.findall(tag)):
         where = f'{rw} / {parent.tag} / {tag}[{i}]'
-        s = _num(el, 's', where)
+        s = number_attr(el, 's', where)
         if s >= length - 1e-9 and i > 0:
             continue  # a record at the very end of the road has no extent
         a, b, c, d = _cubic(el, where)
@@ -274,7 +260,7 @@ def _lateral(road: ET.Element, rw: str) -> tuple[ET.Element | None, list[dict]]:
     s_values: list[float] = []
     for i, el in enumerate(shapes):
         where = f'{rw} / lateralProfile / shape[{i}]'
-        s = _num(el, 's', where)
+        s = number_attr(el, 's', where)
         if s_values and abs(s - s_values[0]) > 1e-9:
             raise RoadError(
                 f'{where}: shape records at s = {s_values[0]:g} and s = {s:g}: a cross-section shape varying along s '
@@ -284,7 +270,7 @@ def _lateral(road: ET.Element, rw: str) -> tuple[ET.Element | None, list[dict]]:
             raise RoadError(f'{where}: the shape section starts at s = {s:g}, not at the road start: not supported')
         s_values.append(s)
         a, b, c, d = _cubic(el, where)
-        recs.append({'t': _num(el, 't', where), 'a': a, 'b': b, 'c': c, 'd': d})
+        recs.append({'t': number_attr(el, 't', where), 'a': a, 'b': b, 'c': c, 'd': d})
     recs.sort(key=lambda r: r['t'])
     return lat, recs
 
@@ -301,11 +287,11 @@ class _Sections:
         self.offsets = []
         for i, el in enumerate(lanes.findall('laneOffset')):
             where = f'{rw} / lanes / laneOffset[{i}]'
-            self.offsets.append((_num(el, 's', where), _cubic(el, where)))
+            self.offsets.append((number_attr(el, 's', where), _cubic(el, where)))
         self.sections: list[tuple[float, dict[int, ET.Element], str]] = []
         for i, sec in enumerate(lanes.findall('laneSection')):
             where = f'{rw} / lanes / laneSection[{i}]'
-            s = _num(sec, 's', where)
+            s = number_attr(sec, 's', where)
             if sec.get('singleSide', 'false') == 'true':
                 raise RoadError(f'{where}.singleSide: single-sided lane sections are not supported')
             if not s <= length + 1e-6:
@@ -316,7 +302,7 @@ class _Sections:
             by_id: dict[int, ET.Element] = {}
             for side in ('left', 'center', 'right'):
                 for lane in sec.findall(f'{side}/lane'):
-                    lid = _lane_id_attr(lane, where)
+                    lid = lane_id_attr(lane, 'id', where)
                     if lane.find('border') is not None:
                         raise RoadError(
                             f'{where} / lane[{lid}] / border[0]: <border> lane records are not supported (use <width>)'
@@ -340,7 +326,7 @@ class _Sections:
         recs = []
         for i, w in enumerate(lane.findall('width')):
             wh = f'{where} / lane[{lid}] / width[{i}]'
-            recs.append((s0 + _num(w, 'sOffset', wh, 0.0), np.array(_cubic(w, wh))))
+            recs.append((s0 + number_attr(w, 'sOffset', wh, 0.0), np.array(_cubic(w, wh))))
         if not recs:
             raise RoadError(f'{where} / lane[{lid}]: no <width> record')
         recs.sort(key=lambda r: r[0])
@@ -377,7 +363,7 @@ class _Sections:
             nxt = by_id[lid].find(f'link/{link}')
             unlinked = f'{where} / lane[{lid}]' if nxt is None else ''
             if nxt is not None and n + 1 < len(self.sections):
-                lid = _lane_id_attr(nxt, f'{where} / lane[{lid}] / link / {link}')
+                lid = lane_id_attr(nxt, 'id', f'{where} / lane[{lid}] / link / {link}')
         return out[::-1] if reverse else out
 
     def successor_lane(self, lid_last: int) -> int:
@@ -385,19 +371,8 @@ class _Sections:
         return (
             lid_last
             if succ is None
-            else _lane_id_attr(succ, f'{self.sections[-1][2]} / lane[{lid_last}] / link / successor')
+            else lane_id_attr(succ, 'id', f'{self.sections[-1][2]} / lane[{lid_last}] / link / successor')
         )
-
-
-def _lane_id_attr(el: ET.Element, where: str) -> int:
-    raw = el.get('id')
-    try:
-        f = float(raw)  # type: ignore[arg-type]
-        if not f.is_integer():
-            raise ValueError
-    except (TypeError, ValueError):
-        raise RoadError(f'{where}.id: expected an integer lane id, got {raw!r}') from None
-    return int(f)
 
 
 def _piecewise(pieces: list[list[tuple[float, np.ndarray]]], lo: float, hi: float) -> list[tuple[float, np.ndarray]]:
@@ -657,7 +632,7 @@ def _piece(
             f'{MAX_ROAD_LENGTH:.0f} m (the longest road the library and the RoadPatch contract handle)'
         )
     declared = road.get('length')
-    if declared is not None and abs(_num(road, 'length', rw) - length) > 1e-2:
+    if declared is not None and abs(number_attr(road, 'length', rw) - length) > 1e-2:
         raise RoadError(f'{rw}.length: {declared} != sum of the geometry lengths {length:.6f}')
     elements = _elements(items, rw)
     elev = _cubic_records(_profile_records(road.find('elevationProfile'), 'elevation', rw, 0.0, length))

@@ -36,6 +36,7 @@ import numpy as np
 
 from .bounds import MAX_XODR_BYTES, read_bounded, shown_path
 from .errors import RoadError
+from .xodr_attrs import lane_id_attr, number_attr
 
 __all__ = [
     'CONTACT_POINTS',
@@ -175,39 +176,13 @@ class XodrMap:
 
 
 # --------------------------------------------------------------------------------------------------
-# attribute parsing (own small helpers: opendrive.py's are private)
+# attribute parsing (numbers and lane ids: xodr_attrs)
 # --------------------------------------------------------------------------------------------------
 def _attr(el: ET.Element, key: str, where: str) -> str:
     raw = el.get(key)
     if raw is None or not raw.strip():
         raise RoadError(f'{where}.{key}: missing required attribute')
     return raw.strip()
-
-
-def _float(el: ET.Element, key: str, where: str, default: float | None = None) -> float:
-    raw = el.get(key)
-    if raw is None:
-        if default is None:
-            raise RoadError(f'{where}.{key}: missing required attribute')
-        return default
-    try:
-        v = float(raw)
-    except ValueError:
-        raise RoadError(f'{where}.{key}: expected a number, got {raw[:40]!r}') from None
-    if not math.isfinite(v):
-        raise RoadError(f'{where}.{key}: expected a finite number, got {raw[:40]!r}')
-    return v
-
-
-def _int(el: ET.Element, key: str, where: str) -> int:
-    raw = _attr(el, key, where)
-    try:
-        f = float(raw)  # '-1', '-1.0' (some exporters write floats)
-    except ValueError:
-        raise RoadError(f'{where}.{key}: expected an integer lane id, got {raw[:40]!r}') from None
-    if not f.is_integer():
-        raise RoadError(f'{where}.{key}: expected an integer lane id, got {raw[:40]!r}')
-    return int(f)
 
 
 def _choice(el: ET.Element, key: str, where: str, choices: tuple[str, ...], default: str | None = None) -> str | None:
@@ -238,8 +213,8 @@ def _link(link: ET.Element | None, tag: str, rw: str) -> LinkRef | None:
 
 def _heading_at_end(geo: ET.Element, where: str) -> float:
     """Heading [rad] at the end of one ``planView/geometry`` record (along +s)."""
-    hdg = _float(geo, 'hdg', where)
-    length = _float(geo, 'length', where)
+    hdg = number_attr(geo, 'hdg', where)
+    length = number_attr(geo, 'length', where)
     kids = list(geo)
     if not kids:
         raise RoadError(f'{where}: no geometry type child')
@@ -248,12 +223,12 @@ def _heading_at_end(geo: ET.Element, where: str) -> float:
     if kind == 'line':
         return hdg
     if kind == 'arc':
-        return hdg + _float(el, 'curvature', w) * length
+        return hdg + number_attr(el, 'curvature', w) * length
     if kind == 'spiral':
-        k0, k1 = _float(el, 'curvStart', w), _float(el, 'curvEnd', w)
+        k0, k1 = number_attr(el, 'curvStart', w), number_attr(el, 'curvEnd', w)
         return hdg + 0.5 * (k0 + k1) * length
     if kind == 'poly3':
-        b, c, d = (_float(el, k, w, 0.0) for k in 'bcd')
+        b, c, d = (number_attr(el, k, w, 0.0) for k in 'bcd')
         # u of the end: arc length sqrt(1 + v'(u)^2) integrated (trapezoid) up to `length`, u sampled on
         # [0, 2 length] (MAX_POLY_SPEED of bounds.py: no accepted poly3 is longer than twice its u range)
         u = np.linspace(0.0, 2.0 * length, _POLY3_SAMPLES)
@@ -264,8 +239,9 @@ def _heading_at_end(geo: ET.Element, where: str) -> float:
     if kind == 'paramPoly3':
         p_range = _choice(el, 'pRange', w, ('arcLength', 'normalized'), 'normalized')
         p = length if p_range == 'arcLength' else 1.0
-        du = _float(el, 'bU', w, 0.0) + 2.0 * _float(el, 'cU', w, 0.0) * p + 3.0 * _float(el, 'dU', w, 0.0) * p * p
-        dv = _float(el, 'bV', w, 0.0) + 2.0 * _float(el, 'cV', w, 0.0) * p + 3.0 * _float(el, 'dV', w, 0.0) * p * p
+        bu, cu, du_, bv, cv, dv_ = (number_attr(el, k, w, 0.0) for k in ('bU', 'cU', 'dU', 'bV', 'cV', 'dV'))
+        du = bu + 2.0 * cu * p + 3.0 * du_ * p * p
+        dv = bv + 2.0 * cv * p + 3.0 * dv_ * p * p
         if du == 0.0 and dv == 0.0:
             raise RoadError(f'{w}: zero tangent at the end of the curve')
         return hdg + math.atan2(dv, du)
@@ -276,22 +252,22 @@ def _headings(road: ET.Element, rw: str) -> tuple[float, float]:
     geos = road.findall('planView/geometry')
     if not geos:
         raise RoadError(f'{rw} / planView: no <geometry> element')
-    return _float(geos[0], 'hdg', f'{rw} / planView / geometry[0]'), _heading_at_end(
+    return number_attr(geos[0], 'hdg', f'{rw} / planView / geometry[0]'), _heading_at_end(
         geos[-1], f'{rw} / planView / geometry[{len(geos) - 1}]'
     )
 
 
 def _lane(el: ET.Element, where: str) -> Lane:
-    lid = _int(el, 'id', where)
+    lid = lane_id_attr(el, 'id', where)
     where = f'{where.rsplit(" / ", 1)[0]} / lane[{lid}]'
     link = el.find('link')
     pred: list[int] = []
     succ: list[int] = []
     if link is not None:
         for i, p in enumerate(link.findall('predecessor')):
-            pred.append(_int(p, 'id', f'{where} / link / predecessor[{i}]'))
+            pred.append(lane_id_attr(p, 'id', f'{where} / link / predecessor[{i}]'))
         for i, s in enumerate(link.findall('successor')):
-            succ.append(_int(s, 'id', f'{where} / link / successor[{i}]'))
+            succ.append(lane_id_attr(s, 'id', f'{where} / link / successor[{i}]'))
     return Lane(lid, el.get('type', 'none'), tuple(pred), tuple(succ))
 
 
@@ -302,7 +278,7 @@ def _sections(road: ET.Element, rw: str, length: float) -> tuple[LaneSection, ..
     starts = []
     for k, sec in enumerate(secs):
         where = f'{rw} / lanes / laneSection[{k}]'
-        s = _float(sec, 's', where)
+        s = number_attr(sec, 's', where)
         if starts and s < starts[-1]:
             raise RoadError(f'{where}.s: lane sections must have increasing s ({s:g} < {starts[-1]:g})')
         if s > length + _SECTION_S_TOL:
@@ -328,7 +304,7 @@ def _sections(road: ET.Element, rw: str, length: float) -> tuple[LaneSection, ..
 def _road(el: ET.Element, default_rule: str) -> MapRoad:
     rid = _attr(el, 'id', 'road')
     rw = f'road {rid}'
-    length = _float(el, 'length', rw)
+    length = number_attr(el, 'length', rw)
     if length <= 0.0:
         raise RoadError(f'{rw}.length: expected a positive length, got {length:g}')
     rule = _choice(el, 'rule', rw, TRAFFIC_RULES, default_rule)
@@ -360,7 +336,7 @@ def _junction(el: ET.Element) -> Junction:
         if cp is None:
             raise RoadError(f'{where}.contactPoint: missing required attribute')
         links = tuple(
-            (_int(ll, 'from', f'{where} / laneLink[{k}]'), _int(ll, 'to', f'{where} / laneLink[{k}]'))
+            (lane_id_attr(ll, 'from', f'{where} / laneLink[{k}]'), lane_id_attr(ll, 'to', f'{where} / laneLink[{k}]'))
             for k, ll in enumerate(c.findall('laneLink'))
         )
         conns.append(Connection(c.get('id', str(i)), _attr(c, 'incomingRoad', where), connecting.strip(), cp, links))
