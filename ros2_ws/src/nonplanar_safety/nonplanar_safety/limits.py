@@ -235,6 +235,21 @@ def _linear_upper(a: np.ndarray, c: np.ndarray) -> np.ndarray:
     return np.where(c < 0.0, 0.0, np.maximum(bound, 0.0))
 
 
+def _cone_quadratic(a: np.ndarray, c: np.ndarray, mu: float) -> tuple[np.ndarray, ...]:
+    """(A, B, C, tiny, feasible0) of the cone condition f(q) = A q^2 + B q + C <= 0 per row of (a, c) (N, 3):
+    A = a1^2 + a2^2 - mu^2 a3^2, B = 2 (a1 c1 + a2 c2 - mu^2 a3 c3), C = c1^2 + c2^2 - mu^2 c3^2; ``tiny`` where A
+    is negligible against B and C (f is then linear); ``feasible0`` where the cone holds at q = 0 (standstill)."""
+    a1, a2, a3 = a[:, F1], a[:, F2], a[:, F3]
+    c1, c2, c3 = c[:, F1], c[:, F2], c[:, F3]
+    mu2 = mu * mu
+    A = a1 * a1 + a2 * a2 - mu2 * a3 * a3
+    B = 2.0 * (a1 * c1 + a2 * c2 - mu2 * a3 * c3)
+    C = c1 * c1 + c2 * c2 - mu2 * c3 * c3
+    tiny = np.abs(A) <= 1e-12 * (np.abs(B) + np.abs(C) + 1e-300)
+    feasible0 = (C <= 1e-12 * (c1 * c1 + c2 * c2 + mu2 * c3 * c3 + 1e-300)) & (c3 >= 0.0)
+    return A, B, C, tiny, feasible0
+
+
 def _cone_upper(a: np.ndarray, c: np.ndarray, mu: float) -> np.ndarray:
     """sup{q >= 0 : ||(a1 q + c1, a2 q + c2)|| <= mu (a3 q + c3) on [0, q]} for rows of (a, c) (N, 3).
 
@@ -244,13 +259,8 @@ def _cone_upper(a: np.ndarray, c: np.ndarray, mu: float) -> np.ndarray:
     the first root of f above 0 (A > 0: the larger root; A < 0: the smaller root if it is
     >= 0, else unbounded on this nappe; A = 0: linear), and never beyond the root of g.
     """
-    a1, a2, a3 = a[:, F1], a[:, F2], a[:, F3]
-    c1, c2, c3 = c[:, F1], c[:, F2], c[:, F3]
-    mu2 = mu * mu
-    A = a1 * a1 + a2 * a2 - mu2 * a3 * a3
-    B = 2.0 * (a1 * c1 + a2 * c2 - mu2 * a3 * c3)
-    C = c1 * c1 + c2 * c2 - mu2 * c3 * c3
-    tiny = np.abs(A) <= 1e-12 * (np.abs(B) + np.abs(C) + 1e-300)
+    A, B, C, tiny, feasible0 = _cone_quadratic(a, c, mu)
+    a3, c3 = a[:, F3], c[:, F3]
     A_safe = np.where(tiny, 1.0, A)
     with np.errstate(divide='ignore', invalid='ignore'):
         disc = np.sqrt(np.maximum(B * B - 4.0 * A * C, 0.0))
@@ -264,7 +274,6 @@ def _cone_upper(a: np.ndarray, c: np.ndarray, mu: float) -> np.ndarray:
         bound_f = np.where(tiny, lin, quad)
         bound_g = np.where(a3 < 0.0, -c3 / np.where(a3 < 0.0, a3, 1.0), np.inf)
     bound = np.fmin(np.maximum(bound_f, 0.0), np.maximum(bound_g, 0.0))
-    feasible0 = (C <= 1e-12 * (c1 * c1 + c2 * c2 + mu2 * c3 * c3 + 1e-300)) & (c3 >= 0.0)
     return np.where(feasible0, bound, 0.0)
 
 
@@ -312,13 +321,8 @@ def _cone_interval(a: np.ndarray, c: np.ndarray, mu: float) -> tuple[np.ndarray,
     (A < 0; the ray on the side where g grows is the nappe g >= 0), or a ray (A = 0); the result is that set
     intersected with g >= 0 and q >= 0. An empty set is (inf, -inf).
     """
-    a1, a2, a3 = a[:, F1], a[:, F2], a[:, F3]
-    c1, c2, c3 = c[:, F1], c[:, F2], c[:, F3]
-    mu2 = mu * mu
-    A = a1 * a1 + a2 * a2 - mu2 * a3 * a3
-    B = 2.0 * (a1 * c1 + a2 * c2 - mu2 * a3 * c3)
-    C = c1 * c1 + c2 * c2 - mu2 * c3 * c3
-    tiny = np.abs(A) <= 1e-12 * (np.abs(B) + np.abs(C) + 1e-300)
+    A, B, C, tiny, feasible0 = _cone_quadratic(a, c, mu)
+    a3, c3 = a[:, F3], c[:, F3]
     inf = np.full(A.shape, np.inf)
     with np.errstate(divide='ignore', invalid='ignore', over='ignore'):
         disc2 = B * B - 4.0 * A * C
@@ -347,7 +351,6 @@ def _cone_interval(a: np.ndarray, c: np.ndarray, mu: float) -> tuple[np.ndarray,
     hi = np.minimum(f_hi, g_hi)
     empty = lo > hi
     lo, hi = np.where(empty, np.inf, lo), np.where(empty, -np.inf, hi)
-    feasible0 = (C <= 1e-12 * (c1 * c1 + c2 * c2 + mu2 * c3 * c3 + 1e-300)) & (c3 >= 0.0)
     return np.where(feasible0, 0.0, lo), np.where(feasible0, _cone_upper(a, c, mu), hi)
 
 
