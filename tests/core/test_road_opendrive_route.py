@@ -182,8 +182,9 @@ def test_lane_that_does_not_continue_is_named(tmp_path):
         RoadError, match=r'road 10 lane -1 does not continue road 1 lane -2: the lane centres are 0\.5 m'
     ):
         load_xodr_route(path, JUNCTION_STEPS)
-    # the lane id carried unchanged (load_xodr's route) is not a lane of road 10
-    with pytest.raises(RoadError, match=r'road 10 / lanes / laneSection\[0\]: lane -2 not found \(lanes: -1\)'):
+    # load_xodr's route through the connecting road takes the lane from the junction's laneLink (-2 -> -1, the lane
+    # graph) and meets the same offset
+    with pytest.raises(RoadError, match=r'road 10 lane -1 does not continue road 1 lane -2: .* 0\.5 m'):
         load_xodr(path, road_id='1,10', lane=-2)
 
 
@@ -358,15 +359,14 @@ TOWN06 = MAPS / 'CARLA__Town06.xodr'
 
 def test_town01_route_against_s():
     """CARLA Town01: road 24 -> junction road 272 -> road 23, all three driven against s in their left lane 1
-    (junction 255, connection incomingRoad 24 / connectingRoad 272 contactPoint end). load_xodr (each road
-    along s) fails with a message that now says which road to reverse; the steps import, and the route's
-    reference line is road 24's reversed: its start is road 24's end (the XML's last geometry, a line)."""
-    with pytest.raises(
-        RoadError, match=r'road 272 lane 1 does not continue road 24 lane 1: .*drive both the other way'
-    ):
-        load_xodr(TOWN01, road_id='24,272,23', lane=1)
+    (junction 255, connection incomingRoad 24 / connectingRoad 272 contactPoint end). The steps import, and the
+    route's reference line is road 24's reversed: its start is road 24's end (the XML's last geometry, a line).
+    load_xodr with the road ids gives the same road: the route passes a connecting road, so the lane graph gives
+    each road's direction and lane."""
     steps = [RouteStep('24', True, 1), RouteStep('272', True, 1), RouteStep('23', True, 1)]
     road = load_xodr_route(TOWN01, steps)
+    by_ids = load_xodr(TOWN01, road_id='24,272,23', lane=1)
+    assert by_ids.definition == road.definition
     fwd = [load_xodr(TOWN01, road_id=r, lane=1, half_width=8.3) for r in ('24', '272', '23')]
     assert road.s_max == pytest.approx(sum(f.s_max for f in fwd), abs=1e-9)
     # each road's points, driven backwards, are the forward road's (the roads join without offset here)
@@ -381,6 +381,22 @@ def test_town01_route_against_s():
     # lane 1 (t = +2, left of the reference line) driven against s is on the right: y = -2
     np.testing.assert_allclose(road.lane_center_y(np.linspace(0.0, road.s_max, 50)), -2.0, atol=1e-9)
     _check_partials_fd(road, n=200)
+
+
+def test_a_road_id_route_through_a_junction_takes_its_lanes_from_the_lane_graph(capsys):
+    """Town06 road 0 lane -2 -> connecting road 97 -> road 1: the lane id changes at the junction's laneLink
+    (-2 -> -1 -> -3), which the road ids alone do not say. load_xodr and `nonplanar-road check` import the route
+    from the ids and the first lane; a sequence the graph cannot drive is refused naming the road pair."""
+    from nonplanar_safety.cli.road_cli import main as road_cli
+
+    steps = [RouteStep('0', False, -2), RouteStep('97', False, -1), RouteStep('1', False, -3)]
+    assert load_xodr(TOWN06, road_id='0,97,1', lane=-2).definition == load_xodr_route(TOWN06, steps).definition
+    assert road_cli(['check', str(TOWN06), '--road-id', '0,97,1', '--lane', '-2']) == 0
+    assert capsys.readouterr().out.startswith(f'OK {TOWN06} road 0,97,1: ')
+    with pytest.raises(RoadError, match=r'lane 2 of road 0 is of type .median., not a drivable lane type'):
+        load_xodr(TOWN06, road_id='0,97,1', lane=2)
+    with pytest.raises(RoadError, match=r'road 97'):
+        load_xodr(TOWN06, road_id='0,97,2', lane=-2)  # road 97 does not lead to road 2
 
 
 def test_town06_junction_with_offsets_and_lane_changes():
@@ -403,8 +419,6 @@ def test_town06_junction_with_offsets_and_lane_changes():
         # position: continuous to the plan-view tolerances (1e-3 m, 1e-3 rad over the 12 m lever arm)
         assert np.abs(after.x - before.x).max() < 1e-3 + 1e-3 * 12.0
         assert np.abs(after.xy - before.xy).max() < 1e-3
-    with pytest.raises(RoadError, match=r'road 97 / lanes / laneSection\[0\]: lane -2 not found'):
-        load_xodr(TOWN06, road_id='0,97,1', lane=-2)
 
 
 def test_load_road_still_imports_plain_routes(tmp_path):

@@ -1,7 +1,9 @@
 """ASAM OpenDRIVE (.xodr) import: one road, or a chain of roads along a route, as a :class:`~.road.Road`.
 
-Routes: :func:`load_xodr` takes road ids (each road along its s, the lane carried by the lane successor links);
-:func:`load_xodr_route` takes :class:`~.route.RouteStep` s (road id, direction, entry lane), which follows a lane
+Routes: :func:`load_xodr` takes road ids (each road along its s, the lane carried by the lane successor links; a
+route through a junction's connecting road is followed on the map's lane graph instead, which gives each road's
+direction and entry lane: :func:`~.lane_graph.route_steps`); :func:`load_xodr_route` takes
+:class:`~.route.RouteStep` s (road id, direction, entry lane), which follows a lane
 across junctions (a connecting road laterally offset from the road before it gets a constant
 ``reference_shift``, the lane id changes) and drives roads against s (reverse traversal). The construction and
 its tolerances: ``docs/conventions.md`` (Mapping from OpenDRIVE).
@@ -569,7 +571,29 @@ def _definition(
         route = list(roads)
     for rid in route:
         _check_road_id(root, roads, rid)
+    if len(route) > 1 and any(roads[rid].get('junction', '-1').strip() not in ('-1', '') for rid in route):
+        steps = _junction_route_steps(p, root, roads, route, parse_lane_id(lane))
+        return _compose(
+            p, roads, [(s.road_id, s.reverse) for s in steps], None, [s.lane_id for s in steps], half_width, notes
+        )
     return _compose(p, roads, [(rid, False) for rid in route], parse_lane_id(lane), None, half_width, notes)
+
+
+def _junction_route_steps(
+    p: Path, root: ET.Element, roads: Mapping[str, ET.Element], route: list[str], lane: int | None
+) -> list[RouteStep]:
+    """The RouteSteps of a road-id ``route`` through a junction, from the map's lane graph: across a junction the
+    lane id changes at the connection's ``laneLink`` and roads may be driven against s, which only the graph knows
+    (:func:`~.lane_graph.route_steps`). ``lane`` is the lane at the first road's entry; None: that road's default
+    lane (:meth:`_Sections.default_lane`). The graph is imported here: a single road needs neither it nor networkx."""
+    from .lane_graph import route_steps
+    from .xodr_map import parse_xodr_map
+
+    if lane is None:
+        first = roads[route[0]]
+        rw = f'road {route[0]}'
+        lane = _Sections(first, rw, sum(it['length'] for it in _plan_items(first, rw, 0.0))).default_lane()
+    return route_steps(parse_xodr_map(root, str(p)), route, lane)
 
 
 def _roads(root: ET.Element) -> dict[str, ET.Element]:
