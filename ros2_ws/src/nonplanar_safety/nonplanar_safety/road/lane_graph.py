@@ -39,6 +39,7 @@ from dataclasses import dataclass
 import networkx as nx
 
 from .errors import RoadError
+from .planview import wrap_angle
 from .route import RouteStep
 from .xodr_map import MapRoad, XodrMap
 
@@ -296,10 +297,6 @@ def _exit_heading(r: MapRoad, forward: bool) -> float:
     return r.end_heading if forward else r.start_heading + math.pi
 
 
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
-
-
 def _inside_road(g: nx.DiGraph, start: LaneNode) -> set[LaneNode]:
     """The nodes reachable from ``start`` without leaving its road (over ``section`` edges), ``start`` included."""
     frontier, inside = [start], {start}
@@ -346,5 +343,5 @@ def continuations(xmap: XodrMap, step: RouteStep, graph: nx.DiGraph | None = Non
             if not any(k == exit_section for _, k, _ in _inside_road(g, nxt)):
                 continue  # the lane ends inside that road (a lane without link ends): no step can follow it there
             s = RouteStep(nr.id, not fwd, nxt[2])
-            out.setdefault(s, Continuation(s, _wrap(_exit_heading(nr, fwd) - h_out), e['kind'], e['source']))
+            out.setdefault(s, Continuation(s, wrap_angle(_exit_heading(nr, fwd) - h_out), e['kind'], e['source']))
     return sorted(out.values(), key=lambda c: (abs(c.heading_change), c.step.road_id, c.step.lane_id))

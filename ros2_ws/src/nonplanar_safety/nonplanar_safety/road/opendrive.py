@@ -67,7 +67,7 @@ import numpy as np
 
 from .bounds import MAX_HALF_WIDTH, MAX_ROAD_LENGTH, MAX_XODR_BYTES, read_bounded, shown_path
 from .errors import RoadError
-from .planview import poly3_parameter_scale
+from .planview import poly3_parameter_scale, wrap_angle
 from .road import Road
 from .road_yaml import HDG_TOL, LANE_WIDTH_TOL, POS_TOL, parse_plan_view
 from .route import RouteStep
@@ -131,10 +131,6 @@ def _shift(coeffs, e: float) -> np.ndarray:
     """Coefficients of ``f(w + e)`` in powers of ``w`` for ``f(u) = a + b u + c u^2 + d u^3``."""
     a, b, c, d = coeffs
     return np.array([a + e * (b + e * (c + e * d)), b + e * (2.0 * c + 3.0 * d * e), c + 3.0 * d * e, d])
-
-
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def parse_route(road_id: Any) -> list[str]:
@@ -678,7 +674,7 @@ def _piece(
         rid, True, length, _reverse_plan(elements, items), _reverse_records(elev, length, 1.0),
         _reverse_records(sup, length, -1.0), _mirror_shape(shape), _reverse_records(center, length, -1.0),
         _reverse_records(width, length, 1.0), (-t_max, -t_min), tuple(chain[::-1]),
-        (end[0], end[1], _wrap(end[2] + math.pi)), (x0, y0, _wrap(h0 + math.pi)), chain[0],
+        (end[0], end[1], wrap_angle(end[2] + math.pi)), (x0, y0, wrap_angle(h0 + math.pi)), chain[0],
     )  # fmt: skip
 
 
@@ -746,7 +742,7 @@ def _reverse_plan(elements: list, items: list[dict]) -> list[dict]:
     for e, it in zip(elements[::-1], items[::-1], strict=True):
         x, y, h = e.end_pose()
         s_new = out[-1]['s'] + out[-1]['length'] if out else 0.0
-        new = {'type': it['type'], 's': s_new, 'x': x, 'y': y, 'hdg': _wrap(h + math.pi), 'length': it['length']}
+        new = {'type': it['type'], 's': s_new, 'x': x, 'y': y, 'hdg': wrap_angle(h + math.pi), 'length': it['length']}
         if it['type'] == 'arc':
             new['curvature'] = -it['curvature']
         elif it['type'] == 'spiral':
@@ -797,11 +793,11 @@ def _joint_shift(prev: _Piece, nxt: _Piece, legacy: bool) -> float | None:
     continue each other (today's end-to-start route, no shift), else ``y_c,next(0) - y_c,prev(end)`` after
     checking that the followed lane continues physically (RoadError naming both roads and lanes)."""
     (xe, ye, he), (xs, ys, hs) = prev.end, nxt.start
-    if math.hypot(xs - xe, ys - ye) <= POS_TOL and abs(_wrap(hs - he)) <= HDG_TOL:
+    if math.hypot(xs - xe, ys - ye) <= POS_TOL and abs(wrap_angle(hs - he)) <= HDG_TOL:
         return None
     lane_prev, lane_next = prev.lanes[-1], nxt.lanes[0]
     gap = _lane_point(nxt, False) - _lane_point(prev, True)
-    turn = _wrap(hs - he)
+    turn = wrap_angle(hs - he)
     if float(np.linalg.norm(gap)) <= _LANE_TOL and abs(turn) <= HDG_TOL:
         return float(_eval_records(nxt.center, np.zeros(1))[0] - _eval_records(prev.center, np.array([prev.length]))[0])
     t_hat = np.array([math.cos(he), math.sin(he), 0.0])
@@ -837,7 +833,7 @@ def _other_direction(prev: _Piece, nxt: _Piece) -> str:
 
     def meets(a: tuple[float, float, float], b: tuple[float, float, float], turn: float) -> bool:
         near = math.hypot(a[0] - b[0], a[1] - b[1]) <= _HINT_DISTANCE
-        return near and abs(_wrap(b[2] - a[2] - turn)) <= _HINT_HEADING
+        return near and abs(wrap_angle(b[2] - a[2] - turn)) <= _HINT_HEADING
 
     if meets(prev.end, nxt.end, flip):
         return f'road {nxt.rid} ends here: drive it {"along" if nxt.reverse else "against"} its s direction'

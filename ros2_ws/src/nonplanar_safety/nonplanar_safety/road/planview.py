@@ -73,6 +73,7 @@ from .errors import RoadError
 # The arc length of paramPoly3 needs only numpy (Gauss-Legendre nodes of numpy.polynomial.legendre).
 
 __all__ = [
+    'wrap_angle',
     'ARC_TOL_REL',
     'ArcTable',
     'ELEMENT_TYPES',
@@ -120,6 +121,11 @@ _GL2_X, _GL2_W = _gauss_legendre_unit(2 * GL_NODES)
 # columns of the per-element table used by PlanView.evaluate
 _S0, _X0, _Y0, _H0, _K0, _C = range(6)
 _NCOL = 6
+
+
+def wrap_angle(a: float) -> float:
+    """The angle ``a`` [rad] wrapped to [-pi, pi) (a heading difference, for the continuity checks)."""
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
 @dataclass(frozen=True)

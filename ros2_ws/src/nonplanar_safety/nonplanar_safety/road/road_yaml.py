@@ -41,7 +41,7 @@ from .bounds import (
 )
 from .errors import RoadError
 from .errors import short_repr as _short
-from .planview import ELEMENT_TYPES, POLY_TYPES, PlanElement, PlanView, poly3_parameter_scale
+from .planview import ELEMENT_TYPES, POLY_TYPES, PlanElement, PlanView, poly3_parameter_scale, wrap_angle
 from .profiles import Poly3Profile, record_extremes
 
 __all__ = [
@@ -122,10 +122,6 @@ def _list(rec: Mapping, key: str, where: str, required: bool) -> list:
     if len(v) > limit:
         raise RoadError(f'{where}{key}: {len(v)} entries, more than the limit of {limit} (see road.bounds)')
     return v
-
-
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def parse_plan_view(items: list, shift: Poly3Profile | None = None) -> list[PlanElement]:
@@ -213,7 +209,7 @@ def parse_plan_view(items: list, shift: Poly3Profile | None = None) -> list[Plan
                     raise RoadError(
                         f'{where}.{key}: discontinuous plan view: {raw[key]} != end of previous element {val:.6f}'
                     )
-            if 'hdg' in raw and abs(_wrap(_num(raw, 'hdg', where) - h0)) > HDG_TOL:
+            if 'hdg' in raw and abs(wrap_angle(_num(raw, 'hdg', where) - h0)) > HDG_TOL:
                 raise RoadError(
                     f'{where}.hdg: discontinuous plan view: {raw["hdg"]} != end heading of previous element {h0:.6f}'
                 )
