@@ -1,62 +1,28 @@
-"""Analytic partials of the roads agree with central finite differences.
-
-Step h = 1e-4 m. The central-difference truncation error is h^2/6 |x'''| <= 1e-8 * 6 = 6e-8 for these roads
-(third derivatives below ~6 1/m^2 including the y-lever on banked curves) and the rounding error is
-~1e-16 * |x| / h <= 1e-16 * 200 / 1e-4 = 2e-10, so a tolerance of 1e-6 is a factor >10 above the expected
-error while any wrong sign or missing term (>= 1e-3 on these roads) fails.
-Samples closer than 2 h to a breakpoint (where x_ss is one-sided) are skipped.
-"""
+"""Analytic partials of the roads agree with central finite differences (step, tolerance and why:
+tests/core/road_fd.py)."""
 
 from pathlib import Path
 
 import numpy as np
 import pytest
+from road_fd import assert_partials_match_fd, fd_samples
 
 from nonplanar_safety.road import BUILTIN_ROADS, Road, load_road
 
 EXAMPLE = Path(__file__).resolve().parents[2] / 'ros2_ws/src/nonplanar_safety/config/roads/mountain_s_curve.yaml'
-H = 1e-4
-TOL = 1e-6
-
-
-def _samples(road: Road, n: int = 400, seed: int = 0):
-    rng = np.random.default_rng(seed)
-    s = rng.uniform(road.s_min, road.s_max, n)
-    y = rng.uniform(-road.half_width, road.half_width, n)
-    ok = np.min(np.abs(s[:, None] - road.breakpoints[None, :]), axis=1) > 2 * H
-    if road.lateral_breakpoints.size:
-        ok &= np.min(np.abs(y[:, None] - road.lateral_breakpoints[None, :]), axis=1) > 2 * H
-    return s[ok], y[ok]
-
-
-def _check_fd(road: Road, s, y):
-    p = road.partials(s, y)
-    sp, sm = road.partials(s + H, y), road.partials(s - H, y)
-    yp, ym = road.partials(s, y + H), road.partials(s, y - H)
-    checks = {
-        'xs': ((sp.x - sm.x) / (2 * H), p.xs),
-        'xy': ((yp.x - ym.x) / (2 * H), p.xy),
-        'xss': ((sp.xs - sm.xs) / (2 * H), p.xss),
-        'xsy (d/dy xs)': ((yp.xs - ym.xs) / (2 * H), p.xsy),
-        'xsy (d/ds xy)': ((sp.xy - sm.xy) / (2 * H), p.xsy),
-        'xyy': ((yp.xy - ym.xy) / (2 * H), p.xyy),
-    }
-    for name, (fd, an) in checks.items():
-        err = np.abs(fd - an).max()
-        assert err < TOL, f'{road.name}: {name} differs from central differences by {err:.3e}'
 
 
 @pytest.mark.parametrize('name', sorted(BUILTIN_ROADS))
 def test_builtin_partials_match_finite_differences(name):
     road = load_road(name)
-    _check_fd(road, *_samples(road))
+    assert_partials_match_fd(road, *fd_samples(road))
 
 
 @pytest.mark.parametrize('name', ['banked_turn', 'uturn', 'flat_turn'])
 def test_builtin_with_clothoids_and_right_turn(name):
     # clothoid transitions and a right turn (negative curvature / bank sign flip)
     road = load_road(name, {'spiral_length': 15, 'angle_deg': -120})
-    _check_fd(road, *_samples(road, seed=1))
+    assert_partials_match_fd(road, *fd_samples(road, seed=1))
 
 
 def test_example_file_partials_match_finite_differences():
@@ -65,7 +31,7 @@ def test_example_file_partials_match_finite_differences():
     assert kinds == {'line', 'arc', 'spiral'}
     assert not road.elevation_profile.is_zero and not road.superelevation_profile.is_zero
     assert not road.shape_profile.is_zero
-    _check_fd(road, *_samples(road, n=600, seed=2))
+    assert_partials_match_fd(road, *fd_samples(road, n=600, seed=2))
 
 
 def test_partials_shapes_broadcast_and_scalar():
@@ -107,4 +73,4 @@ def test_single_feature_roads(extra):
             **extra,
         }
     )
-    _check_fd(road, *_samples(road, seed=6))
+    assert_partials_match_fd(road, *fd_samples(road, seed=6))

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from road_fd import assert_partials_match_fd, fd_samples
 from scenariogeneration import xodr
 from scipy.integrate import quad
 
@@ -146,30 +147,10 @@ def test_junction_surface_is_continuous_across_the_shift(tmp_path):
         assert jump < 1e-6, f'{name} jumps by {jump:.3g} across the shifted joint'
 
 
-# Central differences, step H: truncation H^2/6 |x'''| and rounding 1e-16 |x| / H ~ 1e-10 on these roads; TOL is
-# >10x above that while a wrong or missing term of the shifted evaluation (>= 1e-3 here) fails.
-H, FD_TOL = 1e-4, 1e-6
-
-
 def _check_partials_fd(road: Road, n: int = 300, seed: int = 3) -> None:
-    rng = np.random.default_rng(seed)
-    s = rng.uniform(road.s_min, road.s_max, n)
-    y = rng.uniform(-road.half_width, road.half_width, n)
-    ok = np.min(np.abs(s[:, None] - road.breakpoints[None, :]), axis=1) > 2 * H
-    s, y = s[ok], y[ok]
-    p = road.partials(s, y)
-    sp, sm = road.partials(s + H, y), road.partials(s - H, y)
-    yp, ym = road.partials(s, y + H), road.partials(s, y - H)
-    checks = {
-        'xs': ((sp.x - sm.x) / (2 * H), p.xs),
-        'xy': ((yp.x - ym.x) / (2 * H), p.xy),
-        'xss': ((sp.xs - sm.xs) / (2 * H), p.xss),
-        'xsy': ((yp.xs - ym.xs) / (2 * H), p.xsy),
-        'xyy': ((yp.xy - ym.xy) / (2 * H), p.xyy),
-    }
-    for name, (fd, an) in checks.items():
-        err = np.abs(fd - an).max()
-        assert err < FD_TOL, f'{road.name}: {name} differs from central differences by {err:.3e}'
+    """Central differences (tests/core/road_fd.py): a wrong or missing term of the shifted evaluation (>= 1e-3
+    here) fails."""
+    assert_partials_match_fd(road, *fd_samples(road, n, seed))
 
 
 def test_shifted_route_partials_match_finite_differences(tmp_path):
