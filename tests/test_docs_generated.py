@@ -4,12 +4,11 @@ endpoint of a node: `make docs` (or `python tools/gen_param_docs.py`), and commi
 
 from __future__ import annotations
 
-import importlib.util
 import shutil
-import sys
 from pathlib import Path
 
 import pytest
+from tool_module import tool_module
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / 'docs'
@@ -20,14 +19,7 @@ pytestmark = pytest.mark.ros
 @pytest.fixture(scope='module')
 def gen():
     """tools/gen_param_docs.py as a module (registered while the tests use it: its dataclasses need that)."""
-    spec = importlib.util.spec_from_file_location('gen_param_docs', ROOT / 'tools' / 'gen_param_docs.py')
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module
-    try:
-        spec.loader.exec_module(module)
-        yield module
-    finally:
-        sys.modules.pop(spec.name, None)
+    yield from tool_module('gen_param_docs')
 
 
 def test_committed_docs_are_what_the_generator_writes_now(gen):

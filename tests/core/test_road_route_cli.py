@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
-import sys
 from pathlib import Path
 
 import pytest
+from tool_module import tool_module
 
 from nonplanar_safety.cli.road_cli import main
 from nonplanar_safety.road.route import RouteStep
@@ -71,14 +70,7 @@ def test_route_unreadable_map_and_missing_option(tmp_path, capsys):
 @pytest.fixture(scope='module')
 def survey():
     """tools/route_survey.py as a module (registered while the tests use it: its dataclasses need that)."""
-    spec = importlib.util.spec_from_file_location('route_survey', ROOT / 'tools' / 'route_survey.py')
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module
-    try:
-        spec.loader.exec_module(module)
-        yield module
-    finally:
-        sys.modules.pop(spec.name, None)
+    yield from tool_module('route_survey')
 
 
 def test_survey_is_seeded_and_deterministic(survey, monkeypatch):
