@@ -181,7 +181,7 @@ def _summary(road: Road) -> str:
 
 def _print_notes(road) -> None:
     """One ``  note:`` line per tolerance the importer applied (``Road.warnings``: what it smoothed or accepted)."""
-    for note in getattr(road, 'warnings', ()):
+    for note in road.warnings:
         print(f'  note: {note}')
 
 
