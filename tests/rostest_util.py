@@ -79,13 +79,23 @@ def stop_process(proc: subprocess.Popen, sig=signal.SIGINT, timeout_s: float = 2
 KILL_DRAIN_TIMEOUT_S = 10.0
 
 
+#: Step of the bounded wait for killed processes to end [s] (polling /proc: no event tells when they are gone).
+KILL_POLL_S = 0.02
+
+
 def _kill_group(proc: subprocess.Popen) -> None:
-    """SIGKILL to the process group ``proc`` leads (or to ``proc`` alone if it leads none)."""
+    """SIGKILL to the process group ``proc`` leads (or to ``proc`` alone if it leads none), then wait, at most
+    :data:`KILL_DRAIN_TIMEOUT_S`, until no live process of the group is left: a killed process runs on until the
+    kernel has torn it down, which on a loaded machine is not at once."""
     try:
         os.killpg(proc.pid, signal.SIGKILL)
     except (ProcessLookupError, PermissionError):
         if proc.poll() is None:
             proc.kill()
+        return
+    deadline = time.monotonic() + KILL_DRAIN_TIMEOUT_S
+    while process_group_members(proc.pid) and time.monotonic() < deadline:
+        time.sleep(KILL_POLL_S)
 
 
 def _drain(proc: subprocess.Popen) -> str:
