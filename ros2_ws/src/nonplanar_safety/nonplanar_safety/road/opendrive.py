@@ -67,13 +67,14 @@ import numpy as np
 
 from .bounds import MAX_HALF_WIDTH, MAX_ROAD_LENGTH, MAX_XODR_BYTES, read_bounded, shown_path
 from .errors import RoadError
-from .planview import poly3_parameter_scale, wrap_angle
+from .planview import PlanView, poly3_parameter_scale, wrap_angle
 from .road import Road
 from .road_yaml import HDG_TOL, LANE_WIDTH_TOL, POS_TOL, parse_plan_view
 from .route import RouteStep
 from .xodr_attrs import lane_id_attr, number_attr
 
 __all__ = [
+    'XodrSource',
     'load_xodr',
     'load_xodr_route',
     'xodr_definition',
@@ -1037,26 +1038,7 @@ def xodr_route_definition(path: str | Path, steps: Sequence[RouteStep], half_wid
         RoadError: naming the file and the element (a joint where the followed lane does not continue names
             both roads and lanes and the measured gap).
     """
-    return _xodr_route_definition(Path(path), steps, half_width, [])
-
-
-def _xodr_route_definition(p: Path, steps: Sequence[RouteStep], half_width: float | None, notes: list[str]) -> dict:
-    """:func:`xodr_route_definition`, appending to ``notes`` what was accepted within a tolerance."""
-    if isinstance(steps, RouteStep) or not isinstance(steps, Sequence) or not steps:
-        raise RoadError(f'steps: expected a non-empty sequence of RouteStep, got {_short_type(steps)}')
-    for i, st in enumerate(steps):
-        if not isinstance(st, RouteStep):
-            raise RoadError(f'steps[{i}]: expected a RouteStep, got {_short_type(st)}')
-    root = _parse_file(p)
-    try:
-        roads = _roads(root)
-        for st in steps:
-            _check_road_id(root, roads, st.road_id)
-        return _compose(
-            p, roads, [(st.road_id, st.reverse) for st in steps], None, [st.lane_id for st in steps], half_width, notes
-        )
-    except RoadError as exc:
-        raise RoadError(f'{p}: {exc}') from None
+    return XodrSource(path).route_definition(steps, half_width)
 
 
 def load_xodr_route(path: str | Path, steps: Sequence[RouteStep], half_width: float | None = None) -> Road:
@@ -1066,15 +1048,78 @@ def load_xodr_route(path: str | Path, steps: Sequence[RouteStep], half_width: fl
     Raises:
         RoadError: naming the file and the element.
     """
-    p = Path(path)
-    notes: list[str] = []
-    definition = _xodr_route_definition(p, steps, half_width, notes)
-    try:
-        road = Road.from_mapping(definition, default_name=p.stem)
-    except RoadError as exc:
-        raise RoadError(f'{p} (route {" ".join(str(s) for s in steps)}): {exc}') from None
-    road.warnings = tuple(notes)
-    return road
+    return XodrSource(path).route_road(steps, half_width)
+
+
+class XodrSource:
+    """An .xodr file parsed once, for importing many routes of it (a map follower rebuilds its route road as the
+    vehicle drives on: parsing a large town takes most of a second, importing a few roads of it milliseconds).
+
+    Attributes:
+        path: the file.
+        root: its parsed XML (namespaces stripped, checked as :func:`load_xodr` does).
+
+    Raises:
+        RoadError: the file cannot be read or is not OpenDRIVE.
+    """
+
+    def __init__(self, path: str | Path):
+        self.path = Path(path)
+        self.root = _parse_file(self.path)
+        try:
+            self._roads = _roads(self.root)
+        except RoadError as exc:
+            raise RoadError(f'{self.path}: {exc}') from None
+
+    @property
+    def road_ids(self) -> list[str]:
+        """The ids of the file's roads, in file order."""
+        return list(self._roads)
+
+    def route_definition(
+        self, steps: Sequence[RouteStep], half_width: float | None = None, notes: list[str] | None = None
+    ) -> dict:
+        """:func:`xodr_route_definition` of this file; what was accepted within a tolerance is appended to
+        ``notes``."""
+        if isinstance(steps, RouteStep) or not isinstance(steps, Sequence) or not steps:
+            raise RoadError(f'steps: expected a non-empty sequence of RouteStep, got {_short_type(steps)}')
+        for i, st in enumerate(steps):
+            if not isinstance(st, RouteStep):
+                raise RoadError(f'steps[{i}]: expected a RouteStep, got {_short_type(st)}')
+        try:
+            for st in steps:
+                _check_road_id(self.root, self._roads, st.road_id)
+            return _compose(
+                self.path,
+                self._roads,
+                [(st.road_id, st.reverse) for st in steps],
+                None,
+                [st.lane_id for st in steps],
+                half_width,
+                [] if notes is None else notes,
+            )
+        except RoadError as exc:
+            raise RoadError(f'{self.path}: {exc}') from None
+
+    def route_road(self, steps: Sequence[RouteStep], half_width: float | None = None) -> Road:
+        """:func:`load_xodr_route` of this file."""
+        notes: list[str] = []
+        definition = self.route_definition(steps, half_width, notes)
+        try:
+            road = Road.from_mapping(definition, default_name=self.path.stem)
+        except RoadError as exc:
+            raise RoadError(f'{self.path} (route {" ".join(str(s) for s in steps)}): {exc}') from None
+        road.warnings = tuple(notes)
+        return road
+
+    def plan_view(self, road_id: str) -> PlanView:
+        """The plan view (reference line) of road ``road_id`` along its own s."""
+        _check_road_id(self.root, self._roads, road_id)
+        rw = f'road {road_id}'
+        try:
+            return PlanView(_elements(_plan_items(self._roads[road_id], rw, 0.0), rw))
+        except RoadError as exc:
+            raise RoadError(f'{self.path}: {exc}') from None
 
 
 def _short_type(v: Any) -> str:
