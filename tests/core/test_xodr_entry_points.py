@@ -41,9 +41,10 @@ def test_envelope_cli_names_a_missing_road_id(xodr_file, capsys):
 
 
 def test_road_map_node_builds_the_xodr_lane(xodr_file):
-    from nonplanar_safety.nodes.road_map_node import build_config
+    from nonplanar_safety.nodes.road_map_node import PARAMS, build_config
 
     values = {
+        **{spec.name: spec.default for spec in PARAMS},
         'road': str(xodr_file),
         'road_params': '',
         'road_id': '1',

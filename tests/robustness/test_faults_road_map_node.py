@@ -238,10 +238,11 @@ BAD_AT_RUN_TIME = [
         {'resolution_s': 0.1, 'half_width': 50.0, 'resolution_y': 0.25},
         r'502 x 401 = 201302 points, more than the RoadPatch limit of 200000',
     ),
+    ('follow_map_on_a_builtin_road', {'follow_map': True}, r'follow_map: road must be an OpenDRIVE \.xodr map file'),
     (
-        'patch_not_reaching_the_lane',
-        {'road': str(MOUNTAIN), 'half_width': 1.0},
-        r'half_width: the patch \(1\.0 m\) does not reach the centre of the driving lane',
+        'route_without_follow_map',
+        {'route_from': '1:-1', 'route_to': '2:-1'},
+        r'route_from / route_to: only with follow_map',
     ),
 ]
 
