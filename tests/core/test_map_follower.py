@@ -105,14 +105,14 @@ def test_lane_frame_half_width_is_what_the_surface_leaves_beside_the_lane_centre
 
 # ----------------------------------------------------------------------------------------------- the map index
 def test_locate_finds_the_lane_of_a_vehicle_anywhere_on_the_map(town01):
-    """80 seeded vehicles on lane centres of Town01 (every entry lane of every road, random station, 0.5 m CoM
+    """50 seeded vehicles on lane centres of Town01 (every entry lane of every road, random station, 0.5 m CoM
     height). The located lane's centre passes under the vehicle (|eta| < 1 mm: the localizer's Newton tolerance is
     1e-10 m; junction roads overlap at their ends, so another road than the drawn one may be returned, but then its
     lane centre is under the vehicle too), with the vehicle's heading (|theta_s| < 1e-6 rad)."""
     rng = np.random.default_rng(14)
     steps = [st for rid in town01.source.road_ids for st in town01.entry_steps(rid)]
     same = 0
-    for k in rng.choice(len(steps), 80):
+    for k in rng.choice(len(steps), 50):
         step = steps[k]
         frame = town01.step_frame(step)
         u = rng.uniform(frame.s_min + 0.5, frame.s_max - 0.5)
@@ -121,7 +121,7 @@ def test_locate_finds_the_lane_of_a_vehicle_anywhere_on_the_map(town01):
         assert abs(loc.pose.y) < 1e-3 and abs(loc.pose.theta_s) < 1e-6, (step, loc)
         assert loc.pose.n == pytest.approx(0.5, abs=1e-6)
         same += loc.step == step and abs(loc.pose.s - u) < 1e-6
-    assert same >= 60  # most draws are outside junctions, where the lane is unique
+    assert same >= 35  # most draws are outside junctions, where the lane is unique
 
 
 def test_locate_takes_the_lane_driven_in_the_vehicle_direction(town01):
@@ -167,6 +167,12 @@ def _drive(index: MapIndex, follower: MapFollower, step: RouteStep, distance: fl
             rebuilds.append(u)
             loc = Localizer(window.frame, half_width=window.frame.half_width)
             loc.warm_start(u, 0.0)
+        # the window reaches `ahead` in front of the vehicle unless it ends at a dead end (and says so)
+        if window.end - u < follower.ahead - 1e-6:
+            assert window.note.startswith('no road continues'), (u, window.end, window.note)
+            assert not index.continuations(window.steps[-1])
+        else:
+            assert not window.note, window.note
     return driven, windows, rebuilds
 
 

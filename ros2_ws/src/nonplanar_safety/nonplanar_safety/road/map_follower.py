@@ -92,9 +92,9 @@ class MapFollower:
     def _length(self, step: RouteStep) -> float:
         return self.index.step_frame(step).road.s_max
 
-    def _build(self, steps: list[RouteStep], u0: float, s_needed: float, note: str) -> RouteWindow:
-        """The window of ``steps`` from station ``u0``; steps that do not import as one route are dropped from the
-        first failing joint on (at least ``keep`` roads stay)."""
+    def _build(self, steps: list[RouteStep], u0: float, note: str) -> RouteWindow:
+        """The window of ``steps`` from station ``u0``; the steps that do not import as one route are dropped from
+        the first failing joint on (the note says so)."""
         n = len(steps)
         while True:
             try:
@@ -109,8 +109,6 @@ class MapFollower:
         for st in steps[:n]:
             starts.append(u)
             u += self._length(st)
-        if n == len(steps) and road.s_max < s_needed:
-            note = note or 'the map ends'
         return RouteWindow(tuple(steps[:n]), tuple(starts), LaneFrame(road, s_offset=u0), note)
 
     def window(
@@ -142,7 +140,7 @@ class MapFollower:
                 break
             steps.append(nxt)
         try:
-            return self._build(steps, u0, u_current + s_in_current + self.ahead, note)
+            return self._build(steps, u0, note)
         except RoadError:
             if behind is None:
                 raise
