@@ -11,6 +11,9 @@ should see that; a shell without ``pipefail`` (``| head``) only sees the last co
 
 :func:`asks_for_help` tells a program that also takes ROS arguments whether ``-h`` / ``--help`` is among its own
 arguments, without importing rclpy: a ``--help`` answers before the slow imports.
+
+:func:`parse_road_lane` reads the ``ROAD:LANE`` of the route options (``--from`` / ``--to`` of ``nonplanar-road
+route`` and ``nonplanar-envelope``); bad text raises :class:`UsageError` naming the option.
 """
 
 from __future__ import annotations
@@ -22,7 +25,16 @@ import sys
 from collections.abc import Iterator, Sequence
 from typing import NoReturn
 
-__all__ = ['EXIT_BROKEN_PIPE', 'EXIT_USAGE', 'HELP_FLAGS', 'ArgumentParser', 'asks_for_help', 'quiet_broken_pipe']
+__all__ = [
+    'EXIT_BROKEN_PIPE',
+    'EXIT_USAGE',
+    'HELP_FLAGS',
+    'ArgumentParser',
+    'UsageError',
+    'asks_for_help',
+    'parse_road_lane',
+    'quiet_broken_pipe',
+]
 
 #: Exit code of a command whose standard output was closed before it had written everything.
 EXIT_BROKEN_PIPE = 1
@@ -64,3 +76,25 @@ def asks_for_help(argv: Sequence[str]) -> bool:
         elif not in_ros:
             own.append(arg)
     return any(a in HELP_FLAGS for a in own)
+
+
+class UsageError(ValueError):
+    """Bad command-line input found after argparse (the message names the option); the program prints it as
+    ``<prog>: error: ...`` and exits with :data:`EXIT_USAGE`."""
+
+
+def parse_road_lane(text: str, option: str) -> tuple[str, int]:
+    """``ROAD:LANE`` -> (road id, lane id): the text before the last ``:`` is the road id (stripped, any text but
+    empty: OpenDRIVE ids are strings), after it a nonzero integer lane id (e.g. ``'12:-1'`` -> ``('12', -1)``).
+
+    Raises:
+        UsageError: naming ``option`` (e.g. ``'--from'``) and quoting ``text``.
+    """
+    road, sep, lane = text.rpartition(':')
+    try:
+        lane_id = int(lane) if sep and road.strip() else 0
+    except ValueError:
+        lane_id = 0
+    if lane_id == 0:
+        raise UsageError(f'{option}: expected ROAD:LANE (a road id and a nonzero lane id, e.g. 12:-1), got {text!r}')
+    return road.strip(), lane_id

@@ -29,7 +29,7 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from nonplanar_safety.cli.cliutil import EXIT_USAGE, ArgumentParser, quiet_broken_pipe
+from nonplanar_safety.cli.cliutil import EXIT_USAGE, ArgumentParser, UsageError, parse_road_lane, quiet_broken_pipe
 
 # The road library (numpy, scipy) is imported by the functions that use it, after the arguments are parsed:
 # `--help` and a usage error do not wait for it.
@@ -118,20 +118,6 @@ def _parser() -> ArgumentParser:
     return ap
 
 
-def _road_lane(text: str, option: str) -> tuple[str, int]:
-    """``ROAD:LANE`` -> (road id, lane id); RoadError naming ``option``."""
-    from nonplanar_safety.road import RoadError
-
-    road, sep, lane = text.rpartition(':')
-    try:
-        lane_id = int(lane) if sep and road.strip() else 0
-    except ValueError:
-        lane_id = 0
-    if lane_id == 0:
-        raise RoadError(f'{option}: expected ROAD:LANE (a road id and a nonzero lane id, e.g. 12:-1), got {text!r}')
-    return road.strip(), lane_id
-
-
 def _route(args) -> int:
     """Print the shortest lane route (text or JSON)."""
     import json
@@ -139,7 +125,7 @@ def _route(args) -> int:
     from nonplanar_safety.road.lane_graph import lane_graph, path_steps, route_length, shortest_lane_path
     from nonplanar_safety.road.xodr_map import load_xodr_map
 
-    start, goal = _road_lane(args.start, '--from'), _road_lane(args.goal, '--to')
+    start, goal = parse_road_lane(args.start, '--from'), parse_road_lane(args.goal, '--to')
     xmap = load_xodr_map(args.map)
     path = shortest_lane_path(xmap, start, goal, lane_graph(xmap))
     steps = path_steps(xmap, path)
@@ -250,7 +236,7 @@ def _run(args) -> int:
         out = plot_road(road, args.png)
         print(f'wrote {out} ({_summary(road)})')
         return 0
-    except (RoadError, OSError) as exc:
+    except (RoadError, UsageError, OSError) as exc:
         print(f'nonplanar-road: error: {exc}', file=sys.stderr)
         return EXIT_USAGE
 
