@@ -9,11 +9,14 @@ from __future__ import annotations
 import os
 import re
 import subprocess
+from pathlib import Path
 
 import pytest
 from rostest_util import SETUP
 
 pytestmark = pytest.mark.multiprocess
+
+TOWN01 = Path(__file__).resolve().parents[1] / 'data' / 'maps' / 'CARLA__Town01.xodr'
 
 #: Wall time for a program that fails on its arguments or prints its help (a cold Python with numpy, scipy) [s].
 QUICK_TIMEOUT_S = 60.0
@@ -123,7 +126,14 @@ def _closed_stdout(cmd: str) -> subprocess.CompletedProcess:
 
 @pytest.mark.parametrize(
     'cmd',
-    ['nonplanar-envelope --road uturn --json', 'nonplanar-envelope --road uturn', 'nonplanar-road list', 'ebd_node -h'],
+    [
+        'nonplanar-envelope --road uturn --json',
+        'nonplanar-envelope --road uturn',
+        'nonplanar-road list',
+        # inside the command's error handling, which must let a broken pipe through (an OSError, not bad input)
+        f'nonplanar-road route {TOWN01} --from 1:-1 --to 5:-1',
+        'ebd_node -h',
+    ],
 )
 def test_output_into_a_closed_pipe_ends_quietly_with_exit_1(cmd):
     """cliutil.quiet_broken_pipe: exit code 1 (the output was cut short), nothing on stderr but the program's own

@@ -236,6 +236,8 @@ def _run(args) -> int:
         out = plot_road(road, args.png)
         print(f'wrote {out} ({_summary(road)})')
         return 0
+    except BrokenPipeError:
+        raise  # the reader went away (| head): quiet_broken_pipe ends quietly, this is not an error of the input
     except (RoadError, UsageError, OSError) as exc:
         print(f'nonplanar-road: error: {exc}', file=sys.stderr)
         return EXIT_USAGE
