@@ -130,8 +130,8 @@ def _closed_stdout(cmd: str) -> subprocess.CompletedProcess:
         'nonplanar-envelope --road uturn --json',
         'nonplanar-envelope --road uturn',
         'nonplanar-road list',
-        # inside the command's error handling, which must let a broken pipe through (an OSError, not bad input)
-        f'nonplanar-road route {TOWN01} --from 1:-1 --to 5:-1',
+        # unbuffered, the write fails inside the command's error handling, which must let a broken pipe through
+        f'env PYTHONUNBUFFERED=1 nonplanar-road route {TOWN01} --from 1:-1 --to 5:-1',
         'ebd_node -h',
     ],
 )
