@@ -175,10 +175,11 @@ def _road(args) -> tuple[Road, dict | None]:
     """The road of the arguments and, with a route option (``--from`` / ``--to`` or ``--route``), the route's
     description (the JSON ``route``, module docstring); None without one."""
     from ..road import RoadError, is_xodr, parse_road_params, road_from_args
+    from ..road.bounds import shown_path
     from ..road.errors import short_repr
     from ..road.lane_graph import shortest_route
-    from ..road.opendrive import load_xodr_route
-    from ..road.xodr_map import load_xodr_map
+    from ..road.opendrive import XodrSource
+    from ..road.xodr_map import parse_xodr_map
 
     if args.start is None and args.goal is None and args.route is None:
         return road_from_args(args.road, args.road_id, args.lane, args.road_param), None
@@ -199,19 +200,21 @@ def _road(args) -> tuple[Road, dict | None]:
     start = goal = None
     if args.route is None:
         start, goal = parse_road_lane(args.start, '--from'), parse_road_lane(args.goal, '--to')
-        xmap = load_xodr_map(args.road)
+        source = XodrSource(args.road)  # parsed once for the routing and the import
+        xmap = parse_xodr_map(source.root, shown_path(args.road))
         steps = shortest_route(xmap, start, goal)
     else:
         where = f'--route {args.route}'
         steps = _read_route(args.route, where, args.road)
-        xmap = load_xodr_map(args.road)
+        source = XodrSource(args.road)
+        xmap = parse_xodr_map(source.root, shown_path(args.road))
         for i, st in enumerate(steps):
             try:
                 xmap.road(st.road_id)
             except RoadError as exc:
                 raise UsageError(f'{where}: steps[{i}].road: {exc}') from None
         _check_drivable(xmap, steps, where)
-    road = load_xodr_route(args.road, steps, params.get('half_width'))
+    road = source.route_road(steps, params.get('half_width'))
     return road, _describe_route(args.road, xmap, steps, start, goal, road)
 
 
