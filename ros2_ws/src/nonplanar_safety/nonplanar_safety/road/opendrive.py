@@ -18,7 +18,10 @@ every validation of the road library applies; :func:`xodr_definition` returns th
 What is imported, per road of the route (all s shifted by the length of the roads before it):
 
 * ``planView/geometry`` with ``line``, ``arc``, ``spiral``, ``poly3``, ``paramPoly3`` (the polynomial
-  ones: see :mod:`~nonplanar_safety.road.planview` for what s means there);
+  ones: see :mod:`~nonplanar_safety.road.planview` for what s means there); each record starts where the one
+  before it ends, its ``x``, ``y`` up to :data:`PLAN_GAP_TOL` off that end, and a record shorter than
+  :data:`~.road_yaml.MIN_ELEMENT_LENGTH` is merged into its neighbour (both noted in
+  :attr:`Road.warnings <nonplanar_safety.road.road.Road.warnings>`);
 * ``elevationProfile/elevation`` and ``lateralProfile/superelevation`` (cubic records, 1:1; a road of a
   route without records contributes a zero record at its start);
 * ``lateralProfile/shape``: only a shape that is constant along s (all records at ONE s, the road start;
@@ -69,7 +72,7 @@ from .bounds import MAX_HALF_WIDTH, MAX_ROAD_LENGTH, MAX_XODR_BYTES, read_bounde
 from .errors import RoadError
 from .planview import PlanView, poly3_parameter_scale, wrap_angle
 from .road import Road
-from .road_yaml import HDG_TOL, LANE_WIDTH_TOL, POS_TOL, parse_plan_view
+from .road_yaml import HDG_TOL, LANE_WIDTH_TOL, MIN_ELEMENT_LENGTH, POS_TOL, parse_plan_view
 from .route import RouteStep
 from .xodr_attrs import lane_id_attr, number_attr
 
@@ -96,6 +99,15 @@ _GEOMETRY_ATTRS = {
     'paramPoly3': ('aU', 'bU', 'cU', 'dU', 'aV', 'bV', 'cV', 'dV'),
 }
 _LANE_TOL = 1e-3  # [m] continuity of the lane centre / width at lane section and road boundaries
+#: [m] largest plan-view gap accepted between consecutive ``planView/geometry`` records: the distance from the end
+#: of one record (the chain of records before it, as imported) to the ``x``, ``y`` of the next. Each record starts
+#: where the previous one ends, so the surface stays continuous and the imported reference line is at most this far
+#: from every record's XML start (noted above POS_TOL = 1 mm). Maps leave gaps of 1-3 mm (CARLA Town06: 1.1 mm):
+#: 1 cm keeps a margin of 3 over those; it is a fifth of LANE_STEP_TOL, below the 3.4e-2 m by which the road patch's
+#: interpolation is off near a curvature step (road/patch.py) and below a lane marking's width (10-15 cm), while the
+#: localizer (road/localize.py) solves the foot point on the imported, continuous surface to 1e-10 m: no gap reaches
+#: it. A larger gap is a road drawn wrongly, not rounding: refused naming the record.
+PLAN_GAP_TOL = 0.01
 #: [m] largest step of the followed lane's centre or width that is accepted (and smoothed out over LANE_STEP_BLEND),
 #: at a lane-section boundary or where a width / laneOffset record does not continue the one before: maps leave
 #: steps of a few cm there (CARLA Town06 road 810: 2 cm). 5 cm is
@@ -655,7 +667,8 @@ def _piece(
     declared = road.get('length')
     if declared is not None and abs(number_attr(road, 'length', rw) - length) > 1e-2:
         raise RoadError(f'{rw}.length: {declared} != sum of the geometry lengths {length:.6f}')
-    elements = _elements(items, rw)
+    items, elements = _plan(items, rw, notes)
+    length = elements[-1].s0 + elements[-1].length  # the same sum (a merged record's length moved), as composed
     elev = _cubic_records(_profile_records(road.find('elevationProfile'), 'elevation', rw, 0.0, length))
     lat, shape = _lateral(road, rw)
     sup = _cubic_records(_profile_records(lat, 'superelevation', rw, 0.0, length))
@@ -679,12 +692,59 @@ def _piece(
     )  # fmt: skip
 
 
-def _elements(items: list[dict], rw: str) -> list:
-    """Validated plan elements of one road (:func:`~.road_yaml.parse_plan_view`), errors named by the road."""
+def _elements(items: list[dict], rw: str, notes: list[str] | None = None) -> list:
+    """Validated plan elements of one road from its :func:`_plan_items` (:func:`_plan`)."""
+    return _plan(items, rw, notes)[1]
+
+
+def _plan(items: list[dict], rw: str, notes: list[str] | None = None) -> tuple[list[dict], list]:
+    """(planView items, validated plan elements) of one road from its :func:`_plan_items` (one item per
+    ``planView/geometry`` record, in order), within the plan-view tolerances of real maps:
+
+    * a record shorter than :data:`~.road_yaml.MIN_ELEMENT_LENGTH` (CARLA Town06: 1.4e-14 m) is merged into the
+      record before it (the first record: into the one after it), its length added, so that every later record
+      keeps its s; the plan view moves by less than that length. Noted in ``notes``.
+    * each record starts where the previous one ends (:func:`~.road_yaml.parse_plan_view`); its XML ``x``, ``y``
+      may be up to :data:`PLAN_GAP_TOL` off that end (CARLA: 1.1 mm), noted above ``POS_TOL``; ``hdg`` within
+      ``HDG_TOL`` and ``s`` within ``POS_TOL``. Errors name the XML element, ``road 7 / planView / geometry[3].x``.
+
+    The returned items carry the ``s``, ``x``, ``y``, ``hdg`` the elements start at (so that the composed road's
+    plan view, validated again at POS_TOL, is the same), one per element.
+    """
+    kept: list[dict] = []
+    names: list[str] = []
+    lead: dict | None = None  # short records before the first kept one: {'s': the first's s, 'length': their sum}
+    for k, it in enumerate(items):
+        where = f'{rw} / planView / geometry[{k}]'
+        short = 0.0 <= it['length'] < MIN_ELEMENT_LENGTH  # a negative length is refused by parse_plan_view
+        if short and (kept or k + 1 < len(items)):  # a road of short records only is refused by parse_plan_view
+            if notes is not None:
+                into = names[-1].rsplit(' / ', 1)[1] if kept else 'the record after it'
+                notes.append(
+                    f'{where}: length {it["length"]:.3g} m, below {MIN_ELEMENT_LENGTH:g} m: merged into {into} '
+                    '(its length added)'
+                )
+            if kept:
+                kept[-1]['length'] += it['length']
+            elif lead is None:
+                lead = {'s': it['s'], 'length': it['length']}
+            else:
+                lead['length'] += it['length']
+            continue
+        it = dict(it)
+        if lead is not None:  # the first kept record starts at the first one's s (its own x, y, hdg: < 1e-6 m off)
+            it.update(s=lead['s'], length=it['length'] + lead['length'])
+            lead = None
+        kept.append(it)
+        names.append(where)
     try:
-        return parse_plan_view([{k: v for k, v in it.items() if k != 's'} for it in items])
+        elements = parse_plan_view(kept, names=names, gap_tol=PLAN_GAP_TOL, notes=notes)
     except RoadError as exc:
-        raise RoadError(f'{rw} / planView: {exc}') from None
+        text = str(exc)
+        raise RoadError(text if text.startswith(f'{rw} / ') else f'{rw} / planView: {text}') from None
+    for it, e in zip(kept, elements, strict=True):
+        it.update(s=e.s0, x=e.x0, y=e.y0, hdg=e.hdg0)
+    return kept, elements
 
 
 def _cubic_records(recs: list[dict]) -> list[tuple[float, np.ndarray]]:
@@ -991,11 +1051,13 @@ def _same_shape(a: list[dict], b: list[dict]) -> bool:
 
 
 def _dedupe(recs: list[tuple[float, np.ndarray]]) -> list[tuple[float, np.ndarray]]:
-    """Drop records with the same start as their successor (zero-length sections)."""
+    """Drop records with the same start as their successor (zero-length sections): the successor takes the start
+    of the record it replaces, its cubic re-expanded about it (a road whose records all start at 1e-14 m, CARLA
+    Town06 road 783, keeps its profiles defined from 0)."""
     out: list[tuple[float, np.ndarray]] = []
     for st, co in recs:
         if out and abs(st - out[-1][0]) < 1e-9:
-            out[-1] = (st, co)
+            out[-1] = (out[-1][0], _shift(co, out[-1][0] - st))
         else:
             out.append((st, co))
     return out

@@ -13,7 +13,7 @@ from __future__ import annotations
 import functools
 import math
 import re
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -47,6 +47,7 @@ from .profiles import Poly3Profile, record_extremes
 __all__ = [
     'HDG_TOL',
     'LANE_WIDTH_TOL',
+    'MIN_ELEMENT_LENGTH',
     'POS_TOL',
     'ParsedRoad',
     'parse_plan_view',
@@ -58,7 +59,9 @@ __all__ = [
 POS_TOL = 1e-3
 #: [rad] plan-view heading continuity
 HDG_TOL = 1e-3
-_MIN_ELEMENT_LENGTH = 1e-6  # [m] shortest plan-view element
+#: [m] shortest plan-view element (shorter ones, down to denormals, make a spiral's curvature rate overflow; the
+#: OpenDRIVE importer merges a shorter geometry record into its neighbour: :mod:`~.opendrive`)
+MIN_ELEMENT_LENGTH = 1e-6
 #: [m] a reference_shift joint matches an element start within this (both are sums of the element lengths,
 #: in different order: rounding only; well below the shortest element)
 _JOINT_S_TOL = 1e-7
@@ -124,13 +127,30 @@ def _list(rec: Mapping, key: str, where: str, required: bool) -> list:
     return v
 
 
-def parse_plan_view(items: list, shift: Poly3Profile | None = None) -> list[PlanElement]:
+def parse_plan_view(
+    items: list,
+    shift: Poly3Profile | None = None,
+    *,
+    names: Sequence[str] | None = None,
+    gap_tol: float = POS_TOL,
+    notes: list[str] | None = None,
+) -> list[PlanElement]:
     """Validated plan-view elements of a ``planView`` list (RoadError naming the element and field).
+
+    Every element after the first starts where the previous one ends (its end pose, :meth:`PlanElement.end_pose`):
+    the plan view is continuous by construction, and its own ``x``, ``y``, ``hdg``, ``s`` (optional) are checked
+    against that end, ``s`` within POS_TOL, ``hdg`` within HDG_TOL, the position ``(x, y)`` within ``gap_tol``
+    [m] (default POS_TOL; the OpenDRIVE importer passes its PLAN_GAP_TOL). A position more than POS_TOL but at
+    most ``gap_tol`` off is accepted, the element still starting at the previous end, and noted in ``notes``
+    (when given; one sentence naming the element, the gap and the tolerance).
 
     With a ``reference_shift`` c(s), an element starting at a shift joint starts at its own ``x``, ``y``
     (required there: the reference line jumps; the surface's continuity across the joint is checked with the
     profiles, by :func:`parse_road_mapping`), with the previous end heading (its ``hdg`` within HDG_TOL of it).
     Every joint must be at an element start.
+
+    ``names``: the name of each item in errors and notes (default ``planView[i]``; the OpenDRIVE importer
+    passes the XML element, ``road 7 / planView / geometry[3]``); a field is named ``<name>.<key>``.
     """
     joints = {} if shift is None else {float(s): i for i, s in enumerate(shift.start) if i > 0}
     matched: set[int] = set()
@@ -142,7 +162,7 @@ def parse_plan_view(items: list, shift: Poly3Profile | None = None) -> list[Plan
     common = {'type', 'length', 's', 'x', 'y', 'hdg'}
     total = 0.0
     for i, raw in enumerate(items):
-        where = f'planView[{i}]'
+        where = f'planView[{i}]' if names is None else names[i]
         if not isinstance(raw, Mapping):
             raise RoadError(f'{where}: expected a mapping, got {type(raw).__name__}')
         if 'type' not in raw:
@@ -161,9 +181,9 @@ def parse_plan_view(items: list, shift: Poly3Profile | None = None) -> list[Plan
         }[kind]
         _check_keys(raw, common | extra, where)
         length = _num(raw, 'length', where)
-        if not length >= _MIN_ELEMENT_LENGTH:
+        if not length >= MIN_ELEMENT_LENGTH:
             # Shorter elements (down to denormals) make a spiral's curvature rate overflow to inf/NaN.
-            raise RoadError(f'{where}.length: must be >= {_MIN_ELEMENT_LENGTH} m, got {length}')
+            raise RoadError(f'{where}.length: must be >= {MIN_ELEMENT_LENGTH} m, got {length}')
         total += length
         if total > MAX_ROAD_LENGTH:
             # checked before anything is sized by the length (samples, tables, patches)
@@ -204,11 +224,8 @@ def parse_plan_view(items: list, shift: Poly3Profile | None = None) -> list[Plan
                 x0, y0 = _num(raw, 'x', where), _num(raw, 'y', where)
             if 's' in raw and abs(_num(raw, 's', where) - s0) > POS_TOL:
                 raise RoadError(f'{where}.s: discontinuous plan view: {raw["s"]} != end of previous element {s0:.6f}')
-            for key, val in (('x', x0), ('y', y0)):
-                if key in raw and j is None and abs(_num(raw, key, where) - val) > POS_TOL:
-                    raise RoadError(
-                        f'{where}.{key}: discontinuous plan view: {raw[key]} != end of previous element {val:.6f}'
-                    )
+            if j is None:
+                _check_plan_gap(raw, (x0, y0), where, gap_tol, notes)
             if 'hdg' in raw and abs(wrap_angle(_num(raw, 'hdg', where) - h0)) > HDG_TOL:
                 raise RoadError(
                     f'{where}.hdg: discontinuous plan view: {raw["hdg"]} != end heading of previous element {h0:.6f}'
@@ -227,6 +244,28 @@ def parse_plan_view(items: list, shift: Poly3Profile | None = None) -> list[Plan
             '(a shift joins two reference lines: it must be where one element ends and the next starts)'
         )
     return elements
+
+
+def _check_plan_gap(
+    raw: Mapping, end: tuple[float, float], where: str, gap_tol: float, notes: list[str] | None
+) -> None:
+    """:func:`parse_plan_view`: the element's ``x``, ``y`` (each optional) against the previous element's ``end``
+    [m]: refused beyond ``gap_tol`` (naming the field that is off most), noted in ``notes`` beyond POS_TOL."""
+    off = {key: _num(raw, key, where) - val for key, val in zip('xy', end, strict=True) if key in raw}
+    gap = math.hypot(*off.values()) if off else 0.0
+    if gap <= POS_TOL:
+        return
+    if not gap <= gap_tol:  # also NaN
+        key = max(off, key=lambda k: abs(off[k]))
+        raise RoadError(
+            f'{where}.{key}: discontinuous plan view: {raw[key]} != end of previous element {end["xy".index(key)]:.6f} '
+            f'(the element starts {gap:.4g} m from there; tolerance {gap_tol:g} m)'
+        )
+    if notes is not None:
+        notes.append(
+            f'{where}: x, y are {gap:.3g} m from the end of the previous element as imported (tolerance '
+            f'{gap_tol:g} m): it starts at that end, the plan view kept continuous'
+        )
 
 
 def _check_curvature(k: float, where: str) -> None:

@@ -1,0 +1,190 @@
+"""Plan-view tolerances of real maps (tools/road_survey.py): gaps of a few mm between consecutive
+``planView/geometry`` records and records of ~1e-14 m are accepted (noted in ``Road.warnings``), a larger gap is
+refused naming the XML element.
+
+Synthetic roads: a 50 m line from (0, 0) along +x, then an arc of curvature K over L_ARC whose XML start is
+displaced from the line's end (50, 0). Expected surfaces are closed forms (no bank, no elevation): on the line
+``(s, y, 0)``; on the arc, started where the line ends (the importer's rule: each record starts where the previous
+one ends) with heading 0, ``(50 + sin(K u) / K - y sin(K u), (1 - cos(K u)) / K + y cos(K u), 0)``, u = s - 50.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from nonplanar_safety.road import RoadError
+from nonplanar_safety.road.opendrive import PLAN_GAP_TOL, load_xodr, xodr_road_ids
+from nonplanar_safety.road.road_yaml import MIN_ELEMENT_LENGTH, POS_TOL
+
+MAPS = Path(__file__).resolve().parents[1] / 'data' / 'maps'
+TOWN01 = MAPS / 'CARLA__Town01.xodr'
+TOWN06 = MAPS / 'CARLA__Town06.xodr'
+
+L_LINE, K, L_ARC = 50.0, 0.02, 40.0
+#: [m] closed forms against the importer: both evaluate the same formulas in double precision (~1e-13 observed);
+#: 1e-9 m leaves room for rounding and still catches any misplaced record (>= the 2 mm gap moved)
+POS_TOL_TEST = 1e-9
+#: [m] half-distance of the stations either side of the joint for the continuity check: the surface moves by
+#: 2 DS |x_s| = 2e-10 m between them, within POS_TOL_TEST, while a step of the gap (2e-3 m) could not hide
+DS = 1e-10
+Y = np.array([-3.0, -1.5, 0.0, 1.5, 3.0])  # [m] lateral offsets, inside the default half_width (1 lane of 3.5 m)
+
+
+def _road_xml(records: str, length: float) -> str:
+    return f"""<?xml version="1.0"?>
+<OpenDRIVE><header revMajor="1" revMinor="6"/>
+  <road id="1" junction="-1" length="{length!r}">
+    <planView>{records}</planView>
+    <lanes><laneSection s="0"><center><lane id="0" type="none"/></center>
+      <right><lane id="-1" type="driving"><width sOffset="0" a="3.5"/></lane></right></laneSection></lanes>
+  </road>
+</OpenDRIVE>
+"""
+
+
+def _line_then_arc(tmp_path: Path, dx: float, dy: float, tiny: float | None = None) -> Path:
+    """The line, (optionally a line record of length ``tiny`` at its end), then the arc whose XML start is the
+    line's end (50, 0) moved by (dx, dy)."""
+    recs = f'<geometry s="0" x="0" y="0" hdg="0" length="{L_LINE}"><line/></geometry>'
+    s_arc = L_LINE
+    if tiny is not None:
+        recs += f'<geometry s="{L_LINE}" x="{L_LINE}" y="0" hdg="0" length="{tiny!r}"><line/></geometry>'
+        s_arc = L_LINE + tiny
+    recs += (
+        f'<geometry s="{s_arc!r}" x="{L_LINE + dx!r}" y="{dy!r}" hdg="0" length="{L_ARC}">'
+        f'<arc curvature="{K}"/></geometry>'
+    )
+    path = tmp_path / 'gap.xodr'
+    path.write_text(_road_xml(recs, s_arc + L_ARC))
+    return path
+
+
+def _expected(s: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Closed-form surface point (module docstring), shape (N, 3), for stations ``s`` and offsets ``y`` (N,)."""
+    u = np.maximum(s - L_LINE, 0.0)
+    on_arc = s > L_LINE
+    x = np.where(on_arc, L_LINE + np.sin(K * u) / K - y * np.sin(K * u), s)
+    yy = np.where(on_arc, (1.0 - np.cos(K * u)) / K + y * np.cos(K * u), y)
+    return np.stack([x, yy, np.zeros_like(s)], axis=1)
+
+
+def test_a_2_mm_gap_is_accepted_continuous_and_noted(tmp_path):
+    dx, dy = 0.0012, -0.0016  # [m] the arc's XML start is 2 mm off the line's end
+    gap = math.hypot(dx, dy)
+    assert POS_TOL < gap < PLAN_GAP_TOL  # what this test is about: above the 1 mm check, within the tolerance
+    road = load_xodr(_line_then_arc(tmp_path, dx, dy))
+    assert road.warnings == (
+        f'road 1 / planView / geometry[1]: x, y are {gap:.3g} m from the end of the previous element as imported '
+        f'(tolerance {PLAN_GAP_TOL:g} m): it starts at that end, the plan view kept continuous',
+    )
+    # continuous at the joint: the stations just before and after s = 50, at every y, within POS_TOL_TEST
+    before = road.position(np.full(Y.size, L_LINE - DS), Y)
+    after = road.position(np.full(Y.size, L_LINE + DS), Y)
+    assert float(np.max(np.linalg.norm(after - before, axis=1))) <= POS_TOL_TEST
+    # the whole surface is the closed form: the arc starts at the line's end, heading 0
+    s = np.linspace(0.0, L_LINE + L_ARC, 181)
+    for y in Y:
+        np.testing.assert_allclose(
+            road.position(s, np.full_like(s, y)), _expected(s, np.full_like(s, y)), atol=POS_TOL_TEST
+        )
+    # the arc's start is within the gap of its XML x, y (here: exactly the gap, nothing accumulated before it)
+    start = road.position(np.array([L_LINE]), np.zeros(1))[0]
+    assert math.hypot(start[0] - (L_LINE + dx), start[1] - dy) == pytest.approx(gap, abs=POS_TOL_TEST)
+
+
+def test_a_1e_14_m_record_is_merged_and_noted(tmp_path):
+    tiny = 1e-14  # [m] as CARLA Town06 writes them (road 545: 2.8e-14 m)
+    road = load_xodr(_line_then_arc(tmp_path, 0.0, 0.0, tiny=tiny))
+    assert road.warnings == (
+        f'road 1 / planView / geometry[1]: length {tiny:.3g} m, below {MIN_ELEMENT_LENGTH:g} m: merged into '
+        'geometry[0] (its length added)',
+    )
+    # two elements: the line 1e-14 m longer, the arc at its XML s (every later record keeps its s)
+    starts = road.plan.breakpoints
+    assert starts.size == 3
+    assert starts[1] == L_LINE + tiny and starts[2] == pytest.approx(L_LINE + tiny + L_ARC, abs=1e-12)
+    s = np.linspace(0.0, L_LINE + L_ARC, 181)
+    np.testing.assert_allclose(road.position(s, np.zeros_like(s)), _expected(s, np.zeros_like(s)), atol=POS_TOL_TEST)
+
+
+def test_a_leading_1e_14_m_record_is_merged_into_the_next(tmp_path):
+    tiny = 1.42e-14  # CARLA Town06 road 783 starts with one
+    recs = (
+        f'<geometry s="0" x="0" y="0" hdg="0" length="{tiny!r}"><line/></geometry>'
+        f'<geometry s="{tiny!r}" x="0" y="0" hdg="0" length="{L_LINE}"><line/></geometry>'
+    )
+    path = tmp_path / 'lead.xodr'
+    path.write_text(_road_xml(recs, tiny + L_LINE))
+    road = load_xodr(path)
+    assert road.warnings == (
+        f'road 1 / planView / geometry[0]: length {tiny:.3g} m, below {MIN_ELEMENT_LENGTH:g} m: merged into the '
+        'record after it (its length added)',
+    )
+    assert road.s_min == 0.0 and road.s_max == tiny + L_LINE
+    s = np.linspace(0.0, L_LINE, 11)
+    np.testing.assert_allclose(
+        road.position(s, np.ones_like(s)), np.stack([s, np.ones_like(s), 0 * s], 1), atol=POS_TOL_TEST
+    )
+
+
+def test_a_5_cm_gap_is_refused_naming_the_geometry_record(tmp_path):
+    path = _line_then_arc(tmp_path, 0.0, 0.05)
+    with pytest.raises(RoadError) as info:
+        load_xodr(path)
+    msg = str(info.value)
+    # the file, the XML element and attribute, the gap and the tolerance
+    assert msg == (
+        f'{path}: road 1 / planView / geometry[1].y: discontinuous plan view: 0.05 != end of previous element '
+        f'0.000000 (the element starts 0.05 m from there; tolerance {PLAN_GAP_TOL:g} m)'
+    )
+    assert 'planView[' not in msg  # the XML element, not the road definition's field
+
+
+def _import_all(path: Path) -> tuple[int, Counter]:
+    """(roads that import alone with their default lane, failures by the text after the road id)."""
+    ok, fails = 0, Counter()
+    for rid in xodr_road_ids(path):
+        try:
+            load_xodr(path, rid)
+        except RoadError as exc:
+            text = str(exc).removeprefix(f'{path}').lstrip(': ')
+            fails[re.sub(r'^\(road [^)]*\): ', '', text).split(':')[0].replace(f'road {rid}', 'road #')] += 1
+            continue
+        ok += 1
+    return ok, fails
+
+
+@pytest.mark.slow  # 322 roads, each imported alone from its 1-3 MB map: about 30 s on 2 cores
+def test_carla_towns_roads_that_import_one_by_one():
+    # tools/road_survey.py tests/data/maps/CARLA__Town0[16].xodr: before the plan-view tolerances Town06 imported
+    # 154 of 200 roads (4 refused for gaps of 1.1 mm, 3 for records of 1.4e-14 to 2.8e-14 m); now 159 (road 783,
+    # whose lane records all start at 1.42e-14 m, too). Every road left is refused for its lanes, none for its plan
+    # view. Town01 (gaps up to 0.35 mm): 98 of 122.
+    ok06, fails06 = _import_all(TOWN06)
+    assert ok06 == 159 and sum(fails06.values()) == 41
+    assert fails06 == Counter(
+        {
+            'road # / lanes / laneSection[0]': 40,  # no driving lane (sidewalks, shoulders)
+            'road # / lanes / laneSection[0] / lane[3]': 1,  # road 400: a 0.25 m lane-centre step
+        }
+    )
+    ok01, fails01 = _import_all(TOWN01)
+    assert ok01 == 98 and fails01 == Counter({'road # / lanes / laneSection[0]': 24})
+
+
+def test_town06_roads_with_a_1_mm_gap_and_a_1e_14_m_record_import():
+    # road 238: a 1.09 mm gap at geometry[1] (its XML x, y against the end of geometry[0] evaluated from the XML),
+    # carried on by the records after it (each starts where the one before it ends), each noted
+    road = load_xodr(TOWN06, '238')
+    gaps = [float(m.group(1)) for w in road.warnings for m in [re.search(r'geometry\[\d\]: x, y are (\S+) m', w)] if m]
+    assert len(gaps) == 5 and all(POS_TOL < g <= 1.1e-3 for g in gaps)  # the survey's 1.0996 mm, 3 digits
+    assert load_xodr(TOWN06, '545').warnings == (
+        'road 545 / planView / geometry[17]: length 2.84e-14 m, below 1e-06 m: merged into geometry[16] '
+        '(its length added)',
+    )
