@@ -100,8 +100,9 @@ TOPICS: dict[str, TopicSpec] = {
             STREAM_QOS,
             MAP_FRAME,
             'm, 1, 1/m',
-            'Organized grid over (s, y) ahead of the vehicle: surface position x, y, z and the partials '
-            'x_s, x_y, x_ss, x_sy, x_yy at each node, plus the (s, y) coordinates (codec RoadPatch).',
+            'Organized grid over (s, y) ahead of the vehicle, y from the centre of the lane it follows (y = 0: the '
+            'lane the planner follows): surface position x, y, z and the partials x_s, x_y, x_ss, x_sy, x_yy at '
+            'each node, plus the (s, y) coordinates (codec RoadPatch).',
         ),
         TopicSpec(
             'road_map',
@@ -110,7 +111,8 @@ TOPICS: dict[str, TopicSpec] = {
             LATCHED_QOS,
             MAP_FRAME,
             'm, 1, 1/m',
-            'The whole road in the RoadPatch layout, published once, transient-local (visualization).',
+            'The whole road in the RoadPatch layout, published once, transient-local (visualization); on a whole '
+            'map (road_map_node follow_map) the route window around the vehicle, published when it changes.',
         ),
         TopicSpec(
             'odom',
