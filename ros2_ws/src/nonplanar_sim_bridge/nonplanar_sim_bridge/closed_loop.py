@@ -31,7 +31,8 @@ from nonplanar_safety.ebd_params import EbdParams
 from nonplanar_safety.margins import SafetyMargins, longitudinal_acceleration
 from nonplanar_safety.planner import BrakingPlanner, PlannerSettings
 from nonplanar_safety.road import Localizer, PatchSurface, Road, RoadError, sample_patch
-from nonplanar_safety.road.patch import DEFAULT_PATCH_DS, patch_start
+from nonplanar_safety.road.lane_frame import LaneFrame
+from nonplanar_safety.road.patch import DEFAULT_PATCH_DS, DEFAULT_PATCH_HALF_WIDTH, patch_start
 from nonplanar_safety.stages import StageConfig
 from nonplanar_safety.tracking import TrackingParams
 from nonplanar_safety.vehicle import VehicleParams
@@ -168,6 +169,7 @@ def run_case(
     s_end = road.s_max - 1.0
     s_stop = s_end if case.stop_s is None else min(case.stop_s, s_end)
     patch = localizer = None
+    lane_frame = LaneFrame(road)
     correction = 0.0
     est_loads = np.zeros(4)
     inputs = Inputs()
@@ -181,9 +183,11 @@ def run_case(
             v = math.hypot(o.velocity_body[0], o.velocity_body[1])
             if planner is not None:
                 if k % n_patch == 0:
-                    start = patch_start(road, st.s - rates.patch_behind, DEFAULT_PATCH_DS)  # as road_map_node
+                    # as road_map_node: in the followed lane's frame, on the road's grid
+                    start = patch_start(lane_frame, st.s - rates.patch_behind, DEFAULT_PATCH_DS)
                     length = rates.patch_length + rates.patch_behind + DEFAULT_PATCH_DS
-                    patch = PatchSurface(sample_patch(road, start, length))
+                    half_width = min(DEFAULT_PATCH_HALF_WIDTH, lane_frame.half_width)
+                    patch = PatchSurface(sample_patch(lane_frame, start, length, DEFAULT_PATCH_DS, half_width))
                     localizer = Localizer(patch, half_width=patch.half_width)
                 if k % n_plan == 0:
                     try:
