@@ -136,3 +136,23 @@ def test_driver_localizer_tolerance_keeps_the_pose_exact_with_one_newton_step():
         assert abs(pose.s - o.s) < 1e-8 and abs(pose.y - o.y) < 1e-8 and abs(pose.theta_s - o.theta_s) < 1e-8
     assert localizer.used_global is False
     assert max(iterations[2:]) == 1
+
+
+def test_lane_departure_is_measured_from_the_lane_the_road_gives():
+    """A car on the centre of a lane that is off the reference line is in its lane: the detector takes the lane
+    centre from the road (lane_offset; lane profiles along s: at each step), not y = 0."""
+    from pathlib import Path
+
+    from nonplanar_safety.road import load_road
+
+    mountain = Path(__file__).resolve().parents[2] / 'ros2_ws/src/nonplanar_safety/config/roads/mountain_s_curve.yaml'
+    road = load_road(mountain)  # lane centre at y = -1.75 m
+    sim = Simulator(road, VehicleParams(), None, State.rolling(s=5.0, y=-1.75, speed=5.0, wheel_radius=0.31))
+    for _ in range(200):  # 1 m
+        sim.step(1e-3, Inputs())
+    assert not any(e.kind == 'lane_departure' for e in sim.events)
+    det = LossOfControlDetector(LocParams(vehicle_half_width=0.9, lane_margin=0.1), lane_width=3.5)
+    det.update(0.0, 1.0, 0.0, 10.0, 0.0, 0.0, 0.0, [4000.0] * 4, lane=(1.75, 3.5))  # 0.75 m from its centre
+    assert not det.events
+    det.update(0.1, 0.2, 0.0, 10.0, 0.0, 0.0, 0.0, [4000.0] * 4, lane=(1.75, 3.5))  # 1.55 m > 1.75 - 0.9 + 0.1
+    assert [e.kind for e in det.events] == ['lane_departure']

@@ -84,12 +84,17 @@ class LossOfControlDetector:
             self._seen.add(kind)
             self.events.append(LossOfControlEvent(t, kind, value, detail))
 
-    def update(self, t, y, theta_s, v1, v2, w3, road_curvature, loads, wheel_names=('fl', 'fr', 'rl', 'rr')):
+    def update(self, t, y, theta_s, v1, v2, w3, road_curvature, loads, wheel_names=('fl', 'fr', 'rl', 'rr'), lane=None):
         """Check one state. ``loads``: four wheel loads [N]; ``road_curvature`` [1/m] of the lane
-        (the heading rate of x_s per unit s). Returns the list of events so far."""
+        (the heading rate of x_s per unit s); ``lane``: (centre y, width) [m] of the lane at this state where it
+        varies along the road (an imported route), else None (the constructor's). Returns the list of events so
+        far."""
         p = self.params
-        dy = y - self._y_center
-        if abs(dy) > self._y_limit:
+        if lane is None:
+            dy, y_limit = y - self._y_center, self._y_limit
+        else:
+            dy, y_limit = y - lane[0], 0.5 * lane[1] - p.vehicle_half_width + p.lane_margin
+        if abs(dy) > y_limit:
             self._report(t, 'lane_departure', dy)
         speed = math.hypot(v1, v2)
         if speed > p.min_speed:

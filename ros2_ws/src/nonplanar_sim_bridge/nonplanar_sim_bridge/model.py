@@ -253,8 +253,9 @@ class Simulator:
     """Fixed-step vehicle simulator on a :class:`Surface`.
 
     Args:
-        road: the surface (a ``Road`` from ``load_road`` or any ``Surface``). If it has
-            ``lane_width``, loss-of-control detection uses it.
+        road: the surface (a ``Road`` from ``load_road`` or any ``Surface``). If it has ``lane_width`` /
+            ``lane_offset`` (or lane profiles along s), loss-of-control detection measures the lane departure
+            from that lane.
         vehicle: rigid-body parameters. sim_params: simulator parameters (defaults if None).
         initial_state: start state (a copy is taken); default at rest at (0, 0, 0).
         loc_params: loss-of-control thresholds (defaults if None).
@@ -290,7 +291,15 @@ class Simulator:
         static = wheel_loads(v, v.mass * GRAVITY, 0.0, 0.0)
         self._d0 = tuple(float(static[i]) / self._k[i] for i in range(4))
         lane_width = getattr(road, 'lane_width', None)
-        self.detector = LossOfControlDetector(loc_params, lane_width=lane_width)
+        self.detector = LossOfControlDetector(
+            loc_params, lane_width=lane_width, lane_center=float(getattr(road, 'lane_offset', 0.0))
+        )
+        # a lane whose centre or width varies along s (an imported route): the detector gets them each step
+        self._lane_profiles = (
+            (road.lane_center_profile, road.lane_width_profile)
+            if getattr(road, 'lane_center_profile', None) is not None
+            else None
+        )
         # last-step quantities for outputs()
         self._loads = [float(x) for x in static]
         self._kappa = [0.0] * 4
@@ -601,7 +610,11 @@ class Simulator:
         self._curv = g.heading_rate_s
         if not (math.isfinite(st.s) and math.isfinite(st.y) and math.isfinite(v1) and math.isfinite(st.heave)):
             raise SimDivergedError(f'simulator state became non-finite at t = {st.t:.4f} s')
-        self.detector.update(st.t, st.y, st.theta_s, v1, v2, w3, g.heading_rate_s, loads, WHEEL_NAMES)
+        lane = None
+        if self._lane_profiles is not None:
+            at = np.array([st.s])
+            lane = tuple(float(prof.evaluate(at)[0][0]) for prof in self._lane_profiles)
+        self.detector.update(st.t, st.y, st.theta_s, v1, v2, w3, g.heading_rate_s, loads, WHEEL_NAMES, lane)
         return st
 
     # ------------------------------------------------------------------ outputs
