@@ -17,8 +17,9 @@ ones (``c = y_c'``, ``c2 = y_c''``)::
 ``y_c`` is a piecewise cubic that is C1 where the importer joined or blended lane records (LANE_STEP_BLEND), so
 x'_uu may jump where y_c'' does: the same kind of breakpoint as a plan-view element joint.
 
-``half_width`` is the |eta| that stays inside the road's surface ``[-half_width, half_width]`` (about the
-reference line) at every station: ``road.half_width - max |y_c|``. It bounds the localizer and the patch.
+``half_width`` is the |eta| that stays inside the road's surface ``[road.y_min, road.y_max]`` (about the
+reference line) at every station: ``min(y_max - max y_c, min y_c - y_min)``. It bounds the localizer and the
+patch.
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ from __future__ import annotations
 import numpy as np
 
 from .errors import RoadError
-from .profiles import record_extremes
+from .profiles import record_range
 from .road import Road
 from .surface import Surface, SurfacePartials
 
@@ -40,7 +41,8 @@ class LaneFrame(Surface):
         road: the road.
         s_offset: station shift [m].
         s_min, s_max: the road's station range shifted by ``s_offset`` [m].
-        half_width: largest |eta| inside the road's surface at every station [m] (> 0, else RoadError).
+        half_width: largest |eta| inside the road's surface ``[road.y_min, road.y_max]`` at every station [m]
+            (> 0, else RoadError).
         lane_reach: max |y_c(s)| over the road [m].
     """
 
@@ -53,14 +55,15 @@ class LaneFrame(Surface):
         self.s_max = road.s_max + self.s_offset
         prof = road.lane_center_profile
         if prof is None:
-            self.lane_reach = abs(float(road.lane_offset))
+            lo = hi = float(road.lane_offset)
         else:
-            self.lane_reach = float(np.max(record_extremes(prof, road.s_min, road.s_max)[0]))
-        self.half_width = float(road.half_width) - self.lane_reach
+            lo, hi = record_range(prof, road.s_min, road.s_max)
+        self.lane_reach = max(abs(lo), abs(hi))
+        self.half_width = min(float(road.y_max) - hi, lo - float(road.y_min))
         if not self.half_width > 0.0:
             raise RoadError(
-                f'road {road.name!r}: the followed lane (|y| up to {self.lane_reach:.3f} m) is not inside the surface '
-                f'(half_width {road.half_width} m)'
+                f'road {road.name!r}: the followed lane (centre y in [{lo:.3f}, {hi:.3f}] m) is not inside the '
+                f'surface (y in [{road.y_min:g}, {road.y_max:g}] m)'
             )
         self.name = road.name
 

@@ -48,7 +48,8 @@ class Localizer:
 
     Args:
         surface: the road (any Surface with finite ``s_min``, ``s_max``).
-        half_width: |y| limit [m]; default ``surface.half_width``.
+        half_width: |y| limit [m]; default ``surface.half_width``, and then the surface's own lateral extent
+            ``[surface.y_min, surface.y_max]`` where it has one (:class:`~.road.Road`).
         coarse_ds: station spacing [m] of the global search grid (must resolve the road's curvature:
             spacing well below the smallest radius).
         max_offset: largest accepted |n| [m]; a point further from the surface is off the road.
@@ -81,6 +82,10 @@ class Localizer:
             raise RoadError(f'Localizer.coarse_ds: must be > 0, got {coarse_ds}')
         self.surface = surface
         self.half_width = float(hw)
+        #: [m] the accepted y range
+        self.y_lo, self.y_hi = -self.half_width, self.half_width
+        if half_width is None and hasattr(surface, 'y_min') and hasattr(surface, 'y_max'):
+            self.y_lo, self.y_hi = float(surface.y_min), float(surface.y_max)
         self.max_offset = float(max_offset)
         self.tol = float(tol)
         self.max_iterations = int(max_iterations)
@@ -153,7 +158,7 @@ class Localizer:
         eps = 1e-9
         return (
             self.surface.s_min - eps <= s <= self.surface.s_max + eps
-            and abs(y) <= self.half_width + eps
+            and self.y_lo - eps <= y <= self.y_hi + eps
             and abs(n) <= self.max_offset
         )
 
@@ -170,7 +175,7 @@ class Localizer:
             s0 = float(self._grid_s[i])
             q = self.surface.partials(np.array([s0]), np.array([0.0]))  # on the grid: inside the domain
             xy = q.xy[0]
-            y0 = float(np.clip((p - q.x[0]) @ xy / (xy @ xy), -self.half_width, self.half_width))
+            y0 = float(np.clip((p - q.x[0]) @ xy / (xy @ xy), self.y_lo, self.y_hi))
             s, y, ok, it = self._newton(p, s0, y0)
             total += it
             if not ok:
@@ -233,7 +238,7 @@ class Localizer:
                 self.reset()
                 raise OffRoadError(
                     f'Localizer: position {p.tolist()} is off the road: s={s:.3f} (road [{self.surface.s_min:.3f}, '
-                    f'{self.surface.s_max:.3f}]), y={y:.3f} (|y| <= {self.half_width}), n={n:.3f} '
+                    f'{self.surface.s_max:.3f}]), y={y:.3f} ({self.y_lo:g} <= y <= {self.y_hi:g}), n={n:.3f} '
                     f'(|n| <= {self.max_offset})'
                 )
             result = (s, y, n, g)

@@ -33,9 +33,12 @@ What is imported, per road of the route (all s shifted by the length of the road
   the lateral coordinate of the REFERENCE line, and :meth:`Road.lane_center_y` returns ``y_c(s)``.
   The lane id is followed across lane sections by the lane ``link/successor`` (against s: ``predecessor``;
   same id if no link), across roads by the successor link (:func:`load_xodr`) or the next step's lane
-  (:func:`load_xodr_route`). ``half_width`` (the |y| limit of the surface), unless given: the followed lane
-  bounds the surface, its largest ``|y_c(s)| + w(s) / 2`` (route y) plus :data:`LANE_EXCURSION_FRACTION` of its
-  largest width, but no wider than the outermost border of all lanes (and never narrower than the lane).
+  (:func:`load_xodr_route`). The lateral extent of the surface, unless ``half_width`` is given (then
+  ``[-half_width, half_width]``): the followed lane bounds it, ``[min (y_c - w / 2), max (y_c + w / 2)]`` over
+  the route (route y) widened on each side by :data:`LANE_EXCURSION_FRACTION` of the lane's largest width, but
+  not beyond the outermost lane border on that side (and never narrower than the lane): ``y_min`` / ``y_max`` of
+  the definition, ``half_width`` their larger magnitude. So a lane on the outside of a tight turn is not refused
+  for the inside of the road, where the surface would fold.
   A followed lane may open from or close to zero width (:data:`~.road_yaml.LANE_WIDTH_TOL`), and its centre or
   width may step by up to :data:`LANE_STEP_TOL` (at a lane-section boundary or a width / laneOffset record that
   does not continue the one before; blended out over :data:`LANE_STEP_BLEND`): accepted, and noted in
@@ -924,7 +927,7 @@ def _compose(
     width: list[tuple[float, np.ndarray]] = []
     shifts: list[dict] = []
     shape_ref: list[dict] | None = None
-    reach = 0.0
+    reach_lo, reach_hi = 0.0, 0.0  # outermost lane borders (route y)
     s_shift = 0.0
     c = 0.0
     prev: _Piece | None = None
@@ -972,7 +975,7 @@ def _compose(
                     )
         center += cen
         width += wid
-        reach = max(reach, abs(piece.extent[0] - c), abs(piece.extent[1] - c))
+        reach_lo, reach_hi = min(reach_lo, piece.extent[0] - c), max(reach_hi, piece.extent[1] - c)
         spans.append((s_shift, piece))
         s_shift += piece.length
         prev = piece
@@ -981,8 +984,10 @@ def _compose(
         if recs and recs[0][0] > 1e-9:
             recs.insert(0, (0.0, np.zeros(4)))
     notes += _zero_width_notes(width, spans, s_shift)
+    extent = None
     if half_width is None:
-        half_width = _default_half_width(center, width, s_shift, reach)
+        extent = _default_extent(center, width, s_shift, reach_lo, reach_hi)
+        half_width = max(-extent[0], extent[1])
     ids = '-'.join(f'{rid}{"r" if rev else ""}' for rid, rev in route)
     out = {
         'name': f'{p.stem}_road{ids}_lane{first_lane}',
@@ -993,6 +998,8 @@ def _compose(
         'lane_center_profile': _records(_dedupe(center)),
         'lane_width_profile': _records(_dedupe(width)),
     }
+    if extent is not None:
+        out['y_min'], out['y_max'] = extent
     if any(r['c'] != 0.0 for r in shifts):
         out['reference_shift'] = shifts
     return out
@@ -1020,26 +1027,34 @@ def _zero_width_notes(
     return notes
 
 
-def _default_half_width(
-    center: list[tuple[float, np.ndarray]], width: list[tuple[float, np.ndarray]], s_end: float, road_reach: float
-) -> float:
-    """The default ``half_width`` [m] of a route: the followed lane's reach ``max |y_c(s)| + w(s) / 2`` (route y,
-    at the probes road_yaml checks the lane against and :data:`_HALF_WIDTH_PROBE_PER_M` per metre) plus
-    :data:`LANE_EXCURSION_FRACTION` of the lane's largest width, but no wider than ``road_reach`` (the outermost
-    border of all lanes, sidewalks included: beyond the road there is no surface to drive on) and never narrower
-    than the lane itself. RoadError if the lane reaches beyond :data:`~.bounds.MAX_HALF_WIDTH`."""
+def _default_extent(
+    center: list[tuple[float, np.ndarray]],
+    width: list[tuple[float, np.ndarray]],
+    s_end: float,
+    road_lo: float,
+    road_hi: float,
+) -> tuple[float, float]:
+    """The default lateral extent ``(y_min, y_max)`` [m] of a route: the followed lane's span
+    ``[min (y_c - w / 2), max (y_c + w / 2)]`` (route y, at the probes road_yaml checks the lane against and
+    :data:`_HALF_WIDTH_PROBE_PER_M` per metre) widened on each side by :data:`LANE_EXCURSION_FRACTION` of the
+    lane's largest width, but not beyond ``road_lo`` / ``road_hi`` (the outermost lane borders on that side,
+    sidewalks included: beyond the road there is no surface to drive on), and never narrower than the lane.
+    RoadError if the lane reaches beyond :data:`~.bounds.MAX_HALF_WIDTH`."""
     probe = np.union1d(
         np.linspace(0.0, s_end, int(_HALF_WIDTH_PROBE_PER_M * s_end) + 2),
         np.r_[[st for st, _ in center], [st for st, _ in width], np.linspace(0.0, s_end, max(2, int(4 * s_end) + 1))],
     )
     w = _eval_records(width, probe)
-    lane_reach = float(np.max(np.abs(_eval_records(center, probe)) + 0.5 * w)) + _HALF_WIDTH_ROUNDING
-    if not lane_reach <= MAX_HALF_WIDTH:
+    yc = _eval_records(center, probe)
+    lane_lo = float(np.min(yc - 0.5 * w)) - _HALF_WIDTH_ROUNDING
+    lane_hi = float(np.max(yc + 0.5 * w)) + _HALF_WIDTH_ROUNDING
+    if not max(-lane_lo, lane_hi) <= MAX_HALF_WIDTH:
         raise RoadError(
-            f'lanes: the followed lane reaches |y| = {lane_reach:.4g} m, beyond the half-width limit of '
+            f'lanes: the followed lane reaches |y| = {max(-lane_lo, lane_hi):.4g} m, beyond the half-width limit of '
             f'{MAX_HALF_WIDTH} m'
         )
-    return max(lane_reach, min(lane_reach + LANE_EXCURSION_FRACTION * float(np.max(w)), road_reach))
+    margin = LANE_EXCURSION_FRACTION * float(np.max(w))
+    return min(lane_lo, max(lane_lo - margin, road_lo)), max(lane_hi, min(lane_hi + margin, road_hi))
 
 
 def _same_shape(a: list[dict], b: list[dict]) -> bool:

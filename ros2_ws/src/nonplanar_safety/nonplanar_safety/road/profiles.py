@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ['Poly3Profile', 'record_extremes']
+__all__ = ['Poly3Profile', 'record_extremes', 'record_range']
 
 
 @dataclass(frozen=True)
@@ -84,3 +84,22 @@ def record_extremes(prof: Poly3Profile, lo: float, hi: float) -> tuple[np.ndarra
     fmax[empty] = 0.0
     f1max[empty] = 0.0
     return fmax.reshape(n), f1max.reshape(n)
+
+
+def record_range(prof: Poly3Profile, lo: float, hi: float) -> tuple[float, float]:
+    """Exact (min f, max f) of ``prof`` over ``[lo, hi]`` (its records where they apply; the extremes of a cubic lie
+    at the interval's ends or where f' = 0)."""
+    begin = np.maximum(np.concatenate([[-np.inf], prof.start[1:]]), lo)
+    end = np.minimum(np.concatenate([prof.start[1:], [np.inf]]), hi)
+    keep = end >= begin
+    a, b, c, d = prof.coeffs[keep].T
+    u0, u1 = (begin - prof.start)[keep], (end - prof.start)[keep]
+    with np.errstate(invalid='ignore', divide='ignore'):
+        disc = np.sqrt(np.maximum(4.0 * c * c - 12.0 * b * d, 0.0))
+        cubic = d != 0.0
+        r1 = np.where(cubic, (-2.0 * c + disc) / (6.0 * d), np.where(c != 0.0, -b / (2.0 * c), 0.0))
+        r2 = np.where(cubic, (-2.0 * c - disc) / (6.0 * d), 0.0)
+        cand = np.clip(np.nan_to_num(np.stack([u0, u1, r1, r2], axis=-1), nan=0.0), u0[:, None], u1[:, None])
+    A, B, C, D = (v[:, None] for v in (a, b, c, d))
+    f = A + cand * (B + cand * (C + cand * D))
+    return float(f.min()), float(f.max())

@@ -43,6 +43,9 @@ class Road(Surface):
             then the MINIMUM width over the road (conservative for scalar consumers; 0 where the lane opens
             from or closes to zero width).
         half_width: |y| limit of the drivable surface [m].
+        y_min, y_max: its lateral extent [m], ``-half_width <= y_min < y_max <= half_width`` (the whole
+            ``[-half_width, half_width]`` unless the definition narrows it; the fold check and the localizer use
+            it).
         plan: the :class:`~nonplanar_safety.road.planview.PlanView`.
         elevation_profile, superelevation_profile, shape_profile: :class:`Poly3Profile`.
         reference_shift: piecewise constant :class:`Poly3Profile` c(s) [m] (``a`` only) or None: the surface
@@ -67,6 +70,8 @@ class Road(Surface):
         lane_center: Poly3Profile | None = None,
         lane_width_profile: Poly3Profile | None = None,
         reference_shift: Poly3Profile | None = None,
+        y_min: float | None = None,
+        y_max: float | None = None,
     ):
         self.name = name
         self.plan = plan
@@ -76,6 +81,8 @@ class Road(Surface):
         self.lane_width = float(lane_width)
         self.lane_offset = float(lane_offset)
         self.half_width = float(half_width)
+        self.y_min = -self.half_width if y_min is None else float(y_min)
+        self.y_max = self.half_width if y_max is None else float(y_max)
         self.s_min = 0.0
         self.s_max = float(plan.s_end)
         self.definition = dict(definition) if definition is not None else {}
@@ -120,6 +127,8 @@ class Road(Surface):
             p.lane_center,
             p.lane_width_profile,
             p.reference_shift,
+            p.y_min,
+            p.y_max,
         )
 
     # ---------------------------------------------------------------- 1-D road quantities
@@ -200,6 +209,8 @@ class Road(Surface):
             lane_center=self.lane_center_profile,
             lane_width_profile=self.lane_width_profile,
             reference_shift=self.reference_shift,
+            y_min=self.y_min,
+            y_max=self.y_max,
         )
         out.warnings = self.warnings
         return out

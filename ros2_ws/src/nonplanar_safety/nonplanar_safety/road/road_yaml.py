@@ -418,6 +418,8 @@ _TOP_KEYS = {
     'lane_center_profile',
     'lane_width_profile',
     'reference_shift',
+    'y_min',
+    'y_max',
 }
 
 
@@ -440,6 +442,10 @@ class ParsedRoad:
     lane_center: Poly3Profile | None
     lane_width_profile: Poly3Profile | None
     reference_shift: Poly3Profile | None = None  #: piecewise constant c(s) [m] (``a`` only), None: no shift
+    #: the lateral extent of the surface [m]: ``-half_width <= y_min < y_max <= half_width`` (default the whole
+    #: ``[-half_width, half_width]``; an importer narrows it to the followed lane's side of the road)
+    y_min: float | None = None
+    y_max: float | None = None
 
 
 def parse_road_mapping(data: Any, default_name: str = 'road') -> ParsedRoad:
@@ -465,6 +471,7 @@ def parse_road_mapping(data: Any, default_name: str = 'road') -> ParsedRoad:
         raise RoadError(
             f'half_width: {half_width} m is wider than {MAX_HALF_WIDTH} m (more than 25 lanes on each side)'
         )
+    y_min, y_max = _lateral_extent(data, half_width)
     plan_items = _list(data, 'planView', '', required=True)
     shift = _parse_shift(_list(data, 'reference_shift', '', False))
     elements = parse_plan_view(plan_items, shift)
@@ -481,6 +488,11 @@ def parse_road_mapping(data: Any, default_name: str = 'road') -> ParsedRoad:
     if not (center_items or width_items):
         if abs(lane_offset) + 0.5 * lane_width > half_width + 1e-9:
             raise RoadError(f'lane_offset: the lane (offset {lane_offset}, width {lane_width}) exceeds half_width')
+        if not y_min - 1e-9 <= lane_offset - 0.5 * lane_width and lane_offset + 0.5 * lane_width <= y_max + 1e-9:
+            raise RoadError(
+                f'lane_offset: the lane (offset {lane_offset}, width {lane_width}) is not inside y_min / y_max '
+                f'[{y_min}, {y_max}]'
+            )
     else:
         if 'lane_offset' in data or 'lane_width' in data:
             key = 'lane_offset' if 'lane_offset' in data else 'lane_width'
@@ -510,23 +522,34 @@ def parse_road_mapping(data: Any, default_name: str = 'road') -> ParsedRoad:
         reach = float(np.max(np.abs(cv) + 0.5 * wv))
         if not reach <= half_width + 1e-9:
             raise RoadError(f'lane_center_profile: the lane reaches |y| = {reach:.4g} m > half_width {half_width}')
+        lo, hi = float(np.min(cv - 0.5 * wv)), float(np.max(cv + 0.5 * wv))
+        if not (y_min - 1e-9 <= lo and hi <= y_max + 1e-9):
+            raise RoadError(
+                f'lane_center_profile: the lane spans y in [{lo:.4g}, {hi:.4g}] m, not inside y_min / y_max '
+                f'[{y_min}, {y_max}]'
+            )
         lane_width, lane_offset = max(float(wv.min()), 0.0), float(cv[0])
     jumps = tuple(float(s) for s in shift.start[1:]) if shift is not None else ()
     for i, e in enumerate(elements):
-        # the surface spans y_k = y + c in [c - half_width, c + half_width] about the reference line of its segment
-        # (c: reference_shift); it folds where k y_k reaches 1. max over y_k of k y_k = |k| half_width + k c, which
-        # is convex in k: its largest value is at the curvature's end values (linear along line / arc / spiral);
-        # polynomial elements: |k|max (half_width + |c|). Without a shift this is |k|max half_width.
+        # the surface spans y_k = y + c in [y_min + c, y_max + c] about the reference line of its segment
+        # (c: reference_shift); it folds where k y_k reaches 1. max over y_k of k y_k = max(k (y_min + c),
+        # k (y_max + c)), which is convex in k: its largest value is at the curvature's end values (linear along
+        # line / arc / spiral); polynomial elements: |k|max max(|y_min + c|, |y_max + c|).
         c = 0.0 if shift is None else float(shift.evaluate(np.array([e.s0]))[0][0])
         if e.kind in POLY_TYPES:
-            reach = e.max_abs_curvature * (half_width + abs(c))
+            reach = e.max_abs_curvature * max(abs(y_min + c), abs(y_max + c))
         else:
-            reach = max(abs(k) * half_width + k * c for k in (e.curv_start, e.curv_end))
+            reach = max(k * (y + c) for k in (e.curv_start, e.curv_end) for y in (y_min, y_max))
         if reach >= 0.95:
             kmax = e.max_abs_curvature
-            where = 'half_width' if c == 0.0 else f'half_width (planView[{i}], reference shift {c:g} m)'
+            at = '' if c == 0.0 else f' (planView[{i}], reference shift {c:g} m)'
+            extent = (
+                f'half_width{at}: {half_width} m'
+                if (y_min, y_max) == (-half_width, half_width)
+                else f'y_min / y_max{at}: [{y_min:.6g}, {y_max:.6g}] m'
+            )
             raise RoadError(
-                f'{where}: {half_width} m is too wide for the tightest curvature {kmax:.4g} 1/m '
+                f'{extent} is too wide for the tightest curvature {kmax:.4g} 1/m '
                 '(the surface would fold over itself; need curvature * (y + shift) < 0.95 across the surface)'
             )
     plan = PlanView(elements)
@@ -556,7 +579,7 @@ def parse_road_mapping(data: Any, default_name: str = 'road') -> ParsedRoad:
     _check_profile_bounds(sup, 'lateralProfile.superelevation', 0.0, s_end, _BANK_LIMITS)
     _check_profile_bounds(shape, 'lateralProfile.shape', -half_width, half_width, _SHAPE_LIMITS)
     if shift is not None:
-        _check_shift_joints(elements, elev, sup, shape, shift, half_width)
+        _check_shift_joints(elements, elev, sup, shape, shift, y_min, y_max)
     definition = {
         'name': name,
         'lane_width': lane_width,
@@ -572,9 +595,27 @@ def parse_road_mapping(data: Any, default_name: str = 'road') -> ParsedRoad:
         definition['lane_width_profile'] = [dict(r) for r in width_items]
     if shift is not None:
         definition['reference_shift'] = [dict(r) for r in data['reference_shift']]
+    if 'y_min' in data:
+        definition['y_min'], definition['y_max'] = y_min, y_max
     return ParsedRoad(
-        name, plan, elev, sup, shape, lane_width, lane_offset, half_width, definition, center, width, shift
-    )
+        name, plan, elev, sup, shape, lane_width, lane_offset, half_width, definition, center, width, shift,
+        y_min, y_max,
+    )  # fmt: skip
+
+
+def _lateral_extent(data: Mapping, half_width: float) -> tuple[float, float]:
+    """``(y_min, y_max)`` of the definition (both or neither; default ``(-half_width, half_width)``)."""
+    if ('y_min' in data) != ('y_max' in data):
+        raise RoadError('y_min: y_min and y_max go together (the lateral extent of the surface)')
+    if 'y_min' not in data:
+        return -half_width, half_width
+    y_min, y_max = _num(data, 'y_min', 'road'), _num(data, 'y_max', 'road')
+    if not -half_width - 1e-9 <= y_min < y_max <= half_width + 1e-9:
+        raise RoadError(
+            f'y_min / y_max: expected -half_width <= y_min < y_max <= half_width, got [{y_min}, {y_max}] with '
+            f'half_width {half_width}'
+        )
+    return y_min, y_max
 
 
 def _parse_shift(items: list) -> Poly3Profile | None:
@@ -615,18 +656,19 @@ def _check_shift_joints(
     sup: Poly3Profile,
     shape: Poly3Profile,
     shift: Poly3Profile,
-    half_width: float,
+    y_min: float,
+    y_max: float,
 ) -> None:
     """RoadError naming the ``reference_shift`` record if the surface jumps at its joint.
 
     The surface point at ``(s, y)`` is evaluated from both sides of each joint ``s_j`` (the left side with the
     plan elements and profile records that start before ``s_j``, continued to ``s_j``) at
-    :data:`_SHIFT_CHECK_POINTS` y in ``[-half_width, half_width]``. Tolerance: ``POS_TOL + HDG_TOL * 2 half_width``,
+    :data:`_SHIFT_CHECK_POINTS` y in ``[y_min, y_max]``. Tolerance: ``POS_TOL + HDG_TOL * (y_max - y_min)``,
     the plan-view position tolerance plus the heading tolerance over the largest lever arm across the surface
     (a joint matched at one lateral point, within HDG_TOL in heading, opens by that much at the far edge).
     """
-    y = np.linspace(-half_width, half_width, _SHIFT_CHECK_POINTS)
-    tol = POS_TOL + HDG_TOL * 2.0 * half_width
+    y = np.linspace(y_min, y_max, _SHIFT_CHECK_POINTS)
+    tol = POS_TOL + HDG_TOL * (y_max - y_min)
     for j in range(1, len(shift.start)):
         s_j = float(shift.start[j])
         at = np.full_like(y, s_j)
