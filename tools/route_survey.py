@@ -34,6 +34,7 @@ from pathlib import Path
 from nonplanar_safety.road import RoadError
 from nonplanar_safety.road.lane_graph import continuations, lane_graph, lane_travels_forward
 from nonplanar_safety.road.opendrive import load_xodr_route
+from nonplanar_safety.road.road import Road
 from nonplanar_safety.road.route import RouteStep
 from nonplanar_safety.road.xodr_map import XodrMap, load_xodr_map
 
@@ -45,9 +46,9 @@ MAX_TRIES_PER_ROUTE = 50
 KIND_WORDS = 12
 
 
-def import_route(path: str, steps: list[RouteStep]) -> None:
-    """Import the route ``steps`` of the map ``path`` as one road surface (RoadError if the importer cannot)."""
-    load_xodr_route(path, steps)
+def import_route(path: str, steps: list[RouteStep]) -> Road:
+    """The route ``steps`` of the map ``path`` imported as one road surface (RoadError if the importer cannot)."""
+    return load_xodr_route(path, steps)
 
 
 def error_kind(message: str, path: str = '') -> str:
@@ -90,6 +91,19 @@ def draw_route(xmap: XodrMap, graph, rng: random.Random) -> list[RouteStep] | No
     return None
 
 
+def draw_routes(xmap: XodrMap, graph, path: str, routes: int, seed: int) -> list[list[RouteStep]]:
+    """The survey's routes of the map ``path``: ``routes`` draws of :func:`draw_route` with the random generator
+    seeded by (``seed``, the file name), fewer if a draw finds no route through a junction (the drawing stops)."""
+    rng = random.Random(f'{seed}:{Path(path).name}')
+    out = []
+    for _ in range(routes):
+        steps = draw_route(xmap, graph, rng)
+        if steps is None:
+            break
+        out.append(steps)
+    return out
+
+
 @dataclass
 class MapSurvey:
     """What one map gave: routes drawn, imported, and the failures by kind (with one example each)."""
@@ -115,13 +129,10 @@ def survey_map(path: str, routes: int, seed: int) -> MapSurvey:
     if not xmap.junctions:
         out.note = 'no junction'
         return out
-    graph = lane_graph(xmap)
-    rng = random.Random(f'{seed}:{Path(path).name}')
-    for _ in range(routes):
-        steps = draw_route(xmap, graph, rng)
-        if steps is None:
-            out.note = 'no route through a junction found'
-            break
+    drawn = draw_routes(xmap, lane_graph(xmap), path, routes, seed)
+    if len(drawn) < routes:
+        out.note = 'no route through a junction found'
+    for steps in drawn:
         out.drawn += 1
         reverse = any(s.reverse for s in steps)
         out.with_reverse += reverse
