@@ -13,6 +13,8 @@ setup(
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/hook', ['hook/executables_on_path.dsv']),
         ('share/' + package_name + '/config', glob('config/*.json')),
+        # the demo's real-map cases: the map with its licence notice and source (config/maps/README.md)
+        ('share/' + package_name + '/config/maps', glob('config/maps/*')),
         ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
     ],
     install_requires=['setuptools'],
