@@ -11,11 +11,16 @@ with an in-process :class:`~nonplanar_safety.recording.recorder.Recorder` writin
 2. ``safety_nonplanar``: safety system with the nonplanar road model, no driver braking;
 3. ``safety_planar``: the same with the planar road model (the paper's comparison);
 4. ``delay_sweep_<d>s``: no safety system, the same driver with delays 0 to 2.5 s, showing from
-   which delay the unassisted driver loses control.
+   which delay the unassisted driver loses control;
+5. the real-map cases (:func:`map_cases`), each on its own road: a route through a junction of CARLA's Town06
+   (the map ships in this package's ``config/maps/`` with its licence notice), entered at the approach road's
+   posted limit, without (``town06_unassisted``) and with (``town06_safety``) the safety system, no driver
+   braking.
 
 Writes ``out/demo/summary.json``, ``out/demo/trajectories.png`` (top view, :func:`plot_trajectories`),
 ``out/demo/speed_envelope.png`` (speed over s against the steady-state envelope, one panel per case and one
-for the sweep, :func:`plot_speed_envelopes`) and prints a table.
+for the sweep, :func:`plot_speed_envelopes`) and prints a table. Cases on a road of their own have their own
+figures, ``trajectories_<figures>.png`` and ``speed_envelope_<figures>.png`` (:attr:`DemoCase.figures`).
 """
 
 from __future__ import annotations
@@ -39,6 +44,12 @@ if TYPE_CHECKING:
 __all__ = [
     'DemoCase',
     'CASES',
+    'MAP_CASE_NAMES',
+    'TOWN06_MAP',
+    'TOWN06_ROUTE',
+    'TOWN06_SPEED',
+    'map_cases',
+    'shipped_map',
     'ENVELOPE_DS',
     'SWEEP_DELAYS',
     'SpeedEnvelopePanel',
@@ -62,11 +73,24 @@ SWEEP_DELAYS = (0.0, 0.5, 1.0, 1.5, 2.0, 2.25, 2.5)
 
 @dataclass(frozen=True)
 class DemoCase:
+    """One case of the demo.
+
+    ``road``, ``road_params``, ``speed`` [m/s] and ``duration`` [s of sim time]: the case's own road (a road
+    name or file as ``--road`` takes it; ``road_params`` as the nodes' ``road_params``, ``'k=v'`` separated by
+    spaces), initial speed and duration; None: the run's (``nonplanar-demo --road / --speed / --duration``).
+    ``figures``: suffix of the figure files of a case on its own road ('': the run's figures).
+    """
+
     name: str
     title: str
     safety: bool
     road_model: str = 'nonplanar'
     driver: dict = field(default_factory=dict)
+    road: str | None = None
+    road_params: str = ''
+    speed: float | None = None
+    duration: float | None = None
+    figures: str = ''
 
 
 def _braking_driver(delay: float) -> dict:
@@ -97,6 +121,71 @@ def sweep_cases(delays=SWEEP_DELAYS) -> tuple[DemoCase, ...]:
     )
 
 
+#: The real-map cases' map (file name in this package's ``config/maps/``): CARLA's Town06, CC-BY 4.0, unmodified
+#: (``config/maps/README.md``). Of the public maps surveyed (esmini's and CARLA's Town01 / Town06) none has
+#: elevation or superelevation on a route through a junction (their few elevation records are below 1e-6 m and
+#: 1e-7 in slope), so this case is planar: it shows the safety system on a real map and a junction, not the
+#: nonplanar shape (the planar and nonplanar models give the same envelope on it, so it has no planar case).
+TOWN06_MAP = 'CARLA__Town06.xodr'
+#: The route, as the nodes' ``road_params``: highway road 18 in its lane -3 (the leftmost lane driven along s),
+#: junction 436's connecting road 445 and road 9: 161.5 m, a left turn of 87 degrees (44 of them in the junction)
+#: on arcs of 39.3-39.7 m radius (reference line; 37.6-37.9 m at the lane centre) from s = 96 m to 155.5 m; the
+#: connecting road ends at s = 126.1 m. The lane centre is 1.75 m left of the route's y = 0
+#: (:meth:`~nonplanar_safety.road.Road.lane_center_y`).
+TOWN06_ROUTE = 'road_id=18,445,9 lane=-3'
+#: Initial speed [m/s]: road 18's posted limit (``road/type/speed max="65" unit="mph"``); the connecting road has
+#: no speed record. The steady-state envelope (``nonplanar-envelope --road MAP --road-id 18,445,9 --lane -3``)
+#: is 19.19 m/s at the lane centre in the turn: a driver who holds the limit into the junction leaves the lane.
+TOWN06_SPEED = 65.0 * 0.44704
+#: Sim time [s] of the real-map cases: the route's end is reached first (161.5 m at 16 m/s or more).
+TOWN06_DURATION = 10.0
+#: The real-map cases' names, in run order.
+MAP_CASE_NAMES = ('town06_unassisted', 'town06_safety')
+
+
+def shipped_map(name: str) -> str:
+    """Path of ``config/maps/<name>`` installed with this package.
+
+    Raises:
+        FileNotFoundError: the map is not installed (a workspace built before it was added: ``make setup``).
+    """
+    from ament_index_python.packages import get_package_share_directory
+
+    path = Path(get_package_share_directory('nonplanar_bringup')) / 'config' / 'maps' / name
+    if not path.is_file():
+        raise FileNotFoundError(f'{path}: the demo map is not installed (rebuild the workspace: make setup)')
+    return str(path)
+
+
+def map_cases(town06: str | None = None) -> tuple[DemoCase, ...]:
+    """The real-map cases on ``town06`` (path of the Town06 .xodr; None: the installed :func:`shipped_map`).
+
+    The driver does not brake in either case (as in ``safety_nonplanar``): it holds the posted limit, and only
+    the safety system slows the car for the junction's turn.
+    """
+    path = shipped_map(TOWN06_MAP) if town06 is None else str(town06)
+    common = {
+        'road': path,
+        'road_params': TOWN06_ROUTE,
+        'speed': TOWN06_SPEED,
+        'duration': TOWN06_DURATION,
+        'figures': 'town06',
+    }
+    unassisted, safety = MAP_CASE_NAMES
+    return (
+        DemoCase(unassisted, 'Town06 junction, no safety system', False, **common),
+        DemoCase(safety, 'Town06 junction, safety system', True, **common),
+    )
+
+
+def _lane_centre_start(road: str, road_params: str, initial_s: float) -> float:
+    """y [m] of the followed lane's centre at ``initial_s`` on the road as the nodes load it: where the car
+    starts (the simulator starts at ``initial_y``, 0 by default, which on an .xodr route is not the lane centre)."""
+    from nonplanar_sim_bridge.scenario import cached_road  # the nodes' own reading of road and road_params
+
+    return float(cached_road(road, road_params).lane_center_y(initial_s))
+
+
 def run_demo_case(
     case: DemoCase,
     out_dir: Path,
@@ -111,17 +200,28 @@ def run_demo_case(
 ) -> Path:
     """Run one case as an in-process graph with a recorder; returns the bag path.
 
-    ``overrides``: per-node parameter overrides (see :func:`.graph.demo_graph`); ``topics``: contract keys
-    to record (default all); ``compression``: 'none' or 'zstd'.
+    ``road``, ``speed``, ``duration``: used for a case without its own (:class:`DemoCase`); a case with its own
+    duration runs for the shorter of the two. The car starts on the followed lane's centre (sim_node
+    ``initial_y``, unless ``overrides`` set it). ``overrides``: per-node parameter overrides (see
+    :func:`.graph.demo_graph`); ``topics``: contract keys to record (default all); ``compression``: 'none' or
+    'zstd'.
     """
+    road = case.road if case.road is not None else road
+    speed = case.speed if case.speed is not None else speed
+    duration = min(duration, case.duration) if case.duration is not None else duration
+    extra = {name: dict(values) for name, values in (overrides or {}).items()}
+    sim = extra.setdefault('sim_node', {})
+    if 'initial_y' not in sim:
+        sim['initial_y'] = _lane_centre_start(road, case.road_params, float(sim.get('initial_s', 0.0)))
     specs = demo_graph(
         road=road,
+        road_params=case.road_params,
         safety=case.safety,
         road_model=case.road_model,
         speed=speed,
         duration=duration,
         driver=case.driver,
-        overrides=overrides,
+        overrides=extra,
     )
     bag = out_dir / f'{case.name}.mcap'
     bag.unlink(missing_ok=True)
@@ -261,8 +361,15 @@ def _trajectory(bag: Path, namespace: str = '/ego'):
     return xy, v
 
 
-def plot_trajectories(out: Path, road_name: str, runs: list[tuple[DemoCase, Path, dict]]) -> None:
-    """Top view of the road with lane edges and each run's trajectory coloured by speed (cf. the paper's Fig. 3)."""
+#: trajectories.png: the speed colour scale's top [m/s] (higher when a run is faster: the real-map cases).
+SPEED_SCALE_MPS = 22.0
+
+
+def plot_trajectories(
+    out: Path, road_name: str, runs: list[tuple[DemoCase, Path, dict]], road_params: str = ''
+) -> None:
+    """Top view of the road (``road_name`` with the nodes' ``road_params``) with lane edges and each run's
+    trajectory coloured by speed (cf. the paper's Fig. 3)."""
     import matplotlib
     import numpy as np
 
@@ -270,9 +377,9 @@ def plot_trajectories(out: Path, road_name: str, runs: list[tuple[DemoCase, Path
     import matplotlib.pyplot as plt
     from matplotlib.collections import LineCollection
 
-    from nonplanar_safety.road import load_road
+    from nonplanar_sim_bridge.scenario import cached_road
 
-    road = load_road(road_name)
+    road = cached_road(road_name, road_params)
     s = np.linspace(road.s_min, road.s_max, 600)
     right, left = road.lane_edges(s)
     edges = [road.position(s, np.broadcast_to(e, s.shape))[:, :2] for e in (right, left)]
@@ -280,13 +387,15 @@ def plot_trajectories(out: Path, road_name: str, runs: list[tuple[DemoCase, Path
     sweep = [r for r in runs if r[0].name.startswith('delay_sweep')]
     panels = [*[[r] for r in main], sweep] if sweep else [[r] for r in main]
     fig, axes = plt.subplots(1, len(panels), figsize=(5 * len(panels), 5.2), squeeze=False, layout='constrained')
-    norm = plt.Normalize(0.0, 22.0)
+    trajectories = {case.name: _trajectory(bag) for case, bag, _ in runs}
+    fastest = max([0.0] + [float(v.max()) for _, v in trajectories.values() if v.size])
+    norm = plt.Normalize(0.0, max(SPEED_SCALE_MPS, fastest))
     for ax, group in zip(axes[0], panels, strict=True):
         for e in edges:
             ax.plot(e[:, 0], e[:, 1], color='0.3', lw=1.0)
         sweep_panel = len(group) > 1
-        for k, (case, bag, summary) in enumerate(group):
-            xy, v = _trajectory(bag)
+        for k, (case, _bag, summary) in enumerate(group):
+            xy, v = trajectories[case.name]
             seg = np.stack([xy[:-1], xy[1:]], axis=1)
             lc = LineCollection(seg, cmap='viridis', norm=norm, lw=2.0)
             lc.set_array(v[:-1])
@@ -306,7 +415,7 @@ def plot_trajectories(out: Path, road_name: str, runs: list[tuple[DemoCase, Path
         ax.set_ylabel('y [m]')
         ax.autoscale_view()
     fig.colorbar(plt.cm.ScalarMappable(norm=norm, cmap='viridis'), ax=axes[0].tolist(), label='speed [m/s]')
-    fig.suptitle(f'{road_name}: trajectories from the bottom left, coloured by speed (x: loss of control)')
+    fig.suptitle(f'{Path(road_name).name}: trajectories coloured by speed (x: loss of control)')
     fig.savefig(out, dpi=110)
     plt.close(fig)
 
@@ -402,13 +511,13 @@ def _first_profile(bag: Path, namespace: str) -> tuple[np.ndarray, np.ndarray] |
 
 
 def speed_envelope_panels(
-    road_name: str, runs: list[tuple[DemoCase, Path, dict]], namespace: str = '/ego'
+    road_name: str, runs: list[tuple[DemoCase, Path, dict]], namespace: str = '/ego', road_params: str = ''
 ) -> list[SpeedEnvelopePanel]:
-    """The panels of speed_envelope.png: one per case, and one for the delay sweep's runs together."""
-    from nonplanar_safety.road import load_road
-    from nonplanar_sim_bridge.scenario import load_config
+    """The panels of speed_envelope.png: one per case, and one for the delay sweep's runs together (on the road
+    ``road_name`` with the nodes' ``road_params``)."""
+    from nonplanar_sim_bridge.scenario import cached_road, load_config
 
-    road, vehicle = load_road(road_name), load_config()[0]
+    road, vehicle = cached_road(road_name, road_params), load_config()[0]
     envelopes: dict[str, tuple[np.ndarray, np.ndarray]] = {}
 
     def envelope(model: str) -> tuple[np.ndarray, np.ndarray]:
@@ -522,16 +631,18 @@ def speed_envelope_figure(road_name: str, panels: list[SpeedEnvelopePanel]):
             title_fontsize=7,
         )
     axes[0][0].set_ylabel('speed [m/s]')
-    fig.suptitle(f'{road_name}: speed over the station against the steady-state envelope v_max(s)')
+    fig.suptitle(f'{Path(road_name).name}: speed over the station against the steady-state envelope v_max(s)')
     return fig
 
 
-def plot_speed_envelopes(out: Path, road_name: str, runs: list[tuple[DemoCase, Path, dict]], namespace: str = '/ego'):
+def plot_speed_envelopes(
+    out: Path, road_name: str, runs: list[tuple[DemoCase, Path, dict]], namespace: str = '/ego', road_params: str = ''
+):
     """Write speed_envelope.png (:func:`speed_envelope_figure` of :func:`speed_envelope_panels`, the paper's
     view: each run's speed over s against the envelope); returns the panels."""
     import matplotlib.pyplot as plt
 
-    panels = speed_envelope_panels(road_name, runs, namespace)
+    panels = speed_envelope_panels(road_name, runs, namespace, road_params)
     fig = speed_envelope_figure(road_name, panels)
     try:
         fig.savefig(out, dpi=110)
@@ -559,17 +670,41 @@ def main(argv=None) -> int:
 
     parser = ArgumentParser(prog='nonplanar-demo', description="Run the paper's cases as a recorded ROS graph.")
     parser.add_argument('--out', default='out/demo', help='output folder')
-    parser.add_argument('--road', default='uturn', help='built-in road name or road YAML file (default uturn)')
-    parser.add_argument('--speed', type=_positive, default=20.0, help='initial speed [m/s]')
-    parser.add_argument('--duration', type=_positive, default=12.0, help='simulated seconds per case')
-    parser.add_argument('--cases', nargs='*', default=None, help='run only these case names')
+    parser.add_argument(
+        '--road', default='uturn', help="built-in road name or road YAML file of the paper's cases (default uturn)"
+    )
+    parser.add_argument('--speed', type=_positive, default=20.0, help="initial speed of the paper's cases [m/s]")
+    parser.add_argument(
+        '--duration',
+        type=_positive,
+        default=12.0,
+        help=f'simulated seconds per case (the real-map cases: at most {TOWN06_DURATION:g})',
+    )
+    parser.add_argument(
+        '--cases',
+        nargs='*',
+        default=None,
+        metavar='NAME',
+        help='run only these cases: '
+        + ', '.join(c.name for c in CASES)
+        + ', delay_sweep_<d>s, '
+        + ', '.join(MAP_CASE_NAMES)
+        + ' (the real-map cases, on CARLA Town06)',
+    )
     parser.add_argument('--no-sweep', action='store_true')
+    parser.add_argument('--no-map', action='store_true', help='leave out the real-map cases')
     args = parser.parse_args(argv)
+    known = [c.name for c in CASES + sweep_cases()] + list(MAP_CASE_NAMES)
+    unknown = [name for name in args.cases or () if name not in known]
+    if unknown:
+        parser.error(f'--cases: unknown case {unknown[0][:80]!r} (known: {", ".join(known)})')
     from nonplanar_safety.road import RoadError, road_from_args  # after the parse: `--help` does not wait for it
 
     try:
         road_from_args(args.road)
-    except RoadError as exc:
+        if _wants_map_cases(args):
+            shipped_map(TOWN06_MAP)
+    except (RoadError, FileNotFoundError) as exc:
         parser.error(str(exc))
     try:
         with quiet_broken_pipe():
@@ -579,11 +714,17 @@ def main(argv=None) -> int:
         return EXIT_INTERRUPTED
 
 
+def _wants_map_cases(args) -> bool:
+    """The real-map cases are run: not ``--no-map``, and ``--cases`` (if given) names one of them."""
+    return not args.no_map and (not args.cases or any(n in MAP_CASE_NAMES for n in args.cases))
+
+
 def _run(args) -> int:
     use_localhost_dds()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     cases = CASES + (() if args.no_sweep else sweep_cases())
+    cases += map_cases() if _wants_map_cases(args) else ()
     if args.cases:
         cases = tuple(c for c in cases if c.name in args.cases)
     runs, summary = [], {}
@@ -607,8 +748,14 @@ def _run(args) -> int:
         runs.append((case, bag, result))
         print(f'    -> {outcome_line(result)}, {result["wall_time_s"]} s wall', flush=True)
     (out / 'summary.json').write_text(json.dumps(summary, indent=2))
-    plot_trajectories(out / 'trajectories.png', args.road, runs)
-    plot_speed_envelopes(out / 'speed_envelope.png', args.road, runs)
+    figures = []
+    for suffix in dict.fromkeys(case.figures for case, _, _ in runs):  # one pair of figures per road, in run order
+        group = [r for r in runs if r[0].figures == suffix]
+        road = group[0][0].road if group[0][0].road is not None else args.road
+        tail = f'_{suffix}' if suffix else ''
+        plot_trajectories(out / f'trajectories{tail}.png', road, group, group[0][0].road_params)
+        plot_speed_envelopes(out / f'speed_envelope{tail}.png', road, group, road_params=group[0][0].road_params)
+        figures += [f'{out}/trajectories{tail}.png', f'{out}/speed_envelope{tail}.png']
     columns = ('case', 'loss of control', 'max|y| m', 'max|beta| deg', 'min load N', 'min v m/s', 'max corr N')
     widths = (24, 22, 9, 13, 10, 9, 10)
     header = ' '.join(
@@ -629,10 +776,7 @@ def _run(args) -> int:
             if lost
             else '\nunassisted driver kept control at every delay of the sweep'
         )
-    print(
-        f'\nwrote {out}/summary.json, {out}/trajectories.png, {out}/speed_envelope.png and one .mcap per case '
-        f'({time.monotonic() - t0:.0f} s)'
-    )
+    print(f'\nwrote {out}/summary.json, {", ".join(figures)} and one .mcap per case ({time.monotonic() - t0:.0f} s)')
     return 0
 
 
