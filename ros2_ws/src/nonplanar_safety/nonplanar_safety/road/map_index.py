@@ -12,7 +12,7 @@ nearest (in lane widths), heading within 90 degrees of the lane's direction.
 Not found: lanes that open inside a road without a lane link from its entry (the added lane of a merge), and
 roads the importer refuses (named in :attr:`MapIndex.skipped`); a vehicle there is reported off the map.
 
-Build time (``bench/bench_map_load.py``): parsing, topology, lane graph and the tree take about 0.35 s on CARLA
+Build time (``bench/bench_map.py``): parsing, topology, lane graph and the tree take about 0.35 s on CARLA
 Town06 (200 roads, 3 MB); each lane imported for a query costs about 4 ms and is cached.
 """
 
