@@ -228,3 +228,39 @@ def test_a_window_ends_at_a_dead_end_and_says_so(town01):
     window = follower.start(town01.locate(*_vehicle_at(town01.step_frame(town01.entry_steps('0')[0]), 5.0)))
     assert window.note  # Town01 has no 5 km without a dead end, or the window limit
     assert len(window.steps) <= 40
+
+
+@pytest.fixture(scope='module')
+def town06() -> MapIndex:
+    return MapIndex(MAPS / 'CARLA__Town06.xodr')
+
+
+def test_a_lane_change_is_located_in_the_new_lane_and_the_road_keeps_its_stations(town06):
+    """Town06 road 10 has three lanes one way: a vehicle that moved from lane -3 to lane -4 is located in lane -4
+    (its centre under the vehicle, 1 mm) and the new window gives road 10 the station it had in the old one."""
+    follower = MapFollower(town06, ahead=150.0)
+    frame = town06.step_frame(RouteStep('10', False, -3))
+    window = follower.start(town06.locate(*_vehicle_at(frame, 20.0)))
+    assert window.steps[0] == RouteStep('10', False, -3)
+    other = town06.step_frame(RouteStep('10', False, -4))
+    loc = town06.locate(*_vehicle_at(other, 30.0))
+    assert loc.step == RouteStep('10', False, -4) and abs(loc.pose.y) < 1e-3
+    new, u = follower.relocate(window, loc)
+    assert new.steps[0] == RouteStep('10', False, -4)
+    assert new.starts[0] == window.starts[0] and u == pytest.approx(window.starts[0] + 30.0, abs=1e-6)
+
+
+def test_a_jump_to_another_road_starts_a_fresh_window_there(town06):
+    """A vehicle teleported to a road outside its window (a simulator reset, a re-localization upstream) is
+    located there and gets a window of its own from that road's entry."""
+    follower = MapFollower(town06, ahead=150.0)
+    window = follower.start(town06.locate(*_vehicle_at(town06.step_frame(RouteStep('10', False, -3)), 20.0)))
+    far = RouteStep('18', False, -5)
+    assert far not in window.steps
+    loc = town06.locate(*_vehicle_at(town06.step_frame(far), 40.0))
+    new, u = follower.relocate(window, loc)
+    assert new.steps[0].road_id == '18' and new.starts[0] == 0.0 and u == pytest.approx(40.0, abs=1e-6)
+    # the window's own localizer no longer finds the vehicle (it is not on the old window's surface)
+    old = Localizer(window.frame, half_width=window.frame.half_width)
+    with pytest.raises(OffRoadError):
+        old.update(*_vehicle_at(town06.step_frame(far), 40.0))

@@ -178,19 +178,17 @@ def test_a_vehicle_off_the_map_gets_a_warn_and_no_patch(follow_node):
     assert st.level == DiagnosticEntry.WARN and st.message.startswith('no patch: ')
 
 
-def test_a_map_that_does_not_load_gives_an_error_diagnostic(tmp_path):
+def _error_status(tmp_path, overrides) -> DiagnosticEntry:
+    """The first ERROR status of a follow_map node started with ``overrides`` (bounded wait)."""
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
 
     from nonplanar_safety.nodes.road_map_node import RoadMapNode
 
-    bad = tmp_path / 'broken.xodr'
-    bad.write_text('<OpenDRIVE><road id="1"')
     context = rclpy.context.Context()
     rclpy.init(context=context)
     node = peer = executor = None
     try:
-        overrides = [Parameter('road', value=str(bad)), Parameter('follow_map', value=True)]
         node = RoadMapNode(context=context, namespace='/ego', parameter_overrides=overrides)
         peer = rclpy.create_node('follow_map_peer', namespace='/ego', context=context)
         reports: list[DiagnosticReport] = []
@@ -200,12 +198,11 @@ def test_a_map_that_does_not_load_gives_an_error_diagnostic(tmp_path):
         executor.add_node(node)
         executor.add_node(peer)
 
-        def error():
-            return any(st.level == DiagnosticEntry.ERROR for st in statuses_named(reports, STATUS))
+        def errors():
+            return [st for st in statuses_named(reports, STATUS) if st.level == DiagnosticEntry.ERROR]
 
-        assert spin_until(executor, error, 20.0)
-        st = next(st for st in statuses_named(reports, STATUS) if st.level == DiagnosticEntry.ERROR)
-        assert 'map not loaded' in st.message and 'bad XML at line 1' in st.message
+        assert spin_until(executor, errors, 20.0), [st.message for st in statuses_named(reports, STATUS)][-3:]
+        return errors()[0]
     finally:
         if executor is not None:
             executor.shutdown()
@@ -213,3 +210,21 @@ def test_a_map_that_does_not_load_gives_an_error_diagnostic(tmp_path):
             if n is not None:
                 n.destroy_node()
         context.try_shutdown()
+
+
+def test_a_map_that_does_not_load_gives_an_error_diagnostic(tmp_path):
+    bad = tmp_path / 'broken.xodr'
+    bad.write_text('<OpenDRIVE><road id="1"')
+    st = _error_status(tmp_path, [Parameter('road', value=str(bad)), Parameter('follow_map', value=True)])
+    assert st.message.startswith('no patch: map or route not usable: ') and 'bad XML at line 1' in st.message
+
+
+def test_a_planned_route_to_a_road_the_map_lacks_gives_an_error_diagnostic(tmp_path):
+    overrides = [
+        Parameter('road', value=str(TOWN01)),
+        Parameter('follow_map', value=True),
+        Parameter('route_from', value='0:-1'),
+        Parameter('route_to', value='9999:-1'),
+    ]
+    st = _error_status(tmp_path, overrides)
+    assert st.message.startswith('no patch: map or route not usable: ') and "no road '9999'" in st.message

@@ -413,8 +413,8 @@ class RoadMapNode(GuardedCallbacksMixin, LeanEventsMixin, Node):
             self._map_state = 'locating the vehicle on the map (waiting for odometry)'
         elif isinstance(result, _NewWindow):
             self._set_window(result)
-        elif self._session is None:  # the map did not load
-            self._map_error = f'map not loaded: {exc}'
+        elif self._session is None:  # the map did not load, or the planned route is not a route of it
+            self._map_error = f'map or route not usable: {exc}'
         elif isinstance(exc, OffRoadError):
             self._odom_problem = f'vehicle is not on the map: {exc}'
         else:
