@@ -220,21 +220,24 @@ def _follow_map_config(v: dict) -> RoadMapConfig:
     ds, dy, half_width = v['resolution_s'], v['resolution_y'], v['half_width']
     _check_patch_size(v['lookahead'] + v['lookbehind'] + ds, ds, half_width, dy)
     return RoadMapConfig(
-        road=None,
-        lookahead=v['lookahead'],
-        lookbehind=v['lookbehind'],
-        ds=ds,
-        dy=dy,
-        half_width=half_width,
-        map_ds=v['map_resolution_s'],
-        rate_hz=v['rate_hz'],
-        odom_timeout=v['odom_timeout'],
-        frame_id=v['frame_id'],
-        sample_window=v['sample_window'],
-        map_ds_requested=v['map_resolution_s'],
-        map_path=v['road'],
-        route_ends=ends,
+        road=None, map_ds=v['map_resolution_s'], map_path=v['road'], route_ends=ends, **_common_config(v)
     )
+
+
+def _common_config(v: dict) -> dict:
+    """The RoadMapConfig fields both modes take from the parameter values as they are."""
+    return {
+        'lookahead': v['lookahead'],
+        'lookbehind': v['lookbehind'],
+        'ds': v['resolution_s'],
+        'dy': v['resolution_y'],
+        'half_width': v['half_width'],
+        'rate_hz': v['rate_hz'],
+        'odom_timeout': v['odom_timeout'],
+        'frame_id': v['frame_id'],
+        'sample_window': v['sample_window'],
+        'map_ds_requested': v['map_resolution_s'],
+    }
 
 
 def build_config(v: dict) -> RoadMapConfig:
@@ -262,20 +265,7 @@ def build_config(v: dict) -> RoadMapConfig:
             )
     _check_patch_size(min(v['lookahead'] + v['lookbehind'] + ds, span), ds, half_width, dy)
     LaneFrame(road)  # the followed lane inside the surface (RoadError otherwise)
-    return RoadMapConfig(
-        road=road,
-        lookahead=v['lookahead'],
-        lookbehind=v['lookbehind'],
-        ds=ds,
-        dy=dy,
-        half_width=half_width,
-        map_ds=map_spacing(span, map_ds, half_width, dy),
-        rate_hz=v['rate_hz'],
-        odom_timeout=v['odom_timeout'],
-        frame_id=v['frame_id'],
-        sample_window=v['sample_window'],
-        map_ds_requested=map_ds,
-    )
+    return RoadMapConfig(road=road, map_ds=map_spacing(span, map_ds, half_width, dy), **_common_config(v))
 
 
 @dataclass(frozen=True)
