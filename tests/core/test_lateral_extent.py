@@ -85,3 +85,15 @@ def test_an_imported_lane_on_the_outside_of_a_tight_turn_is_not_refused_for_the_
     assert road.y_min <= lo.min() - 1e-7 and hi.max() + 1e-7 <= road.y_max
     assert road.y_max - hi.max() <= 0.5 * width + 1e-5 and lo.min() - road.y_min <= 0.5 * width + 1e-5
     assert road.half_width == max(-road.y_min, road.y_max)
+
+
+def test_a_route_that_folds_names_the_road_and_where_on_it():
+    """esmini's Junction_with_building0: on a 2.95 m radius connecting road the surface folds within the followed
+    lane's extent (the lane plus its half-lane margin reach 3 m to the inside); the error names the road of the
+    route and the stretch of it in its own s (driven against s: counted from the road's end, 13.13 m long)."""
+    steps = [RouteStep('3', True, 1), RouteStep('102', True, 1), RouteStep('2', True, 1)]
+    with pytest.raises(RoadError) as info:
+        load_xodr_route(MAPS / 'xodr__Junction_with_building0.xodr', steps)
+    text = str(info.value)
+    assert 'is too wide for the tightest curvature 0.3388 1/m' in text
+    assert text.endswith('(road 102 / planView, s = 10.2558..13.1338 m of the road, driven against s)'), text

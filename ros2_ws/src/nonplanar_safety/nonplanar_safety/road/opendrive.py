@@ -63,6 +63,7 @@ library: :class:`RoadError` naming the file and the element.
 from __future__ import annotations
 
 import math
+import re
 import xml.etree.ElementTree as ET
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -1185,9 +1186,29 @@ class XodrSource:
         try:
             road = Road.from_mapping(definition, default_name=self.path.stem)
         except RoadError as exc:
-            raise RoadError(f'{self.path} (route {" ".join(str(s) for s in steps)}): {exc}') from None
+            where = self._where(steps, str(exc))
+            raise RoadError(f'{self.path} (route {" ".join(str(s) for s in steps)}): {exc}{where}') from None
         road.warnings = tuple(notes)
         return road
+
+    def _where(self, steps: Sequence[RouteStep], message: str) -> str:
+        """For a message that names a station range of the composed route (``at planView[i], s = a..b m``): which
+        road of the route that is and where on it, in the road's own s (a road driven against s: from its end)."""
+        m = re.search(r'at planView\[\d+\], s = ([-+0-9.eE]+)\.\.([-+0-9.eE]+) m', message)
+        if m is None:
+            return ''
+        a, b = float(m.group(1)), float(m.group(2))
+        start = 0.0
+        for st in steps:
+            length = self.plan_view(st.road_id).s_end
+            if a < start + length - 1e-9 or st is steps[-1]:
+                lo, hi = a - start, b - start
+                if st.reverse:
+                    lo, hi = length - hi, length - lo
+                how = ', driven against s' if st.reverse else ''
+                return f' (road {st.road_id} / planView, s = {lo:.6g}..{hi:.6g} m of the road{how})'
+            start += length
+        return ''  # pragma: no cover - the loop returns at the last step
 
     def plan_view(self, road_id: str) -> PlanView:
         """The plan view (reference line) of road ``road_id`` along its own s."""

@@ -550,7 +550,8 @@ def parse_road_mapping(data: Any, default_name: str = 'road') -> ParsedRoad:
             )
             raise RoadError(
                 f'{extent} is too wide for the tightest curvature {kmax:.4g} 1/m '
-                '(the surface would fold over itself; need curvature * (y + shift) < 0.95 across the surface)'
+                '(the surface would fold over itself; need curvature * (y + shift) < 0.95 across the surface) '
+                f'at planView[{i}], s = {e.s0:.6g}..{e.s0 + e.length:.6g} m'
             )
     plan = PlanView(elements)
     s_end = plan.s_end
