@@ -461,12 +461,12 @@ ERRORS = [
         r'road 7 / lateralProfile / crossfall\[0\]: <crossfall> is not supported',
     ),
     (
-        {'lateral': '<lateralProfile><shape s="0" t="-3" a="0"/><shape s="5" t="-3" a="0"/></lateralProfile>'},
+        {'lateral': '<lateralProfile><shape s="0" t="-3" a="0.1"/><shape s="5" t="-3" a="0.1"/></lateralProfile>'},
         {},
         r'road 7 / lateralProfile / shape\[1\]: shape records at s = 0 and s = 5: a cross-section shape varying',
     ),
     (
-        {'lateral': '<lateralProfile><shape s="5" t="-3" a="0"/></lateralProfile>'},
+        {'lateral': '<lateralProfile><shape s="5" t="-3" a="0.1"/></lateralProfile>'},
         {},
         r'road 7 / lateralProfile / shape\[0\]: the shape section starts at s = 5, not at the road start',
     ),

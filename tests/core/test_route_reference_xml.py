@@ -211,12 +211,6 @@ def test_route_reference_lines_match_the_xml(surveyed):
     print(report)  # the figures of the report (pytest -s)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason='a road after a laterally offset joint starts with the previous road end heading (road_yaml '
-    'parse_plan_view): CARLA Town06 road 13 starts 1.64e-5 rad off road 796 (driven against s), which turns the '
-    'whole 104.6 m road 13 by that much, 1.7 mm at its end',
-)
 def test_route_after_an_offset_joint_keeps_the_next_road_heading():
     """A route of CARLA Town06 (the survey's drawing, seed 7) through junction 763: road 796 driven against s,
     then road 13 from a joint 10.5 m across, where the map's headings differ by 1.64e-5 rad."""

@@ -62,6 +62,7 @@ library: :class:`RoadError` naming the file and the element.
 
 from __future__ import annotations
 
+import bisect
 import math
 import re
 import xml.etree.ElementTree as ET
@@ -74,9 +75,9 @@ import numpy as np
 
 from .bounds import MAX_HALF_WIDTH, MAX_ROAD_LENGTH, MAX_XODR_BYTES, read_bounded, shown_path
 from .errors import RoadError
-from .planview import PlanView, poly3_parameter_scale, wrap_angle
+from .planview import POLY_TYPES, PlanView, poly3_parameter_scale, wrap_angle
 from .road import Road
-from .road_yaml import HDG_TOL, LANE_WIDTH_TOL, MIN_ELEMENT_LENGTH, POS_TOL, parse_plan_view
+from .road_yaml import FOLD_LIMIT, HDG_TOL, LANE_WIDTH_TOL, MIN_ELEMENT_LENGTH, POS_TOL, parse_plan_view
 from .route import RouteStep
 from .xodr_attrs import lane_id_attr, number_attr
 
@@ -103,6 +104,13 @@ _GEOMETRY_ATTRS = {
     'paramPoly3': ('aU', 'bU', 'cU', 'dU', 'aV', 'bV', 'cV', 'dV'),
 }
 _LANE_TOL = 1e-3  # [m] continuity of the lane centre / width at lane section and road boundaries
+#: [m] how far apart two roads of a route may start and end (their reference lines, or the followed lane's centres
+#: where the connecting road is offset sideways) for the route to continue: CARLA towns leave 1.1-1.8 mm between
+#: roads (24 of the 26 joint gaps of 500 routes through 11 towns; the other two are 21 mm map defects). Each road of
+#: a route starts where the map puts it (a reference-shift joint: no drift along the route), and road_yaml checks the
+#: surface continuous across every joint to POS_TOL + HDG_TOL x its width (>= 2.5 mm from 1.5 m of width on), so a
+#: gap this small is accepted (noted above POS_TOL) and a larger one refused naming both roads.
+JOINT_GAP_TOL = 2.5e-3
 #: [m] largest plan-view gap accepted between consecutive ``planView/geometry`` records: the distance from the end
 #: of one record (the chain of records before it, as imported) to the ``x``, ``y`` of the next. Each record starts
 #: where the previous one ends, so the surface stays continuous and the imported reference line is at most this far
@@ -271,6 +279,10 @@ def _lateral(road: ET.Element, rw: str) -> tuple[ET.Element | None, list[dict]]:
                 '(only superelevation and a shape constant along s)'
             )
     shapes = lat.findall('shape')
+    if all(_cubic(el, f'{rw} / lateralProfile / shape[{i}]') == (0.0, 0.0, 0.0, 0.0) for i, el in enumerate(shapes)):
+        # every record zero (converters write one per lane section and lane border): the flat cross-section, at
+        # whatever s and t they are given
+        return lat, []
     recs = []
     s_values: list[float] = []
     for i, el in enumerate(shapes):
@@ -561,11 +573,14 @@ def xodr_definition(
     Raises:
         RoadError: naming the file and the element, for anything unsupported or malformed.
     """
-    return _xodr_definition(Path(path), road_id, lane, half_width, [])
+    return _xodr_definition(Path(path), road_id, lane, half_width, [])[0]
 
 
-def _xodr_definition(p: Path, road_id: Any, lane: Any, half_width: float | None, notes: list[str]) -> dict:
-    """:func:`xodr_definition`, appending to ``notes`` what was accepted within a tolerance (:attr:`Road.warnings`)."""
+def _xodr_definition(
+    p: Path, road_id: Any, lane: Any, half_width: float | None, notes: list[str]
+) -> tuple[dict, list[tuple[str, bool]]]:
+    """:func:`xodr_definition` and the route's (road id, reversed) pairs, appending to ``notes`` what was accepted
+    within a tolerance (:attr:`Road.warnings`)."""
     root = _parse_file(p)
     try:
         return _definition(p, root, road_id, lane, half_width, notes)
@@ -575,7 +590,8 @@ def _xodr_definition(p: Path, road_id: Any, lane: Any, half_width: float | None,
 
 def _definition(
     p: Path, root: ET.Element, road_id: Any, lane: Any, half_width: float | None, notes: list[str]
-) -> dict[str, Any]:
+) -> tuple[dict[str, Any], list[tuple[str, bool]]]:
+    """(the definition, the route as (road id, driven against s) pairs)."""
     roads = _roads(root)
     route = parse_route(road_id)
     if not route:
@@ -586,10 +602,10 @@ def _definition(
         _check_road_id(root, roads, rid)
     if len(route) > 1 and any(roads[rid].get('junction', '-1').strip() not in ('-1', '') for rid in route):
         steps = _junction_route_steps(p, root, roads, route, parse_lane_id(lane))
-        return _compose(
-            p, roads, [(s.road_id, s.reverse) for s in steps], None, [s.lane_id for s in steps], half_width, notes
-        )
-    return _compose(p, roads, [(rid, False) for rid in route], parse_lane_id(lane), None, half_width, notes)
+        pairs = [(st.road_id, st.reverse) for st in steps]
+        return _compose(p, roads, pairs, None, [st.lane_id for st in steps], half_width, notes), pairs
+    pairs = [(rid, False) for rid in route]
+    return _compose(p, roads, pairs, parse_lane_id(lane), None, half_width, notes), pairs
 
 
 def _junction_route_steps(
@@ -853,17 +869,28 @@ def _lane_point(piece: _Piece, at_end: bool) -> np.ndarray:
     return np.array([x - horiz * math.sin(h), y + horiz * math.cos(h), z + yc * math.sin(phi)])
 
 
-def _joint_shift(prev: _Piece, nxt: _Piece, legacy: bool) -> float | None:
+def _joint_shift(prev: _Piece, nxt: _Piece, legacy: bool, notes: list[str] | None = None) -> float | None:
     """The change of the reference shift at the joint ``prev`` -> ``nxt``: None when the reference lines
     continue each other (today's end-to-start route, no shift), else ``y_c,next(0) - y_c,prev(end)`` after
     checking that the followed lane continues physically (RoadError naming both roads and lanes)."""
     (xe, ye, he), (xs, ys, hs) = prev.end, nxt.start
-    if math.hypot(xs - xe, ys - ye) <= POS_TOL and abs(wrap_angle(hs - he)) <= HDG_TOL:
+    ref_gap = math.hypot(xs - xe, ys - ye)
+    if ref_gap <= JOINT_GAP_TOL and abs(wrap_angle(hs - he)) <= HDG_TOL:
+        if ref_gap > POS_TOL and notes is not None:
+            notes.append(
+                f'{nxt.where} / planView: starts {ref_gap:.3g} m from the end of {prev.where} (tolerance '
+                f'{JOINT_GAP_TOL} m): each road starts where the map puts it, the surface is checked continuous'
+            )
         return None
     lane_prev, lane_next = prev.lanes[-1], nxt.lanes[0]
     gap = _lane_point(nxt, False) - _lane_point(prev, True)
     turn = wrap_angle(hs - he)
-    if float(np.linalg.norm(gap)) <= _LANE_TOL and abs(turn) <= HDG_TOL:
+    if float(np.linalg.norm(gap)) <= JOINT_GAP_TOL and abs(turn) <= HDG_TOL:
+        if float(np.linalg.norm(gap)) > _LANE_TOL and notes is not None:
+            notes.append(
+                f'{nxt.where} lane {lane_next}: its centre starts {float(np.linalg.norm(gap)):.3g} m from that of '
+                f'{prev.where} lane {lane_prev} (tolerance {JOINT_GAP_TOL} m)'
+            )
         return float(_eval_records(nxt.center, np.zeros(1))[0] - _eval_records(prev.center, np.array([prev.length]))[0])
     t_hat = np.array([math.cos(he), math.sin(he), 0.0])
     along = float(gap @ t_hat)
@@ -879,7 +906,7 @@ def _joint_shift(prev: _Piece, nxt: _Piece, legacy: bool) -> float | None:
     raise RoadError(
         f'{nxt.where} lane {lane_next} does not continue {prev.where} lane {lane_prev}: the lane centres are '
         f'{float(np.linalg.norm(gap)):.4g} m apart at the joint ({along:.4g} m along, '
-        f'{float(np.linalg.norm(gap - along * t_hat)):.4g} m across the road; tolerance {_LANE_TOL} m) and the '
+        f'{float(np.linalg.norm(gap - along * t_hat)):.4g} m across the road; tolerance {JOINT_GAP_TOL} m) and the '
         f'headings differ by {turn:.4g} rad (tolerance {HDG_TOL} rad){hint}'
     )
 
@@ -929,6 +956,7 @@ def _compose(
     shifts: list[dict] = []
     shape_ref: list[dict] | None = None
     reach_lo, reach_hi = 0.0, 0.0  # outermost lane borders (route y)
+    pieces: list[_Piece] = []
     s_shift = 0.0
     c = 0.0
     prev: _Piece | None = None
@@ -939,6 +967,7 @@ def _compose(
         else:
             lane_id = first_lane if prev is None else prev.exit_lane
         piece = _piece(roads, rid, reverse, lane_id, notes)
+        pieces.append(piece)
         if n == 0:
             first_lane = piece.lanes[0]
         if not s_shift + piece.length <= MAX_ROAD_LENGTH:
@@ -947,7 +976,7 @@ def _compose(
                 f'{MAX_ROAD_LENGTH:.0f} m (the longest road the library and the RoadPatch contract handle)'
             )
         if prev is not None:
-            dc = _joint_shift(prev, piece, legacy=lanes is None)
+            dc = _joint_shift(prev, piece, legacy=lanes is None, notes=notes)
             if dc is not None:
                 c += dc
             if piece.shape != shape_ref and not _same_shape(piece.shape, shape_ref or []):
@@ -965,15 +994,13 @@ def _compose(
         # the lane centre in the route's y = (the road's y) - c
         cen = [(s + s_shift, co - np.array([c, 0.0, 0.0, 0.0])) for s, co in piece.center]
         wid = [(s + s_shift, co) for s, co in piece.width]
-        for name, old, new in (('lane centre', center, cen), ('lane width', width, wid)):
-            if old:
-                end = _eval_records(old, np.array([s_shift]))[0]
-                start = _eval_records(new, np.array([s_shift]))[0]
-                if abs(end - start) > _LANE_TOL:
-                    raise RoadError(
-                        f'{piece.where}: {name} jumps by {start - end:.4g} m from road {prev.rid} '  # type: ignore[union-attr]
-                        f'(lane {prev.lanes[-1]} -> lane {piece.lanes[0]})'  # type: ignore[union-attr]
-                    )
+        if center:
+            # the followed lane's centre and width continue across the joint; a step of up to LANE_STEP_TOL is
+            # blended out over the next road's first LANE_STEP_BLEND, as at a lane-section boundary
+            cen, wid = (
+                _joint_step(old, new, s_shift, s_shift + piece.length, name, piece, prev, notes)  # type: ignore[arg-type]
+                for name, old, new in (('lane centre', center, cen), ('lane width', width, wid))
+            )
         center += cen
         width += wid
         reach_lo, reach_hi = min(reach_lo, piece.extent[0] - c), max(reach_hi, piece.extent[1] - c)
@@ -987,7 +1014,8 @@ def _compose(
     notes += _zero_width_notes(width, spans, s_shift)
     extent = None
     if half_width is None:
-        extent = _default_extent(center, width, s_shift, reach_lo, reach_hi)
+        lane, extent = _default_extent(center, width, s_shift, reach_lo, reach_hi)
+        extent = _unfolded_extent(pieces, [r['c'] for r in shifts], lane, extent, notes)
         half_width = max(-extent[0], extent[1])
     ids = '-'.join(f'{rid}{"r" if rev else ""}' for rid, rev in route)
     out = {
@@ -1001,9 +1029,61 @@ def _compose(
     }
     if extent is not None:
         out['y_min'], out['y_max'] = extent
-    if any(r['c'] != 0.0 for r in shifts):
+    if len(shifts) > 1:
+        # every road starts at its own x, y, hdg (a reference-shift joint, c unchanged where the reference lines
+        # continue): the sub-mm gaps real maps leave between roads do not add up along the route
         out['reference_shift'] = shifts
     return out
+
+
+def _joint_step(
+    old: list[tuple[float, np.ndarray]],
+    new: list[tuple[float, np.ndarray]],
+    lo: float,
+    hi: float,
+    name: str,
+    piece: _Piece,
+    prev: _Piece,
+    notes: list[str],
+) -> list[tuple[float, np.ndarray]]:
+    """The next road's lane ``name`` records ``new`` (from ``lo`` to ``hi``, route s) made continuous with the
+    previous road's ``old`` at the joint ``lo``: a step below _STEP_ROUNDING kept, up to LANE_STEP_TOL blended out
+    (noted above _LANE_TOL), larger a RoadError naming both roads and lanes."""
+    end = _eval_records(old, np.array([lo]))[0]
+    jump = float(_eval_records(new, np.array([lo]))[0] - end)
+    if abs(jump) <= _STEP_ROUNDING:
+        return new
+    lanes = f'lane {prev.lanes[-1]} -> lane {piece.lanes[0]}'
+    if abs(jump) > LANE_STEP_TOL:
+        raise RoadError(
+            f'{piece.where}: {name} jumps by {jump:.4g} m from road {prev.rid} ({lanes}; tolerance {LANE_STEP_TOL} m)'
+        )
+    if abs(jump) > _LANE_TOL:
+        notes.append(
+            f'{piece.where}: the {name} of the followed lane steps by {jump:.4g} m from road {prev.rid} ({lanes}; '
+            f'tolerance {LANE_STEP_TOL} m): smoothed out over {min(LANE_STEP_BLEND, hi - lo):.4g} m after the joint'
+        )
+    return _piecewise([new, [(lo, np.zeros(4)), *_blend(-jump, lo, hi)]], lo, hi)
+
+
+def _where_on_route(pairs: Sequence[tuple[str, bool]], definition: Mapping, message: str) -> str:
+    """For a message that names a station range of the composed route (``at planView[i], s = a..b m``): which
+    road of the route ``pairs`` ((road id, driven against s)) that is and where on it, in the road's own s (a road
+    driven against s: counted from its end). The roads' starts are the definition's ``reference_shift`` stations
+    (one per road of a route), a single road starts at 0."""
+    m = re.search(r'at planView\[\d+\], s = ([-+0-9.eE]+)\.\.([-+0-9.eE]+) m', message)
+    if m is None:
+        return ''
+    a, b = float(m.group(1)), float(m.group(2))
+    starts = [float(r['s']) for r in definition.get('reference_shift') or [{'s': 0.0}]]
+    k = max(0, min(bisect.bisect_right(starts, a + 1e-9) - 1, len(pairs) - 1))
+    rid, reverse = pairs[k]
+    lo, hi = a - starts[k], b - starts[k]
+    if reverse:
+        end = (starts[k + 1] if k + 1 < len(starts) else sum(it['length'] for it in definition['planView'])) - starts[k]
+        lo, hi = end - hi, end - lo
+    how = ', driven against s' if reverse else ''
+    return f' (road {rid} / planView, s = {lo:.6g}..{hi:.6g} m of the road{how})'
 
 
 def _zero_width_notes(
@@ -1055,7 +1135,47 @@ def _default_extent(
             f'{MAX_HALF_WIDTH} m'
         )
     margin = LANE_EXCURSION_FRACTION * float(np.max(w))
-    return min(lane_lo, max(lane_lo - margin, road_lo)), max(lane_hi, min(lane_hi + margin, road_hi))
+    extent = (min(lane_lo, max(lane_lo - margin, road_lo)), max(lane_hi, min(lane_hi + margin, road_hi)))
+    return (lane_lo, lane_hi), extent
+
+
+#: [1] how far below road_yaml's FOLD_LIMIT a narrowed extent stays (rounding of the curvature x offset)
+_FOLD_MARGIN = 1e-6
+
+
+def _unfolded_extent(
+    pieces: Sequence[_Piece],
+    shifts: Sequence[float],
+    lane: tuple[float, float],
+    extent: tuple[float, float],
+    notes: list[str],
+) -> tuple[float, float]:
+    """``extent`` (route y) narrowed, on the inside of a turn tight enough to fold it, to where the surface does
+    not fold (road_yaml's fold check, ``k (y + c) < FOLD_LIMIT``), but never into the followed lane ``lane``: the
+    half-lane excursion margin gives way to the turn (noted), the lane itself does not (road_yaml then refuses
+    the route naming the road)."""
+    lo_lim, hi_lim, where_lo, where_hi = -np.inf, np.inf, '', ''
+    limit = FOLD_LIMIT - _FOLD_MARGIN
+    for piece, c in zip(pieces, shifts, strict=True):
+        for e in _elements(piece.plan, piece.where):
+            if e.kind in POLY_TYPES:
+                ks = (e.max_abs_curvature, -e.max_abs_curvature)
+            else:
+                ks = (e.curv_start, e.curv_end)
+            for k in ks:
+                if k > 0.0 and limit / k - c < hi_lim:
+                    hi_lim, where_hi = limit / k - c, piece.where
+                elif k < 0.0 and limit / k - c > lo_lim:
+                    lo_lim, where_lo = limit / k - c, piece.where
+    lo, hi = extent
+    new_lo, new_hi = max(lo, min(lane[0], lo_lim)), min(hi, max(lane[1], hi_lim))
+    for old, new, side, where in ((lo, new_lo, 'right', where_lo), (hi, new_hi, 'left', where_hi)):
+        if new != old:
+            notes.append(
+                f'{where}: the surface beside the followed lane is narrowed on the {side} (the inside of its turn) '
+                f'from y = {old:.4g} m to {new:.4g} m, where it would fold (curvature x offset < {FOLD_LIMIT})'
+            )
+    return new_lo, new_hi
 
 
 def _same_shape(a: list[dict], b: list[dict]) -> bool:
@@ -1092,11 +1212,12 @@ def load_xodr(path: str | Path, road_id: Any = None, lane: Any = None, half_widt
     """
     p = Path(path)
     notes: list[str] = []
-    definition = _xodr_definition(p, road_id, lane, half_width, notes)
+    definition, pairs = _xodr_definition(p, road_id, lane, half_width, notes)
     try:
         road = Road.from_mapping(definition, default_name=p.stem)
     except RoadError as exc:
-        raise RoadError(f'{p} (road {",".join(parse_route(road_id)) or "?"}): {exc}') from None
+        where = _where_on_route(pairs, definition, str(exc))
+        raise RoadError(f'{p} (road {",".join(parse_route(road_id)) or "?"}): {exc}{where}') from None
     road.warnings = tuple(notes)
     return road
 
@@ -1186,29 +1307,10 @@ class XodrSource:
         try:
             road = Road.from_mapping(definition, default_name=self.path.stem)
         except RoadError as exc:
-            where = self._where(steps, str(exc))
+            where = _where_on_route([(st.road_id, st.reverse) for st in steps], definition, str(exc))
             raise RoadError(f'{self.path} (route {" ".join(str(s) for s in steps)}): {exc}{where}') from None
         road.warnings = tuple(notes)
         return road
-
-    def _where(self, steps: Sequence[RouteStep], message: str) -> str:
-        """For a message that names a station range of the composed route (``at planView[i], s = a..b m``): which
-        road of the route that is and where on it, in the road's own s (a road driven against s: from its end)."""
-        m = re.search(r'at planView\[\d+\], s = ([-+0-9.eE]+)\.\.([-+0-9.eE]+) m', message)
-        if m is None:
-            return ''
-        a, b = float(m.group(1)), float(m.group(2))
-        start = 0.0
-        for st in steps:
-            length = self.plan_view(st.road_id).s_end
-            if a < start + length - 1e-9 or st is steps[-1]:
-                lo, hi = a - start, b - start
-                if st.reverse:
-                    lo, hi = length - hi, length - lo
-                how = ', driven against s' if st.reverse else ''
-                return f' (road {st.road_id} / planView, s = {lo:.6g}..{hi:.6g} m of the road{how})'
-            start += length
-        return ''  # pragma: no cover - the loop returns at the last step
 
     def plan_view(self, road_id: str) -> PlanView:
         """The plan view (reference line) of road ``road_id`` along its own s."""

@@ -46,6 +46,7 @@ from .profiles import Poly3Profile, record_extremes
 
 __all__ = [
     'HDG_TOL',
+    'FOLD_LIMIT',
     'LANE_WIDTH_TOL',
     'MIN_ELEMENT_LENGTH',
     'POS_TOL',
@@ -70,6 +71,9 @@ _PROFILE_TOL = 1e-4  # [m] or [rad] profile value continuity
 #: re-expanded cubic records round about zero); narrower than this a lane has zero width. Zero width is accepted
 #: (the surface does not depend on the lane; where the lane is closed its centre is its border), negative refused.
 LANE_WIDTH_TOL = 1e-3
+#: Largest curvature x lateral offset, k (y + c), on the surface: at 1 the cross-section passes through the centre
+#: of curvature and the surface folds over itself; 0.95 keeps the surface's x_s at least 5 % of the reference's.
+FOLD_LIMIT = 0.95
 
 
 # --------------------------------------------------------------------------------------------------
@@ -146,7 +150,8 @@ def parse_plan_view(
 
     With a ``reference_shift`` c(s), an element starting at a shift joint starts at its own ``x``, ``y``
     (required there: the reference line jumps; the surface's continuity across the joint is checked with the
-    profiles, by :func:`parse_road_mapping`), with the previous end heading (its ``hdg`` within HDG_TOL of it).
+    profiles, by :func:`parse_road_mapping`) and its own ``hdg`` (within HDG_TOL of the previous end heading;
+    default that heading).
     Every joint must be at an element start.
 
     ``names``: the name of each item in errors and notes (default ``planView[i]``; the OpenDRIVE importer
@@ -219,9 +224,11 @@ def parse_plan_view(
             s0 = prev.s0 + prev.length
             x0, y0, h0 = prev.end_pose()
             j = next((j for s_j, j in joints.items() if abs(s_j - s0) <= _JOINT_S_TOL), None)
+            at_joint = None
             if j is not None:  # a shift joint: the next reference line starts where it says
                 matched.add(j)
                 x0, y0 = _num(raw, 'x', where), _num(raw, 'y', where)
+                at_joint = _num(raw, 'hdg', where, h0)
             if 's' in raw and abs(_num(raw, 's', where) - s0) > POS_TOL:
                 raise RoadError(f'{where}.s: discontinuous plan view: {raw["s"]} != end of previous element {s0:.6f}')
             if j is None:
@@ -230,6 +237,8 @@ def parse_plan_view(
                 raise RoadError(
                     f'{where}.hdg: discontinuous plan view: {raw["hdg"]} != end heading of previous element {h0:.6f}'
                 )
+            if at_joint is not None:
+                h0 = at_joint
         elem = PlanElement(kind, s0, length, x0, y0, h0, k0, k1, coeffs, p_scale)
         if coeffs:
             pv = PlanView([elem]).evaluate(np.array([s0, s0 + length]))
@@ -540,7 +549,7 @@ def parse_road_mapping(data: Any, default_name: str = 'road') -> ParsedRoad:
             reach = e.max_abs_curvature * max(abs(y_min + c), abs(y_max + c))
         else:
             reach = max(k * (y + c) for k in (e.curv_start, e.curv_end) for y in (y_min, y_max))
-        if reach >= 0.95:
+        if reach >= FOLD_LIMIT:
             kmax = e.max_abs_curvature
             at = '' if c == 0.0 else f' (planView[{i}], reference shift {c:g} m)'
             extent = (
@@ -550,7 +559,7 @@ def parse_road_mapping(data: Any, default_name: str = 'road') -> ParsedRoad:
             )
             raise RoadError(
                 f'{extent} is too wide for the tightest curvature {kmax:.4g} 1/m '
-                '(the surface would fold over itself; need curvature * (y + shift) < 0.95 across the surface) '
+                f'(the surface would fold over itself; need curvature * (y + shift) < {FOLD_LIMIT} across the surface) '
                 f'at planView[{i}], s = {e.s0:.6g}..{e.s0 + e.length:.6g} m'
             )
     plan = PlanView(elements)

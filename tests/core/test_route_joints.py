@@ -1,0 +1,103 @@
+"""Joints between the roads of a route as real maps leave them: sub-mm gaps that must not add up, gaps of 1-2 mm,
+sub-mm steps of the lane width, all-zero shape records, and a tight turn that folds the half-lane margin.
+
+Each map is a chain of straight 10 m roads along x with one right lane (written here), changed where the case
+needs it. CARLA towns leave 1.1-1.8 mm between roads (11 public towns, 500 routes measured).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from nonplanar_safety.road import RoadError
+from nonplanar_safety.road.opendrive import JOINT_GAP_TOL, load_xodr
+
+
+def _road(i: int, n: int, x: float, width: float = 3.5, plan: str = '', lateral: str = '', lanes: str = '') -> str:
+    pred = f'<predecessor elementType="road" elementId="{i - 1}" contactPoint="end"/>' if i else ''
+    succ = f'<successor elementType="road" elementId="{i + 1}" contactPoint="start"/>' if i < n - 1 else ''
+    link = ('<predecessor id="-1"/>' if i else '') + ('<successor id="-1"/>' if i < n - 1 else '')
+    plan = plan or f'<geometry s="0" x="{x!r}" y="0" hdg="0" length="10"><line/></geometry>'
+    length = 3.0 if 'length="3"' in plan else 10.0
+    return (
+        f'<road length="{length}" id="{i}" junction="-1"><link>{pred}{succ}</link><planView>{plan}</planView>'
+        f'<lateralProfile>{lateral}</lateralProfile><lanes><laneSection s="0"><center><lane id="0" type="none"/>'
+        f'</center><right><lane id="-1" type="driving"><link>{link}</link><width sOffset="0" a="{width!r}" b="0" '
+        f'c="0" d="0"/></lane>{lanes}</right></laneSection></lanes></road>'
+    )
+
+
+def _map(tmp_path, roads: list[str]):
+    path = tmp_path / 'joints.xodr'
+    path.write_text(
+        '<?xml version="1.0"?><OpenDRIVE><header revMajor="1" revMinor="6"/>' + ''.join(roads) + '</OpenDRIVE>'
+    )
+    return path
+
+
+def _jump(road, s: float, y: float = -1.75) -> float:
+    """|x(s + h, y) - x(s - h, y)| - 2 h |x_s|: the surface's step across station s [m] (h = 1e-7 m)."""
+    h = 1e-7
+    step = road.position(np.array([s + h]), np.array([y]))[0] - road.position(np.array([s - h]), np.array([y]))[0]
+    return float(np.linalg.norm(step) - 2 * h * np.linalg.norm(road.partials(np.array([s]), np.array([y])).xs[0]))
+
+
+def test_sub_millimetre_gaps_between_roads_do_not_add_up(tmp_path):
+    """Three roads, each starting 0.6 mm beyond the end of the one before (within POS_TOL each, 1.2 mm summed): the
+    route imports, every road starts where the map puts it (1e-12 m), and the surface steps by the gap at each
+    joint (1e-9 m), no more."""
+    path = _map(tmp_path, [_road(i, 3, i * 10.0006) for i in range(3)])
+    road = load_xodr(path, '0,1,2', -1)
+    for i in range(3):
+        start = road.plan.evaluate(np.array([10.0 * i]))
+        assert start.x[0] == pytest.approx(i * 10.0006, abs=1e-12)
+    for s in (10.0, 20.0):
+        assert _jump(road, s) == pytest.approx(0.0006, abs=1e-9)
+
+
+def test_a_joint_gap_of_a_millimetre_or_two_is_accepted_and_noted(tmp_path):
+    path = _map(tmp_path, [_road(0, 2, 0.0), _road(1, 2, 10.0012)])
+    road = load_xodr(path, '0,1', -1)
+    assert any('road 1 / planView: starts 0.0012 m from the end of road 0' in w for w in road.warnings), road.warnings
+    assert _jump(road, 10.0) == pytest.approx(0.0012, abs=1e-9)
+
+
+def test_a_larger_joint_gap_is_refused_naming_both_roads(tmp_path):
+    gap = 2 * JOINT_GAP_TOL
+    path = _map(tmp_path, [_road(0, 2, 0.0), _road(1, 2, 10.0 + gap)])
+    with pytest.raises(
+        RoadError, match=rf'road 1 lane -1 does not continue road 0 lane -1: .* tolerance {JOINT_GAP_TOL} m'
+    ):
+        load_xodr(path, '0,1', -1)
+
+
+def test_a_sub_millimetre_width_step_at_a_joint_is_blended(tmp_path):
+    """Lane widths 3.5 m and 3.49985 m on either side of a joint (0.15 mm): the route imports, the width is
+    continuous across the joint (1e-12 m) and reaches the next road's own width after the blend (LANE_STEP_BLEND
+    or the road's end)."""
+    path = _map(tmp_path, [_road(0, 2, 0.0), _road(1, 2, 10.0, width=3.49985)])
+    road = load_xodr(path, '0,1', -1)
+    w = road.lane_width_at(np.array([10.0 - 1e-9, 10.0, 20.0]))
+    assert w[0] == pytest.approx(w[1], abs=1e-9) and w[2] == pytest.approx(3.49985, abs=1e-12)
+
+
+def test_all_zero_shape_records_at_several_stations_are_a_flat_cross_section(tmp_path):
+    zero = ''.join(f'<shape s="{s}" t="{t}" a="0" b="0" c="0" d="0"/>' for s in (0, 5) for t in (-3.5, 0))
+    road = load_xodr(_map(tmp_path, [_road(0, 1, 0.0, lateral=zero)]), '0', -1)
+    assert road.shape_profile.is_zero
+
+
+def test_the_half_lane_margin_gives_way_on_the_inside_of_a_tight_turn(tmp_path):
+    """A two-lane straight (the surface may reach 7 m to the right), then lane -1 onto a road turning right on a
+    4 m radius: the margin beside the lane is narrowed on the right to where the surface does not fold (noted), the
+    lane itself stays inside, and the route imports."""
+    wide = _road(
+        0, 2, 0.0, lanes='<lane id="-2" type="driving"><link/><width sOffset="0" a="3.5" b="0" c="0" d="0"/></lane>'
+    )
+    turn = _road(
+        1, 2, 10.0, plan='<geometry s="0" x="10.0" y="0" hdg="0" length="3"><arc curvature="-0.25"/></geometry>'
+    )
+    road = load_xodr(_map(tmp_path, [wide, turn]), '0,1', -1)
+    assert any('narrowed on the right' in w for w in road.warnings), road.warnings
+    assert -0.95 / 0.25 <= road.y_min <= -3.5  # inside the fold limit, outside the lane [-3.5, 0]
