@@ -503,7 +503,8 @@ def test_file_errors(tmp_path):
         load_road(tmp_path / 'missing.xodr')
     bad = tmp_path / 'broken.xodr'
     bad.write_text('<OpenDRIVE><road id="1">\n<planView></road></OpenDRIVE>')
-    with pytest.raises(RoadError, match=r'broken\.xodr: bad XML at line 2, column \d+'):
+    # the parser's reason is kept (expat: 'mismatched tag')
+    with pytest.raises(RoadError, match=r'broken\.xodr: bad XML at line 2, column \d+: mismatched tag'):
         load_road(bad)
     other = tmp_path / 'other.xodr'
     other.write_text('<svg/>')

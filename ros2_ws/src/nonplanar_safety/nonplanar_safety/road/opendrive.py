@@ -79,7 +79,7 @@ from .planview import POLY_TYPES, PlanView, poly3_parameter_scale, wrap_angle
 from .road import Road
 from .road_yaml import FOLD_LIMIT, HDG_TOL, LANE_WIDTH_TOL, MIN_ELEMENT_LENGTH, POS_TOL, parse_plan_view
 from .route import RouteStep
-from .xodr_attrs import lane_id_attr, number_attr
+from .xodr_attrs import lane_id_attr, number_attr, parse_xml
 
 __all__ = [
     'XodrSource',
@@ -200,11 +200,7 @@ def parse_lane_id(lane: Any) -> int | None:
 
 def _parse_file(path: Path) -> ET.Element:
     data = read_bounded(path, MAX_XODR_BYTES, 'OpenDRIVE file')
-    try:
-        root = ET.fromstring(data)
-    except ET.ParseError as exc:
-        line, col = exc.position
-        raise RoadError(f'{shown_path(path)}: bad XML at line {line}, column {col + 1}') from None
+    root = parse_xml(data, shown_path(path))
     for el in root.iter():  # OpenDRIVE 1.8 files may declare a default XML namespace: match local names
         if isinstance(el.tag, str) and el.tag.startswith('{'):
             el.tag = el.tag.split('}', 1)[1]

@@ -1,4 +1,4 @@
-"""Reading OpenDRIVE XML attributes: numbers and lane ids, with errors that name the element.
+"""Reading OpenDRIVE XML: the document, and attributes (numbers and lane ids), with errors that name the element.
 
 Shared by the road importer (:mod:`.opendrive`) and the map model (:mod:`.xodr_map`). ``where`` is the element's
 path as the user reads it (e.g. ``road 7 / planView / geometry[3]``); the error names ``where.key``.
@@ -11,10 +11,21 @@ import xml.etree.ElementTree as ET
 
 from .errors import RoadError
 
-__all__ = ['number_attr', 'lane_id_attr']
+__all__ = ['number_attr', 'lane_id_attr', 'parse_xml']
 
 #: Characters of a bad attribute value quoted in an error message.
 QUOTED_CHARS = 40
+
+
+def parse_xml(data: bytes, name: str) -> ET.Element:
+    """The root element of the XML document ``data``; RoadError naming the file ``name``, the line and column
+    and the parser's reason (e.g. ``mismatched tag``)."""
+    try:
+        return ET.fromstring(data)
+    except ET.ParseError as exc:
+        line, col = exc.position
+        reason = str(exc).rsplit(': line ', 1)[0]
+        raise RoadError(f'{name}: bad XML at line {line}, column {col + 1}: {reason}') from None
 
 
 def number_attr(el: ET.Element, key: str, where: str, default: float | None = None) -> float:

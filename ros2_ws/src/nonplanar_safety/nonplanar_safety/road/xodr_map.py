@@ -36,7 +36,7 @@ import numpy as np
 
 from .bounds import MAX_XODR_BYTES, read_bounded, shown_path
 from .errors import RoadError
-from .xodr_attrs import lane_id_attr, number_attr
+from .xodr_attrs import lane_id_attr, number_attr, parse_xml
 
 __all__ = [
     'CONTACT_POINTS',
@@ -401,9 +401,4 @@ def load_xodr_map(path: str | Path, default_rule: str = 'RHT') -> XodrMap:
     """The map of the OpenDRIVE file ``path`` (module docstring; RoadError naming the file and element)."""
     name = shown_path(path)
     data = read_bounded(path, MAX_XODR_BYTES, 'OpenDRIVE file')
-    try:
-        root = ET.fromstring(data)
-    except ET.ParseError as exc:
-        line, col = exc.position
-        raise RoadError(f'{name}: bad XML at line {line}, column {col + 1}') from None
-    return parse_xodr_map(root, name, default_rule)
+    return parse_xodr_map(parse_xml(data, name), name, default_rule)
