@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from road_fd import TOL, H
+from road_fd import H, assert_partials_match_fd
 
 from nonplanar_safety.road import Localizer, OffRoadError, RoadError, load_road
 from nonplanar_safety.road.lane_frame import LaneFrame
@@ -66,20 +66,7 @@ def test_lane_frame_partials_are_the_derivatives_of_its_position(road, offset):
     """Central differences of the re-parametrized surface (road_fd's H and TOL, same reasoning: the chain rule
     adds terms of the lane centre's first and second derivative, a wrong or missing one is >= 1e-3)."""
     frame = LaneFrame(road, s_offset=offset)
-    u, eta = _frame_samples(frame)
-    p = frame.partials(u, eta)
-    sp, sm = frame.partials(u + H, eta), frame.partials(u - H, eta)
-    yp, ym = frame.partials(u, eta + H), frame.partials(u, eta - H)
-    checks = {
-        'xs': ((sp.x - sm.x) / (2 * H), p.xs),
-        'xy': ((yp.x - ym.x) / (2 * H), p.xy),
-        'xss': ((sp.xs - sm.xs) / (2 * H), p.xss),
-        'xsy': ((yp.xs - ym.xs) / (2 * H), p.xsy),
-        'xsy (d/ds xy)': ((sp.xy - sm.xy) / (2 * H), p.xsy),
-        'xyy': ((yp.xy - ym.xy) / (2 * H), p.xyy),
-    }
-    for name, (fd, an) in checks.items():
-        assert np.abs(fd - an).max() < TOL, name
+    assert_partials_match_fd(frame, *_frame_samples(frame))
 
 
 def test_lane_frame_zero_is_the_lane_centre_and_u_the_shifted_station():
