@@ -29,7 +29,7 @@ import xml.etree.ElementTree as ET
 from collections import Counter
 from dataclasses import dataclass, field
 
-from route_survey import error_kind
+from route_survey import count_failure
 
 from nonplanar_safety.road import RoadError
 from nonplanar_safety.road.opendrive import load_xodr, xodr_road_ids
@@ -172,15 +172,8 @@ def survey_map(path: str) -> MapSurvey:
     for rid in ids:
         try:
             warnings = import_road(path, rid)
-        except RoadError as exc:
-            kind = error_kind(str(exc), path)
-            out.failures[kind] += 1
-            out.examples.setdefault(kind, f'road {rid}: {exc}')
-            continue
         except Exception as exc:  # a bug of the importer is a finding of the survey, not its end
-            kind = f'internal error {type(exc).__name__}: {error_kind(str(exc), path)}'
-            out.failures[kind] += 1
-            out.examples.setdefault(kind, f'road {rid}: {exc}')
+            count_failure(out, exc, path, f'road {rid}')
             continue
         out.imported += 1
         out.with_warnings += bool(warnings)

@@ -64,6 +64,18 @@ def error_kind(message: str, path: str = '') -> str:
     return ' '.join(text.split()[:KIND_WORDS])
 
 
+def count_failure(out, exc: Exception, path: str, example: str, suffix: str = '') -> None:
+    """Count ``exc`` in ``out.failures`` by its kind (:func:`error_kind`, ``suffix`` added; an exception other than
+    RoadError is an internal error of the importer) and keep the first ``example: message`` of each kind in
+    ``out.examples``."""
+    if isinstance(exc, RoadError):
+        kind = error_kind(str(exc), path) + suffix
+    else:
+        kind = f'internal error {type(exc).__name__}: {error_kind(str(exc), path)}'
+    out.failures[kind] += 1
+    out.examples.setdefault(kind, f'{example}: {exc}')
+
+
 def draw_route(xmap: XodrMap, graph, rng: random.Random) -> list[RouteStep] | None:
     """One random route through at least one junction (module docstring); None if none was found."""
     starts = sorted(
@@ -138,15 +150,8 @@ def survey_map(path: str, routes: int, seed: int) -> MapSurvey:
         out.with_reverse += reverse
         try:
             import_route(path, steps)
-        except RoadError as exc:
-            kind = error_kind(str(exc), path) + (' [reverse steps]' if reverse else '')
-            out.failures[kind] += 1
-            out.examples.setdefault(kind, f'{",".join(map(str, steps))}: {exc}')
-            continue
         except Exception as exc:  # a bug of the importer is a finding of the survey, not its end
-            kind = f'internal error {type(exc).__name__}: {error_kind(str(exc), path)}'
-            out.failures[kind] += 1
-            out.examples.setdefault(kind, f'{",".join(map(str, steps))}: {exc}')
+            count_failure(out, exc, path, ','.join(map(str, steps)), ' [reverse steps]' if reverse else '')
             continue
         out.imported += 1
         out.imported_with_reverse += reverse
