@@ -174,8 +174,8 @@ def _coarse_map_ds(span: float, requested: float, ny: int) -> float:
 def map_spacing(span: float, requested: float, half_width: float, dy: float) -> float:
     """Station spacing [m] of ``span`` [m] of road on ``road/map``: ``requested``, or the smallest multiple of it
     that fits ROAD_PATCH_MAX_POINTS."""
-    ny = patch_grid_shape(span, requested, half_width, dy)[1]
-    if patch_grid_shape(span, requested, half_width, dy)[0] * ny > ROAD_PATCH_MAX_POINTS:
+    ns, ny = patch_grid_shape(span, requested, half_width, dy)
+    if ns * ny > ROAD_PATCH_MAX_POINTS:
         return _coarse_map_ds(span, requested, ny)
     return requested
 

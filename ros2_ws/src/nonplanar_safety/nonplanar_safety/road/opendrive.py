@@ -1110,8 +1110,9 @@ def _default_extent(
     s_end: float,
     road_lo: float,
     road_hi: float,
-) -> tuple[float, float]:
-    """The default lateral extent ``(y_min, y_max)`` [m] of a route: the followed lane's span
+) -> tuple[tuple[float, float], tuple[float, float]]:
+    """The followed lane's span and the default lateral extent ``(y_min, y_max)`` [m] of a route, each (low, high):
+    the lane's span
     ``[min (y_c - w / 2), max (y_c + w / 2)]`` (route y, at the probes road_yaml checks the lane against and
     :data:`_HALF_WIDTH_PROBE_PER_M` per metre) widened on each side by :data:`LANE_EXCURSION_FRACTION` of the
     lane's largest width, but not beyond ``road_lo`` / ``road_hi`` (the outermost lane borders on that side,
