@@ -20,6 +20,7 @@ import pytest
 
 from nonplanar_safety.road import RoadError
 from nonplanar_safety.road.opendrive import PLAN_GAP_TOL, load_xodr, xodr_road_ids
+from nonplanar_safety.road.plan_refit import REFIT_MAX_GAP, REFIT_MAX_KINK
 from nonplanar_safety.road.road_yaml import MIN_ELEMENT_LENGTH, POS_TOL
 
 MAPS = Path(__file__).resolve().parents[1] / 'data' / 'maps'
@@ -133,17 +134,29 @@ def test_a_leading_1e_14_m_record_is_merged_into_the_next(tmp_path):
     )
 
 
-def test_a_5_cm_gap_is_refused_naming_the_geometry_record(tmp_path):
-    path = _line_then_arc(tmp_path, 0.0, 0.05)
+def test_a_30_cm_gap_is_refused_naming_the_geometry_record(tmp_path):
+    # beyond PLAN_GAP_TOL (kept continuous) and beyond REFIT_MAX_GAP (rebuilt as a spline): a road drawn wrongly
+    path = _line_then_arc(tmp_path, 0.0, 0.3)
     with pytest.raises(RoadError) as info:
         load_xodr(path)
     msg = str(info.value)
-    # the file, the XML element and attribute, the gap and the tolerance
+    # the file, the XML element, the gap and the limit
     assert msg == (
-        f'{path}: road 1 / planView / geometry[1].y: discontinuous plan view: 0.05 != end of previous element '
-        f'0.000000 (the element starts 0.05 m from there; tolerance {PLAN_GAP_TOL:g} m)'
+        f'{path}: road 1 / planView / geometry[1].x, y: discontinuous plan view: the record starts 0.3 m from the '
+        f'end of the previous record, beyond what a rebuilt plan view smooths ({REFIT_MAX_KINK:.4g} rad, '
+        f"{REFIT_MAX_GAP:g} m): a road drawn wrongly, not a converter's rounding"
     )
     assert 'planView[' not in msg  # the XML element, not the road definition's field
+
+
+def test_a_5_cm_gap_is_rebuilt_and_noted(tmp_path):
+    # within REFIT_MAX_GAP: the plan view is rebuilt through the joint's midpoint (tests/core/test_road_plan_refit.py
+    # checks the rebuild itself); here only that the importer takes that path and says so
+    road = load_xodr(_line_then_arc(tmp_path, 0.0, 0.05))
+    assert len(road.warnings) == 1 and road.warnings[0].startswith(
+        'road 1 / planView: 1 record joints do not meet (up to 0.05 m apart and 0 rad kinked): the reference line '
+        'is rebuilt as a C2 spline'
+    ), road.warnings
 
 
 def _import_all(path: Path) -> tuple[int, Counter]:

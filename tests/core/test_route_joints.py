@@ -12,6 +12,7 @@ import pytest
 
 from nonplanar_safety.road import RoadError
 from nonplanar_safety.road.opendrive import JOINT_GAP_TOL, load_xodr
+from nonplanar_safety.road.plan_refit import REFIT_MAX_GAP
 
 
 def _road(i: int, n: int, x: float, width: float = 3.5, plan: str = '', lateral: str = '', lanes: str = '') -> str:
@@ -64,12 +65,22 @@ def test_a_joint_gap_of_a_millimetre_or_two_is_accepted_and_noted(tmp_path):
 
 
 def test_a_larger_joint_gap_is_refused_naming_both_roads(tmp_path):
-    gap = 2 * JOINT_GAP_TOL
+    # beyond JOINT_GAP_TOL (kept as is) and beyond REFIT_MAX_GAP (bridged, test_road_joint_bridge.py)
+    gap = REFIT_MAX_GAP + 0.05
     path = _map(tmp_path, [_road(0, 2, 0.0), _road(1, 2, 10.0 + gap)])
     with pytest.raises(
-        RoadError, match=rf'road 1 lane -1 does not continue road 0 lane -1: .* tolerance {JOINT_GAP_TOL} m'
+        RoadError,
+        match=rf'road 1 lane -1 does not continue road 0 lane -1: .* tolerance {JOINT_GAP_TOL} m.*beyond what a '
+        'bridge between roads smooths',
     ):
         load_xodr(path, '0,1', -1)
+
+
+def test_a_5_mm_joint_gap_is_bridged(tmp_path):
+    path = _map(tmp_path, [_road(0, 2, 0.0), _road(1, 2, 10.0 + 2 * JOINT_GAP_TOL)])
+    road = load_xodr(path, '0,1', -1)
+    assert any('road 1 lane -1: starts 0.005 m from road 0 lane -1' in w and 'bridged' in w for w in road.warnings)
+    assert _jump(road, 10.0) < 1e-6  # the gap is gone (the closed-form checks: test_road_joint_bridge.py)
 
 
 def test_a_sub_millimetre_width_step_at_a_joint_is_blended(tmp_path):

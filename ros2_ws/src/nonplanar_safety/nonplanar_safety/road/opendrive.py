@@ -67,7 +67,7 @@ import math
 import re
 import xml.etree.ElementTree as ET
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -75,6 +75,7 @@ import numpy as np
 
 from .bounds import MAX_HALF_WIDTH, MAX_ROAD_LENGTH, MAX_XODR_BYTES, read_bounded, shown_path
 from .errors import RoadError
+from .plan_refit import BRIDGE_MAX_TURN, REFIT_MAX_GAP, beyond_limits, bridge, is_broken, joints, limit_error, refit
 from .planview import POLY_TYPES, PlanView, poly3_parameter_scale, wrap_angle
 from .road import Road
 from .road_yaml import FOLD_LIMIT, HDG_TOL, LANE_WIDTH_TOL, MIN_ELEMENT_LENGTH, POS_TOL, parse_plan_view
@@ -723,6 +724,10 @@ def _plan(items: list[dict], rw: str, notes: list[str] | None = None) -> tuple[l
     * each record starts where the previous one ends (:func:`~.road_yaml.parse_plan_view`); its XML ``x``, ``y``
       may be up to :data:`PLAN_GAP_TOL` off that end (CARLA: 1.1 mm), noted above ``POS_TOL``; ``hdg`` within
       ``HDG_TOL`` and ``s`` within ``POS_TOL``. Errors name the XML element, ``road 7 / planView / geometry[3].x``.
+    * where records do not join within those tolerances but every joint is within the rebuild limits of
+      :mod:`~.plan_refit` (LGSVL polylines, CommonRoad's cr2odr), the plan view is rebuilt as a C2 spline through
+      the joints in paramPoly3 records, the map's s kept (noted: how many joints, how far from the records);
+      beyond those limits the error above says so.
 
     The returned items carry the ``s``, ``x``, ``y``, ``hdg`` the elements start at (so that the composed road's
     plan view, validated again at POS_TOL, is the same), one per element.
@@ -757,7 +762,21 @@ def _plan(items: list[dict], rw: str, notes: list[str] | None = None) -> tuple[l
         elements = parse_plan_view(kept, names=names, gap_tol=PLAN_GAP_TOL, notes=notes)
     except RoadError as exc:
         text = str(exc)
-        raise RoadError(text if text.startswith(f'{rw} / ') else f'{rw} / planView: {text}') from None
+        error = RoadError(text if text.startswith(f'{rw} / ') else f'{rw} / planView: {text}')
+        try:  # a record that is wrong on its own keeps the error above
+            found = joints(kept, names)
+        except RoadError:
+            raise error from None
+        if not is_broken(found, PLAN_GAP_TOL):
+            raise error from None
+        wrong = beyond_limits(found)
+        if wrong is not None:
+            raise RoadError(limit_error(wrong, kept, names)) from None
+        rebuilt = refit(kept, names, f'{rw} / planView')
+        if notes is not None:
+            notes.append(rebuilt.note(f'{rw} / planView'))
+        kept = rebuilt.items
+        elements = parse_plan_view(kept, names=[f'{rw} / planView (rebuilt) / piece[{i}]' for i in range(len(kept))])
     for it, e in zip(kept, elements, strict=True):
         it.update(s=e.s0, x=e.x0, y=e.y0, hdg=e.hdg0)
     return kept, elements
@@ -907,6 +926,37 @@ def _joint_shift(prev: _Piece, nxt: _Piece, legacy: bool, notes: list[str] | Non
     )
 
 
+def _bridged(prev: _Piece, nxt: _Piece, error: RoadError, notes: list[str] | None) -> _Piece:
+    """``nxt`` with its start moved so that its followed lane's centre starts where that of ``prev`` ends, heading
+    along ``prev``'s end (:func:`~.plan_refit.bridge`, blended out over BRIDGE_LENGTH), when the lane centres are
+    at most REFIT_MAX_GAP apart in plan, JOINT_GAP_TOL in height and the headings BRIDGE_MAX_TURN: converters
+    (CommonRoad's cr2odr, LGSVL) leave roads 1-15 cm apart and turned by up to 0.08 rad at their joints. Noted.
+    Otherwise ``error`` (from :func:`_joint_shift`) is raised, with the limits appended."""
+    gap = _lane_point(nxt, False) - _lane_point(prev, True)
+    he, hs = prev.end[2], nxt.start[2]
+    turn = wrap_angle(hs - he)
+    plan_gap = float(np.hypot(gap[0], gap[1]))
+    if not (plan_gap <= REFIT_MAX_GAP and abs(gap[2]) <= JOINT_GAP_TOL and abs(turn) <= BRIDGE_MAX_TURN):
+        raise RoadError(
+            f'{error} (beyond what a bridge between roads smooths: {REFIT_MAX_GAP:g} m, {BRIDGE_MAX_TURN:g} rad)'
+        ) from None
+    # the lane centre at the entry is the reference start plus yc cos(phi) along the normal of the start heading:
+    # move the start so that, turned to he, its lane centre is prev's
+    yc = float(_eval_records(nxt.center, np.zeros(1))[0])
+    phi = float(_eval_records(nxt.superelevation, np.zeros(1))[0]) if nxt.superelevation else 0.0
+    horiz = yc * math.cos(phi)
+    target = _lane_point(prev, True)[:2]
+    x0, y0 = target[0] + horiz * math.sin(he), target[1] - horiz * math.cos(he)
+    b = bridge(nxt.plan, nxt.where, (x0 - nxt.start[0], y0 - nxt.start[1]), he)
+    if notes is not None:
+        notes.append(
+            f'{nxt.where} lane {nxt.lanes[0]}: starts {plan_gap:.3g} m from {prev.where} lane {prev.lanes[-1]} and '
+            f'turned by {turn:.3g} rad: bridged, its start moved onto that lane and blended back over {b.length:.3g} m '
+            f'(at most {b.deviation:.3g} m from the road as drawn, curvature changed by up to {b.curvature:.2g} 1/m)'
+        )
+    return replace(nxt, plan=b.items, start=(x0, y0, he))
+
+
 #: [m] how far apart two reference-line ends may be for :func:`_other_direction` to suggest the other direction
 #: (junction offsets on public maps: up to 14 m)
 _HINT_DISTANCE = 20.0
@@ -972,7 +1022,12 @@ def _compose(
                 f'{MAX_ROAD_LENGTH:.0f} m (the longest road the library and the RoadPatch contract handle)'
             )
         if prev is not None:
-            dc = _joint_shift(prev, piece, legacy=lanes is None, notes=notes)
+            try:
+                dc = _joint_shift(prev, piece, legacy=lanes is None, notes=notes)
+            except RoadError as exc:  # bridged if the mismatch is small, else refused as _joint_shift says
+                piece = _bridged(prev, piece, exc, notes)
+                pieces[-1] = piece
+                dc = _joint_shift(prev, piece, legacy=lanes is None, notes=notes)
             if dc is not None:
                 c += dc
             if piece.shape != shape_ref and not _same_shape(piece.shape, shape_ref or []):

@@ -1,0 +1,315 @@
+"""Rebuilding an OpenDRIVE plan view whose records do not join: kinks and gaps between ``planView/geometry``.
+
+OpenDRIVE draws a road's reference line as a chain of records, each starting at its own ``x``, ``y``, ``hdg``,
+and means the chain to be continuous in position and heading. Some converters leave it broken:
+
+* LGSVL maps draw curves as polylines (``line`` records 2-3 m long meeting at kinks of up to 0.8 rad);
+* CommonRoad's ``cr2odr`` export fits arcs and spirals of about 1 m that miss each other by 1-18 cm and
+  0.01-0.23 rad.
+
+Offset sideways, such a line is not a surface: at a kink of ``dh`` a lane centre ``y`` beside the reference line
+jumps by ``|y| dh`` (0.2 m at 1.75 m and 0.12 rad). The importer refuses a joint beyond ``HDG_TOL`` /
+``PLAN_GAP_TOL`` unless the whole plan view can be rebuilt within the limits below, and then rebuilds it:
+
+* **Knots.** One knot per record joint, at the s where the record starts (the running sum of the lengths,
+  checked against its ``s`` attribute), placed midway between the previous record's end and this record's own
+  ``x``, ``y`` (the records evaluated each from its own start, as drawn); the road's first start and last end;
+  and inside each record, where it is longer than :data:`REFIT_SPACING`, knots on the record itself, evenly
+  spaced, so that a long record keeps its shape.
+* **Curve.** A C2 cubic spline ``r(s)`` through the knots (``scipy.interpolate.CubicSpline``, clamped to the
+  first record's start heading and the last record's end heading with unit speed), parametrised by the map's s:
+  every profile, lane section and width keeps the s the map gives it. Each spline piece becomes one
+  ``paramPoly3`` record (``pRange="arcLength"``, its length the knot spacing), which the plan view evaluates
+  with s scaled uniformly onto the curve's arc length per piece (planview module docstring): the plan-view
+  speed ``|dr/ds|`` is constant per piece, within :data:`REFIT_SPEED_TOL` of 1 (refused beyond).
+* **Deviation.** Every record, sampled at least every metre from its own start, is compared with the rebuilt
+  line at the same s: the largest distance is reported and refused above :data:`REFIT_TOL`.
+
+The heading is then continuous (the spline is C1 in s, C2 in its parameter) and the curvature bounded by the
+spline; the surface's fold check (road_yaml) still applies to the result. Beyond :data:`REFIT_MAX_KINK` or
+:data:`REFIT_MAX_GAP` a joint is not a rounding of the converter but a road drawn wrongly (a record pointing
+back, a missing record): the importer refuses it as before, naming the record.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import RoadError
+from .planview import PlanView, wrap_angle
+from .road_yaml import HDG_TOL, POS_TOL, parse_plan_view
+
+#: [rad] largest heading kink between two records that is rebuilt: the LGSVL polylines of public maps turn by up
+#: to 0.79 rad at one vertex (a junction turn of radius ~10 m drawn with 3 m chords). A kink beyond 60 degrees
+#: is not a coarse drawing of a curve any more (a record drawn backwards is pi).
+REFIT_MAX_KINK = math.pi / 3.0
+#: [m] largest position gap between two records that is rebuilt: CommonRoad's cr2odr leaves up to 0.18 m. The
+#: rebuilt line passes midway, at most 0.125 m from either record, a quarter of road_map_node's default lateral
+#: patch spacing (0.5 m).
+REFIT_MAX_GAP = 0.25
+#: [m] largest distance from any record (as drawn from its own start) to the rebuilt line at the same s. A
+#: polyline corner of ``dh`` between chords of ``L`` lies about ``L dh / 8`` outside the spline through its
+#: vertices (0.25 m for 0.79 rad and 2.5 m): 0.4 m keeps the largest public kinks and refuses a line that the
+#: spline cannot follow (it would swing out between knots).
+REFIT_TOL = 0.4
+#: [m] largest knot spacing inside one record: a longer record gets evenly spaced knots on itself. 5 m keeps a
+#: record's own curvature (a cubic piece follows an arc of radius R over h to h^4 / (384 R^3): 2.6e-5 m at
+#: R = 20 m) and spreads a kink at the record's ends over at least a piece.
+REFIT_SPACING = 5.0
+#: largest |dr/ds - 1| of a rebuilt piece [1]: the map's s and the rebuilt line's arc length may disagree by
+#: this share per piece (a gap along the road, 18 cm on a 1 m record, is 0.18); beyond it the s of the map's
+#: profiles would no longer be where the map puts them.
+REFIT_SPEED_TOL = 0.25
+#: [m] length over which :func:`bridge` blends a road joint's mismatch out, along the road after the joint (or the
+#: whole road, if shorter). A heading turn ``dh`` spread over ``B`` bends the line by up to ``3.5 dh / B`` (the
+#: quintic blend's peak) and moves it off the road as drawn by up to ``0.2 dh B``; a position offset ``d`` adds
+#: ``5.8 d / B^2`` and ``d``. 25 m keeps both moderate at the 0.084 rad public maps leave between roads: 0.012 1/m
+#: (a 85 m radius) and 0.42 m, and 0.002 1/m, 0.08 m at the 0.015 rad typical of LGSVL maps.
+BRIDGE_LENGTH = 25.0
+#: [m] knot spacing inside the blend: the quintic displacement is followed by the cubic spline to ~1e-8 m
+_BRIDGE_KNOT_SPACING = 1.0
+#: [rad] largest heading turn between two roads of a route that :func:`bridge` blends out: public maps leave up to
+#: 0.084 rad (CommonRoad's cr2odr), 0.024 rad (LGSVL). Beyond it the roads do not continue each other.
+BRIDGE_MAX_TURN = 0.1
+#: [m] sampling step of the deviation check along each record
+_CHECK_STEP = 1.0
+
+
+@dataclass(frozen=True)
+class Joint:
+    """Where record ``index`` meets the one before it, each evaluated from its own start."""
+
+    index: int  #: the later record's index in the items
+    gap: float  #: [m] distance from the previous record's end to this record's x, y
+    kink: float  #: [rad] this record's hdg minus the previous record's end heading, wrapped to (-pi, pi]
+
+
+@dataclass(frozen=True)
+class Refit:
+    """A rebuilt plan view: ``items`` (paramPoly3 records, in the importer's item format) and what was done."""
+
+    items: list[dict]
+    joints: tuple[Joint, ...]  #: the joints beyond HDG_TOL / POS_TOL that made the rebuild necessary
+    deviation: float  #: [m] largest distance from a record, as drawn, to the rebuilt line at the same s
+    speed_error: float  #: largest |dr/ds - 1| over the pieces [1]
+
+    def note(self, where: str) -> str:
+        """One sentence for the importer's notes, ``where`` naming the plan view (``road 7 / planView``)."""
+        worst_gap = max(j.gap for j in self.joints)
+        worst_kink = max(abs(j.kink) for j in self.joints)
+        return (
+            f'{where}: {len(self.joints)} record joints do not meet (up to {worst_gap:.3g} m apart and '
+            f'{worst_kink:.3g} rad kinked): the reference line is rebuilt as a C2 spline through them in '
+            f'{len(self.items)} paramPoly3 records, at most {self.deviation:.3g} m from the records as drawn '
+            f'(|ds| scale within {self.speed_error:.2g})'
+        )
+
+
+def _own_elements(items: Sequence[dict], names: Sequence[str]) -> list:
+    """Each record as a one-element plan view from its own x, y, hdg (validated: errors name the record)."""
+    return [parse_plan_view([dict(it, s=0.0)], names=[name])[0] for it, name in zip(items, names, strict=True)]
+
+
+def joints(items: Sequence[dict], names: Sequence[str]) -> list[Joint]:
+    """The joint of every record after the first with the one before it (records evaluated on their own)."""
+    return _joints(items, _own_elements(items, names))
+
+
+def _joints(items: Sequence[dict], own: Sequence) -> list[Joint]:
+    out = []
+    for k in range(1, len(items)):
+        x, y, h = own[k - 1].end_pose()
+        it = items[k]
+        out.append(Joint(k, math.hypot(it['x'] - x, it['y'] - y), wrap_angle(it['hdg'] - h)))
+    return out
+
+
+def is_broken(found: Sequence[Joint], gap_tol: float) -> bool:
+    """True when a joint is beyond the plan view's own tolerances (``gap_tol`` [m], HDG_TOL)."""
+    return any(j.gap > gap_tol or abs(j.kink) > HDG_TOL for j in found)
+
+
+def beyond_limits(found: Sequence[Joint]) -> Joint | None:
+    """The first joint that :func:`refit` does not smooth (beyond REFIT_MAX_GAP or REFIT_MAX_KINK), if any."""
+    return next((j for j in found if not (j.gap <= REFIT_MAX_GAP and abs(j.kink) <= REFIT_MAX_KINK)), None)
+
+
+def limit_error(joint: Joint, items: Sequence[dict], names: Sequence[str]) -> str:
+    """The error for a joint beyond the rebuild limits, naming the XML record and its field."""
+    name, it = names[joint.index], items[joint.index]
+    if abs(joint.kink) > REFIT_MAX_KINK or not math.isfinite(joint.kink):
+        what = f'{name}.hdg: discontinuous plan view: {it["hdg"]} turns by {joint.kink:.4g} rad from the end'
+    else:
+        what = f'{name}.x, y: discontinuous plan view: the record starts {joint.gap:.4g} m from the end'
+    return (
+        f'{what} of the previous record, beyond what a rebuilt plan view smooths ({REFIT_MAX_KINK:.4g} rad, '
+        f"{REFIT_MAX_GAP:g} m): a road drawn wrongly, not a converter's rounding"
+    )
+
+
+def refit(items: Sequence[dict], names: Sequence[str], where: str) -> Refit:
+    """The plan view ``items`` (the importer's records, lengths >= MIN_ELEMENT_LENGTH) rebuilt as a C2 spline
+    (module docstring). ``names`` name each record in errors; ``where`` names the plan view.
+
+    Raises:
+        RoadError: a record's ``s`` is not the sum of the lengths before it, or the rebuilt line is more than
+            REFIT_TOL from a record or its s scale off by more than REFIT_SPEED_TOL.
+    """
+    own = _own_elements(items, names)
+    starts = np.concatenate([[0.0], np.cumsum([it['length'] for it in items])])
+    for it, s0, name in zip(items, starts[:-1], names, strict=True):
+        if 's' in it and abs(it['s'] - s0) > POS_TOL:
+            raise RoadError(f'{name}.s: discontinuous plan view: {it["s"]} != end of previous element {s0:.6f}')
+    knot_s, knot_xy = _knots(own, items, starts)
+    spline = _clamped_spline(knot_s, knot_xy, items[0]['hdg'], own[-1].end_pose()[2])
+    new_items = [_piece_item(spline, i) for i in range(len(knot_s) - 1)]
+    deviation = _deviation(spline, own, starts)
+    if not deviation <= REFIT_TOL:
+        raise RoadError(
+            f'{where}: the records do not join and a spline through them passes {deviation:.3g} m from a record '
+            f'(limit {REFIT_TOL:g} m): the plan view is drawn too coarsely to rebuild'
+        )
+    speed = _speed_error(spline)
+    if not speed <= REFIT_SPEED_TOL:
+        raise RoadError(
+            f"{where}: the records do not join and the map's s differs from the length of the line through them "
+            f'by {speed:.3g} of a record (limit {REFIT_SPEED_TOL:g}): the records do not follow their s'
+        )
+    broken = tuple(j for j in _joints(items, own) if j.gap > POS_TOL or abs(j.kink) > HDG_TOL)
+    return Refit(new_items, broken, deviation, speed)
+
+
+def _knots(own: Sequence, items: Sequence[dict], starts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Knot stations (n,) and points (n, 2) of the rebuilt line (module docstring): the first start, each joint's
+    midpoint, evenly spaced points inside records longer than REFIT_SPACING, the last end."""
+    knot_s: list[float] = []
+    knot_xy: list[tuple[float, float]] = []
+    for k, (e, it) in enumerate(zip(own, items, strict=True)):
+        if k == 0:
+            knot_s.append(0.0)
+            knot_xy.append((it['x'], it['y']))
+        else:
+            x, y, _ = own[k - 1].end_pose()
+            knot_s.append(float(starts[k]))
+            knot_xy.append((0.5 * (x + it['x']), 0.5 * (y + it['y'])))
+        n = max(1, math.ceil(e.length / REFIT_SPACING))
+        if n > 1:
+            u = e.length * np.arange(1, n) / n
+            pv = PlanView([e]).evaluate(u)
+            knot_s.extend((starts[k] + u).tolist())
+            knot_xy.extend(zip(pv.x.tolist(), pv.y.tolist(), strict=True))
+    x_end, y_end, _ = own[-1].end_pose()
+    knot_s.append(float(starts[-1]))
+    knot_xy.append((x_end, y_end))
+    return np.array(knot_s), np.array(knot_xy)
+
+
+def _clamped_spline(knot_s: np.ndarray, knot_xy: np.ndarray, h_start: float, h_end: float):
+    """The C2 cubic spline through the knots, with unit tangents of headings ``h_start``, ``h_end`` at its ends."""
+    from scipy.interpolate import CubicSpline  # scipy.interpolate takes ~0.3 s to import: only when rebuilding
+
+    t0 = np.array([math.cos(h_start), math.sin(h_start)])
+    t1 = np.array([math.cos(h_end), math.sin(h_end)])
+    return CubicSpline(knot_s, knot_xy, bc_type=((1, t0), (1, t1)))
+
+
+@dataclass(frozen=True)
+class Bridge:
+    """A road's plan view with its start moved onto the previous road's end (:func:`bridge`)."""
+
+    items: list[dict]  #: paramPoly3 records, in the importer's item format, s from 0
+    offset: float  #: [m] how far the start moved
+    turn: float  #: [rad] how far the start heading turned
+    length: float  #: [m] the blend length
+    curvature: float  #: [1/m] the largest curvature the blend adds (|f''| of the displacement)
+    deviation: float  #: [m] largest distance from the road as drawn to the bridged line at the same s
+
+
+def bridge(items: Sequence[dict], where: str, offset: tuple[float, float], heading: float) -> Bridge:
+    """The continuous plan view ``items`` (s from 0) with its start moved by ``offset`` (dx, dy) [m] and its start
+    heading turned to ``heading`` [rad], blended back to its own geometry over ``B = min(BRIDGE_LENGTH, length)``:
+    the line ``r(s) + f(s)`` with the quintic displacement ``f = D h0(s / B) + V B h1(s / B)`` (``D`` the offset,
+    ``V`` the change of the unit tangent; ``h0 = 1 - 10 t^3 + 15 t^4 - 6 t^5``, ``h1 = t - 6 t^3 + 8 t^4 - 3 t^5``:
+    value, slope and bend match the road's at ``s = B``, ``f'' = 0`` at both ends), rebuilt through knots as
+    :func:`refit` does (``where`` names the road in errors).
+    """
+    names = [f'{where} / planView[{i}]' for i in range(len(items))]
+    own = _own_elements(items, names)
+    starts = np.concatenate([[0.0], np.cumsum([it['length'] for it in items])])
+    knot_s, knot_xy = _knots(own, items, starts)
+    blend = min(BRIDGE_LENGTH, float(starts[-1]))
+    extra = np.linspace(0.0, blend, max(2, math.ceil(blend / _BRIDGE_KNOT_SPACING) + 1))[1:-1]
+    extra = extra[np.min(np.abs(extra[:, None] - knot_s[None, :]), axis=1) > _BRIDGE_KNOT_SPACING / 10]
+    chain = PlanView(parse_plan_view([dict(it) for it in items], names=names))
+    pv = chain.evaluate(extra)
+    knot_s = np.concatenate([knot_s, extra])
+    knot_xy = np.concatenate([knot_xy, np.stack([pv.x, pv.y], axis=1)])
+    order = np.argsort(knot_s)
+    knot_s, knot_xy = knot_s[order], knot_xy[order]
+    h_start = items[0]['hdg']
+    d = np.array(offset, dtype=float)
+    v = np.array([math.cos(heading) - math.cos(h_start), math.sin(heading) - math.sin(h_start)])
+
+    def displacement(s: np.ndarray, order: int = 0) -> np.ndarray:
+        t = np.clip(s / blend, 0.0, 1.0)[:, None]
+        if order == 0:
+            h0, h1 = 1 - t**3 * (10 - 15 * t + 6 * t**2), t - t**3 * (6 - 8 * t + 3 * t**2)
+            return d * h0 + v * blend * h1
+        h0, h1 = -t * (60 - 180 * t + 120 * t**2), -t * (36 - 96 * t + 60 * t**2)  # d2/dt2
+        return (d * h0 + v * blend * h1) / blend**2
+
+    spline = _clamped_spline(knot_s, knot_xy + displacement(knot_s), heading, own[-1].end_pose()[2])
+    grid = np.linspace(0.0, blend, 201)
+    bend = float(np.max(np.hypot(*displacement(grid, 2).T)))
+    deviation = _deviation(spline, own, starts)
+    if not deviation <= REFIT_TOL:
+        raise RoadError(
+            f'{where}: bridged onto the road before it, it would pass {deviation:.3g} m from the road as drawn '
+            f'(limit {REFIT_TOL:g} m)'
+        )
+    items_out = [_piece_item(spline, i) for i in range(len(knot_s) - 1)]
+    return Bridge(items_out, float(np.hypot(*d)), wrap_angle(heading - h_start), blend, bend, deviation)
+
+
+def _piece_item(spline, i: int) -> dict:
+    """Spline piece ``i`` as a paramPoly3 record (pRange arcLength: p = s - s_i) in its start's frame."""
+    s0, s1 = float(spline.x[i]), float(spline.x[i + 1])
+    c3, c2, c1, c0 = (spline.c[j, i, :] for j in range(4))  # highest power first
+    hdg = math.atan2(c1[1], c1[0])
+    ch, sh = math.cos(hdg), math.sin(hdg)
+
+    def local(v: np.ndarray) -> tuple[float, float]:
+        return float(ch * v[0] + sh * v[1]), float(-sh * v[0] + ch * v[1])
+
+    (bu, bv), (cu, cv), (du, dv) = local(c1), local(c2), local(c3)
+    return {
+        'type': 'paramPoly3', 's': s0, 'x': float(c0[0]), 'y': float(c0[1]), 'hdg': hdg, 'length': s1 - s0,
+        'aU': 0.0, 'bU': bu, 'cU': cu, 'dU': du, 'aV': 0.0, 'bV': bv, 'cV': cv, 'dV': dv, 'pRange': 'arcLength',
+    }  # fmt: skip
+
+
+def _deviation(spline, own: Sequence, starts: np.ndarray) -> float:
+    """Largest distance [m] from each record (sampled every _CHECK_STEP from its own start) to the spline."""
+    worst = 0.0
+    for e, s0 in zip(own, starts[:-1], strict=True):
+        u = np.linspace(0.0, e.length, max(2, math.ceil(e.length / _CHECK_STEP) + 1))
+        pv = PlanView([e]).evaluate(u)
+        fit = spline(s0 + u)
+        worst = max(worst, float(np.max(np.hypot(pv.x - fit[:, 0], pv.y - fit[:, 1]))))
+    return worst
+
+
+def _speed_error(spline) -> float:
+    """Largest |arc length / length - 1| over the spline's pieces (each piece's plan-view speed minus 1), the arc
+    length by 8-node Gauss-Legendre quadrature of |r'| per piece (a cubic's |r'| is smooth: exact to ~1e-9)."""
+    nodes, weights = np.polynomial.legendre.leggauss(8)
+    lo, hi = spline.x[:-1], spline.x[1:]
+    half = 0.5 * (hi - lo)
+    s = (0.5 * (hi + lo))[:, None] + half[:, None] * nodes[None, :]
+    d = spline(s, 1)  # (pieces, nodes, 2)
+    arc = half * (np.hypot(d[..., 0], d[..., 1]) @ weights)
+    return float(np.max(np.abs(arc / (hi - lo) - 1.0)))

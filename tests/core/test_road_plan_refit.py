@@ -1,0 +1,171 @@
+"""Plan views whose records do not join (road/plan_refit.py): a polyline drawing of a circle is rebuilt as a
+spline that recovers the circle, keeps the map's s and gives a continuous surface; joints beyond the rebuild
+limits are refused naming the record.
+
+The synthetic road: N_CHORDS ``line`` records, the chords of a circle of radius R between vertices DELTA apart
+in angle (chord length ``L = 2 R sin(DELTA / 2)``), as LGSVL maps draw curves. Circle centre ``(0, R)``; vertex k
+at ``(R sin(k DELTA), R (1 - cos(k DELTA)))``; chord k heads ``(k + 1/2) DELTA``: consecutive records kink by
+DELTA = 0.1 rad, a hundred times HDG_TOL. Closed forms to check against: the circle (the curve the polyline
+draws), its curvature 1 / R, the vertices (the records' own starts, which the rebuilt line passes through).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from nonplanar_safety.road import RoadError
+from nonplanar_safety.road.opendrive import load_xodr, load_xodr_route
+from nonplanar_safety.road.plan_refit import REFIT_MAX_KINK, REFIT_TOL
+from nonplanar_safety.road.route import RouteStep
+
+R, DELTA, N_CHORDS = 30.0, 0.1, 20
+L = 2.0 * R * math.sin(DELTA / 2.0)  # [m] chord length, 2.9988 m
+LANE = 3.5  # [m] one right lane: its centre at y = -1.75
+GRADE = 0.04  # elevation z = GRADE s: checks that the profile stays at the map's s
+#: stations well inside the road: the spline is clamped to the first and last chord's heading (the map says
+#: nothing else about the ends), DELTA / 2 off the circle's tangent; a cubic spline's end error decays by
+#: 2 - sqrt(3) = 0.27 per knot, so four chords in it is below the interior error
+INNER = (4 * L, (N_CHORDS - 4) * L)
+#: [m] the rebuilt line against the circle inside INNER: a C2 cubic spline through points of a circle spaced h
+#: apart is off it by O(h^4 / R^3) (h = 3 m: 1e-4 m); 1 mm is 37 times below the chords' own sagitta
+#: L^2 / (8 R) = 3.7 cm, which the test must tell apart
+CIRCLE_TOL = 1e-3
+#: relative curvature error of the rebuilt line inside INNER: a cubic spline's curvature converges as O(h^2 / R^2)
+#: (1 %); 5 % is still far from the polyline's (0 on the chords, a kink at the vertices)
+CURVATURE_TOL = 0.05
+#: [m] surface continuity: stations EPS either side of a vertex move by 2 EPS |x_s| = 2e-8 m; the polyline's
+#: lane centre would jump there by |y| DELTA = 0.175 m
+EPS, JUMP_TOL = 1e-8, 1e-6
+
+
+def _vertex(k: float) -> tuple[float, float]:
+    return R * math.sin(k * DELTA), R * (1.0 - math.cos(k * DELTA))
+
+
+def _xodr(tmp_path: Path, records: str, length: float, name: str = 'poly.xodr') -> Path:
+    path = tmp_path / name
+    path.write_text(f"""<?xml version="1.0"?>
+<OpenDRIVE><header revMajor="1" revMinor="6"/>
+  <road id="1" junction="-1" length="{length!r}">
+    <planView>{records}</planView>
+    <elevationProfile><elevation s="0" a="0" b="{GRADE}" c="0" d="0"/></elevationProfile>
+    <lanes><laneSection s="0"><center><lane id="0" type="none"/></center>
+      <right><lane id="-1" type="driving"><width sOffset="0" a="{LANE}"/></lane></right>
+      <left><lane id="1" type="driving"><width sOffset="0" a="{LANE}"/></lane></left></laneSection></lanes>
+  </road>
+</OpenDRIVE>
+""")
+    return path
+
+
+def _polyline(tmp_path: Path, kink_at: int | None = None, kink: float = 0.0, s_error: float = 0.0) -> Path:
+    """The chords of the circle; record ``kink_at`` (if given) turned by ``kink`` more, its ``s`` off by
+    ``s_error``."""
+    recs = ''
+    for k in range(N_CHORDS):
+        x, y = _vertex(k)
+        hdg = (k + 0.5) * DELTA + (kink if k == kink_at else 0.0)
+        s = k * L + (s_error if k == kink_at else 0.0)
+        recs += f'<geometry s="{s!r}" x="{x!r}" y="{y!r}" hdg="{hdg!r}" length="{L!r}"><line/></geometry>'
+    return _xodr(tmp_path, recs, N_CHORDS * L)
+
+
+@pytest.fixture
+def polyline_road(tmp_path):
+    return load_xodr(_polyline(tmp_path), lane=-1)
+
+
+def test_the_polyline_is_rebuilt_and_the_note_says_how(polyline_road):
+    notes = [w for w in polyline_road.warnings if 'rebuilt' in w]
+    assert len(notes) == 1, polyline_road.warnings
+    # the chords meet (gap 0 up to rounding), each kinked by DELTA
+    assert re.match(
+        rf'road 1 / planView: {N_CHORDS - 1} record joints do not meet \(up to \S+ m apart and 0\.1 rad kinked\): '
+        rf'the reference line is rebuilt as a C2 spline through them in {N_CHORDS} paramPoly3 records',
+        notes[0],
+    ), notes[0]
+
+
+def test_the_rebuilt_line_passes_through_the_vertices_at_the_maps_s(polyline_road):
+    s = np.arange(N_CHORDS + 1) * L
+    p = polyline_road.position(s, np.zeros_like(s))
+    expected = np.array([(*_vertex(k), GRADE * sk) for k, sk in enumerate(s)])
+    # 1e-9 m: the knots are the vertices (the chords meet there exactly), evaluated through the paramPoly3
+    # arc-length tables (ARC_TOL_REL 1e-12 of a 3 m piece) and the elevation at the same s
+    np.testing.assert_allclose(p, expected, atol=1e-9)
+    assert polyline_road.s_max == pytest.approx(N_CHORDS * L, abs=1e-9)  # the map's length, not the spline's
+
+
+def test_the_rebuilt_line_recovers_the_circle_the_chords_draw(polyline_road):
+    s = np.linspace(*INNER, 400)
+    p = polyline_road.position(s, np.zeros_like(s))
+    radius = np.hypot(p[:, 0], p[:, 1] - R)
+    assert np.max(np.abs(radius - R)) < CIRCLE_TOL
+    # the chords themselves are up to their sagitta inside: the rebuild is what moved the line out
+    assert L**2 / (8.0 * R) > 30 * CIRCLE_TOL
+    np.testing.assert_allclose(polyline_road.curvature(s), 1.0 / R, rtol=CURVATURE_TOL)
+
+
+def test_heading_and_lane_surface_are_continuous_at_the_kinks(polyline_road):
+    s_k = np.arange(1, N_CHORDS) * L
+    for y in (-1.75, 0.0, 1.75):
+        before = polyline_road.position(s_k - EPS, np.full_like(s_k, y))
+        after = polyline_road.position(s_k + EPS, np.full_like(s_k, y))
+        assert np.max(np.linalg.norm(after - before, axis=1)) < JUMP_TOL
+    dh = polyline_road.heading(s_k + EPS) - polyline_road.heading(s_k - EPS)
+    assert np.max(np.abs(dh)) < JUMP_TOL  # the polyline: DELTA = 0.1 rad at every vertex
+
+
+def test_a_route_against_s_on_the_rebuilt_road_is_the_same_surface(tmp_path, polyline_road):
+    path = _polyline(tmp_path)
+    back = load_xodr_route(path, [RouteStep('1', True, 1)])
+    s = np.linspace(0.0, N_CHORDS * L, 97)
+    # driven against s: station s' = length - s, offset y' = -y (the left lane is the right one reversed)
+    fwd = polyline_road.position(s, np.full_like(s, 1.75))
+    rev = back.position(N_CHORDS * L - s, np.full_like(s, -1.75))
+    # 1e-8 m: the same cubic pieces re-expressed in the reversed frame, evaluated through two arc-length tables
+    np.testing.assert_allclose(rev, fwd, atol=1e-8)
+
+
+def test_a_5_cm_gap_is_bridged_midway(tmp_path):
+    recs = (
+        '<geometry s="0" x="0" y="0" hdg="0" length="20"><line/></geometry>'
+        '<geometry s="20" x="20" y="0.05" hdg="0" length="20"><line/></geometry>'
+    )
+    road = load_xodr(_xodr(tmp_path, recs, 40.0), lane=-1)
+    p = road.position(np.array([0.0, 20.0, 40.0]), np.zeros(3))
+    # through the first start, the joint's midpoint and the last end (the knots), to the pieces' rounding
+    np.testing.assert_allclose(p[:, :2], [[0.0, 0.0], [20.0, 0.025], [40.0, 0.05]], atol=1e-9)
+    note = next(w for w in road.warnings if 'rebuilt' in w)
+    assert 'up to 0.05 m apart' in note and 'at most 0.025 m from the records' in note, note
+
+
+def test_a_kink_beyond_the_limit_is_refused_naming_the_record(tmp_path):
+    path = _polyline(tmp_path, kink_at=5, kink=REFIT_MAX_KINK + 0.1)
+    with pytest.raises(RoadError, match=r'road 1 / planView / geometry\[5\]\.hdg: discontinuous plan view') as info:
+        load_xodr(path)
+    assert 'beyond what a rebuilt plan view smooths' in str(info.value)
+
+
+def test_a_record_off_its_s_is_refused_naming_it(tmp_path):
+    path = _polyline(tmp_path, kink_at=5, s_error=0.5)
+    with pytest.raises(RoadError, match=r'road 1 / planView / geometry\[5\]\.s: discontinuous plan view'):
+        load_xodr(path)
+
+
+def test_a_line_drawn_too_coarsely_is_refused(tmp_path):
+    # a 20 m chord, a 1 rad turn, a 20 m chord: the spline through the three vertices swings about L dh / 8 =
+    # 2.5 m off the chords, beyond REFIT_TOL
+    x1, y1 = 20.0, 0.0
+    recs = (
+        '<geometry s="0" x="0" y="0" hdg="0" length="20"><line/></geometry>'
+        f'<geometry s="20" x="{x1}" y="{y1}" hdg="1.0" length="20"><line/></geometry>'
+    )
+    with pytest.raises(RoadError, match=r'road 1 / planView: the records do not join and a spline') as info:
+        load_xodr(_xodr(tmp_path, recs, 40.0))
+    assert f'(limit {REFIT_TOL:g} m)' in str(info.value)
