@@ -8,6 +8,7 @@ agree with each other where they overlap, and keep coming while the worker rebui
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 import numpy as np
@@ -24,6 +25,7 @@ TOWN01 = Path(__file__).resolve().parents[1] / 'data' / 'maps' / 'CARLA__Town01.
 COM_HEIGHT = 0.5  # [m] the odometry point above the road, along the normal
 LOOKBEHIND, DS = 10.0, 1.0
 STATUS = '/ego/road_map_node: patch'
+ODOM_PERIOD = 0.01  # [s] odometry republished at most at 100 Hz, the rate of the simulator's odometry
 
 pytestmark = pytest.mark.slow
 
@@ -105,6 +107,7 @@ def test_the_node_follows_a_vehicle_through_three_junctions_of_a_town(follow_nod
 
     previous: RoadPatch | None = None
     seen_steps: set[str] = set()
+    last_publish = [0.0]  # time.monotonic() of the last odometry message
     for u, x, R, _ in path:
         n_reports = len(reports)
         pos = x + COM_HEIGHT * R[:, 2]
@@ -113,6 +116,7 @@ def test_the_node_follows_a_vehicle_through_three_junctions_of_a_town(follow_nod
             stamp = node.get_clock().now().nanoseconds
             msg = OdometryState(stamp, pos, Rotation.from_matrix(R).as_quat(), (20.0, 0.0, 0.0), (0.0, 0.0, 0.0))
             odom.publish(msg.to_msg())
+            last_publish[0] = time.monotonic()
 
         start = np.floor((u - LOOKBEHIND) / DS) * DS
         patches.clear()
@@ -123,7 +127,12 @@ def test_the_node_follows_a_vehicle_through_three_junctions_of_a_town(follow_nod
             # when the localizer puts the vehicle 1e-10 m short of the station u), or later at the window's start;
             # the ones cut 3 m before start at least 2 stations earlier
             if not patches or not start - DS - 1e-6 <= patches[-1].s[0] <= u:
-                publish()  # again: the first ones may arrive while the node still locates the vehicle
+                # again, at most every ODOM_PERIOD: the first ones may arrive while the node still locates the
+                # vehicle. Not on every spin: a message ready at every spin keeps the executor thread busy without
+                # a wait, and the node's worker thread, which shares the interpreter lock with it, then gets almost
+                # none of it (measured: the first window after 18 s instead of 0.1 s)
+                if time.monotonic() - last_publish[0] >= ODOM_PERIOD:
+                    publish()
                 return False
             return True
 

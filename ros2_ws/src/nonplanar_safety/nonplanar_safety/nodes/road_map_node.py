@@ -26,7 +26,10 @@ worker as the vehicle drives on; a road keeps its stations across rebuilds, so c
 they overlap. The timer never waits for the worker: while the index is built or the vehicle is located it
 publishes a WARN diagnostic and, once a window exists, patches from the current one. A vehicle that leaves the
 window (a jump: teleport, re-localization upstream) or its lane (by more than :data:`LANE_CHANGE_FRACTION` of the
-lane width) is located again on the whole map.
+lane width) is located again on the whole map. The worker is a thread of the node's process and shares the
+interpreter lock with the executor: it runs at full speed while the executor waits between callbacks (at 1 kHz
+of odometry the first window comes 0.1 s after the first message), and slows to a crawl only when the executor
+never waits (a message ready at every wake: the first window then took 18 s).
 
 Parameters are checked as a whole (:func:`build_config`): a bad road, a patch grid over the contract's
 ``ROAD_PATCH_MAX_POINTS`` or a followed lane outside the road's surface is refused with the reason and the node
