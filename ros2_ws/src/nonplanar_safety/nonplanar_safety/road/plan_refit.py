@@ -64,17 +64,25 @@ REFIT_SPACING = 5.0
 #: this share per piece (a gap along the road, 18 cm on a 1 m record, is 0.18); beyond it the s of the map's
 #: profiles would no longer be where the map puts them.
 REFIT_SPEED_TOL = 0.25
-#: [m] length over which :func:`bridge` blends a road joint's mismatch out, along the road after the joint (or the
-#: whole road, if shorter). A heading turn ``dh`` spread over ``B`` bends the line by up to ``3.5 dh / B`` (the
-#: quintic blend's peak) and moves it off the road as drawn by up to ``0.2 dh B``; a position offset ``d`` adds
-#: ``5.8 d / B^2`` and ``d``. 25 m keeps both moderate at the 0.084 rad public maps leave between roads: 0.012 1/m
-#: (a 85 m radius) and 0.42 m, and 0.002 1/m, 0.08 m at the 0.015 rad typical of LGSVL maps.
+#: [m] longest blend of :func:`bridge`: the length along the road after the joint (or the whole road, if shorter)
+#: over which a road joint's mismatch is blended out. A heading turn ``dh`` spread over ``B`` bends the line by up
+#: to ``3.9 dh / B`` (the quintic blend's peak) and moves it off the road as drawn by up to ``0.2 dh B``; a position
+#: offset ``d`` adds ``5.8 d / B^2`` and ``d``. At the 0.015 rad typical of LGSVL joints 25 m adds 0.0023 1/m and
+#: 0.08 m.
 BRIDGE_LENGTH = 25.0
-#: [m] knot spacing inside the blend: the quintic displacement is followed by the cubic spline to ~1e-8 m
-_BRIDGE_KNOT_SPACING = 1.0
+#: [m] shortest blend: a larger turn is blended over ``B = 0.2 m / (0.2 dh)`` (half of REFIT_TOL off the road as
+#: drawn), down to this: at BRIDGE_MAX_TURN 0.2 rad over 10 m, 0.078 1/m (a 13 m radius, a junction turn's) and 0.4 m
+BRIDGE_MIN_LENGTH = 10.0
+#: knots per blend length inside the blend and _BRIDGE_SETTLE after it: a cubic spline follows the quintic
+#: displacement to ``5/384 h^4 max|f''''|`` with ``max|f''''| ~ 200 dh / B^3`` (``h = B / 40``: 2e-8 dh B, 3e-9 m at
+#: 0.15 rad over 10 m), and its error where the blend ends (the quintic's third derivative jumps) decays by
+#: 2 - sqrt(3) = 0.27 a knot
+_BRIDGE_KNOTS = 40
+_BRIDGE_SETTLE = 10.0  # [m]
 #: [rad] largest heading turn between two roads of a route that :func:`bridge` blends out: public maps leave up to
-#: 0.084 rad (CommonRoad's cr2odr), 0.024 rad (LGSVL). Beyond it the roads do not continue each other.
-BRIDGE_MAX_TURN = 0.1
+#: 0.13 rad between a junction's connecting roads (CommonRoad's cr2odr), 0.024 rad (LGSVL) elsewhere. Beyond it
+#: the roads do not continue each other.
+BRIDGE_MAX_TURN = 0.2
 #: [m] sampling step of the deviation check along each record
 _CHECK_STEP = 1.0
 
@@ -231,7 +239,8 @@ class Bridge:
 
 def bridge(items: Sequence[dict], where: str, offset: tuple[float, float], heading: float) -> Bridge:
     """The continuous plan view ``items`` (s from 0) with its start moved by ``offset`` (dx, dy) [m] and its start
-    heading turned to ``heading`` [rad], blended back to its own geometry over ``B = min(BRIDGE_LENGTH, length)``:
+    heading turned to ``heading`` [rad], blended back to its own geometry over ``B`` (BRIDGE_LENGTH, shorter for a
+    large turn down to BRIDGE_MIN_LENGTH, at most the road's length):
     the line ``r(s) + f(s)`` with the quintic displacement ``f = D h0(s / B) + V B h1(s / B)`` (``D`` the offset,
     ``V`` the change of the unit tangent; ``h0 = 1 - 10 t^3 + 15 t^4 - 6 t^5``, ``h1 = t - 6 t^3 + 8 t^4 - 3 t^5``:
     value, slope and bend match the road's at ``s = B``, ``f'' = 0`` at both ends), rebuilt through knots as
@@ -241,9 +250,15 @@ def bridge(items: Sequence[dict], where: str, offset: tuple[float, float], headi
     own = _own_elements(items, names)
     starts = np.concatenate([[0.0], np.cumsum([it['length'] for it in items])])
     knot_s, knot_xy = _knots(own, items, starts)
-    blend = min(BRIDGE_LENGTH, float(starts[-1]))
-    extra = np.linspace(0.0, blend, max(2, math.ceil(blend / _BRIDGE_KNOT_SPACING) + 1))[1:-1]
-    extra = extra[np.min(np.abs(extra[:, None] - knot_s[None, :]), axis=1) > _BRIDGE_KNOT_SPACING / 10]
+    turn = abs(wrap_angle(heading - items[0]['hdg']))
+    wanted = (
+        BRIDGE_LENGTH if turn == 0.0 else max(BRIDGE_MIN_LENGTH, min(BRIDGE_LENGTH, 0.5 * REFIT_TOL / (0.2 * turn)))
+    )
+    blend = min(wanted, float(starts[-1]))
+    dense = min(blend + _BRIDGE_SETTLE, float(starts[-1]))
+    spacing = blend / _BRIDGE_KNOTS
+    extra = np.linspace(0.0, dense, max(2, math.ceil(dense / spacing) + 1))[1:-1]
+    extra = extra[np.min(np.abs(extra[:, None] - knot_s[None, :]), axis=1) > spacing / 10]
     chain = PlanView(parse_plan_view([dict(it) for it in items], names=names))
     pv = chain.evaluate(extra)
     knot_s = np.concatenate([knot_s, extra])
