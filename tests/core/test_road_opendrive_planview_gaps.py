@@ -1,11 +1,11 @@
-"""Plan-view tolerances of real maps (tools/road_survey.py): gaps of a few mm between consecutive
-``planView/geometry`` records and records of ~1e-14 m are accepted (noted in ``Road.warnings``), a larger gap is
-refused naming the XML element.
+"""Plan-view tolerances of real maps (tools/road_survey.py): records that miss each other by a few mm are rebuilt
+through the joint's midpoint (road/plan_refit.py, noted in ``Road.warnings``), records of ~1e-14 m are merged, a
+gap beyond the rebuild limits is refused naming the XML element.
 
 Synthetic roads: a 50 m line from (0, 0) along +x, then an arc of curvature K over L_ARC whose XML start is
-displaced from the line's end (50, 0). Expected surfaces are closed forms (no bank, no elevation): on the line
-``(s, y, 0)``; on the arc, started where the line ends (the importer's rule: each record starts where the previous
-one ends) with heading 0, ``(50 + sin(K u) / K - y sin(K u), (1 - cos(K u)) / K + y cos(K u), 0)``, u = s - 50.
+displaced from the line's end (50, 0) by (dx, dy). The records as drawn are closed forms (no bank, no elevation):
+the line ``(s, y, 0)``; the arc from its own start, heading 0,
+``(50 + dx + sin(K u) / K - y sin(K u), dy + (1 - cos(K u)) / K + y cos(K u), 0)``, u = s - 50.
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 from nonplanar_safety.road import RoadError
-from nonplanar_safety.road.opendrive import PLAN_GAP_TOL, load_xodr, xodr_road_ids
+from nonplanar_safety.road.opendrive import load_xodr, xodr_road_ids
 from nonplanar_safety.road.plan_refit import REFIT_MAX_GAP, REFIT_MAX_KINK
 from nonplanar_safety.road.road_yaml import MIN_ELEMENT_LENGTH, POS_TOL
 
@@ -66,37 +66,42 @@ def _line_then_arc(tmp_path: Path, dx: float, dy: float, tiny: float | None = No
     return path
 
 
-def _expected(s: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """Closed-form surface point (module docstring), shape (N, 3), for stations ``s`` and offsets ``y`` (N,)."""
+def _as_drawn(s: np.ndarray, y: np.ndarray, dx: float = 0.0, dy: float = 0.0) -> np.ndarray:
+    """Closed-form surface point of the records as drawn (module docstring), shape (N, 3), at stations ``s`` and
+    offsets ``y`` (N,)."""
     u = np.maximum(s - L_LINE, 0.0)
     on_arc = s > L_LINE
-    x = np.where(on_arc, L_LINE + np.sin(K * u) / K - y * np.sin(K * u), s)
-    yy = np.where(on_arc, (1.0 - np.cos(K * u)) / K + y * np.cos(K * u), y)
+    x = np.where(on_arc, L_LINE + dx + np.sin(K * u) / K - y * np.sin(K * u), s)
+    yy = np.where(on_arc, dy + (1.0 - np.cos(K * u)) / K + y * np.cos(K * u), y)
     return np.stack([x, yy, np.zeros_like(s)], axis=1)
 
 
-def test_a_2_mm_gap_is_accepted_continuous_and_noted(tmp_path):
+def test_a_2_mm_gap_is_rebuilt_through_its_midpoint_and_noted(tmp_path):
     dx, dy = 0.0012, -0.0016  # [m] the arc's XML start is 2 mm off the line's end
     gap = math.hypot(dx, dy)
-    assert POS_TOL < gap < PLAN_GAP_TOL  # what this test is about: above the 1 mm check, within the tolerance
+    assert POS_TOL < gap < REFIT_MAX_GAP  # what this test is about: above the 1 mm check, within the rebuild
     road = load_xodr(_line_then_arc(tmp_path, dx, dy))
-    assert road.warnings == (
-        f'road 1 / planView / geometry[1]: x, y are {gap:.3g} m from the end of the previous element as imported '
-        f'(tolerance {PLAN_GAP_TOL:g} m): it starts at that end, the plan view kept continuous',
-    )
+    assert len(road.warnings) == 1 and road.warnings[0].startswith(
+        f'road 1 / planView: 1 record joints do not meet (up to {gap:.3g} m apart and 0 rad kinked): the reference '
+        'line is rebuilt'
+    ), road.warnings
     # continuous at the joint: the stations just before and after s = 50, at every y, within POS_TOL_TEST
     before = road.position(np.full(Y.size, L_LINE - DS), Y)
     after = road.position(np.full(Y.size, L_LINE + DS), Y)
     assert float(np.max(np.linalg.norm(after - before, axis=1))) <= POS_TOL_TEST
-    # the whole surface is the closed form: the arc starts at the line's end, heading 0
+    # the joint is the midpoint of the line's end and the arc's XML start
+    mid = road.position(np.array([L_LINE]), np.zeros(1))[0]
+    np.testing.assert_allclose(mid, [L_LINE + dx / 2, dy / 2, 0.0], atol=POS_TOL_TEST)
+    # the reference line within half the gap of the record as drawn at every station (chained, the arc was a
+    # whole gap off); 1e-6 m for the spline through the arc's knots (REFIT_HEADING_FIT: 1e-8 m here). Beside it
+    # the surface moves by |y| times the line's turn where it takes up the gap (2.4e-4 rad over a 5 m knot step)
     s = np.linspace(0.0, L_LINE + L_ARC, 181)
-    for y in Y:
-        np.testing.assert_allclose(
-            road.position(s, np.full_like(s, y)), _expected(s, np.full_like(s, y)), atol=POS_TOL_TEST
-        )
-    # the arc's start is within the gap of its XML x, y (here: exactly the gap, nothing accumulated before it)
-    start = road.position(np.array([L_LINE]), np.zeros(1))[0]
-    assert math.hypot(start[0] - (L_LINE + dx), start[1] - dy) == pytest.approx(gap, abs=POS_TOL_TEST)
+    off = np.linalg.norm(road.position(s, np.zeros_like(s)) - _as_drawn(s, np.zeros_like(s), dx, dy), axis=1)
+    assert float(np.max(off)) <= gap / 2 + 1e-6
+    # and it goes back onto the records away from the joint: 30 m before it (six 5 m knots, the spline's error
+    # decaying by 0.27 a knot from the joint's 1 mm: 4e-7 m), the line is as drawn
+    far = np.linspace(0.0, L_LINE - 30.0, 21)
+    np.testing.assert_allclose(road.position(far, np.zeros_like(far)), _as_drawn(far, 0 * far), atol=1e-6)
 
 
 def test_a_1e_14_m_record_is_merged_and_noted(tmp_path):
@@ -111,7 +116,7 @@ def test_a_1e_14_m_record_is_merged_and_noted(tmp_path):
     assert starts.size == 3
     assert starts[1] == L_LINE + tiny and starts[2] == pytest.approx(L_LINE + tiny + L_ARC, abs=1e-12)
     s = np.linspace(0.0, L_LINE + L_ARC, 181)
-    np.testing.assert_allclose(road.position(s, np.zeros_like(s)), _expected(s, np.zeros_like(s)), atol=POS_TOL_TEST)
+    np.testing.assert_allclose(road.position(s, np.zeros_like(s)), _as_drawn(s, np.zeros_like(s)), atol=POS_TOL_TEST)
 
 
 def test_a_leading_1e_14_m_record_is_merged_into_the_next(tmp_path):
@@ -135,7 +140,7 @@ def test_a_leading_1e_14_m_record_is_merged_into_the_next(tmp_path):
 
 
 def test_a_30_cm_gap_is_refused_naming_the_geometry_record(tmp_path):
-    # beyond PLAN_GAP_TOL (kept continuous) and beyond REFIT_MAX_GAP (rebuilt as a spline): a road drawn wrongly
+    # beyond REFIT_MAX_GAP (what a rebuild smooths): a road drawn wrongly
     path = _line_then_arc(tmp_path, 0.0, 0.3)
     with pytest.raises(RoadError) as info:
         load_xodr(path)
@@ -155,7 +160,7 @@ def test_a_5_cm_gap_is_rebuilt_and_noted(tmp_path):
     road = load_xodr(_line_then_arc(tmp_path, 0.0, 0.05))
     assert len(road.warnings) == 1 and road.warnings[0].startswith(
         'road 1 / planView: 1 record joints do not meet (up to 0.05 m apart and 0 rad kinked): the reference line '
-        'is rebuilt as a C2 spline'
+        'is rebuilt as a spline'
     ), road.warnings
 
 
@@ -192,11 +197,14 @@ def test_carla_towns_roads_that_import_one_by_one():
 
 
 def test_town06_roads_with_a_1_mm_gap_and_a_1e_14_m_record_import():
-    # road 238: a 1.09 mm gap at geometry[1] (its XML x, y against the end of geometry[0] evaluated from the XML),
-    # carried on by the records after it (each starts where the one before it ends), each noted
+    # road 238: a 1.09 mm gap at geometry[1] (its XML x, y against the end of geometry[0] evaluated from the XML):
+    # the plan view is rebuilt, at most half the gap (and the spline's 1e-6 m) from every record as drawn
     road = load_xodr(TOWN06, '238')
-    gaps = [float(m.group(1)) for w in road.warnings for m in [re.search(r'geometry\[\d\]: x, y are (\S+) m', w)] if m]
-    assert len(gaps) == 5 and all(POS_TOL < g <= 1.1e-3 for g in gaps)  # the survey's 1.0996 mm, 3 digits
+    (note,) = [w for w in road.warnings if 'rebuilt' in w]
+    m = re.search(r'up to (\S+) m apart .* at most (\S+) m from the records', note)
+    assert m is not None, note
+    assert POS_TOL < float(m.group(1)) <= 1.1e-3  # the survey's 1.0996 mm, 3 digits
+    assert float(m.group(2)) <= 0.5 * 1.1e-3 + 1e-6
     assert load_xodr(TOWN06, '545').warnings == (
         'road 545 / planView / geometry[17]: length 2.84e-14 m, below 1e-06 m: merged into geometry[16] '
         '(its length added)',

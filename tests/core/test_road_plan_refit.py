@@ -86,7 +86,7 @@ def test_the_polyline_is_rebuilt_and_the_note_says_how(polyline_road):
     # the chords meet (gap 0 up to rounding), each kinked by DELTA
     assert re.match(
         rf'road 1 / planView: {N_CHORDS - 1} record joints do not meet \(up to \S+ m apart and 0\.1 rad kinked\): '
-        rf'the reference line is rebuilt as a C2 spline through them in {N_CHORDS} paramPoly3 records',
+        rf'the reference line is rebuilt as a spline through them in {N_CHORDS} paramPoly3 records',
         notes[0],
     ), notes[0]
 

@@ -222,11 +222,6 @@ def test_route_after_an_offset_joint_keeps_the_next_road_heading():
     assert not bad, '\n'.join(bad[:5])
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason='the importer starts every geometry record at the end pose of the one before (road_yaml '
-    'parse_plan_view), not at its own @x, @y, @hdg: a gap or heading step between records carries on along the road',
-)
 @pytest.mark.parametrize(
     ('road_id', 'lane_id', 'gap'),
     [
@@ -237,7 +232,9 @@ def test_route_after_an_offset_joint_keeps_the_next_road_heading():
 )
 def test_connecting_road_with_plan_view_gaps_keeps_each_geometry_record(road_id, lane_id, gap):
     """Connecting roads of CARLA Town06 whose geometry records do not continue each other (``gap``: the record and
-    how far it starts from the end of the one before), each a route of one step."""
+    how far it starts from the end of the one before), each a route of one step: chained, each record onto the
+    end of the one before, they were 1.7 mm / 4e-4 rad off the XML; rebuilt (road/plan_refit.py), through the
+    joints' midpoints and the records' own knots, they are within POS_TOL and HDG_TOL of every record."""
     path = MAPS / 'CARLA__Town06.xodr'
     steps = [RouteStep(road_id, lane_id > 0, lane_id)]  # each lane in its driving direction
     stats = defaultdict(float)

@@ -19,7 +19,8 @@ What is imported, per road of the route (all s shifted by the length of the road
 
 * ``planView/geometry`` with ``line``, ``arc``, ``spiral``, ``poly3``, ``paramPoly3`` (the polynomial
   ones: see :mod:`~nonplanar_safety.road.planview` for what s means there); each record starts where the one
-  before it ends, its ``x``, ``y`` up to :data:`PLAN_GAP_TOL` off that end, and a record shorter than
+  before it ends, or, where records do not join (a gap above POS_TOL, a heading step above 1e-4 rad), the road's
+  plan view is rebuilt as a spline through them (:mod:`~.plan_refit`), and a record shorter than
   :data:`~.road_yaml.MIN_ELEMENT_LENGTH` is merged into its neighbour (both noted in
   :attr:`Road.warnings <nonplanar_safety.road.road.Road.warnings>`);
 * ``elevationProfile/elevation`` and ``lateralProfile/superelevation`` (cubic records, 1:1; a road of a
@@ -75,7 +76,17 @@ import numpy as np
 
 from .bounds import MAX_HALF_WIDTH, MAX_ROAD_LENGTH, MAX_XODR_BYTES, read_bounded, shown_path
 from .errors import RoadError
-from .plan_refit import BRIDGE_MAX_TURN, REFIT_MAX_GAP, beyond_limits, bridge, is_broken, joints, limit_error, refit
+from .plan_refit import (
+    BRIDGE_MAX_TURN,
+    REFIT_MAX_GAP,
+    REFIT_MIN_KINK,
+    beyond_limits,
+    bridge,
+    is_broken,
+    joints,
+    limit_error,
+    refit,
+)
 from .planview import POLY_TYPES, PlanView, poly3_parameter_scale, wrap_angle
 from .road import Road
 from .road_yaml import FOLD_LIMIT, HDG_TOL, LANE_WIDTH_TOL, MIN_ELEMENT_LENGTH, POS_TOL, parse_plan_view
@@ -112,15 +123,6 @@ _LANE_TOL = 1e-3  # [m] continuity of the lane centre / width at lane section an
 #: surface continuous across every joint to POS_TOL + HDG_TOL x its width (>= 2.5 mm from 1.5 m of width on), so a
 #: gap this small is accepted (noted above POS_TOL) and a larger one refused naming both roads.
 JOINT_GAP_TOL = 2.5e-3
-#: [m] largest plan-view gap accepted between consecutive ``planView/geometry`` records: the distance from the end
-#: of one record (the chain of records before it, as imported) to the ``x``, ``y`` of the next. Each record starts
-#: where the previous one ends, so the surface stays continuous and the imported reference line is at most this far
-#: from every record's XML start (noted above POS_TOL = 1 mm). Maps leave gaps of 1-3 mm (CARLA Town06: 1.1 mm):
-#: 1 cm keeps a margin of 3 over those; it is a fifth of LANE_STEP_TOL, below the 3.4e-2 m by which the road patch's
-#: interpolation is off near a curvature step (road/patch.py) and below a lane marking's width (10-15 cm), while the
-#: localizer (road/localize.py) solves the foot point on the imported, continuous surface to 1e-10 m: no gap reaches
-#: it. A larger gap is a road drawn wrongly, not rounding: refused naming the record.
-PLAN_GAP_TOL = 0.01
 #: [m] largest step of the followed lane's centre or width that is accepted (and smoothed out over LANE_STEP_BLEND),
 #: at a lane-section boundary or where a width / laneOffset record does not continue the one before: maps leave
 #: steps of a few cm there (CARLA Town06 road 810: 2 cm). 5 cm is
@@ -721,13 +723,14 @@ def _plan(items: list[dict], rw: str, notes: list[str] | None = None) -> tuple[l
     * a record shorter than :data:`~.road_yaml.MIN_ELEMENT_LENGTH` (CARLA Town06: 1.4e-14 m) is merged into the
       record before it (the first record: into the one after it), its length added, so that every later record
       keeps its s; the plan view moves by less than that length. Noted in ``notes``.
-    * each record starts where the previous one ends (:func:`~.road_yaml.parse_plan_view`); its XML ``x``, ``y``
-      may be up to :data:`PLAN_GAP_TOL` off that end (CARLA: 1.1 mm), noted above ``POS_TOL``; ``hdg`` within
-      ``HDG_TOL`` and ``s`` within ``POS_TOL``. Errors name the XML element, ``road 7 / planView / geometry[3].x``.
+    * each record starts where the previous one ends (:func:`~.road_yaml.parse_plan_view`): its XML ``x``, ``y``
+      within ``POS_TOL`` of that end, ``hdg`` within :data:`~.plan_refit.REFIT_MIN_KINK` and ``s`` within
+      ``POS_TOL``;
     * where records do not join within those tolerances but every joint is within the rebuild limits of
-      :mod:`~.plan_refit` (LGSVL polylines, CommonRoad's cr2odr), the plan view is rebuilt as a C2 spline through
-      the joints in paramPoly3 records, the map's s kept (noted: how many joints, how far from the records);
-      beyond those limits the error above says so.
+      :mod:`~.plan_refit` (CARLA's mm gaps and 1e-4 rad steps, LGSVL polylines, CommonRoad's cr2odr), the plan
+      view is rebuilt as a spline through the joints in paramPoly3 records, the map's s kept (noted: how many
+      joints, how far from the records); beyond those limits it is refused naming the XML element,
+      ``road 7 / planView / geometry[3].hdg``.
 
     The returned items carry the ``s``, ``x``, ``y``, ``hdg`` the elements start at (so that the composed road's
     plan view, validated again at POS_TOL, is the same), one per element.
@@ -758,25 +761,47 @@ def _plan(items: list[dict], rw: str, notes: list[str] | None = None) -> tuple[l
             lead = None
         kept.append(it)
         names.append(where)
+    error: RoadError | None = None
     try:
-        elements = parse_plan_view(kept, names=names, gap_tol=PLAN_GAP_TOL, notes=notes)
+        elements = parse_plan_view(kept, names=names)
     except RoadError as exc:
         text = str(exc)
         error = RoadError(text if text.startswith(f'{rw} / ') else f'{rw} / planView: {text}')
-        try:  # a record that is wrong on its own keeps the error above
-            found = joints(kept, names)
-        except RoadError:
-            raise error from None
-        if not is_broken(found, PLAN_GAP_TOL):
-            raise error from None
-        wrong = beyond_limits(found)
-        if wrong is not None:
-            raise RoadError(limit_error(wrong, kept, names)) from None
-        rebuilt = refit(kept, names, f'{rw} / planView')
-        if notes is not None:
-            notes.append(rebuilt.note(f'{rw} / planView'))
-        kept = rebuilt.items
-        elements = parse_plan_view(kept, names=[f'{rw} / planView (rebuilt) / piece[{i}]' for i in range(len(kept))])
+    else:  # chained within POS_TOL and HDG_TOL: kept unless a heading step above REFIT_MIN_KINK carries on
+        steps = (abs(wrap_angle(it['hdg'] - e.hdg0)) for it, e in zip(kept[1:], elements[1:], strict=True))
+        if not any(step > REFIT_MIN_KINK for step in steps):
+            return _chained(kept, elements)
+    try:  # a record that is wrong on its own keeps the error above
+        found = joints(kept, names)
+    except RoadError:
+        if error is None:
+            raise
+        raise error from None
+    wrong = beyond_limits(found)
+    if wrong is not None:
+        raise RoadError(limit_error(wrong, kept, names)) from None
+    if error is not None and not (is_broken(found) or _gaps_only(kept, names)):
+        raise error from None
+    rebuilt = refit(kept, names, f'{rw} / planView')
+    if notes is not None:
+        notes.append(rebuilt.note(f'{rw} / planView'))
+    kept = rebuilt.items
+    elements = parse_plan_view(kept, names=[f'{rw} / planView (rebuilt) / piece[{i}]' for i in range(len(kept))])
+    return _chained(kept, elements)
+
+
+def _gaps_only(kept: list[dict], names: list[str]) -> bool:
+    """True when the chain fails only for the positions its records start at: each joint within POS_TOL, but the
+    chain drifting further from the map (CARLA Town06 roads 780, 1117: 1.1-1.4 mm after four records)."""
+    try:
+        parse_plan_view(kept, names=names, gap_tol=math.inf)
+    except RoadError:
+        return False
+    return True
+
+
+def _chained(kept: list[dict], elements: list) -> tuple[list[dict], list]:
+    """(items, elements) with each item's ``s``, ``x``, ``y``, ``hdg`` where its element starts."""
     for it, e in zip(kept, elements, strict=True):
         it.update(s=e.s0, x=e.x0, y=e.y0, hdg=e.hdg0)
     return kept, elements

@@ -5,30 +5,39 @@ and means the chain to be continuous in position and heading. Some converters le
 
 * LGSVL maps draw curves as polylines (``line`` records 2-3 m long meeting at kinks of up to 0.8 rad);
 * CommonRoad's ``cr2odr`` export fits arcs and spirals of about 1 m that miss each other by 1-18 cm and
-  0.01-0.23 rad.
+  0.01-0.23 rad;
+* CARLA towns leave 1.0-1.8 mm gaps and heading steps of 1e-4 to 3e-4 rad between records on a few roads.
 
 Offset sideways, such a line is not a surface: at a kink of ``dh`` a lane centre ``y`` beside the reference line
-jumps by ``|y| dh`` (0.2 m at 1.75 m and 0.12 rad). The importer refuses a joint beyond ``HDG_TOL`` /
-``PLAN_GAP_TOL`` unless the whole plan view can be rebuilt within the limits below, and then rebuilds it:
+jumps by ``|y| dh`` (0.2 m at 1.75 m and 0.12 rad). Chaining each record onto the end of the one before instead
+carries every gap and heading step on along the road (1.7e-4 rad over a 10 m record: 1.7 mm off the map). So
+the importer rebuilds the plan view whenever a record starts more than ``POS_TOL`` (1 mm) or :data:`REFIT_MIN_KINK`
+(1e-4 rad) off the end of the chain before it and every joint is within the limits below:
 
-* **Knots.** One knot per record joint, at the s where the record starts (the running sum of the lengths,
-  checked against its ``s`` attribute), placed midway between the previous record's end and this record's own
-  ``x``, ``y`` (the records evaluated each from its own start, as drawn); the road's first start and last end;
-  and inside each record, where it is longer than :data:`REFIT_SPACING`, knots on the record itself, evenly
-  spaced, so that a long record keeps its shape.
-* **Curve.** A C2 cubic spline ``r(s)`` through the knots (``scipy.interpolate.CubicSpline``, clamped to the
-  first record's start heading and the last record's end heading with unit speed), parametrised by the map's s:
-  every profile, lane section and width keeps the s the map gives it. Each spline piece becomes one
-  ``paramPoly3`` record (``pRange="arcLength"``, its length the knot spacing), which the plan view evaluates
-  with s scaled uniformly onto the curve's arc length per piece (planview module docstring): the plan-view
-  speed ``|dr/ds|`` is constant per piece, within :data:`REFIT_SPEED_TOL` of 1 (refused beyond).
+* **Knots.** At each record boundary, at the s where the record starts (the running sum of the lengths, checked
+  against its ``s`` attribute), a point midway between the previous record's end and this record's own ``x``,
+  ``y`` (the records evaluated each from its own start, as drawn), with the mean of their headings; the road's
+  first start and last end with their own headings; and inside each record knots on the record itself, evenly
+  spaced at most :data:`REFIT_SPACING` apart (on a record between two tangential joints, see below, also closer
+  on a curve: ``h kappa <= (24 REFIT_HEADING_FIT)^(1/3)``), so that a record keeps its shape.
+* **Curve.** Cubic splines through the knots (``scipy.interpolate.CubicSpline``) over runs of records: a joint
+  within ``HDG_TOL`` and 1 cm is one where the records are meant to meet tangentially (CARLA's mm gaps), and
+  a run ends there, clamped to the boundary's point and heading, so that each record keeps its own curvature
+  (a line-to-arc step stays a step: the line is C1 there); records joined by kinks (LGSVL, cr2odr) are one
+  run, C2 across the kinks, each spread over the knots either side. Parametrised by the map's s: every profile,
+  lane section and width keeps the s the map gives it. Each spline piece becomes one ``paramPoly3`` record
+  (``pRange="arcLength"``, its length the knot spacing), which the plan view evaluates with s scaled uniformly
+  onto the curve's arc length per piece (planview module docstring): the plan-view speed ``|dr/ds|`` is
+  constant per piece, within :data:`REFIT_SPEED_TOL` of 1 (refused beyond).
 * **Deviation.** Every record, sampled at least every metre from its own start, is compared with the rebuilt
   line at the same s: the largest distance is reported and refused above :data:`REFIT_TOL`.
 
-The heading is then continuous (the spline is C1 in s, C2 in its parameter) and the curvature bounded by the
-spline; the surface's fold check (road_yaml) still applies to the result. Beyond :data:`REFIT_MAX_KINK` or
-:data:`REFIT_MAX_GAP` a joint is not a rounding of the converter but a road drawn wrongly (a record pointing
-back, a missing record): the importer refuses it as before, naming the record.
+The heading is then continuous (the line is C1 in s) and the curvature bounded by the splines; the surface's
+fold check (road_yaml) still applies to the result. Beyond :data:`REFIT_MAX_KINK` or :data:`REFIT_MAX_GAP` a
+joint is not a rounding of the converter but a road drawn wrongly (a record pointing back, a missing record):
+the importer refuses it, naming the record.
+
+:func:`bridge` rebuilds a whole road the same way, record by record, to move its start onto the road before it.
 """
 
 from __future__ import annotations
@@ -56,10 +65,17 @@ REFIT_MAX_GAP = 0.25
 #: vertices (0.25 m for 0.79 rad and 2.5 m): 0.4 m keeps the largest public kinks and refuses a line that the
 #: spline cannot follow (it would swing out between knots).
 REFIT_TOL = 0.4
-#: [m] largest knot spacing inside one record: a longer record gets evenly spaced knots on itself. 5 m keeps a
-#: record's own curvature (a cubic piece follows an arc of radius R over h to h^4 / (384 R^3): 2.6e-5 m at
-#: R = 20 m) and spreads a kink at the record's ends over at least a piece.
+#: [m] largest knot spacing inside one record: a longer record gets evenly spaced knots on itself. 5 m spreads a
+#: kink at the record's ends over at least a piece.
 REFIT_SPACING = 5.0
+#: [rad] heading error allowed to the spline between knots on a curved record: a clamped cubic spline through an
+#: arc of curvature kappa, knots h apart, is off its heading by about ``(h kappa)^3 / 24`` (and its position by
+#: ``(h kappa)^4 / (384 kappa)``), so knots are at most ``(24 REFIT_HEADING_FIT)^(1/3) / kappa`` apart: 0.31 m on a
+#: 5 m radius, 1.2 m on 20 m. A tenth of REFIT_MIN_KINK: the rebuilt line stays within 1e-4 rad of the records.
+REFIT_HEADING_FIT = 1e-5
+#: [rad] heading step between records above which the plan view is rebuilt (below it, chained): the heading
+#: tolerance the map's reference line is checked to (tests/core/test_route_reference_xml.py)
+REFIT_MIN_KINK = 1e-4
 #: largest |dr/ds - 1| of a rebuilt piece [1]: the map's s and the rebuilt line's arc length may disagree by
 #: this share per piece (a gap along the road, 18 cm on a 1 m record, is 0.18); beyond it the s of the map's
 #: profiles would no longer be where the map puts them.
@@ -83,6 +99,9 @@ _BRIDGE_SETTLE = 10.0  # [m]
 #: 0.13 rad between a junction's connecting roads (CommonRoad's cr2odr), 0.024 rad (LGSVL) elsewhere. Beyond it
 #: the roads do not continue each other.
 BRIDGE_MAX_TURN = 0.2
+#: [m] a joint within this gap and HDG_TOL is one where the records are meant to meet tangentially (CARLA's
+#: 1-2 mm): the rebuilt line is C1 there, keeping each record's own curvature, rather than C2 across it
+_SMOOTH_GAP = 0.01
 #: [m] sampling step of the deviation check along each record
 _CHECK_STEP = 1.0
 
@@ -101,7 +120,7 @@ class Refit:
     """A rebuilt plan view: ``items`` (paramPoly3 records, in the importer's item format) and what was done."""
 
     items: list[dict]
-    joints: tuple[Joint, ...]  #: the joints beyond HDG_TOL / POS_TOL that made the rebuild necessary
+    joints: tuple[Joint, ...]  #: the joints beyond POS_TOL / REFIT_MIN_KINK (all, where only the chain drifted)
     deviation: float  #: [m] largest distance from a record, as drawn, to the rebuilt line at the same s
     speed_error: float  #: largest |dr/ds - 1| over the pieces [1]
 
@@ -111,7 +130,7 @@ class Refit:
         worst_kink = max(abs(j.kink) for j in self.joints)
         return (
             f'{where}: {len(self.joints)} record joints do not meet (up to {worst_gap:.3g} m apart and '
-            f'{worst_kink:.3g} rad kinked): the reference line is rebuilt as a C2 spline through them in '
+            f'{worst_kink:.3g} rad kinked): the reference line is rebuilt as a spline through them in '
             f'{len(self.items)} paramPoly3 records, at most {self.deviation:.3g} m from the records as drawn '
             f'(|ds| scale within {self.speed_error:.2g})'
         )
@@ -136,9 +155,9 @@ def _joints(items: Sequence[dict], own: Sequence) -> list[Joint]:
     return out
 
 
-def is_broken(found: Sequence[Joint], gap_tol: float) -> bool:
-    """True when a joint is beyond the plan view's own tolerances (``gap_tol`` [m], HDG_TOL)."""
-    return any(j.gap > gap_tol or abs(j.kink) > HDG_TOL for j in found)
+def is_broken(found: Sequence[Joint]) -> bool:
+    """True when a record starts more than POS_TOL or REFIT_MIN_KINK off the end of the record before it."""
+    return any(j.gap > POS_TOL or abs(j.kink) > REFIT_MIN_KINK for j in found)
 
 
 def beyond_limits(found: Sequence[Joint]) -> Joint | None:
@@ -160,7 +179,7 @@ def limit_error(joint: Joint, items: Sequence[dict], names: Sequence[str]) -> st
 
 
 def refit(items: Sequence[dict], names: Sequence[str], where: str) -> Refit:
-    """The plan view ``items`` (the importer's records, lengths >= MIN_ELEMENT_LENGTH) rebuilt as a C2 spline
+    """The plan view ``items`` (the importer's records, lengths >= MIN_ELEMENT_LENGTH) rebuilt as a spline
     (module docstring). ``names`` name each record in errors; ``where`` names the plan view.
 
     Raises:
@@ -172,9 +191,9 @@ def refit(items: Sequence[dict], names: Sequence[str], where: str) -> Refit:
     for it, s0, name in zip(items, starts[:-1], names, strict=True):
         if 's' in it and abs(it['s'] - s0) > POS_TOL:
             raise RoadError(f'{name}.s: discontinuous plan view: {it["s"]} != end of previous element {s0:.6f}')
-    knot_s, knot_xy = _knots(own, items, starts)
-    spline = _clamped_spline(knot_s, knot_xy, items[0]['hdg'], own[-1].end_pose()[2])
-    new_items = [_piece_item(spline, i) for i in range(len(knot_s) - 1)]
+    points, tangents = _joint_frames(own, items)
+    found = _joints(items, own)
+    spline = _record_splines(own, starts, points, tangents, groups=_runs(found))
     deviation = _deviation(spline, own, starts)
     if not deviation <= REFIT_TOL:
         raise RoadError(
@@ -187,42 +206,94 @@ def refit(items: Sequence[dict], names: Sequence[str], where: str) -> Refit:
             f"{where}: the records do not join and the map's s differs from the length of the line through them "
             f'by {speed:.3g} of a record (limit {REFIT_SPEED_TOL:g}): the records do not follow their s'
         )
-    broken = tuple(j for j in _joints(items, own) if j.gap > POS_TOL or abs(j.kink) > HDG_TOL)
-    return Refit(new_items, broken, deviation, speed)
+    # the joints beyond the tolerances; all of them where only the chain drifted (each joint within them)
+    broken = tuple(j for j in found if j.gap > POS_TOL or abs(j.kink) > REFIT_MIN_KINK) or tuple(found)
+    return Refit(_items(spline), broken, deviation, speed)
 
 
-def _knots(own: Sequence, items: Sequence[dict], starts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Knot stations (n,) and points (n, 2) of the rebuilt line (module docstring): the first start, each joint's
-    midpoint, evenly spaced points inside records longer than REFIT_SPACING, the last end."""
-    knot_s: list[float] = []
-    knot_xy: list[tuple[float, float]] = []
-    for k, (e, it) in enumerate(zip(own, items, strict=True)):
-        if k == 0:
-            knot_s.append(0.0)
-            knot_xy.append((it['x'], it['y']))
-        else:
-            x, y, _ = own[k - 1].end_pose()
-            knot_s.append(float(starts[k]))
-            knot_xy.append((0.5 * (x + it['x']), 0.5 * (y + it['y'])))
-        n = max(1, math.ceil(e.length / REFIT_SPACING))
-        if n > 1:
-            u = e.length * np.arange(1, n) / n
-            pv = PlanView([e]).evaluate(u)
-            knot_s.extend((starts[k] + u).tolist())
-            knot_xy.extend(zip(pv.x.tolist(), pv.y.tolist(), strict=True))
-    x_end, y_end, _ = own[-1].end_pose()
-    knot_s.append(float(starts[-1]))
-    knot_xy.append((x_end, y_end))
-    return np.array(knot_s), np.array(knot_xy)
+def _unit(h: float) -> np.ndarray:
+    return np.array([math.cos(h), math.sin(h)])
 
 
-def _clamped_spline(knot_s: np.ndarray, knot_xy: np.ndarray, h_start: float, h_end: float):
-    """The C2 cubic spline through the knots, with unit tangents of headings ``h_start``, ``h_end`` at its ends."""
-    from scipy.interpolate import CubicSpline  # scipy.interpolate takes ~0.3 s to import: only when rebuilding
+def _joint_frames(own: Sequence, items: Sequence[dict]) -> tuple[np.ndarray, np.ndarray]:
+    """Points (n + 1, 2) and unit tangents (n + 1, 2) where the rebuilt line meets each record boundary: the first
+    record's start, at each joint the midpoint of the previous record's end and this record's start and the mean of
+    their headings, the last record's end (``n`` records, each evaluated from its own start)."""
+    points = [np.array([items[0]['x'], items[0]['y']])]
+    tangents = [_unit(items[0]['hdg'])]
+    for k in range(1, len(items)):
+        x, y, h = own[k - 1].end_pose()
+        it = items[k]
+        points.append(np.array([0.5 * (x + it['x']), 0.5 * (y + it['y'])]))
+        tangents.append(_unit(h + 0.5 * wrap_angle(it['hdg'] - h)))
+    x, y, h = own[-1].end_pose()
+    points.append(np.array([x, y]))
+    tangents.append(_unit(h))
+    return np.array(points), np.array(tangents)
 
-    t0 = np.array([math.cos(h_start), math.sin(h_start)])
-    t1 = np.array([math.cos(h_end), math.sin(h_end)])
-    return CubicSpline(knot_s, knot_xy, bc_type=((1, t0), (1, t1)))
+
+def _inside(e, more: np.ndarray | None = None, follow: bool = True) -> np.ndarray:
+    """Local stations (0, length) of the knots inside record ``e`` (module docstring), with ``more`` added; closer
+    on a curved record when ``follow`` (a record on its own: knots REFIT_SPACING apart would miss its heading by
+    up to (h kappa)^3 / 24), at most REFIT_SPACING apart otherwise (a run of kinked records: dense knots would
+    squeeze a kink's bend into one short knot step)."""
+    spacing = REFIT_SPACING
+    kappa = e.max_abs_curvature
+    if follow and kappa > 0.0:
+        spacing = min(spacing, (24.0 * REFIT_HEADING_FIT) ** (1.0 / 3.0) / kappa)
+    n = max(1, math.ceil(e.length / spacing))
+    u = e.length * np.arange(1, n) / n
+    if more is not None and more.size:
+        u = np.union1d(u, more)
+        keep = np.diff(np.concatenate([[0.0], u])) > 1e-6 * max(e.length, 1.0)  # no knot twice, none at 0
+        u = u[keep & (u < e.length * (1.0 - 1e-9))]
+    return u
+
+
+def _record_splines(own: Sequence, starts: np.ndarray, points, tangents, shift=None, more=None, groups=None):
+    """Clamped cubic splines over runs of records, joined into one ``scipy.interpolate.PPoly`` over the road's s.
+
+    ``groups``: (first, last) record index of each run (default: each record alone). A run's spline goes through
+    the boundary ``points`` of its records (clamped to ``tangents`` at the run's two ends only) and through knots
+    on each record itself (:func:`_inside`, moved by ``shift(s)`` (m, 2) if given; ``more(k)``: extra local
+    stations of record k). So the line is C1 from run to run (a record's own curvature step, line to arc, stays a
+    step) and C2 inside a run (a kink between its records is spread over the knots either side).
+    """
+    from scipy.interpolate import CubicSpline, PPoly  # ~0.3 s to import: only when rebuilding
+
+    coeffs, breaks = [], [0.0]
+    for first, last in groups if groups is not None else [(k, k) for k in range(len(own))]:
+        s, xy = [starts[first]], [points[first]]
+        for k in range(first, last + 1):
+            e = own[k]
+            u = _inside(e, None if more is None else more(k), follow=first == last)
+            if u.size:
+                pv = PlanView([e]).evaluate(u)
+                inner = np.stack([pv.x, pv.y], axis=1)
+                s.extend((starts[k] + u).tolist())
+                xy.extend(inner + (0.0 if shift is None else shift(starts[k] + u)))
+            s.append(starts[k + 1])
+            xy.append(points[k + 1])
+        run = CubicSpline(np.array(s), np.array(xy), bc_type=((1, tangents[first]), (1, tangents[last + 1])))
+        coeffs.append(run.c)
+        breaks.extend(s[1:])
+    return PPoly(np.concatenate(coeffs, axis=1), np.array(breaks))
+
+
+def _runs(found: Sequence[Joint]) -> list[tuple[int, int]]:
+    """(first, last) record of each run of records joined by kinks (module docstring): a new run starts at every
+    joint within HDG_TOL and _SMOOTH_GAP, where the records are meant to meet tangentially."""
+    runs, first = [], 0
+    for j in found:
+        if abs(j.kink) <= HDG_TOL and j.gap <= _SMOOTH_GAP:
+            runs.append((first, j.index - 1))
+            first = j.index
+    runs.append((first, len(found)))
+    return runs
+
+
+def _items(spline) -> list[dict]:
+    return [_piece_item(spline, i) for i in range(len(spline.x) - 1)]
 
 
 @dataclass(frozen=True)
@@ -244,12 +315,11 @@ def bridge(items: Sequence[dict], where: str, offset: tuple[float, float], headi
     the line ``r(s) + f(s)`` with the quintic displacement ``f = D h0(s / B) + V B h1(s / B)`` (``D`` the offset,
     ``V`` the change of the unit tangent; ``h0 = 1 - 10 t^3 + 15 t^4 - 6 t^5``, ``h1 = t - 6 t^3 + 8 t^4 - 3 t^5``:
     value, slope and bend match the road's at ``s = B``, ``f'' = 0`` at both ends), rebuilt through knots as
-    :func:`refit` does (``where`` names the road in errors).
+    :func:`refit` does, record by record (``where`` names the road in errors).
     """
     names = [f'{where} / planView[{i}]' for i in range(len(items))]
     own = _own_elements(items, names)
     starts = np.concatenate([[0.0], np.cumsum([it['length'] for it in items])])
-    knot_s, knot_xy = _knots(own, items, starts)
     turn = abs(wrap_angle(heading - items[0]['hdg']))
     wanted = (
         BRIDGE_LENGTH if turn == 0.0 else max(BRIDGE_MIN_LENGTH, min(BRIDGE_LENGTH, 0.5 * REFIT_TOL / (0.2 * turn)))
@@ -258,26 +328,30 @@ def bridge(items: Sequence[dict], where: str, offset: tuple[float, float], headi
     dense = min(blend + _BRIDGE_SETTLE, float(starts[-1]))
     spacing = blend / _BRIDGE_KNOTS
     extra = np.linspace(0.0, dense, max(2, math.ceil(dense / spacing) + 1))[1:-1]
-    extra = extra[np.min(np.abs(extra[:, None] - knot_s[None, :]), axis=1) > spacing / 10]
-    chain = PlanView(parse_plan_view([dict(it) for it in items], names=names))
-    pv = chain.evaluate(extra)
-    knot_s = np.concatenate([knot_s, extra])
-    knot_xy = np.concatenate([knot_xy, np.stack([pv.x, pv.y], axis=1)])
-    order = np.argsort(knot_s)
-    knot_s, knot_xy = knot_s[order], knot_xy[order]
     h_start = items[0]['hdg']
     d = np.array(offset, dtype=float)
-    v = np.array([math.cos(heading) - math.cos(h_start), math.sin(heading) - math.sin(h_start)])
+    v = _unit(heading) - _unit(h_start)
 
     def displacement(s: np.ndarray, order: int = 0) -> np.ndarray:
         t = np.clip(s / blend, 0.0, 1.0)[:, None]
         if order == 0:
             h0, h1 = 1 - t**3 * (10 - 15 * t + 6 * t**2), t - t**3 * (6 - 8 * t + 3 * t**2)
             return d * h0 + v * blend * h1
+        if order == 1:
+            h0, h1 = -(t**2) * (30 - 60 * t + 30 * t**2), 1 - t**2 * (18 - 32 * t + 15 * t**2)
+            return (d * h0 / blend + v * h1) * (t < 1.0)
         h0, h1 = -t * (60 - 180 * t + 120 * t**2), -t * (36 - 96 * t + 60 * t**2)  # d2/dt2
         return (d * h0 + v * blend * h1) / blend**2
 
-    spline = _clamped_spline(knot_s, knot_xy + displacement(knot_s), heading, own[-1].end_pose()[2])
+    points, tangents = _joint_frames(own, items)  # the road is continuous: its own boundary points and tangents
+    points = points + displacement(starts)
+    tangents = tangents + displacement(starts, 1)
+
+    def more(k: int) -> np.ndarray:
+        local = extra - starts[k]
+        return local[(local > 0.0) & (local < own[k].length)]
+
+    spline = _record_splines(own, starts, points, tangents, displacement, more)
     grid = np.linspace(0.0, blend, 201)
     bend = float(np.max(np.hypot(*displacement(grid, 2).T)))
     deviation = _deviation(spline, own, starts)
@@ -286,8 +360,7 @@ def bridge(items: Sequence[dict], where: str, offset: tuple[float, float], headi
             f'{where}: bridged onto the road before it, it would pass {deviation:.3g} m from the road as drawn '
             f'(limit {REFIT_TOL:g} m)'
         )
-    items_out = [_piece_item(spline, i) for i in range(len(knot_s) - 1)]
-    return Bridge(items_out, float(np.hypot(*d)), wrap_angle(heading - h_start), blend, bend, deviation)
+    return Bridge(_items(spline), float(np.hypot(*d)), wrap_angle(heading - h_start), blend, bend, deviation)
 
 
 def _piece_item(spline, i: int) -> dict:

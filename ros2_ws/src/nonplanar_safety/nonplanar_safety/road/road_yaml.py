@@ -144,7 +144,7 @@ def parse_plan_view(
     Every element after the first starts where the previous one ends (its end pose, :meth:`PlanElement.end_pose`):
     the plan view is continuous by construction, and its own ``x``, ``y``, ``hdg``, ``s`` (optional) are checked
     against that end, ``s`` within POS_TOL, ``hdg`` within HDG_TOL, the position ``(x, y)`` within ``gap_tol``
-    [m] (default POS_TOL; the OpenDRIVE importer passes its PLAN_GAP_TOL). A position more than POS_TOL but at
+    [m] (default POS_TOL; tools/road_survey.py passes inf to measure the gaps). A position more than POS_TOL but at
     most ``gap_tol`` off is accepted, the element still starting at the previous end, and noted in ``notes``
     (when given; one sentence naming the element, the gap and the tolerance).
 
