@@ -169,3 +169,35 @@ def test_a_line_drawn_too_coarsely_is_refused(tmp_path):
     with pytest.raises(RoadError, match=r'road 1 / planView: the records do not join and a spline') as info:
         load_xodr(_xodr(tmp_path, recs, 40.0))
     assert f'(limit {REFIT_TOL:g} m)' in str(info.value)
+
+
+def test_a_short_last_record_gives_no_knot_of_its_own(tmp_path):
+    # cr2odr ends roads with records of 0.2 m that start centimetres off: a knot 0.2 m from the road's end
+    # squeezed that gap into the step (2.1 1/m on a public map). Here the chords, then a 0.2 m line starting 3 cm
+    # to the left of the last chord's end: with a knot at its start the line bends by 1.23 1/m there (refused,
+    # beyond MAX_CURVATURE); with no knot closer than _MIN_KNOT_STEP (0.5 m) the gap is spread over the last
+    # chord too (0.063 1/m)
+    recs = ''.join(
+        f'<geometry s="{k * L!r}" x="{_vertex(k)[0]!r}" y="{_vertex(k)[1]!r}" hdg="{(k + 0.5) * DELTA!r}" '
+        f'length="{L!r}"><line/></geometry>'
+        for k in range(N_CHORDS)
+    )
+    x, y = _vertex(N_CHORDS)
+    hdg = (N_CHORDS + 0.5) * DELTA
+    x, y = x - 0.03 * math.sin(hdg), y + 0.03 * math.cos(hdg)
+    recs += f'<geometry s="{N_CHORDS * L!r}" x="{x!r}" y="{y!r}" hdg="{hdg!r}" length="0.2"><line/></geometry>'
+    road = load_xodr(_xodr(tmp_path, recs, N_CHORDS * L + 0.2), lane=-1)
+    s = np.linspace((N_CHORDS - 1) * L, N_CHORDS * L + 0.2, 400)
+    assert float(np.max(np.abs(road.curvature(s)))) < 0.2  # between the two: 1.23 squeezed, 0.063 spread
+
+
+def test_a_record_wrong_on_its_own_is_named_before_the_joints(tmp_path):
+    # the chain breaks at geometry[1] (a 3 cm gap) and geometry[2] turns tighter than MAX_CURVATURE: the error is
+    # geometry[2]'s own (the rebuild would need it), not the gap's
+    recs = (
+        '<geometry s="0" x="0" y="0" hdg="0" length="10"><line/></geometry>'
+        '<geometry s="10" x="10" y="0.03" hdg="0" length="10"><line/></geometry>'
+        '<geometry s="20" x="20" y="0.03" hdg="0" length="1"><arc curvature="3.0"/></geometry>'
+    )
+    with pytest.raises(RoadError, match=r'road 1 / planView / geometry\[2\]\.curvature: 3 1/m is beyond'):
+        load_xodr(_xodr(tmp_path, recs, 21.0))

@@ -771,12 +771,7 @@ def _plan(items: list[dict], rw: str, notes: list[str] | None = None) -> tuple[l
         steps = (abs(wrap_angle(it['hdg'] - e.hdg0)) for it, e in zip(kept[1:], elements[1:], strict=True))
         if not any(step > REFIT_MIN_KINK for step in steps):
             return _chained(kept, elements)
-    try:  # a record that is wrong on its own keeps the error above
-        found = joints(kept, names)
-    except RoadError:
-        if error is None:
-            raise
-        raise error from None
+    found = joints(kept, names)  # a record wrong on its own is refused for that (naming it), before its joints
     wrong = beyond_limits(found)
     if wrong is not None:
         raise RoadError(limit_error(wrong, kept, names)) from None

@@ -102,6 +102,10 @@ BRIDGE_MAX_TURN = 0.2
 #: [m] a joint within this gap and HDG_TOL is one where the records are meant to meet tangentially (CARLA's
 #: 1-2 mm): the rebuilt line is C1 there, keeping each record's own curvature, rather than C2 across it
 _SMOOTH_GAP = 0.01
+#: [m] closest knots in a run of kinked records: a record shorter than this (cr2odr ends roads with records of
+#: 0.2 m) gives no knot of its own, so that its kink is spread over at least this length (over 0.2 m a 0.035 rad
+#: kink bent the line by 2.1 1/m)
+_MIN_KNOT_STEP = 0.5
 #: [m] sampling step of the deviation check along each record
 _CHECK_STEP = 1.0
 
@@ -274,9 +278,18 @@ def _record_splines(own: Sequence, starts: np.ndarray, points, tangents, shift=N
                 xy.extend(inner + (0.0 if shift is None else shift(starts[k] + u)))
             s.append(starts[k + 1])
             xy.append(points[k + 1])
-        run = CubicSpline(np.array(s), np.array(xy), bc_type=((1, tangents[first]), (1, tangents[last + 1])))
+        s_run, xy_run = np.array(s), np.array(xy)
+        if last > first:  # a kinked run: no knot closer than _MIN_KNOT_STEP to the one before or to the run's end
+            keep = np.zeros(len(s_run), dtype=bool)
+            keep[0] = keep[-1] = True
+            prev = s_run[0]
+            for i in range(1, len(s_run) - 1):
+                if s_run[i] - prev >= _MIN_KNOT_STEP and s_run[-1] - s_run[i] >= _MIN_KNOT_STEP:
+                    keep[i], prev = True, s_run[i]
+            s_run, xy_run = s_run[keep], xy_run[keep]
+        run = CubicSpline(s_run, xy_run, bc_type=((1, tangents[first]), (1, tangents[last + 1])))
         coeffs.append(run.c)
-        breaks.extend(s[1:])
+        breaks.extend(s_run[1:].tolist())
     return PPoly(np.concatenate(coeffs, axis=1), np.array(breaks))
 
 
