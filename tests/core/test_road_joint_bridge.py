@@ -27,7 +27,9 @@ from nonplanar_safety.road.route import RouteStep
 #: (dx, dy, turn, blend length): blend ``0.5 REFIT_TOL / (0.2 turn)`` within [BRIDGE_MIN_LENGTH, BRIDGE_LENGTH]
 #: (0.03 rad: 33 m -> 25 m; 0.15 rad: 6.7 m -> 10 m); the second start is placed so that its lane centre is 2.3 cm
 #: from road 1's (a 0.15 rad turn about the XML start alone moves it 0.26 m)
-CASES = [(0.03, 0.05, 0.03, BRIDGE_LENGTH), (-0.25, 0.0, 0.15, BRIDGE_MIN_LENGTH)]
+#: The third: a 0.6 m gap along the road (LGSVL leaves up to 0.65 m), beyond REFIT_MAX_GAP but within
+#: BRIDGE_MAX_ALONG: filled over BRIDGE_LENGTH, the road's s stretched there by 0.6 / 25.
+CASES = [(0.03, 0.05, 0.03, BRIDGE_LENGTH), (-0.25, 0.0, 0.15, BRIDGE_MIN_LENGTH), (0.6, 0.0, 0.0, BRIDGE_LENGTH)]
 L1, L2 = 50.0, 100.0
 ROUTE = [RouteStep('1', False, -1), RouteStep('2', False, -1)]
 #: [m] continuity across the joint: stations EPS either side move by 2 EPS |x_s| = 2e-8 m; unbridged, the
@@ -77,7 +79,7 @@ def _map(tmp_path: Path, dx: float, dy: float, turn: float) -> Path:
     return path
 
 
-@pytest.fixture(params=CASES, ids=['small turn', 'large turn'])
+@pytest.fixture(params=CASES, ids=['small turn', 'large turn', 'gap along'])
 def case(request, tmp_path):
     dx, dy, turn, blend = request.param
     return load_xodr_route(_map(tmp_path, dx, dy, turn), ROUTE), dx, dy, turn, blend

@@ -12,7 +12,7 @@ import pytest
 
 from nonplanar_safety.road import RoadError
 from nonplanar_safety.road.opendrive import JOINT_GAP_TOL, load_xodr
-from nonplanar_safety.road.plan_refit import REFIT_MAX_GAP
+from nonplanar_safety.road.plan_refit import BRIDGE_MAX_ALONG
 
 
 def _road(i: int, n: int, x: float, width: float = 3.5, plan: str = '', lateral: str = '', lanes: str = '') -> str:
@@ -65,8 +65,8 @@ def test_a_joint_gap_of_a_millimetre_or_two_is_accepted_and_noted(tmp_path):
 
 
 def test_a_larger_joint_gap_is_refused_naming_both_roads(tmp_path):
-    # beyond JOINT_GAP_TOL (kept as is) and beyond REFIT_MAX_GAP (bridged, test_road_joint_bridge.py)
-    gap = REFIT_MAX_GAP + 0.05
+    # a gap along the road beyond JOINT_GAP_TOL (kept as is) and BRIDGE_MAX_ALONG (bridged, test_road_joint_bridge.py)
+    gap = BRIDGE_MAX_ALONG + 0.05
     path = _map(tmp_path, [_road(0, 2, 0.0), _road(1, 2, 10.0 + gap)])
     with pytest.raises(
         RoadError,

@@ -77,6 +77,7 @@ import numpy as np
 from .bounds import MAX_HALF_WIDTH, MAX_ROAD_LENGTH, MAX_XODR_BYTES, read_bounded, shown_path
 from .errors import RoadError
 from .plan_refit import (
+    BRIDGE_MAX_ALONG,
     BRIDGE_MAX_TURN,
     REFIT_MAX_GAP,
     REFIT_MIN_KINK,
@@ -949,16 +950,25 @@ def _joint_shift(prev: _Piece, nxt: _Piece, legacy: bool, notes: list[str] | Non
 def _bridged(prev: _Piece, nxt: _Piece, error: RoadError, notes: list[str] | None) -> _Piece:
     """``nxt`` with its start moved so that its followed lane's centre starts where that of ``prev`` ends, heading
     along ``prev``'s end (:func:`~.plan_refit.bridge`, blended out over BRIDGE_LENGTH), when the lane centres are
-    at most REFIT_MAX_GAP apart in plan, JOINT_GAP_TOL in height and the headings BRIDGE_MAX_TURN: converters
-    (CommonRoad's cr2odr, LGSVL) leave roads 1-15 cm apart and turned by up to 0.08 rad at their joints. Noted.
+    at most REFIT_MAX_GAP apart across the road, BRIDGE_MAX_ALONG along it, JOINT_GAP_TOL in height and the
+    headings BRIDGE_MAX_TURN: converters (CommonRoad's cr2odr, LGSVL) leave roads 1-65 cm apart and turned by up
+    to 0.13 rad at their joints. Noted.
     Otherwise ``error`` (from :func:`_joint_shift`) is raised, with the limits appended."""
     gap = _lane_point(nxt, False) - _lane_point(prev, True)
     he, hs = prev.end[2], nxt.start[2]
     turn = wrap_angle(hs - he)
     plan_gap = float(np.hypot(gap[0], gap[1]))
-    if not (plan_gap <= REFIT_MAX_GAP and abs(gap[2]) <= JOINT_GAP_TOL and abs(turn) <= BRIDGE_MAX_TURN):
+    along = float(gap[0] * math.cos(he) + gap[1] * math.sin(he))
+    across = abs(float(-gap[0] * math.sin(he) + gap[1] * math.cos(he)))
+    if not (
+        across <= REFIT_MAX_GAP
+        and abs(along) <= BRIDGE_MAX_ALONG
+        and abs(gap[2]) <= JOINT_GAP_TOL
+        and abs(turn) <= BRIDGE_MAX_TURN
+    ):
         raise RoadError(
-            f'{error} (beyond what a bridge between roads smooths: {REFIT_MAX_GAP:g} m, {BRIDGE_MAX_TURN:g} rad)'
+            f'{error} (beyond what a bridge between roads smooths: {REFIT_MAX_GAP:g} m across, '
+            f'{BRIDGE_MAX_ALONG:g} m along, {BRIDGE_MAX_TURN:g} rad)'
         ) from None
     # the lane centre at the entry is the reference start plus yc cos(phi) along the normal of the start heading:
     # move the start so that, turned to he, its lane centre is prev's
@@ -972,7 +982,7 @@ def _bridged(prev: _Piece, nxt: _Piece, error: RoadError, notes: list[str] | Non
         notes.append(
             f'{nxt.where} lane {nxt.lanes[0]}: starts {plan_gap:.3g} m from {prev.where} lane {prev.lanes[-1]} and '
             f'turned by {turn:.3g} rad: bridged, its start moved onto that lane and blended back over {b.length:.3g} m '
-            f'(at most {b.deviation:.3g} m from the road as drawn, curvature changed by up to {b.curvature:.2g} 1/m)'
+            f'(at most {b.deviation:.3g} m beside the road as drawn, curvature changed by up to {b.curvature:.2g} 1/m)'
         )
     return replace(nxt, plan=b.items, start=(x0, y0, he))
 

@@ -95,6 +95,10 @@ BRIDGE_MIN_LENGTH = 10.0
 #: 2 - sqrt(3) = 0.27 a knot
 _BRIDGE_KNOTS = 40
 _BRIDGE_SETTLE = 10.0  # [m]
+#: [m] largest gap or overlap ALONG the road between two roads of a route that a bridge fills (across the road:
+#: REFIT_MAX_GAP): LGSVL maps leave up to 0.65 m. Filled over at least BRIDGE_MIN_LENGTH, it stretches or squeezes
+#: the road's s by at most 10 % there (REFIT_SPEED_TOL 0.25); the surface beside the lane does not move.
+BRIDGE_MAX_ALONG = 1.0
 #: [rad] largest heading turn between two roads of a route that :func:`bridge` blends out: public maps leave up to
 #: 0.13 rad between a junction's connecting roads (CommonRoad's cr2odr), 0.024 rad (LGSVL) elsewhere. Beyond it
 #: the roads do not continue each other.
@@ -318,7 +322,7 @@ class Bridge:
     turn: float  #: [rad] how far the start heading turned
     length: float  #: [m] the blend length
     curvature: float  #: [1/m] the largest curvature the blend adds (|f''| of the displacement)
-    deviation: float  #: [m] largest distance from the road as drawn to the bridged line at the same s
+    deviation: float  #: [m] largest distance across the road as drawn to the bridged line at the same s
 
 
 def bridge(items: Sequence[dict], where: str, offset: tuple[float, float], heading: float) -> Bridge:
@@ -367,12 +371,15 @@ def bridge(items: Sequence[dict], where: str, offset: tuple[float, float], headi
     spline = _record_splines(own, starts, points, tangents, displacement, more)
     grid = np.linspace(0.0, blend, 201)
     bend = float(np.max(np.hypot(*displacement(grid, 2).T)))
-    deviation = _deviation(spline, own, starts)
+    deviation = _deviation(spline, own, starts, across=True)
     if not deviation <= REFIT_TOL:
         raise RoadError(
-            f'{where}: bridged onto the road before it, it would pass {deviation:.3g} m from the road as drawn '
+            f'{where}: bridged onto the road before it, it would pass {deviation:.3g} m beside the road as drawn '
             f'(limit {REFIT_TOL:g} m)'
         )
+    speed = _speed_error(spline)
+    if not speed <= REFIT_SPEED_TOL:  # a start moved along the road by up to BRIDGE_MAX_ALONG over >= 10 m: < 0.1
+        raise RoadError(f'{where}: bridged onto the road before it, its s would stretch by {speed:.3g}')
     return Bridge(_items(spline), float(np.hypot(*d)), wrap_angle(heading - h_start), blend, bend, deviation)
 
 
@@ -393,14 +400,18 @@ def _piece_item(spline, i: int) -> dict:
     }  # fmt: skip
 
 
-def _deviation(spline, own: Sequence, starts: np.ndarray) -> float:
-    """Largest distance [m] from each record (sampled every _CHECK_STEP from its own start) to the spline."""
+def _deviation(spline, own: Sequence, starts: np.ndarray, across: bool = False) -> float:
+    """Largest distance [m] from each record (sampled every _CHECK_STEP from its own start) to the spline at the
+    same s; ``across``: only its part across the record (normal to its heading), for a bridge whose start moved
+    along the road as well."""
     worst = 0.0
     for e, s0 in zip(own, starts[:-1], strict=True):
         u = np.linspace(0.0, e.length, max(2, math.ceil(e.length / _CHECK_STEP) + 1))
         pv = PlanView([e]).evaluate(u)
         fit = spline(s0 + u)
-        worst = max(worst, float(np.max(np.hypot(pv.x - fit[:, 0], pv.y - fit[:, 1]))))
+        dx, dy = fit[:, 0] - pv.x, fit[:, 1] - pv.y
+        off = np.abs(-np.sin(pv.heading) * dx + np.cos(pv.heading) * dy) if across else np.hypot(dx, dy)
+        worst = max(worst, float(np.max(off)))
     return worst
 
 
