@@ -86,6 +86,7 @@ from .plan_refit import (
     is_broken,
     joints,
     limit_error,
+    own_elements,
     refit,
 )
 from .planview import POLY_TYPES, PlanView, poly3_parameter_scale, wrap_angle
@@ -772,13 +773,14 @@ def _plan(items: list[dict], rw: str, notes: list[str] | None = None) -> tuple[l
         steps = (abs(wrap_angle(it['hdg'] - e.hdg0)) for it, e in zip(kept[1:], elements[1:], strict=True))
         if not any(step > REFIT_MIN_KINK for step in steps):
             return _chained(kept, elements)
-    found = joints(kept, names)  # a record wrong on its own is refused for that (naming it), before its joints
+    own = own_elements(kept, names)  # a record wrong on its own is refused for that (naming it), before its joints
+    found = joints(kept, own)
     wrong = beyond_limits(found)
     if wrong is not None:
         raise RoadError(limit_error(wrong, kept, names)) from None
     if error is not None and not (is_broken(found) or _gaps_only(kept, names)):
         raise error from None
-    rebuilt = refit(kept, names, f'{rw} / planView')
+    rebuilt = refit(kept, names, f'{rw} / planView', own)
     if notes is not None:
         notes.append(rebuilt.note(f'{rw} / planView'))
     kept = rebuilt.items

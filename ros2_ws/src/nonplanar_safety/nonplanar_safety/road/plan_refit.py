@@ -144,17 +144,14 @@ class Refit:
         )
 
 
-def _own_elements(items: Sequence[dict], names: Sequence[str]) -> list:
+def own_elements(items: Sequence[dict], names: Sequence[str]) -> list:
     """Each record as a one-element plan view from its own x, y, hdg (validated: errors name the record)."""
     return [parse_plan_view([dict(it, s=0.0)], names=[name])[0] for it, name in zip(items, names, strict=True)]
 
 
-def joints(items: Sequence[dict], names: Sequence[str]) -> list[Joint]:
-    """The joint of every record after the first with the one before it (records evaluated on their own)."""
-    return _joints(items, _own_elements(items, names))
-
-
-def _joints(items: Sequence[dict], own: Sequence) -> list[Joint]:
+def joints(items: Sequence[dict], own: Sequence) -> list[Joint]:
+    """The joint of every record after the first with the one before it (``own``: the records evaluated on
+    their own, :func:`own_elements`)."""
     out = []
     for k in range(1, len(items)):
         x, y, h = own[k - 1].end_pose()
@@ -186,21 +183,22 @@ def limit_error(joint: Joint, items: Sequence[dict], names: Sequence[str]) -> st
     )
 
 
-def refit(items: Sequence[dict], names: Sequence[str], where: str) -> Refit:
+def refit(items: Sequence[dict], names: Sequence[str], where: str, own: Sequence | None = None) -> Refit:
     """The plan view ``items`` (the importer's records, lengths >= MIN_ELEMENT_LENGTH) rebuilt as a spline
-    (module docstring). ``names`` name each record in errors; ``where`` names the plan view.
+    (module docstring). ``names`` name each record in errors; ``where`` names the plan view; ``own``: the
+    records' :func:`own_elements`, if already built.
 
     Raises:
         RoadError: a record's ``s`` is not the sum of the lengths before it, or the rebuilt line is more than
             REFIT_TOL from a record or its s scale off by more than REFIT_SPEED_TOL.
     """
-    own = _own_elements(items, names)
+    own = own_elements(items, names) if own is None else own
     starts = np.concatenate([[0.0], np.cumsum([it['length'] for it in items])])
     for it, s0, name in zip(items, starts[:-1], names, strict=True):
         if 's' in it and abs(it['s'] - s0) > POS_TOL:
             raise RoadError(f'{name}.s: discontinuous plan view: {it["s"]} != end of previous element {s0:.6f}')
     points, tangents = _joint_frames(own, items)
-    found = _joints(items, own)
+    found = joints(items, own)
     spline = _record_splines(own, starts, points, tangents, groups=_runs(found))
     deviation = _deviation(spline, own, starts)
     if not deviation <= REFIT_TOL:
@@ -335,7 +333,7 @@ def bridge(items: Sequence[dict], where: str, offset: tuple[float, float], headi
     :func:`refit` does, record by record (``where`` names the road in errors).
     """
     names = [f'{where} / planView[{i}]' for i in range(len(items))]
-    own = _own_elements(items, names)
+    own = own_elements(items, names)
     starts = np.concatenate([[0.0], np.cumsum([it['length'] for it in items])])
     turn = abs(wrap_angle(heading - items[0]['hdg']))
     wanted = (

@@ -182,7 +182,11 @@ class PlanElement:
         return _arc_length_table(self.coeffs, self.p_scale * self.length, self.length, where)
 
     def end_pose(self) -> tuple[float, float, float]:
-        """(x, y, heading) at the end of the element (polynomial kinds: the curve at p_end)."""
+        """(x, y, heading) at the end of the element (polynomial kinds: the curve at p_end), computed once."""
+        return self._end_pose
+
+    @functools.cached_property
+    def _end_pose(self) -> tuple[float, float, float]:
         if self.kind in POLY_TYPES:
             tab = self.arc_table()
             x, y, heading = _poly_curve(_poly_row(self, tab.kappa)[None, :], tab.p[-1:])[:3]
