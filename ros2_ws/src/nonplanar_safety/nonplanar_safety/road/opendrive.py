@@ -951,12 +951,14 @@ def _joint_shift(prev: _Piece, nxt: _Piece, legacy: bool, notes: list[str] | Non
 
 def _bridged(prev: _Piece, nxt: _Piece, error: RoadError, notes: list[str] | None) -> _Piece:
     """``nxt`` with its start moved so that its followed lane's centre starts where that of ``prev`` ends, heading
-    along ``prev``'s end (:func:`~.plan_refit.bridge`, blended out over BRIDGE_LENGTH), when the lane centres are
+    along ``prev``'s end (:func:`~.plan_refit.bridge`, blended out over BRIDGE_MIN_LENGTH to BRIDGE_LENGTH), when
+    the lane centres are
     at most REFIT_MAX_GAP apart across the road, BRIDGE_MAX_ALONG along it, JOINT_GAP_TOL in height and the
     headings BRIDGE_MAX_TURN: converters (CommonRoad's cr2odr, LGSVL) leave roads 1-65 cm apart and turned by up
     to 0.13 rad at their joints. Noted.
     Otherwise ``error`` (from :func:`_joint_shift`) is raised, with the limits appended."""
-    gap = _lane_point(nxt, False) - _lane_point(prev, True)
+    target = _lane_point(prev, True)
+    gap = _lane_point(nxt, False) - target
     he, hs = prev.end[2], nxt.start[2]
     turn = wrap_angle(hs - he)
     plan_gap = float(np.hypot(gap[0], gap[1]))
@@ -977,7 +979,6 @@ def _bridged(prev: _Piece, nxt: _Piece, error: RoadError, notes: list[str] | Non
     yc = float(_eval_records(nxt.center, np.zeros(1))[0])
     phi = float(_eval_records(nxt.superelevation, np.zeros(1))[0]) if nxt.superelevation else 0.0
     horiz = yc * math.cos(phi)
-    target = _lane_point(prev, True)[:2]
     x0, y0 = target[0] + horiz * math.sin(he), target[1] - horiz * math.cos(he)
     b = bridge(nxt.plan, nxt.where, (x0 - nxt.start[0], y0 - nxt.start[1]), he)
     if notes is not None:

@@ -160,9 +160,19 @@ def joints(items: Sequence[dict], own: Sequence) -> list[Joint]:
     return out
 
 
+def _off(j: Joint) -> bool:
+    """The joint is beyond POS_TOL or REFIT_MIN_KINK: the records do not join."""
+    return j.gap > POS_TOL or abs(j.kink) > REFIT_MIN_KINK
+
+
 def is_broken(found: Sequence[Joint]) -> bool:
     """True when a record starts more than POS_TOL or REFIT_MIN_KINK off the end of the record before it."""
-    return any(j.gap > POS_TOL or abs(j.kink) > REFIT_MIN_KINK for j in found)
+    return any(_off(j) for j in found)
+
+
+def _starts(items: Sequence[dict]) -> np.ndarray:
+    """(n + 1,) s of each record's start and of the last one's end: the running sum of the lengths."""
+    return np.concatenate([[0.0], np.cumsum([it['length'] for it in items])])
 
 
 def beyond_limits(found: Sequence[Joint]) -> Joint | None:
@@ -193,7 +203,7 @@ def refit(items: Sequence[dict], names: Sequence[str], where: str, own: Sequence
             REFIT_TOL from a record or its s scale off by more than REFIT_SPEED_TOL.
     """
     own = own_elements(items, names) if own is None else own
-    starts = np.concatenate([[0.0], np.cumsum([it['length'] for it in items])])
+    starts = _starts(items)
     for it, s0, name in zip(items, starts[:-1], names, strict=True):
         if 's' in it and abs(it['s'] - s0) > POS_TOL:
             raise RoadError(f'{name}.s: discontinuous plan view: {it["s"]} != end of previous element {s0:.6f}')
@@ -213,7 +223,7 @@ def refit(items: Sequence[dict], names: Sequence[str], where: str, own: Sequence
             f'by {speed:.3g} of a record (limit {REFIT_SPEED_TOL:g}): the records do not follow their s'
         )
     # the joints beyond the tolerances; all of them where only the chain drifted (each joint within them)
-    broken = tuple(j for j in found if j.gap > POS_TOL or abs(j.kink) > REFIT_MIN_KINK) or tuple(found)
+    broken = tuple(j for j in found if _off(j)) or tuple(found)
     return Refit(_items(spline), broken, deviation, speed)
 
 
@@ -316,8 +326,6 @@ class Bridge:
     """A road's plan view with its start moved onto the previous road's end (:func:`bridge`)."""
 
     items: list[dict]  #: paramPoly3 records, in the importer's item format, s from 0
-    offset: float  #: [m] how far the start moved
-    turn: float  #: [rad] how far the start heading turned
     length: float  #: [m] the blend length
     curvature: float  #: [1/m] the largest curvature the blend adds (|f''| of the displacement)
     deviation: float  #: [m] largest distance across the road as drawn to the bridged line at the same s
@@ -334,7 +342,7 @@ def bridge(items: Sequence[dict], where: str, offset: tuple[float, float], headi
     """
     names = [f'{where} / planView[{i}]' for i in range(len(items))]
     own = own_elements(items, names)
-    starts = np.concatenate([[0.0], np.cumsum([it['length'] for it in items])])
+    starts = _starts(items)
     turn = abs(wrap_angle(heading - items[0]['hdg']))
     wanted = (
         BRIDGE_LENGTH if turn == 0.0 else max(BRIDGE_MIN_LENGTH, min(BRIDGE_LENGTH, 0.5 * REFIT_TOL / (0.2 * turn)))
@@ -378,7 +386,7 @@ def bridge(items: Sequence[dict], where: str, offset: tuple[float, float], headi
     speed = _speed_error(spline)
     if not speed <= REFIT_SPEED_TOL:  # a start moved along the road by up to BRIDGE_MAX_ALONG over >= 10 m: < 0.1
         raise RoadError(f'{where}: bridged onto the road before it, its s would stretch by {speed:.3g}')
-    return Bridge(_items(spline), float(np.hypot(*d)), wrap_angle(heading - h_start), blend, bend, deviation)
+    return Bridge(_items(spline), blend, bend, deviation)
 
 
 def _piece_item(spline, i: int) -> dict:
