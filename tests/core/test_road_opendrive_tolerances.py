@@ -20,13 +20,8 @@ import pytest
 
 from nonplanar_safety.road import RoadError
 from nonplanar_safety.road.lane_graph import continuations, lane_graph
-from nonplanar_safety.road.opendrive import (
-    LANE_EXCURSION_FRACTION,
-    LANE_STEP_BLEND,
-    LANE_STEP_TOL,
-    load_xodr,
-    load_xodr_route,
-)
+from nonplanar_safety.road.lane_steps import LANE_STEP_BLEND, LANE_STEP_TOL
+from nonplanar_safety.road.opendrive import LANE_EXCURSION_FRACTION, load_xodr, load_xodr_route
 from nonplanar_safety.road.route import RouteStep
 from nonplanar_safety.road.xodr_map import load_xodr_map
 
@@ -191,11 +186,12 @@ def test_a_step_of_a_few_cm_is_smoothed_out_and_noted(tmp_path):
     slope = np.diff(w) / np.diff(s)
     assert float(slope.max()) == pytest.approx(1.5 * step / LANE_STEP_BLEND, rel=1e-3)
     # both are noted: the centre steps by half the width step (-(3.5 + step) / 2 + 1.75)
+    # both are noted, with the bend 6 |step| / L^2 each blend adds
     assert road.warnings == (
-        'road 1 / lanes / laneSection[1] / lane[-1]: the centre of the followed lane steps by -0.015 m at s = 30 '
-        f'(tolerance {LANE_STEP_TOL} m): smoothed out over 10 m after it',
-        'road 1 / lanes / laneSection[1] / lane[-1]: the width of the followed lane steps by 0.03 m at s = 30 '
-        f'(tolerance {LANE_STEP_TOL} m): smoothed out over 10 m after it',
+        'road 1 / lanes / laneSection[1] / lane[-1]: the centre of the followed lane steps by -0.015 m at s = 30: '
+        'smoothed out over s = 30..40 m (10 m), bending the lane by up to 0.0009 1/m',
+        'road 1 / lanes / laneSection[1] / lane[-1]: the width of the followed lane steps by 0.03 m at s = 30: '
+        'smoothed out over s = 30..40 m (10 m), bending the lane by up to 0.0018 1/m',
     )
 
 
@@ -237,11 +233,15 @@ def test_a_2_cm_step_inside_a_town06_lane_section_is_smoothed_out():
     assert all(n.startswith('road 810 / lanes / laneSection[0] / lane[-3]: the ') for n in road.warnings)
 
 
-def test_a_25_cm_step_inside_a_lane_section_is_refused_naming_the_lane():
-    # Town06 road 400, lane 3: the lane centre restarts 0.25 m off at s = 30.9 inside laneSection[0]
+def test_a_50_cm_width_step_inside_a_lane_section_is_refused_naming_the_lane():
+    # Town06 road 400, lane 3: at s = 30.9 inside laneSection[0] its width restarts at 3.5 m where the record before
+    # ends at 3.0 m (the laneOffset continues): the width steps by 0.5 m, beyond LANE_STEP_TOL; the centre by 0.25 m
+    # (within it, smoothed out before the width is looked at)
+    assert 0.25 < LANE_STEP_TOL < 0.5
     with pytest.raises(
         RoadError,
-        match=r'road 400 / lanes / laneSection\[0\] / lane\[3\]: the centre of the followed lane '
-        r'jumps by 0\.25 m at s = 30\.9 inside the lane section',
+        match=r'road 400 / lanes / laneSection\[0\] / lane\[3\]: the width of the followed lane '
+        r'jumps by 0\.5 m at s = 30\.9 inside the lane section, where a width or laneOffset record starts '
+        r'\(tolerance 0\.4 m\)',
     ):
         load_xodr(MAPS / 'CARLA__Town06.xodr', road_id='400', lane=3)

@@ -18,8 +18,9 @@ lateral offset, at the end pose of the one before (a plan view continuous by con
 (CARLA: up to 1.1 mm and 1.7e-4 rad between records, within the importer's 1 mm / 1e-3 rad continuity
 tolerances) carry on along the road. 1 mm is the importer's continuity tolerance of the lane centre; 1e-4 rad
 moves a point 100 m ahead by 1 cm. Where the followed lane's centre steps in the XML (a width or laneOffset
-record or a lane section that does not continue the one before) the importer blends the step out over
-``LANE_STEP_BLEND`` after it: there the lane centre may differ by the step (plus 1 mm); the reference line not.
+record or a lane section that does not continue the one before) the importer blends the step out over the window
+:func:`~nonplanar_safety.road.lane_steps.step_blend` gives: there the lane centre may differ by the step (plus
+1 mm); the reference line not.
 """
 
 from __future__ import annotations
@@ -35,7 +36,8 @@ from scipy.optimize import brentq
 from tool_module import tool_module
 from xodr_eval import Geometry, XodrEvalError, read_roads, wrap
 
-from nonplanar_safety.road.opendrive import LANE_STEP_BLEND, load_xodr_route
+from nonplanar_safety.road.lane_steps import step_blend
+from nonplanar_safety.road.opendrive import load_xodr_route
 from nonplanar_safety.road.route import RouteStep
 
 MAPS = Path(__file__).resolve().parents[1] / 'data' / 'maps'
@@ -151,7 +153,9 @@ def _compare_route(steps, road, xml_roads, stats, where: str) -> list[str]:
         length = xr.length
         chain = xr.lane_chain(st.lane_id, st.reverse)
         windows = [
-            (s0, min(s0 + LANE_STEP_BLEND, end), jump) for s0, jump, end in xr.lane_center_steps(chain, STEP_MIN)
+            (b.start, b.end, jump)
+            for s0, jump, lo, end in xr.lane_center_steps(chain, STEP_MIN)
+            for b in [step_blend(jump, s0, lo, end)]
         ]
         local = _stations(length)
         s_route = s_entry + local
@@ -251,14 +255,16 @@ def test_lane_centre_step_is_blended_within_its_window():
     path = MAPS / 'CARLA__Town06.xodr'
     xr = read_roads(path)['810']
     chain = xr.lane_chain(-3, False)
-    [(s0, jump, end)] = xr.lane_center_steps(chain, STEP_MIN)
+    [(s0, jump, lo, end)] = xr.lane_center_steps(chain, STEP_MIN)
     assert s0 == pytest.approx(1.21, abs=1e-9) and jump == pytest.approx(0.0202254, abs=1e-6)
     road = load_xodr_route(path, [RouteStep('810', False, -3)]).planar()
     s = np.linspace(END_INSET, xr.length - END_INSET, 400)
     got = road.partials(s, road.lane_center_y(s)).x[:, :2]
     want = np.array([xr.lane_center(si, chain) for si in s])
     diff = np.hypot(*(got - want).T)
-    window = (s >= s0) & (s <= min(s0 + LANE_STEP_BLEND, end))
+    blend = step_blend(jump, s0, lo, end)
+    assert (blend.start, blend.end) == (s0, s0 + 10.0)  # a 2 cm step, 35 m of the section after it
+    window = (s >= blend.start) & (s <= blend.end)
     assert diff[~window].max() <= POS_TOL
     assert diff[window].max() <= abs(jump) + POS_TOL
     assert diff[window][0] >= 0.9 * abs(jump)  # first station 0.08 m after the step: the blend has barely begun
@@ -388,7 +394,7 @@ def test_evaluator_lane_centre_from_widths_offset_and_links(tmp_path):
     x, y = r.lane_center(30.0, chain)
     assert (x, y) == (pytest.approx(30.0, abs=1e-12), pytest.approx(-4.0, abs=1e-12))
     # at s = 60: left of it lane -2 of section 0 (t = 1.1 - (3.5 + 1.6) = -4.0), right of it -0.5: a 3.5 m step
-    [(s0, jump, end)] = r.lane_center_steps(chain, STEP_MIN)
-    assert (s0, end) == (60.0, 100.0) and jump == pytest.approx(3.5, abs=1e-12)
+    [(s0, jump, lo, end)] = r.lane_center_steps(chain, STEP_MIN)
+    assert (s0, lo, end) == (60.0, 60.0, 100.0) and jump == pytest.approx(3.5, abs=1e-12)
     with pytest.raises(XodrEvalError, match=r'road 7 / lanes / laneSection\[1\]: no lane -3'):
         r.lane_chain(-3, True)

@@ -313,9 +313,9 @@ class XodrRoad:
         t = self.lane_center_t(s, chain)
         return x - t * math.sin(h), y + t * math.cos(h)
 
-    def lane_center_steps(self, chain: tuple[int, ...], min_step: float) -> list[tuple[float, float, float]]:
-        """(road s, step [m], end of its lane section [m]) where the followed lane's centre t jumps by more than
-        ``min_step`` [m]: at lane-section starts and at width / laneOffset record starts."""
+    def lane_center_steps(self, chain: tuple[int, ...], min_step: float) -> list[tuple[float, float, float, float]]:
+        """(road s, step [m], start and end of its lane section [m]) where the followed lane's centre t jumps by
+        more than ``min_step`` [m]: at lane-section starts and at width / laneOffset record starts."""
         cands = {sec.s for sec in self.sections[1:]} | {o.start for o in self.offsets}
         for k, sec in enumerate(self.sections):
             lid = chain[k]
@@ -328,7 +328,7 @@ class XodrRoad:
             if abs(jump) > min_step:
                 k = _pick(self.sections, s)
                 end = self.sections[k + 1].s if k + 1 < len(self.sections) else self.length
-                out.append((s, jump, end))
+                out.append((s, jump, self.sections[k].s, end))
         return out
 
 

@@ -41,8 +41,9 @@ What is imported, per road of the route (all s shifted by the length of the road
   the definition, ``half_width`` their larger magnitude. So a lane on the outside of a tight turn is not refused
   for the inside of the road, where the surface would fold.
   A followed lane may open from or close to zero width (:data:`~.road_yaml.LANE_WIDTH_TOL`), and its centre or
-  width may step by up to :data:`LANE_STEP_TOL` (at a lane-section boundary or a width / laneOffset record that
-  does not continue the one before; blended out over :data:`LANE_STEP_BLEND`): accepted, and noted in
+  width may step by up to :data:`~.lane_steps.LANE_STEP_TOL` (at a lane-section boundary, a width / laneOffset
+  record that does not continue the one before, or a route joint; smoothed out as :mod:`.lane_steps` says, where
+  the road leaves room for it): accepted, and noted in
   :attr:`Road.warnings <nonplanar_safety.road.road.Road.warnings>`. A larger step is refused naming the lane
   section (a merge or a split named as such), as is a lane that ends inside its road.
 
@@ -76,6 +77,7 @@ import numpy as np
 
 from .bounds import MAX_HALF_WIDTH, MAX_ROAD_LENGTH, MAX_XODR_BYTES, read_bounded, shown_path
 from .errors import RoadError
+from .lane_steps import LANE_STEP_MAX_BEND, LANE_STEP_TOL, StepBlend, step_blend
 from .plan_refit import (
     BRIDGE_MAX_ALONG,
     BRIDGE_MAX_TURN,
@@ -125,17 +127,8 @@ _LANE_TOL = 1e-3  # [m] continuity of the lane centre / width at lane section an
 #: surface continuous across every joint to POS_TOL + HDG_TOL x its width (>= 2.5 mm from 1.5 m of width on), so a
 #: gap this small is accepted (noted above POS_TOL) and a larger one refused naming both roads.
 JOINT_GAP_TOL = 2.5e-3
-#: [m] largest step of the followed lane's centre or width that is accepted (and smoothed out over LANE_STEP_BLEND),
-#: at a lane-section boundary or where a width / laneOffset record does not continue the one before: maps leave
-#: steps of a few cm there (CARLA Town06 road 810: 2 cm). 5 cm is
-#: a tenth of road_map_node's default lateral patch spacing (0.5 m) and below a lane marking's width (10-15 cm);
-#: the surface itself does not depend on the lane (the localizer and the patch sample the surface, not the lane).
-LANE_STEP_TOL = 0.05
-#: [m] length after the boundary over which an accepted step is blended out (C1 cubic): at LANE_STEP_TOL the lane
-#: centre then turns by at most 1.5 * 0.05 / 10 = 0.0075 rad and bends by at most 6 * 0.05 / 100 = 0.003 1/m.
-LANE_STEP_BLEND = 10.0
 #: [m] a step of the followed lane's centre or width below this is rounding, kept as is (the road library's profile
-#: continuity tolerance is 1e-4 m); above it, up to LANE_STEP_TOL, it is blended out (noted above _LANE_TOL)
+#: continuity tolerance is 1e-4 m); above it it is blended out (:mod:`.lane_steps`, noted above _LANE_TOL)
 _STEP_ROUNDING = 1e-6
 #: Share of the followed lane's largest width added to its reach for the default ``half_width``: the surface
 #: (the localizer's |y| limit, road_map_node's lane check) covers the vehicle's centre up to half a lane outside
@@ -422,8 +415,8 @@ def _lane_profiles(sec: _Sections, lanes: list[int], s_shift: float, notes: list
     """(centre records, width records, (min t, max t) of the lane borders (all lanes)) of one road, in route s.
 
     At a lane-section boundary (and inside a section: :func:`_smooth_steps`) a step of the followed lane's centre
-    or width above ``_STEP_ROUNDING`` and up to :data:`LANE_STEP_TOL` is smoothed out over :data:`LANE_STEP_BLEND`
-    (a note appended to ``notes`` above ``_LANE_TOL``); a larger one is a RoadError naming the section (a lane
+    or width above ``_STEP_ROUNDING`` is smoothed out (:func:`~.lane_steps.step_blend`, after the boundary; a note
+    appended to ``notes`` above ``_LANE_TOL``); one it does not accept is a RoadError naming the section (a lane
     that closes to zero width and continues as its neighbour, a merge, or one that opens from zero width off the
     previous lane, a split, is named as such).
     """
@@ -448,14 +441,14 @@ def _lane_profiles(sec: _Sections, lanes: list[int], s_shift: float, notes: list
                 if abs(jump) <= _STEP_ROUNDING:
                     continue
                 w_new = float(_piecewise(w_pieces, lo, hi)[0][1][0])
-                if abs(jump) > LANE_STEP_TOL:
-                    raise RoadError(_step_message(sec, k, lanes, what, jump, lo, w_old, w_new))
-                pieces.append(_blend(-jump, lo, hi))
+                blend = step_blend(jump, lo, lo, hi)
+                if not blend.acceptable:
+                    raise RoadError(_step_message(sec, k, lanes, what, blend, w_old, w_new))
+                pieces.append(blend.records(lo))
                 if notes is not None and abs(jump) > _LANE_TOL:
                     notes.append(
                         f'{sec.sections[k][2]} / lane[{lid}]: the {what} of the followed lane steps by {jump:.4g} m '
-                        f'at s = {lo:g} (tolerance {LANE_STEP_TOL} m): smoothed out over '
-                        f'{min(LANE_STEP_BLEND, hi - lo):.4g} m after it'
+                        f'at s = {lo:g}: {_smoothed(blend)}'
                     )
         where = f'{sec.sections[k][2]} / lane[{lid}]'
         c_new = [(b + s_shift, co) for b, co in _smooth_steps(_piecewise(c_pieces, lo, hi), hi, 'centre', where, notes)]
@@ -482,7 +475,8 @@ def _smooth_steps(
 ) -> list[tuple[float, np.ndarray]]:
     """The records of one lane section's centre or width (``recs`` on ``[recs[0] start, hi)``) with the steps at
     their record starts (a ``width`` or ``laneOffset`` record that does not continue the one before) blended out
-    as at a section boundary (:func:`_blend`): above ``_LANE_TOL`` noted, above :data:`LANE_STEP_TOL` a RoadError
+    (:func:`~.lane_steps.step_blend`, the window reaching back before the record where the section ends too soon
+    after it): above ``_LANE_TOL`` noted, one the blend does not accept a RoadError
     naming ``where`` (the lane of the section) and s."""
     lo = recs[0][0]
     i = 1
@@ -490,40 +484,45 @@ def _smooth_steps(
         (s_prev, co_prev), (s_i, co_i) = recs[i - 1], recs[i]
         jump = float(co_i[0] - _shift(co_prev, s_i - s_prev)[0])
         if abs(jump) > _STEP_ROUNDING:
-            if abs(jump) > LANE_STEP_TOL:
+            blend = step_blend(jump, s_i, lo, hi)
+            if not blend.acceptable:
                 raise RoadError(
                     f'{where}: the {what} of the followed lane jumps by {jump:.4g} m at s = {s_i:g} inside the lane '
-                    f'section, where a width or laneOffset record starts (tolerance {LANE_STEP_TOL} m)'
+                    f'section, where a width or laneOffset record starts ({_limits(blend)})'
                 )
-            recs = _piecewise([recs, [(lo, np.zeros(4)), *_blend(-jump, s_i, hi)]], lo, hi)
+            recs = _piecewise([recs, blend.records(lo)], lo, hi)
             if notes is not None and abs(jump) > _LANE_TOL:
                 notes.append(
                     f'{where}: the {what} of the followed lane steps by {jump:.4g} m at s = {s_i:g} (a width or '
-                    f'laneOffset record; tolerance {LANE_STEP_TOL} m): smoothed out over '
-                    f'{min(LANE_STEP_BLEND, hi - s_i):.4g} m after it'
+                    f'laneOffset record): {_smoothed(blend)}'
                 )
-        i += 1
+        i = next((n for n, (st, _) in enumerate(recs) if st > s_i + 1e-12), len(recs))
     return recs
 
 
-def _blend(step: float, lo: float, hi: float) -> list[tuple[float, np.ndarray]]:
-    """Records of ``step (1 - 3 u^2 + 2 u^3)``, ``u = (s - lo) / L`` on ``[lo, lo + L]``, zero after it
-    (``L = min(LANE_STEP_BLEND, hi - lo)``): C1, from ``step`` with zero slope to 0 with zero slope; its largest
-    slope is ``1.5 |step| / L``, its largest curvature ``6 |step| / L^2``."""
-    span = min(LANE_STEP_BLEND, hi - lo)
-    recs = [(lo, np.array([step, 0.0, -3.0 * step / span**2, 2.0 * step / span**3]))]
-    if lo + span < hi:
-        recs.append((lo + span, np.zeros(4)))
-    return recs
+def _smoothed(blend: StepBlend) -> str:
+    """How a note says that ``blend`` smoothed its step out."""
+    return f'smoothed out over {blend.describe()}, bending the lane by up to {blend.bend:.2g} 1/m'
 
 
-def _step_message(sec: _Sections, k: int, lanes: list[int], what: str, jump: float, lo: float, w_old, w_new) -> str:
-    """The RoadError text of a step of the followed lane's ``what`` (centre / width) at lane section ``k``."""
+def _limits(blend: StepBlend) -> str:
+    """What a RoadError says of a step ``blend`` that is not acceptable: the limit it is beyond."""
+    if abs(blend.jump) > LANE_STEP_TOL:
+        return f'tolerance {LANE_STEP_TOL} m'
+    return (
+        f'smoothed out over the {blend.describe()} the road leaves it would bend the lane by {blend.bend:.2g} 1/m, '
+        f'limit {LANE_STEP_MAX_BEND} 1/m'
+    )
+
+
+def _step_message(sec: _Sections, k: int, lanes: list[int], what: str, blend: StepBlend, w_old, w_new) -> str:
+    """The RoadError text of a step ``blend`` of the followed lane's ``what`` (centre / width) at lane section
+    ``k``."""
     lid, before = lanes[k], lanes[k - 1]
     prev_where = sec.sections[k - 1][2]
     head = (
         f'{sec.sections[k][2]}: the {what} of lane {lid} (lane {before} of the previous section) jumps by '
-        f'{jump:.4g} m at s = {lo:g} (tolerance {LANE_STEP_TOL} m)'
+        f'{blend.jump:.4g} m at s = {blend.at:g} ({_limits(blend)})'
     )
     if w_old <= LANE_WIDTH_TOL:
         return (
@@ -1079,8 +1078,8 @@ def _compose(
         cen = [(s + s_shift, co - np.array([c, 0.0, 0.0, 0.0])) for s, co in piece.center]
         wid = [(s + s_shift, co) for s, co in piece.width]
         if center:
-            # the followed lane's centre and width continue across the joint; a step of up to LANE_STEP_TOL is
-            # blended out over the next road's first LANE_STEP_BLEND, as at a lane-section boundary
+            # the followed lane's centre and width continue across the joint; a step is smoothed out in the
+            # next road, as at a lane-section boundary (lane_steps)
             cen, wid = (
                 _joint_step(old, new, s_shift, s_shift + piece.length, name, piece, prev, notes)  # type: ignore[arg-type]
                 for name, old, new in (('lane centre', center, cen), ('lane width', width, wid))
@@ -1131,23 +1130,22 @@ def _joint_step(
     notes: list[str],
 ) -> list[tuple[float, np.ndarray]]:
     """The next road's lane ``name`` records ``new`` (from ``lo`` to ``hi``, route s) made continuous with the
-    previous road's ``old`` at the joint ``lo``: a step below _STEP_ROUNDING kept, up to LANE_STEP_TOL blended out
+    previous road's ``old`` at the joint ``lo``: a step below _STEP_ROUNDING kept, one the blend accepts smoothed out
     (noted above _LANE_TOL), larger a RoadError naming both roads and lanes."""
     end = _eval_records(old, np.array([lo]))[0]
     jump = float(_eval_records(new, np.array([lo]))[0] - end)
     if abs(jump) <= _STEP_ROUNDING:
         return new
     lanes = f'lane {prev.lanes[-1]} -> lane {piece.lanes[0]}'
-    if abs(jump) > LANE_STEP_TOL:
-        raise RoadError(
-            f'{piece.where}: {name} jumps by {jump:.4g} m from road {prev.rid} ({lanes}; tolerance {LANE_STEP_TOL} m)'
-        )
+    blend = step_blend(jump, lo, lo, hi)
+    if not blend.acceptable:
+        raise RoadError(f'{piece.where}: {name} jumps by {jump:.4g} m from road {prev.rid} ({lanes}; {_limits(blend)})')
     if abs(jump) > _LANE_TOL:
         notes.append(
-            f'{piece.where}: the {name} of the followed lane steps by {jump:.4g} m from road {prev.rid} ({lanes}; '
-            f'tolerance {LANE_STEP_TOL} m): smoothed out over {min(LANE_STEP_BLEND, hi - lo):.4g} m after the joint'
+            f'{piece.where}: the {name} of the followed lane steps by {jump:.4g} m from road {prev.rid} ({lanes}) '
+            f'at the joint: {_smoothed(blend)}'
         )
-    return _piecewise([new, [(lo, np.zeros(4)), *_blend(-jump, lo, hi)]], lo, hi)
+    return _piecewise([new, blend.records(lo)], lo, hi)
 
 
 def _where_on_route(pairs: Sequence[tuple[str, bool]], definition: Mapping, message: str) -> str:

@@ -1,0 +1,107 @@
+"""Steps of the followed lane's centre or width in an OpenDRIVE map, and the blend that smooths one out.
+
+Maps leave the followed lane's centre or width discontinuous where a lane section or a ``width`` /
+``laneOffset`` record starts, or where one road joins the next: CARLA by a few cm (Town06 road 810: 2 cm),
+LGSVL's exporter, which writes a width record per metre fitted to samples, by up to 36 cm where a sample is
+missing (borregasave road 6 lane 2 at s = 40.63 m). The lane does not shape the surface (the localizer and the
+patch sample the surface, not the lane), but the patch is cut in the lane's frame and the planner drives its
+centre: a step must become a gentle bend, not a kink.
+
+A step ``J`` (the value after minus the value before, at station ``at``) is removed by adding the C1 cubic
+correction ``J S(u)`` before ``at`` and ``J (S(u) - 1)`` after it, ``S(u) = 3 u^2 - 2 u^3``,
+``u = (s - start) / L`` on the window ``[start, end]`` of length ``L`` that contains ``at``: the corrected profile
+is continuous with a continuous slope, equal to the map's outside the window, its slope changes by at most
+``1.5 |J| / L`` and its second derivative by at most ``6 |J| / L^2`` (at the window's ends).
+
+The window is :func:`blend_length` long: :data:`LANE_STEP_BLEND`, longer for a larger step so that
+``6 |J| / L^2 <= LANE_STEP_BEND``. It lies after ``at`` where the section (or road) leaves room, and reaches
+back before ``at`` for what is missing (a step near the end of a road). A step is accepted up to
+:data:`LANE_STEP_TOL` and when the window that fits bends the lane by at most :data:`LANE_STEP_MAX_BEND`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+#: [m] largest step of the followed lane's centre or width that is smoothed out (larger: refused, naming the
+#: record). 0.4 m covers the LGSVL exporter's missing samples (up to 0.36 m in the public maps) and keeps the
+#: smoothed centre within 0.4 m of the lane as drawn: inside a lane of 2.5 m or more, on either side of the step.
+#: A lane that merges or splits moves its centre by half a lane or more and stays refused (named as such).
+LANE_STEP_TOL = 0.4
+#: [m] shortest window over which a step is smoothed out: a 5 cm step over 10 m turns the lane by 0.0075 rad and
+#: bends it by 0.003 1/m.
+LANE_STEP_BLEND = 10.0
+#: [1/m] largest bend a step's blend adds when the road leaves room: the window grows to sqrt(6 |J| / LANE_STEP_BEND)
+#: (28 m for a 0.4 m step). 0.003 1/m is the bend of a 333 m radius: at 20 m/s, 1.2 m/s^2 of lateral acceleration
+#: in the planner's path where the lane as drawn has none, an eighth of the grip of a dry road.
+LANE_STEP_BEND = 3e-3
+#: [1/m] largest bend a step's blend may add where the road leaves less room than :func:`blend_length` (a short
+#: section or road): 0.05 1/m is a 20 m radius, a tight urban turn. A step that would bend the lane more is
+#: refused: the planner would brake for a turn the map does not have.
+LANE_STEP_MAX_BEND = 0.05
+
+
+def blend_length(jump: float) -> float:
+    """[m] The window a step of ``jump`` [m] is smoothed out over when the road leaves room: at least
+    :data:`LANE_STEP_BLEND`, long enough that the blend bends the lane by at most :data:`LANE_STEP_BEND`."""
+    return max(LANE_STEP_BLEND, math.sqrt(6.0 * abs(jump) / LANE_STEP_BEND))
+
+
+@dataclass(frozen=True)
+class StepBlend:
+    """The blend that removes a step of ``jump`` [m] at station ``at`` [m] over ``[start, end]`` (module
+    docstring). Stations in the caller's s (a road's or a route's)."""
+
+    jump: float
+    at: float
+    start: float
+    end: float
+
+    @property
+    def length(self) -> float:
+        """[m] The window's length."""
+        return self.end - self.start
+
+    @property
+    def bend(self) -> float:
+        """[1/m] The largest second derivative the blend adds: ``6 |jump| / length^2`` (infinite for no room)."""
+        return 6.0 * abs(self.jump) / self.length**2 if self.length > 0.0 else math.inf
+
+    @property
+    def acceptable(self) -> bool:
+        """Whether the step is smoothed out (:data:`LANE_STEP_TOL`, :data:`LANE_STEP_MAX_BEND`)."""
+        return abs(self.jump) <= LANE_STEP_TOL and self.bend <= LANE_STEP_MAX_BEND
+
+    def describe(self) -> str:
+        """The window as a note says it: ``s = a..b m (L m)``."""
+        return f's = {self.start:.6g}..{self.end:.6g} m ({self.length:.4g} m)'
+
+    def records(self, lo: float) -> list[tuple[float, np.ndarray]]:
+        """The correction as cubic records ``(start station, (a, b, c, d) about it)`` from ``lo`` (<= start) on:
+        zero before the window, ``J S(u)`` up to ``at``, ``J (S(u) - 1)`` from ``at``, zero after the window."""
+        j, w = self.jump, self.length
+        u0 = (self.at - self.start) / w
+        c3 = -2.0 * j / w**3
+        recs: list[tuple[float, np.ndarray]] = []
+        if self.start > lo:
+            recs.append((lo, np.zeros(4)))
+        if self.at > self.start:
+            recs.append((self.start, np.array([0.0, 0.0, 3.0 * j / w**2, c3])))
+        s0 = 3.0 * u0**2 - 2.0 * u0**3
+        recs.append(
+            (self.at, np.array([j * (s0 - 1.0), j * 6.0 * u0 * (1.0 - u0) / w, j * (3.0 - 6.0 * u0) / w**2, c3]))
+        )
+        recs.append((self.end, np.zeros(4)))
+        return recs
+
+
+def step_blend(jump: float, at: float, lo: float, hi: float) -> StepBlend:
+    """The blend of a step of ``jump`` [m] at ``at`` in a profile defined on ``[lo, hi]`` [m]: the window of
+    :func:`blend_length` after ``at`` as far as ``hi`` allows, the rest before ``at`` as far as ``lo`` allows."""
+    want = blend_length(jump)
+    after = min(want, hi - at)
+    before = min(want - after, at - lo)
+    return StepBlend(jump=jump, at=at, start=at - before, end=at + after)
