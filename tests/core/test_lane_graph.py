@@ -253,6 +253,35 @@ def test_links_to_unknown_elements_are_dropped_and_named(tmp_path):
     }
 
 
+def test_a_connection_its_connecting_road_contradicts_gives_no_edge(tmp_path):
+    """A connection from road 2 into road 100's start, where road 100's own predecessor link names road 0 (the two
+    roads do not meet: CommonRoad's cr2odr writes such connections). Its laneLink 1 -> -1 joins a lane that
+    leaves road 2 at the junction to one that enters road 100 there, so without the check it would be an edge."""
+    old = (
+        '<connection incomingRoad="0" id="1" contactPoint="start" connectingRoad="100">\n'
+        '            <laneLink from="-1" to="-1"/>\n'
+        '            <laneLink from="1" to="1"/>'
+    )
+    text = THREE_WAY.read_text()
+    assert old in text
+    odd = tmp_path / 'contradicted.xodr'
+    odd.write_text(
+        text.replace(
+            old,
+            '<connection incomingRoad="2" id="1" contactPoint="start" connectingRoad="100">\n'
+            '            <laneLink from="1" to="-1"/>',
+        )
+    )
+    g = lane_graph(load_xodr_map(odd))
+    assert (('2', 0, 1), ('100', 0, -1)) not in g.edges
+    # road 100's own links still join it to roads 0 and 1 (connection 1 only repeated them)
+    assert set(g.edges) == THREE_WAY_EDGES
+    assert g.graph['contradicted'] == [
+        'junction 1 / connection[1] (road 2 -> road 100 at its start): road 100 / link / predecessor names road 0'
+    ]
+    assert lane_graph(load_xodr_map(THREE_WAY)).graph['contradicted'] == []
+
+
 def test_unreadable_map_is_a_road_error(tmp_path):
     with pytest.raises(RoadError, match='cannot read OpenDRIVE file'):
         load_xodr_map(tmp_path / 'missing.xodr')

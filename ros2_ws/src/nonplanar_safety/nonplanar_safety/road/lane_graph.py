@@ -18,7 +18,10 @@
     ``contactPoint``), lane to lane by the lane links of the end section (``successor`` at the road's end,
     ``predecessor`` at its start);
   - ``kind='junction'``: from ``junction/connection`` (``incomingRoad``, ``connectingRoad``, ``contactPoint``)
-    and its ``laneLink from -> to``, at the end of the incoming road that links to the junction.
+    and its ``laneLink from -> to``, at the end of the incoming road that links to the junction. A connection
+    that the connecting road's own link contradicts (its ``predecessor`` at ``contactPoint="start"``, its
+    ``successor`` at ``"end"``, names another road: CommonRoad's cr2odr writes such connections, whose roads
+    lie 80 m apart) gives no edge; the graph's ``contradicted`` attribute lists them (connection and link).
 
   A link only joins two lane ends; the edge runs from the lane that leaves the shared end to the lane that
   enters it. A link between two lanes that both leave (or both enter) the shared end joins nothing a vehicle
@@ -128,9 +131,17 @@ def lane_graph(xmap: XodrMap, lane_types: Iterable[str] = DEFAULT_LANE_TYPES) ->
                     g.add_node((r.id, k, lid), forward=lane_travels_forward(r, lid), length=sec.length)
     # through junctions, at the incoming road's end that links to the junction (first: where a connecting road's
     # link repeats a connection, the edge names the connection, whose laneLink is what changes the lane id)
+    g.graph['contradicted'] = []
     for j in xmap.junctions.values():
         for i, c in enumerate(j.connections):
             inc, con = xmap.roads[c.incoming_road], xmap.roads[c.connecting_road]
+            tag, own = ('predecessor', con.predecessor) if c.contact_point == 'start' else ('successor', con.successor)
+            if own is not None and own.element_type == 'road' and own.element_id != inc.id:
+                g.graph['contradicted'].append(
+                    f'junction {j.id} / connection[{i}] (road {inc.id} -> road {con.id} at its {c.contact_point}): '
+                    f'road {con.id} / link / {tag} names road {own.element_id}'
+                )
+                continue
             ends = [
                 end
                 for ref, end in ((inc.predecessor, 'start'), (inc.successor, 'end'))
