@@ -15,7 +15,9 @@ from nonplanar_safety.road.opendrive import JOINT_GAP_TOL, load_xodr
 from nonplanar_safety.road.plan_refit import BRIDGE_MAX_ALONG
 
 
-def _road(i: int, n: int, x: float, width: float = 3.5, plan: str = '', lateral: str = '', lanes: str = '') -> str:
+def _road(
+    i: int, n: int, x: float, width: float = 3.5, plan: str = '', lateral: str = '', lanes: str = '', z: float = 0.0
+) -> str:
     pred = f'<predecessor elementType="road" elementId="{i - 1}" contactPoint="end"/>' if i else ''
     succ = f'<successor elementType="road" elementId="{i + 1}" contactPoint="start"/>' if i < n - 1 else ''
     link = ('<predecessor id="-1"/>' if i else '') + ('<successor id="-1"/>' if i < n - 1 else '')
@@ -23,6 +25,7 @@ def _road(i: int, n: int, x: float, width: float = 3.5, plan: str = '', lateral:
     length = 3.0 if 'length="3"' in plan else 10.0
     return (
         f'<road length="{length}" id="{i}" junction="-1"><link>{pred}{succ}</link><planView>{plan}</planView>'
+        f'<elevationProfile><elevation s="0" a="{z!r}" b="0" c="0" d="0"/></elevationProfile>'
         f'<lateralProfile>{lateral}</lateralProfile><lanes><laneSection s="0"><center><lane id="0" type="none"/>'
         f'</center><right><lane id="-1" type="driving"><link>{link}</link><width sOffset="0" a="{width!r}" b="0" '
         f'c="0" d="0"/></lane>{lanes}</right></laneSection></lanes></road>'
@@ -72,6 +75,18 @@ def test_a_larger_joint_gap_is_refused_naming_both_roads(tmp_path):
         RoadError,
         match=rf'road 1 lane -1 does not continue road 0 lane -1: .* tolerance {JOINT_GAP_TOL} m.*beyond what a '
         'bridge between roads smooths',
+    ):
+        load_xodr(path, '0,1', -1)
+
+
+def test_a_height_step_between_roads_is_refused_naming_it(tmp_path):
+    # LGSVL borregasave road 6 -> road 11: the lane centres are 3 cm apart in plan and 8.6 cm in height
+    path = _map(tmp_path, [_road(0, 2, 0.0), _road(1, 2, 10.03, z=0.086)])
+    with pytest.raises(
+        RoadError,
+        match=r'road 1 lane -1 does not continue road 0 lane -1: the lane centres are 0\.09108 m apart at the joint '
+        rf'\(0\.03 m along, 0 m across the road, 0\.086 m in height; tolerance {JOINT_GAP_TOL} m\).*beyond what a '
+        rf'bridge between roads smooths: .*, {JOINT_GAP_TOL:g} m in height',
     ):
         load_xodr(path, '0,1', -1)
 

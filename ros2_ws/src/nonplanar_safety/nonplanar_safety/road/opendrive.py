@@ -931,6 +931,7 @@ def _joint_shift(prev: _Piece, nxt: _Piece, legacy: bool, notes: list[str] | Non
         return float(_eval_records(nxt.center, np.zeros(1))[0] - _eval_records(prev.center, np.array([prev.length]))[0])
     t_hat = np.array([math.cos(he), math.sin(he), 0.0])
     along = float(gap @ t_hat)
+    across = float(gap @ np.array([-math.sin(he), math.cos(he), 0.0]))
     hint = ''
     other = _other_direction(prev, nxt)
     if other:
@@ -942,9 +943,9 @@ def _joint_shift(prev: _Piece, nxt: _Piece, legacy: bool, notes: list[str] | Non
         )
     raise RoadError(
         f'{nxt.where} lane {lane_next} does not continue {prev.where} lane {lane_prev}: the lane centres are '
-        f'{float(np.linalg.norm(gap)):.4g} m apart at the joint ({along:.4g} m along, '
-        f'{float(np.linalg.norm(gap - along * t_hat)):.4g} m across the road; tolerance {JOINT_GAP_TOL} m) and the '
-        f'headings differ by {turn:.4g} rad (tolerance {HDG_TOL} rad){hint}'
+        f'{float(np.linalg.norm(gap)):.4g} m apart at the joint ({along:.4g} m along, {across:.4g} m across the '
+        f'road, {float(gap[2]):.4g} m in height; tolerance {JOINT_GAP_TOL} m) and the headings differ by {turn:.4g} '
+        f'rad (tolerance {HDG_TOL} rad){hint}'
     )
 
 
@@ -971,7 +972,7 @@ def _bridged(prev: _Piece, nxt: _Piece, error: RoadError, notes: list[str] | Non
     ):
         raise RoadError(
             f'{error} (beyond what a bridge between roads smooths: {REFIT_MAX_GAP:g} m across, '
-            f'{BRIDGE_MAX_ALONG:g} m along, {BRIDGE_MAX_TURN:g} rad)'
+            f'{BRIDGE_MAX_ALONG:g} m along, {JOINT_GAP_TOL:g} m in height, {BRIDGE_MAX_TURN:g} rad)'
         ) from None
     # the lane centre at the entry is the reference start plus yc cos(phi) along the normal of the start heading:
     # move the start so that, turned to he, its lane centre is prev's
