@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 
 from nonplanar_safety.road.surface import GRAVITY
 from nonplanar_safety.vehicle import VehicleParams, wheel_loads
 from nonplanar_sim_bridge.driver import Driver, DriverParams, brake_torques_from_force
-from nonplanar_sim_bridge.loc import LocParams, LossOfControlDetector
+from nonplanar_sim_bridge.loc import LocParams, LossOfControlDetector, YawRateBand
 from nonplanar_sim_bridge.model import Inputs, Simulator, State
 from nonplanar_sim_bridge.params import SimParams, SimParamsError
 from nonplanar_sim_bridge.scenario import load_config, run_scenario
@@ -49,6 +50,43 @@ def test_detector_sideslip_spin_and_lift():
         det3.update(0.3 + 0.001 * k, 0.0, 0.0, 10.0, 0.0, 0.0, 0.0, (4000.0, 10.0, 4000.0, 4000.0))
     assert det3.events[0].kind == 'wheel_lift' and det3.events[0].detail == 'fr'
     assert det3.events[0].t == pytest.approx(0.35, abs=1.5e-3)
+
+
+#: CARLA Town07 road 39 -> 57 as the band sees it: an arc of 0.0446 1/m up to s = 205.5 m, a 2 m line, an arc of
+#: 0.0562 1/m from s = 207.5 m (heading rate per unit s, sampled every YawRateBand.STEP)
+ARC_LINE_ARC = np.arange(200.0, 215.0 + 1e-9, YawRateBand.STEP)
+ARC_LINE_ARC_RATE = np.where(ARC_LINE_ARC < 205.5, 0.0446, np.where(ARC_LINE_ARC < 207.5, 0.0, 0.0562))
+
+
+def test_yaw_rate_band_spans_the_heading_rate_near_the_car():
+    band = YawRateBand(ARC_LINE_ARC, ARC_LINE_ARC_RATE)
+    assert band.band(206.5, 0.5) == (0.0, 0.0)  # on the line, 0.5 m either side
+    assert band.band(206.5, 5.65) == (0.0, 0.0562)  # both arcs within 5.65 m (0.5 s at 11.3 m/s)
+    assert band.band(202.0, 1.0) == (0.0446, 0.0446)
+    assert band.band(199.0, 0.1) == (0.0446, 0.0446)  # before the samples: the nearest one
+    with pytest.raises(ValueError, match='1-D of the same length'):
+        YawRateBand(np.zeros(3), np.zeros(2))
+
+
+def test_spin_is_measured_from_the_band_not_the_point():
+    """The car of the Town07 run (11.3 m/s, yaw rate 0.635 rad/s, the 0.0562 1/m arc's) on the 2 m line between the
+    arcs: measured from the line's zero curvature it would be a 0.635 rad/s excess, a spin; the band over the 5.65 m
+    it covers in yaw_window_time spans both arcs, so the excess is 0. A yaw rate 0.7 rad/s above the band's top is a
+    spin, reported with its excess over the band's edge."""
+    v, w3 = 11.3, 11.3 * 0.0562
+    params = LocParams()
+    band = YawRateBand(ARC_LINE_ARC, ARC_LINE_ARC_RATE).band(206.5, v * params.yaw_window_time)
+    pointwise = LossOfControlDetector(params)
+    pointwise.update(0.0, 0.0, 0.0, v, 0.0, w3, 0.0, LOADS)
+    assert [e.kind for e in pointwise.events] == ['spin']  # the check without the band
+    det = LossOfControlDetector(params)
+    det.update(0.0, 0.0, 0.0, v, 0.0, w3, 0.0, LOADS, curvature_band=band)
+    assert not det.lost
+    det.update(0.1, 0.0, 0.0, v, 0.0, v * 0.0562 + 0.7, 0.0, LOADS, curvature_band=band)
+    assert det.events[0].kind == 'spin' and det.events[0].value == pytest.approx(0.7, abs=1e-12)
+    det = LossOfControlDetector(params)
+    det.update(0.0, 0.0, 0.0, v, 0.0, -0.65, 0.0, LOADS, curvature_band=band)  # turning the other way
+    assert det.events[0].kind == 'spin' and det.events[0].value == pytest.approx(-0.65, abs=1e-12)
 
 
 def test_driver_brake_profiles_and_sign():

@@ -102,6 +102,7 @@ loc:
   sideslip_max_deg: 10.0
   heading_error_max_deg: 45.0
   yaw_rate_excess: 0.6
+  yaw_window_time: 0.5       # [s] spin check: band of the road heading rate over this time either side
   min_speed: 3.0
   lift_load: 50.0
   lift_time: 0.05

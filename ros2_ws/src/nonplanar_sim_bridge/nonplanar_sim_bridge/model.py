@@ -88,7 +88,7 @@ from nonplanar_safety.road.surface import (
 )
 from nonplanar_safety.vehicle import WHEEL_NAMES, VehicleParams, wheel_loads
 
-from .loc import LocParams, LossOfControlDetector, LossOfControlEvent
+from .loc import LocParams, LossOfControlDetector, LossOfControlEvent, YawRateBand
 from .params import SimParams
 from .tire import magic_formula
 
@@ -249,6 +249,25 @@ def _finite4(name: str, values) -> list:
     return vals
 
 
+def _yaw_rate_band(road, window_time: float) -> YawRateBand | None:
+    """The road's heading rate per unit s along the followed lane's centre (``lane_center_y``; else y =
+    ``lane_offset`` or 0), sampled every :attr:`YawRateBand.STEP` over its stations, for the spin check's band
+    (:mod:`.loc`). None when ``window_time`` is 0 or the road has no finite station range."""
+    s_min, s_max = getattr(road, 's_min', None), getattr(road, 's_max', None)
+    if window_time <= 0.0 or s_min is None or s_max is None:
+        return None
+    s_min, s_max = float(s_min), float(s_max)
+    if not (math.isfinite(s_min) and math.isfinite(s_max) and s_max > s_min):
+        return None
+    s = np.linspace(s_min, s_max, max(2, math.ceil((s_max - s_min) / YawRateBand.STEP) + 1))
+    lane_y = getattr(road, 'lane_center_y', None)
+    if lane_y is not None:
+        y = np.asarray(lane_y(s), float) * np.ones_like(s)
+    else:
+        y = np.full_like(s, float(getattr(road, 'lane_offset', 0.0)))
+    return YawRateBand(s, np.asarray(road.geometry(s, y).heading_rate_s, float))
+
+
 class Simulator:
     """Fixed-step vehicle simulator on a :class:`Surface`.
 
@@ -294,6 +313,7 @@ class Simulator:
         self.detector = LossOfControlDetector(
             loc_params, lane_width=lane_width, lane_center=float(getattr(road, 'lane_offset', 0.0))
         )
+        self._yaw_band = _yaw_rate_band(road, self.detector.params.yaw_window_time)
         # a lane whose centre or width varies along s (an imported route): the detector gets them each step
         self._lane_profiles = (
             (road.lane_center_profile, road.lane_width_profile)
@@ -614,7 +634,10 @@ class Simulator:
         if self._lane_profiles is not None:
             at = np.array([st.s])
             lane = tuple(float(prof.evaluate(at)[0][0]) for prof in self._lane_profiles)
-        self.detector.update(st.t, st.y, st.theta_s, v1, v2, w3, g.heading_rate_s, loads, WHEEL_NAMES, lane)
+        band = None
+        if self._yaw_band is not None:
+            band = self._yaw_band.band(st.s, math.hypot(v1, v2) * self.detector.params.yaw_window_time)
+        self.detector.update(st.t, st.y, st.theta_s, v1, v2, w3, g.heading_rate_s, loads, WHEEL_NAMES, lane, band)
         return st
 
     # ------------------------------------------------------------------ outputs
