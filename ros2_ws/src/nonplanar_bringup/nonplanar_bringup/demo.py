@@ -12,10 +12,12 @@ with an in-process :class:`~nonplanar_safety.recording.recorder.Recorder` writin
 3. ``safety_planar``: the same with the planar road model (the paper's comparison);
 4. ``delay_sweep_<d>s``: no safety system, the same driver with delays 0 to 2.5 s, showing from
    which delay the unassisted driver loses control;
-5. the real-map cases (:func:`map_cases`), each on its own road: a route through a junction of CARLA's Town06
-   (the map ships in this package's ``config/maps/`` with its licence notice), entered at the approach road's
-   posted limit, without (``town06_unassisted``) and with (``town06_safety``) the safety system, no driver
-   braking.
+5. the real-map cases (:func:`map_cases`), each on its own road, the maps shipped in this package's
+   ``config/maps/`` with their licence notices, no driver braking: a route through a junction of CARLA's Town06
+   entered at the approach road's posted limit, without (``town06_unassisted``) and with (``town06_safety``) the
+   safety system; a route over a crest and through a junction of CARLA's Town07 at its posted limit, without the
+   safety system (``town07_unassisted``), with it (``town07_safety``) and with its planar road model
+   (``town07_planar``).
 
 Writes ``out/demo/summary.json``, ``out/demo/trajectories.png`` (top view, :func:`plot_trajectories`),
 ``out/demo/speed_envelope.png`` (speed over s against the steady-state envelope, one panel per case and one
@@ -48,6 +50,10 @@ __all__ = [
     'TOWN06_MAP',
     'TOWN06_ROUTE',
     'TOWN06_SPEED',
+    'TOWN07_MAP',
+    'TOWN07_ROUTE',
+    'TOWN07_SPEED',
+    'TOWN07_DURATION',
     'map_cases',
     'shipped_map',
     'ENVELOPE_DS',
@@ -65,6 +71,8 @@ __all__ = [
     'main',
 ]
 
+#: Sim time [s] of a case without its own duration (the paper's cases), unless ``--duration`` says otherwise.
+DEFAULT_DURATION = 12.0
 #: The driver's emergency brake demand [m/s^2] and the reaction time of case 1 [s].
 BRAKE_DECEL = 8.0
 DELAYED_DRIVER_DELAY = 2.5
@@ -121,11 +129,10 @@ def sweep_cases(delays=SWEEP_DELAYS) -> tuple[DemoCase, ...]:
     )
 
 
-#: The real-map cases' map (file name in this package's ``config/maps/``): CARLA's Town06, CC-BY 4.0, unmodified
-#: (``config/maps/README.md``). Of the public maps surveyed (esmini's and CARLA's Town01 / Town06) none has
-#: elevation or superelevation on a route through a junction (their few elevation records are below 1e-6 m and
-#: 1e-7 in slope), so this case is planar: it shows the safety system on a real map and a junction, not the
-#: nonplanar shape (the planar and nonplanar models give the same envelope on it, so it has no planar case).
+#: The first real-map cases' map (file name in this package's ``config/maps/``): CARLA's Town06, CC-BY 4.0,
+#: unmodified (``config/maps/README.md``). Its roads are flat (elevation records below 1e-6 m and 1e-7 in slope):
+#: these cases show the safety system on a real map and a junction, not the nonplanar shape (the planar and
+#: nonplanar models give the same envelope on the route, so it has no planar case; Town07 has one).
 TOWN06_MAP = 'CARLA__Town06.xodr'
 #: The route, as the nodes' ``road_params``: highway road 18 in its lane -3 (the leftmost lane driven along s),
 #: junction 436's connecting road 445 and road 9: 161.5 m, a left turn of 87 degrees (44 of them in the junction)
@@ -139,8 +146,31 @@ TOWN06_ROUTE = 'road_id=18,445,9 lane=-3'
 TOWN06_SPEED = 65.0 * 0.44704
 #: Sim time [s] of the real-map cases: the route's end is reached first (161.5 m at 16 m/s or more).
 TOWN06_DURATION = 10.0
+#: The Town06 cases' names, in run order.
+TOWN06_CASE_NAMES = ('town06_unassisted', 'town06_safety')
+
+#: The nonplanar real-map cases' map: CARLA's Town07 (rural, hilly), CC-BY 4.0, unmodified (``config/maps/``). No
+#: public map with a compatible licence that this project found has superelevation on a route through a junction
+#: (CARLA's towns have none; esmini's maps with a bank have no junction on it), so the nonplanar shape here is
+#: elevation: grades of 8.7 % and crests.
+TOWN07_MAP = 'CARLA__Town07.xodr'
+#: The route, as the nodes' ``road_params``: road 21 (190.7 m; a left arc of 33 m radius, then up 7.2 m at 8.7 %
+#: over a crest in a right arc of 32 m radius and down again), road 39 (16.6 m, left arcs of 18.3 and 22.4 m
+#: radius: its elevation records go on down at 8.7 %, through a sag of 16 m radius, up at 8.7 % and over a crest of
+#: 32 m radius at s = 200.4-203.1 m onto flat road 57; at 12 m/s the wheels carry 54 % of the car's weight on that
+#: crest), road 57 (75.7 m, flat, a left arc of 17.8 m radius from s = 207.3 m), junction 566's connecting road 579
+#: (s = 283-302 m) and road 58: 408 m in lane -1, 1.6 m right of the reference line.
+TOWN07_ROUTE = 'road_id=21,39,57,579,58 lane=-1'
+#: Initial speed [m/s]: road 21's posted limit (``road/type/speed max="35" unit="mph"``). Coasting (the driver does
+#: not brake, the simulated car has no drive), the car climbs to the first crest at 8 m/s and reaches road 39's
+#: crest at 14 m/s, where the nonplanar steady-state limit is 12.0 m/s and the planar one 15.4 m/s.
+TOWN07_SPEED = 35.0 * 0.44704
+#: Sim time [s] of the Town07 cases: past the junction's connecting road (s = 302 m at about 28 s).
+TOWN07_DURATION = 30.0
+#: The Town07 cases' names, in run order.
+TOWN07_CASE_NAMES = ('town07_unassisted', 'town07_safety', 'town07_planar')
 #: The real-map cases' names, in run order.
-MAP_CASE_NAMES = ('town06_unassisted', 'town06_safety')
+MAP_CASE_NAMES = TOWN06_CASE_NAMES + TOWN07_CASE_NAMES
 
 
 def shipped_map(name: str) -> str:
@@ -157,24 +187,37 @@ def shipped_map(name: str) -> str:
     return str(path)
 
 
-def map_cases(town06: str | None = None) -> tuple[DemoCase, ...]:
-    """The real-map cases on ``town06`` (path of the Town06 .xodr; None: the installed :func:`shipped_map`).
+def map_cases(town06: str | None = None, town07: str | None = None) -> tuple[DemoCase, ...]:
+    """The real-map cases on ``town06`` and ``town07`` (paths of the .xodr files; None: the installed
+    :func:`shipped_map`).
 
-    The driver does not brake in either case (as in ``safety_nonplanar``): it holds the posted limit, and only
-    the safety system slows the car for the junction's turn.
+    The driver does not brake in any of them (as in ``safety_nonplanar``): it holds the wheel, the car starts at
+    the posted limit, and only the safety system slows it.
     """
-    path = shipped_map(TOWN06_MAP) if town06 is None else str(town06)
-    common = {
-        'road': path,
+    town06 = shipped_map(TOWN06_MAP) if town06 is None else str(town06)
+    town07 = shipped_map(TOWN07_MAP) if town07 is None else str(town07)
+    t06 = {
+        'road': town06,
         'road_params': TOWN06_ROUTE,
         'speed': TOWN06_SPEED,
         'duration': TOWN06_DURATION,
         'figures': 'town06',
     }
-    unassisted, safety = MAP_CASE_NAMES
+    t07 = {
+        'road': town07,
+        'road_params': TOWN07_ROUTE,
+        'speed': TOWN07_SPEED,
+        'duration': TOWN07_DURATION,
+        'figures': 'town07',
+    }
+    unassisted06, safety06 = TOWN06_CASE_NAMES
+    unassisted07, safety07, planar07 = TOWN07_CASE_NAMES
     return (
-        DemoCase(unassisted, 'Town06 junction, no safety system', False, **common),
-        DemoCase(safety, 'Town06 junction, safety system', True, **common),
+        DemoCase(unassisted06, 'Town06 junction, no safety system', False, **t06),
+        DemoCase(safety06, 'Town06 junction, safety system', True, **t06),
+        DemoCase(unassisted07, 'Town07 crest and junction, no safety system', False, **t07),
+        DemoCase(safety07, 'Town07 crest and junction, safety system', True, **t07),
+        DemoCase(planar07, 'Town07 crest and junction, safety system, planar model', True, 'planar', **t07),
     )
 
 
@@ -191,7 +234,7 @@ def run_demo_case(
     out_dir: Path,
     road: str = 'uturn',
     speed: float = 20.0,
-    duration: float = 12.0,
+    duration: float | None = None,
     timeout_s: float = 600.0,
     progress=None,
     overrides: dict | None = None,
@@ -200,15 +243,18 @@ def run_demo_case(
 ) -> Path:
     """Run one case as an in-process graph with a recorder; returns the bag path.
 
-    ``road``, ``speed``, ``duration``: used for a case without its own (:class:`DemoCase`); a case with its own
-    duration runs for the shorter of the two. The car starts on the followed lane's centre (sim_node
-    ``initial_y``, unless ``overrides`` set it). ``overrides``: per-node parameter overrides (see
-    :func:`.graph.demo_graph`); ``topics``: contract keys to record (default all); ``compression``: 'none' or
-    'zstd'.
+    ``road``, ``speed``, ``duration``: used for a case without its own (:class:`DemoCase`; a duration of None:
+    :data:`DEFAULT_DURATION`); a case with its own duration runs for it, or for ``duration`` if that is shorter.
+    The car starts on the followed lane's centre (sim_node ``initial_y``, unless ``overrides`` set it).
+    ``overrides``: per-node parameter overrides (see :func:`.graph.demo_graph`); ``topics``: contract keys to
+    record (default all); ``compression``: 'none' or 'zstd'.
     """
     road = case.road if case.road is not None else road
     speed = case.speed if case.speed is not None else speed
-    duration = min(duration, case.duration) if case.duration is not None else duration
+    if case.duration is not None:
+        duration = case.duration if duration is None else min(duration, case.duration)
+    elif duration is None:
+        duration = DEFAULT_DURATION
     extra = {name: dict(values) for name, values in (overrides or {}).items()}
     sim = extra.setdefault('sim_node', {})
     if 'initial_y' not in sim:
@@ -677,8 +723,9 @@ def main(argv=None) -> int:
     parser.add_argument(
         '--duration',
         type=_positive,
-        default=12.0,
-        help=f'simulated seconds per case (the real-map cases: at most {TOWN06_DURATION:g})',
+        default=None,
+        help=f'simulated seconds per case (default {DEFAULT_DURATION:g}; the real-map cases: their own, '
+        f'{TOWN06_DURATION:g} and {TOWN07_DURATION:g}, or this if shorter)',
     )
     parser.add_argument(
         '--cases',
@@ -689,7 +736,7 @@ def main(argv=None) -> int:
         + ', '.join(c.name for c in CASES)
         + ', delay_sweep_<d>s, '
         + ', '.join(MAP_CASE_NAMES)
-        + ' (the real-map cases, on CARLA Town06)',
+        + ' (the real-map cases, on CARLA Town06 and Town07)',
     )
     parser.add_argument('--no-sweep', action='store_true')
     parser.add_argument('--no-map', action='store_true', help='leave out the real-map cases')
@@ -704,6 +751,7 @@ def main(argv=None) -> int:
         road_from_args(args.road)
         if _wants_map_cases(args):
             shipped_map(TOWN06_MAP)
+            shipped_map(TOWN07_MAP)
     except (RoadError, FileNotFoundError) as exc:
         parser.error(str(exc))
     try:
