@@ -159,7 +159,7 @@ def town06_runs(tmp_path_factory):
 def test_the_car_drives_past_the_junctions_connecting_road(town06_runs):
     lengths = {r: float(_xml_roads()[r].get('length')) for r in ('18', '445')}
     junction_exit = lengths['18'] + lengths['445']  # 126.1 m: the end of connecting road 445 on the route
-    for name in MAP_CASE_NAMES:
+    for name in TOWN06_CASE_NAMES:
         _, summary = town06_runs[name]
         # final s from the recorded sim/state; 1 m: well beyond the 10 ms sampling (0.3 m at 29 m/s)
         assert summary['final_s_m'] > junction_exit + 1.0, name

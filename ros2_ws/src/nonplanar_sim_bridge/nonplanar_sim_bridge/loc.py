@@ -83,10 +83,21 @@ class YawRateBand:
         self._rate = np.asarray(heading_rate, float)
         if self._s.ndim != 1 or self._s.shape != self._rate.shape or self._s.size < 2:
             raise ValueError('YawRateBand: s and heading_rate must be 1-D of the same length >= 2')
+        self._last: tuple[float, float, tuple[float, float]] | None = None
 
     def band(self, s: float, half_window: float) -> tuple[float, float]:
         """(least, largest) heading rate [1/m] over the samples within ``half_window`` [m] of ``s`` (the nearest
-        sample when none is)."""
+        sample when none is). The simulator asks every step, a few cm apart: the last answer is given again while
+        ``s`` and ``half_window`` stay within half a :attr:`STEP` of the query that computed it (the window's ends
+        then move by less than a sample spacing)."""
+        last = self._last
+        if last is not None and abs(s - last[0]) <= 0.5 * self.STEP and abs(half_window - last[1]) <= 0.5 * self.STEP:
+            return last[2]
+        out = self._compute(s, half_window)
+        self._last = (s, half_window, out)
+        return out
+
+    def _compute(self, s: float, half_window: float) -> tuple[float, float]:
         lo = int(np.searchsorted(self._s, s - half_window, side='left'))
         hi = int(np.searchsorted(self._s, s + half_window, side='right'))
         if hi <= lo:
