@@ -645,6 +645,7 @@ def supervise(
     """
     received: list[int] = []
     previous = {sig: signal.signal(sig, lambda signum, _frame: received.append(signum)) for sig in STOP_SIGNALS}
+    received += _SIGNALLED  # taken by main's handler before these, its KeyboardInterrupt swallowed
     state = _Supervisor(children, env, respawn_limit, respawn_window_s)
     try:
         for i in range(len(state.children)):
@@ -671,9 +672,24 @@ def supervise(
             signal.signal(sig, handler)
 
 
+#: The stop signals :func:`main`'s handler took, in order. Python raises the handler's KeyboardInterrupt wherever
+#: the main thread is, and some places swallow it: importlib's module-lock callback prints "Exception ignored in"
+#: and goes on (measured: a SIGTERM at "starting the graph" then started the whole graph and left it running). So
+#: the launcher also checks this record where it goes on to start or run the graph (:func:`_stop_if_signalled`).
+_SIGNALLED: list[int] = []
+
+
 def _interrupt(signum, _frame) -> None:
-    """SIGTERM handler of :func:`main`: the same clean stop as SIGINT (KeyboardInterrupt)."""
+    """SIGINT and SIGTERM handler of :func:`main`: noted in :data:`_SIGNALLED`, and a KeyboardInterrupt (the clean
+    stop)."""
+    _SIGNALLED.append(signum)
     raise KeyboardInterrupt(signal.Signals(signum).name)
+
+
+def _stop_if_signalled() -> None:
+    """A KeyboardInterrupt if :func:`main`'s handler took a stop signal whose KeyboardInterrupt was swallowed."""
+    if _SIGNALLED:
+        raise KeyboardInterrupt(signal.Signals(_SIGNALLED[0]).name)
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -727,7 +743,8 @@ def main(argv=None) -> int:
     graph stops it as cleanly as one while it runs. In every layout the outcome of the run is printed at the end
     (:func:`nonplanar_bringup.demo.outcome_line`, as ``nonplanar-demo`` prints it).
     """
-    previous = signal.signal(signal.SIGTERM, _interrupt)
+    _SIGNALLED.clear()
+    previous = {sig: signal.signal(sig, _interrupt) for sig in STOP_SIGNALS}
     try:
         with quiet_broken_pipe():
             return _main(argv)
@@ -735,7 +752,8 @@ def main(argv=None) -> int:
         _log.info('stopped by a signal')
         return 0
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
 
 
 def _main(argv) -> int:
@@ -760,6 +778,7 @@ def _main(argv) -> int:
         until = "the road's end"
     _log.info('starting the graph (%s layout) on road %s until %s', layout, args.road, until)
     use_localhost_dds()
+    _stop_if_signalled()
     if args.compose or args.processes:
         try:
             if args.compose:
@@ -784,6 +803,7 @@ def _main(argv) -> int:
         if remaps:  # after a node's --ros-args; a container's own --ros-args come after its graph options
             ros_args = () if args.processes else ('--ros-args',)
             children = [replace(c, argv=(*c.argv, *ros_args, *remaps)) for c in children]
+        _stop_if_signalled()
         return _supervise_with_outcome(children, specs, args.namespace)
     if args.safety_only:
         return _run_until_stopped(specs, args.namespace, remaps)
@@ -799,6 +819,7 @@ def _run_until_stopped(specs: Sequence[NodeSpec], namespace: str, ros_args: Sequ
     with InProcessGraph(specs, namespace, ros_args=ros_args) as graph:
         try:
             while graph.context.ok():
+                _stop_if_signalled()
                 graph.executor.spin_once(timeout_sec=SUPERVISE_POLL_S)
         except ExternalShutdownException:  # rclpy's SIGINT handler shut the context down
             pass
@@ -823,9 +844,12 @@ def _run_in_process(specs: Sequence[NodeSpec], namespace: str) -> int:
 
     with tempfile.TemporaryDirectory(prefix='nonplanar_launch_') as tmp:
         bag = os.path.join(tmp, 'run.mcap')
-        stopped = record_graph(
-            specs, bag, lambda sim: sim.status in ('done', 'diverged'), namespace=namespace, topics=OUTCOME_TOPICS
-        )
+
+        def until(sim) -> bool:
+            _stop_if_signalled()  # a signal whose KeyboardInterrupt the graph's start-up swallowed
+            return sim.status in ('done', 'diverged')
+
+        stopped = record_graph(specs, bag, until, namespace=namespace, topics=OUTCOME_TOPICS)
         _print_outcome(bag, namespace, stopped)
     return 0
 
