@@ -71,13 +71,30 @@ class StepBlend:
         return 6.0 * abs(self.jump) / self.length**2 if self.length > 0.0 else math.inf
 
     @property
+    def refusal(self) -> str | None:
+        """Why the step is not smoothed out, as a RoadError says it (the limit it is beyond:
+        :data:`LANE_STEP_TOL`, then :data:`LANE_STEP_MAX_BEND`); None when it is."""
+        if not abs(self.jump) <= LANE_STEP_TOL:
+            return f'tolerance {LANE_STEP_TOL} m'
+        if not self.bend <= LANE_STEP_MAX_BEND:
+            return (
+                f'smoothed out over the {self.describe()} the road leaves it would bend the lane by '
+                f'{self.bend:.2g} 1/m, limit {LANE_STEP_MAX_BEND} 1/m'
+            )
+        return None
+
+    @property
     def acceptable(self) -> bool:
-        """Whether the step is smoothed out (:data:`LANE_STEP_TOL`, :data:`LANE_STEP_MAX_BEND`)."""
-        return abs(self.jump) <= LANE_STEP_TOL and self.bend <= LANE_STEP_MAX_BEND
+        """Whether the step is smoothed out (:attr:`refusal` is None)."""
+        return self.refusal is None
 
     def describe(self) -> str:
         """The window as a note says it: ``s = a..b m (L m)``."""
         return f's = {self.start:.6g}..{self.end:.6g} m ({self.length:.4g} m)'
+
+    def note(self) -> str:
+        """How a note says that the step was smoothed out: the window and the bend."""
+        return f'smoothed out over {self.describe()}, bending the lane by up to {self.bend:.2g} 1/m'
 
     def records(self, lo: float) -> list[tuple[float, np.ndarray]]:
         """The correction as cubic records ``(start station, (a, b, c, d) about it)`` from ``lo`` (<= start) on:

@@ -77,7 +77,7 @@ import numpy as np
 
 from .bounds import MAX_HALF_WIDTH, MAX_ROAD_LENGTH, MAX_XODR_BYTES, read_bounded, shown_path
 from .errors import RoadError
-from .lane_steps import LANE_STEP_MAX_BEND, LANE_STEP_TOL, StepBlend, step_blend
+from .lane_steps import StepBlend, step_blend
 from .plan_refit import (
     BRIDGE_MAX_ALONG,
     BRIDGE_MAX_TURN,
@@ -448,7 +448,7 @@ def _lane_profiles(sec: _Sections, lanes: list[int], s_shift: float, notes: list
                 if notes is not None and abs(jump) > _LANE_TOL:
                     notes.append(
                         f'{sec.sections[k][2]} / lane[{lid}]: the {what} of the followed lane steps by {jump:.4g} m '
-                        f'at s = {lo:g}: {_smoothed(blend)}'
+                        f'at s = {lo:g}: {blend.note()}'
                     )
         where = f'{sec.sections[k][2]} / lane[{lid}]'
         c_new = [(b + s_shift, co) for b, co in _smooth_steps(_piecewise(c_pieces, lo, hi), hi, 'centre', where, notes)]
@@ -488,31 +488,16 @@ def _smooth_steps(
             if not blend.acceptable:
                 raise RoadError(
                     f'{where}: the {what} of the followed lane jumps by {jump:.4g} m at s = {s_i:g} inside the lane '
-                    f'section, where a width or laneOffset record starts ({_limits(blend)})'
+                    f'section, where a width or laneOffset record starts ({blend.refusal})'
                 )
             recs = _piecewise([recs, blend.records(lo)], lo, hi)
             if notes is not None and abs(jump) > _LANE_TOL:
                 notes.append(
                     f'{where}: the {what} of the followed lane steps by {jump:.4g} m at s = {s_i:g} (a width or '
-                    f'laneOffset record): {_smoothed(blend)}'
+                    f'laneOffset record): {blend.note()}'
                 )
         i = next((n for n, (st, _) in enumerate(recs) if st > s_i + 1e-12), len(recs))
     return recs
-
-
-def _smoothed(blend: StepBlend) -> str:
-    """How a note says that ``blend`` smoothed its step out."""
-    return f'smoothed out over {blend.describe()}, bending the lane by up to {blend.bend:.2g} 1/m'
-
-
-def _limits(blend: StepBlend) -> str:
-    """What a RoadError says of a step ``blend`` that is not acceptable: the limit it is beyond."""
-    if abs(blend.jump) > LANE_STEP_TOL:
-        return f'tolerance {LANE_STEP_TOL} m'
-    return (
-        f'smoothed out over the {blend.describe()} the road leaves it would bend the lane by {blend.bend:.2g} 1/m, '
-        f'limit {LANE_STEP_MAX_BEND} 1/m'
-    )
 
 
 def _step_message(sec: _Sections, k: int, lanes: list[int], what: str, blend: StepBlend, w_old, w_new) -> str:
@@ -522,7 +507,7 @@ def _step_message(sec: _Sections, k: int, lanes: list[int], what: str, blend: St
     prev_where = sec.sections[k - 1][2]
     head = (
         f'{sec.sections[k][2]}: the {what} of lane {lid} (lane {before} of the previous section) jumps by '
-        f'{blend.jump:.4g} m at s = {blend.at:g} ({_limits(blend)})'
+        f'{blend.jump:.4g} m at s = {blend.at:g} ({blend.refusal})'
     )
     if w_old <= LANE_WIDTH_TOL:
         return (
@@ -929,9 +914,7 @@ def _joint_shift(prev: _Piece, nxt: _Piece, legacy: bool, notes: list[str] | Non
                 f'{prev.where} lane {lane_prev} (tolerance {JOINT_GAP_TOL} m)'
             )
         return float(_eval_records(nxt.center, np.zeros(1))[0] - _eval_records(prev.center, np.array([prev.length]))[0])
-    t_hat = np.array([math.cos(he), math.sin(he), 0.0])
-    along = float(gap @ t_hat)
-    across = float(gap @ np.array([-math.sin(he), math.cos(he), 0.0]))
+    along, across = _along_across(gap, he)
     hint = ''
     other = _other_direction(prev, nxt)
     if other:
@@ -949,6 +932,12 @@ def _joint_shift(prev: _Piece, nxt: _Piece, legacy: bool, notes: list[str] | Non
     )
 
 
+def _along_across(gap: np.ndarray, heading: float) -> tuple[float, float]:
+    """(along, across) [m]: the plan components of ``gap`` (x, y, z) along ``heading`` and to its left."""
+    c, s = math.cos(heading), math.sin(heading)
+    return float(gap[0] * c + gap[1] * s), float(-gap[0] * s + gap[1] * c)
+
+
 def _bridged(prev: _Piece, nxt: _Piece, error: RoadError, notes: list[str] | None) -> _Piece:
     """``nxt`` with its start moved so that its followed lane's centre starts where that of ``prev`` ends, heading
     along ``prev``'s end (:func:`~.plan_refit.bridge`, blended out over BRIDGE_MIN_LENGTH to BRIDGE_LENGTH), when
@@ -962,8 +951,8 @@ def _bridged(prev: _Piece, nxt: _Piece, error: RoadError, notes: list[str] | Non
     he, hs = prev.end[2], nxt.start[2]
     turn = wrap_angle(hs - he)
     plan_gap = float(np.hypot(gap[0], gap[1]))
-    along = float(gap[0] * math.cos(he) + gap[1] * math.sin(he))
-    across = abs(float(-gap[0] * math.sin(he) + gap[1] * math.cos(he)))
+    along, across = _along_across(gap, he)
+    across = abs(across)
     if not (
         across <= REFIT_MAX_GAP
         and abs(along) <= BRIDGE_MAX_ALONG
@@ -1140,11 +1129,11 @@ def _joint_step(
     lanes = f'lane {prev.lanes[-1]} -> lane {piece.lanes[0]}'
     blend = step_blend(jump, lo, lo, hi)
     if not blend.acceptable:
-        raise RoadError(f'{piece.where}: {name} jumps by {jump:.4g} m from road {prev.rid} ({lanes}; {_limits(blend)})')
+        raise RoadError(f'{piece.where}: {name} jumps by {jump:.4g} m from road {prev.rid} ({lanes}; {blend.refusal})')
     if abs(jump) > _LANE_TOL:
         notes.append(
             f'{piece.where}: the {name} of the followed lane steps by {jump:.4g} m from road {prev.rid} ({lanes}) '
-            f'at the joint: {_smoothed(blend)}'
+            f'at the joint: {blend.note()}'
         )
     return _piecewise([new, blend.records(lo)], lo, hi)
 
