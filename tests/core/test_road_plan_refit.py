@@ -6,7 +6,7 @@ The synthetic road: N_CHORDS ``line`` records, the chords of a circle of radius 
 in angle (chord length ``L = 2 R sin(DELTA / 2)``), as LGSVL maps draw curves. Circle centre ``(0, R)``; vertex k
 at ``(R sin(k DELTA), R (1 - cos(k DELTA)))``; chord k heads ``(k + 1/2) DELTA``: consecutive records kink by
 DELTA = 0.1 rad, a hundred times HDG_TOL. Closed forms to check against: the circle (the curve the polyline
-draws), its curvature 1 / R, the vertices (the records' own starts, which the rebuilt line passes through).
+draws), its curvature 1 / R, the vertices (the records' own starts, which the rebuilt line passes by).
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from nonplanar_safety.road import RoadError
+from nonplanar_safety.road import RoadError, plan_refit
 from nonplanar_safety.road.opendrive import load_xodr, load_xodr_route
 from nonplanar_safety.road.plan_refit import REFIT_MAX_KINK, REFIT_TOL
 from nonplanar_safety.road.route import RouteStep
@@ -32,9 +32,11 @@ GRADE = 0.04  # elevation z = GRADE s: checks that the profile stays at the map'
 #: 2 - sqrt(3) = 0.27 per knot, so four chords in it is below the interior error
 INNER = (4 * L, (N_CHORDS - 4) * L)
 #: [m] the rebuilt line against the circle inside INNER: a C2 cubic spline through points of a circle spaced h
-#: apart is off it by O(h^4 / R^3) (h = 3 m: 1e-4 m); 1 mm is 37 times below the chords' own sagitta
+#: apart is off it by O(h^4 / R^3) (h = 3 m: 1e-4 m); the smoothing of a kinked run (REFIT_SMOOTH_LENGTH l = 2 m)
+#: pulls a circle in by about R (l / R)^4 = 0.6 mm, and the clamped ends' DELTA / 2 heading error decays over the
+#: smoothing length (1.1 mm four chords in, measured). 2 mm is 18 times below the chords' own sagitta
 #: L^2 / (8 R) = 3.7 cm, which the test must tell apart
-CIRCLE_TOL = 1e-3
+CIRCLE_TOL = 2e-3
 #: relative curvature error of the rebuilt line inside INNER: a cubic spline's curvature converges as O(h^2 / R^2)
 #: (1 %); 5 % is still far from the polyline's (0 on the chords, a kink at the vertices)
 CURVATURE_TOL = 0.05
@@ -91,13 +93,14 @@ def test_the_polyline_is_rebuilt_and_the_note_says_how(polyline_road):
     ), notes[0]
 
 
-def test_the_rebuilt_line_passes_through_the_vertices_at_the_maps_s(polyline_road):
-    s = np.arange(N_CHORDS + 1) * L
+def test_the_rebuilt_line_passes_by_the_vertices_at_the_maps_s(polyline_road):
+    k = np.arange(N_CHORDS + 1)
+    inner = (k * L >= INNER[0]) & (k * L <= INNER[1])
+    s = k[inner] * L
     p = polyline_road.position(s, np.zeros_like(s))
-    expected = np.array([(*_vertex(k), GRADE * sk) for k, sk in enumerate(s)])
-    # 1e-9 m: the knots are the vertices (the chords meet there exactly), evaluated through the paramPoly3
-    # arc-length tables (ARC_TOL_REL 1e-12 of a 3 m piece) and the elevation at the same s
-    np.testing.assert_allclose(p, expected, atol=1e-9)
+    expected = np.array([(*_vertex(kk), GRADE * sk) for kk, sk in zip(k[inner], s, strict=True)])
+    # the knots are the vertices, moved by the smoothing: CIRCLE_TOL (the elevation at the same s: exact)
+    np.testing.assert_allclose(p, expected, atol=CIRCLE_TOL)
     assert polyline_road.s_max == pytest.approx(N_CHORDS * L, abs=1e-9)  # the map's length, not the spline's
 
 
@@ -107,7 +110,7 @@ def test_the_rebuilt_line_recovers_the_circle_the_chords_draw(polyline_road):
     radius = np.hypot(p[:, 0], p[:, 1] - R)
     assert np.max(np.abs(radius - R)) < CIRCLE_TOL
     # the chords themselves are up to their sagitta inside: the rebuild is what moved the line out
-    assert L**2 / (8.0 * R) > 30 * CIRCLE_TOL
+    assert L**2 / (8.0 * R) > 15 * CIRCLE_TOL
     np.testing.assert_allclose(polyline_road.curvature(s), 1.0 / R, rtol=CURVATURE_TOL)
 
 
@@ -158,17 +161,51 @@ def test_a_record_off_its_s_is_refused_naming_it(tmp_path):
         load_xodr(path)
 
 
+def _chain(lengths: list[float], kinks: list[float]) -> tuple[str, float]:
+    """``line`` records of ``lengths`` meeting exactly, record k + 1 turned by ``kinks[k]`` from record k: the XML
+    records and the road's length."""
+    x = y = h = s = 0.0
+    recs = ''
+    for length, kink in zip(lengths, [0.0, *kinks], strict=True):
+        h += kink
+        recs += f'<geometry s="{s!r}" x="{x!r}" y="{y!r}" hdg="{h!r}" length="{length!r}"><line/></geometry>'
+        x, y, s = x + length * math.cos(h), y + length * math.sin(h), s + length
+    return recs, s
+
+
 def test_a_line_drawn_too_coarsely_is_refused(tmp_path):
-    # a 20 m chord, a 1 rad turn, a 20 m chord: the spline through the three vertices swings about L dh / 8 =
-    # 2.5 m off the chords, beyond REFIT_TOL
-    x1, y1 = 20.0, 0.0
-    recs = (
-        '<geometry s="0" x="0" y="0" hdg="0" length="20"><line/></geometry>'
-        f'<geometry s="20" x="{x1}" y="{y1}" hdg="1.0" length="20"><line/></geometry>'
-    )
+    # a hairpin drawn as three 2 m chords turning 1 rad at each vertex (each kink within REFIT_MAX_KINK) between
+    # 10 m straights: a line smooth enough to drive passes 0.56 m off the chords, beyond REFIT_TOL
+    recs, length = _chain([10.0, 2.0, 2.0, 10.0], [1.0, 1.0, 1.0])
     with pytest.raises(RoadError, match=r'road 1 / planView: the records do not join and a spline') as info:
-        load_xodr(_xodr(tmp_path, recs, 40.0))
+        load_xodr(_xodr(tmp_path, recs, length))
     assert f'(limit {REFIT_TOL:g} m)' in str(info.value)
+
+
+#: the arc of test_chords_longer_than_the_knot_spacing_keep_their_curve: radius [m], chord angle [rad], chords
+ARC_R, ARC_DELTA, ARC_CHORDS = 20.5, 0.25, 7
+
+
+def _straight_arc_straight(tmp_path: Path) -> tuple[Path, float]:
+    """A 30 m straight, ARC_CHORDS chords of a circle of ARC_R (each ARC_DELTA, 5.11 m: LGSVL's cubetown draws
+    its curves so), a 30 m straight; the straights tangent to the circle at the first and last vertex."""
+    chord = 2.0 * ARC_R * math.sin(ARC_DELTA / 2.0)
+    return _xodr(tmp_path, *_chain(
+        [30.0, *[chord] * ARC_CHORDS, 30.0], [0.5 * ARC_DELTA, *[ARC_DELTA] * (ARC_CHORDS - 1), 0.5 * ARC_DELTA]
+    )), 60.0 + ARC_CHORDS * chord  # fmt: skip
+
+
+def test_chords_longer_than_the_knot_spacing_keep_their_curve(tmp_path, monkeypatch):
+    # chords longer than REFIT_SPACING get a knot at their middle, on the chord: 16 cm (the sagitta L^2 / (8 R))
+    # inside the circle through the vertices. A spline through those knots bends 4.1 times as hard as the circle
+    # (measured: 0.199 1/m on 20.5 m, where the planner would brake to half the speed); through the knots moved by
+    # the smoothing spline it stays within 1.3 / R (measured 1.18 / R, where the straights meet the arc)
+    path, length = _straight_arc_straight(tmp_path)
+    s = np.linspace(0.0, length, 5000)
+    road = load_xodr(path, lane=-1)
+    assert float(np.max(np.abs(road.curvature(s)))) * ARC_R < 1.3
+    monkeypatch.setattr(plan_refit, 'REFIT_SMOOTH_LENGTH', 0.0)  # the same knots, interpolated
+    assert float(np.max(np.abs(load_xodr(path, lane=-1).curvature(s)))) * ARC_R > 3.0
 
 
 def test_a_short_last_record_gives_no_knot_of_its_own(tmp_path):

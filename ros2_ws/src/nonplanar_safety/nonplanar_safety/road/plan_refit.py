@@ -24,7 +24,10 @@ the importer rebuilds the plan view whenever a record starts more than ``POS_TOL
   within ``HDG_TOL`` and 1 cm is one where the records are meant to meet tangentially (CARLA's mm gaps), and
   a run ends there, clamped to the boundary's point and heading, so that each record keeps its own curvature
   (a line-to-arc step stays a step: the line is C1 there); records joined by kinks (LGSVL, cr2odr) are one
-  run, C2 across the kinks, each spread over the knots either side. Parametrised by the map's s: every profile,
+  run, C2 across the kinks, through the knots moved onto a clamped smoothing spline
+  (:data:`REFIT_SMOOTH_LENGTH`, :mod:`.smoothing_spline`; the run's end points and headings kept), so that a
+  kink is spread over the knots either side and a polyline's corner where its curve meets a straight is rounded,
+  not overshot. Parametrised by the map's s: every profile,
   lane section and width keeps the s the map gives it. Each spline piece becomes one ``paramPoly3`` record
   (``pRange="arcLength"``, its length the knot spacing), which the plan view evaluates with s scaled uniformly
   onto the curve's arc length per piece (planview module docstring): the plan-view speed ``|dr/ds|`` is
@@ -51,6 +54,7 @@ import numpy as np
 from .errors import RoadError
 from .planview import PlanView, wrap_angle
 from .road_yaml import HDG_TOL, POS_TOL, parse_plan_view
+from .smoothing_spline import clamped_smoothing
 
 #: [rad] largest heading kink between two records that is rebuilt: the LGSVL polylines of public maps turn by up
 #: to 0.79 rad at one vertex (a junction turn of radius ~10 m drawn with 3 m chords). A kink beyond 60 degrees
@@ -106,6 +110,15 @@ BRIDGE_MAX_TURN = 0.2
 #: [m] a joint within this gap and HDG_TOL is one where the records are meant to meet tangentially (CARLA's
 #: 1-2 mm): the rebuilt line is C1 there, keeping each record's own curvature, rather than C2 across it
 _SMOOTH_GAP = 0.01
+#: [m] smoothing length of a run of kinked records (:mod:`.smoothing_spline`): the knots move to the clamped
+#: smoothing spline's values. A spline through the knots themselves overshoots where a polyline's curve meets a
+#: straight: on LGSVL's cubetown (chords of 4-5 m turning 0.25 rad, curvature 0.056 1/m) it bent the line by
+#: 0.129 1/m at the last vertex, which the planner would brake for and which folded the lane's inner edge; at 2 m,
+#: 0.070 1/m. The smoothing scales a bend of radius R by 1 / (1 + (2 m / R)^4) (0.2 % on 10 m: a circle stays a
+#: circle) and spreads a curvature step over about 4 m. It moves a polyline's vertices: on cubetown by 0.03 m
+#: inside a curve, 0.09 m where the curve meets a straight, 0.16 m at a junction's 0.6 rad corner (the deviation
+#: check against REFIT_TOL applies); 3 m cut cubetown's junction corners beyond REFIT_TOL.
+REFIT_SMOOTH_LENGTH = 2.0
 #: [m] closest knots in a run of kinked records: a record shorter than this (cr2odr ends roads with records of
 #: 0.2 m) gives no knot of its own, so that its kink is spread over at least this length (over 0.2 m a 0.035 rad
 #: kink bent the line by 2.1 1/m)
@@ -299,6 +312,7 @@ def _record_splines(own: Sequence, starts: np.ndarray, points, tangents, shift=N
                 if s_run[i] - prev >= _MIN_KNOT_STEP and s_run[-1] - s_run[i] >= _MIN_KNOT_STEP:
                     keep[i], prev = True, s_run[i]
             s_run, xy_run = s_run[keep], xy_run[keep]
+            xy_run = clamped_smoothing(s_run, xy_run, tangents[first], tangents[last + 1], REFIT_SMOOTH_LENGTH)
         run = CubicSpline(s_run, xy_run, bc_type=((1, tangents[first]), (1, tangents[last + 1])))
         coeffs.append(run.c)
         breaks.extend(s_run[1:].tolist())
