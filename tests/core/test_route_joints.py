@@ -1,5 +1,6 @@
 """Joints between the roads of a route as real maps leave them: sub-mm gaps that must not add up, gaps of 1-2 mm,
-sub-mm steps of the lane width, all-zero shape records, and a tight turn that folds the half-lane margin.
+sub-mm steps of the lane width, steps in height, all-zero shape records, and a tight turn that folds the half-lane
+margin.
 
 Each map is a chain of straight 10 m roads along x with one right lane (written here), changed where the case
 needs it. CARLA towns leave 1.1-1.8 mm between roads (11 public towns, 500 routes measured).
@@ -7,22 +8,33 @@ needs it. CARLA towns leave 1.1-1.8 mm between roads (11 public towns, 500 route
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
 from nonplanar_safety.road import RoadError
+from nonplanar_safety.road.lane_steps import HEIGHT_STEP
 from nonplanar_safety.road.opendrive import JOINT_GAP_TOL, load_xodr
 from nonplanar_safety.road.plan_refit import BRIDGE_MAX_ALONG
 
 
 def _road(
-    i: int, n: int, x: float, width: float = 3.5, plan: str = '', lateral: str = '', lanes: str = '', z: float = 0.0
+    i: int,
+    n: int,
+    x: float,
+    width: float = 3.5,
+    plan: str = '',
+    lateral: str = '',
+    lanes: str = '',
+    z: float = 0.0,
+    length: float = 10.0,
 ) -> str:
     pred = f'<predecessor elementType="road" elementId="{i - 1}" contactPoint="end"/>' if i else ''
     succ = f'<successor elementType="road" elementId="{i + 1}" contactPoint="start"/>' if i < n - 1 else ''
     link = ('<predecessor id="-1"/>' if i else '') + ('<successor id="-1"/>' if i < n - 1 else '')
-    plan = plan or f'<geometry s="0" x="{x!r}" y="0" hdg="0" length="10"><line/></geometry>'
-    length = 3.0 if 'length="3"' in plan else 10.0
+    plan = plan or f'<geometry s="0" x="{x!r}" y="0" hdg="0" length="{length!r}"><line/></geometry>'
+    length = 3.0 if 'length="3"' in plan else length
     return (
         f'<road length="{length}" id="{i}" junction="-1"><link>{pred}{succ}</link><planView>{plan}</planView>'
         f'<elevationProfile><elevation s="0" a="{z!r}" b="0" c="0" d="0"/></elevationProfile>'
@@ -79,15 +91,64 @@ def test_a_larger_joint_gap_is_refused_naming_both_roads(tmp_path):
         load_xodr(path, '0,1', -1)
 
 
-def test_a_height_step_between_roads_is_refused_naming_it(tmp_path):
-    # LGSVL borregasave road 6 -> road 11: the lane centres are 3 cm apart in plan and 8.6 cm in height
-    path = _map(tmp_path, [_road(0, 2, 0.0), _road(1, 2, 10.03, z=0.086)])
-    with pytest.raises(
-        RoadError,
-        match=r'road 1 lane -1 does not continue road 0 lane -1: the lane centres are 0\.09108 m apart at the joint '
-        rf'\(0\.03 m along, 0 m across the road, 0\.086 m in height; tolerance {JOINT_GAP_TOL} m\).*beyond what a '
-        rf'bridge between roads smooths: .*, {JOINT_GAP_TOL:g} m in height',
-    ):
+def test_a_height_step_between_roads_is_smoothed_out_in_the_elevation(tmp_path):
+    """LGSVL borregasave road 6 -> road 11: the lane centres are 3 cm apart in plan and 8.6 cm in height. Here two
+    40 m roads, the second 3 cm further along and 8.6 cm higher: the plan gap is bridged and the height step
+    blended out after the joint over sqrt(6 J / HEIGHT_STEP.bend) = 22.7 m (the road leaves room): the height at
+    the lane centre is continuous with a continuous slope, bends by at most 6 J / L^2 = HEIGHT_STEP.bend, and is
+    the map's outside the window."""
+    jump = 0.086
+    path = _map(tmp_path, [_road(0, 2, 0.0, length=40.0), _road(1, 2, 40.03, z=jump, length=40.0)])
+    road = load_xodr(path, '0,1', -1)
+    window = math.sqrt(6.0 * jump / HEIGHT_STEP.bend)
+    note = [w for w in road.warnings if 'higher' in w]
+    assert note == [
+        f'road 1 lane -1: starts {jump:.4g} m higher than road 0 lane -1 ends: smoothed out over s = 40..'
+        f'{40.0 + window:.6g} m ({window:.4g} m), bending the road in height by up to {HEIGHT_STEP.bend:.2g} 1/m'
+    ], road.warnings
+
+    def z(s):
+        s = np.atleast_1d(np.asarray(s, dtype=float))
+        return road.position(s, np.full_like(s, -1.75))[:, 2]
+
+    h = 1e-6
+    # continuous (1e-9 m: evaluation rounding at 1e-6 m either side, the slope times 2e-6 m) with its slope (the
+    # one-sided differences agree to 1e-6: h times the bend)
+    assert z(40.0 + h)[0] - z(40.0 - h)[0] == pytest.approx(0.0, abs=1e-9)
+    slope_before = (z(40.0 - h) - z(40.0 - 2 * h))[0] / h
+    slope_after = (z(40.0 + 2 * h) - z(40.0 + h))[0] / h
+    assert slope_after == pytest.approx(slope_before, abs=1e-6)
+    # the map's outside the window (1e-12 m: the profiles' own records there)
+    np.testing.assert_allclose(z([5.0, 39.0]), 0.0, atol=1e-12)
+    np.testing.assert_allclose(z([40.0 + window + 0.1, 79.0]), jump, atol=1e-12)
+    # the bend: J S''(u) / L^2 = J (6 - 12 u) / L^2, largest (HEIGHT_STEP.bend) at the window's ends. Central
+    # second differences (step 0.05 m: exact on a cubic up to rounding, 1e-8 1/m at this step) against it, to 1e-3
+    # of the largest
+    s = np.linspace(40.0 + 0.1, 40.0 + window - 0.1, 400)
+    d = 0.05
+    bend = (z(s + d) - 2.0 * z(s) + z(s - d)) / d**2
+    u = (s - 40.0) / window
+    np.testing.assert_allclose(bend, jump * (6.0 - 12.0 * u) / window**2, rtol=0.0, atol=1e-3 * HEIGHT_STEP.bend)
+    assert 6.0 * jump / window**2 == pytest.approx(HEIGHT_STEP.bend, rel=1e-12)
+
+
+@pytest.mark.parametrize(
+    ('x', 'message'),
+    [
+        # the reference lines continue: only the height steps
+        (10.0, r'road 1 lane -1: starts 0\.25 m higher than road 0 lane -1 ends \(tolerance 0\.2 m\)'),
+        # 3 cm apart in plan too: the bridge refuses it, naming its height limit
+        (
+            10.03,
+            r'road 1 lane -1 does not continue road 0 lane -1: the lane centres are 0\.2518 m apart at the joint '
+            rf'\(0\.03 m along, 0 m across the road, 0\.25 m in height; tolerance {JOINT_GAP_TOL} m in plan, 0\.2 m in '
+            r'height\).*beyond what a bridge between roads smooths: .*, 0\.2 m in height',
+        ),
+    ],
+)
+def test_a_height_step_beyond_the_limit_is_refused_naming_both_roads(tmp_path, x, message):
+    path = _map(tmp_path, [_road(0, 2, 0.0), _road(1, 2, x, z=0.25)])
+    with pytest.raises(RoadError, match=message):
         load_xodr(path, '0,1', -1)
 
 

@@ -1,11 +1,14 @@
-"""Steps of the followed lane's centre or width in an OpenDRIVE map, and the blend that smooths one out.
+"""Steps of the followed lane's centre or width, or of the road's height, in an OpenDRIVE map, and the blend that
+smooths one out.
 
 Maps leave the followed lane's centre or width discontinuous where a lane section or a ``width`` /
 ``laneOffset`` record starts, or where one road joins the next: CARLA by a few cm (Town06 road 810: 2 cm),
 LGSVL's exporter, which writes a width record per metre fitted to samples, by up to 36 cm where a sample is
 missing (borregasave road 6 lane 2 at s = 40.63 m). The lane does not shape the surface (the localizer and the
 patch sample the surface, not the lane), but the patch is cut in the lane's frame and the planner drives its
-centre: a step must become a gentle bend, not a kink.
+centre: a step must become a gentle bend, not a kink. LGSVL's roads also meet 1-15 cm apart in height
+(borregasave roads 25 and 28: 15.4 cm), where the surface itself must not step: the height at the followed lane's
+centre is blended the same way, in the elevation profile, with limits of its own (:data:`HEIGHT_STEP`).
 
 A step ``J`` (the value after minus the value before, at station ``at``) is removed by adding the C1 cubic
 correction ``J S(u)`` before ``at`` and ``J (S(u) - 1)`` after it, ``S(u) = 3 u^2 - 2 u^3``,
@@ -13,10 +16,11 @@ correction ``J S(u)`` before ``at`` and ``J (S(u) - 1)`` after it, ``S(u) = 3 u^
 is continuous with a continuous slope, equal to the map's outside the window, its slope changes by at most
 ``1.5 |J| / L`` and its second derivative by at most ``6 |J| / L^2`` (at the window's ends).
 
-The window is :func:`blend_length` long: :data:`LANE_STEP_BLEND`, longer for a larger step so that
-``6 |J| / L^2 <= LANE_STEP_BEND``. It lies after ``at`` where the section (or road) leaves room, and reaches
-back before ``at`` for what is missing (a step near the end of a road). A step is accepted up to
-:data:`LANE_STEP_TOL` and when the window that fits bends the lane by at most :data:`LANE_STEP_MAX_BEND`.
+The window is :func:`blend_length` long: the limits' ``blend``, longer for a larger step so that
+``6 |J| / L^2 <= bend``. It lies after ``at`` where the section (or road) leaves room, and reaches back before
+``at`` for what is missing (a step near the end of a road). A step is accepted up to the limits' ``tol`` and when
+the window that fits bends the profile by at most their ``max_bend`` (:data:`LANE_STEP`: the lane's centre and
+width, :data:`HEIGHT_STEP`: the height).
 """
 
 from __future__ import annotations
@@ -44,10 +48,30 @@ LANE_STEP_BEND = 3e-3
 LANE_STEP_MAX_BEND = 0.05
 
 
-def blend_length(jump: float) -> float:
+@dataclass(frozen=True)
+class StepLimits:
+    """What a step of one kind of profile may be and how it is smoothed out (module docstring)."""
+
+    tol: float  #: [m] largest step smoothed out
+    blend: float  #: [m] shortest window
+    bend: float  #: [1/m] the window grows until the blend bends the profile by at most this
+    max_bend: float  #: [1/m] largest bend accepted where the road leaves less room
+    what: str  #: what the bend bends, in messages ('the lane', 'the road in height')
+
+
+#: The followed lane's centre and width.
+LANE_STEP = StepLimits(LANE_STEP_TOL, LANE_STEP_BLEND, LANE_STEP_BEND, LANE_STEP_MAX_BEND, 'the lane')
+#: The height of the followed lane's centre where one road joins the next: accepted up to 0.2 m (LGSVL leaves up to
+#: 15.4 cm), blended over at least 10 m and until the vertical bend is at most 1e-3 1/m (a 1000 m crest or sag: at
+#: 20 m/s it changes the wheel loads by 4 % of the car's weight; 30 m for 15 cm), at most 2e-3 1/m (8 %) where the
+#: route leaves less room. A larger step is a road drawn at the wrong height, refused.
+HEIGHT_STEP = StepLimits(0.2, 10.0, 1e-3, 2e-3, 'the road in height')
+
+
+def blend_length(jump: float, limits: StepLimits = LANE_STEP) -> float:
     """[m] The window a step of ``jump`` [m] is smoothed out over when the road leaves room: at least
-    :data:`LANE_STEP_BLEND`, long enough that the blend bends the lane by at most :data:`LANE_STEP_BEND`."""
-    return max(LANE_STEP_BLEND, math.sqrt(6.0 * abs(jump) / LANE_STEP_BEND))
+    ``limits.blend``, long enough that the blend bends the profile by at most ``limits.bend``."""
+    return max(limits.blend, math.sqrt(6.0 * abs(jump) / limits.bend))
 
 
 @dataclass(frozen=True)
@@ -59,6 +83,7 @@ class StepBlend:
     at: float
     start: float
     end: float
+    limits: StepLimits = LANE_STEP
 
     @property
     def length(self) -> float:
@@ -72,14 +97,15 @@ class StepBlend:
 
     @property
     def refusal(self) -> str | None:
-        """Why the step is not smoothed out, as a RoadError says it (the limit it is beyond:
-        :data:`LANE_STEP_TOL`, then :data:`LANE_STEP_MAX_BEND`); None when it is."""
-        if not abs(self.jump) <= LANE_STEP_TOL:
-            return f'tolerance {LANE_STEP_TOL} m'
-        if not self.bend <= LANE_STEP_MAX_BEND:
+        """Why the step is not smoothed out, as a RoadError says it (the limit it is beyond: the limits' ``tol``,
+        then their ``max_bend``); None when it is."""
+        lim = self.limits
+        if not abs(self.jump) <= lim.tol:
+            return f'tolerance {lim.tol} m'
+        if not self.bend <= lim.max_bend:
             return (
-                f'smoothed out over the {self.describe()} the road leaves it would bend the lane by '
-                f'{self.bend:.2g} 1/m, limit {LANE_STEP_MAX_BEND} 1/m'
+                f'smoothed out over the {self.describe()} the road leaves it would bend {lim.what} by '
+                f'{self.bend:.2g} 1/m, limit {lim.max_bend} 1/m'
             )
         return None
 
@@ -94,7 +120,7 @@ class StepBlend:
 
     def note(self) -> str:
         """How a note says that the step was smoothed out: the window and the bend."""
-        return f'smoothed out over {self.describe()}, bending the lane by up to {self.bend:.2g} 1/m'
+        return f'smoothed out over {self.describe()}, bending {self.limits.what} by up to {self.bend:.2g} 1/m'
 
     def records(self, lo: float) -> list[tuple[float, np.ndarray]]:
         """The correction as cubic records ``(start station, (a, b, c, d) about it)`` from ``lo`` (<= start) on:
@@ -115,10 +141,10 @@ class StepBlend:
         return recs
 
 
-def step_blend(jump: float, at: float, lo: float, hi: float) -> StepBlend:
+def step_blend(jump: float, at: float, lo: float, hi: float, limits: StepLimits = LANE_STEP) -> StepBlend:
     """The blend of a step of ``jump`` [m] at ``at`` in a profile defined on ``[lo, hi]`` [m]: the window of
     :func:`blend_length` after ``at`` as far as ``hi`` allows, the rest before ``at`` as far as ``lo`` allows."""
-    want = blend_length(jump)
+    want = blend_length(jump, limits)
     after = min(want, hi - at)
     before = min(want - after, at - lo)
-    return StepBlend(jump=jump, at=at, start=at - before, end=at + after)
+    return StepBlend(jump=jump, at=at, start=at - before, end=at + after, limits=limits)

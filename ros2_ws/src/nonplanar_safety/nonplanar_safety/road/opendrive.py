@@ -43,7 +43,8 @@ What is imported, per road of the route (all s shifted by the length of the road
   A followed lane may open from or close to zero width (:data:`~.road_yaml.LANE_WIDTH_TOL`), and its centre or
   width may step by up to :data:`~.lane_steps.LANE_STEP_TOL` (at a lane-section boundary, a width / laneOffset
   record that does not continue the one before, or a route joint; smoothed out as :mod:`.lane_steps` says, where
-  the road leaves room for it): accepted, and noted in
+  the road leaves room for it), and where one road joins the next the height of its centre may step by up to
+  ``HEIGHT_STEP.tol`` (blended out in the elevation profile, :func:`_height_step`): accepted, and noted in
   :attr:`Road.warnings <nonplanar_safety.road.road.Road.warnings>`. A larger step is refused naming the lane
   section (a merge or a split named as such), as is a lane that ends inside its road.
 
@@ -77,7 +78,7 @@ import numpy as np
 
 from .bounds import MAX_HALF_WIDTH, MAX_ROAD_LENGTH, MAX_XODR_BYTES, read_bounded, shown_path
 from .errors import RoadError
-from .lane_steps import StepBlend, step_blend
+from .lane_steps import HEIGHT_STEP, StepBlend, step_blend
 from .plan_refit import (
     BRIDGE_MAX_ALONG,
     BRIDGE_MAX_TURN,
@@ -907,10 +908,11 @@ def _joint_shift(prev: _Piece, nxt: _Piece, legacy: bool, notes: list[str] | Non
     lane_prev, lane_next = prev.lanes[-1], nxt.lanes[0]
     gap = _lane_point(nxt, False) - _lane_point(prev, True)
     turn = wrap_angle(hs - he)
-    if float(np.linalg.norm(gap)) <= JOINT_GAP_TOL and abs(turn) <= HDG_TOL:
-        if float(np.linalg.norm(gap)) > _LANE_TOL and notes is not None:
+    plan_gap = float(np.hypot(gap[0], gap[1]))
+    if plan_gap <= JOINT_GAP_TOL and abs(gap[2]) <= HEIGHT_STEP.tol and abs(turn) <= HDG_TOL:
+        if plan_gap > _LANE_TOL and notes is not None:
             notes.append(
-                f'{nxt.where} lane {lane_next}: its centre starts {float(np.linalg.norm(gap)):.3g} m from that of '
+                f'{nxt.where} lane {lane_next}: its centre starts {plan_gap:.3g} m from that of '
                 f'{prev.where} lane {lane_prev} (tolerance {JOINT_GAP_TOL} m)'
             )
         return float(_eval_records(nxt.center, np.zeros(1))[0] - _eval_records(prev.center, np.array([prev.length]))[0])
@@ -927,7 +929,8 @@ def _joint_shift(prev: _Piece, nxt: _Piece, legacy: bool, notes: list[str] | Non
     raise RoadError(
         f'{nxt.where} lane {lane_next} does not continue {prev.where} lane {lane_prev}: the lane centres are '
         f'{float(np.linalg.norm(gap)):.4g} m apart at the joint ({along:.4g} m along, {across:.4g} m across the '
-        f'road, {float(gap[2]):.4g} m in height; tolerance {JOINT_GAP_TOL} m) and the headings differ by {turn:.4g} '
+        f'road, {float(gap[2]):.4g} m in height; tolerance {JOINT_GAP_TOL} m in plan, {HEIGHT_STEP.tol:g} m in height) '
+        f'and the headings differ by {turn:.4g} '
         f'rad (tolerance {HDG_TOL} rad){hint}'
     )
 
@@ -941,10 +944,10 @@ def _along_across(gap: np.ndarray, heading: float) -> tuple[float, float]:
 def _bridged(prev: _Piece, nxt: _Piece, error: RoadError, notes: list[str] | None) -> _Piece:
     """``nxt`` with its start moved so that its followed lane's centre starts where that of ``prev`` ends, heading
     along ``prev``'s end (:func:`~.plan_refit.bridge`, blended out over BRIDGE_MIN_LENGTH to BRIDGE_LENGTH), when
-    the lane centres are
-    at most REFIT_MAX_GAP apart across the road, BRIDGE_MAX_ALONG along it, JOINT_GAP_TOL in height and the
-    headings BRIDGE_MAX_TURN: converters (CommonRoad's cr2odr, LGSVL) leave roads 1-65 cm apart and turned by up
-    to 0.13 rad at their joints. Noted.
+    the lane centres are at most REFIT_MAX_GAP apart across the road, BRIDGE_MAX_ALONG along it,
+    ``HEIGHT_STEP.tol`` in height (blended out in the elevation by :func:`_height_step`) and the headings
+    BRIDGE_MAX_TURN: converters (CommonRoad's cr2odr, LGSVL) leave roads 1-65 cm apart and turned by up to 0.13 rad
+    at their joints. Noted.
     Otherwise ``error`` (from :func:`_joint_shift`) is raised, with the limits appended."""
     target = _lane_point(prev, True)
     gap = _lane_point(nxt, False) - target
@@ -956,12 +959,12 @@ def _bridged(prev: _Piece, nxt: _Piece, error: RoadError, notes: list[str] | Non
     if not (
         across <= REFIT_MAX_GAP
         and abs(along) <= BRIDGE_MAX_ALONG
-        and abs(gap[2]) <= JOINT_GAP_TOL
+        and abs(gap[2]) <= HEIGHT_STEP.tol
         and abs(turn) <= BRIDGE_MAX_TURN
     ):
         raise RoadError(
             f'{error} (beyond what a bridge between roads smooths: {REFIT_MAX_GAP:g} m across, '
-            f'{BRIDGE_MAX_ALONG:g} m along, {JOINT_GAP_TOL:g} m in height, {BRIDGE_MAX_TURN:g} rad)'
+            f'{BRIDGE_MAX_ALONG:g} m along, {HEIGHT_STEP.tol:g} m in height, {BRIDGE_MAX_TURN:g} rad)'
         ) from None
     # the lane centre at the entry is the reference start plus yc cos(phi) along the normal of the start heading:
     # move the start so that, turned to he, its lane centre is prev's
@@ -1063,6 +1066,8 @@ def _compose(
         e = piece.elevation or ([(0.0, np.zeros(4))] if n > 0 else [])
         sp = piece.superelevation or ([(0.0, np.zeros(4))] if n > 0 else [])
         elev += [(s + s_shift, co) for s, co in e]
+        if prev is not None:
+            elev = _height_step(elev, s_shift, s_shift + piece.length, piece, prev, notes)
         sup += [(s + s_shift, co) for s, co in sp]
         # the lane centre in the route's y = (the road's y) - c
         cen = [(s + s_shift, co - np.array([c, 0.0, 0.0, 0.0])) for s, co in piece.center]
@@ -1136,6 +1141,35 @@ def _joint_step(
             f'at the joint: {blend.note()}'
         )
     return _piecewise([new, blend.records(lo)], lo, hi)
+
+
+def _height_step(
+    elev: list[tuple[float, np.ndarray]], at: float, hi: float, piece: _Piece, prev: _Piece, notes: list[str]
+) -> list[tuple[float, np.ndarray]]:
+    """The route's elevation records ``elev`` (up to ``hi``, the end of ``piece``) with the step in height of the
+    followed lane's centre at the joint ``at`` from ``prev`` to ``piece`` smoothed out
+    (:data:`~.lane_steps.HEIGHT_STEP`: after the joint, reaching back before it where the road is short; noted
+    above _LANE_TOL), so that the surface at the lane's centre is continuous; a step below _STEP_ROUNDING kept;
+    beyond the limits a RoadError naming both roads. The step of the cross slope (superelevation) is not changed:
+    road_yaml checks the surface across the road continuous."""
+    jump = float(_lane_point(piece, False)[2] - _lane_point(prev, True)[2])
+    if abs(jump) <= _STEP_ROUNDING:
+        return elev
+    blend = step_blend(jump, at, 0.0, hi, HEIGHT_STEP)
+    if not blend.acceptable:
+        raise RoadError(
+            f'{piece.where} lane {piece.lanes[0]}: starts {jump:.4g} m higher than {prev.where} lane '
+            f'{prev.lanes[-1]} ends ({blend.refusal})'
+        )
+    if abs(jump) > _LANE_TOL:
+        notes.append(
+            f'{piece.where} lane {piece.lanes[0]}: starts {jump:.4g} m higher than {prev.where} lane '
+            f'{prev.lanes[-1]} ends: {blend.note()}'
+        )
+    if not elev or elev[0][0] > 1e-9:  # no elevation before the first record: zero there (as _compose says)
+        elev = [(0.0, np.zeros(4)), *elev]
+    head = [r for r in elev if r[0] < blend.start - 1e-12]
+    return head + _piecewise([elev, blend.records(blend.start)], blend.start, hi)
 
 
 def _where_on_route(pairs: Sequence[tuple[str, bool]], definition: Mapping, message: str) -> str:
