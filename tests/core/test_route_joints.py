@@ -152,6 +152,18 @@ def test_a_height_step_beyond_the_limit_is_refused_naming_both_roads(tmp_path, x
         load_xodr(path, '0,1', -1)
 
 
+def test_a_step_of_the_cross_slope_at_a_joint_is_refused_naming_both_roads(tmp_path):
+    # road 1 banked by 0.02 rad from its start, road 0 flat: the lane centres meet (their 3.5 cm step in height is
+    # blended out), the surface beside the lane steps by about 0.02 rad x the lever arm from the lane centre,
+    # beyond road_yaml's joint tolerance (JOINT_POS_TOL + HDG_TOL x the width)
+    bank = '<superelevation s="0" a="0.02" b="0" c="0" d="0"/>'
+    path = _map(tmp_path, [_road(0, 2, 0.0, length=40.0), _road(1, 2, 40.0, lateral=bank, length=40.0)])
+    with pytest.raises(
+        RoadError, match=r'reference_shift\[1\]: the surface jumps by .* \(the joint of road 0 and road 1\)$'
+    ):
+        load_xodr(path, '0,1', -1)
+
+
 def test_a_5_mm_joint_gap_is_bridged(tmp_path):
     path = _map(tmp_path, [_road(0, 2, 0.0), _road(1, 2, 10.0 + 2 * JOINT_GAP_TOL)])
     road = load_xodr(path, '0,1', -1)

@@ -94,7 +94,15 @@ from .plan_refit import (
 )
 from .planview import POLY_TYPES, PlanView, poly3_parameter_scale, wrap_angle
 from .road import Road
-from .road_yaml import FOLD_LIMIT, HDG_TOL, LANE_WIDTH_TOL, MIN_ELEMENT_LENGTH, POS_TOL, parse_plan_view
+from .road_yaml import (
+    FOLD_LIMIT,
+    HDG_TOL,
+    JOINT_POS_TOL,
+    LANE_WIDTH_TOL,
+    MIN_ELEMENT_LENGTH,
+    POS_TOL,
+    parse_plan_view,
+)
 from .route import RouteStep
 from .xodr_attrs import lane_id_attr, number_attr, parse_xml
 
@@ -125,9 +133,9 @@ _LANE_TOL = 1e-3  # [m] continuity of the lane centre / width at lane section an
 #: where the connecting road is offset sideways) for the route to continue: CARLA towns leave 1.1-1.8 mm between
 #: roads (24 of the 26 joint gaps of 500 routes through 11 towns; the other two are 21 mm map defects). Each road of
 #: a route starts where the map puts it (a reference-shift joint: no drift along the route), and road_yaml checks the
-#: surface continuous across every joint to POS_TOL + HDG_TOL x its width (>= 2.5 mm from 1.5 m of width on), so a
-#: gap this small is accepted (noted above POS_TOL) and a larger one refused naming both roads.
-JOINT_GAP_TOL = 2.5e-3
+#: surface continuous across every joint to this plus HDG_TOL x its width (road_yaml.JOINT_POS_TOL), so a gap this
+#: small is accepted (noted above POS_TOL) and a larger one refused naming both roads.
+JOINT_GAP_TOL = JOINT_POS_TOL
 #: [m] a step of the followed lane's centre or width below this is rounding, kept as is (the road library's profile
 #: continuity tolerance is 1e-4 m); above it it is blended out (:mod:`.lane_steps`, noted above _LANE_TOL)
 _STEP_ROUNDING = 1e-6
@@ -1176,7 +1184,15 @@ def _where_on_route(pairs: Sequence[tuple[str, bool]], definition: Mapping, mess
     """For a message that names a station range of the composed route (``at planView[i], s = a..b m``): which
     road of the route ``pairs`` ((road id, driven against s)) that is and where on it, in the road's own s (a road
     driven against s: counted from its end). The roads' starts are the definition's ``reference_shift`` stations
-    (one per road of a route), a single road starts at 0."""
+    (one per road of a route), a single road starts at 0. For a message about ``reference_shift[j]`` (the surface
+    steps where road j starts): the two roads of that joint."""
+    joint = re.match(r'reference_shift\[(\d+)\]', message)
+    if joint is not None and 0 < int(joint.group(1)) < len(pairs):
+        (a_id, a_rev), (b_id, b_rev) = pairs[int(joint.group(1)) - 1], pairs[int(joint.group(1))]
+        return (
+            f' (the joint of road {a_id}{" (driven against s)" if a_rev else ""} and road {b_id}'
+            f'{" (driven against s)" if b_rev else ""})'
+        )
     m = re.search(r'at planView\[\d+\], s = ([-+0-9.eE]+)\.\.([-+0-9.eE]+) m', message)
     if m is None:
         return ''

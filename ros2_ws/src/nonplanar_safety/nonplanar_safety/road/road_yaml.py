@@ -60,6 +60,11 @@ __all__ = [
 POS_TOL = 1e-3
 #: [rad] plan-view heading continuity
 HDG_TOL = 1e-3
+#: [m] position continuity at a ``reference_shift`` joint, where one road of a route starts at its own x, y, hdg:
+#: an importer joins roads whose followed lane centres meet within this (opendrive.JOINT_GAP_TOL: CARLA towns
+#: leave 1.1-1.8 mm between roads), so the surface check across the joint allows it at the lane centre, plus
+#: HDG_TOL over the lever arm to the far edge (:func:`_check_shift_joints`)
+JOINT_POS_TOL = 2.5e-3
 #: [m] shortest plan-view element (shorter ones, down to denormals, make a spiral's curvature rate overflow; the
 #: OpenDRIVE importer merges a shorter geometry record into its neighbour: :mod:`~.opendrive`)
 MIN_ELEMENT_LENGTH = 1e-6
@@ -673,12 +678,13 @@ def _check_shift_joints(
 
     The surface point at ``(s, y)`` is evaluated from both sides of each joint ``s_j`` (the left side with the
     plan elements and profile records that start before ``s_j``, continued to ``s_j``) at
-    :data:`_SHIFT_CHECK_POINTS` y in ``[y_min, y_max]``. Tolerance: ``POS_TOL + HDG_TOL * (y_max - y_min)``,
-    the plan-view position tolerance plus the heading tolerance over the largest lever arm across the surface
-    (a joint matched at one lateral point, within HDG_TOL in heading, opens by that much at the far edge).
+    :data:`_SHIFT_CHECK_POINTS` y in ``[y_min, y_max]``. Tolerance: ``JOINT_POS_TOL + HDG_TOL * (y_max - y_min)``,
+    the joint's position tolerance plus the heading tolerance over the largest lever arm across the surface
+    (a joint matched at one lateral point within JOINT_POS_TOL, within HDG_TOL in heading, opens by that much at
+    the far edge).
     """
     y = np.linspace(y_min, y_max, _SHIFT_CHECK_POINTS)
-    tol = POS_TOL + HDG_TOL * (y_max - y_min)
+    tol = JOINT_POS_TOL + HDG_TOL * (y_max - y_min)
     for j in range(1, len(shift.start)):
         s_j = float(shift.start[j])
         at = np.full_like(y, s_j)
