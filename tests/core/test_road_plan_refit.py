@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 from nonplanar_safety.road import RoadError, plan_refit
-from nonplanar_safety.road.opendrive import load_xodr, load_xodr_route
+from nonplanar_safety.road.opendrive import XodrSource, load_xodr, load_xodr_route
 from nonplanar_safety.road.plan_refit import REFIT_MAX_KINK, REFIT_TOL
 from nonplanar_safety.road.route import RouteStep
 
@@ -193,6 +193,25 @@ def _straight_arc_straight(tmp_path: Path) -> tuple[Path, float]:
     return _xodr(tmp_path, *_chain(
         [30.0, *[chord] * ARC_CHORDS, 30.0], [0.5 * ARC_DELTA, *[ARC_DELTA] * (ARC_CHORDS - 1), 0.5 * ARC_DELTA]
     )), 60.0 + ARC_CHORDS * chord  # fmt: skip
+
+
+def test_a_tight_turn_drawn_with_short_chords_keeps_its_curvature(tmp_path, monkeypatch):
+    # a junction turn of 3 m radius drawn as five 0.9 m chords turning 0.3 rad each (cr2odr and LGSVL draw such
+    # turns with 0.9-1 m records): smoothed over half a chord the rebuilt line bends within [0.95, 1.3] / R
+    # (measured 1.06 / R; a spline through the vertices: 1.24 / R). Smoothed over REFIT_SMOOTH_LENGTH (2 m) the
+    # turn would be spread out and bend 0.78 / R: a speed limit 13 % above the curve the map draws
+    radius, delta, n = 3.0, 0.3, 5
+    chord = 2.0 * radius * math.sin(delta / 2.0)
+    recs, length = _chain([10.0, *[chord] * n, 10.0], [0.5 * delta, *[delta] * (n - 1), 0.5 * delta])
+    path = _xodr(tmp_path, recs, length)
+    s = np.linspace(0.0, length, 4000)
+
+    def peak() -> float:  # the reference line's (the road's fold check refuses a 3.5 m lane on a 3 m radius)
+        return float(np.max(np.abs(XodrSource(path).plan_view('1').evaluate(s).curvature))) * radius
+
+    assert 0.95 < peak() < 1.3
+    monkeypatch.setattr(plan_refit, '_SMOOTH_PER_RECORD', 1e3)  # REFIT_SMOOTH_LENGTH whatever the records
+    assert peak() < 0.85
 
 
 def test_chords_longer_than_the_knot_spacing_keep_their_curve(tmp_path, monkeypatch):

@@ -25,7 +25,8 @@ the importer rebuilds the plan view whenever a record starts more than ``POS_TOL
   a run ends there, clamped to the boundary's point and heading, so that each record keeps its own curvature
   (a line-to-arc step stays a step: the line is C1 there); records joined by kinks (LGSVL, cr2odr) are one
   run, C2 across the kinks, through the knots moved onto a clamped smoothing spline
-  (:data:`REFIT_SMOOTH_LENGTH`, :mod:`.smoothing_spline`; the run's end points and headings kept), so that a
+  (:mod:`.smoothing_spline`, over :data:`REFIT_SMOOTH_LENGTH` or half the run's median record length where that
+  is shorter; the run's end points and headings kept), so that a
   kink is spread over the knots either side and a polyline's corner where its curve meets a straight is rounded,
   not overshot. Parametrised by the map's s: every profile,
   lane section and width keeps the s the map gives it. Each spline piece becomes one ``paramPoly3`` record
@@ -119,6 +120,12 @@ _SMOOTH_GAP = 0.01
 #: inside a curve, 0.09 m where the curve meets a straight, 0.16 m at a junction's 0.6 rad corner (the deviation
 #: check against REFIT_TOL applies); 3 m cut cubetown's junction corners beyond REFIT_TOL.
 REFIT_SMOOTH_LENGTH = 2.0
+#: [1] smoothing length per record length (the median of a run's records, the scale the map is drawn at): a run of
+#: short records is smoothed over half of one, so that a tight curve drawn with them keeps its curvature. cr2odr
+#: and LGSVL draw junction turns of 2.4-3 m radius with 0.9-1 m records: smoothed over 2 m such a turn bent only
+#: 0.78 / R (a speed limit 13 % too high) and passed 0.56 m from the records (USA_Lanker road 44); over half a
+#: record, 1.06 / R. On LGSVL's 4-5 m chords the smoothing length is REFIT_SMOOTH_LENGTH.
+_SMOOTH_PER_RECORD = 0.5
 #: [m] closest knots in a run of kinked records: a record shorter than this (cr2odr ends roads with records of
 #: 0.2 m) gives no knot of its own, so that its kink is spread over at least this length (over 0.2 m a 0.035 rad
 #: kink bent the line by 2.1 1/m)
@@ -312,7 +319,9 @@ def _record_splines(own: Sequence, starts: np.ndarray, points, tangents, shift=N
                 if s_run[i] - prev >= _MIN_KNOT_STEP and s_run[-1] - s_run[i] >= _MIN_KNOT_STEP:
                     keep[i], prev = True, s_run[i]
             s_run, xy_run = s_run[keep], xy_run[keep]
-            xy_run = clamped_smoothing(s_run, xy_run, tangents[first], tangents[last + 1], REFIT_SMOOTH_LENGTH)
+            chord = float(np.median([own[k].length for k in range(first, last + 1)]))
+            length = min(REFIT_SMOOTH_LENGTH, _SMOOTH_PER_RECORD * chord)
+            xy_run = clamped_smoothing(s_run, xy_run, tangents[first], tangents[last + 1], length)
         run = CubicSpline(s_run, xy_run, bc_type=((1, tangents[first]), (1, tangents[last + 1])))
         coeffs.append(run.c)
         breaks.extend(s_run[1:].tolist())
