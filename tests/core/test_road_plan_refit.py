@@ -21,6 +21,7 @@ import pytest
 from nonplanar_safety.road import RoadError, plan_refit
 from nonplanar_safety.road.opendrive import XodrSource, load_xodr, load_xodr_route
 from nonplanar_safety.road.plan_refit import REFIT_MAX_KINK, REFIT_TOL
+from nonplanar_safety.road.road_yaml import FOLD_LIMIT
 from nonplanar_safety.road.route import RouteStep
 
 R, DELTA, N_CHORDS = 30.0, 0.1, 20
@@ -212,6 +213,24 @@ def test_a_tight_turn_drawn_with_short_chords_keeps_its_curvature(tmp_path, monk
     assert 0.95 < peak() < 1.3
     monkeypatch.setattr(plan_refit, '_SMOOTH_PER_RECORD', 1e3)  # REFIT_SMOOTH_LENGTH whatever the records
     assert peak() < 0.85
+
+
+def test_the_fold_check_on_a_rebuilt_turn_knows_its_inside(tmp_path):
+    # the same 3 m turn, to the left: the rebuilt line is paramPoly3 pieces, whose curvature is sampled. The surface
+    # folds where curvature x y reaches FOLD_LIMIT on the inside (y > 0 here), not on the outside: the right lane
+    # (y in [-3.5, 0], the half-lane margin 1.75 m into the left one: 0.35 1/m x 1.75 m = 0.62) imports; the left
+    # lane (its own border at y = 3.5 m: 1.24) is refused. A check on |curvature| x max |y| refused both.
+    radius, delta, n = 3.0, 0.3, 5
+    chord = 2.0 * radius * math.sin(delta / 2.0)
+    path = _xodr(tmp_path, *_chain([10.0, *[chord] * n, 10.0], [0.5 * delta, *[delta] * (n - 1), 0.5 * delta]))
+    outside = load_xodr(path, lane=-1)
+    assert (outside.y_min, outside.y_max) == pytest.approx((-LANE, 0.5 * LANE), abs=1e-3)
+    s = np.linspace(0.0, outside.s_max, 4000)
+    assert float(np.max(outside.curvature(s))) * outside.y_max < FOLD_LIMIT < float(np.max(outside.curvature(s))) * LANE
+    with pytest.raises(
+        RoadError, match=r'y_min / y_max: \[-1\.75\d*, 3\.5\d*\] m is too wide for the tightest curvature'
+    ):
+        load_xodr(path, lane=1)
 
 
 def test_chords_longer_than_the_knot_spacing_keep_their_curve(tmp_path, monkeypatch):

@@ -92,7 +92,7 @@ from .plan_refit import (
     own_elements,
     refit,
 )
-from .planview import POLY_TYPES, PlanView, poly3_parameter_scale, wrap_angle
+from .planview import PlanView, poly3_parameter_scale, wrap_angle
 from .road import Road
 from .road_yaml import (
     FOLD_LIMIT,
@@ -1281,11 +1281,7 @@ def _unfolded_extent(
     limit = FOLD_LIMIT - _FOLD_MARGIN
     for piece, c in zip(pieces, shifts, strict=True):
         for e in _elements(piece.plan, piece.where):
-            if e.kind in POLY_TYPES:
-                ks = (e.max_abs_curvature, -e.max_abs_curvature)
-            else:
-                ks = (e.curv_start, e.curv_end)
-            for k in ks:
+            for k in e.curvature_range:
                 if k > 0.0 and limit / k - c < hi_lim:
                     hi_lim, where_hi = limit / k - c, piece.where
                 elif k < 0.0 and limit / k - c > lo_lim:

@@ -158,11 +158,19 @@ class PlanElement:
     @property
     def max_abs_curvature(self) -> float:
         """max |d psi/ds| over the element [1/m] (sampled at 129 points for polynomial elements)."""
+        lo, hi = self.curvature_range
+        return max(abs(lo), abs(hi))
+
+    @property
+    def curvature_range(self) -> tuple[float, float]:
+        """(min, max) of the signed curvature d psi/ds over the element [1/m]: its end values for a line, arc or
+        spiral (linear in s), sampled at 129 points for polynomial elements."""
         if self.kind not in POLY_TYPES:
-            return max(abs(self.curv_start), abs(self.curv_end))
+            return min(self.curv_start, self.curv_end), max(self.curv_start, self.curv_end)
         tab = self.arc_table()
         p = np.linspace(0.0, tab.p[-1], 129)
-        return float(np.max(np.abs(_poly_curve(_poly_row(self, tab.kappa)[None, :], p)[3])))
+        k = _poly_curve(_poly_row(self, tab.kappa)[None, :], p)[3]
+        return float(np.min(k)), float(np.max(k))
 
     def arc_table(self) -> ArcTable:
         """Arc-length table of a polynomial element (module docstring), computed once per element.

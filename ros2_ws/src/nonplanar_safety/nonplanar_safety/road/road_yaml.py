@@ -41,7 +41,7 @@ from .bounds import (
 )
 from .errors import RoadError
 from .errors import short_repr as _short
-from .planview import ELEMENT_TYPES, POLY_TYPES, PlanElement, PlanView, poly3_parameter_scale, wrap_angle
+from .planview import ELEMENT_TYPES, PlanElement, PlanView, poly3_parameter_scale, wrap_angle
 from .profiles import Poly3Profile, record_extremes
 
 __all__ = [
@@ -547,13 +547,10 @@ def parse_road_mapping(data: Any, default_name: str = 'road') -> ParsedRoad:
     for i, e in enumerate(elements):
         # the surface spans y_k = y + c in [y_min + c, y_max + c] about the reference line of its segment
         # (c: reference_shift); it folds where k y_k reaches 1. max over y_k of k y_k = max(k (y_min + c),
-        # k (y_max + c)), which is convex in k: its largest value is at the curvature's end values (linear along
-        # line / arc / spiral); polynomial elements: |k|max max(|y_min + c|, |y_max + c|).
+        # k (y_max + c)), which is convex in k: its largest value is at the ends of the curvature's range (its end
+        # values along a line / arc / spiral, its sampled min and max along a polynomial element)
         c = 0.0 if shift is None else float(shift.evaluate(np.array([e.s0]))[0][0])
-        if e.kind in POLY_TYPES:
-            reach = e.max_abs_curvature * max(abs(y_min + c), abs(y_max + c))
-        else:
-            reach = max(k * (y + c) for k in (e.curv_start, e.curv_end) for y in (y_min, y_max))
+        reach = max(k * (y + c) for k in e.curvature_range for y in (y_min, y_max))
         if reach >= FOLD_LIMIT:
             kmax = e.max_abs_curvature
             at = '' if c == 0.0 else f' (planView[{i}], reference shift {c:g} m)'
