@@ -65,10 +65,10 @@ REFIT_MAX_KINK = math.pi / 3.0
 #: rebuilt line passes midway, at most 0.125 m from either record, a quarter of road_map_node's default lateral
 #: patch spacing (0.5 m).
 REFIT_MAX_GAP = 0.25
-#: [m] largest distance from any record (as drawn from its own start) to the rebuilt line at the same s. A
-#: polyline corner of ``dh`` between chords of ``L`` lies about ``L dh / 8`` outside the spline through its
-#: vertices (0.25 m for 0.79 rad and 2.5 m): 0.4 m keeps the largest public kinks and refuses a line that the
-#: spline cannot follow (it would swing out between knots).
+#: [m] largest distance from any record (as drawn from its own start) to the rebuilt line at the same s. On the
+#: public maps the rebuilt line passes within 0.26 m of the records (LGSVL borregasave's polylines; cr2odr within
+#: 0.15 m): 0.4 m keeps them and refuses a line whose corners the smoothing cannot round near the records (a
+#: hairpin of three 1 rad kinks between 2 m chords: 0.56 m).
 REFIT_TOL = 0.4
 #: [m] largest knot spacing inside one record: a longer record gets evenly spaced knots on itself. 5 m spreads a
 #: kink at the record's ends over at least a piece.
