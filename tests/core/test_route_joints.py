@@ -132,6 +132,36 @@ def test_a_height_step_between_roads_is_smoothed_out_in_the_elevation(tmp_path):
     assert 6.0 * jump / window**2 == pytest.approx(HEIGHT_STEP.bend, rel=1e-12)
 
 
+def test_a_height_step_before_a_short_road_is_blended_back_before_the_joint(tmp_path):
+    """The same 8.6 cm step onto a 10 m road (then a 40 m one at its height): the window of 22.7 m has 10 m after the
+    joint and reaches 12.7 m back into the first road; the blend is the same cubic over [27.3, 50] m, continuous
+    across the joint, the map's height outside the window."""
+    jump = 0.086
+    roads = [
+        _road(0, 3, 0.0, length=40.0),
+        _road(1, 3, 40.03, z=jump, length=10.0),
+        _road(2, 3, 50.03, z=jump, length=40.0),
+    ]
+    road = load_xodr(_map(tmp_path, roads), '0,1,2', -1)
+    window = math.sqrt(6.0 * jump / HEIGHT_STEP.bend)
+    start = 50.0 - window
+    assert any(f'smoothed out over s = {start:.6g}..50 m ({window:.4g} m)' in w for w in road.warnings), road.warnings
+
+    def z(s):
+        s = np.atleast_1d(np.asarray(s, dtype=float))
+        return road.position(s, np.full_like(s, -1.75))[:, 2]
+
+    # continuous at the joint: 1e-6 m either side differ by 2e-6 m x the blend's slope there (1.5 J / L at most:
+    # 1.1e-8 m) and rounding
+    assert z(40.0 + 1e-6)[0] - z(40.0 - 1e-6)[0] == pytest.approx(0.0, abs=2e-8)
+    np.testing.assert_allclose(z([5.0, start - 0.1]), 0.0, atol=1e-12)
+    np.testing.assert_allclose(z([50.1, 89.0]), jump, atol=1e-12)
+    # before the joint the map's 0 plus J S(u), after it the map's J plus J (S(u) - 1): J S(u) throughout
+    s = np.linspace(start + 0.1, 49.9, 300)
+    u = (s - start) / window
+    np.testing.assert_allclose(z(s), jump * (3.0 * u**2 - 2.0 * u**3), atol=1e-9)
+
+
 @pytest.mark.parametrize(
     ('x', 'message'),
     [
