@@ -1187,8 +1187,9 @@ def _where_on_route(pairs: Sequence[tuple[str, bool]], definition: Mapping, mess
     (one per road of a route), a single road starts at 0. For a message about ``reference_shift[j]`` (the surface
     steps where road j starts): the two roads of that joint."""
     joint = re.match(r'reference_shift\[(\d+)\]', message)
-    if joint is not None and 0 < int(joint.group(1)) < len(pairs):
-        (a_id, a_rev), (b_id, b_rev) = pairs[int(joint.group(1)) - 1], pairs[int(joint.group(1))]
+    j = int(joint.group(1)) if joint is not None else 0
+    if 0 < j < len(pairs):
+        (a_id, a_rev), (b_id, b_rev) = pairs[j - 1], pairs[j]
         return (
             f' (the joint of road {a_id}{" (driven against s)" if a_rev else ""} and road {b_id}'
             f'{" (driven against s)" if b_rev else ""})'

@@ -161,10 +161,11 @@ class PlanElement:
         lo, hi = self.curvature_range
         return max(abs(lo), abs(hi))
 
-    @property
+    @functools.cached_property
     def curvature_range(self) -> tuple[float, float]:
         """(min, max) of the signed curvature d psi/ds over the element [1/m]: its end values for a line, arc or
-        spiral (linear in s), sampled at 129 points for polynomial elements."""
+        spiral (linear in s), sampled at 129 points for polynomial elements (computed once: the parse check and
+        the fold check both ask)."""
         if self.kind not in POLY_TYPES:
             return min(self.curv_start, self.curv_end), max(self.curv_start, self.curv_end)
         tab = self.arc_table()
