@@ -147,7 +147,7 @@ def town06_runs(tmp_path_factory):
         if case.name not in TOWN06_CASE_NAMES:
             continue
         bag = run_demo_case(case, out, compression='zstd')
-        runs[case.name] = (bag, summarize_bag(bag))
+        runs[case.name] = (bag, summarize_bag(bag, road=case.road, road_params=case.road_params))
     return runs
 
 
@@ -168,9 +168,10 @@ def test_the_car_drives_past_the_junctions_connecting_road(town06_runs):
 @pytest.mark.slow
 @pytest.mark.xfail(
     strict=True,
-    reason='the car braked to 18.9 m/s (the lane-centre v_max is 19.19 m/s) slides out of the lane at 4.95 s: on '
-    'this flat arc, entered without a transition curve, the simulated car and its driver keep the lane at a steady '
-    '17 m/s but not at 18.5 m/s, short of the friction use the planner plans with',
+    reason="the car braked to 18.9 m/s (the lane-centre v_max at the planner's friction utilisation of 0.95 is "
+    '19.19 m/s) slides out of the lane at 4.98 s: on this flat arc, entered without a transition curve, the '
+    'simulated car and its proportional driver keep the lane only up to a utilisation of 0.84 (the ROS-free loop, '
+    'nonplanar_sim_bridge.closed_loop, on the same route: kept at 0.84, lane departure at 0.85)',
 )
 def test_the_safety_system_keeps_control_through_the_junction(town06_runs):
     _, unassisted = town06_runs['town06_unassisted']
@@ -278,7 +279,7 @@ def town07_runs(tmp_path_factory):
     for case in _cases():
         if case.name in TOWN07_CASE_NAMES:
             bag = run_demo_case(case, out, compression='zstd')
-            runs[case.name] = (bag, summarize_bag(bag))
+            runs[case.name] = (bag, summarize_bag(bag, road=case.road, road_params=case.road_params))
     return runs
 
 

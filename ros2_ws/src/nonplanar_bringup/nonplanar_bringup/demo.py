@@ -221,12 +221,21 @@ def map_cases(town06: str | None = None, town07: str | None = None) -> tuple[Dem
     )
 
 
-def _lane_centre_start(road: str, road_params: str, initial_s: float) -> float:
-    """y [m] of the followed lane's centre at ``initial_s`` on the road as the nodes load it: where the car
-    starts (the simulator starts at ``initial_y``, 0 by default, which on an .xodr route is not the lane centre)."""
+def _lane_centre(road: str | None, road_params: str = ''):
+    """s -> y [m] of the followed lane's centre on the road as the nodes load it (no road: y = 0)."""
+    if road is None:
+        return lambda s: 0.0
+    from nonplanar_sim_bridge.driver import lane_centre
     from nonplanar_sim_bridge.scenario import cached_road  # the nodes' own reading of road and road_params
 
-    return float(cached_road(road, road_params).lane_center_y(initial_s))
+    loaded = cached_road(road, road_params)
+    return lambda s: lane_centre(loaded, s)
+
+
+def _lane_centre_start(road: str, road_params: str, initial_s: float) -> float:
+    """y [m] of the followed lane's centre at ``initial_s``: where the car starts (the simulator starts at
+    ``initial_y``, 0 by default, which on an .xodr route is not the lane centre)."""
+    return _lane_centre(road, road_params)(initial_s)
 
 
 def run_demo_case(
@@ -357,8 +366,13 @@ def outcome_line(result: dict) -> str:
     )
 
 
-def summarize_bag(bag: Path, namespace: str = '/ego') -> dict:
-    """The demo's per-case figures, from the recorded topics."""
+def summarize_bag(bag: Path, namespace: str = '/ego', road: str | None = None, road_params: str = '') -> dict:
+    """The demo's per-case figures, from the recorded topics.
+
+    ``road`` and ``road_params``: the run's road as the nodes load it (its ``road`` / ``road_params``). The largest
+    lateral offset is measured from that road's followed lane centre (``lane_center_y``); without a road, from
+    y = 0 (the built-in roads' lane centre).
+    """
     from nonplanar_msgs_py import BrakeCorrection, LossOfControlReport, VehicleGroundTruth, WheelGroundTruth
     from nonplanar_safety.recording.bag import read_contract
 
@@ -375,6 +389,7 @@ def summarize_bag(bag: Path, namespace: str = '/ego') -> dict:
     states = [v for _, v in data['sim_state']]
     if not states:
         raise RuntimeError(f'{bag}: no sim/state recorded')
+    lane_centre = _lane_centre(road, road_params)
     events = data['sim_events'][-1][1].events if data['sim_events'] else ()
     first = min(events, key=lambda e: e.t_ns) if events else None
     corrections = [v.f1_minus_b for _, v in data['brake_correction']]
@@ -384,7 +399,7 @@ def summarize_bag(bag: Path, namespace: str = '/ego') -> dict:
         'loss_of_control_time_s': None if first is None else round(first.t_ns * 1e-9, 3),
         'loss_of_control_kind': None if first is None else first.kind,
         'events': [{'t_s': round(e.t_ns * 1e-9, 3), 'kind': e.kind, 'detail': e.detail} for e in events],
-        'max_abs_lateral_offset_m': round(max(abs(s.y) for s in states), 3),
+        'max_abs_lateral_offset_m': round(max(abs(s.y - lane_centre(s.s)) for s in states), 3),
         # Sideslip is undefined at standstill (a driver who stopped before the turn): moving states only.
         'max_abs_sideslip_deg': round(math.degrees(max([0.0] + [abs(s.sideslip) for s in states if s.speed > 1.0])), 2),
         'min_wheel_load_N': round(min(loads), 1) if loads else None,  # None: no sim/wheels recorded
@@ -789,7 +804,7 @@ def _run(args) -> int:
             progress=lambda t: print(f'    sim time {t:5.1f} s', flush=True),
             compression='zstd',  # the road patches make up most of a bag; zstd chunks keep out/demo small
         )
-        result = summarize_bag(bag)
+        result = summarize_bag(bag, road=case.road or args.road, road_params=case.road_params)
         result['wall_time_s'] = round(time.monotonic() - started, 1)
         result['bag'] = str(bag)
         summary[case.name] = result

@@ -850,17 +850,21 @@ def _run_in_process(specs: Sequence[NodeSpec], namespace: str) -> int:
             return sim.status in ('done', 'diverged')
 
         stopped = record_graph(specs, bag, until, namespace=namespace, topics=OUTCOME_TOPICS)
-        _print_outcome(bag, namespace, stopped)
+        _print_outcome(bag, namespace, stopped, specs)
     return 0
 
 
-def _print_outcome(bag: str, namespace: str, stopped: bool) -> None:
-    """The run's outcome line (:func:`nonplanar_bringup.demo.outcome_line`) from ``bag``, on stdout."""
+def _print_outcome(bag: str, namespace: str, stopped: bool, specs: Sequence[NodeSpec]) -> None:
+    """The run's outcome line (:func:`nonplanar_bringup.demo.outcome_line`) from ``bag``, on stdout; the lateral
+    offset from the lane centre of the simulator's road (its spec's ``road`` / ``road_params``)."""
+    sim = next((s for s in specs if s.name == _SIMULATOR), None)
+    road = None if sim is None else sim.parameters.get('road')
+    road_params = '' if sim is None else str(sim.parameters.get('road_params', ''))
     try:
         with _stop_signals_held():  # the imports of the bag reading: see _stop_signals_held
             from .demo import outcome_line, summarize_bag
 
-            summary = summarize_bag(bag, namespace)
+            summary = summarize_bag(bag, namespace, road=road, road_params=road_params)
     except RuntimeError as exc:  # stopped before the first state (BagError is a RuntimeError too)
         print(f'nonplanar-launch: no outcome: {exc}', flush=True)
         return
@@ -980,7 +984,7 @@ def _supervise_with_outcome(children: Sequence[Child], specs: Sequence[NodeSpec]
         bag = os.path.join(tmp, 'run.mcap')
         with _OutcomeRecording(bag, namespace):
             code = supervise(children, on_signal=signals.append)
-        _print_outcome(bag, namespace, bool(signals))
+        _print_outcome(bag, namespace, bool(signals), specs)
     return code
 
 

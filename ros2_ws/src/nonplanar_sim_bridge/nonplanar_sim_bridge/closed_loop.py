@@ -33,11 +33,11 @@ from nonplanar_safety.planner import BrakingPlanner, PlannerSettings
 from nonplanar_safety.road import Localizer, PatchSurface, Road, RoadError, sample_patch
 from nonplanar_safety.road.lane_frame import LaneFrame
 from nonplanar_safety.road.patch import DEFAULT_PATCH_DS, DEFAULT_PATCH_HALF_WIDTH, patch_start
-from nonplanar_safety.stages import StageConfig
+from nonplanar_safety.stages import StageConfig, StageError
 from nonplanar_safety.tracking import TrackingParams
 from nonplanar_safety.vehicle import VehicleParams
 
-from .driver import Driver, DriverParams, drive_torques_from_force
+from .driver import Driver, DriverParams, drive_torques_from_force, lane_centre, lane_preview
 from .loc import LocParams, LossOfControlEvent
 from .model import Inputs, Simulator, State
 from .params import SimParams
@@ -79,7 +79,8 @@ class CaseResult:
     name: str
     t: np.ndarray
     s: np.ndarray
-    y: np.ndarray
+    y: np.ndarray  #: lateral coordinate of the CoM [m] (from the road's reference line)
+    lane_y: np.ndarray  #: the CoM's offset from the followed lane's centre, y - y_c(s) [m]
     speed: np.ndarray
     sideslip: np.ndarray
     min_load: np.ndarray
@@ -99,7 +100,7 @@ class CaseResult:
             'loss_of_control_time_s': None if first is None else round(first.t, 3),
             'loss_of_control_kind': None if first is None else first.kind,
             'events': [{'t': round(e.t, 3), 'kind': e.kind} for e in sorted(self.events, key=lambda e: e.t)],
-            'max_abs_lateral_offset_m': round(float(np.max(np.abs(self.y))), 3),
+            'max_abs_lateral_offset_m': round(float(np.max(np.abs(self.lane_y))), 3),
             'max_abs_sideslip_deg': round(float(np.degrees(np.max(np.abs(self.sideslip)))), 2),
             'min_wheel_load_N': round(float(np.min(self.min_load)), 1),
             'min_speed_mps': round(float(np.min(self.speed)), 2),
@@ -153,9 +154,8 @@ def run_case(
     rates = rates or LoopRates()
     system = safety_system or SafetySystem()
     dt = sim_params.dt
-    sim = Simulator(
-        road, plant, sim_params, State.rolling(speed=case.speed, wheel_radius=sim_params.wheel_radius), loc_params
-    )
+    start = State.rolling(y=lane_centre(road, 0.0), speed=case.speed, wheel_radius=sim_params.wheel_radius)
+    sim = Simulator(road, plant, sim_params, start, loc_params)
     driver = Driver(driver_params.replace(**case.driver), plant)
     sensors = SensorModel(sim_params.sensor_noise, sim_params.seed)
     brakes = TrackedBrakeControl(model, ebd_params or EbdParams(), system.tracking)
@@ -195,15 +195,15 @@ def run_case(
                         B_now = driver.brake_force(st.t)
                         a_now = longitudinal_acceleration(o.proper_acceleration_body, o.R_world_body)
                         result = planner.plan(patch, pose.s, pose.y, pose.theta_s, v, B_now, accel=a_now)
-                    except RoadError:  # off the patch (the car has left the road): no plan, as safety_node
+                    except (RoadError, StageError):  # off the patch or past its end: no plan, as safety_node
                         correction, key = 0.0, 'no_plan'
                     else:
                         correction, key = result.correction, result.status.value
                         if result.fallback != 'none':
                             key = f'{key}/{result.fallback}'
                     statuses[key] = statuses.get(key, 0) + 1
-            kappa = float(road.curvature(min(st.s + v * driver_params.preview_time, s_end)))
-            cmd = driver.update(st.t, rates.control, st.y, st.theta_s, v, kappa)
+            view = lane_preview(road, st.s, v, driver_params.preview_time)
+            cmd = driver.update(st.t, rates.control, st.y, st.theta_s, v, view.curvature, y_ref=view.y_ref)
             out = brakes.step(
                 st.t,
                 o.proper_acceleration_body,
@@ -224,6 +224,7 @@ def run_case(
                     st.t,
                     st.s,
                     st.y,
+                    st.y - lane_centre(road, st.s),
                     math.hypot(st.v1, st.v2),
                     math.atan2(st.v2, max(abs(st.v1), 1e-3)),
                     float(o.wheel_loads.min()),
@@ -247,14 +248,15 @@ def run_case(
         t=a[:, 0],
         s=a[:, 1],
         y=a[:, 2],
-        speed=a[:, 3],
-        sideslip=a[:, 4],
-        min_load=a[:, 5],
-        intervention=a[:, 6],
-        driver_force=a[:, 7],
-        position=a[:, 8:11],
-        true_loads=a[:, 11:15],
-        estimated_loads=a[:, 15:19],
+        lane_y=a[:, 3],
+        speed=a[:, 4],
+        sideslip=a[:, 5],
+        min_load=a[:, 6],
+        intervention=a[:, 7],
+        driver_force=a[:, 8],
+        position=a[:, 9:12],
+        true_loads=a[:, 12:16],
+        estimated_loads=a[:, 16:20],
         events=tuple(sim.events),
         wall_time=time.perf_counter() - wall0,
         plan_status=statuses,

@@ -22,6 +22,9 @@ __all__ = [
     'BRAKE_PROFILES',
     'DriverParams',
     'DriverCommand',
+    'LanePreview',
+    'lane_centre',
+    'lane_preview',
     'Driver',
     'brake_torques_from_force',
     'drive_torques_from_force',
@@ -69,6 +72,47 @@ class DriverCommand:
     drive_force: float
 
 
+#: Smallest 1 - kappa y_c in :func:`lane_preview` (the importer refuses lanes past 0.95 of the way to their centre
+#: of curvature, ``road_yaml``'s fold check; the clip only keeps a surface without that check finite).
+_MIN_OFFSET_FACTOR = 0.05
+
+
+@dataclass(frozen=True)
+class LanePreview:
+    """What the driver steers by: ``y_ref`` [m], the followed lane's centre at the car's station, and
+    ``curvature`` [1/m], that lane centre's plan-view curvature at the preview station (left positive)."""
+
+    y_ref: float
+    curvature: float
+
+
+def lane_centre(road, s: float) -> float:
+    """y [m] of the followed lane's centre at station ``s``: ``road.lane_center_y`` where the road has it, else its
+    ``lane_offset`` (0 for a surface with neither)."""
+    centre = getattr(road, 'lane_center_y', None)
+    if centre is not None:
+        return float(centre(s))
+    return float(getattr(road, 'lane_offset', 0.0))
+
+
+def lane_preview(road, s: float, speed: float, preview_time: float) -> LanePreview:
+    """The driver's view of ``road`` from station ``s`` [m] at ``speed`` [m/s]: :class:`LanePreview`.
+
+    The preview station is s + speed * preview_time, clipped to ``road.s_max``. The lane centre at y_c beside a
+    reference line of plan curvature kappa is its parallel curve, of curvature kappa / (1 - kappa y_c) (exact for a
+    constant y_c; where y_c varies along s its slope adds a term of order y_c'' that the driver's lateral feedback
+    takes up). On a lane centred on the reference line (every built-in road) this is the reference line's
+    curvature. ``road`` needs ``curvature(s)``; its ``lane_center_y`` / ``lane_offset`` as :func:`lane_centre`.
+    """
+    s_preview = s + speed * preview_time
+    s_max = getattr(road, 's_max', None)
+    if s_max is not None:
+        s_preview = min(s_preview, float(s_max))
+    kappa = float(road.curvature(s_preview))
+    factor = max(1.0 - kappa * lane_centre(road, s_preview), _MIN_OFFSET_FACTOR)
+    return LanePreview(y_ref=lane_centre(road, s), curvature=kappa / factor)
+
+
 class Driver:
     """Stateful driver model; call :meth:`update` once per control period.
 
@@ -110,8 +154,8 @@ class Driver:
 
         Args:
             t, dt: time and period [s]. y: lateral offset [m]; theta_s: heading error [rad];
-            speed [m/s]; curvature_preview: road curvature [1/m] at s + speed * preview_time
-            (the caller evaluates it, e.g. ``road.curvature``); y_ref: lane-centre offset [m].
+            speed [m/s]; curvature_preview: the followed lane's curvature [1/m] at s + speed * preview_time
+            and y_ref: its centre's offset [m] at s (the caller evaluates both: :func:`lane_preview`).
         """
         for name, value in (
             ('t', t),

@@ -19,7 +19,7 @@ import numpy as np
 from nonplanar_safety.road.surface import Surface
 from nonplanar_safety.vehicle import VehicleParams
 
-from .driver import Driver, DriverParams, brake_torques_from_force, drive_torques_from_force
+from .driver import Driver, DriverParams, brake_torques_from_force, drive_torques_from_force, lane_centre, lane_preview
 from .loc import LocParams, LossOfControlEvent
 from .model import Inputs, Simulator, State
 from .params import SimParams, load_sim_yaml
@@ -126,10 +126,10 @@ def run_scenario(
     import time
 
     dt = sim_params.dt
-    state = State.rolling(s=s0, speed=speed, wheel_radius=sim_params.wheel_radius)
+    state = State.rolling(s=s0, y=lane_centre(road, s0), speed=speed, wheel_radius=sim_params.wheel_radius)
     sim = Simulator(road, vehicle, sim_params, state, loc_params)
     driver = Driver(driver_params, vehicle)
-    curvature = getattr(road, 'curvature', None)
+    has_curvature = getattr(road, 'curvature', None) is not None
     s_end = getattr(road, 's_max', math.inf) - 1.0
     n_ctrl = max(1, round(control_period / dt))
     n_log = max(1, round(log_period / dt))
@@ -143,9 +143,12 @@ def run_scenario(
         st = sim.state
         if k % n_ctrl == 0:
             v = math.hypot(st.v1, st.v2)
-            s_prev = st.s + v * driver_params.preview_time
-            kappa = float(curvature(min(s_prev, s_end))) if curvature is not None else sim.road_curvature
-            cmd = driver.update(st.t, n_ctrl * dt, st.y, st.theta_s, v, kappa)
+            if has_curvature:
+                view = lane_preview(road, st.s, v, driver_params.preview_time)
+                kappa, y_ref = view.curvature, view.y_ref
+            else:
+                kappa, y_ref = sim.road_curvature, 0.0
+            cmd = driver.update(st.t, n_ctrl * dt, st.y, st.theta_s, v, kappa, y_ref=y_ref)
             cmd_b = cmd.brake_force
             inputs = Inputs(
                 steer=cmd.steer,

@@ -34,7 +34,7 @@ from nonplanar_safety.road import Localizer, OffRoadError, Road, RoadError
 from nonplanar_safety.road.surface import GRAVITY
 from nonplanar_safety.vehicle import VehicleParams
 
-from ..driver import BRAKE_PROFILES, Driver, DriverParams
+from ..driver import BRAKE_PROFILES, Driver, DriverParams, lane_preview
 from ..scenario import cached_config, cached_road
 
 _NS = 1_000_000_000
@@ -171,10 +171,8 @@ class DriverNode(GuardedCallbacksMixin, LeanEventsMixin, Node):
             self._problem = f'off the road ({exc}): steering held'
             brake = self.driver.brake_force(t)
         else:
-            s_prev = min(pose.s + speed * p.preview_time, road.s_max)
-            cmd = self.driver.update(
-                t, dt, pose.y, pose.theta_s, speed, float(road.curvature(s_prev)), y_ref=road.lane_offset
-            )
+            view = lane_preview(road, pose.s, speed, p.preview_time)
+            cmd = self.driver.update(t, dt, pose.y, pose.theta_s, speed, view.curvature, y_ref=view.y_ref)
             self._steer, brake = cmd.steer, cmd.brake_force
             self._problem = ''
         travel = min(1.0, -brake / (self.cfg.vehicle.mass * GRAVITY))
