@@ -13,6 +13,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from cubic_records import eval_records
+from xodr_writer import straight_road
 
 from nonplanar_safety.road import RoadError
 from nonplanar_safety.road.lane_steps import (
@@ -27,20 +29,11 @@ from nonplanar_safety.road.lane_steps import (
 from nonplanar_safety.road.opendrive import load_xodr
 
 
-def _eval(recs, s):
-    """Cubic records ``(start, (a, b, c, d))`` at the stations ``s`` (the first record also before its start)."""
-    starts = np.array([r[0] for r in recs])
-    i = np.maximum(np.searchsorted(starts, s, side='right') - 1, 0)
-    co = np.array([r[1] for r in recs])[i]
-    u = s - starts[i]
-    return co[:, 0] + u * (co[:, 1] + u * (co[:, 2] + u * co[:, 3]))
-
-
 def _smoothed(blend: StepBlend, lo: float, s: np.ndarray) -> np.ndarray:
     """The profile 0 before ``blend.at`` and ``blend.jump`` from it on, with the blend's correction added (zero
     before ``lo``, where the caller's records start)."""
     step = np.where(s >= blend.at, blend.jump, 0.0)
-    return step + _eval([(lo - 1e3, np.zeros(4)), *blend.records(lo)], s)
+    return step + eval_records([(lo - 1e3, np.zeros(4)), *blend.records(lo)], s)
 
 
 @pytest.mark.parametrize(
@@ -98,22 +91,8 @@ def test_what_is_accepted():
 def _road_with_width_step(tmp_path: Path, length: float, at: float, step: float) -> Path:
     """A straight road of ``length`` [m]; lane -1 is 3.5 m wide and its width record at ``at`` restarts ``step``
     wider (the LGSVL exporter's missing sample): the lane centre steps by -step / 2 there."""
-    path = tmp_path / 'width_step.xodr'
-    path.write_text(
-        f"""<?xml version="1.0"?>
-<OpenDRIVE><header revMajor="1" revMinor="6"/>
-  <road id="6" junction="-1" length="{length}">
-    <planView><geometry s="0" x="0" y="0" hdg="0" length="{length}"><line/></geometry></planView>
-    <lanes>
-      <laneSection s="0"><center><lane id="0" type="none"/></center>
-        <right><lane id="-1" type="driving"><width sOffset="0" a="3.5"/><width sOffset="{at}" a="{3.5 + step}"/>
-        </lane></right></laneSection>
-    </lanes>
-  </road>
-</OpenDRIVE>
-"""
-    )
-    return path
+    lane = f'<lane id="-1" type="driving"><width sOffset="0" a="3.5"/><width sOffset="{at}" a="{3.5 + step}"/></lane>'
+    return straight_road(tmp_path / 'width_step.xodr', length, [(0.0, f'<right>{lane}</right>')])
 
 
 def test_a_step_near_the_road_end_is_smoothed_before_it(tmp_path):

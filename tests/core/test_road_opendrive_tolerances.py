@@ -130,20 +130,6 @@ def test_lane_graph_offers_no_step_into_a_lane_that_ends_inside_its_road():
         load_xodr_route(MERGE_SPLIT, [RouteStep('8', True, 1), RouteStep('7', True, 1), RouteStep('1', True, 3)])
 
 
-def test_a_lane_merge_is_named_as_one():
-    # survey route 5:-1 0:-3 of soderleden: road 0's lane -3 closes to zero width at s = 100 (width record at
-    # sOffset 75: 3.5 - 0.0168 u^2 + 4.48e-4 u^3 = 0 at u = 25) and its successor is lane -2: the lane centre
-    # jumps by half a lane, 1.75 m
-    with pytest.raises(RoadError) as info:
-        load_xodr_route(SODERLEDEN, [RouteStep('5', False, -1), RouteStep('0', False, -3)])
-    msg = str(info.value)
-    assert (
-        'road 0 / lanes / laneSection[1]: the centre of lane -2 (lane -3 of the previous section) jumps by 1.75 m'
-        in msg
-    )
-    assert 'laneSection[0] / lane[-3] closes to zero width there and continues as lane -2 (a merge)' in msg
-
-
 def _two_section_road(tmp_path, second_width: float) -> Path:
     """A straight 60 m road; lane -1 is 3.5 m wide in laneSection[0] (s = 0) and ``second_width`` in [1]
     (s = 30, linked): a width step at s = 30 moves the lane centre by half of it."""

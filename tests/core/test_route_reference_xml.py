@@ -36,8 +36,9 @@ from scipy.optimize import brentq
 from tool_module import tool_module
 from xodr_eval import Geometry, XodrEvalError, read_roads, wrap
 
-from nonplanar_safety.road.lane_steps import step_blend
+from nonplanar_safety.road.lane_steps import LANE_CHANGE, LANE_STEP_TOL, blend_length, step_blend
 from nonplanar_safety.road.opendrive import load_xodr_route
+from nonplanar_safety.road.road_yaml import LANE_WIDTH_TOL
 from nonplanar_safety.road.route import RouteStep
 
 MAPS = Path(__file__).resolve().parents[1] / 'data' / 'maps'
@@ -74,7 +75,7 @@ SURVEY_COUNTS = {
     'xodr__simple_3way_intersection_lht.xodr': (20, 20),
     'xodr__simple_3way_motorway.xodr': (20, 20),
     'xodr__simple_4way_intersection.xodr': (20, 20),
-    'xodr__soderleden.xodr': (20, 8),
+    'xodr__soderleden.xodr': (20, 20),
 }
 #: the issue's bar: at least this share of the drawn routes through junctions imports
 MIN_IMPORTED_SHARE = 0.95
@@ -127,7 +128,7 @@ def test_survey_route_counts(surveyed):
     assert all(r.drawn == 0 and r.note for name, (r, _) in surveyed.items() if name not in SURVEY_COUNTS)
     drawn = sum(d for d, _ in counts.values())
     imported = sum(i for _, i in counts.values())
-    assert (drawn, imported) == (560, 538)
+    assert (drawn, imported) == (560, 550)
     # the bar (done-when): >= 95 % of the drawn forward routes through junctions import
     assert imported >= MIN_IMPORTED_SHARE * drawn, f'{imported} of {drawn} routes imported'
     # every imported route was kept for the comparison below
@@ -152,11 +153,16 @@ def _compare_route(steps, road, xml_roads, stats, where: str) -> list[str]:
         xr = xml_roads[st.road_id]
         length = xr.length
         chain = xr.lane_chain(st.lane_id, st.reverse)
-        windows = [
-            (b.start, b.end, jump)
-            for s0, jump, lo, end in xr.lane_center_steps(chain, STEP_MIN)
-            for b in [step_blend(jump, s0, lo, end)]
-        ]
+        changes = xr.lane_change_windows(chain, LANE_STEP_TOL, LANE_WIDTH_TOL, lambda d: blend_length(d, LANE_CHANGE))
+        windows = (
+            [
+                (b.start, b.end, jump)
+                for s0, jump, lo, end in xr.lane_center_steps(chain, STEP_MIN)
+                for b in [step_blend(jump, s0, lo, end)]
+                if not any(lo_c <= s0 <= hi_c for lo_c, hi_c, _ in changes)  # the jump a lane change takes
+            ]
+            + changes
+        )  # in a lane change the centre is between the two lanes: off the followed one by up to their distance
         local = _stations(length)
         s_route = s_entry + local
         shift = planar.reference_shift.evaluate(s_route)[0] if planar.reference_shift is not None else 0.0 * local

@@ -331,6 +331,56 @@ class XodrRoad:
                 out.append((s, jump, self.sections[k].s, end))
         return out
 
+    def lane_width(self, k: int, lid: int, s: float) -> float:
+        """Width [m] of lane ``lid`` of lane section ``k`` at road ``s``."""
+        sec = self.sections[k]
+        widths = sec.lanes[lid].widths
+        return widths[_pick(widths, s - sec.s)](s - sec.s)
+
+    def section_t(self, k: int, lid: int, s: float) -> float:
+        """t [m] of the centre of lane ``lid`` of lane section ``k`` at road ``s`` (``s`` may be that section's
+        end)."""
+        chain = tuple(lid if n == k else next(iter(sec.lanes)) for n, sec in enumerate(self.sections))
+        end = self.sections[k + 1].s if k + 1 < len(self.sections) else math.inf
+        return self.lane_center_t(s, chain, left=s >= end)
+
+    def lane_change_windows(
+        self, chain: tuple[int, ...], min_jump: float, zero_width: float, window
+    ) -> list[tuple[float, float, float]]:
+        """(start, end, distance [m]) of each lane change of the followed lane: where ``chain[k - 1]`` closes to
+        (``zero_width``) zero width at section ``k``'s start and the one other lane of section ``k - 1`` that is
+        linked (successor) to ``chain[k]`` does not (a merge: the window ends there), or where ``chain[k]`` opens
+        from zero width beside the one other lane of section ``k`` linked (predecessor) to ``chain[k - 1]`` (a
+        split: the window starts there), and the centre jumps by more than ``min_jump``. The window is
+        ``window(distance)`` long (the centres' distance where both lanes are full: the section's start for a
+        merge, its end for a split), as far as the section allows."""
+        out = []
+        for k in range(1, len(self.sections)):
+            s_b = self.sections[k].s
+            jump = self.lane_center_t(s_b, chain) - self.lane_center_t(s_b, chain, left=True)
+            if abs(jump) <= min_jump:
+                continue
+            a, b = chain[k - 1], chain[k]
+            prev, sec = self.sections[k - 1], self.sections[k]
+            if self.lane_width(k - 1, a, s_b) <= zero_width:
+                into = [
+                    j for j, ln in prev.lanes.items()
+                    if j not in (0, a) and ln.successor == b and self.lane_width(k - 1, j, s_b) > zero_width
+                ]  # fmt: skip
+                if len(into) == 1:
+                    d = abs(self.section_t(k - 1, into[0], prev.s) - self.section_t(k - 1, a, prev.s))
+                    out.append((max(prev.s, s_b - window(d)), s_b, d))
+            elif self.lane_width(k, b, s_b) <= zero_width:
+                beside = [
+                    j for j, ln in sec.lanes.items()
+                    if j not in (0, b) and ln.predecessor == a and self.lane_width(k, j, s_b) > zero_width
+                ]  # fmt: skip
+                if len(beside) == 1:
+                    end = self.sections[k + 1].s if k + 1 < len(self.sections) else self.length
+                    d = abs(self.section_t(k, b, end) - self.section_t(k, beside[0], end))
+                    out.append((s_b, min(end, s_b + window(d)), d))
+        return out
+
 
 def _link(lane: ET.Element, which: str, where: str) -> int | None:
     el = lane.find(f'link/{which}')

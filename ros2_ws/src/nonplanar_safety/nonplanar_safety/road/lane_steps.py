@@ -16,6 +16,13 @@ correction ``J S(u)`` before ``at`` and ``J (S(u) - 1)`` after it, ``S(u) = 3 u^
 is continuous with a continuous slope, equal to the map's outside the window, its slope changes by at most
 ``1.5 |J| / L`` and its second derivative by at most ``6 |J| / L^2`` (at the window's ends).
 
+A merge or a split moves the followed lane's centre by a lane, not a few cm: where a lane closes to zero width and
+continues as its neighbour (a merge), or opens from zero width off the lane before (a split), the followed lane
+changes lanes (:class:`LaneChange`, limits :data:`LANE_CHANGE`): on a window in the section where both lanes exist,
+before the lane that closes ends or after the lane that opens begins, it follows the lane that runs through the
+window plus a C1 cubic that leaves the old lane's centre (a merge) or arrives on the new lane's (a split) with its
+value and slope.
+
 The window is :func:`blend_length` long: the limits' ``blend``, longer for a larger step so that
 ``6 |J| / L^2 <= bend``. It lies after ``at`` where the section (or road) leaves room, and reaches back before
 ``at`` for what is missing (a step near the end of a road). A step is accepted up to the limits' ``tol`` and when
@@ -27,6 +34,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
@@ -61,6 +69,11 @@ class StepLimits:
 
 #: The followed lane's centre and width.
 LANE_STEP = StepLimits(LANE_STEP_TOL, LANE_STEP_BLEND, LANE_STEP_BEND, LANE_STEP_MAX_BEND, 'the lane')
+#: A lane change at a merge or a split (:class:`LaneChange`): the centres up to 6 m apart (two lanes of 6 m), over at
+#: least 30 m and until the bend is 2e-3 1/m (a 500 m radius; 3.5 m over 102 m: 0.8 m/s^2 of lateral acceleration
+#: at 20 m/s, a lane change of 5 s), at most 0.01 1/m where the section leaves less room (a 100 m radius: 4 m/s^2 at
+#: 20 m/s, a brisk lane change that the planner sees and brakes for where the road needs it).
+LANE_CHANGE = StepLimits(6.0, 30.0, 2e-3, 1e-2, 'the lane')
 #: The height of the followed lane's centre where one road joins the next: accepted up to 0.2 m (LGSVL leaves up to
 #: 15.4 cm), blended over at least 10 m and until the vertical bend is at most 1e-3 1/m (a 1000 m crest or sag: at
 #: 20 m/s it changes the wheel loads by 4 % of the car's weight; 30 m for 15 cm), at most 2e-3 1/m (8 %) where the
@@ -78,6 +91,9 @@ def blend_length(jump: float, limits: StepLimits = LANE_STEP) -> float:
 class StepBlend:
     """The blend that removes a step of ``jump`` [m] at station ``at`` [m] over ``[start, end]`` (module
     docstring). Stations in the caller's s (a road's or a route's)."""
+
+    #: How a note and a refusal say what is done over the window.
+    VERB: ClassVar[str] = 'smoothed out over'
 
     jump: float
     at: float
@@ -104,7 +120,7 @@ class StepBlend:
             return f'tolerance {lim.tol} m'
         if not self.bend <= lim.max_bend:
             return (
-                f'smoothed out over the {self.describe()} the road leaves it would bend {lim.what} by '
+                f'{self.VERB} the {self.describe()} the road leaves it would bend {lim.what} by '
                 f'{self.bend:.2g} 1/m, limit {lim.max_bend} 1/m'
             )
         return None
@@ -120,7 +136,7 @@ class StepBlend:
 
     def note(self) -> str:
         """How a note says that the step was smoothed out: the window and the bend."""
-        return f'smoothed out over {self.describe()}, bending {self.limits.what} by up to {self.bend:.2g} 1/m'
+        return f'{self.VERB} {self.describe()}, bending {self.limits.what} by up to {self.bend:.2g} 1/m'
 
     def records(self, lo: float) -> list[tuple[float, np.ndarray]]:
         """The correction as cubic records ``(start station, (a, b, c, d) about it)`` from ``lo`` (<= start) on:
@@ -141,6 +157,51 @@ class StepBlend:
         return recs
 
 
+@dataclass(frozen=True)
+class LaneChange(StepBlend):
+    """The followed lane's change between two lanes over the window ``[start, end]``: a C1 cubic correction added
+    to the centre of the lane that runs through the window (the lane that does not open or close there).
+
+    Leaving (a merge): added to the new lane's centre, of value ``-jump`` and slope ``-slope_jump`` at ``start``
+    (``jump``, ``slope_jump``: the new lane's centre [m] and slope [1] minus the old lane's there), 0 and 0 at
+    ``end``: the centre leaves the old lane with its value and slope and follows the new one from ``end``.
+    Arriving (``arriving``, a split): added to the old lane's centre, 0 and 0 at ``start``, ``jump`` and
+    ``slope_jump`` at ``end`` (the new lane's minus the old lane's there): the centre arrives on the new lane with
+    its value and slope. Without a slope jump the leaving correction is :class:`StepBlend`'s after ``at``."""
+
+    VERB: ClassVar[str] = 'changing lanes over'
+
+    slope_jump: float = 0.0
+    arriving: bool = False
+    limits: StepLimits = LANE_CHANGE
+
+    @property
+    def bend(self) -> float:
+        """[1/m] The largest second derivative the correction adds (at one of the window's ends; infinite for no
+        room): ``max(|6 J + 4 K L|, |6 J + 2 K L|) / L^2`` (leaving; arriving: K -> -K)."""
+        w = self.length
+        if not w > 0.0:
+            return math.inf
+        j, k = self.jump, -self.slope_jump if self.arriving else self.slope_jump
+        return max(abs(6.0 * j + 4.0 * k * w), abs(6.0 * j + 2.0 * k * w)) / w**2
+
+    def records(self, lo: float) -> list[tuple[float, np.ndarray]]:
+        """The correction as cubic records from ``lo`` (<= start) on: zero before the window (and after it)."""
+        w = self.length
+        if self.arriving:  # p(0) = p'(0) = 0, p(w) = J, p'(w) = K
+            j, k = self.jump, self.slope_jump
+            cubic = np.array([0.0, 0.0, (3.0 * j - k * w) / w**2, (k * w - 2.0 * j) / w**3])
+        else:  # p(0) = -J, p'(0) = -K, p(w) = p'(w) = 0
+            p, m = -self.jump, -self.slope_jump
+            cubic = np.array([p, m, (-3.0 * p - 2.0 * m * w) / w**2, (2.0 * p + m * w) / w**3])
+        recs: list[tuple[float, np.ndarray]] = []
+        if self.start > lo:
+            recs.append((lo, np.zeros(4)))
+        recs.append((self.start, cubic))
+        recs.append((self.end, np.zeros(4)))
+        return recs
+
+
 def step_blend(jump: float, at: float, lo: float, hi: float, limits: StepLimits = LANE_STEP) -> StepBlend:
     """The blend of a step of ``jump`` [m] at ``at`` in a profile defined on ``[lo, hi]`` [m]: the window of
     :func:`blend_length` after ``at`` as far as ``hi`` allows, the rest before ``at`` as far as ``lo`` allows."""
@@ -148,3 +209,9 @@ def step_blend(jump: float, at: float, lo: float, hi: float, limits: StepLimits 
     after = min(want, hi - at)
     before = min(want - after, at - lo)
     return StepBlend(jump=jump, at=at, start=at - before, end=at + after, limits=limits)
+
+
+def lane_change(jump: float, slope_jump: float, start: float, end: float, arriving: bool = False) -> LaneChange:
+    """The :class:`LaneChange` over ``[start, end]`` (the caller's window, :func:`blend_length` of
+    :data:`LANE_CHANGE` where the section leaves room)."""
+    return LaneChange(jump=jump, at=start, start=start, end=end, slope_jump=slope_jump, arriving=arriving)

@@ -45,8 +45,10 @@ What is imported, per road of the route (all s shifted by the length of the road
   record that does not continue the one before, or a route joint; smoothed out as :mod:`.lane_steps` says, where
   the road leaves room for it), and where one road joins the next the height of its centre may step by up to
   ``HEIGHT_STEP.tol`` (blended out in the elevation profile, :func:`_height_step`): accepted, and noted in
-  :attr:`Road.warnings <nonplanar_safety.road.road.Road.warnings>`. A larger step is refused naming the lane
-  section (a merge or a split named as such), as is a lane that ends inside its road.
+  :attr:`Road.warnings <nonplanar_safety.road.road.Road.warnings>`. At a merge or a split the followed lane
+  changes lanes inside the section, before the lane that closes ends or after the lane that opens begins
+  (:func:`_lane_changes`, :class:`~.lane_steps.LaneChange`; noted). A larger step is refused naming the lane
+  section (a merge or a split without a linked neighbour named as such), as is a lane that ends inside its road.
 
 Not supported (a :class:`RoadError` naming the element, e.g.
 ``road 7 / lateralProfile / shape[3]: ...``): a junction id as the chosen road; a road of a route whose
@@ -78,7 +80,7 @@ import numpy as np
 
 from .bounds import MAX_HALF_WIDTH, MAX_ROAD_LENGTH, MAX_XODR_BYTES, read_bounded, shown_path
 from .errors import RoadError
-from .lane_steps import HEIGHT_STEP, StepBlend, step_blend
+from .lane_steps import HEIGHT_STEP, LANE_CHANGE, LANE_STEP, StepBlend, blend_length, lane_change, step_blend
 from .plan_refit import (
     BRIDGE_MAX_ALONG,
     BRIDGE_MAX_TURN,
@@ -425,24 +427,20 @@ def _lane_profiles(sec: _Sections, lanes: list[int], s_shift: float, notes: list
 
     At a lane-section boundary (and inside a section: :func:`_smooth_steps`) a step of the followed lane's centre
     or width above ``_STEP_ROUNDING`` is smoothed out (:func:`~.lane_steps.step_blend`, after the boundary; a note
-    appended to ``notes`` above ``_LANE_TOL``); one it does not accept is a RoadError naming the section (a lane
-    that closes to zero width and continues as its neighbour, a merge, or one that opens from zero width off the
-    previous lane, a split, is named as such).
+    appended to ``notes`` above ``_LANE_TOL``); one it does not accept is a RoadError naming the section. Where the
+    followed lane closes to zero width and continues as its neighbour (a merge) or opens from zero width off the
+    previous lane (a split), the followed lane changes lanes (:func:`_lane_changes`) instead.
     """
     offset = [(s, np.array(c)) for s, c in sorted(sec.offsets, key=lambda r: r[0])] or [(0.0, np.zeros(4))]
     center, width = [], []
-    t_min = t_max = 0.0
-    for k, lid in enumerate(lanes):
-        lo, hi = sec.sections[k][0], sec.section_end(k)
-        sign = 1.0 if lid > 0 else -1.0
-        inner = [sec.width_records(k, j) for j in range(int(sign), lid, int(sign))]
-        own = sec.width_records(k, lid)
-        half_own = [(st, 0.5 * co) for st, co in own]
-        off_recs = [(st, co) for st, co in offset]
-        signed = [[(st, sign * co) for st, co in recs] for recs in [*inner, half_own]]
-        c_pieces: list[list[tuple[float, np.ndarray]]] = [off_recs, *signed]
-        w_pieces: list[list[tuple[float, np.ndarray]]] = [own]
-        if k > 0:
+    for n, span in enumerate(_lane_changes(sec, lanes, offset)):
+        k, lid, lo, hi = span.section, span.lane, span.lo, span.hi
+        c_pieces, w_pieces = _lane_pieces(sec, k, lid, offset)
+        if span.kind == 'merge':  # leaves the lane that closes: the records so far, or at the road's start its own
+            old = _lane_pieces(sec, k, span.other, offset)
+            olds = [center, width] if n > 0 else [_piecewise(ps, lo, hi) for ps in old]
+            _lane_change(sec, span, olds, (c_pieces, w_pieces), lo + s_shift if n > 0 else lo, offset, notes)
+        elif n > 0:
             at = np.array([lo + s_shift])
             w_old = float(_eval_records(width, at)[0])
             for what, old, pieces in (('centre', center, c_pieces), ('width', width, w_pieces)):
@@ -459,24 +457,155 @@ def _lane_profiles(sec: _Sections, lanes: list[int], s_shift: float, notes: list
                         f'{sec.sections[k][2]} / lane[{lid}]: the {what} of the followed lane steps by {jump:.4g} m '
                         f'at s = {lo:g}: {blend.note()}'
                     )
+        if span.kind == 'split':  # arrives on the lane that opens: its records at the window's end
+            news = [_piecewise(ps, lo, hi) for ps in _lane_pieces(sec, k, span.other, offset)]
+            _lane_change(sec, span, news, (c_pieces, w_pieces), hi, offset, notes)
         where = f'{sec.sections[k][2]} / lane[{lid}]'
         c_new = [(b + s_shift, co) for b, co in _smooth_steps(_piecewise(c_pieces, lo, hi), hi, 'centre', where, notes)]
         w_new = [(b + s_shift, co) for b, co in _smooth_steps(_piecewise(w_pieces, lo, hi), hi, 'width', where, notes)]
         center += c_new
         width += w_new
-        # extent of all lanes of the section (for half_width)
-        _, by_id, _ = sec.sections[k]
+    return center, width, _lane_extent(sec, offset)
+
+
+def _lane_pieces(sec: _Sections, k: int, lid: int, offset: list[tuple[float, np.ndarray]]):
+    """(centre pieces, width pieces) of lane ``lid`` of section ``k``, for :func:`_piecewise`: the centre is the
+    lane offset plus the inner lanes' widths plus half its own (signed by side), the width its own."""
+    sign = 1.0 if lid > 0 else -1.0
+    inner = [sec.width_records(k, j) for j in range(int(sign), lid, int(sign))]
+    own = sec.width_records(k, lid)
+    half_own = [(st, 0.5 * co) for st, co in own]
+    signed = [[(st, sign * co) for st, co in recs] for recs in [*inner, half_own]]
+    c_pieces: list[list[tuple[float, np.ndarray]]] = [list(offset), *signed]
+    w_pieces: list[list[tuple[float, np.ndarray]]] = [own]
+    return c_pieces, w_pieces
+
+
+def _lane_extent(sec: _Sections, offset: list[tuple[float, np.ndarray]]) -> tuple[float, float]:
+    """(min t, max t) of the lane borders of every lane of every section of the road (for half_width)."""
+    t_min = t_max = 0.0
+    for k, (lo, by_id, _) in enumerate(sec.sections):
+        hi = sec.section_end(k)
         probe = np.linspace(lo, hi, max(2, int(hi - lo) + 2))
+        off = _eval_records(offset, probe)
         for side in (1, -1):
-            ids = sorted((i for i in by_id if i * side > 0), key=abs)
             edge = np.zeros_like(probe)
-            for j in ids:
-                recs = sec.width_records(k, j)
-                edge += _eval_records(recs, probe)
-            off = _eval_records(off_recs, probe)
+            for j in sorted((i for i in by_id if i * side > 0), key=abs):
+                edge += _eval_records(sec.width_records(k, j), probe)
             t_min = min(t_min, float(np.min(off + side * edge)))
             t_max = max(t_max, float(np.max(off + side * edge)))
-    return center, width, (t_min, t_max)
+    return t_min, t_max
+
+
+@dataclass(frozen=True)
+class _LaneSpan:
+    """Where the followed lane is one lane of one section: lane ``lane`` of section ``section`` on ``[lo, hi)`` (road
+    s). ``kind``: '' (the lane), 'merge' (a lane change over the span from lane ``other``, which closes to zero
+    width at ``hi``, to ``lane``) or 'split' (a lane change over the span from ``lane`` to lane ``other``, which
+    opens from zero width at ``lo``): :func:`_lane_change`."""
+
+    section: int
+    lane: int
+    lo: float
+    hi: float
+    kind: str = ''
+    other: int = 0
+
+    def describe(self, sec: _Sections) -> str:
+        where = sec.sections[self.section][2]
+        if self.kind == 'merge':
+            return (
+                f'{where}: lane {self.other} closes to zero width at s = {self.hi:g} (a merge): the followed lane '
+                f'changes to lane {self.lane} before it'
+            )
+        return (
+            f'{where}: lane {self.other} opens from zero width at s = {self.lo:g} beside lane {self.lane} (a split): '
+            f'the followed lane changes to it after'
+        )
+
+
+def _width_at(sec: _Sections, k: int, lid: int, s: float) -> float:
+    return float(_eval_records(sec.width_records(k, lid), np.array([s]))[0])
+
+
+def _centre_at(sec: _Sections, k: int, lid: int, s: float, offset) -> float:
+    return float(_eval_records(_piecewise(_lane_pieces(sec, k, lid, offset)[0], s, s + 1.0), np.array([s]))[0])
+
+
+def _linked(sec: _Sections, k: int, lid: int, link: str) -> int | None:
+    """The lane id of lane ``lid``'s ``link`` ('successor' / 'predecessor') in section ``k``, None without one."""
+    el = sec.sections[k][1][lid].find(f'link/{link}')
+    return None if el is None else lane_id_attr(el, 'id', f'{sec.sections[k][2]} / lane[{lid}] / link / {link}')
+
+
+def _lane_changes(sec: _Sections, lanes: list[int], offset) -> list[_LaneSpan]:
+    """The followed lane's spans (:class:`_LaneSpan`) over the road's sections: one per section, but where lane
+    ``lanes[k - 1]`` closes to zero width at section ``k`` and continues as ``lanes[k]`` (a merge), section ``k - 1``
+    ends with a lane change into the lane of that section that continues as ``lanes[k]`` too; where ``lanes[k]``
+    opens from zero width beside the lane that continues ``lanes[k - 1]`` (a split), section ``k`` starts with a
+    lane change from that lane into it. The window is :func:`~.lane_steps.blend_length` of the centres' distance
+    (:data:`~.lane_steps.LANE_CHANGE`; where both lanes are widest) as far as the section allows. A step the lane
+    steps' blend takes (up to :data:`~.lane_steps.LANE_STEP_TOL`) is not a lane change; nor is one where no such
+    neighbour is linked, or at a section that already has one (then the step is refused as a merge or a split,
+    :func:`_step_message`)."""
+    spans = [[_LaneSpan(k, lid, sec.sections[k][0], sec.section_end(k))] for k, lid in enumerate(lanes)]
+    for k in range(1, len(lanes)):
+        lo = sec.sections[k][0]
+        jump = _centre_at(sec, k, lanes[k], lo, offset) - _centre_at(sec, k - 1, lanes[k - 1], lo, offset)
+        if abs(jump) <= LANE_STEP.tol:
+            continue
+        before, after = spans[k - 1][-1], spans[k][0]
+        if _width_at(sec, k - 1, lanes[k - 1], lo) <= LANE_WIDTH_TOL and before.kind == '':
+            into = _neighbours(sec, k - 1, lanes[k - 1], 'successor', lanes[k], lo)
+            if len(into) == 1:
+                distance = _centre_at(sec, k - 1, into[0], before.lo, offset) - _centre_at(
+                    sec, k - 1, lanes[k - 1], before.lo, offset
+                )
+                start = max(before.lo, lo - blend_length(distance, LANE_CHANGE))
+                spans[k - 1][-1:] = [
+                    replace(before, hi=start),
+                    _LaneSpan(k - 1, into[0], start, lo, 'merge', lanes[k - 1]),
+                ]
+        elif _width_at(sec, k, lanes[k], lo) <= LANE_WIDTH_TOL and after.kind == '' and len(spans[k]) == 1:
+            beside = _neighbours(sec, k, lanes[k], 'predecessor', lanes[k - 1], lo)
+            if len(beside) == 1:
+                hi = after.hi  # the distance of the centres where the lane that opens is widest
+                distance = _centre_at(sec, k, lanes[k], hi, offset) - _centre_at(sec, k, beside[0], hi, offset)
+                end = min(hi, lo + blend_length(distance, LANE_CHANGE))
+                spans[k] = [_LaneSpan(k, beside[0], lo, end, 'split', lanes[k]), replace(after, lo=end)]
+    return [sp for section in spans for sp in section if sp.hi > sp.lo]
+
+
+def _neighbours(sec: _Sections, k: int, lid: int, link: str, linked: int, s: float) -> list[int]:
+    """The lanes of section ``k`` other than ``lid`` whose ``link`` is lane ``linked`` and that are wider than
+    :data:`~.road_yaml.LANE_WIDTH_TOL` at ``s``."""
+    return [
+        j
+        for j in sec.sections[k][1]
+        if j not in (0, lid) and _linked(sec, k, j, link) == linked and _width_at(sec, k, j, s) > LANE_WIDTH_TOL
+    ]
+
+
+def _lane_change(sec: _Sections, span: _LaneSpan, others, pieces, at: float, offset, notes) -> None:
+    """Add the lane change of ``span`` to its (centre, width) ``pieces`` (road s): leaving ``others`` (the old
+    lane's centre and width records, evaluated at ``at``) for a merge, arriving on them (the new lane's, at the
+    span's end) for a split; refused by :func:`_check_lane_change`, noted in ``notes``."""
+    arriving = span.kind == 'split'
+    where = np.array([at])
+    changes = []
+    for other, ps in zip(others, pieces, strict=True):
+        own = _piecewise(ps, span.lo, span.hi)
+        s_own = np.array([span.hi if arriving else span.lo])
+        value, slope = _eval_records(own, s_own)[0], _slope_records(own, s_own)[0]
+        o_value, o_slope = _eval_records(other, where)[0], _slope_records(other, where)[0]
+        sign = -1.0 if arriving else 1.0  # leaving: this lane's minus the old one's; arriving: the new one's minus this
+        jump, slope_jump = sign * (value - o_value), sign * (slope - o_slope)
+        change = lane_change(float(jump), float(slope_jump), span.lo, span.hi, arriving)
+        ps.append(change.records(span.lo))
+        changes.append(change)
+    _check_lane_change(sec, span, changes[0], *pieces, offset)
+    if notes is not None:
+        notes.append(f'{span.describe(sec)}: {changes[0].note()}')
 
 
 def _smooth_steps(
@@ -529,6 +658,42 @@ def _step_message(sec: _Sections, k: int, lanes: list[int], what: str, blend: St
             f'lane through its road; follow the lane that continues lane {before} instead'
         )
     return head
+
+
+def _check_lane_change(sec: _Sections, span: _LaneSpan, change: StepBlend, c_pieces, w_pieces, offset) -> None:
+    """Refuse (RoadError naming the section and the lanes) a lane change (``change``, of the centre) that bends the
+    lane beyond :data:`~.lane_steps.LANE_CHANGE`'s ``max_bend``, or whose lane-wide band (the changing centre
+    +- half the changing width) leaves the two lanes it moves between by more than
+    :data:`~.lane_steps.LANE_STEP_TOL` (sampled at 65 stations of the window): the section leaves no room for it.
+    ``c_pieces`` / ``w_pieces``: the span's centre and width pieces with the change in them (road s)."""
+    if not change.acceptable:
+        raise RoadError(f'{span.describe(sec)}: the lane change is refused: {change.refusal}')
+    probe = np.linspace(change.start, change.end, 65)
+    centre = _eval_records(_piecewise(c_pieces, span.lo, span.hi), probe)
+    half = 0.5 * _eval_records(_piecewise(w_pieces, span.lo, span.hi), probe)
+    low, high = np.full_like(probe, np.inf), np.full_like(probe, -np.inf)
+    for lid in (span.lane, span.other):
+        c_lane, w_lane = (
+            _eval_records(_piecewise(p, span.lo, span.hi), probe) for p in _lane_pieces(sec, span.section, lid, offset)
+        )
+        low, high = np.minimum(low, c_lane - 0.5 * w_lane), np.maximum(high, c_lane + 0.5 * w_lane)
+    outside = np.maximum(low - (centre - half), (centre + half) - high)
+    i = int(np.argmax(outside))
+    if outside[i] > LANE_STEP.tol:
+        raise RoadError(
+            f'{span.describe(sec)}: the lane change over {change.describe()} would leave lanes {span.other} and '
+            f'{span.lane} by {outside[i]:.3g} m at s = {probe[i]:.6g} (limit {LANE_STEP.tol} m): the section is too '
+            'short for it'
+        )
+
+
+def _slope_records(recs: list[tuple[float, np.ndarray]], s: np.ndarray) -> np.ndarray:
+    """d/ds of :func:`_eval_records`."""
+    starts = np.array([r[0] for r in recs])
+    i = np.maximum(np.searchsorted(starts, s, side='right') - 1, 0)
+    co = np.array([r[1] for r in recs])[i]
+    u = s - starts[i]
+    return co[:, 1] + u * (2.0 * co[:, 2] + 3.0 * u * co[:, 3])
 
 
 def _eval_records(recs: list[tuple[float, np.ndarray]], s: np.ndarray) -> np.ndarray:
