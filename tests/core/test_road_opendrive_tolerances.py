@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from xodr_writer import straight_road
 
 from nonplanar_safety.road import RoadError
 from nonplanar_safety.road.lane_graph import continuations, lane_graph
@@ -133,25 +134,15 @@ def test_lane_graph_offers_no_step_into_a_lane_that_ends_inside_its_road():
 def _two_section_road(tmp_path, second_width: float) -> Path:
     """A straight 60 m road; lane -1 is 3.5 m wide in laneSection[0] (s = 0) and ``second_width`` in [1]
     (s = 30, linked): a width step at s = 30 moves the lane centre by half of it."""
-    path = tmp_path / 'step.xodr'
-    path.write_text(
-        f"""<?xml version="1.0"?>
-<OpenDRIVE><header revMajor="1" revMinor="6"/>
-  <road id="1" junction="-1" length="60">
-    <planView><geometry s="0" x="0" y="0" hdg="0" length="60"><line/></geometry></planView>
-    <lanes>
-      <laneSection s="0"><center><lane id="0" type="none"/></center>
-        <right><lane id="-1" type="driving"><link><successor id="-1"/></link><width sOffset="0" a="3.5"/></lane>
-        </right></laneSection>
-      <laneSection s="30"><center><lane id="0" type="none"/></center>
-        <right><lane id="-1" type="driving"><link><predecessor id="-1"/></link>
-          <width sOffset="0" a="{second_width}"/></lane></right></laneSection>
-    </lanes>
-  </road>
-</OpenDRIVE>
-"""
+    first = (
+        '<right><lane id="-1" type="driving"><link><successor id="-1"/></link>'
+        '<width sOffset="0" a="3.5"/></lane></right>'
     )
-    return path
+    second = (
+        '<right><lane id="-1" type="driving"><link><predecessor id="-1"/></link>'
+        f'<width sOffset="0" a="{second_width}"/></lane></right>'
+    )
+    return straight_road(tmp_path / 'step.xodr', 60.0, [(0.0, first), (30.0, second)], road_id='1')
 
 
 def test_a_step_of_a_few_cm_is_smoothed_out_and_noted(tmp_path):
@@ -231,3 +222,40 @@ def test_a_50_cm_width_step_inside_a_lane_section_is_refused_naming_the_lane():
         r'\(tolerance 0\.4 m\)',
     ):
         load_xodr(MAPS / 'CARLA__Town06.xodr', road_id='400', lane=3)
+
+
+def _offset_road(tmp_path, offsets: str) -> Path:
+    """A straight 60 m road, lane -1 of 3.5 m, with the ``laneOffset`` records ``offsets`` (in file order)."""
+    lane = '<right><lane id="-1" type="driving"><width sOffset="0" a="3.5"/></lane></right>'
+    return straight_road(tmp_path / 'offsets.xodr', 60.0, [(0.0, lane)], road_id='1', offsets=offsets)
+
+
+def test_records_at_the_same_station_apply_in_file_order(tmp_path):
+    """Scenic's Issue189 map, road 16: laneOffset[2] (constant) at s = 137.70000000002 is replaced by laneOffset[3]
+    (a ramp to 0 at s = 191.4 m), written 1e-8 m BEFORE it. Here: [1] constant -3.7 m at s = 20 m, [2] a ramp from
+    -3.7 m to 0 over 20 m at s = 20 - 1e-8 m, [3] 0 from s = 40 m. Read as written (STATION_TIE), the offset is
+    continuous; sorted by s alone it would stay -3.7 m and jump at s = 40 m."""
+    road = load_xodr(
+        _offset_road(
+            tmp_path,
+            '<laneOffset s="0" a="-3.7"/><laneOffset s="20.00000000001" a="-3.7"/>'
+            '<laneOffset s="19.99999999" a="-3.7" b="0.185"/><laneOffset s="40" a="0"/>',
+        )
+    )
+    s = np.array([10.0, 25.0, 30.0, 39.999, 50.0])
+    # the lane centre: offset - 1.75 m; 1e-6 m: the ramp's start differs from 20 m by 1e-8 m (x 0.185)
+    assert road.lane_center_y(s) == pytest.approx([-5.45, -4.525, -3.6, -1.750185, -1.75], abs=1e-6)
+    (note,) = [w for w in road.warnings if 'same station' in w]
+    assert 'road 1 / lanes / laneOffset[1] (s = 20.00000000001) and road 1 / lanes / laneOffset[2]' in note
+
+
+def test_records_farther_apart_than_the_tie_are_two_records(tmp_path):
+    # 1e-3 m apart: both apply in s order (the constant one for 1 mm), no note
+    road = load_xodr(
+        _offset_road(
+            tmp_path,
+            '<laneOffset s="0" a="-1.0"/><laneOffset s="20" a="-1.0" b="0.05"/><laneOffset s="20.001" a="-1.0"/>',
+        )
+    )
+    assert road.lane_center_y(np.array([30.0])) == pytest.approx([-2.75], abs=1e-9)
+    assert not [w for w in road.warnings if 'same station' in w]

@@ -28,7 +28,9 @@ Semantics (ASAM OpenDRIVE 1.6; SI units, angles in rad, counter-clockwise from t
 * The road's length is the sum of its geometry lengths (a route's s strings roads together by those).
 * ``lanes``: the lane section with the largest ``@s <= s`` applies; in it lane ``i``'s width record with the
   largest ``@sOffset <= s - section@s`` (the first one below it); ``laneOffset`` the record with the largest
-  ``@s <= s`` (zero before the first one). The centre of lane ``i`` is at
+  ``@s <= s`` (zero before the first one); of records starting within :data:`SAME_STATION` of each other the
+  later in the file (esmini's reading; a map may write a replaced record's start again with rounding). The
+  centre of lane ``i`` is at
   ``t = offset + sign(i) (sum of the widths of lanes sign(i), ..., i - sign(i) + width(i) / 2)`` (§9.3, §9.5.1).
   A lane is followed across lane sections by its ``link/successor`` (against s: ``link/predecessor``), the
   same id where it has none (§9.4).
@@ -104,6 +106,24 @@ class Cubic:
 
 def _cubic(el: ET.Element, start_key: str, where: str) -> Cubic:
     return Cubic(*(_num(el, k, where, 0.0 if k != start_key else None) for k in (start_key, 'a', 'b', 'c', 'd')))
+
+
+#: [m] Records of one profile whose starts are closer than this are at one station: the later in the file applies.
+SAME_STATION = 1e-6
+
+
+def _in_station_order(records: list[Cubic]) -> tuple[Cubic, ...]:
+    """``records`` (file order) sorted by start, keeping of records that start within :data:`SAME_STATION` of the
+    first of their group only the last one in the file (esmini reads records in file order, taking the last one
+    whose start is at or before s)."""
+    order = sorted(range(len(records)), key=lambda i: records[i].start)
+    groups: list[list[int]] = []
+    for i in order:
+        if groups and records[i].start - records[groups[-1][0]].start < SAME_STATION:
+            groups[-1].append(i)
+        else:
+            groups.append([i])
+    return tuple(records[max(g)] for g in groups)
 
 
 def _pick(records: list, at: float, left: bool = False) -> int:
@@ -408,9 +428,8 @@ def _road(el: ET.Element) -> XodrRoad:
     lanes = el.find('lanes')
     if lanes is None:
         raise XodrEvalError(f'{rw}: no <lanes>')
-    offsets = sorted(
-        (_cubic(o, 's', f'{rw} / lanes / laneOffset[{i}]') for i, o in enumerate(lanes.findall('laneOffset'))),
-        key=lambda c: c.start,
+    offsets = _in_station_order(
+        [_cubic(o, 's', f'{rw} / lanes / laneOffset[{i}]') for i, o in enumerate(lanes.findall('laneOffset'))]
     )
     sections = []
     for k, sec in enumerate(lanes.findall('laneSection')):
@@ -419,11 +438,10 @@ def _road(el: ET.Element) -> XodrRoad:
         for lane in sec.iter('lane'):
             lw = f'{where} / lane[{lane.get("id")}]'
             lid = int(_num(lane, 'id', lw))
-            widths = sorted(
-                (_cubic(w, 'sOffset', f'{lw} / width[{i}]') for i, w in enumerate(lane.findall('width'))),
-                key=lambda c: c.start,
+            widths = _in_station_order(
+                [_cubic(w, 'sOffset', f'{lw} / width[{i}]') for i, w in enumerate(lane.findall('width'))]
             )
-            by_id[lid] = Lane(lid, tuple(widths), _link(lane, 'predecessor', lw), _link(lane, 'successor', lw))
+            by_id[lid] = Lane(lid, widths, _link(lane, 'predecessor', lw), _link(lane, 'successor', lw))
         sections.append(LaneSection(_num(sec, 's', where), by_id))
     geoms.sort(key=lambda g: g.s)
     return XodrRoad(

@@ -307,6 +307,39 @@ def _lateral(road: ET.Element, rw: str) -> tuple[ET.Element | None, list[dict]]:
     return lat, recs
 
 
+#: [m] Records of one profile (``laneOffset``, a lane's ``width``) whose starts are closer than this start at the same
+#: station, and the later one in the file applies (the earlier ones are dropped, noted). OpenDRIVE lists records in
+#: ascending s and exporters write a replaced record's s again with rounding: Scenic's Issue189 map writes road 16's
+#: laneOffset[3] 1e-8 m BEFORE laneOffset[2], which it replaces (sorted by s alone, the followed lane would jump
+#: 3.7 m at s = 191.4 m; read as written, the records join continuously). esmini reads the records in file order
+#: and takes the last one that starts at or before s, which gives the same reading.
+STATION_TIE = 1e-6
+
+
+def _station_order(raw: list[tuple[float, Any, str]], notes: list[str]) -> list[tuple[float, np.ndarray]]:
+    """``raw`` records (start s, coefficients, XML element name) in file order, as (s, coefficients) sorted by s, of
+    records starting within :data:`STATION_TIE` of each other only the last one in the file (a note in ``notes`` for
+    each one dropped)."""
+    order = sorted(range(len(raw)), key=lambda i: raw[i][0])
+    groups: list[list[int]] = []
+    for i in order:
+        if groups and raw[i][0] - raw[groups[-1][0]][0] < STATION_TIE:
+            groups[-1].append(i)
+        else:
+            groups.append([i])
+    out = []
+    for group in groups:
+        kept = max(group)
+        for i in sorted(group):
+            if i != kept:
+                notes.append(
+                    f'{raw[i][2]} (s = {raw[i][0]:.15g}) and {raw[kept][2]} (s = {raw[kept][0]:.15g}), later in the '
+                    f'file, start {abs(raw[i][0] - raw[kept][0]):.3g} m apart: at the same station, the later applies'
+                )
+        out.append((raw[kept][0], np.array(raw[kept][1], float)))
+    return out
+
+
 class _Sections:
     """The lane sections of one road: starts, lanes by id, and the lane-offset records."""
 
@@ -316,10 +349,13 @@ class _Sections:
             raise RoadError(f'{rw} / lanes: missing <lanes>')
         self.rw = rw
         self.length = length
-        self.offsets = []
+        #: what reading the records took (:func:`_station_order`), for the importer's notes
+        self.notes: list[str] = []
+        raw = []
         for i, el in enumerate(lanes.findall('laneOffset')):
             where = f'{rw} / lanes / laneOffset[{i}]'
-            self.offsets.append((number_attr(el, 's', where), _cubic(el, where)))
+            raw.append((number_attr(el, 's', where), _cubic(el, where), where))
+        self.offsets = _station_order(raw, self.notes)
         self.sections: list[tuple[float, dict[int, ET.Element], str]] = []
         for i, sec in enumerate(lanes.findall('laneSection')):
             where = f'{rw} / lanes / laneSection[{i}]'
@@ -355,13 +391,15 @@ class _Sections:
         """(road s, cubic coefficients about that s) of the width of lane ``lid`` in section ``k``."""
         s0, by_id, where = self.sections[k]
         lane = by_id[lid]
-        recs = []
+        raw = []
         for i, w in enumerate(lane.findall('width')):
             wh = f'{where} / lane[{lid}] / width[{i}]'
-            recs.append((s0 + number_attr(w, 'sOffset', wh, 0.0), np.array(_cubic(w, wh))))
-        if not recs:
+            raw.append((s0 + number_attr(w, 'sOffset', wh, 0.0), np.array(_cubic(w, wh)), wh))
+        if not raw:
             raise RoadError(f'{where} / lane[{lid}]: no <width> record')
-        recs.sort(key=lambda r: r[0])
+        notes: list[str] = []
+        recs = _station_order(raw, notes)
+        self.notes += [n for n in notes if n not in self.notes]
         return recs
 
     def default_lane(self) -> int:
@@ -431,7 +469,7 @@ def _lane_profiles(sec: _Sections, lanes: list[int], s_shift: float, notes: list
     followed lane closes to zero width and continues as its neighbour (a merge) or opens from zero width off the
     previous lane (a split), the followed lane changes lanes (:func:`_lane_changes`) instead.
     """
-    offset = [(s, np.array(c)) for s, c in sorted(sec.offsets, key=lambda r: r[0])] or [(0.0, np.zeros(4))]
+    offset = list(sec.offsets) or [(0.0, np.zeros(4))]
     center, width = [], []
     for n, span in enumerate(_lane_changes(sec, lanes, offset)):
         k, lid, lo, hi = span.section, span.lane, span.lo, span.hi
@@ -856,6 +894,8 @@ def _piece(
         lane_id = sec.default_lane()
     chain = sec.lane_chain(lane_id, reverse)
     center, width, (t_min, t_max) = _lane_profiles(sec, chain, 0.0, notes)
+    if notes is not None:
+        notes += sec.notes
     x0, y0, h0 = elements[0].x0, elements[0].y0, elements[0].hdg0
     end = elements[-1].end_pose()
     if not reverse:
