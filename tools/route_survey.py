@@ -211,7 +211,7 @@ def main(argv: list[str] | None = None) -> int:
         print(line + f'{r.imported_with_reverse} of them imported)' + (f' [{r.note}]' if r.note else ''))
         for kind, n in r.failures.most_common():
             print(f'    {n:4d}  {kind}')
-    share = f' ({100.0 * imported / drawn:.0f} %)' if drawn else ''
+    share = f' ({100.0 * imported / drawn:.1f} %)' if drawn else ''
     print(f'total: {imported} of {drawn} routes through junctions imported{share}')
     fwd_drawn = drawn - sum(r.with_reverse for r in results)
     fwd_imported = imported - sum(r.imported_with_reverse for r in results)

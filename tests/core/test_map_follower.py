@@ -251,3 +251,17 @@ def test_a_jump_to_another_road_starts_a_fresh_window_there(town06):
     old = Localizer(window.frame, half_width=window.frame.half_width)
     with pytest.raises(OffRoadError):
         old.update(*_vehicle_at(town06.step_frame(far), 40.0))
+
+
+def test_a_vehicle_is_followed_from_an_on_ramp_through_the_merge():
+    """esmini's soderleden: from the on-ramp (road 1, lane -1) through junction 8 into road 0, where the ramp's lane
+    -3 closes at s = 100 m and the route changes into lane -2 (:mod:`~nonplanar_safety.road.lane_steps`, a merge).
+    The vehicle drives the window's lane centre (eta = 0) through the change: every window reaches past it, and the
+    window's own localizer keeps the vehicle on the changing lane centre (1e-6 m, as on a lane), so the node does
+    not see a lane change to relocate for."""
+    index = MapIndex(MAPS / 'xodr__soderleden.xodr')
+    follower = MapFollower(index, ahead=150.0)
+    driven, windows, _ = _drive(index, follower, RouteStep('1', False, -1), 400.0)
+    assert RouteStep('0', False, -3) in driven, [str(s) for s in driven]
+    merge = [w for w in windows if RouteStep('0', False, -3) in w.steps]
+    assert merge and all(any('(a merge)' in n for n in w.frame.road.warnings) for w in merge)
