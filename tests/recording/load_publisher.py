@@ -2,6 +2,11 @@
 
     python load_publisher.py --duration 2 --rate odom=1000 --rate imu=1000 --rate road_patch=100 ...
 
+Each writer keeps :data:`HISTORY_S` of its samples (the contract's QoS with a deeper history): what a test
+measures is the recorder's capacity, not how long the scheduler of a loaded machine leaves it without a core. With
+the contract's 10 samples (10 ms at 1 kHz), a CI run with both cores busy lost 5 samples of every 1 kHz topic in
+one stall of the recorder (2026-12-18), unacknowledged samples the writers' histories overwrote.
+
 Waits (bounded) until every publisher has matched a subscription and one warm-up message per topic
 has been acknowledged (so the recorder's reader has matched the writer too), publishes on a fixed
 schedule (stamp.nanosec = sequence number, stamp.sec = 1), waits for every message to be acknowledged
@@ -16,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import time
 
@@ -23,6 +29,7 @@ import numpy as np
 import rclpy
 from rclpy.duration import Duration
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import QoSProfile
 
 from nonplanar_msgs_py import (
     TOPICS,
@@ -34,6 +41,19 @@ from nonplanar_msgs_py import (
     OdometryState,
     RoadPatch,
 )
+
+#: [s] of samples each writer keeps (its history depth: rate x this, at least the contract's).
+HISTORY_S = 0.5
+
+
+def _deep(qos: QoSProfile, rate_hz: float) -> QoSProfile:
+    """``qos`` with a history of :data:`HISTORY_S` at ``rate_hz``."""
+    return QoSProfile(
+        history=qos.history,
+        depth=max(qos.depth, math.ceil(rate_hz * HISTORY_S)),
+        reliability=qos.reliability,
+        durability=qos.durability,
+    )
 
 
 def template(key: str, patch_shape: tuple[int, int]):
@@ -74,7 +94,9 @@ def main() -> int:
     node = rclpy.create_node('load_publisher', context=context)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
-    pubs = {k: node.create_publisher(TOPICS[k].msg_type, TOPICS[k].name, TOPICS[k].qos) for k in rates}
+    pubs = {
+        k: node.create_publisher(TOPICS[k].msg_type, TOPICS[k].name, _deep(TOPICS[k].qos, r)) for k, r in rates.items()
+    }
     msgs = {k: template(k, shape) for k in rates}
     t0 = time.monotonic()
     deadline = t0 + a.match_timeout
