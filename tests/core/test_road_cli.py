@@ -51,4 +51,6 @@ def test_check_prints_what_the_importer_smoothed(capsys):
     lines = capsys.readouterr().out.splitlines()
     assert lines[0].startswith(f'OK {town06} road 810: ')
     notes = [line for line in lines[1:] if line.startswith('  note: road 810 / lanes / laneSection[0] / lane[-3]: ')]
-    assert len(notes) == 2 and len(lines) == 3, lines
+    # and the corner there: laneOffset[0] and lane -3's width[0] slope by -7.8e-3, the records after them are flat
+    corner = [line for line in lines[1:] if line.startswith('  note: road 810: the followed lane centre turns by ')]
+    assert len(notes) == 2 and len(corner) == 1 and len(lines) == 4, lines

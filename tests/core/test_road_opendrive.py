@@ -311,6 +311,22 @@ def _w2_first(s):  # lane -2 in section 0: 3.5, then a cubic from s = 20 (contin
     return np.where(s < 20, 3.5, 3.5 + 1e-3 * u**2 - 1e-3 / 30 * u**3)
 
 
+def _rounded(s, exact, corners, length):
+    """``exact`` (s -> the XML's lane centre) with its corners at the stations ``corners`` rounded as
+    ``lane_steps.CornerBlend`` documents: a slope step K (one-sided differences of ``exact``, 1e-7 m) is removed by
+    -(K / 2) w phi((s - at) / w), phi(x) = |x| (1 - |x|)^2, w = max(5, 2 |K| / 3e-3) within the room to the road's
+    ends and 13.5 x 0.4 / |K|."""
+    h = 1e-7
+    out = exact(s)
+    for at in corners:
+        k = float((exact(np.array([at + 2 * h])) - exact(np.array([at + h])))[0] / h)
+        k -= float((exact(np.array([at - h])) - exact(np.array([at - 2 * h])))[0] / h)
+        w = min(max(5.0, 2.0 * abs(k) / 3e-3), at, length - at, 13.5 * 0.4 / abs(k))
+        x = np.abs(s - at) / w
+        out = out + np.where(x < 1.0, -0.5 * k * w * x * (1.0 - x) ** 2, 0.0)
+    return out
+
+
 def test_lane_centre_of_varying_lanes(tmp_path):
     path = tmp_path / 'lanes.xodr'
     path.write_text(LANES_XODR)
@@ -318,16 +334,26 @@ def test_lane_centre_of_varying_lanes(tmp_path):
     sec0 = s < 50
     w1 = 3.0 + 0.02 * s
     # lane -1 in section 0 is followed into section 1 as lane -2 (link successor); there a new lane -1
-    # opens with width 0.1 (s - 50); the followed lane's width is 4 m
+    # opens with width 0.1 (s - 50); the followed lane's width is 4 m. The centre turns at s = 30 (the laneOffset
+    # stops rising: -0.01 rad) and at s = 50 (the opening lane pushes it aside at 0.1: -0.09 rad): rounded there
     road = load_road(path, {'road_id': 'A', 'lane': '-1'})
-    u = s - 50.0
-    exp = np.where(sec0, _offset(s) - 0.5 * w1, _offset(s) - 0.1 * u - 2.0)
-    np.testing.assert_allclose(road.lane_center_y(s), exp, atol=1e-12)
+
+    def centre(s):
+        return np.where(s < 50, _offset(s) - 0.5 * (3.0 + 0.02 * s), _offset(s) - 0.1 * (s - 50.0) - 2.0)
+
+    # 1e-9 m: cubics evaluated in double precision; the corners' turns are measured by differences of 1e-7 m
+    np.testing.assert_allclose(road.lane_center_y(s), _rounded(s, centre, (30.0, 50.0), 80.0), atol=1e-9)
     np.testing.assert_allclose(road.lane_width_at(s), np.where(sec0, w1, 4.0), atol=1e-12)
+    assert sum('the followed lane centre turns by' in w for w in road.warnings) == 2
     # lane -2 -> -3 (sidewalk) follows the widths of both inner lanes
     road2 = load_road(path, {'road_id': 'A', 'lane': '-2'})
-    exp2 = np.where(sec0, _offset(s) - w1 - 0.5 * _w2_first(s), _offset(s) - 0.1 * u - 4.0 - 1.75)
-    np.testing.assert_allclose(road2.lane_center_y(s), exp2, atol=1e-12)
+
+    def centre2(s):
+        return np.where(
+            s < 50, _offset(s) - (3.0 + 0.02 * s) - 0.5 * _w2_first(s), _offset(s) - 0.1 * (s - 50.0) - 4.0 - 1.75
+        )
+
+    np.testing.assert_allclose(road2.lane_center_y(s), _rounded(s, centre2, (30.0, 50.0), 80.0), atol=1e-9)
     yr, yl = road2.lane_edges(s)
     np.testing.assert_allclose(yl - yr, np.where(sec0, _w2_first(s), 3.5), atol=1e-12)
     # half width: the followed lane is the outermost one, so its border (right side at s = 80:

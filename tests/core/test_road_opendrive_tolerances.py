@@ -192,10 +192,16 @@ def test_a_2_cm_step_inside_a_town06_lane_section_is_smoothed_out():
     def cubic(co, s):
         return co[0] + s * (co[1] + s * (co[2] + s * co[3]))
 
-    # before the record start: the XML's lane (centre = offset - shoulders - w / 2)
+    # before the record start: the XML's lane (centre = offset - shoulders - w / 2), its width exactly; the centre
+    # also turns there (both records slope by -7.8e-3, the ones after are flat), a corner rounded over the 1.21 m
+    # the road leaves before it: within (2 / 27) |turn| w of the XML (3.2e-4 m), exact at the road's start
     s = np.linspace(0.0, s1, 20)[:-1]
     np.testing.assert_allclose(road.lane_width_at(s), cubic(w0, s), atol=1e-12)
-    np.testing.assert_allclose(road.lane_center_y(s), cubic(o0, s) - 1.135 - 0.5 * cubic(w0, s), atol=1e-12)
+    xml_centre = cubic(o0, s) - 1.135 - 0.5 * cubic(w0, s)
+    turn = -(o0[1] + s1 * (2 * o0[2] + 3 * s1 * o0[3])) + 0.5 * (w0[1] + s1 * (2 * w0[2] + 3 * s1 * w0[3]))
+    assert turn == pytest.approx(3.57e-3, abs=1e-5)
+    assert np.max(np.abs(road.lane_center_y(s) - xml_centre)) <= 2 / 27 * abs(turn) * s1 + 1e-12
+    assert road.lane_center_y(0.0) == pytest.approx(xml_centre[0], abs=1e-12)
     # after the blend: the XML's lane exactly, 3.5 m wide, centre 4.635 - 1.135 - 1.75 = 1.75
     s = np.linspace(s1 + LANE_STEP_BLEND, road.s_max, 20)
     np.testing.assert_allclose(road.lane_width_at(s), 3.5, atol=1e-12)
@@ -206,8 +212,11 @@ def test_a_2_cm_step_inside_a_town06_lane_section_is_smoothed_out():
     assert abs(float(np.diff(road.lane_center_y(near))[0])) < 1e-4
     w_step = 3.5 - cubic(w0, s1)  # -0.04045 m
     c_step = 1.75 - (cubic(o0, s1) - 1.135 - 0.5 * cubic(w0, s1))  # 0.02023 m
-    assert [n.split(' steps by ')[1].split(' m')[0] for n in road.warnings] == [f'{c_step:.4g}', f'{w_step:.4g}']
-    assert all(n.startswith('road 810 / lanes / laneSection[0] / lane[-3]: the ') for n in road.warnings)
+    steps = [n for n in road.warnings if ' steps by ' in n]
+    assert [n.split(' steps by ')[1].split(' m')[0] for n in steps] == [f'{c_step:.4g}', f'{w_step:.4g}']
+    assert all(n.startswith('road 810 / lanes / laneSection[0] / lane[-3]: the ') for n in steps)
+    (corner,) = [n for n in road.warnings if n not in steps]
+    assert corner.startswith(f'road 810: the followed lane centre turns by {turn:.3g} rad at s = 1.21 m of the road')
 
 
 def test_a_50_cm_width_step_inside_a_lane_section_is_refused_naming_the_lane():
@@ -234,27 +243,30 @@ def test_records_at_the_same_station_apply_in_file_order(tmp_path):
     """Scenic's Issue189 map, road 16: laneOffset[2] (constant) at s = 137.70000000002 is replaced by laneOffset[3]
     (a ramp to 0 at s = 191.4 m), written 1e-8 m BEFORE it. Here: [1] constant -3.7 m at s = 20 m, [2] a ramp from
     -3.7 m to 0 over 20 m at s = 20 - 1e-8 m, [3] 0 from s = 40 m. Read as written (STATION_TIE), the offset is
-    continuous; sorted by s alone it would stay -3.7 m and jump at s = 40 m."""
+    continuous; sorted by s alone it would stay -3.7 m and jump at s = 40 m. (Here the ramp is a cubic with flat
+    ends, so the lane centre has no corner to round.)"""
     road = load_xodr(
         _offset_road(
             tmp_path,
             '<laneOffset s="0" a="-3.7"/><laneOffset s="20.00000000001" a="-3.7"/>'
-            '<laneOffset s="19.99999999" a="-3.7" b="0.185"/><laneOffset s="40" a="0"/>',
+            '<laneOffset s="19.99999999" a="-3.7" c="0.02775" d="-9.25e-4"/><laneOffset s="40" a="0"/>',
         )
     )
-    s = np.array([10.0, 25.0, 30.0, 39.999, 50.0])
-    # the lane centre: offset - 1.75 m; 1e-6 m: the ramp's start differs from 20 m by 1e-8 m (x 0.185)
-    assert road.lane_center_y(s) == pytest.approx([-5.45, -4.525, -3.6, -1.750185, -1.75], abs=1e-6)
+    s = np.array([10.0, 25.0, 30.0, 50.0])
+    # the lane centre: offset - 1.75 m, the ramp -3.7 + 3.7 (3 u^2 - 2 u^3), u = (s - 20) / 20; 1e-6 m: the ramp's
+    # start differs from 20 m by 1e-8 m
+    assert road.lane_center_y(s) == pytest.approx([-5.45, -4.871875, -3.6, -1.75], abs=1e-6)
+    assert not [w for w in road.warnings if 'turns by' in w]
     (note,) = [w for w in road.warnings if 'same station' in w]
     assert 'road 1 / lanes / laneOffset[1] (s = 20.00000000001) and road 1 / lanes / laneOffset[2]' in note
 
 
 def test_records_farther_apart_than_the_tie_are_two_records(tmp_path):
-    # 1e-3 m apart: both apply in s order (the constant one for 1 mm), no note
+    # 1e-3 m apart: both apply in s order (the curved one for 1 mm: a turn of 2e-6 rad, below the corners'), no note
     road = load_xodr(
         _offset_road(
             tmp_path,
-            '<laneOffset s="0" a="-1.0"/><laneOffset s="20" a="-1.0" b="0.05"/><laneOffset s="20.001" a="-1.0"/>',
+            '<laneOffset s="0" a="-1.0"/><laneOffset s="20" a="-1.0" c="1e-3"/><laneOffset s="20.001" a="-1.0"/>',
         )
     )
     assert road.lane_center_y(np.array([30.0])) == pytest.approx([-2.75], abs=1e-9)

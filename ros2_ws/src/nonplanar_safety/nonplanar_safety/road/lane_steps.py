@@ -215,3 +215,60 @@ def lane_change(jump: float, slope_jump: float, start: float, end: float, arrivi
     """The :class:`LaneChange` over ``[start, end]`` (the caller's window, :func:`blend_length` of
     :data:`LANE_CHANGE` where the section leaves room)."""
     return LaneChange(jump=jump, at=start, start=start, end=end, slope_jump=slope_jump, arriving=arriving)
+
+
+#: [rad] smallest turn of the followed lane's centre at a record joint that is rounded (:class:`CornerBlend`): below
+#: it the patch's lane frame turns by less than 1e-4 rad over one station, a bend of 2e-4 1/m on a 0.5 m grid.
+CORNER_MIN_TURN = 1e-4
+
+
+@dataclass(frozen=True)
+class CornerBlend:
+    """The rounding of a corner of the followed lane's centre: where a ``width`` / ``laneOffset`` record joins the
+    one before at an angle, its slope dy_c/ds steps by ``turn`` [1] at station ``at`` [m]. The patch is cut in the
+    lane's frame and the planner drives its centre, so a corner would be a bend of turn / (grid step) in one station
+    (Scenic's Issue189 map, 0.069 rad: a 9.4 m/s limit on a straight road). The correction
+    ``-(turn / 2) w phi((s - at) / w)``, ``phi(x) = |x| (1 - |x|)^2``, on ``[at - w, at + w]`` removes the slope
+    step and keeps the value at ``at`` and, with its slope, at both ends: the centre is C1. Its bend is at most
+    ``2 |turn| / w`` (at ``at``); the half window ``w`` is long enough for ``limits.bend`` where the route leaves
+    room and the centre moves by at most ``(2 / 27) |turn| w <= limits.tol`` (:func:`corner_blend`)."""
+
+    turn: float
+    at: float
+    half: float
+    limits: StepLimits = LANE_STEP
+
+    @property
+    def bend(self) -> float:
+        """[1/m] The largest second derivative the rounding adds: ``2 |turn| / half``."""
+        return 2.0 * abs(self.turn) / self.half if self.half > 0.0 else math.inf
+
+    def note(self) -> str:
+        """How a note says that the corner was rounded: the window and the bend."""
+        lo, hi = self.at - self.half, self.at + self.half
+        return f'rounded over s = {lo:.6g}..{hi:.6g} m, bending {self.limits.what} by up to {self.bend:.2g} 1/m'
+
+    def records(self, lo: float) -> list[tuple[float, np.ndarray]]:
+        """The correction as cubic records ``(start, (a, b, c, d) about it)`` from ``lo`` (<= the window's start)
+        on: zero before and after the window."""
+        k, w = self.turn, self.half
+        left = np.array([0.0, 0.5 * k, k / w, 0.5 * k / w**2])  # about ``at``, for s in [at - w, at]
+        # the left piece about its own start at - w: p(t - w) expanded in t
+        a = ((left[3] * -w + left[2]) * -w + left[1]) * -w
+        b = (3.0 * left[3] * -w + 2.0 * left[2]) * -w + left[1]
+        c = 3.0 * left[3] * -w + left[2]
+        head = [(lo, np.zeros(4))] if self.at - w > lo else []
+        return [
+            *head,
+            (self.at - w, np.array([a, b, c, left[3]])),
+            (self.at, np.array([0.0, -0.5 * k, k / w, -0.5 * k / w**2])),
+            (self.at + w, np.zeros(4)),
+        ]
+
+
+def corner_blend(turn: float, at: float, lo: float, hi: float, limits: StepLimits = LANE_STEP) -> CornerBlend:
+    """The rounding of a corner of ``turn`` [1] at ``at`` in a profile on ``[lo, hi]``: half window
+    ``max(limits.blend / 2, 2 |turn| / limits.bend)``, as far as the room on the nearer side allows and short enough
+    that the centre moves by at most ``limits.tol`` (``w <= 13.5 tol / |turn|``: it stays in its lane)."""
+    want = max(0.5 * limits.blend, 2.0 * abs(turn) / limits.bend)
+    return CornerBlend(turn=turn, at=at, half=min(want, at - lo, hi - at, 13.5 * limits.tol / abs(turn)), limits=limits)

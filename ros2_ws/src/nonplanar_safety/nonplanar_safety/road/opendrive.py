@@ -45,9 +45,10 @@ What is imported, per road of the route (all s shifted by the length of the road
   record that does not continue the one before, or a route joint; smoothed out as :mod:`.lane_steps` says, where
   the road leaves room for it), and where one road joins the next the height of its centre may step by up to
   ``HEIGHT_STEP.tol`` (blended out in the elevation profile, :func:`_height_step`): accepted, and noted in
-  :attr:`Road.warnings <nonplanar_safety.road.road.Road.warnings>`. At a merge or a split the followed lane
-  changes lanes inside the section, before the lane that closes ends or after the lane that opens begins
-  (:func:`_lane_changes`, :class:`~.lane_steps.LaneChange`; noted). A larger step is refused naming the lane
+  :attr:`Road.warnings <nonplanar_safety.road.road.Road.warnings>`. A corner of the followed lane's centre (a
+  record starting at an angle to the one before) is rounded (:func:`_round_corners`). At a merge or a split the
+  followed lane changes lanes inside the section, before the lane that closes ends or after the lane that opens
+  begins (:func:`_lane_changes`, :class:`~.lane_steps.LaneChange`; noted). A larger step is refused naming the lane
   section (a merge or a split without a linked neighbour named as such), as is a lane that ends inside its road.
 
 Not supported (a :class:`RoadError` naming the element, e.g.
@@ -80,7 +81,17 @@ import numpy as np
 
 from .bounds import MAX_HALF_WIDTH, MAX_ROAD_LENGTH, MAX_XODR_BYTES, read_bounded, shown_path
 from .errors import RoadError
-from .lane_steps import HEIGHT_STEP, LANE_CHANGE, LANE_STEP, StepBlend, blend_length, lane_change, step_blend
+from .lane_steps import (
+    CORNER_MIN_TURN,
+    HEIGHT_STEP,
+    LANE_CHANGE,
+    LANE_STEP,
+    StepBlend,
+    blend_length,
+    corner_blend,
+    lane_change,
+    step_blend,
+)
 from .plan_refit import (
     BRIDGE_MAX_ALONG,
     BRIDGE_MAX_TURN,
@@ -1302,6 +1313,7 @@ def _compose(
     for recs in (elev, sup):
         if recs and recs[0][0] > 1e-9:
             recs.insert(0, (0.0, np.zeros(4)))
+    center = _round_corners(center, spans, s_shift, notes)
     notes += _zero_width_notes(width, spans, s_shift)
     extent = None
     if half_width is None:
@@ -1325,6 +1337,33 @@ def _compose(
         # continue): the sub-mm gaps real maps leave between roads do not add up along the route
         out['reference_shift'] = shifts
     return out
+
+
+def _round_corners(
+    center: list[tuple[float, np.ndarray]], spans: list[tuple[float, _Piece]], length: float, notes: list[str]
+) -> list[tuple[float, np.ndarray]]:
+    """The route's lane-centre records ``center`` (route s on ``[0, length]``) with every corner rounded: where a
+    record starts at an angle to the one before (its slope steps by more than
+    :data:`~.lane_steps.CORNER_MIN_TURN`), :func:`~.lane_steps.corner_blend` makes the centre C1; noted above 1e-3
+    rad, naming the road and its station (``spans``: route s of each road's entry)."""
+    corrections = []
+    for (s_prev, co_prev), (s_i, co_i) in zip(center[:-1], center[1:], strict=True):
+        u = s_i - s_prev
+        turn = float(co_i[1] - (co_prev[1] + u * (2.0 * co_prev[2] + 3.0 * u * co_prev[3])))
+        if abs(turn) <= CORNER_MIN_TURN or not 0.0 < s_i < length:
+            continue
+        blend = corner_blend(turn, s_i, 0.0, length)
+        corrections.append(blend.records(center[0][0]))
+        if abs(turn) > 1e-3:
+            entry, piece = next((e, pc) for e, pc in reversed(spans) if e <= s_i + 1e-9)
+            s_road = piece.length - (s_i - entry) if piece.reverse else s_i - entry
+            notes.append(
+                f'{piece.where}: the followed lane centre turns by {turn:.3g} rad at s = {s_road:.6g} m of the road '
+                f'(a width or laneOffset record starting at an angle to the one before): {blend.note()}'
+            )
+    if not corrections:
+        return center
+    return _piecewise([center, *corrections], center[0][0], length)
 
 
 def _joint_step(
