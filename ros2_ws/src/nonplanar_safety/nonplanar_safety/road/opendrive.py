@@ -486,9 +486,11 @@ def _lane_profiles(sec: _Sections, lanes: list[int], s_shift: float, notes: list
         k, lid, lo, hi = span.section, span.lane, span.lo, span.hi
         c_pieces, w_pieces = _lane_pieces(sec, k, lid, offset)
         if span.kind == 'merge':  # leaves the lane that closes: the records so far, or at the road's start its own
-            old = _lane_pieces(sec, k, span.other, offset)
-            olds = [center, width] if n > 0 else [_piecewise(ps, lo, hi) for ps in old]
-            _lane_change(sec, span, olds, (c_pieces, w_pieces), lo + s_shift if n > 0 else lo, offset, notes)
+            if n > 0:
+                olds, at_old = [center, width], lo + s_shift
+            else:
+                olds, at_old = [_piecewise(ps, lo, hi) for ps in _lane_pieces(sec, k, span.other, offset)], lo
+            _lane_change(sec, span, olds, (c_pieces, w_pieces), at_old, offset, notes)
         elif n > 0:
             at = np.array([lo + s_shift])
             w_old = float(_eval_records(width, at)[0])
@@ -645,8 +647,8 @@ def _lane_change(sec: _Sections, span: _LaneSpan, others, pieces, at: float, off
     for other, ps in zip(others, pieces, strict=True):
         own = _piecewise(ps, span.lo, span.hi)
         s_own = np.array([span.hi if arriving else span.lo])
-        value, slope = _eval_records(own, s_own)[0], _slope_records(own, s_own)[0]
-        o_value, o_slope = _eval_records(other, where)[0], _slope_records(other, where)[0]
+        value, slope = _eval_records(own, s_own)[0], _eval_records(own, s_own, slope=True)[0]
+        o_value, o_slope = _eval_records(other, where)[0], _eval_records(other, where, slope=True)[0]
         sign = -1.0 if arriving else 1.0  # leaving: this lane's minus the old one's; arriving: the new one's minus this
         jump, slope_jump = sign * (value - o_value), sign * (slope - o_slope)
         change = lane_change(float(jump), float(slope_jump), span.lo, span.hi, arriving)
@@ -736,20 +738,15 @@ def _check_lane_change(sec: _Sections, span: _LaneSpan, change: StepBlend, c_pie
         )
 
 
-def _slope_records(recs: list[tuple[float, np.ndarray]], s: np.ndarray) -> np.ndarray:
-    """d/ds of :func:`_eval_records`."""
+def _eval_records(recs: list[tuple[float, np.ndarray]], s: np.ndarray, slope: bool = False) -> np.ndarray:
+    """The cubic records ``recs`` (start, coefficients about it) at the stations ``s`` (the record with the largest
+    start <= s; the first one also before its start); ``slope``: their derivative d/ds instead."""
     starts = np.array([r[0] for r in recs])
     i = np.maximum(np.searchsorted(starts, s, side='right') - 1, 0)
     co = np.array([r[1] for r in recs])[i]
     u = s - starts[i]
-    return co[:, 1] + u * (2.0 * co[:, 2] + 3.0 * u * co[:, 3])
-
-
-def _eval_records(recs: list[tuple[float, np.ndarray]], s: np.ndarray) -> np.ndarray:
-    starts = np.array([r[0] for r in recs])
-    i = np.maximum(np.searchsorted(starts, s, side='right') - 1, 0)
-    co = np.array([r[1] for r in recs])[i]
-    u = s - starts[i]
+    if slope:
+        return co[:, 1] + u * (2.0 * co[:, 2] + 3.0 * u * co[:, 3])
     return co[:, 0] + u * (co[:, 1] + u * (co[:, 2] + u * co[:, 3]))
 
 
