@@ -31,7 +31,7 @@ def test_uturn_profile_starts_at_v0_stays_below_envelope_and_enters_turn_at_limi
     assert code == 0
     data = json.loads(out)
     st, prof = data['stations'], data['profile']
-    assert set(st) == {'s', 'v_min', 'v_max', 'binding', 'binding_min', 'safe'}
+    assert set(st) == {'s', 'v_min', 'v_max', 'binding', 'binding_min', 'safe', 'mu', 'mu_source'}
     assert all(st['safe']) and not any(st['v_min'])  # the U-turn holds at standstill: v_min = 0 everywhere
     assert {'l', 's', 'v', 'v_dot', 'F1_minus_B'} <= set(prof)
     s, v_max = np.array(st['s']), np.array(st['v_max'])
@@ -206,7 +206,7 @@ def test_velodrome_reports_the_speed_window(capsys):
     code, out, _ = _run(capsys, '--road', str(VELODROME), '--ds', '2')
     assert code == 0
     assert 'minimum speed v_min > 0 on 354 of 1001 stations' in out
-    assert '   700.0        18.14       100.00  none, friction\n' in out
+    assert '   700.0      1        18.14       100.00  none, friction\n' in out
 
 
 def test_no_safe_speed_is_reported(capsys, tmp_path):

@@ -139,7 +139,7 @@ def test_velodrome_window_agrees_with_a_speed_scan(velodrome):
     def safe_at(k, v):
         basis = np.stack([v**2, np.zeros_like(v), np.ones_like(v)], -1)
         F, loads = basis @ coeffs.F[k].T, basis @ coeffs.loads[k].T
-        return (np.hypot(F[:, 0], F[:, 1]) <= coeffs.mu * F[:, 2]) & (loads.min(axis=1) >= 0.0)
+        return (np.hypot(F[:, 0], F[:, 1]) <= coeffs.mu[k] * F[:, 2]) & (loads.min(axis=1) >= 0.0)
 
     coarse = np.arange(0.0, 100.0 + 5e-3, 0.01)
     stations = np.flatnonzero(w.v_min > 0.0)[::25]

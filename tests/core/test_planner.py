@@ -338,7 +338,7 @@ def _cvxpy_reference(coeffs, l, v0, B, settings=None):
     u = f1 - B / W
     cons = [qs[0] == v0**2 / 100.0, qs[1:] == qs[:-1] + cp.multiply(ds[:-1] + ds[1:], g * dl / 100.0), qs >= 0]
     cons += [row(coeffs.loads, i) >= 0 for i in range(4)]
-    cons += [cp.SOC(coeffs.mu * f3, cp.vstack([f1, f2]), axis=0)]
+    cons += [cp.SOC(cp.multiply(coeffs.mu, f3), cp.vstack([f1, f2]), axis=0)]
     obj = cp.sum(cp.multiply(w, cp.abs(u))) + 0.5 * settings.tie_break_weight * cp.sum(cp.multiply(w, cp.square(u)))
     prob = cp.Problem(cp.Minimize(obj), cons)
     prob.solve(solver=cp.CLARABEL)

@@ -108,7 +108,7 @@ def test_closed_loop_braking_driver_never_falls_below_v_min(velodrome):
         row = c.F[0, F1]
         d = (force - row[V2] * v * v - row[CONST]) / row[VDOT]
         f1, f2, f3 = c.F[0] @ np.array([v * v, d, 1.0])
-        return s + v * dt * c.rates[0, 0], v + d * dt, (c.mu * f3 - np.hypot(f1, f2)) / MG
+        return s + v * dt * c.rates[0, 0], v + d * dt, (c.mu[0] * f3 - np.hypot(f1, f2)) / MG
 
     s, v, lowest, reserve, corrections = 650.0, 20.0, np.inf, np.inf, []
     for _ in range(40):

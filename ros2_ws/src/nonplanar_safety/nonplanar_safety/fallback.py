@@ -153,7 +153,7 @@ def max_braking_force(coeffs: StageCoefficients, v0: float) -> float:
     """Largest braking force [N] the friction cone allows at stage 0 at v0 with v_dot = 0:
     sqrt((mu F3)^2 - F2^2) (>= 0)."""
     f0 = coeffs.F[0, :, V2] * v0 * v0 + coeffs.F[0, :, CONST]
-    return math.sqrt(max((coeffs.mu * f0[F3]) ** 2 - f0[F2] ** 2, 0.0))
+    return math.sqrt(max((float(coeffs.mu[0]) * f0[F3]) ** 2 - f0[F2] ** 2, 0.0))
 
 
 def _take(plan: Rollout, i: int) -> Rollout:

@@ -45,6 +45,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .road.friction import MAX_MU, MIN_MU
 from .road.surface import GRAVITY, Surface
 from .vehicle import WHEEL_NAMES, VehicleParams, wheel_loads
 
@@ -94,7 +95,7 @@ class StageCoefficients:
         loads: wheel normal loads in :data:`WHEEL_NAMES` order, shape (N, 4, 3) [N per unit].
         rates: [s_dot, y_dot] per unit speed of the centre of mass, shape (N, 2) [1/1]; the distance
             travelled by the centre of mass per unit s is ``1 / rates[:, 0]`` when following s.
-        mu: road adherence used for the friction cone [1].
+        mu: road adherence of each stage's friction cone, shape (N,) [1].
         weight: m g [N], the normalisation used by the planner.
     """
 
@@ -102,7 +103,7 @@ class StageCoefficients:
     K_N: np.ndarray
     loads: np.ndarray
     rates: np.ndarray
-    mu: float
+    mu: np.ndarray
     weight: float
 
     @property
@@ -149,6 +150,7 @@ def stage_coefficients(
     beta=0.0,
     kappa_s=0.0,
     kappa_beta=0.0,
+    mu=None,
 ) -> StageCoefficients:
     """Affine coefficients of tire forces and wheel loads for all stages (see module docstring).
 
@@ -158,9 +160,11 @@ def stage_coefficients(
         s, y: stage coordinates, shape (N,) [m].
         theta_s, beta: heading relative to x_s and sideslip, shape (N,) or scalar [rad].
         kappa_s, kappa_beta: d theta_s / dl and d beta / dl, shape (N,) or scalar [rad/m].
+        mu: adherence of each stage's friction cone, shape (N,) or scalar [1] (e.g.
+            :func:`~nonplanar_safety.adherence.resolve_adherence`); default ``vehicle.mu`` at every stage.
 
     Raises:
-        LimitsError: non-finite or mis-shaped stage parameters.
+        LimitsError: non-finite or mis-shaped stage parameters, mu outside [MIN_MU, MAX_MU].
     """
     s = _as_stage_array('s', s, None)
     n = s.shape[0]
@@ -169,6 +173,9 @@ def stage_coefficients(
     beta = _as_stage_array('beta', beta, n)
     kappa_s = _as_stage_array('kappa_s', kappa_s, n)
     kappa_beta = _as_stage_array('kappa_beta', kappa_beta, n)
+    mu = _as_stage_array('mu', vehicle.mu if mu is None else mu, n)
+    if not np.all((mu >= MIN_MU) & (mu <= MAX_MU)):
+        raise LimitsError(f"stage parameter 'mu' must lie in [{MIN_MU}, {MAX_MU}], got {mu.min():g}..{mu.max():g}")
 
     m, h = vehicle.mass, vehicle.com_height
     geo = surface.geometry(s, y)
@@ -218,7 +225,7 @@ def stage_coefficients(
     K_N[:, 1, :] += h * F[:, F1, :]
 
     loads = np.swapaxes(wheel_loads(vehicle, F[:, F3, :], K_N[:, 0, :], K_N[:, 1, :]), 1, 2)
-    return StageCoefficients(F=F, K_N=K_N, loads=loads, rates=rates, mu=vehicle.mu, weight=m * GRAVITY)
+    return StageCoefficients(F=F, K_N=K_N, loads=loads, rates=rates, mu=mu, weight=m * GRAVITY)
 
 
 def evaluate(coeffs: StageCoefficients, v2, vdot) -> tuple[np.ndarray, np.ndarray]:
@@ -235,7 +242,7 @@ def _linear_upper(a: np.ndarray, c: np.ndarray) -> np.ndarray:
     return np.where(c < 0.0, 0.0, np.maximum(bound, 0.0))
 
 
-def _cone_quadratic(a: np.ndarray, c: np.ndarray, mu: float) -> tuple[np.ndarray, ...]:
+def _cone_quadratic(a: np.ndarray, c: np.ndarray, mu: np.ndarray) -> tuple[np.ndarray, ...]:
     """(A, B, C, tiny, feasible0) of the cone condition f(q) = A q^2 + B q + C <= 0 per row of (a, c) (N, 3):
     A = a1^2 + a2^2 - mu^2 a3^2, B = 2 (a1 c1 + a2 c2 - mu^2 a3 c3), C = c1^2 + c2^2 - mu^2 c3^2; ``tiny`` where A
     is negligible against B and C (f is then linear); ``feasible0`` where the cone holds at q = 0 (standstill)."""
@@ -250,7 +257,7 @@ def _cone_quadratic(a: np.ndarray, c: np.ndarray, mu: float) -> tuple[np.ndarray
     return A, B, C, tiny, feasible0
 
 
-def _cone_upper(a: np.ndarray, c: np.ndarray, mu: float) -> np.ndarray:
+def _cone_upper(a: np.ndarray, c: np.ndarray, mu: np.ndarray) -> np.ndarray:
     """sup{q >= 0 : ||(a1 q + c1, a2 q + c2)|| <= mu (a3 q + c3) on [0, q]} for rows of (a, c) (N, 3).
 
     The cone holds iff f(q) = A q^2 + B q + C <= 0 and g(q) = a3 q + c3 >= 0 with
@@ -311,7 +318,7 @@ def _linear_interval(a: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarr
     return lo, hi
 
 
-def _cone_interval(a: np.ndarray, c: np.ndarray, mu: float) -> tuple[np.ndarray, np.ndarray]:
+def _cone_interval(a: np.ndarray, c: np.ndarray, mu: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """{q >= 0 : ||(a1 q + c1, a2 q + c2)|| <= mu (a3 q + c3)} as (lo, hi) per row of (a, c) (N, 3).
 
     The set is an interval (a line meets the convex cone in an interval). Where it contains q = 0 (the

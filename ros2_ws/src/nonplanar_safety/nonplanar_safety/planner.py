@@ -157,6 +157,7 @@ import clarabel
 import numpy as np
 import scipy.sparse as sp
 
+from .adherence import AdherenceEstimate, AdherencePolicy, StageAdherence, resolve_adherence, stage_cells
 from .fallback import (
     FALLBACK_CONSTANT,
     FALLBACK_LEAST_VIOLATION,
@@ -413,6 +414,9 @@ class PlanResult:
             would make negative; :data:`RELEASE_MIN_SPEED` for a release that keeps the speed above the lowest
             safe speed; 'driver_command_feasible' for a release that ``brake_release='always'`` lets
             through although the driver's command is feasible; '' without a release.
+        adherence: the mu of each stage and its source (map, estimate, default) as :meth:`BrakingPlanner.plan`
+            chose them (before the friction utilisation); None from :meth:`BrakingPlanner.solve`, whose caller
+            chose them.
     """
 
     status: PlanStatus
@@ -434,6 +438,7 @@ class PlanResult:
     fallback: str = FALLBACK_NONE
     release: float = 0.0
     release_binding: str = ''
+    adherence: StageAdherence | None = None
 
     @property
     def ok(self) -> bool:
@@ -555,14 +560,16 @@ class _Socp:
         self.q = np.zeros(self.n_vars)
 
     def new_solver(self, mass: float, mu: float) -> None:
-        """Construct the Clarabel solver once, with neutral data (flat road at rest)."""
+        """Construct the Clarabel solver once, with neutral data (flat road at rest, ``mu`` at every stage)."""
         n = self.n
         F = np.zeros((n, 3, 3))
         F[:, F1, VDOT] = mass
         F[:, F3, CONST] = self.weight
         loads = np.zeros((n, _N_WHEELS, 3))
         loads[:, :, CONST] = self.weight / _N_WHEELS
-        dummy = StageCoefficients(F=F, K_N=np.zeros((n, 2, 3)), loads=loads, rates=np.ones((n, 2)), mu=mu, weight=1.0)
+        dummy = StageCoefficients(
+            F=F, K_N=np.zeros((n, 2, 3)), loads=loads, rates=np.ones((n, 2)), mu=np.full(n, mu), weight=1.0
+        )
         self.fill(dummy, np.linspace(0.0, 1.0, n), 0.0, np.zeros(n), np.zeros(n, bool))
         self.A.data[:] = self.a_vals[self.perm]
         self.P.data[:] = self.p_vals[self.p_perm]
@@ -675,6 +682,8 @@ class BrakingPlanner:
             paper's comparison) for :meth:`plan`.
         margins: friction utilisation and actuation delay (module docstring); default none (the paper's
             formulation).
+        adherence: how each stage's mu is chosen from the road's stated friction, a live estimate and a default
+            (:mod:`~nonplanar_safety.adherence`); default ``vehicle.mu`` wherever the road states none.
 
     Typical use per cycle: ``result = planner.plan(road, s0, y0, theta_s, v0, driver_force)``.
 
@@ -689,9 +698,13 @@ class BrakingPlanner:
         settings: PlannerSettings | None = None,
         road_model: str = 'nonplanar',
         margins: SafetyMargins | None = None,
+        adherence: AdherencePolicy | None = None,
     ):
         t0 = time.perf_counter()
         self.vehicle = vehicle
+        self.adherence = adherence if adherence is not None else AdherencePolicy(vehicle.mu)
+        if not isinstance(self.adherence, AdherencePolicy):
+            raise PlannerInputError(f'adherence must be AdherencePolicy, got {adherence!r}')
         self.margins = margins if margins is not None else PAPER_MARGINS
         if not isinstance(self.margins, SafetyMargins):
             raise PlannerInputError(f'margins must be SafetyMargins, got {margins!r}')
@@ -725,7 +738,15 @@ class BrakingPlanner:
         return self._surface_cache[1]
 
     def plan(
-        self, road: Surface, s0: float, y0: float, theta_s: float, v0: float, driver_force=0.0, accel: float = 0.0
+        self,
+        road: Surface,
+        s0: float,
+        y0: float,
+        theta_s: float,
+        v0: float,
+        driver_force=0.0,
+        accel: float = 0.0,
+        estimate: AdherenceEstimate | None = None,
     ) -> PlanResult:
         """One full cycle: stages from the state, coefficients, assembly and solve.
 
@@ -739,17 +760,24 @@ class BrakingPlanner:
                 the plan starts at the state predicted that far ahead, the reference-line s advanced by the
                 predicted distance (lane following: ds/dl = 1 on a straight lane centre, within |kappa y| on a
                 curve, a few mm for the 2-3 m of a prediction).
+            estimate: a live adherence estimate (:class:`~nonplanar_safety.adherence.AdherenceEstimate`) or None;
+                each stage's mu is :func:`~nonplanar_safety.adherence.resolve_adherence` of the road's stated
+                friction over the stage's cell, this estimate (its distance counted along s from ``s0``) and the
+                planner's default; :attr:`PlanResult.adherence` keeps them.
 
         Raises:
             PlannerInputError, StageError, LimitsError, MarginsError: invalid input.
         """
         self._check_v0(v0)
+        s_vehicle = s0
         prediction = PredictedState(0.0, float(v0), 0.0)
         if self.margins.actuation_delay > 0.0:
             prediction = predict_state(float(v0), float(accel), self.margins.actuation_delay)
             s0, v0 = s0 + prediction.distance, prediction.speed
         t0 = time.perf_counter()
         stages = build_stages(road, s0, y0, theta_s, self.stage_config)
+        lo, hi = stage_cells(stages.s)
+        adherence = resolve_adherence(road.friction(lo, hi, stages.y), stages.s - s_vehicle, self.adherence, estimate)
         t1 = time.perf_counter()
         coeffs = _stage_coefficients(
             self._surface(road),
@@ -760,10 +788,11 @@ class BrakingPlanner:
             stages.beta,
             stages.kappa_s,
             stages.kappa_beta,
+            adherence.mu,
         )
         t2 = time.perf_counter()
         result = self.solve(stages, coeffs, v0, driver_force, _stage_time=t1 - t0, _coeff_time=t2 - t1)
-        return replace(result, prediction=prediction)
+        return replace(result, prediction=prediction, adherence=adherence)
 
     @staticmethod
     def _check_v0(v0) -> float:
@@ -939,7 +968,7 @@ class BrakingPlanner:
         d0 = (b0 - row[V2] * q0 - row[CONST]) / row[VDOT]
         forces, loads = (x[0, 0] for x in evaluate(coeffs, np.array([[q0]]), np.array([[d0]])))
         tol = self.settings.binding_tolerance * self._weight
-        if math.hypot(forces[F1], forces[F2]) - coeffs.mu * forces[F3] > tol:
+        if math.hypot(forces[F1], forces[F2]) - float(coeffs.mu[0]) * forces[F3] > tol:
             return BINDING_FRICTION
         wheel = int(np.argmin(loads))
         return WHEEL_NAMES[wheel] if loads[wheel] < -tol else ''
@@ -1024,7 +1053,7 @@ class BrakingPlanner:
             message=message,
         )
 
-    def _binding(self, mu: float, forces: np.ndarray, loads: np.ndarray) -> tuple[str, ...]:
+    def _binding(self, mu: np.ndarray, forces: np.ndarray, loads: np.ndarray) -> tuple[str, ...]:
         tol = self.settings.binding_tolerance * self._weight
         friction_margin = mu * forces[:, F3] - np.hypot(forces[:, F1], forces[:, F2])
         wheel = np.argmin(loads, axis=1)

@@ -98,3 +98,36 @@ def parse_road_lane(text: str, option: str) -> tuple[str, int]:
     if lane_id == 0:
         raise UsageError(f'{option}: expected ROAD:LANE (a road id and a nonzero lane id, e.g. 12:-1), got {text!r}')
     return road.strip(), lane_id
+
+
+def parse_mu_profile(text: str, option: str = '--mu-profile'):
+    """A friction profile from ``S:MU,S:MU,...`` (stations [m] strictly increasing, each MU holding to the next
+    station, the last to the road's end; ``S:-`` for a stretch where the adherence is unknown), as a
+    :class:`~nonplanar_safety.road.friction.FrictionProfile`. UsageError naming ``option`` otherwise."""
+    import math
+
+    import numpy as np
+
+    from ..road.errors import RoadError, short_repr
+    from ..road.friction import FrictionProfile
+
+    starts, values = [], []
+    for i, item in enumerate(str(text).split(',')):
+        station, sep, value = item.strip().partition(':')
+        try:
+            if not sep:
+                raise ValueError
+            s = float(station)
+            mu = math.nan if value.strip() == '-' else float(value)
+            if not math.isfinite(s) or (not math.isnan(mu) and not math.isfinite(mu)):
+                raise ValueError
+        except ValueError:
+            raise UsageError(
+                f'{option}: entry {i} {short_repr(item)}: expected S:MU (station [m], adherence; S:- for unknown)'
+            ) from None
+        starts.append(s)
+        values.append(mu)
+    try:
+        return FrictionProfile(np.array(starts), np.array(values))
+    except RoadError as exc:
+        raise UsageError(f'{option}: {exc}') from None

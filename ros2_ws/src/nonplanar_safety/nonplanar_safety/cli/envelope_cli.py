@@ -2,7 +2,7 @@
 
 Usage::
 
-    nonplanar-envelope --road ROAD [--road-param k=v ...] [--mu MU] [--vehicle FILE]
+    nonplanar-envelope --road ROAD [--road-param k=v ...] [--mu MU] [--mu-profile S:MU,...] [--vehicle FILE]
                        [--vehicle-param k=v ...] [--road-model nonplanar|planar]
                        [--v0 V --stages N --horizon L [--time-limit SECONDS]] [--ds DS] [--json]
                        [--png FILE]
@@ -31,6 +31,13 @@ road for a coasting driver (B = 0), from the SOCP of :mod:`nonplanar_safety.plan
 wall-clock deadline (Clarabel's iteration limit is its only budget, so the result does not depend on the
 machine's load); ``--time-limit SECONDS`` sets one.
 
+Adherence: each station's mu is the lowest the road states over the station's cell (half way to its neighbours;
+road YAML ``friction`` records, OpenDRIVE lane ``<material friction>``), and ``--mu`` (else the vehicle's mu) where
+it states none: :func:`~nonplanar_safety.adherence.resolve_adherence`, the planner's rule without an estimate.
+``--mu-profile S:MU,...`` replaces the road's friction records (:func:`~.cliutil.parse_mu_profile`: each MU from
+station S to the next, ``S:-`` unknown), e.g. ``--mu-profile 0:0.9,60:0.4,80:0.9`` for a wet patch. The braking
+profile's planner uses the same stations' friction.
+
 ``--png FILE`` plots the envelope (and the profile) over s. The envelope is drawn up to :func:`png_clip_speed`
 (1.5 x its lowest value + 10 m/s, at least 1.1 x the profile's top speed) so that the binding stretches stay
 readable: the stations above (V_CAP where nothing binds) are shaded, and the legend gives that speed and
@@ -44,10 +51,12 @@ JSON output (``--json``), one object::
                "steps": [{"road": str, "reverse": bool, "lane": int, "junction": str, "length": m}]}
               or null (without --from / --to / --route),
      "stations": {"s": [m], "v_min": [m/s], "v_max": [m/s], "binding": [str], "binding_min": [str],
-                  "safe": [bool]},
+                  "safe": [bool], "mu": [1], "mu_source": ["map" or "default"]},
      "profile": {"l": [m], "s": [m], "v": [m/s], "v_dot": [m/s^2], "F1_minus_B": [N],
                  "status": str, "message": str} or null (without --v0)}
 
+``mu`` (top level) is the adherence where the road states none; ``stations.mu`` the adherence of each station and
+``mu_source`` where it came from.
 ``binding`` is the constraint that sets v_max, ``binding_min`` the one that sets v_min ('none' where v_min = 0),
 ``safe`` is v_min <= v_max (false: no steady speed up to v_cap is safe, and then v_max = 0).
 ``route`` is what was evaluated: ``from`` / ``to`` as given (null with ``--route``), the steps with their
@@ -75,7 +84,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from ..cli.cliutil import ArgumentParser, UsageError, parse_road_lane, quiet_broken_pipe
+from ..cli.cliutil import ArgumentParser, UsageError, parse_mu_profile, parse_road_lane, quiet_broken_pipe
 
 # numpy, the road library (scipy) and the planner (clarabel) are imported by the functions that use them, after
 # the arguments are parsed: `--help` and a usage error do not wait for them.
@@ -127,7 +136,15 @@ def _parser() -> ArgumentParser:
         help="OpenDRIVE: route JSON as 'nonplanar-road route --json' prints it ('-': standard input)",
     )
     p.add_argument('--road-param', action='append', default=[], metavar='K=V', help='built-in road parameter')
-    p.add_argument('--mu', type=float, default=None, help='road adherence (overrides the vehicle file)')
+    p.add_argument(
+        '--mu', type=float, default=None, help='road adherence where the road states none (overrides the vehicle file)'
+    )
+    p.add_argument(
+        '--mu-profile',
+        default=None,
+        metavar='S:MU,...',
+        help="adherence along s, replacing the road's friction records: each MU from station S on ('S:-': unknown)",
+    )
     p.add_argument('--vehicle', default=None, metavar='FILE', help='vehicle YAML (VehicleParams fields)')
     p.add_argument('--vehicle-param', action='append', default=[], metavar='K=V', help='vehicle parameter override')
     p.add_argument('--road-model', choices=('nonplanar', 'planar'), default='nonplanar')
@@ -342,8 +359,10 @@ def compute(args) -> dict:
     """Envelope (and profile with ``args.v0``) as the JSON-ready dict described in the module docstring."""
     import numpy as np
 
+    from ..adherence import AdherencePolicy, AdherenceSource, resolve_adherence, stage_cells
     from ..limits import select_surface, stage_coefficients, steady_state_window
     from ..planner import BrakingPlanner, PlannerSettings
+    from ..road import RoadError
     from ..stages import StageConfig
 
     for name in ('ds', 'horizon', 'v0', 'mu', 'time_limit'):
@@ -354,10 +373,17 @@ def compute(args) -> dict:
         raise UsageError(f'--ds must be > 0, got {args.ds}')
     vehicle = _vehicle(args)
     road, route = _road(args)
+    if args.mu_profile is not None:
+        try:
+            road = road.with_friction(parse_mu_profile(args.mu_profile))
+        except RoadError as exc:
+            raise UsageError(f'--mu-profile: {exc}') from None
     surface = select_surface(road, args.road_model)
     s = np.arange(road.s_min, road.s_max + 1e-9, args.ds)
     y = np.asarray(road.lane_center_y(s), float) * np.ones_like(s)
-    coeffs = stage_coefficients(surface, vehicle, s, y)
+    lo, hi = stage_cells(s)
+    adherence = resolve_adherence(road.friction(lo, hi, y), s - s[0], AdherencePolicy(vehicle.mu))
+    coeffs = stage_coefficients(surface, vehicle, s, y, mu=adherence.mu)
     window = steady_state_window(coeffs, v_cap=V_CAP)
     out = {
         'road': road.name,
@@ -372,6 +398,8 @@ def compute(args) -> dict:
             'binding': list(window.binding_max),
             'binding_min': list(window.binding_min),
             'safe': window.safe.tolist(),
+            'mu': adherence.mu.tolist(),
+            'mu_source': [AdherenceSource(int(k)).label for k in adherence.source],
         },
         'profile': None,
     }
@@ -411,7 +439,15 @@ def _print_table(out: dict, stream) -> None:
     st = out['stations']
     s, v, b = np.asarray(st['s']), np.asarray(st['v_max']), st['binding']
     v_lo, b_lo, safe = np.asarray(st['v_min']), st['binding_min'], np.asarray(st['safe'], bool)
-    print(f'road {out["road"]} ({out["road_model"]} model), mu = {out["mu"]:g}', file=stream)
+    mu, source = np.asarray(st['mu']), np.asarray(st['mu_source'])
+    stated = source == 'map'
+    if stated.any():
+        n_stated = np.count_nonzero(stated)
+        given = f'mu {mu[stated].min():g}..{mu[stated].max():g} stated on {n_stated} of {len(s)} stations'
+        rest = f', {out["mu"]:g} elsewhere' if not stated.all() else ''
+        print(f'road {out["road"]} ({out["road_model"]} model), {given}{rest}', file=stream)
+    else:
+        print(f'road {out["road"]} ({out["road_model"]} model), mu = {out["mu"]:g}', file=stream)
     route = out.get('route')
     if route is not None:
         steps = ' '.join(f'{st["road"]}{"(rev)" if st["reverse"] else ""}:{st["lane"]}' for st in route['steps'])
@@ -437,11 +473,11 @@ def _print_table(out: dict, stream) -> None:
             f'no safe speed on {np.count_nonzero(~safe)} of {len(s)} stations (first at s = {s[i]:.1f} m: {why})',
             file=stream,
         )
-    print(f'{"s [m]":>8} {"v_min [m/s]":>12} {"v_max [m/s]":>12}  binding (v_max, v_min)', file=stream)
+    print(f'{"s [m]":>8} {"mu":>6} {"v_min [m/s]":>12} {"v_max [m/s]":>12}  binding (v_max, v_min)', file=stream)
     step = max(1, len(s) // 40)
     for k in range(0, len(s), step):
         note = '' if safe[k] else '  no safe speed'
-        print(f'{s[k]:8.1f} {v_lo[k]:12.2f} {v[k]:12.2f}  {b[k]}, {b_lo[k]}{note}', file=stream)
+        print(f'{s[k]:8.1f} {mu[k]:6.3g} {v_lo[k]:12.2f} {v[k]:12.2f}  {b[k]}, {b_lo[k]}{note}', file=stream)
     prof = out['profile']
     if prof is not None:
         print(f'braking profile: status {prof["status"]} {prof["message"]}', file=stream)

@@ -96,5 +96,12 @@ class LaneFrame(Surface):
             xyy=p.xyy,
         )
 
+    def friction(self, s_lo, s_hi, y) -> np.ndarray:
+        """The road's stated adherence over stations [s_lo, s_hi] at ``y`` from the lane centre [1] (NaN: none)."""
+        lo, hi, eta = np.broadcast_arrays(np.asarray(s_lo, float), np.asarray(s_hi, float), np.asarray(y, float))
+        sr = lo - self.s_offset
+        yc = self.lane_center(sr)[0]
+        return self.road.friction(sr, hi - self.s_offset, yc + eta)
+
     def __repr__(self) -> str:
         return f'LaneFrame({self.road!r}, s_offset={self.s_offset})'

@@ -52,6 +52,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import RoadError
+from .friction import RangeMin, check_mu_values
 from .surface import HorizontalProjection, Surface, SurfacePartials
 
 __all__ = [
@@ -59,6 +60,7 @@ __all__ = [
     'PatchSamples',
     'PatchSurface',
     'sample_patch',
+    'node_friction',
     'patch_start',
     'DEFAULT_PATCH_DS',
     'DEFAULT_PATCH_DY',
@@ -86,6 +88,8 @@ class PatchSamples:
 
     Validated on construction: ns, ny >= 2, strictly increasing finite s and y, finite arrays of the
     right shape (a :class:`~nonplanar_safety.road.errors.RoadError` names the offending field).
+    ``mu`` ``(ns, ny)`` [1] is the lowest adherence the map states over each node's cell (the stations half way
+    to its neighbours, :func:`sample_patch`), NaN where it states none; None: none stated anywhere.
     """
 
     s: np.ndarray
@@ -96,6 +100,7 @@ class PatchSamples:
     xss: np.ndarray
     xsy: np.ndarray
     xyy: np.ndarray
+    mu: np.ndarray | None = None
 
     def __post_init__(self):
         for name in ('s', 'y'):
@@ -113,6 +118,11 @@ class PatchSamples:
             if not np.isfinite(v).all():
                 raise RoadError(f'PatchSamples.{name}: contains NaN or infinity')
             object.__setattr__(self, name, v)
+        shape = shape[:2]
+        mu = np.full(shape, np.nan) if self.mu is None else np.ascontiguousarray(self.mu, dtype=np.float64)
+        if mu.shape != shape:
+            raise RoadError(f'PatchSamples.mu: expected shape {shape}, got {mu.shape}')
+        object.__setattr__(self, 'mu', check_mu_values(mu, 'PatchSamples.mu'))
 
 
 def sample_patch(
@@ -155,7 +165,21 @@ def sample_patch(
     y = dy * np.arange(-m, m + 1, dtype=float)
     S, Y = np.meshgrid(s, y, indexing='ij')
     p = surface.partials(S, Y)
-    return PatchSamples(s=s, y=y, **{name: getattr(p, name) for name in PATCH_ARRAYS})
+    return PatchSamples(s=s, y=y, mu=node_friction(surface, s, y), **{name: getattr(p, name) for name in PATCH_ARRAYS})
+
+
+def node_friction(surface: Surface, s: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """(ns, ny) lowest stated adherence over each node's cell, the stations half way to its neighbours (a spacing
+    ``ds / 2`` beyond the first and last node, within the surface) [1]; NaN where the map states none.
+
+    With these node values :meth:`PatchSurface.friction` over any interval takes the nodes that bracket it, so
+    whatever the map states anywhere on the interval is seen (the nearest node to each point is within half a
+    spacing and inside the bracket): a friction step is widened by at most 1.5 spacings, never stepped over.
+    """
+    mid = 0.5 * (s[1:] + s[:-1])
+    lo = np.concatenate([[max(s[0] - 0.5 * (s[1] - s[0]), surface.s_min)], mid])
+    hi = np.concatenate([mid, [min(s[-1] + 0.5 * (s[-1] - s[-2]), surface.s_max)]])
+    return surface.friction(lo[:, None], hi[:, None], y[None, :])
 
 
 def patch_start(surface: Surface, s: float, ds: float) -> float:
@@ -230,6 +254,29 @@ class PatchSurface(Surface):
         self._C = C
         self._hs = np.diff(s)
         self._hy = np.diff(y)
+        self._friction = RangeMin(samples.mu) if np.isfinite(samples.mu).any() else None
+
+    def friction(self, s_lo, s_hi, y) -> np.ndarray:
+        """Lowest adherence of the nodes that bracket [s_lo, s_hi] in s and ``y`` in y [1] (:func:`node_friction`);
+        NaN where none of them states one. Coordinates outside the patch are clipped to it."""
+        lo, hi, y = np.broadcast_arrays(np.asarray(s_lo, float), np.asarray(s_hi, float), np.asarray(y, float))
+        if not (np.isfinite(lo).all() and np.isfinite(hi).all() and np.isfinite(y).all()):
+            raise RoadError('PatchSurface.friction: non-finite coordinates')
+        if self._friction is None:
+            return np.full(lo.shape, np.nan)
+        smp = self.samples
+        ns, ny = smp.s.size, smp.y.size
+        i0 = np.clip(np.searchsorted(smp.s, lo, side='right') - 1, 0, ns - 1)
+        i1 = np.clip(np.searchsorted(smp.s, hi, side='left'), 0, ns - 1)
+        i0 = np.minimum(i0, i1)
+        j0 = np.clip(np.searchsorted(smp.y, y, side='right') - 1, 0, ny - 1)
+        j1 = np.clip(np.searchsorted(smp.y, y, side='left'), 0, ny - 1)
+        rows = self._friction.query(i0.reshape(-1), i1.reshape(-1))  # (n, ny)
+        k = np.arange(rows.shape[0])
+        both = np.stack([rows[k, j0.reshape(-1)], rows[k, j1.reshape(-1)]])
+        with np.errstate(invalid='ignore'):
+            out = np.fmin(both[0], both[1])
+        return out.reshape(lo.shape)
 
     def planar(self) -> HorizontalProjection:
         """The planar road model of this patch (see :class:`~nonplanar_safety.road.surface.HorizontalProjection`)."""

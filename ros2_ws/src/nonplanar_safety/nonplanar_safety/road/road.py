@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from .errors import RoadError
+from .friction import FrictionProfile
 from .planview import PlanView
 from .profiles import Poly3Profile
 from .road_yaml import ParsedRoad, parse_road_mapping, read_road_yaml
@@ -51,6 +52,8 @@ class Road(Surface):
         reference_shift: piecewise constant :class:`Poly3Profile` c(s) [m] (``a`` only) or None: the surface
             point at ``(s, y)`` is the cross-section point at ``y + c(s)`` of the reference line (the lane
             profiles are in y).
+        friction_profile: the adherence the definition states along s (:class:`~.friction.FrictionProfile`,
+            unknown everywhere when it states none); :meth:`friction` reads it, the same at every y.
         definition: the normalised definition mapping (round-trips through :meth:`from_mapping`).
         warnings: what an importer accepted within its tolerances and smoothed or noted (one sentence each,
             naming the element; e.g. a followed lane of zero width), empty for a road read as defined.
@@ -72,6 +75,7 @@ class Road(Surface):
         reference_shift: Poly3Profile | None = None,
         y_min: float | None = None,
         y_max: float | None = None,
+        friction: FrictionProfile | None = None,
     ):
         self.name = name
         self.plan = plan
@@ -93,6 +97,7 @@ class Road(Surface):
         self._zero_bank = superelevation.is_zero
         self._zero_shape = shape.is_zero
         self._flat = self._zero_elevation and self._zero_bank and self._zero_shape
+        self.friction_profile = FrictionProfile.unknown() if friction is None else friction
         self.warnings: tuple[str, ...] = ()
 
     # ---------------------------------------------------------------- construction
@@ -129,6 +134,7 @@ class Road(Surface):
             p.reference_shift,
             p.y_min,
             p.y_max,
+            p.friction,
         )
 
     # ---------------------------------------------------------------- 1-D road quantities
@@ -196,24 +202,58 @@ class Road(Surface):
         d['elevationProfile'] = []
         d['lateralProfile'] = {}
         zero = Poly3Profile.zero()
+        return self._rebuilt(d, elevation=zero, superelevation=zero, shape=zero)
+
+    def with_friction(self, friction: FrictionProfile) -> Road:
+        """This road with ``friction`` as its stated adherence (replacing the definition's ``friction`` records).
+
+        Raises:
+            RoadError: a record outside the road [0, s_max).
+        """
+        if friction.start.size and not (friction.start[0] >= 0.0 and friction.start[-1] < self.s_max):
+            raise RoadError(
+                f'friction: records from s = {friction.start[0]:g} to {friction.start[-1]:g} m, outside the road '
+                f'[0, {self.s_max:g})'
+            )
+        d = dict(self.definition)
+        d.pop('friction', None)
+        if friction.start.size:
+            d['friction'] = friction.to_records()
+        return self._rebuilt(d, friction=friction)
+
+    def _rebuilt(self, definition: dict, **changes) -> Road:
+        """A road of ``definition`` with this road's parts, except the profiles or friction in ``changes``; it keeps
+        this road's warnings."""
+        parts = {
+            'elevation': self.elevation_profile,
+            'superelevation': self.superelevation_profile,
+            'shape': self.shape_profile,
+            'friction': self.friction_profile,
+        }
+        parts.update(changes)
         out = Road(
-            d['name'],
+            definition.get('name', self.name),
             self.plan,
-            zero,
-            zero,
-            zero,
-            self.lane_width,
-            self.lane_offset,
-            self.half_width,
-            definition=d,
+            lane_width=self.lane_width,
+            lane_offset=self.lane_offset,
+            half_width=self.half_width,
+            definition=definition,
             lane_center=self.lane_center_profile,
             lane_width_profile=self.lane_width_profile,
             reference_shift=self.reference_shift,
             y_min=self.y_min,
             y_max=self.y_max,
+            **parts,
         )
         out.warnings = self.warnings
         return out
+
+    # ---------------------------------------------------------------- the surface
+    def friction(self, s_lo, s_hi, y) -> np.ndarray:
+        """Lowest stated adherence over [s_lo, s_hi] (the ``friction`` records; the same at every y) [1], NaN
+        where none is stated."""
+        s_lo, s_hi, _ = np.broadcast_arrays(np.asarray(s_lo, float), np.asarray(s_hi, float), np.asarray(y, float))
+        return self.friction_profile.lowest(s_lo, s_hi)
 
     # ---------------------------------------------------------------- the surface
     def partials(self, s, y) -> SurfacePartials:

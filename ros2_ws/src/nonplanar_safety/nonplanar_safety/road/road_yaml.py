@@ -41,6 +41,7 @@ from .bounds import (
 )
 from .errors import RoadError
 from .errors import short_repr as _short
+from .friction import MAX_MU, MIN_MU, FrictionProfile
 from .planview import ELEMENT_TYPES, PlanElement, PlanView, poly3_parameter_scale, wrap_angle
 from .profiles import Poly3Profile, record_extremes
 
@@ -434,6 +435,7 @@ _TOP_KEYS = {
     'reference_shift',
     'y_min',
     'y_max',
+    'friction',
 }
 
 
@@ -460,6 +462,8 @@ class ParsedRoad:
     #: ``[-half_width, half_width]``; an importer narrows it to the followed lane's side of the road)
     y_min: float | None = None
     y_max: float | None = None
+    #: the adherence the definition states along s (``friction`` records); none stated: every value unknown
+    friction: FrictionProfile = FrictionProfile.unknown()
 
 
 def parse_road_mapping(data: Any, default_name: str = 'road') -> ParsedRoad:
@@ -609,10 +613,35 @@ def parse_road_mapping(data: Any, default_name: str = 'road') -> ParsedRoad:
         definition['reference_shift'] = [dict(r) for r in data['reference_shift']]
     if 'y_min' in data:
         definition['y_min'], definition['y_max'] = y_min, y_max
+    friction = _parse_friction(_list(data, 'friction', '', False), s_end)
+    if friction.start.size:
+        definition['friction'] = friction.to_records()
     return ParsedRoad(
         name, plan, elev, sup, shape, lane_width, lane_offset, half_width, definition, center, width, shift,
-        y_min, y_max,
+        y_min, y_max, friction,
     )  # fmt: skip
+
+
+def _parse_friction(items: list, s_end: float) -> FrictionProfile:
+    """The ``friction`` records ``{s, mu}``: strictly increasing s in [0, s_end), mu a number in
+    [MIN_MU, MAX_MU] or null (unknown from that station on); each holds to the next record, the last to the end."""
+    starts, values = [], []
+    for i, raw in enumerate(items):
+        w = f'friction[{i}]'
+        _check_keys(raw, {'s', 'mu'}, w)
+        st = _num(raw, 's', w)
+        if starts and st <= starts[-1]:
+            raise RoadError(f'{w}.s: records must be sorted by strictly increasing s ({st} <= {starts[-1]})')
+        if not 0.0 <= st < s_end:
+            raise RoadError(f'{w}.s: {st} outside the road [0, {s_end})')
+        if 'mu' not in raw:
+            raise RoadError(f'{w}.mu: missing (a number, or null where the adherence is unknown)')
+        mu = math.nan if raw['mu'] is None else _num(raw, 'mu', w)
+        if not (math.isnan(mu) or MIN_MU <= mu <= MAX_MU):
+            raise RoadError(f'{w}.mu: {mu} outside [{MIN_MU}, {MAX_MU}] (ice to racing slicks; null: unknown)')
+        starts.append(st)
+        values.append(mu)
+    return FrictionProfile(np.array(starts, dtype=float), np.array(values, dtype=float))
 
 
 def _lateral_extent(data: Mapping, half_width: float) -> tuple[float, float]:

@@ -101,6 +101,12 @@ class Surface(abc.ABC):
         """Derived geometry at ``(s, y)``; see :func:`geometry`."""
         return geometry(self.partials(np.asarray(s, float), np.asarray(y, float)))
 
+    def friction(self, s_lo, s_hi, y) -> np.ndarray:
+        """The lowest adherence the map states over stations [s_lo, s_hi] at offset y (arrays of one shape) [1];
+        NaN where it states none (:mod:`~nonplanar_safety.road.friction`). A bare surface states none."""
+        s_lo, _, _ = np.broadcast_arrays(np.asarray(s_lo, float), np.asarray(s_hi, float), np.asarray(y, float))
+        return np.full(s_lo.shape, np.nan)
+
 
 @dataclass(frozen=True)
 class SurfaceGeometry:
@@ -270,6 +276,10 @@ class HorizontalProjection(Surface):
         self.s_max = surface.s_max
         if hasattr(surface, 'half_width'):
             self.half_width = surface.half_width
+
+    def friction(self, s_lo, s_hi, y) -> np.ndarray:
+        """The projected surface's adherence: laying a road flat changes its geometry, not its tires' grip."""
+        return self.surface.friction(s_lo, s_hi, y)
 
     def partials(self, s, y) -> SurfacePartials:
         p = self.surface.partials(s, y)
