@@ -26,7 +26,7 @@ from nonplanar_msgs_py import (
     WheelBrakeCommand,
     WheelGroundTruth,
 )
-from nonplanar_msgs_py.codecs import ROAD_PATCH_ARRAYS, ROAD_PATCH_FIELDS
+from nonplanar_msgs_py.codecs import ROAD_PATCH_ARRAYS, ROAD_PATCH_FIELDS, ROAD_PATCH_LAYOUTS
 
 RNG = np.random.default_rng(42)
 
@@ -242,8 +242,8 @@ def test_wrong_pointcloud_layout_is_rejected():
 
 
 def test_unknown_schema_version_is_rejected():
-    with pytest.raises(CodecError, match='unknown schema version 2'):
-        _patch(schema_version=2)
+    with pytest.raises(CodecError, match='unknown schema version 3'):
+        _patch(schema_version=3)
     good = EXAMPLES['road_patch'].to_msg()
     grid = np.frombuffer(bytes(good.data), dtype='<f8').reshape(good.height, good.width, -1).copy()
     grid[..., -1] = 7.0
@@ -372,3 +372,43 @@ def test_stamps_beyond_a_builtin_interfaces_time_are_rejected():
     assert OdometryState.from_msg(msg).stamp_ns == MAX_STAMP_NS  # the last representable instant is valid
     with pytest.raises(CodecError, match='builtin_interfaces/Time'):
         BrakePedal(MAX_STAMP_NS + 1, force=0.0)
+
+
+def test_stated_adherence_round_trips_with_unknown_nodes():
+    mu = np.full((4, 3), np.nan)
+    mu[1:3, :] = [[0.4, 0.4, 0.9], [0.05, 3.0, 0.01]]
+    patch = _patch(mu=mu)
+    back = RoadPatch.from_msg(patch.to_msg())
+    assert back == patch and back.schema_version == 2
+    np.testing.assert_array_equal(back.mu, mu)  # NaN where not stated, the values bit for bit
+    fields = [f.name for f in patch.to_msg().fields]
+    assert fields[-2:] == ['mu', 'schema_version']  # a scalar field Foxglove can colour by
+    assert np.isnan(_patch().mu).all()  # nothing stated by default
+
+
+def test_version_1_patches_are_read_as_stating_no_adherence():
+    """A patch recorded before version 2: its layout has no mu field."""
+    v1 = _patch(schema_version=1)
+    msg = v1.to_msg()
+    assert [f.name for f in msg.fields] == list(ROAD_PATCH_LAYOUTS[1])
+    back = RoadPatch.from_msg(msg)
+    assert back.schema_version == 1 and np.isnan(back.mu).all() and back == v1
+    assert bytes(back.to_msg().data) == bytes(msg.data)  # re-encoded as recorded
+    with pytest.raises(CodecError, match='schema version 1 cannot carry an adherence'):
+        _patch(schema_version=1, mu=np.full((4, 3), 0.5))
+
+
+def test_bad_adherence_and_mismatched_version_are_rejected():
+    for bad in (0.0, -0.5, 3.5, np.inf):
+        mu = np.full((4, 3), np.nan)
+        mu[2, 1] = bad
+        with pytest.raises(CodecError, match=r'RoadPatch\.mu: adherence'):
+            _patch(mu=mu)
+    with pytest.raises(CodecError, match=r'RoadPatch\.mu: expected shape \(4, 3\)'):
+        _patch(mu=np.zeros((3, 4)))
+    msg = _patch().to_msg()
+    grid = np.frombuffer(bytes(msg.data), dtype='<f8').reshape(msg.height, msg.width, -1).copy()
+    grid[..., -1] = 1.0  # says version 1 in the version 2 layout
+    msg.data = grid.tobytes()
+    with pytest.raises(CodecError, match='schema_version: 1 in the field layout of version 2'):
+        RoadPatch.from_msg(msg)

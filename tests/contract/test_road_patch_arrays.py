@@ -11,7 +11,7 @@ from __future__ import annotations
 import dataclasses
 
 from nonplanar_msgs_py import RoadPatch
-from nonplanar_msgs_py.codecs import ROAD_PATCH_ARRAYS, ROAD_PATCH_FIELDS
+from nonplanar_msgs_py.codecs import ROAD_PATCH_ARRAYS, ROAD_PATCH_FIELDS, ROAD_PATCH_LAYOUTS
 from nonplanar_safety.road.patch import PATCH_ARRAYS, PatchSamples
 from nonplanar_safety.road.surface import SurfacePartials
 
@@ -26,15 +26,17 @@ def test_the_contract_and_the_core_list_the_same_patch_arrays():
 
 def test_each_layer_s_types_hold_exactly_its_list():
     assert _fields(SurfacePartials) == PATCH_ARRAYS
-    assert _fields(PatchSamples) == ('s', 'y', *PATCH_ARRAYS)
-    assert _fields(RoadPatch) == ('stamp_ns', 's', 'y', *ROAD_PATCH_ARRAYS, 'frame_id', 'schema_version')
+    assert _fields(PatchSamples) == ('s', 'y', *PATCH_ARRAYS, 'mu')
+    assert _fields(RoadPatch) == ('stamp_ns', 's', 'y', *ROAD_PATCH_ARRAYS, 'mu', 'frame_id', 'schema_version')
 
 
-def test_the_pointcloud_layout_is_the_recorded_one():
-    # the wire format of the recorded bags: position, grid coordinates, then three columns per partial
-    assert ROAD_PATCH_FIELDS == (
+def test_the_pointcloud_layouts_are_the_recorded_ones():
+    # the wire format of the recorded bags: position, grid coordinates, then three columns per partial; version 2
+    # adds the stated adherence before the version
+    geometry = (
         ('x', 'y', 'z', 'coord_s', 'coord_y')
         + ('xs_x', 'xs_y', 'xs_z', 'xy_x', 'xy_y', 'xy_z')
         + ('xss_x', 'xss_y', 'xss_z', 'xsy_x', 'xsy_y', 'xsy_z', 'xyy_x', 'xyy_y', 'xyy_z')
-        + ('schema_version',)
     )
+    assert ROAD_PATCH_LAYOUTS == {1: geometry + ('schema_version',), 2: geometry + ('mu', 'schema_version')}
+    assert ROAD_PATCH_FIELDS == ROAD_PATCH_LAYOUTS[2]

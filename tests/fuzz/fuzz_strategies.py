@@ -226,7 +226,8 @@ def _synthetic_grid(ns, ny, s_range, y_range) -> np.ndarray:
     grid[..., _FIELD['coord_s']], grid[..., _FIELD['coord_y']] = S, Y
     grid[..., _FIELD['xs_x']] = 1.0
     grid[..., _FIELD['xy_y']] = 1.0
-    grid[..., _FIELD['schema_version']] = 1.0
+    grid[..., _FIELD['mu']] = math.nan
+    grid[..., _FIELD['schema_version']] = 2.0
     return grid
 
 

@@ -21,6 +21,7 @@ from nonplanar_msgs_py import (
 )
 from nonplanar_safety.nodes.road_map_node import patch_to_codec
 from nonplanar_safety.road import load_road, sample_patch
+from nonplanar_safety.road.friction import FrictionProfile
 
 CONFIG = Path(__file__).resolve().parents[2] / 'ros2_ws/src/nonplanar_safety/config/safety_node.yaml'
 RATE_HZ = 20.0
@@ -415,3 +416,34 @@ def test_every_finished_plan_status_has_a_diagnostic_level():
     assert STATUS_LEVELS[PlanStatus.SOFT_FALLBACK] == DiagnosticEntry.WARN
     assert STATUS_LEVELS[PlanStatus.OPTIMAL] == DiagnosticEntry.OK
     assert set(PlanStatus) - set(STATUS_LEVELS) == {PlanStatus.TIME_LIMIT, PlanStatus.SOLVER_FAILED}
+
+
+def _patch_of(road):
+    return patch_to_codec(sample_patch(road, 0.0, 160.0, ds=PATCH_DS, half_width=3.0, dy=1.0), 0, 'map').to_msg()
+
+
+def _planner_after_new_patch(h, msg):
+    h.patch_msg = msg
+    h.steps = 0  # the next feed publishes the patch
+    stamp = h.t_ns
+    h.advance(0.3)
+    assert spin_until(h.executor, lambda: h.node.inputs['patch'].value[0] >= stamp, 10.0), 'patch not received'
+    h.advance(0.1)
+    return _last_status(h.diags, '/ego/safety_node: planner'), h.corrections[-1]
+
+
+def test_the_adherence_a_patch_states_is_planned_with_and_the_diagnostic_names_its_source(harness):
+    """The same state (20 m/s at s = 20 m towards the U-turn) with a patch that states mu 0.9 on the road and 0.4
+    on 20 m of the arc, and with one that states nothing (the node's mu, the shipped 1.0, applies): the wet patch
+    brakes harder, and the diagnostic says the map bound the plan."""
+    h = harness
+    mu = h.node.cfg.vehicle.mu
+    plain, plain_corr = _planner_after_new_patch(h, h.patch_msg)
+    assert plain.value('mu_min_source') == 'default' and float(plain.value('mu_min')) == pytest.approx(mu)
+    assert plain.value('mu_binding_source') in ('default', 'none')
+    wet_road = h.road.with_friction(FrictionProfile(np.array([0.0, 90.0, 110.0]), np.array([0.9, 0.4, 0.9])))
+    wet, wet_corr = _planner_after_new_patch(h, _patch_of(wet_road))
+    assert wet.level == 0, wet.message
+    assert wet.value('mu_min_source') == 'map' and wet.value('mu_min') == '0.400'
+    assert wet.value('mu_binding_source') == 'map'
+    assert wet_corr.f1_minus_b < plain_corr.f1_minus_b - 100.0  # brakes harder, by more than 100 N

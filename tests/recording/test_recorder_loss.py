@@ -206,7 +206,9 @@ def _stop_between_two_bursts(ros_context, peer, path, n_before: int, n_after: in
     try:
         assert spin_until(executor, lambda: pub.get_subscription_count() > 0, 10.0), 'recorder did not match'
         pub.publish(values[0].to_msg())
-        assert spin_until(executor, lambda: rec.received == 1, 10.0)
+        # written, not only taken: the first write declares the topic (its definition is looked up), which can
+        # take longer than the bursts below; an abandoned stop would then count it as lost
+        assert spin_until(executor, lambda: rec.counts['/odom'] == 1, 10.0)
         executor.remove_node(rec.node)  # the recorder stops spinning: the rest waits in its reader history
         for v in values[1 : 1 + n_before]:
             pub.publish(v.to_msg())

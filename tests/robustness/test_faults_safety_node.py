@@ -245,12 +245,16 @@ def test_out_of_range_field_gives_finite_bounded_output(shared, topic, key, path
     assert inputs.level == 0 and corr.f1_minus_b < BRAKING_N, inputs.message
 
 
-@pytest.mark.parametrize('column', ROAD_PATCH_FIELDS)
-def test_non_finite_patch_column_is_rejected(shared, column):
+@pytest.mark.parametrize(
+    ('column', 'value'),
+    [(c, math.nan) for c in ROAD_PATCH_FIELDS if c != 'mu'] + [('mu', math.inf), ('mu', 0.0), ('mu', 5.0)],
+)
+def test_non_finite_patch_column_is_rejected(shared, column, value):
+    """NaN anywhere but in ``mu`` (where it means "not stated"), and an adherence outside the contract's range."""
     h = shared
     msg = _patch_msg(stamp_ns=h.t_ns)
     data = np.frombuffer(bytes(msg.data), dtype='<f8').reshape(msg.height, msg.width, -1).copy()
-    data[20, 3, ROAD_PATCH_FIELDS.index(column)] = math.nan
+    data[20, 3, ROAD_PATCH_FIELDS.index(column)] = value
     msg.data = data.tobytes()
     _deliver(h, 'road_patch', 'patch', msg)
     corr, inputs, planner = _cycle_now(h)

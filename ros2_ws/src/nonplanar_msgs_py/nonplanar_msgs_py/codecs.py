@@ -24,14 +24,23 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState, PointCloud2, PointField
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-from .contract import BODY_FRAME, MAP_FRAME, ROAD_PATCH_MAX_COORD, ROAD_PATCH_MAX_POINTS, ROAD_PATCH_MAX_SPAN
+from .contract import (
+    BODY_FRAME,
+    MAP_FRAME,
+    ROAD_PATCH_MAX_COORD,
+    ROAD_PATCH_MAX_POINTS,
+    ROAD_PATCH_MAX_SPAN,
+    ROAD_PATCH_MU_RANGE,
+)
 
 __all__ = [
     'CodecError',
     'RoadPatch',
     'ROAD_PATCH_SCHEMA_VERSION',
+    'ROAD_PATCH_READ_VERSIONS',
     'ROAD_PATCH_ARRAYS',
     'ROAD_PATCH_FIELDS',
+    'ROAD_PATCH_LAYOUTS',
     'OdometryState',
     'ImuSample',
     'BrakePedal',
@@ -145,7 +154,7 @@ class _Codec:
         for f in dataclasses.fields(self):
             a, b = getattr(self, f.name), getattr(other, f.name)
             if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
-                if a is None or b is None or not np.array_equal(a, b):
+                if a is None or b is None or not np.array_equal(a, b, equal_nan=True):
                     return False
             elif a != b:
                 return False
@@ -161,18 +170,25 @@ def _set(obj, **values):
 
 # ----------------------------------------------------------------------------- road patch
 
-ROAD_PATCH_SCHEMA_VERSION = 1
+#: The schema version this build writes: 2 adds the ``mu`` field (the adherence the map states at each node).
+ROAD_PATCH_SCHEMA_VERSION = 2
+#: The versions this build reads: version 1 (no ``mu``; recorded before adherence was carried) reads as "no
+#: adherence stated".
+ROAD_PATCH_READ_VERSIONS = (1, 2)
 #: The surface arrays of a :class:`RoadPatch`, in order, each (ns, ny, 3) on the (s, y) grid: the position x [m], its
 #: first partials xs, xy [1] and its second partials xss, xsy, xyy [1/m].
 ROAD_PATCH_ARRAYS = ('x', 'xs', 'xy', 'xss', 'xsy', 'xyy')
 #: The partials: in the PointCloud2 after the position (x, y, z) and the grid coordinates, three columns each.
 _PARTIAL_ARRAYS = ROAD_PATCH_ARRAYS[1:]
-#: PointCloud2 field names, in order, all FLOAT64 little-endian, count 1.
-ROAD_PATCH_FIELDS = (
-    ('x', 'y', 'z', 'coord_s', 'coord_y')
-    + tuple(f'{v}_{c}' for v in _PARTIAL_ARRAYS for c in 'xyz')
-    + ('schema_version',)
-)
+_GEOMETRY_FIELDS = ('x', 'y', 'z', 'coord_s', 'coord_y') + tuple(f'{v}_{c}' for v in _PARTIAL_ARRAYS for c in 'xyz')
+#: PointCloud2 field names of each readable schema version, in order, all FLOAT64 little-endian, count 1.
+ROAD_PATCH_LAYOUTS = {
+    1: _GEOMETRY_FIELDS + ('schema_version',),
+    2: _GEOMETRY_FIELDS + ('mu', 'schema_version'),
+}
+#: PointCloud2 field names of the version this build writes.
+ROAD_PATCH_FIELDS = ROAD_PATCH_LAYOUTS[ROAD_PATCH_SCHEMA_VERSION]
+_MU_COLUMN = len(_GEOMETRY_FIELDS)
 
 
 @dataclass(frozen=True, eq=False)
@@ -183,6 +199,11 @@ class RoadPatch(_Codec):
         s: (ns,) strictly increasing [m]; y: (ny,) strictly increasing [m]; ns, ny >= 2.
         x: (ns, ny, 3) surface position in ``frame_id`` [m].
         xs, xy: (ns, ny, 3) first partials [1]; xss, xsy, xyy: (ns, ny, 3) second partials [1/m].
+        mu: (ns, ny) the adherence the map states over each node's cell [1], NaN where it states none; each
+            stated value within :data:`~nonplanar_msgs_py.contract.ROAD_PATCH_MU_RANGE`. None (the default): none
+            stated anywhere.
+        schema_version: the layout it is written in, one of :data:`ROAD_PATCH_READ_VERSIONS` (a version 1 patch
+            states no adherence).
     The PointCloud2 is organized with height = ns (rows along s) and width = ny.
     """
 
@@ -195,16 +216,17 @@ class RoadPatch(_Codec):
     xss: np.ndarray
     xsy: np.ndarray
     xyy: np.ndarray
+    mu: np.ndarray | None = None
     frame_id: str = MAP_FRAME
     schema_version: int = ROAD_PATCH_SCHEMA_VERSION
 
     def __post_init__(self):
         c = 'RoadPatch'
         _set(self, stamp_ns=_check_stamp(c, self.stamp_ns), frame_id=_check_frame(c, 'frame_id', self.frame_id))
-        if self.schema_version != ROAD_PATCH_SCHEMA_VERSION:
+        if self.schema_version not in ROAD_PATCH_READ_VERSIONS:
             raise CodecError(
                 f'{c}.schema_version: unknown schema version {self.schema_version!r} '
-                f'(this build reads {ROAD_PATCH_SCHEMA_VERSION})'
+                f'(this build reads {", ".join(map(str, ROAD_PATCH_READ_VERSIONS))})'
             )
         s = _array(c, 's', self.s, (None,))
         y = _array(c, 'y', self.y, (None,))
@@ -227,6 +249,7 @@ class RoadPatch(_Codec):
         _set(self, s=s, y=y)
         for name in ROAD_PATCH_ARRAYS:
             _set(self, **{name: _array(c, name, getattr(self, name), (s.size, y.size, 3))})
+        _set(self, mu=_adherence(c, self.mu, (s.size, y.size), self.schema_version))
 
     def to_msg(self) -> PointCloud2:
         ns, ny = self.s.size, self.y.size
@@ -235,18 +258,20 @@ class RoadPatch(_Codec):
         for v in _PARTIAL_ARRAYS:
             arr = getattr(self, v)
             cols += [arr[..., 0], arr[..., 1], arr[..., 2]]
+        if self.schema_version >= 2:
+            cols.append(self.mu)
         cols.append(np.full((ns, ny), float(self.schema_version)))
         data = np.ascontiguousarray(np.stack(cols, axis=-1), dtype='<f8')
+        names = ROAD_PATCH_LAYOUTS[self.schema_version]
         msg = PointCloud2()
         msg.header.stamp = stamp_to_msg(self.stamp_ns)
         msg.header.frame_id = self.frame_id
         msg.height, msg.width = ns, ny
         msg.fields = [
-            PointField(name=n, offset=8 * i, datatype=PointField.FLOAT64, count=1)
-            for i, n in enumerate(ROAD_PATCH_FIELDS)
+            PointField(name=n, offset=8 * i, datatype=PointField.FLOAT64, count=1) for i, n in enumerate(names)
         ]
         msg.is_bigendian = False
-        msg.point_step = 8 * len(ROAD_PATCH_FIELDS)
+        msg.point_step = 8 * len(names)
         msg.row_step = msg.point_step * ny
         msg.is_dense = True
         msg.data = data.tobytes()
@@ -260,9 +285,11 @@ class RoadPatch(_Codec):
                 f'{c}: wrong PointCloud2 field layout: {len(msg.fields)} fields, expected {len(ROAD_PATCH_FIELDS)}'
             )
         names = tuple(f.name for f in msg.fields)
-        if names != ROAD_PATCH_FIELDS:
+        layout = next((v for v, fields in ROAD_PATCH_LAYOUTS.items() if names == fields), None)
+        if layout is None:
             raise CodecError(
-                f'{c}: wrong PointCloud2 field layout: fields {list(names)}, expected {list(ROAD_PATCH_FIELDS)}'
+                f'{c}: wrong PointCloud2 field layout: fields {list(names)}, expected {list(ROAD_PATCH_FIELDS)} '
+                f'(version {ROAD_PATCH_SCHEMA_VERSION}; version 1 without mu is read too)'
             )
         for i, f in enumerate(msg.fields):
             if f.datatype != PointField.FLOAT64 or f.count != 1 or f.offset != 8 * i:
@@ -272,7 +299,7 @@ class RoadPatch(_Codec):
                 )
         if msg.is_bigendian:
             raise CodecError(f'{c}: wrong PointCloud2 layout: big-endian data is not supported')
-        k = len(ROAD_PATCH_FIELDS)
+        k = len(names)
         if msg.point_step != 8 * k or msg.row_step != msg.point_step * msg.width:
             raise CodecError(
                 f'{c}: wrong PointCloud2 layout: point_step {msg.point_step}, row_step {msg.row_step} '
@@ -292,6 +319,13 @@ class RoadPatch(_Codec):
         v0 = float(version.flat[0])
         if not (math.isfinite(v0) and v0 == int(v0)):
             raise CodecError(f'{c}.schema_version: not an integer ({v0})')
+        if int(v0) not in ROAD_PATCH_READ_VERSIONS:
+            raise CodecError(
+                f'{c}.schema_version: unknown schema version {int(v0)} '
+                f'(this build reads {", ".join(map(str, ROAD_PATCH_READ_VERSIONS))})'
+            )
+        if int(v0) != layout:
+            raise CodecError(f'{c}.schema_version: {int(v0)} in the field layout of version {layout}')
         S, Y = grid[..., 3], grid[..., 4]
         if not (np.all(S == S[:, :1]) and np.all(Y == Y[:1, :])):
             raise CodecError(f'{c}: coord_s / coord_y do not form a rectilinear (s, y) grid')
@@ -303,8 +337,32 @@ class RoadPatch(_Codec):
             s=S[:, 0],
             y=Y[0, :],
             x=grid[..., 0:3],
+            mu=grid[..., _MU_COLUMN] if layout >= 2 else None,
             **vec,
         )
+
+
+def _adherence(codec: str, value, shape: tuple, version: int) -> np.ndarray:
+    """The ``mu`` grid: float64 of ``shape``, each NaN or within ROAD_PATCH_MU_RANGE; all NaN for None. A version 1
+    patch cannot state one."""
+    if value is None:
+        arr = np.full(shape, np.nan)
+    else:
+        try:
+            arr = np.array(value, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise CodecError(f'{codec}.mu: not a numeric array ({exc})') from None
+        if arr.shape != shape:
+            raise CodecError(f'{codec}.mu: expected shape {shape}, got {arr.shape}')
+        lo, hi = ROAD_PATCH_MU_RANGE
+        stated = arr[~np.isnan(arr)]
+        if not np.all((stated >= lo) & (stated <= hi)):
+            bad = stated[~((stated >= lo) & (stated <= hi))][0]
+            raise CodecError(f'{codec}.mu: adherence {bad!r} outside [{lo}, {hi}] (NaN: not stated)')
+        if version < 2 and stated.size:
+            raise CodecError(f'{codec}.mu: schema version {version} cannot carry an adherence (version 2 can)')
+    arr.setflags(write=False)
+    return arr
 
 
 # ----------------------------------------------------------------------------- odometry / imu

@@ -28,6 +28,7 @@ __all__ = [
     'ROAD_PATCH_MAX_COORD',
     'ROAD_PATCH_MAX_POINTS',
     'ROAD_PATCH_MAX_SPAN',
+    'ROAD_PATCH_MU_RANGE',
     'STREAM_QOS',
     'LATCHED_QOS',
     'CLOCK_QOS',
@@ -49,6 +50,9 @@ ROAD_PATCH_MAX_POINTS = 200_000
 ROAD_PATCH_MAX_SPAN = 100_000.0
 #: Largest |s| and |y| of a RoadPatch [m]: 10 000 km (a station counted from anywhere on Earth).
 ROAD_PATCH_MAX_COORD = 1.0e7
+#: Range of a RoadPatch's stated adherence ``mu`` [1] (NaN: not stated): polished ice to racing slicks, the range the
+#: vehicle's ``mu`` parameter takes.
+ROAD_PATCH_MU_RANGE = (0.01, 3.0)
 
 #: Control and sensor streams. Reliable so that lockstep simulation and recording lose
 #: nothing; a best-effort subscriber (RViz, ``qos_profile_sensor_data``) is still compatible.
@@ -102,7 +106,8 @@ TOPICS: dict[str, TopicSpec] = {
             'm, 1, 1/m',
             'Organized grid over (s, y) ahead of the vehicle, y from the centre of the lane it follows (y = 0: the '
             'lane the planner follows): surface position x, y, z and the partials x_s, x_y, x_ss, x_sy, x_yy at '
-            'each node, plus the (s, y) coordinates (codec RoadPatch).',
+            "each node, plus the (s, y) coordinates and the adherence mu the map states over the node's cell "
+            '(NaN where it states none) (codec RoadPatch).',
         ),
         TopicSpec(
             'road_map',

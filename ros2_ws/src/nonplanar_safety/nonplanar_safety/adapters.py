@@ -13,8 +13,9 @@ from .road.patch import PATCH_ARRAYS, PatchSamples
 
 __all__ = ['patch_to_codec', 'codec_to_samples']
 
-#: What a PatchSamples and a RoadPatch both hold, by the same names: the grid (s, y) and the surface arrays.
-_PATCH_GRID_AND_ARRAYS = ('s', 'y', *PATCH_ARRAYS)
+#: What a PatchSamples and a RoadPatch both hold, by the same names: the grid (s, y), the surface arrays and the
+#: stated adherence.
+_PATCH_GRID_AND_ARRAYS = ('s', 'y', *PATCH_ARRAYS, 'mu')
 
 
 def _patch_arrays(patch: PatchSamples | RoadPatch) -> dict[str, object]:

@@ -127,6 +127,12 @@ class StageAdherence:
         """Number of stages whose mu comes from ``source``."""
         return int(np.count_nonzero(self.source == source))
 
+    def binding_source(self, binding) -> str:
+        """The source label of the first stage whose friction cone binds (``binding[k] == 'friction'``, the
+        planner's :attr:`~nonplanar_safety.planner.PlanResult.binding`), 'none' when no cone binds."""
+        k = next((i for i, b in enumerate(binding) if b == 'friction'), None)
+        return 'none' if k is None else AdherenceSource(int(self.source[k])).label
+
     def lowest(self) -> tuple[float, AdherenceSource]:
         """The lowest stage mu and its source (the first stage holding it)."""
         k = int(np.argmin(self.mu))

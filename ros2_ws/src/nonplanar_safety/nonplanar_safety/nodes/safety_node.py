@@ -385,6 +385,7 @@ class SafetyNode(GuardedCallbacksMixin, LeanEventsMixin, LifecycleNode):
         else:  # the solve did not finish: the level of the fallback used
             level = FALLBACK_LEVELS.get(result.fallback, DiagnosticEntry.ERROR)
         binding = next((b for b in result.binding if b != 'none'), 'none')
+        mu_min, mu_min_source = result.adherence.lowest()
         entries.append(
             DiagnosticEntry(
                 'planner',
@@ -397,6 +398,11 @@ class SafetyNode(GuardedCallbacksMixin, LeanEventsMixin, LifecycleNode):
                     ('solve_ms', f'{result.timings.solve * 1e3:.3f}'),
                     ('cycle_ms', f'{result.timings.cycle * 1e3:.3f}'),
                     ('binding', binding),
+                    # Which adherence bound the plan: the source (map, estimate, default) of the first stage whose
+                    # friction cone binds, and the lowest stage mu with its source.
+                    ('mu_binding_source', result.adherence.binding_source(result.binding)),
+                    ('mu_min', f'{mu_min:.3f}'),
+                    ('mu_min_source', mu_min_source.label),
                     ('correction_N', f'{result.correction:.1f}'),
                     ('release_N', f'{result.release:.1f}'),
                     ('release_binding', result.release_binding or 'none'),
