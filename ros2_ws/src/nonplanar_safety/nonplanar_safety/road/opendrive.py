@@ -73,7 +73,7 @@ import math
 import re
 import xml.etree.ElementTree as ET
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -81,6 +81,7 @@ import numpy as np
 
 from .bounds import MAX_HALF_WIDTH, MAX_ROAD_LENGTH, MAX_XODR_BYTES, read_bounded, shown_path
 from .errors import RoadError
+from .friction import MAX_MU, MIN_MU
 from .lane_steps import (
     CORNER_MIN_TURN,
     HEIGHT_STEP,
@@ -412,6 +413,30 @@ class _Sections:
         recs = _station_order(raw, notes)
         self.notes += [n for n in notes if n not in self.notes]
         return recs
+
+    def friction_records(self, k: int, lid: int) -> list[tuple[float, float]]:
+        """(road s, mu) of lane ``lid``'s ``<material friction>`` records in section ``k``, from the section's start
+        (NaN where the lane states none: before its first record, a record without ``friction``, or one outside
+        [MIN_MU, MAX_MU], which is noted), in s order (:func:`_station_order`)."""
+        s0, by_id, where = self.sections[k]
+        raw = []
+        for i, m in enumerate(by_id[lid].findall('material')):
+            wh = f'{where} / lane[{lid}] / material[{i}]'
+            mu = math.nan
+            if m.get('friction') is not None:
+                mu = number_attr(m, 'friction', wh)
+                if not MIN_MU <= mu <= MAX_MU:
+                    self.notes.append(
+                        f'{wh}.friction: {mu:g} is not an adherence (outside [{MIN_MU}, {MAX_MU}]): read as unknown'
+                    )
+                    mu = math.nan
+            raw.append((s0 + number_attr(m, 'sOffset', wh, 0.0), np.array([mu]), wh))
+        notes: list[str] = []
+        recs = [(s, float(v[0])) for s, v in _station_order(raw, notes)]
+        self.notes += [n for n in notes if n not in self.notes]
+        if not recs or recs[0][0] > s0 + STATION_TIE:
+            recs.insert(0, (s0, math.nan))
+        return [(max(s, s0), mu) for s, mu in recs if s < self.section_end(k)]
 
     def default_lane(self) -> int:
         """The driving lane next to the reference line, right side first (lane -1 on a two-way road)."""
@@ -869,6 +894,8 @@ class _Piece:
     start: tuple[float, float, float]  #: (x, y, heading) of the reference line at the entry
     end: tuple[float, float, float]  #: ... at the exit
     exit_lane: int  #: the lane successor link of the last section's lane (forward pieces; same id if none)
+    #: the followed lane's stated adherence (s, mu), piecewise constant from s, NaN where unknown; from s = 0
+    friction: list[tuple[float, float]] = field(default_factory=list)
 
     @property
     def where(self) -> str:
@@ -902,6 +929,7 @@ def _piece(
         lane_id = sec.default_lane()
     chain = sec.lane_chain(lane_id, reverse)
     center, width, (t_min, t_max) = _lane_profiles(sec, chain, 0.0, notes)
+    friction = [rec for k, lid in enumerate(chain) for rec in sec.friction_records(k, lid)]
     if notes is not None:
         notes += sec.notes
     x0, y0, h0 = elements[0].x0, elements[0].y0, elements[0].hdg0
@@ -909,14 +937,22 @@ def _piece(
     if not reverse:
         return _Piece(
             rid, False, length, items, elev, sup, shape,
-            center, width, (t_min, t_max), tuple(chain), (x0, y0, h0), end, sec.successor_lane(chain[-1]),
+            center, width, (t_min, t_max), tuple(chain), (x0, y0, h0), end, sec.successor_lane(chain[-1]), friction,
         )  # fmt: skip
     return _Piece(
         rid, True, length, _reverse_plan(elements, items), _reverse_records(elev, length, 1.0),
         _reverse_records(sup, length, -1.0), _mirror_shape(shape), _reverse_records(center, length, -1.0),
         _reverse_records(width, length, 1.0), (-t_max, -t_min), tuple(chain[::-1]),
         (end[0], end[1], wrap_angle(end[2] + math.pi)), (x0, y0, wrap_angle(h0 + math.pi)), chain[0],
+        _reverse_steps(friction, length),
     )  # fmt: skip
+
+
+def _reverse_steps(recs: list[tuple[float, float]], length: float) -> list[tuple[float, float]]:
+    """Piecewise constant records (s, value) from s = 0 of a road of ``length``, in the reversed road's s: the piece
+    [s_k, s_k+1) becomes [length - s_k+1, length - s_k)."""
+    ends = [s for s, _ in recs[1:]] + [length]
+    return [(length - end, value) for (_, value), end in zip(reversed(recs), reversed(ends), strict=True)]
 
 
 def _elements(items: list[dict], rw: str, notes: list[str] | None = None) -> list:
@@ -1245,6 +1281,7 @@ def _compose(
     sup: list[tuple[float, np.ndarray]] = []
     center: list[tuple[float, np.ndarray]] = []
     width: list[tuple[float, np.ndarray]] = []
+    friction: list[tuple[float, float]] = []
     shifts: list[dict] = []
     shape_ref: list[dict] | None = None
     reach_lo, reach_hi = 0.0, 0.0  # outermost lane borders (route y)
@@ -1302,6 +1339,7 @@ def _compose(
             )
         center += cen
         width += wid
+        friction += [(s + s_shift, mu) for s, mu in piece.friction]
         reach_lo, reach_hi = min(reach_lo, piece.extent[0] - c), max(reach_hi, piece.extent[1] - c)
         spans.append((s_shift, piece))
         s_shift += piece.length
@@ -1329,11 +1367,27 @@ def _compose(
     }
     if extent is not None:
         out['y_min'], out['y_max'] = extent
+    stated = _friction_records(friction, s_shift)
+    if stated:
+        out['friction'] = stated
     if len(shifts) > 1:
         # every road starts at its own x, y, hdg (a reference-shift joint, c unchanged where the reference lines
         # continue): the sub-mm gaps real maps leave between roads do not add up along the route
         out['reference_shift'] = shifts
     return out
+
+
+def _friction_records(recs: list[tuple[float, float]], length: float) -> list[dict]:
+    """The road YAML ``friction`` records of the route's (s, mu) steps: equal neighbours merged, pieces shorter than
+    :data:`STATION_TIE` dropped, none at all when no road states an adherence."""
+    out: list[dict] = []
+    for i, (s, mu) in enumerate(recs):
+        end = recs[i + 1][0] if i + 1 < len(recs) else length
+        value = None if math.isnan(mu) else mu
+        if end - s < STATION_TIE or (out and out[-1]['mu'] == value):
+            continue
+        out.append({'s': float(s), 'mu': value})
+    return out if any(r['mu'] is not None for r in out) else []
 
 
 def _round_corners(
