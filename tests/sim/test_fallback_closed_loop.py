@@ -1,10 +1,11 @@
-"""Issue 19 in the ROS-free closed loop: every solve misses its deadline on purpose (a 1 ms limit; a solve at
-N = 100 takes 1.5-2.5 ms, so nearly every cycle misses and there may be no solved plan at all).
+"""Issue 19 in the ROS-free closed loop: every solve misses its deadline on purpose (a 1 us limit, which no solve
+meets: Clarabel stops at its first time check, so there is never a solved plan to shift).
 
-The loop's planner is given a 1 ms wall-clock limit (``SafetySystem.settings``). The fallback must not brake a
-coasting car on a straight road, and on the U-turn it must still keep the
-car in its lane, braking about as much as the solver's own plan (measured: 3.42 kN against 3.38 kN) instead of
-the 14.7 kN maximum-braking pulse.
+The loop's planner is given that wall-clock limit (``SafetySystem.settings``). The fallback must not brake a
+coasting car on a straight road, and on the U-turn it must still keep the car in its lane with the gentlest
+feasible constant braking, at most 3.68 kN (measured; the solver's own plan brakes 3.38 kN), instead of the
+14.7 kN maximum-braking pulse. (A 1 ms limit, which a solve at N = 100 misses only on a loaded or slow machine,
+made the share of missed cycles depend on the host: 17 of 120 on an idle one.)
 """
 
 from __future__ import annotations
@@ -21,8 +22,8 @@ from nonplanar_sim_bridge.closed_loop import CaseConfig, SafetySystem, run_case
 from nonplanar_sim_bridge.scenario import load_config
 
 VEHICLE = Path(__file__).resolve().parents[2] / 'ros2_ws/src/nonplanar_safety/config/vehicle.yaml'
-#: The deadline that a solve at N = 100 misses (it takes 1.5-2.5 ms), so nearly every cycle falls back.
-MISSED_LIMIT_S = 1e-3
+#: The deadline no solve meets (a solve at N = 100 takes 1-2.5 ms), so every cycle falls back.
+MISSED_LIMIT_S = 1e-6
 
 
 #: The loop's safety system with that deadline (and the shipped margins).
@@ -45,7 +46,7 @@ def test_coasting_on_a_straight_never_gets_a_braking_command():
     r = _run(load_road('straight', {'length': 300.0}), CaseConfig('straight', speed=5.0, safety=True, duration=6.0))
     assert np.all(r.intervention == 0.0), r.summary()  # every cycle's command, at the log rate
     missed, cycles = _missed(r)
-    assert missed >= 0.5 * cycles > 0, r.plan_status  # the deadline was missed (most cycles)
+    assert missed == cycles > 0, r.plan_status  # the deadline was missed in every cycle
 
 
 @pytest.mark.slow  # about 8 s
@@ -55,8 +56,8 @@ def test_uturn_with_missed_deadlines_stays_in_lane_without_a_maximum_braking_pul
     summary = r.summary()
     assert not r.events, summary
     assert summary['max_abs_lateral_offset_m'] < 1.0, summary  # within the 3.5 m lane with margin
-    # the solver's own plan brakes at most 0.23 m g here; maximum braking would be ~1 m g
+    # the solver's own plan brakes at most 0.23 m g here, the constant fallback 0.25 m g; maximum braking ~1 m g
     assert summary['max_intervention_N'] < 0.4 * model.mass * GRAVITY, summary
     assert r.s[-1] > 150.0, summary  # completed the turn (it ends at s = 138.5 m), not braked to a stop in it
     missed, cycles = _missed(r)
-    assert missed >= 0.5 * cycles > 0, r.plan_status
+    assert missed == cycles > 0, r.plan_status

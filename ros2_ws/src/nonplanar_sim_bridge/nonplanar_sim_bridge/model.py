@@ -34,7 +34,8 @@ Model
   Slip kappa = (omega r - v_x)/max(|v_x|, v_reg), tan(alpha) = -v_y/max(|v_x|, v_reg):
   below v_reg the tires act as stiff viscous dampers, which makes standstill benign.
   Road adherence: ``VehicleParams.mu``, or per station with ``SimParams.mu_profile`` (a wet
-  patch): each tire takes :meth:`Simulator.mu_at` of its own station s + x_i cos(theta_s)
+  patch), or, without one, the friction the road states (``Road.friction_profile``): each
+  tire takes :meth:`Simulator.mu_at` of its own station s + x_i cos(theta_s)
   (s treated as arc length: exact on a level road, off by the factor |x_s| on a grade).
 * Wheel spin: I_w omega_dot = -F_x r - T_brake sign(omega) + T_drive, integrated with an
   implicit (backward) Euler step on the tire term linearised in the slip, since the wheel
@@ -71,6 +72,7 @@ for a single point, twice the whole step budget; ``tests/sim`` checks it against
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass, field
 
@@ -298,6 +300,7 @@ class Simulator:
         self.params = sim_params if sim_params is not None else SimParams()
         if not isinstance(self.params, SimParams):
             raise TypeError(f'sim_params must be SimParams, got {type(self.params).__name__}')
+        self._mu_steps = self._true_adherence(road)
         self.state = (initial_state or State()).copy()
         for name in ('t', 's', 'y', 'theta_s', 'v1', 'v2', 'w3'):
             if not math.isfinite(getattr(self.state, name)):
@@ -448,7 +451,7 @@ class Simulator:
         h = veh.com_height
         i1, i2, i3 = veh.inertia_roll, veh.inertia_pitch, veh.inertia_yaw
         mu = veh.mu
-        profile = sp.mu_profile
+        profile = self._mu_steps is not None
         r_w = sp.wheel_radius
         i_w = sp.wheel_inertia
         v_reg = sp.v_regularization
@@ -641,15 +644,34 @@ class Simulator:
         return st
 
     # ------------------------------------------------------------------ outputs
+    def _true_adherence(self, road: Surface) -> tuple[list[float], list[float]] | None:
+        """(starts, mu) of the true adherence as steps along s, or None for ``VehicleParams.mu`` everywhere.
+
+        ``SimParams.mu_profile`` when it has segments (``VehicleParams.mu`` between them), else the friction the road
+        states (``Road.friction_profile``, ``VehicleParams.mu`` where it states none): a road map is right about its
+        own road unless a scenario says otherwise."""
+        base = self.vehicle.mu
+        starts, values = [-math.inf], [base]
+        if self.params.mu_profile:
+            for s0, s1, mu in self.params.mu_profile:
+                starts += [s0, s1]
+                values += [mu, base]
+            return starts, values
+        profile = getattr(road, 'friction_profile', None)
+        if profile is None or not profile.is_known:
+            return None
+        for s0, mu in zip(profile.start, profile.mu, strict=True):
+            starts.append(float(s0))
+            values.append(base if math.isnan(mu) else float(mu))
+        return starts, values
+
     def mu_at(self, s: float) -> float:
-        """True road adherence at station ``s`` [m]: the mu of the ``SimParams.mu_profile`` segment with
-        s_start <= s < s_end, else ``VehicleParams.mu``."""
-        for s0, s1, mu in self.params.mu_profile:
-            if s < s0:
-                break  # sorted by s_start
-            if s < s1:
-                return mu
-        return self.vehicle.mu
+        """True road adherence at station ``s`` [m] (:meth:`_true_adherence`): the ``SimParams.mu_profile`` segment
+        with s_start <= s < s_end, else the road's stated friction, else ``VehicleParams.mu``."""
+        if self._mu_steps is None:
+            return self.vehicle.mu
+        starts, values = self._mu_steps
+        return values[bisect.bisect_right(starts, s) - 1]
 
     @property
     def road_curvature(self) -> float:

@@ -200,7 +200,8 @@ class SimParams(ParamSchema, error=SimParamsError, owner='sim'):
     #: seed of the sensor noise generator (:class:`.sensors.SensorModel`), 0 .. 2**31 - 1
     seed: int = field(default=0, metadata=field_meta('', 0, MAX_SEED))
     #: road adherence by station: ((s_start, s_end, mu), ...) [m, m, 1]; on [s_start, s_end) a tire whose station
-    #: is there has this mu instead of the vehicle's (see ``Simulator.mu_at``); () = the vehicle's mu everywhere
+    #: is there has this mu instead of the vehicle's (see ``Simulator.mu_at``); () = the friction the road states,
+    #: else the vehicle's mu
     mu_profile: tuple = field(default=(), metadata=field_meta(convert=_mu_profile))
 
     def _check_relations(self) -> None:
