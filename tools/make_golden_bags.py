@@ -21,17 +21,24 @@ from nonplanar_bringup.launcher import use_localhost_dds
 ROOT = Path(__file__).resolve().parents[1]
 TOPICS = ['odom', 'imu', 'brake_pedal', 'road_patch', 'clock', 'brake_correction', 'wheel_brake_command', 'diagnostics']
 PATCH = {'lookahead': 130.0, 'half_width': 2.5, 'resolution_y': 1.25, 'rate_hz': 5.0}
+#: The U-turn with a wet patch its road states (mu 0.4 on s 90..110 m): its patches carry the adherence (schema 2).
+WET_ROAD = ROOT / 'ros2_ws/src/nonplanar_safety/config/roads/uturn_wet_patch.yaml'
 GOLDEN = (
     (DemoCase('golden_uturn_nonplanar', 'approach of the U-turn, nonplanar model', True), 3.0),
     (DemoCase('golden_uturn_planar', 'approach of the U-turn, planar model', True, road_model='planar'), 3.0),
+    (DemoCase('golden_uturn_wet', 'approach of the U-turn with a stated wet patch', True, road=str(WET_ROAD)), 3.0),
 )
 
 
-def main() -> int:
+def main(argv: list[str] | None = None) -> int:
+    """Re-bless every golden bag, or only the ones named: ``make_golden_bags.py golden_uturn_wet``."""
+    names = set(sys.argv[1:] if argv is None else argv)
     use_localhost_dds()
     out = ROOT / 'tests' / 'data'
     out.mkdir(parents=True, exist_ok=True)
     for case, duration in GOLDEN:
+        if names and case.name not in names:
+            continue
         bag = run_demo_case(
             case,
             out,

@@ -7,6 +7,7 @@ minimum of stated numbers is one of them); stations are compared to 1e-9 m (sums
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -125,3 +126,15 @@ def test_patch_without_stated_friction_is_unknown_and_lane_frame_reads_the_road(
     frame = LaneFrame(_uturn(), s_offset=100.0)
     assert frame.friction(195.0, 196.0, 1.0) == 0.4 and frame.friction(150.0, 151.0, 0.0) == 0.9
     assert math.isnan(float(load_road('straight').friction(1.0, 2.0, 0.0)))
+
+
+def test_the_shipped_wet_patch_road_is_the_built_in_uturn_with_friction():
+    """config/roads/uturn_wet_patch.yaml must not drift from the built-in road it copies: the same surface to
+    rounding (the YAML holds the built-in's numbers to 17 digits), plus the wet patch."""
+    path = Path(__file__).resolve().parents[2] / 'ros2_ws/src/nonplanar_safety/config/roads/uturn_wet_patch.yaml'
+    wet, uturn = Road.from_yaml(path), load_road('uturn')
+    assert wet.s_max == pytest.approx(uturn.s_max, abs=1e-12)
+    s = np.linspace(0.0, uturn.s_max, 400)
+    for y in (-5.0, 0.0, 5.0):
+        np.testing.assert_allclose(wet.partials(s, y).x, uturn.partials(s, y).x, atol=1e-9)
+    assert wet.friction_profile.to_records() == [{'s': 0.0, 'mu': 0.9}, {'s': 90.0, 'mu': 0.4}, {'s': 110.0, 'mu': 0.9}]

@@ -4,12 +4,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
 
 from nonplanar_msgs_py import BrakeCorrection
-from nonplanar_safety.recording.bag import BagWriter, bag_info, read_raw
+from nonplanar_safety.recording.bag import BagWriter, bag_info, read_bag, read_raw
 from nonplanar_safety.recording.replay import check_bag, main
 
 DATA = Path(__file__).resolve().parents[1] / 'data'
@@ -137,3 +138,29 @@ def test_republish_sends_the_recorded_inputs_into_live_subscribers(ros_context_o
     assert {n: len(v) for n, v in got.items()} == expected
     first = OdometryState.from_msg(got['/ego/odom'][0])
     assert first.linear_velocity[0] == pytest.approx(20.0, abs=0.1)  # the recorded drive starts at 20 m/s
+
+
+def test_the_wet_patch_bag_carries_the_stated_adherence_through_recorder_and_replay():
+    """The recorded patches (schema 2) hold exactly the adherence the road states over each node's cell, and the
+    recorded planner diagnostics say the map bound the plan; the replay check of that bag passes (above)."""
+    from nonplanar_msgs_py import DiagnosticReport, RoadPatch
+    from nonplanar_safety.road import Road
+    from nonplanar_safety.road.lane_frame import LaneFrame
+    from nonplanar_safety.road.patch import node_friction
+
+    bag = DATA / 'golden_uturn_wet.mcap'
+    road = Road.from_yaml(SAFETY_YAML.parents[1] / 'config/roads/uturn_wet_patch.yaml')
+    msgs = read_bag(bag, ['/ego/road/patch', '/diagnostics'])
+    patches = [RoadPatch.from_msg(m) for _, m in msgs['/ego/road/patch']]
+    assert len(patches) >= 10 and {p.schema_version for p in patches} == {2}
+    for p in patches:
+        np.testing.assert_array_equal(p.mu, node_friction(LaneFrame(road), p.s, p.y))
+    assert any((p.mu == 0.4).any() for p in patches)
+    planner = [
+        dict(st.values)
+        for _, m in msgs['/diagnostics']
+        for st in DiagnosticReport.from_msg(m).statuses
+        if st.name.endswith('safety_node: planner')
+    ]
+    sources = [v['mu_binding_source'] for v in planner if v.get('status') == 'optimal']
+    assert sources and set(sources) <= {'map', 'none'} and 'map' in sources
