@@ -43,6 +43,7 @@ INPUT_TIMEOUTS = {
     'brake_pedal': 'pedal_timeout',
     'road_patch': 'patch_timeout',
     'brake_correction': 'correction_timeout',
+    'friction_estimate': 'estimate_timeout',
 }
 #: Who publishes each input in the demo graph, and the parameter of that node that sets its rate.
 INPUT_SOURCES = {
@@ -51,6 +52,7 @@ INPUT_SOURCES = {
     'brake_pedal': ('driver', None),
     'road_patch': ('road_map', 'rate_hz'),
     'brake_correction': ('safety', 'rate_hz'),
+    'friction_estimate': (None, None),  # optional: no node of the demo graph publishes it
 }
 #: (node name, output key) -> how often it is published: a text, ``{param}`` replaced by the parameter's
 #: name and declared default.
@@ -308,8 +310,10 @@ def _input_row(node: NodeDeclarations, ep: Endpoint, everyone: dict[str, NodeDec
         raise LookupError(f'{node.name} subscribes {ep.topic}: no timeout parameter for it in INPUT_TIMEOUTS')
     timeout = _with_value(node, timeout_name)
     source_key, rate_param = INPUT_SOURCES[key]
-    source = everyone[source_key]
-    if rate_param:
+    source = everyone.get(source_key)
+    if source is None:
+        rate = 'optional, more often than the timeout; nothing of the demo graph publishes it'
+    elif rate_param:
         rate = f'more often than the timeout; demo: {source.name} {_with_value(source, rate_param)}'
     else:
         rate = f'more often than the timeout; demo: {source.name}, one per odometry message'

@@ -14,6 +14,7 @@ from nonplanar_msgs_py import (
     CodecError,
     DiagnosticEntry,
     DiagnosticReport,
+    FrictionEstimate,
     ImuSample,
     LossOfControlEntry,
     LossOfControlReport,
@@ -64,6 +65,7 @@ EXAMPLES = {
     'steering': SteeringCommand(stamp_ns=45, angle=-0.0123),
     'brake_correction': BrakeCorrection(stamp_ns=46, f1_minus_b=-812.25, f1_target=-812.25, b_nominal=0.0),
     'speed_profile': SpeedProfile(*(RNG.normal(size=7) for _ in range(5))),
+    'friction_estimate': FrictionEstimate(stamp_ns=53, mu=0.45, confidence=0.8, distance=30.0, mu_lower_bound=0.3),
     'wheel_brake_command': WheelBrakeCommand(stamp_ns=47, torque=(100.0, 100.5, 50.25, 0.0)),
     'sim_wheels': WheelGroundTruth(
         stamp_ns=48, slip=RNG.normal(size=4), spin=RNG.normal(size=4), load=(4e3, 4e3, 3e3, 1.0)
@@ -412,3 +414,23 @@ def test_bad_adherence_and_mismatched_version_are_rejected():
     msg.data = grid.tobytes()
     with pytest.raises(CodecError, match='schema_version: 1 in the field layout of version 2'):
         RoadPatch.from_msg(msg)
+
+
+def test_friction_estimate_ranges_and_flag():
+    e = FrictionEstimate(1, mu=0.5, confidence=1.0, distance=0.0, mu_lower_bound=0.5, drop=True)
+    assert FrictionEstimate.from_msg(e.to_msg()) == e and e.to_msg().position[4] == 1.0
+    for kw, field in (
+        ({'mu': 0.0}, 'mu'),
+        ({'mu': 3.5}, 'mu'),
+        ({'confidence': 1.5}, 'confidence'),
+        ({'distance': -1.0}, 'distance'),
+        ({'mu_lower_bound': 0.6}, 'mu_lower_bound'),  # above the estimate itself
+        ({'confidence': float('nan')}, 'confidence'),
+    ):
+        args = {'mu': 0.5, 'confidence': 0.5, 'distance': 10.0, 'mu_lower_bound': 0.2, **kw}
+        with pytest.raises(CodecError, match=rf'FrictionEstimate\.{field}'):
+            FrictionEstimate(1, **args)
+    msg = e.to_msg()
+    msg.position = [0.5, 1.0, 0.0, 0.5, 0.5]
+    with pytest.raises(CodecError, match=r'FrictionEstimate\.drop: expected 0 or 1'):
+        FrictionEstimate.from_msg(msg)

@@ -15,6 +15,7 @@ from nonplanar_msgs_py import (
     BrakePedal,
     ClockTime,
     DiagnosticReport,
+    FrictionEstimate,
     ImuSample,
     OdometryState,
     SpeedProfile,
@@ -45,7 +46,7 @@ class Harness(NodeHarness):
                 'speed_profile': SpeedProfile,
                 'diagnostics': DiagnosticReport,
             },
-            inputs=('odom', 'imu', 'brake_pedal', 'road_patch', 'clock'),
+            inputs=('odom', 'imu', 'brake_pedal', 'road_patch', 'clock', 'friction_estimate'),
         )
         self.corrections = self.received['brake_correction']
         self.profiles = self.received['speed_profile']
@@ -96,9 +97,16 @@ class Harness(NodeHarness):
         if with_pedal:
             self.publish('brake_pedal', BrakePedal(t, force=pedal))
 
-    def advance(self, seconds, step=0.01, **feed):
-        """Advance sim time in ``step`` increments, feeding inputs each step (see NodeHarness.advance)."""
-        super().advance(seconds, step, each_step=lambda t: self.feed(t, **feed))
+    def advance(self, seconds, step=0.01, estimate=None, **feed):
+        """Advance sim time in ``step`` increments, feeding inputs each step (see NodeHarness.advance), and with
+        ``estimate`` (FrictionEstimate keyword arguments) a friction estimate each step."""
+
+        def each_step(t):
+            self.feed(t, **feed)
+            if estimate is not None:
+                self.publish('friction_estimate', FrictionEstimate(t, **estimate))
+
+        super().advance(seconds, step, each_step=each_step)
 
 
 def _harness(road=('uturn', None)):
@@ -447,3 +455,49 @@ def test_the_adherence_a_patch_states_is_planned_with_and_the_diagnostic_names_i
     assert wet.value('mu_min_source') == 'map' and wet.value('mu_min') == '0.400'
     assert wet.value('mu_binding_source') == 'map'
     assert wet_corr.f1_minus_b < plain_corr.f1_minus_b - 100.0  # brakes harder, by more than 100 N
+
+
+def _adherence_and_planner(h):
+    return _last_status(h.diags, '/ego/safety_node: adherence'), _last_status(h.diags, '/ego/safety_node: planner')
+
+
+def test_a_confident_friction_estimate_lowers_the_plan_s_mu_where_it_applies_and_a_stale_one_is_ignored(harness):
+    """20 m/s at s = 20 m towards the U-turn, the patch states nothing (the node's mu 1.0 applies). An estimate of
+    0.5 over 150 m (the whole horizon) with confidence 0.9 is planned with, and brakes harder; at confidence 0.3 it
+    is ignored; once the estimator stops it goes stale after estimate_timeout (0.5 s) and the map and mu apply
+    again, a WARN (never an error: the estimate is optional)."""
+    h = harness
+    h.advance(0.3)
+    adherence, planner = _adherence_and_planner(h)
+    assert adherence.level == 0 and 'no friction estimate received' in adherence.message
+    assert planner.value('mu_min_source') == 'default' and planner.value('estimate_mu') == 'none'
+    none_corr = h.corrections[-1].f1_minus_b
+    low = {'mu': 0.5, 'confidence': 0.9, 'distance': 150.0, 'mu_lower_bound': 0.3}
+    h.advance(0.3, estimate=low)
+    adherence, planner = _adherence_and_planner(h)
+    assert adherence.level == 0 and 'estimate mu 0.500, confidence 0.90, over 150 m: used' in adherence.message
+    assert planner.value('mu_min_source') == 'estimate' and planner.value('mu_binding_source') == 'estimate'
+    assert float(planner.value('estimate_mu')) == 0.5 and float(planner.value('estimate_distance_m')) == 150.0
+    assert h.corrections[-1].f1_minus_b < none_corr - 100.0
+    h.advance(0.3, estimate={**low, 'confidence': 0.3})
+    adherence, planner = _adherence_and_planner(h)
+    assert 'ignored (confidence below 0.5)' in adherence.message and planner.value('mu_min_source') == 'default'
+    h.advance(0.7)  # the estimator stopped
+    adherence, planner = _adherence_and_planner(h)
+    inputs = _last_status(h.diags, '/ego/safety_node: inputs')
+    assert adherence.level == 1 and 'friction_estimate: stale' in adherence.message and 'ignored' in adherence.message
+    assert planner.value('mu_min_source') == 'default' and inputs.level == 0
+    assert h.corrections[-1].f1_minus_b == pytest.approx(none_corr, abs=1.0)  # as before the estimate
+
+
+def test_a_friction_estimate_in_the_wrong_frame_is_rejected_and_ignored(harness):
+    h = harness
+
+    def wrong_frame(t):
+        h.feed(t)
+        h.publish('friction_estimate', FrictionEstimate(t, 0.3, 1.0, 100.0, frame_id='map'))
+
+    NodeHarness.advance(h, 0.3, 0.01, each_step=wrong_frame)
+    adherence, planner = _adherence_and_planner(h)
+    assert adherence.level == 1 and 'invalid message rejected' in adherence.message, adherence.message
+    assert planner.level == 0 and planner.value('mu_min_source') == 'default'

@@ -17,6 +17,8 @@ NS = '/ego'
 SIM_SECONDS = 2.0
 RATE_HZ = 100.0  # sim_node publish_rate_hz
 SIM_TOPICS = ('odom', 'imu', 'clock', 'sim_wheels', 'sim_tire_forces', 'sim_state', 'sim_events')
+#: Contract topics no node of the demo graph publishes (an optional input of safety_node).
+UNPUBLISHED = ('friction_estimate',)
 
 
 def _name(key):
@@ -55,7 +57,7 @@ def test_graph_processes_recorded_and_read_back_with_rosbags_and_mcap_ros2(tmp_p
     procs = []
     try:
         procs = start_processes(specs[1:], NS, env=env)
-        others = [k for k in TOPICS if k not in SIM_TOPICS]
+        others = [k for k in TOPICS if k not in SIM_TOPICS + UNPUBLISHED]
         assert spin_until(
             executor,
             lambda: all(recorder.topics[_name(k)].subscription.get_publisher_count() > 0 for k in others),
@@ -100,6 +102,9 @@ def test_graph_processes_recorded_and_read_back_with_rosbags_and_mcap_ros2(tmp_p
     assert mcap_counts == {t: n for t, n in counts.items() if n}
 
     for key in TOPICS:
+        if key in UNPUBLISHED:
+            assert counts.get(_name(key), 0) == 0, key
+            continue
         assert counts.get(_name(key), 0) > 0, f'{key} missing from the bag: {counts}'
     odom = counts[_name('odom')]
     assert odom == round(SIM_SECONDS * RATE_HZ) + 1  # t = 0 and one per lockstep period

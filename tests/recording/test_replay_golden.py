@@ -164,3 +164,36 @@ def test_the_wet_patch_bag_carries_the_stated_adherence_through_recorder_and_rep
     ]
     sources = [v['mu_binding_source'] for v in planner if v.get('status') == 'optimal']
     assert sources and set(sources) <= {'map', 'none'} and 'map' in sources
+
+
+def test_a_cycle_is_re_run_with_the_friction_estimate_it_recorded(tmp_path):
+    """The golden bag's cycles, each recorded as if it had planned with an estimate of mu 0.5 over 150 m: re-run
+    with that estimate, the approach to the U-turn brakes harder than recorded, so the check reports mismatches;
+    the same record with 'none' (no estimate) changes nothing. Exact round trip of the record itself, too."""
+    from diagnostic_msgs.msg import DiagnosticArray, KeyValue
+
+    from nonplanar_safety.adherence import AdherenceEstimate
+    from nonplanar_safety.nodes.cycle_record import estimate_values, recorded_estimate
+
+    est = AdherenceEstimate(0.5, 0.9, 150.0)
+    assert recorded_estimate(dict(estimate_values(est))) == est and recorded_estimate({}) is None
+    for name, values in (('with', estimate_values(est)), ('without', estimate_values(None))):
+        info = bag_info(GOLDEN[0])
+        writer = BagWriter(tmp_path / f'{name}.mcap')
+        for topic, t in info.topics.items():
+            writer.add_topic(topic, t.msg_type, [])
+        msgs = sorted((m.log_time_ns, topic, m) for topic, ms in read_raw(GOLDEN[0]).items() for m in ms)
+        for _, topic, m in msgs:
+            data = m.data
+            if topic == '/diagnostics':
+                msg = deserialize_message(data, DiagnosticArray)
+                for st in msg.status:
+                    if st.name.endswith('safety_node: planner'):
+                        st.values += [KeyValue(key=k, value=v) for k, v in values]
+                data = serialize_message(msg)
+            writer.write(topic, data, m.log_time_ns, m.publish_time_ns)
+        writer.close()
+    assert check_bag(tmp_path / 'without.mcap').ok
+    report = check_bag(tmp_path / 'with.mcap')
+    corrections = [m for m in report.mismatches if m.what == 'correction']
+    assert corrections and all(m.recomputed < m.recorded for m in corrections)  # more braking (F1 - B < 0)

@@ -57,12 +57,31 @@ def increasing(draw, n):
     return axis
 
 
+#: A stated adherence of a road patch node (the contract's range) or NaN (not stated).
+adherence = st.floats(min_value=0.01, max_value=3.0, allow_nan=False, width=64) | st.just(float('nan'))
+
+
 @st.composite
 def road_patches(draw):
     ns, ny = draw(st.integers(2, 5)), draw(st.integers(2, 4))
     grid = {k: draw(vec(ns * ny * 3)).reshape(ns, ny, 3) for k in ('x', 'xs', 'xy', 'xss', 'xsy', 'xyy')}
+    mu = draw(st.none() | vec(ns * ny, adherence).map(lambda v: v.reshape(ns, ny)))
     return codecs.RoadPatch(
-        stamp_ns=draw(stamps), s=draw(increasing(ns)), y=draw(increasing(ny)), frame_id=draw(frames), **grid
+        stamp_ns=draw(stamps), s=draw(increasing(ns)), y=draw(increasing(ny)), frame_id=draw(frames), mu=mu, **grid
+    )
+
+
+@st.composite
+def friction_estimates(draw):
+    mu = draw(st.floats(min_value=0.01, max_value=3.0, allow_nan=False, width=64))
+    return codecs.FrictionEstimate(
+        stamp_ns=draw(stamps),
+        mu=mu,
+        confidence=draw(st.floats(min_value=0.0, max_value=1.0, allow_nan=False, width=64)),
+        distance=draw(st.floats(min_value=0.0, max_value=1e5, allow_nan=False, width=64)),
+        mu_lower_bound=draw(st.floats(min_value=0.0, max_value=mu, allow_nan=False, width=64)),
+        drop=draw(st.booleans()),
+        frame_id=draw(frames),
     )
 
 
@@ -164,6 +183,7 @@ STRATEGIES = {
         codecs.DiagnosticReport, stamp_ns=stamps, statuses=st.lists(diagnostic_entries(), max_size=3).map(tuple)
     ),
     codecs.ClockTime: st.builds(codecs.ClockTime, stamp_ns=stamps),
+    codecs.FrictionEstimate: friction_estimates(),
 }
 
 
@@ -212,6 +232,7 @@ NUMERIC_FIELDS = {
     codecs.BrakePedal: ('force', 'travel'),
     codecs.SteeringCommand: ('angle',),
     codecs.BrakeCorrection: ('f1_minus_b', 'f1_target', 'b_nominal'),
+    codecs.FrictionEstimate: ('mu', 'confidence', 'distance', 'mu_lower_bound'),
     codecs.WheelBrakeCommand: ('torque',),
     codecs.WheelGroundTruth: ('slip', 'spin', 'load'),
     codecs.TireForces: ('fx', 'fy', 'fz'),

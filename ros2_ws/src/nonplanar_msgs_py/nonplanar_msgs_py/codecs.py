@@ -47,6 +47,7 @@ __all__ = [
     'SteeringCommand',
     'BrakeCorrection',
     'WheelBrakeCommand',
+    'FrictionEstimate',
     'WheelGroundTruth',
     'TireForces',
     'TIRE_FORCE_NAMES',
@@ -635,6 +636,66 @@ class BrakeCorrection(_Codec):
             f1_minus_b=e[0],
             f1_target=e[1],
             b_nominal=e[2],
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class FrictionEstimate(_Codec):
+    """A live estimate of the available adherence (a JointState with named entries in ``position``: no message of
+    common_interfaces carries one, and the contract's other scalar streams are JointStates the same way).
+
+    Attributes:
+        mu: the estimated adherence [1], within ROAD_PATCH_MU_RANGE.
+        confidence: in [0, 1] (0: nothing is known, e.g. no excitation).
+        distance: how far ahead of the vehicle's station the estimate applies [m], >= 0 (0: under the car).
+        mu_lower_bound: the adherence the tires have been seen to use without sliding [1], in [0, mu]: a bound that
+            holds whatever the estimate's confidence (0: nothing seen yet).
+        drop: a sudden drop is detected (wheel slip beyond what the current mu allows).
+    """
+
+    stamp_ns: int
+    mu: float
+    confidence: float
+    distance: float
+    mu_lower_bound: float = 0.0
+    drop: bool = False
+    frame_id: str = BODY_FRAME
+    NAMES = ('mu', 'confidence', 'distance', 'mu_lower_bound', 'drop')
+
+    def __post_init__(self):
+        c = 'FrictionEstimate'
+        lo, hi = ROAD_PATCH_MU_RANGE
+        mu = _scalar(c, 'mu', self.mu, lo, hi)
+        if not isinstance(self.drop, (bool, np.bool_)):
+            raise CodecError(f'{c}.drop: expected a bool, got {self.drop!r}')
+        _set(
+            self,
+            stamp_ns=_check_stamp(c, self.stamp_ns),
+            frame_id=_check_frame(c, 'frame_id', self.frame_id),
+            mu=mu,
+            confidence=_scalar(c, 'confidence', self.confidence, 0.0, 1.0),
+            distance=_scalar(c, 'distance', self.distance, 0.0, ROAD_PATCH_MAX_SPAN),
+            mu_lower_bound=_scalar(c, 'mu_lower_bound', self.mu_lower_bound, 0.0, mu),
+            drop=bool(self.drop),
+        )
+
+    def to_msg(self) -> JointState:
+        values = [self.mu, self.confidence, self.distance, self.mu_lower_bound, 1.0 if self.drop else 0.0]
+        return _joint_state(self.stamp_ns, self.frame_id, self.NAMES, position=values)
+
+    @classmethod
+    def from_msg(cls, msg: JointState) -> FrictionEstimate:
+        p = _joint_arrays('FrictionEstimate', msg, cls.NAMES, ('position',))['position']
+        if p[4] not in (0.0, 1.0):
+            raise CodecError(f'FrictionEstimate.drop: expected 0 or 1, got {p[4]!r}')
+        return cls(
+            stamp_ns=stamp_from_msg(msg.header.stamp),
+            frame_id=msg.header.frame_id,
+            mu=p[0],
+            confidence=p[1],
+            distance=p[2],
+            mu_lower_bound=p[3],
+            drop=p[4] == 1.0,
         )
 
 

@@ -169,6 +169,18 @@ TOPICS: dict[str, TopicSpec] = {
             'correction F1 - B, the target longitudinal tire force F1 and the nominal B (codec BrakeCorrection).',
         ),
         TopicSpec(
+            'friction_estimate',
+            'friction/estimate',
+            JointState,
+            STREAM_QOS,
+            BODY_FRAME,
+            '1, 1, m, 1, 1',
+            "Live adherence estimate: names ['mu', 'confidence', 'distance', 'mu_lower_bound', 'drop'], position: "
+            'the estimated mu, its confidence in [0, 1], how far ahead of the vehicle it applies [m], the lower bound '
+            'the tire utilisation proves and 1 when a sudden drop is detected (else 0); safety_node plans with the '
+            "lower of the map's and this mu where it applies and is confident enough (codec FrictionEstimate).",
+        ),
+        TopicSpec(
             'speed_profile',
             'safety/speed_profile',
             Float64MultiArray,

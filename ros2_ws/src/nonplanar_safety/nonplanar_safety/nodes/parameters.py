@@ -258,7 +258,8 @@ _VEHICLE_DESCRIPTIONS = {
     'com_height': 'Centre-of-mass height above the road [m]',
     'drag_coefficient': 'Aerodynamic drag F = c v^2 [N s^2/m^2]; 0 disables',
     'lift_coefficient': 'Aerodynamic downforce F = c v^2 [N s^2/m^2] (< 0: lift); 0 disables',
-    'mu': 'Road adherence (friction coefficient) [1]',
+    'mu': 'Road adherence (friction coefficient) [1]; safety_node plans with it where neither the road patch nor a '
+    'confident friction estimate states one',
 }
 
 

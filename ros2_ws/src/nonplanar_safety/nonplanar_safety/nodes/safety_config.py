@@ -10,6 +10,7 @@ from dataclasses import dataclass
 
 from nonplanar_msgs_py.contract import BODY_FRAME, MAP_FRAME, ROAD_PATCH_MAX_POINTS, ROAD_PATCH_MAX_SPAN
 
+from ..adherence import AdherencePolicy
 from ..limits import ROAD_MODELS
 from ..margins import MAX_ACTUATION_DELAY_S, MIN_FRICTION_UTILISATION, SafetyMargins
 from ..planner import (
@@ -72,6 +73,21 @@ NODE_PARAMS = (
         'Road patch older than this is stale [s]; 1.0: 10 periods of the 10 Hz road_map_node',
         lo=0.001,
         hi=600.0,
+    ),
+    ParamSpec(
+        'estimate_timeout',
+        0.5,
+        'Friction estimate older than this is ignored [s] (the map and mu apply); 0.5: 10 periods of a 20 Hz estimator',
+        lo=0.001,
+        hi=60.0,
+    ),
+    ParamSpec(
+        'estimate_min_confidence',
+        0.5,
+        'A friction estimate is planned with only at this confidence or above (then the lower of it and the '
+        "map's mu where it applies, and it alone where the map states none)",
+        lo=0.0,
+        hi=1.0,
     ),
     ParamSpec('pedal_delay', 0.0, 'Plan with the latest pedal stamped <= cycle time - this [s]', lo=0.0, hi=1.0),
     ParamSpec('patch_delay', 0.0, 'Plan on the latest patch stamped <= cycle time - this [s]', lo=0.0, hi=1.0),
@@ -168,6 +184,7 @@ class SafetyConfig:
     patch_limits: tuple[int, float]  #: (patch_max_points, patch_max_length [m])
     heartbeat_period: float
     margins: SafetyMargins
+    adherence: AdherencePolicy  #: the vehicle's mu where nothing else is known, the estimate's threshold
 
 
 def _check_combinations(v: dict) -> None:
@@ -192,8 +209,9 @@ def _check_combinations(v: dict) -> None:
 def build_config(v: dict) -> SafetyConfig:
     """SafetyConfig from parameter values; ValueError naming the parameter(s) when invalid or useless together."""
     _check_combinations(v)
+    vehicle = vehicle_from_values(v)
     return SafetyConfig(
-        vehicle=vehicle_from_values(v),
+        vehicle=vehicle,
         stage_config=StageConfig(horizon=v['horizon'], n_stages=v['stages'], follow=v['follow']),
         settings=PlannerSettings(
             time_limit=v['solver_time_limit'] if v['solver_budget'] == 'wall_clock' else None,
@@ -201,11 +219,12 @@ def build_config(v: dict) -> SafetyConfig:
         ),
         road_model=v['road_model'],
         rate_hz=v['rate_hz'],
-        timeouts={k: v[f'{k}_timeout'] for k in ('odom', 'imu', 'pedal', 'patch')},
+        timeouts={k: v[f'{k}_timeout'] for k in ('odom', 'imu', 'pedal', 'patch', 'estimate')},
         sample_window=v['sample_window'],
         delays_ns={'pedal': round(v['pedal_delay'] * 1e9), 'patch': round(v['patch_delay'] * 1e9)},
         frames=(v['map_frame'], v['base_frame']),
         patch_limits=(v['patch_max_points'], v['patch_max_length']),
         heartbeat_period=v['heartbeat_period'],
         margins=SafetyMargins(friction_utilisation=v['friction_utilisation'], actuation_delay=v['actuation_delay']),
+        adherence=AdherencePolicy(vehicle.mu, v['estimate_min_confidence']),
     )

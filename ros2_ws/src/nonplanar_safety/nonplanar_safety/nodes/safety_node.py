@@ -1,7 +1,8 @@
 """safety_node: predictive braking for the road ahead (managed node, autostarts by default).
 
 Inputs: ``odom`` (pose and body twist), ``imu`` (monitored), ``driver/brake_pedal`` (B),
-``road/patch`` (surface ahead). Every ``1 / rate_hz`` seconds of node-clock time it
+``road/patch`` (surface ahead, with the adherence the map states), ``friction/estimate`` (optional). Every
+``1 / rate_hz`` seconds of node-clock time it
 localizes the vehicle on the received patch, builds the stages along the lane, solves
 the SOCP (:class:`~nonplanar_safety.planner.BrakingPlanner`) and publishes
 ``safety/brake_correction`` (F1 - B at stage 0, the target F1 and B),
@@ -14,6 +15,11 @@ Safe behaviour (documented in docs/faults.md):
   the driver keeps full authority; a stale correction is never held) and an ERROR diagnostic;
 * pedal missing or stale: plan with B = 0 (coasting, the conservative assumption for a
   speed limiter) and an ERROR diagnostic;
+* adherence (:mod:`nonplanar_safety.adherence`): each stage plans with the lower of the patch's stated mu and a fresh
+  friction estimate's (where it applies and its confidence reaches ``estimate_min_confidence``), the estimate's
+  where the patch states none, and ``mu`` where neither does; the ``adherence`` diagnostic says which, and the
+  planner diagnostic's ``mu_binding_source`` which source bound the plan. No estimate at all is normal (OK); one
+  that goes stale (``estimate_timeout``) or is rejected is ignored, WARN: the map and ``mu`` apply;
 * IMU missing or stale: planning continues (the planner needs pose and speed only); ERROR
   diagnostic, because the EBD downstream depends on it;
 * infeasible start: the planner's best achievable braking (soft fallback), WARN diagnostic;
@@ -76,6 +82,7 @@ from nonplanar_msgs_py import (
     BrakeCorrection,
     BrakePedal,
     DiagnosticEntry,
+    FrictionEstimate,
     ImuSample,
     OdometryState,
     RoadPatch,
@@ -84,6 +91,7 @@ from nonplanar_msgs_py import (
 from nonplanar_msgs_py.codecs import ROAD_PATCH_FIELDS
 
 from ..adapters import codec_to_samples
+from ..adherence import AdherenceEstimate
 from ..fallback import (
     FALLBACK_CONSTANT,
     FALLBACK_LEAST_VIOLATION,
@@ -98,6 +106,7 @@ from ..planner import (
 )
 from ..road import Localizer, PatchSurface, RoadError
 from ..road.surface import GRAVITY
+from .cycle_record import estimate_values
 from .diagnostics import publish_diagnostics
 from .endpoints import LeanEventsMixin, SampledInputs, contract_publisher, contract_subscription
 from .guard import GuardedCallbacksMixin, fault_entry
@@ -158,7 +167,9 @@ class SafetyNode(GuardedCallbacksMixin, LeanEventsMixin, LifecycleNode):
     def _apply(self, cfg: SafetyConfig) -> None:
         self.cfg = cfg
         self._sampled.window_ns = round(cfg.sample_window * 1e9)
-        self.planner = BrakingPlanner(cfg.vehicle, cfg.stage_config, cfg.settings, cfg.road_model, cfg.margins)
+        self.planner = BrakingPlanner(
+            cfg.vehicle, cfg.stage_config, cfg.settings, cfg.road_model, cfg.margins, adherence=cfg.adherence
+        )
         self.inputs = {
             'odom': InputMonitor('odom', self._decode_odom, cfg.timeouts['odom']),
             'imu': InputMonitor('imu', self._decode_imu, cfg.timeouts['imu']),
@@ -171,6 +182,7 @@ class SafetyNode(GuardedCallbacksMixin, LeanEventsMixin, LifecycleNode):
             'patch': InputMonitor(
                 'road_patch', self._decode_raw_patch, cfg.timeouts['patch'], stamp_of=lambda v: v[0], keep=PATCH_HISTORY
             ),
+            'estimate': InputMonitor('friction_estimate', self._decode_estimate, cfg.timeouts['estimate']),
         }
 
     def _on_config(self, cfg: SafetyConfig) -> None:
@@ -192,6 +204,11 @@ class SafetyNode(GuardedCallbacksMixin, LeanEventsMixin, LifecycleNode):
         imu = ImuSample.from_msg(msg)
         check_frame('IMU', 'header.frame_id', imu.frame_id, self.cfg.frames[1])
         return imu
+
+    def _decode_estimate(self, msg) -> FrictionEstimate:
+        estimate = FrictionEstimate.from_msg(msg)
+        check_frame('friction estimate', 'header.frame_id', estimate.frame_id, self.cfg.frames[1])
+        return estimate
 
     def _decode_raw_patch(self, data: bytes):
         """The road patch from its serialized bytes: refused by its size alone when it is larger than
@@ -234,7 +251,14 @@ class SafetyNode(GuardedCallbacksMixin, LeanEventsMixin, LifecycleNode):
         for key in ('brake_correction', 'speed_profile', 'diagnostics'):
             self._pubs[key] = contract_publisher(self, key, lifecycle=True)
         self._subs = []
-        for key, topic in (('odom', 'odom'), ('imu', 'imu'), ('pedal', 'brake_pedal'), ('patch', 'road_patch')):
+        inputs = (
+            ('odom', 'odom'),
+            ('imu', 'imu'),
+            ('pedal', 'brake_pedal'),
+            ('patch', 'road_patch'),
+            ('estimate', 'friction_estimate'),
+        )
+        for key, topic in inputs:
             group = None if key == 'patch' else self._sampled  # the 100 Hz streams, read at the planning rate
             self._subs.append(
                 contract_subscription(
@@ -309,7 +333,8 @@ class SafetyNode(GuardedCallbacksMixin, LeanEventsMixin, LifecycleNode):
         self._last_cycle_steady_ns = self._steady.now().nanoseconds
         now = self.get_clock().now().nanoseconds
         picked = {k: m.pick(now, self.cfg.delays_ns.get(k, 0)) for k, m in self.inputs.items()}
-        problems = {k: p for k, (_, p) in picked.items()}
+        # the friction estimate is optional (its own entry, 'adherence'): it never makes the inputs an error
+        problems = {k: p for k, (_, p) in picked.items() if k != 'estimate'}
         pedal = picked['pedal'][0]
         B = pedal.force if pedal is not None else 0.0
         entries = [
@@ -354,7 +379,8 @@ class SafetyNode(GuardedCallbacksMixin, LeanEventsMixin, LifecycleNode):
                 )
             v0 = float(np.hypot(odom.linear_velocity[0], odom.linear_velocity[1]))
             accel = self._measured_accel(picked['imu'], R_world_body)
-            result = self.planner.plan(surface, pose.s, pose.y, pose.theta_s, v0, B, accel=accel)
+            estimate = self._fresh_estimate(picked['estimate'])
+            result = self.planner.plan(surface, pose.s, pose.y, pose.theta_s, v0, B, accel=accel, estimate=estimate)
             self._check_output(result)
             profile = SpeedProfile(l=result.l, s=result.s, v=result.v, v_dot=result.v_dot, f1_minus_b=result.F1_minus_B)
         except (RoadError, ValueError) as exc:
@@ -416,10 +442,41 @@ class SafetyNode(GuardedCallbacksMixin, LeanEventsMixin, LifecycleNode):
                     ('accel_mps2', repr(float(accel))),
                     ('plan_s_m', f'{result.s[0]:.2f}'),
                     ('plan_v_mps', f'{result.prediction.speed:.2f}'),
-                ),
+                )
+                + estimate_values(estimate),
             )
         )
+        entries.append(self._adherence_entry(picked['estimate'], estimate, result))
         self._publish_diag(now, entries)
+
+    @staticmethod
+    def _fresh_estimate(picked) -> AdherenceEstimate | None:
+        """The core's estimate of a fresh friction estimate message, None when there is none."""
+        value, problem = picked
+        if value is None or problem:
+            return None
+        return AdherenceEstimate(value.mu, value.confidence, value.distance)
+
+    def _adherence_entry(self, picked, estimate: AdherenceEstimate | None, result) -> DiagnosticEntry:
+        """Which adherence the plan used: OK with a fresh estimate or without any (the map and mu then apply), WARN
+        when an estimate was received but is now stale or was rejected (ignored)."""
+        _, problem = picked
+        monitor = self.inputs['estimate']
+        mu_min, source = result.adherence.lowest()
+        bound = result.adherence.binding_source(result.binding)
+        plan = f'plan bound by {bound} adherence' if bound != 'none' else 'no friction cone binds'
+        plan += f', lowest stage mu {mu_min:.3f} ({source.label})'
+        threshold = self.cfg.adherence.min_confidence
+        if estimate is not None:
+            used = 'used' if estimate.confidence >= threshold else f'ignored (confidence below {threshold:g})'
+            text = f'estimate mu {estimate.value:.3f}, confidence {estimate.confidence:.2f}'
+            text += f', over {estimate.distance:g} m: {used}'
+            return DiagnosticEntry('adherence', DiagnosticEntry.OK, f'{text}; {plan}')
+        if monitor.received == 0 and monitor.rejected == 0:
+            return DiagnosticEntry(
+                'adherence', DiagnosticEntry.OK, f'no friction estimate received: map and mu; {plan}'
+            )
+        return DiagnosticEntry('adherence', DiagnosticEntry.WARN, f'{problem}: ignored, map and mu; {plan}')
 
     @staticmethod
     def _measured_accel(picked_imu, R_world_body) -> float:

@@ -267,6 +267,7 @@ def check_bag(
     from ..adapters import codec_to_samples
     from ..ebd import ElectronicBrakeforceDistribution
     from ..nodes import ebd_config, safety_config
+    from ..nodes.cycle_record import recorded_estimate
     from ..nodes.parameters import shipped_config, vehicle_param_specs
     from ..planner import BrakingPlanner
     from ..road import Localizer, PatchSurface
@@ -358,7 +359,9 @@ def check_bag(
             if model not in planners:
                 cfg = safety_config.build_config({**values, 'road_model': model})
                 settings = replace(cfg.settings, time_limit=None)  # no wall-clock limit: load-independent
-                planners[model] = BrakingPlanner(cfg.vehicle, cfg.stage_config, settings, model, cfg.margins)
+                planners[model] = BrakingPlanner(
+                    cfg.vehicle, cfg.stage_config, settings, model, cfg.margins, adherence=cfg.adherence
+                )
             if patch.stamp_ns not in surfaces:
                 surface = PatchSurface(codec_to_samples(patch))
                 surfaces = {patch.stamp_ns: (surface, Localizer(surface, half_width=surface.half_width))}
@@ -368,7 +371,9 @@ def check_bag(
             # the acceleration the node's prediction used (absent in a bag recorded before the node predicted)
             accel = float(v.get('accel_mps2', 0.0))
             B = float(v['b_nominal_N'])
-            result = planners[model].plan(surface, pose.s, pose.y, pose.theta_s, v0, B, accel=accel)
+            result = planners[model].plan(
+                surface, pose.s, pose.y, pose.theta_s, v0, B, accel=accel, estimate=recorded_estimate(v)
+            )
         except (KeyError, ValueError) as exc:  # a diagnostic without a value, or one the core rejects
             raise BagError(
                 f'{bag}: planning cycle at {stamp} ns cannot be re-run ({describe_exception(exc)})'
