@@ -964,7 +964,8 @@ def _supervise_with_outcome(children: Sequence[Child], specs: Sequence[NodeSpec]
     """:func:`supervise` the processes of ``--processes`` / ``--compose`` and print the run's outcome at the end,
     as the one-process layout does: meanwhile the launcher records the outcome's topics itself
     (:class:`_OutcomeRecording`), and the simulator's process (``ends_run``) gets one more
-    ``lockstep_start_subscribers`` in a parameter file, so that its first step waits for that recorder too.
+    ``lockstep_start_subscribers`` and ``lockstep_start_state_subscribers`` in a parameter file, so that its first
+    step waits for that recorder too (its odom, /clock and sim/state readers).
     Without a simulator in ``specs`` it only supervises."""
     sim = next((spec for spec in specs if spec.name == _SIMULATOR), None)
     if sim is None:
@@ -975,10 +976,13 @@ def _supervise_with_outcome(children: Sequence[Child], specs: Sequence[NodeSpec]
     with tempfile.TemporaryDirectory(prefix='nonplanar_launch_') as tmp:
         params = os.path.join(tmp, 'outcome_recorder.yaml')
         start_subscribers = int(sim.parameters.get('lockstep_start_subscribers', 1)) + 1
+        state_subscribers = int(sim.parameters.get('lockstep_start_state_subscribers', 0)) + 1
+        overrides = {
+            'lockstep_start_subscribers': start_subscribers,
+            'lockstep_start_state_subscribers': state_subscribers,
+        }
         with open(params, 'w', encoding='utf-8') as f:
-            yaml.safe_dump(
-                {f'/**/{_SIMULATOR}': {'ros__parameters': {'lockstep_start_subscribers': start_subscribers}}}, f
-            )
+            yaml.safe_dump({f'/**/{_SIMULATOR}': {'ros__parameters': overrides}}, f)
         extra = ('--ros-args', '--params-file', params)
         children = [replace(c, argv=(*c.argv, *extra)) if c.ends_run else c for c in children]
         bag = os.path.join(tmp, 'run.mcap')

@@ -34,6 +34,7 @@
     lockstep_correction_latency: 0.01  # [s sim] no advance from t_k + this without the correction of tick t_k
     lockstep_startup_timeout: 10.0   # [s wall] wait for the driver before the first step
     lockstep_start_subscribers: 1    # ... and for this many odom subscribers (driver, safety, recorder)
+    lockstep_start_state_subscribers: 0   # ... and sim/state subscribers (nonplanar-launch sets 1: its outcome recorder)
     brake_command_timeout: 0.1   # [s sim] EBD command / pedal older than this is not used
     duration: 0.0                # [s sim] 0 = no end by time
     stop_at_road_end: false      # true: stop at the road's end (s >= its s_max), e.g. nonplanar-launch --duration 0

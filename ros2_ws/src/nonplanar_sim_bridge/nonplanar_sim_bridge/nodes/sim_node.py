@@ -261,6 +261,15 @@ PARAMS = (
         100,
     ),
     ParamSpec(
+        'lockstep_start_state_subscribers',
+        0,
+        'Lockstep: before the first step also wait for this many subscribers of sim/state (a recorder of the '
+        'outcome: the ground truth is published only to matched readers, and a short run can end before a late one '
+        'matches)',
+        0,
+        100,
+    ),
+    ParamSpec(
         'brake_command_timeout',
         0.1,
         'EBD command / pedal older than this (sim time) is stale: EBD -> pedal split -> no braking [s]',
@@ -306,6 +315,7 @@ class SimNodeConfig:
     correction_latency_ns: int
     startup_timeout: float
     start_subscribers: int
+    start_state_subscribers: int
     brake_timeout: float
     duration: float
     stop_at_road_end: bool
@@ -398,6 +408,7 @@ def build_config(v: dict) -> SimNodeConfig:
         correction_latency_ns=round(float(v['lockstep_correction_latency']) * _NS),
         startup_timeout=float(v['lockstep_startup_timeout']),
         start_subscribers=int(v['lockstep_start_subscribers']),
+        start_state_subscribers=int(v['lockstep_start_state_subscribers']),
         brake_timeout=float(v['brake_command_timeout']),
         duration=float(v['duration']),
         stop_at_road_end=bool(v['stop_at_road_end']),
@@ -612,6 +623,7 @@ class SimNode(GuardedCallbacksMixin, LeanEventsMixin, Node):
                 and self._pubs['odom'].get_subscription_count() >= cfg.start_subscribers
                 # Every sim-time node subscribes /clock too; matched separately, so wait for both.
                 and (not cfg.publish_clock or self._pubs['clock'].get_subscription_count() >= cfg.start_subscribers)
+                and self._pubs['sim_state'].get_subscription_count() >= cfg.start_state_subscribers
             )
             if ready or now - self._wall0 > cfg.startup_timeout:
                 if not ready:
