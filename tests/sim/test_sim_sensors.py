@@ -162,3 +162,21 @@ def test_sim_params_take_noise_as_a_mapping_and_validate_the_seed():
             SimParams(seed=seed)
     with pytest.raises(SensorNoiseError, match='seed'):
         SensorModel(NOISE, seed=-3)
+
+
+def test_wheel_speed_noise_has_its_std_and_leaves_every_other_reading_as_it_was():
+    """The wheel speeds draw from a stream of their own: with them on, the IMU and odometry readings of the same
+    seed are bit for bit those without them."""
+    out = _outputs()
+    with_wheels = dataclasses.replace(NOISE, wheel_speed_std=0.1)
+    meas = _samples(SensorModel(with_wheels, seed=11), out)
+    plain = _samples(SensorModel(NOISE, seed=11), out, n=50)
+    err = np.array([m.wheel_speed for m in meas]) - out.wheel_speed
+    np.testing.assert_allclose(err.mean(axis=0), 0.0, atol=5 * 0.1 / math.sqrt(N))
+    np.testing.assert_allclose(err.std(axis=0), 0.1, rtol=0.03)
+    for a, b in zip(meas[:50], plain, strict=True):
+        np.testing.assert_array_equal(a.proper_acceleration_body, b.proper_acceleration_body)
+        np.testing.assert_array_equal(a.R_world_body, b.R_world_body)
+    np.testing.assert_array_equal(plain[0].wheel_speed, out.wheel_speed)
+    with pytest.raises(SensorNoiseError, match='wheel_speed_std'):
+        SensorNoise(wheel_speed_std=2.0)

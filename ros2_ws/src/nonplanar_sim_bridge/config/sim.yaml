@@ -49,6 +49,7 @@ sim:
     position_std: 0.0        # odometry position, per world axis [m]
     velocity_std: 0.0        # odometry velocity, per body axis [m/s]
     heading_std: 0.0         # odometry heading (yaw about the world vertical) [rad]
+    wheel_speed_std: 0.0     # each wheel-speed sensor [rad/s]
   seed: 0                    # sensor noise generator seed (runs repeat exactly)
   mu_profile: []             # road adherence by station: [[s_start, s_end, mu], ...] [m, m, 1], e.g. [[120.0, 160.0, 0.3]]
 

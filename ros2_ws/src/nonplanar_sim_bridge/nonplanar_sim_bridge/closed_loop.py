@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -39,7 +40,7 @@ from nonplanar_safety.vehicle import VehicleParams
 
 from .driver import Driver, DriverParams, drive_torques_from_force, lane_centre, lane_preview
 from .loc import LocParams, LossOfControlEvent
-from .model import Inputs, Simulator, State
+from .model import Inputs, SimOutputs, Simulator, State
 from .params import SimParams
 from .sensors import SensorModel
 
@@ -145,11 +146,14 @@ def run_case(
     stage_config: StageConfig | None = None,
     rates: LoopRates | None = None,
     safety_system: SafetySystem | None = None,
+    observe: Callable[[SimOutputs, float], None] | None = None,
 ) -> CaseResult:
     """Run one case from a free-rolling start at ``case.speed`` at the road start.
 
     The controllers see the simulator's sensor outputs (with the noise ``sim_params`` configures); the driver
-    model steers from the true lane offset and heading, as a human looks at the road.
+    model steers from the true lane offset and heading, as a human looks at the road. ``observe(outputs, mu)``,
+    if given, is called at every control step with the sensor outputs the controllers see and the true adherence
+    under the car (e.g. to run an estimator beside the loop).
     """
     rates = rates or LoopRates()
     system = safety_system or SafetySystem()
@@ -180,6 +184,8 @@ def run_case(
         st = sim.state
         if k % n_ctrl == 0:
             o = sensors.measure(sim.outputs())
+            if observe is not None:
+                observe(o, sim.mu_at(st.s))
             v = math.hypot(o.velocity_body[0], o.velocity_body[1])
             if planner is not None:
                 if k % n_patch == 0:

@@ -18,7 +18,8 @@ __all__ = ['TYPICAL_SENSOR_NOISE', 'PlantMismatch']
 
 #: Sensor errors of a production car's sensors, per 100 Hz sample: an automotive MEMS IMU (accelerometer noise
 #: 0.05 m/s^2 and a bias of 0.03 m/s^2 per axis after calibration, gyro noise 0.002 rad/s and a bias of 0.001
-#: rad/s) and a fused localisation (position 5 cm, velocity 5 cm/s, heading 0.3 deg, white).
+#: rad/s), a fused localisation (position 5 cm, velocity 5 cm/s, heading 0.3 deg, white) and wheel-speed sensors
+#: of 0.1 rad/s (3 cm/s at the rim: a 48-tooth ABS ring read at 100 Hz).
 TYPICAL_SENSOR_NOISE = SensorNoise(
     accel_std=0.05,
     accel_bias=(0.03, -0.03, 0.03),
@@ -27,6 +28,7 @@ TYPICAL_SENSOR_NOISE = SensorNoise(
     position_std=0.05,
     velocity_std=0.05,
     heading_std=math.radians(0.3),
+    wheel_speed_std=0.1,
 )
 
 

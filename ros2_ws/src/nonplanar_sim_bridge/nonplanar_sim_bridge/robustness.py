@@ -128,8 +128,9 @@ class GridRow:
     result: CaseResult
 
 
-def run_grid_case(case: GridCase, safety_system: SafetySystem | None = None) -> GridRow:
-    """Run one case to 5 m past the turn (or loss of control); the plant and the model get the case's mu."""
+def run_grid_case(case: GridCase, safety_system: SafetySystem | None = None, observe=None) -> GridRow:
+    """Run one case to 5 m past the turn (or loss of control); the plant and the model get the case's mu.
+    ``observe``: as :func:`~.closed_loop.run_case` takes it."""
     road = _road(case.road)
     plant, sim, driver, loc = load_config()
     plant = plant.replace(mu=case.mu)
@@ -152,6 +153,7 @@ def run_grid_case(case: GridCase, safety_system: SafetySystem | None = None) -> 
         loc,
         _model().replace(mu=case.mu),
         safety_system=safety_system or SafetySystem(),
+        observe=observe,
     )
     return GridRow(case, feasible_from_start(road, plant, case.v0), arc_speed_ratio(result, road, plant), result)
 

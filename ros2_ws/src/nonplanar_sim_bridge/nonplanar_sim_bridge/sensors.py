@@ -11,13 +11,15 @@ Noise model (white Gaussian, independent per axis and per call, plus a constant 
   velocity is this same gyro reading);
 * odometry position: ``position`` + N(0, ``position_std``^2) per world axis;
 * odometry velocity: ``velocity_body`` + N(0, ``velocity_std``^2) per body axis;
+* wheel speeds: ``wheel_speed`` + N(0, ``wheel_speed_std``^2) per wheel [rad/s];
 * heading: the body frame turned by e ~ N(0, ``heading_std``^2) about the world vertical (a yaw error: roll
   and pitch with respect to gravity are kept), ``R_world_body`` = Rz(e) R and ``quaternion`` = q_z(e) q
   (w >= 0, as the simulator gives it).
 
 Draws happen only for the terms whose std is > 0, in the order accelerometer (3), gyro (3), position (3),
-velocity (3), heading (1). Ground truth (wheel loads, slips, tire forces, s, y, theta_s, events, ...) is never
-changed. With every std and bias 0 :meth:`SensorModel.measure` returns the outputs object itself.
+velocity (3), heading (1); the wheel speeds (4) from a second generator of the same seed. Ground truth (wheel
+loads, slips, tire forces, s, y, theta_s, events, ...) is never changed. With every std and bias 0
+:meth:`SensorModel.measure` returns the outputs object itself.
 """
 
 from __future__ import annotations
@@ -45,6 +47,7 @@ __all__ = [
     'MAX_POSITION_STD',
     'MAX_VELOCITY_STD',
     'MAX_HEADING_STD',
+    'MAX_WHEEL_SPEED_STD',
     'MAX_SEED',
 ]
 
@@ -58,6 +61,8 @@ MAX_GYRO_BIAS = 1.0
 MAX_POSITION_STD = 100.0
 MAX_VELOCITY_STD = 10.0
 MAX_HEADING_STD = math.pi
+#: Largest wheel-speed noise [rad/s] (1 rad/s is 0.3 m/s at a 0.31 m radius: a broken sensor, not a noisy one).
+MAX_WHEEL_SPEED_STD = 1.0
 #: Largest accepted seed (the C int range of ROS integer parameters).
 MAX_SEED = 2**31 - 1
 
@@ -76,7 +81,8 @@ class SensorNoise(ParamSchema, error=SensorNoiseError, owner='sensor noise'):
     accel_std [m/s^2], accel_bias (3,) [m/s^2] (body x, y, z): accelerometer (specific force).
     gyro_std [rad/s], gyro_bias (3,) [rad/s] (body x, y, z): gyro.
     position_std [m] (per world axis), velocity_std [m/s] (per body axis), heading_std [rad] (yaw about the
-    world vertical): odometry. See the module docstring for how each is applied.
+    world vertical): odometry. wheel_speed_std [rad/s]: each wheel-speed sensor. See the module docstring for how
+    each is applied.
     """
 
     accel_std: float = field(default=0.0, metadata=field_meta('', 0.0, MAX_ACCEL_STD))
@@ -90,6 +96,7 @@ class SensorNoise(ParamSchema, error=SensorNoiseError, owner='sensor noise'):
     position_std: float = field(default=0.0, metadata=field_meta('', 0.0, MAX_POSITION_STD))
     velocity_std: float = field(default=0.0, metadata=field_meta('', 0.0, MAX_VELOCITY_STD))
     heading_std: float = field(default=0.0, metadata=field_meta('', 0.0, MAX_HEADING_STD))
+    wheel_speed_std: float = field(default=0.0, metadata=field_meta('', 0.0, MAX_WHEEL_SPEED_STD))
 
     @property
     def imu_enabled(self) -> bool:
@@ -104,7 +111,7 @@ class SensorNoise(ParamSchema, error=SensorNoiseError, owner='sensor noise'):
     @property
     def enabled(self) -> bool:
         """True if any sensor reading is altered."""
-        return self.imu_enabled or self.odometry_enabled
+        return self.imu_enabled or self.odometry_enabled or self.wheel_speed_std > 0.0
 
 
 class SensorModel:
@@ -120,6 +127,8 @@ class SensorModel:
         self.noise = noise if noise is not None else SensorNoise()
         self.seed = int(seed)
         self._rng = np.random.default_rng(self.seed)
+        # the wheel speeds draw from a stream of their own: adding them leaves every other reading as it was
+        self._wheel_rng = np.random.default_rng([self.seed, 1])
 
     @property
     def noise(self) -> SensorNoise:
@@ -158,6 +167,9 @@ class SensorModel:
             rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
             changes['R_world_body'] = rz @ np.asarray(outputs.R_world_body, float)
             changes['quaternion'] = _yaw_times(math.sin(0.5 * e), math.cos(0.5 * e), outputs.quaternion)
+        if n.wheel_speed_std > 0.0:
+            noise = self._wheel_rng.normal(0.0, n.wheel_speed_std, 4)
+            changes['wheel_speed'] = np.asarray(outputs.wheel_speed, float) + noise
         return dataclasses.replace(outputs, **changes)
 
 

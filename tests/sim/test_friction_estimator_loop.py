@@ -1,0 +1,101 @@
+"""The friction estimator beside the ROS-free closed loop (``run_case(observe=...)``), on the sensor outputs the
+controllers see (issue 19's plant: sensor noise with biases, wheel-speed noise 0.1 rad/s, 120 ms brake lag, softer
+tires), fed as a node would feed it (gravity in the body frame from the odometry's attitude).
+
+* Dry U-turn (mu 0.9), the robust-safety grid's speeds, safety system on and off: the lower bound never exceeds
+  the true mu while the car is on its four wheels, and with the safety system on (the car keeps its lane) no drop
+  is detected at all, confirmed or not: no false detection to brake for. Without it the detector confirms the
+  saturation before the loss of control, or with it (within one planning period).
+* The unannounced wet patch (mu 0.4 on s 90..110 m of the arc, the map silent, the estimator assuming 0.9), the
+  estimator only observing (its estimate is not fed to the planner here): the detector confirms the drop in the
+  patch, 0.95 s and 8.0 m after its start, with an estimate of 0.376 (truth 0.4) at confidence 0.8, but 0.06 s
+  after the lane departure (7.97 s). The car coasts in at 8.7 m/s and slides out slowly (sideslip 0.045 rad after
+  0.8 s): the front wheels' slip, from the safety function's braking, crosses 3 x the brush tire's slip at the
+  utilisation reached (0.38 at mu 0.9: 0.077) only then. Pinned as measured: the detector is too late to save this
+  case. Tolerances: one planning period (0.05 s) on the times, 0.5 m on the distance.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from nonplanar_safety.friction_estimation import EstimatorSample, FrictionEstimator
+from nonplanar_safety.road import load_road
+from nonplanar_safety.road.surface import GRAVITY
+from nonplanar_safety.vehicle import VehicleParams
+from nonplanar_sim_bridge.closed_loop import CaseConfig, run_case
+from nonplanar_sim_bridge.robustness import MODEL_FILE, GridCase, run_grid_case
+from nonplanar_sim_bridge.scenario import load_config
+
+DRY = 0.9
+
+
+def _observer(estimator, log):
+    def observe(o, mu):
+        g = o.R_world_body.T @ np.array([0.0, 0.0, -GRAVITY])
+        sample = EstimatorSample(
+            o.t,
+            tuple(o.proper_acceleration_body),
+            float(o.angular_rate_body[2]),
+            float(o.velocity_body[0]),
+            tuple(o.wheel_speed),
+            tuple(g),
+        )
+        e = estimator.update(sample)
+        log.append((o.t, o.s, mu, e.lower_bound, e.drop, e.confirmed, e.mu, e.confidence))
+
+    return observe
+
+
+def _run_grid(v0, safety):
+    log = []
+    model = VehicleParams.from_yaml(MODEL_FILE).replace(mu=DRY)
+    row = run_grid_case(GridCase(DRY, v0, safety), observe=_observer(FrictionEstimator(model), log))
+    return row, np.array(log, dtype=float)
+
+
+@pytest.mark.slow  # about 15 s
+@pytest.mark.parametrize('v0', [16.0, 20.0, 24.0, 28.0])
+def test_on_the_dry_grid_the_bound_is_never_optimistic_and_the_safe_runs_see_no_drop(v0):
+    row, log = _run_grid(v0, True)
+    assert not row.result.events, row.result.summary()
+    t, mu, bound, drop = log[:, 0], log[:, 2], log[:, 3], log[:, 4]
+    assert np.all(bound <= mu) and bound.max() > 0.7  # it did prove most of the grip the turn used
+    assert not drop.any(), t[drop > 0][:5]
+    unassisted, log = _run_grid(v0, False)
+    t_loss = min(e.t for e in unassisted.result.events)
+    on_wheels = log[:, 0] < t_loss
+    assert np.all(log[on_wheels, 3] <= log[on_wheels, 2])
+    confirmed = log[:, 0][log[:, 5] > 0]
+    # the saturation is seen before the car is lost or with it (at 28 m/s the inner wheels lift 0.02 s before)
+    assert confirmed.size and confirmed[0] < t_loss + 0.05
+
+
+@pytest.mark.slow  # about 3 s
+def test_an_unannounced_wet_patch_is_detected_in_the_patch():
+    plant, sim, driver, loc = load_config()
+    model = VehicleParams.from_yaml(MODEL_FILE).replace(mu=DRY)
+    truth = sim.replace(mu_profile=((90.0, 110.0, 0.4),))
+    log = []
+    r = run_case(
+        load_road('uturn'),
+        CaseConfig('wet_unannounced', safety=True, duration=16.0),
+        plant.replace(mu=DRY),
+        truth,
+        driver,
+        loc,
+        model,
+        observe=_observer(FrictionEstimator(model), log),
+    )
+    log = np.array(log, dtype=float)
+    t, s, mu, bound, _, confirmed, estimate, confidence = log.T
+    entry = np.argmax(s >= 90.0)
+    first = np.argmax(confirmed > 0)
+    assert confirmed.any() and first > entry
+    t_detect, d_detect = t[first] - t[entry], s[first] - s[entry]
+    assert t_detect == pytest.approx(0.95, abs=0.05) and d_detect == pytest.approx(8.0, abs=0.5), (t_detect, d_detect)
+    assert estimate[first] == pytest.approx(0.376, abs=0.01) and confidence[first] == 0.8  # below the truth, 0.4
+    loss = min(e.t for e in r.events)
+    assert t[first] - loss == pytest.approx(0.06, abs=0.05)  # after the lane departure: too late for this case
+    assert np.all(mu[: entry - 1] == DRY)
