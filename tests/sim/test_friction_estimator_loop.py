@@ -13,6 +13,9 @@ tires), fed as a node would feed it (gravity in the body frame from the odometry
   0.8 s): the front wheels' slip, from the safety function's braking, crosses 3 x the brush tire's slip at the
   utilisation reached (0.38 at mu 0.9: 0.077) only then. Pinned as measured: the detector is too late to save this
   case. Tolerances: one planning period (0.05 s) on the times, 0.5 m on the distance.
+* The estimate fed to the planner (``SafetySystem(estimator=...)``): on the dry grid the commands are those without
+  it, bit for bit; on the unannounced patch the departure is the same, and the planner's reaction afterwards is
+  one step, no oscillation.
 """
 
 from __future__ import annotations
@@ -20,11 +23,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from nonplanar_safety.friction_estimation import EstimatorSample, FrictionEstimator
+from nonplanar_safety.friction_estimation import EstimatorParams, FrictionEstimator
 from nonplanar_safety.road import load_road
-from nonplanar_safety.road.surface import GRAVITY
 from nonplanar_safety.vehicle import VehicleParams
-from nonplanar_sim_bridge.closed_loop import CaseConfig, run_case
+from nonplanar_sim_bridge.closed_loop import CaseConfig, SafetySystem, estimator_sample, run_case
 from nonplanar_sim_bridge.robustness import MODEL_FILE, GridCase, run_grid_case
 from nonplanar_sim_bridge.scenario import load_config
 
@@ -33,16 +35,7 @@ DRY = 0.9
 
 def _observer(estimator, log):
     def observe(o, mu):
-        g = o.R_world_body.T @ np.array([0.0, 0.0, -GRAVITY])
-        sample = EstimatorSample(
-            o.t,
-            tuple(o.proper_acceleration_body),
-            float(o.angular_rate_body[2]),
-            float(o.velocity_body[0]),
-            tuple(o.wheel_speed),
-            tuple(g),
-        )
-        e = estimator.update(sample)
+        e = estimator.update(estimator_sample(o))
         log.append((o.t, o.s, mu, e.lower_bound, e.drop, e.confirmed, e.mu, e.confidence))
 
     return observe
@@ -99,3 +92,46 @@ def test_an_unannounced_wet_patch_is_detected_in_the_patch():
     loss = min(e.t for e in r.events)
     assert t[first] - loss == pytest.approx(0.06, abs=0.05)  # after the lane departure: too late for this case
     assert np.all(mu[: entry - 1] == DRY)
+
+
+@pytest.mark.slow  # about 7 s
+@pytest.mark.parametrize('v0', [20.0, 28.0])
+def test_with_the_estimate_fed_to_the_planner_the_dry_runs_brake_exactly_as_without(v0):
+    """The estimator in the loop, its estimate given to the planner whenever it has a confidence: on the dry grid
+    it never has one (no confirmed drop), so every planning cycle is the one without it, and the commands are the
+    same to the last bit: a false detection cannot make the planner brake harder than the map requires."""
+    without = run_grid_case(GridCase(DRY, v0, True)).result
+    with_estimator = run_grid_case(GridCase(DRY, v0, True), SafetySystem(estimator=EstimatorParams())).result
+    np.testing.assert_array_equal(with_estimator.intervention, without.intervention)
+    assert not with_estimator.events
+
+
+@pytest.mark.slow  # about 3 s
+def test_with_the_estimate_fed_to_the_planner_the_unannounced_patch_ends_as_without_and_does_not_oscillate():
+    """The same unannounced wet patch with the estimate in the loop: it is confirmed only after the lane departure,
+    so the departure is the same (7.97 s, one planning period); the planner then brakes with the estimate (one step
+    of more than 1 kN in the command, no release, no back and forth), and nothing fails."""
+    plant, sim, driver, loc = load_config()
+    model = VehicleParams.from_yaml(MODEL_FILE).replace(mu=DRY)
+    truth = sim.replace(mu_profile=((90.0, 110.0, 0.4),))
+    runs = [
+        run_case(
+            load_road('uturn'),
+            CaseConfig('wet_unannounced', safety=True, duration=16.0),
+            plant.replace(mu=DRY),
+            truth,
+            driver,
+            loc,
+            model,
+            safety_system=SafetySystem(estimator=estimator),
+        )
+        for estimator in (None, EstimatorParams())
+    ]
+    losses = [min(e.t for e in r.events) for r in runs]
+    assert losses[1] == pytest.approx(losses[0], abs=0.05) and losses[0] == pytest.approx(7.97, abs=0.05)
+    command = runs[1].intervention[runs[1].t >= 7.9]
+    steps = np.diff(command)
+    assert command.max() <= 0.0 and np.count_nonzero(np.abs(steps) > 1000.0) <= 1
+    moving = steps[np.abs(steps) > 50.0]
+    assert np.count_nonzero(np.diff(np.sign(moving)) != 0) <= 2  # no oscillation
+    assert command.min() < -1000.0  # it did brake with the estimate

@@ -27,13 +27,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from nonplanar_safety.adherence import AdherenceEstimate
 from nonplanar_safety.brake_control import TrackedBrakeControl
 from nonplanar_safety.ebd_params import EbdParams
+from nonplanar_safety.friction_estimation import EstimatorParams, EstimatorSample, FrictionEstimator
 from nonplanar_safety.margins import SafetyMargins, longitudinal_acceleration
 from nonplanar_safety.planner import BrakingPlanner, PlannerSettings
 from nonplanar_safety.road import Localizer, PatchSurface, Road, RoadError, sample_patch
 from nonplanar_safety.road.lane_frame import LaneFrame
 from nonplanar_safety.road.patch import DEFAULT_PATCH_DS, DEFAULT_PATCH_HALF_WIDTH, patch_start
+from nonplanar_safety.road.surface import GRAVITY
 from nonplanar_safety.stages import StageConfig, StageError
 from nonplanar_safety.tracking import TrackingParams
 from nonplanar_safety.vehicle import VehicleParams
@@ -44,7 +47,15 @@ from .model import Inputs, SimOutputs, Simulator, State
 from .params import SimParams
 from .sensors import SensorModel
 
-__all__ = ['CaseConfig', 'CaseResult', 'DETERMINISTIC_SETTINGS', 'LoopRates', 'SafetySystem', 'run_case']
+__all__ = [
+    'CaseConfig',
+    'CaseResult',
+    'DETERMINISTIC_SETTINGS',
+    'LoopRates',
+    'SafetySystem',
+    'estimator_sample',
+    'run_case',
+]
 
 
 @dataclass(frozen=True)
@@ -127,11 +138,30 @@ class SafetySystem:
             default: the shipped values).
         settings: the planner's solver settings (default: :data:`DETERMINISTIC_SETTINGS`).
         tracking: the EBD's tracking feedback on the measured brake force (:mod:`nonplanar_safety.tracking`).
+        estimator: a friction estimator (:mod:`nonplanar_safety.friction_estimation`) on the sensor outputs, whose
+            estimate the planner takes when its confidence is above 0 (then as safety_node takes a
+            ``friction/estimate``: where it applies and reaches the planner's threshold); None: no estimate.
     """
 
     margins: SafetyMargins = field(default_factory=SafetyMargins)
     settings: PlannerSettings = field(default_factory=lambda: DETERMINISTIC_SETTINGS)
     tracking: TrackingParams = field(default_factory=TrackingParams)
+    estimator: EstimatorParams | None = None
+
+
+def estimator_sample(outputs: SimOutputs) -> EstimatorSample:
+    """The friction estimator's sample of sensor ``outputs``, as a node forms it: the IMU's specific force and yaw
+    rate, the odometry's longitudinal speed, the wheel speeds, and gravity in the body frame from the odometry's
+    attitude."""
+    g = np.asarray(outputs.R_world_body, float).T @ np.array([0.0, 0.0, -GRAVITY])
+    return EstimatorSample(
+        outputs.t,
+        tuple(outputs.proper_acceleration_body),
+        float(outputs.angular_rate_body[2]),
+        float(outputs.velocity_body[0]),
+        tuple(outputs.wheel_speed),
+        tuple(g),
+    )
 
 
 def run_case(
@@ -164,6 +194,10 @@ def run_case(
     sensors = SensorModel(sim_params.sensor_noise, sim_params.seed)
     brakes = TrackedBrakeControl(model, ebd_params or EbdParams(), system.tracking)
     planner = None
+    estimator = None
+    if case.safety and system.estimator is not None:
+        estimator = FrictionEstimator(model, system.estimator)
+    estimate = None
     if case.safety:
         planner = BrakingPlanner(
             model, stage_config or StageConfig(), system.settings, case.road_model, margins=system.margins
@@ -186,6 +220,9 @@ def run_case(
             o = sensors.measure(sim.outputs())
             if observe is not None:
                 observe(o, sim.mu_at(st.s))
+            if estimator is not None:
+                e = estimator.update(estimator_sample(o))
+                estimate = AdherenceEstimate(e.mu, e.confidence, e.distance) if e.confidence > 0.0 else None
             v = math.hypot(o.velocity_body[0], o.velocity_body[1])
             if planner is not None:
                 if k % n_patch == 0:
@@ -200,7 +237,9 @@ def run_case(
                         pose = localizer.update(o.position, o.R_world_body)
                         B_now = driver.brake_force(st.t)
                         a_now = longitudinal_acceleration(o.proper_acceleration_body, o.R_world_body)
-                        result = planner.plan(patch, pose.s, pose.y, pose.theta_s, v, B_now, accel=a_now)
+                        result = planner.plan(
+                            patch, pose.s, pose.y, pose.theta_s, v, B_now, accel=a_now, estimate=estimate
+                        )
                     except (RoadError, StageError):  # off the patch or past its end: no plan, as safety_node
                         correction, key = 0.0, 'no_plan'
                     else:
