@@ -65,22 +65,26 @@ def test_on_the_dry_grid_the_bound_is_never_optimistic_and_the_safe_runs_see_no_
     assert confirmed.size and confirmed[0] < t_loss + 0.05
 
 
-@pytest.mark.slow  # about 3 s
-def test_an_unannounced_wet_patch_is_detected_in_the_patch():
+def _unannounced(safety_system=None, observe=None):
+    """The unannounced wet patch: the road states nothing, the simulator's truth has mu 0.4 on s 90..110 m."""
     plant, sim, driver, loc = load_config()
-    model = VehicleParams.from_yaml(MODEL_FILE).replace(mu=DRY)
-    truth = sim.replace(mu_profile=((90.0, 110.0, 0.4),))
-    log = []
-    r = run_case(
+    return run_case(
         load_road('uturn'),
         CaseConfig('wet_unannounced', safety=True, duration=16.0),
         plant.replace(mu=DRY),
-        truth,
+        sim.replace(mu_profile=((90.0, 110.0, 0.4),)),
         driver,
         loc,
-        model,
-        observe=_observer(FrictionEstimator(model), log),
+        VehicleParams.from_yaml(MODEL_FILE).replace(mu=DRY),
+        safety_system=safety_system,
+        observe=observe,
     )
+
+
+@pytest.mark.slow  # about 3 s
+def test_an_unannounced_wet_patch_is_detected_in_the_patch():
+    log = []
+    r = _unannounced(observe=_observer(FrictionEstimator(VehicleParams.from_yaml(MODEL_FILE).replace(mu=DRY)), log))
     log = np.array(log, dtype=float)
     t, s, mu, bound, _, confirmed, estimate, confidence = log.T
     entry = np.argmax(s >= 90.0)
@@ -111,22 +115,7 @@ def test_with_the_estimate_fed_to_the_planner_the_unannounced_patch_ends_as_with
     """The same unannounced wet patch with the estimate in the loop: it is confirmed only after the lane departure,
     so the departure is the same (7.97 s, one planning period); the planner then brakes with the estimate (one step
     of more than 1 kN in the command, no release, no back and forth), and nothing fails."""
-    plant, sim, driver, loc = load_config()
-    model = VehicleParams.from_yaml(MODEL_FILE).replace(mu=DRY)
-    truth = sim.replace(mu_profile=((90.0, 110.0, 0.4),))
-    runs = [
-        run_case(
-            load_road('uturn'),
-            CaseConfig('wet_unannounced', safety=True, duration=16.0),
-            plant.replace(mu=DRY),
-            truth,
-            driver,
-            loc,
-            model,
-            safety_system=SafetySystem(estimator=estimator),
-        )
-        for estimator in (None, EstimatorParams())
-    ]
+    runs = [_unannounced(SafetySystem(estimator=estimator)) for estimator in (None, EstimatorParams())]
     losses = [min(e.t for e in r.events) for r in runs]
     assert losses[1] == pytest.approx(losses[0], abs=0.05) and losses[0] == pytest.approx(7.97, abs=0.05)
     command = runs[1].intervention[runs[1].t >= 7.9]
