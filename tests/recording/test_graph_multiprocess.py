@@ -54,7 +54,7 @@ def test_graph_processes_recorded_and_read_back_with_rosbags_and_mcap_ros2(tmp_p
         duration=SIM_SECONDS, overrides={'sim_node': {'exit_on_done': True, 'lockstep_start_subscribers': 5}}
     )
     assert specs[0].name == 'sim_node'
-    procs = []
+    procs, sim_procs = [], []
     try:
         procs = start_processes(specs[1:], NS, env=env)
         others = [k for k in TOPICS if k not in SIM_TOPICS + UNPUBLISHED]
@@ -63,8 +63,8 @@ def test_graph_processes_recorded_and_read_back_with_rosbags_and_mcap_ros2(tmp_p
             lambda: all(recorder.topics[_name(k)].subscription.get_publisher_count() > 0 for k in others),
             30.0,
         ), 'the recorder did not match the nodes'
-        procs = start_processes(specs[:1], NS, env=env) + procs
-        sim = procs[0]
+        sim_procs = start_processes(specs[:1], NS, env=env)
+        sim = sim_procs[0]
         assert spin_until(executor, lambda: sim.poll() is not None, 90.0), 'the simulation did not finish'
         assert sim.returncode == 0
         # Everything the nodes published before the simulator stopped is delivered (reliable QoS).
@@ -74,7 +74,11 @@ def test_graph_processes_recorded_and_read_back_with_rosbags_and_mcap_ros2(tmp_p
     finally:
         # one at a time, in start order (several Fast DDS participants leaving at once is where a rare
         # teardown hang was seen; run_node bounds it, see nonplanar_safety.nodes.runtime.run_node)
-        codes = [c for p in procs[1:] for c in stop_processes([p])]
+        codes = [c for p in procs for c in stop_processes([p])]
+        # the simulator ends the run itself (its exit code is checked above); stopped here only if it did not
+        for p in sim_procs:
+            if p.poll() is None:
+                stop_processes([p])
         executor.remove_node(node)
         counts_written = recorder.close()
         executor.shutdown()

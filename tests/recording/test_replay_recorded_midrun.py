@@ -63,6 +63,8 @@ def test_a_bag_recorded_from_3_s_into_the_run_passes_the_check_with_the_skipped_
             recorder.communicate()
         for p in procs[1:]:  # one at a time (see test_graph_multiprocess)
             stop_processes([p])
+        if procs and procs[0].poll() is None:  # the simulator, when the run did not end it
+            stop_processes(procs[:1])
         executor.shutdown()
         node.destroy_node()
         context.try_shutdown()
