@@ -53,9 +53,14 @@ def test_drag_and_downforce_are_accounted_for():
     est = FrictionEstimator(veh, EstimatorParams(margin=0.0))
     v = 30.0
     drag, down = 0.4 * v * v / veh.mass, 0.5 * v * v / veh.mass
-    # coasting: the accelerometer reads the drag alone, the tires carry nothing; az holds weight plus downforce
-    out = _run(est, 20, ax=-drag, v=v, az=GRAVITY + down)
+    # coasting: the accelerometer reads the drag alone, the tires carry nothing longitudinally; it does not see the
+    # downforce (tires up, air down), so az is g
+    out = _run(est, 20, ax=-drag, v=v, az=GRAVITY)
     assert out.utilisation == pytest.approx(0.0, abs=1e-12)
+    # cornering at 0.5 g on top: the tires carry weight plus downforce, so u = 0.5 g / (g + downforce / m)
+    est.reset()
+    out = _run(est, 20, ax=-drag, ay=0.5 * GRAVITY, v=v, az=GRAVITY)
+    assert out.utilisation == pytest.approx(0.5 * GRAVITY / (GRAVITY + down), rel=1e-12)
 
 
 def test_with_imu_noise_the_bound_stays_below_the_true_utilisation_plus_four_sigma():

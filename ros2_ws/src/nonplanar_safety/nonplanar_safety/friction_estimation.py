@@ -8,9 +8,11 @@ times its normal load, so the tires together transmit at most mu times the sum o
 ``|sum F_i,horizontal| <= sum |F_i,h| <= mu sum N_i``. The accelerometer measures the non-gravity force per mass,
 tires plus aerodynamics, in the body frame (road-aligned: x forward, z along the road normal), so the utilisation
 
-    u = |(f_x + c_d v^2 / m, f_y)| / (f_z - c_l v^2 / m)
+    u = |(f_x + c_d v^2 / m, f_y)| / (f_z + c_l v^2 / m)
 
-(drag c_d added back, downforce c_l taken off the normal) satisfies u <= mu wherever the car is, sliding or not.
+(the tires' force, :func:`~nonplanar_safety.ebd.wheels.tire_force`: the drag c_d added back, and the downforce
+c_l, which the tires carry but the accelerometer does not see, added to the normal) satisfies u <= mu wherever the
+car is, sliding or not.
 :class:`FrictionEstimator` publishes the largest ``u_filtered - margin`` of the last ``window`` seconds as
 ``lower_bound``: the moving average over ``filter_time`` takes the accelerometer's white noise down by
 sqrt(filter_time / dt), and ``margin`` covers what is left plus the body's roll and pitch against the road (2 deg
@@ -51,7 +53,9 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
+from .ebd.wheels import tire_force, wheel_positions
 from .road.friction import MAX_MU, MIN_MU
+from .road.surface import GRAVITY
 from .vehicle import VehicleParams
 
 __all__ = [
@@ -152,7 +156,7 @@ class EstimatorSample:
     yaw_rate: float
     speed: float
     wheel_speed: tuple
-    gravity_body: tuple = (0.0, 0.0, -9.80665)
+    gravity_body: tuple = (0.0, 0.0, -GRAVITY)
 
 
 @dataclass(frozen=True)
@@ -186,9 +190,8 @@ class FrictionEstimator:
         self.params = params if params is not None else EstimatorParams()
         if not isinstance(self.params, EstimatorParams):
             raise EstimatorError(f'params must be EstimatorParams, got {params!r}')
-        # wheel positions: lateral offsets y_i of fl, fr, rl, rr (for the yaw-rate part of each wheel's speed)
-        v = vehicle
-        self._y = np.array([v.half_track_front, -v.half_track_front, v.half_track_rear, -v.half_track_rear])
+        # lateral offsets y_i of fl, fr, rl, rr (for the yaw-rate part of each wheel's speed)
+        self._y = wheel_positions(vehicle)[:, 1]
         self.reset()
 
     def reset(self) -> None:
@@ -217,11 +220,11 @@ class FrictionEstimator:
         self._sum += f
         while self._forces and self._forces[0][0] < t - p.filter_time - 1e-12:
             self._sum -= self._forces.popleft()[1]
-        fx, fy, fz = self._sum / len(self._forces)
         v = max(sample.speed, 0.0)
-        m = self.vehicle.mass
-        normal = fz - self.vehicle.lift_coefficient * v * v / m
-        u = math.hypot(fx + self.vehicle.drag_coefficient * v * v / m, fy) / normal if normal > 0.0 else 0.0
+        # the tires' force: the specific force times the mass, less the aerodynamic force (drag along -x, downforce
+        # along -z), which the accelerometer measures with them
+        fx, fy, fz = tire_force(self.vehicle, self._sum / len(self._forces), v)
+        u = math.hypot(fx, fy) / fz if fz > 0.0 else 0.0
         # running maximum over the window (a monotone deque)
         bound_value = u - p.margin
         while self._utilisation and self._utilisation[-1][1] <= bound_value:
@@ -235,9 +238,8 @@ class FrictionEstimator:
             if self._detected_since is None:
                 self._detected_since = t
             if t - self._detected_since >= p.drop_confirm - 1e-12:
-                if t >= self._confirmed_until:  # a new confirmed drop: the utilisation reached now
-                    self._drop_mu = u
-                self._drop_mu = max(self._drop_mu, u) if t < self._confirmed_until else self._drop_mu
+                # a new confirmed drop: the utilisation reached now; one held: the highest reached since
+                self._drop_mu = u if t >= self._confirmed_until else max(self._drop_mu, u)
                 self._confirmed_until = t + p.drop_hold
         else:
             self._detected_since = None
@@ -267,11 +269,12 @@ class FrictionEstimator:
         """A wheel slipping past what a tire of adherence ``mu`` would at utilisation ``u``, or a sideways slide
         (module docstring)."""
         p = self.params
-        lateral = sample.specific_force[1] + sample.gravity_body[1]  # kinematic, gravity's share on a bank added back
-        rate = lateral / max(v, MIN_SPEED) - sample.yaw_rate
-        self._sideslip += dt * (rate - self._sideslip / p.sideslip_time) if v >= MIN_SPEED else -self._sideslip
-        if v < MIN_SPEED:
+        if v < MIN_SPEED:  # no sideslip below it: the integral starts again from 0
+            self._sideslip = 0.0
             return False
+        lateral = sample.specific_force[1] + sample.gravity_body[1]  # kinematic, gravity's share on a bank added back
+        rate = lateral / v - sample.yaw_rate
+        self._sideslip += dt * (rate - self._sideslip / p.sideslip_time)
         ground = v - sample.yaw_rate * self._y  # each wheel's longitudinal ground speed (small steer angles)
         slip = np.abs(w * p.wheel_radius - ground) / np.maximum(ground, MIN_SPEED)
         return (
