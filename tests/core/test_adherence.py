@@ -20,13 +20,12 @@ from nonplanar_safety.adherence import (
     AdherencePolicy,
     AdherenceSource,
     resolve_adherence,
-    stage_cells,
 )
 from nonplanar_safety.cli.envelope_cli import main as envelope_main
 from nonplanar_safety.limits import stage_coefficients, steady_state_limit
 from nonplanar_safety.planner import BrakingPlanner, PlanStatus
 from nonplanar_safety.road import GRAVITY, Road, load_road
-from nonplanar_safety.road.friction import FrictionProfile
+from nonplanar_safety.road.friction import FrictionProfile, station_cells
 from nonplanar_safety.stages import StageConfig
 from nonplanar_safety.vehicle import VehicleParams
 
@@ -76,10 +75,13 @@ def test_resolution_refuses_bad_input():
         resolve_adherence(np.array([5.0]), np.zeros(1), AdherencePolicy(0.5))
 
 
-def test_stage_cells_are_half_way_to_the_neighbours():
-    lo, hi = stage_cells(np.array([0.0, 2.0, 6.0]))
+def test_station_cells_are_half_way_to_the_neighbours():
+    lo, hi = station_cells(np.array([0.0, 2.0, 6.0]))
     np.testing.assert_array_equal(lo, [0.0, 1.0, 4.0])
     np.testing.assert_array_equal(hi, [1.0, 4.0, 6.0])
+    lo, hi = station_cells(np.array([0.0, 2.0, 6.0]), -1.0, 8.0)  # a patch node's cell reaches beyond the ends
+    np.testing.assert_array_equal(lo, [-1.0, 1.0, 4.0])
+    np.testing.assert_array_equal(hi, [1.0, 4.0, 8.0])
 
 
 def test_envelope_of_a_flat_circle_with_a_friction_profile_is_the_closed_form_per_station(tmp_path, capsys):

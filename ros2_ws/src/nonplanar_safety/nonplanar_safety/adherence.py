@@ -4,9 +4,9 @@ The paper takes mu as given and constant. Here each stage k gets its own mu_k fr
 (:class:`AdherenceSource`):
 
 * **map**: the lowest adherence the road data state over the stage's cell, the stations half way to its
-  neighbouring stages (:func:`stage_cells`, ``Surface.friction``; road YAML ``friction`` records, OpenDRIVE
-  ``<material friction>``, the ``mu`` field of a received road patch). A wet patch shorter than a stage spacing is
-  therefore not stepped over.
+  neighbouring stages (:func:`~.road.friction.station_cells`, ``Surface.friction``; road YAML ``friction``
+  records, OpenDRIVE ``<material friction>``, the ``mu`` field of a received road patch). A wet patch shorter than
+  a stage spacing is therefore not stepped over.
 * **estimate**: a live estimate of the available adherence (:class:`AdherenceEstimate`: value, confidence, and
   the distance ahead of the vehicle it applies to). It is used only where it applies (stage distance from the
   vehicle up to ``distance``) and only when its confidence reaches ``AdherencePolicy.min_confidence``.
@@ -39,7 +39,6 @@ __all__ = [
     'StageAdherence',
     'MAX_ESTIMATE_DISTANCE',
     'resolve_adherence',
-    'stage_cells',
 ]
 
 #: Longest distance ahead [m] an estimate may claim to apply to (the longest planner horizon).
@@ -137,14 +136,6 @@ class StageAdherence:
         """The lowest stage mu and its source (the first stage holding it)."""
         k = int(np.argmin(self.mu))
         return float(self.mu[k]), AdherenceSource(int(self.source[k]))
-
-
-def stage_cells(s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(lo, hi) (N,) [m]: each stage's cell along s, from half way to the previous stage to half way to the next
-    (the first and last stage: the stage itself on the outer side). ``s`` (N,) non-decreasing [m]."""
-    s = np.asarray(s, dtype=float)
-    mid = 0.5 * (s[1:] + s[:-1])
-    return np.concatenate([s[:1], mid]), np.concatenate([mid, s[-1:]])
 
 
 def resolve_adherence(

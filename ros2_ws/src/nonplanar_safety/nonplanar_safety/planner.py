@@ -157,7 +157,7 @@ import clarabel
 import numpy as np
 import scipy.sparse as sp
 
-from .adherence import AdherenceEstimate, AdherencePolicy, StageAdherence, resolve_adherence, stage_cells
+from .adherence import AdherenceEstimate, AdherencePolicy, StageAdherence, resolve_adherence
 from .fallback import (
     FALLBACK_CONSTANT,
     FALLBACK_LEAST_VIOLATION,
@@ -187,6 +187,7 @@ from .limits import (
 )
 from .limits import stage_coefficients as _stage_coefficients
 from .margins import PAPER_MARGINS, PredictedState, SafetyMargins, predict_state
+from .road.friction import station_cells
 from .road.surface import GRAVITY, Surface
 from .stages import StageConfig, Stages, build_stages, path_length
 from .vehicle import WHEEL_NAMES, VehicleParams
@@ -776,7 +777,7 @@ class BrakingPlanner:
             s0, v0 = s0 + prediction.distance, prediction.speed
         t0 = time.perf_counter()
         stages = build_stages(road, s0, y0, theta_s, self.stage_config)
-        lo, hi = stage_cells(stages.s)
+        lo, hi = station_cells(stages.s)
         adherence = resolve_adherence(road.friction(lo, hi, stages.y), stages.s - s_vehicle, self.adherence, estimate)
         t1 = time.perf_counter()
         coeffs = _stage_coefficients(

@@ -359,10 +359,11 @@ def compute(args) -> dict:
     """Envelope (and profile with ``args.v0``) as the JSON-ready dict described in the module docstring."""
     import numpy as np
 
-    from ..adherence import AdherencePolicy, AdherenceSource, resolve_adherence, stage_cells
+    from ..adherence import AdherencePolicy, AdherenceSource, resolve_adherence
     from ..limits import select_surface, stage_coefficients, steady_state_window
     from ..planner import BrakingPlanner, PlannerSettings
     from ..road import RoadError
+    from ..road.friction import station_cells
     from ..stages import StageConfig
 
     for name in ('ds', 'horizon', 'v0', 'mu', 'time_limit'):
@@ -381,7 +382,7 @@ def compute(args) -> dict:
     surface = select_surface(road, args.road_model)
     s = np.arange(road.s_min, road.s_max + 1e-9, args.ds)
     y = np.asarray(road.lane_center_y(s), float) * np.ones_like(s)
-    lo, hi = stage_cells(s)
+    lo, hi = station_cells(s)
     adherence = resolve_adherence(road.friction(lo, hi, y), s - s[0], AdherencePolicy(vehicle.mu))
     coeffs = stage_coefficients(surface, vehicle, s, y, mu=adherence.mu)
     window = steady_state_window(coeffs, v_cap=V_CAP)

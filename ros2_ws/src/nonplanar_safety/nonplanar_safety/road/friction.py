@@ -22,7 +22,7 @@ import numpy as np
 
 from .errors import RoadError
 
-__all__ = ['MIN_MU', 'MAX_MU', 'FrictionProfile', 'RangeMin', 'check_mu_values']
+__all__ = ['MIN_MU', 'MAX_MU', 'FrictionProfile', 'RangeMin', 'check_mu_values', 'station_cells']
 
 #: Lowest adherence a map may state [1]: polished ice is about 0.05; the vehicle's own range starts at 0.01.
 MIN_MU = 0.01
@@ -38,6 +38,17 @@ def check_mu_values(values: np.ndarray, where: str) -> np.ndarray:
     if bad.size:
         raise RoadError(f'{where}: adherence {bad[0]!r} outside [{MIN_MU}, {MAX_MU}] (NaN stands for unknown)')
     return arr
+
+
+def station_cells(s: np.ndarray, before: float | None = None, after: float | None = None) -> tuple[np.ndarray, ...]:
+    """(lo, hi) (N,) [m]: each station's cell, from half way to the previous station to half way to the next.
+    ``s`` (N,) non-decreasing [m]. The first cell starts at ``before`` and the last ends at ``after``; None: at the
+    station itself (a planner stage stands for the road up to its neighbours only)."""
+    s = np.asarray(s, dtype=float)
+    mid = 0.5 * (s[1:] + s[:-1])
+    first = s[:1] if before is None else np.array([before])
+    last = s[-1:] if after is None else np.array([after])
+    return np.concatenate([first, mid]), np.concatenate([mid, last])
 
 
 class RangeMin:

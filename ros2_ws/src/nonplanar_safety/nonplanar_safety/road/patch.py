@@ -52,7 +52,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import RoadError
-from .friction import RangeMin, check_mu_values
+from .friction import RangeMin, check_mu_values, station_cells
 from .surface import HorizontalProjection, Surface, SurfacePartials
 
 __all__ = [
@@ -176,9 +176,9 @@ def node_friction(surface: Surface, s: np.ndarray, y: np.ndarray) -> np.ndarray:
     whatever the map states anywhere on the interval is seen (the nearest node to each point is within half a
     spacing and inside the bracket): a friction step is widened by at most 1.5 spacings, never stepped over.
     """
-    mid = 0.5 * (s[1:] + s[:-1])
-    lo = np.concatenate([[max(s[0] - 0.5 * (s[1] - s[0]), surface.s_min)], mid])
-    hi = np.concatenate([mid, [min(s[-1] + 0.5 * (s[-1] - s[-2]), surface.s_max)]])
+    before = max(s[0] - 0.5 * (s[1] - s[0]), surface.s_min)
+    after = min(s[-1] + 0.5 * (s[-1] - s[-2]), surface.s_max)
+    lo, hi = station_cells(s, before, after)
     return surface.friction(lo[:, None], hi[:, None], y[None, :])
 
 
