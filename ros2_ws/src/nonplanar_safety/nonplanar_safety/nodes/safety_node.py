@@ -412,6 +412,7 @@ class SafetyNode(GuardedCallbacksMixin, LeanEventsMixin, LifecycleNode):
             level = FALLBACK_LEVELS.get(result.fallback, DiagnosticEntry.ERROR)
         binding = next((b for b in result.binding if b != 'none'), 'none')
         mu_min, mu_min_source = result.adherence.lowest()
+        mu_bound = result.adherence.binding_source(result.binding)
         entries.append(
             DiagnosticEntry(
                 'planner',
@@ -426,7 +427,7 @@ class SafetyNode(GuardedCallbacksMixin, LeanEventsMixin, LifecycleNode):
                     ('binding', binding),
                     # Which adherence bound the plan: the source (map, estimate, default) of the first stage whose
                     # friction cone binds, and the lowest stage mu with its source.
-                    ('mu_binding_source', result.adherence.binding_source(result.binding)),
+                    ('mu_binding_source', mu_bound),
                     ('mu_min', f'{mu_min:.3f}'),
                     ('mu_min_source', mu_min_source.label),
                     ('correction_N', f'{result.correction:.1f}'),
@@ -446,7 +447,9 @@ class SafetyNode(GuardedCallbacksMixin, LeanEventsMixin, LifecycleNode):
                 + estimate_values(estimate),
             )
         )
-        entries.append(self._adherence_entry(picked['estimate'], estimate, result))
+        plan = f'plan bound by {mu_bound} adherence' if mu_bound != 'none' else 'no friction cone binds'
+        plan += f', lowest stage mu {mu_min:.3f} ({mu_min_source.label})'
+        entries.append(self._adherence_entry(picked['estimate'], estimate, plan))
         self._publish_diag(now, entries)
 
     @staticmethod
@@ -457,15 +460,11 @@ class SafetyNode(GuardedCallbacksMixin, LeanEventsMixin, LifecycleNode):
             return None
         return AdherenceEstimate(value.mu, value.confidence, value.distance)
 
-    def _adherence_entry(self, picked, estimate: AdherenceEstimate | None, result) -> DiagnosticEntry:
-        """Which adherence the plan used: OK with a fresh estimate or without any (the map and mu then apply), WARN
-        when an estimate was received but is now stale or was rejected (ignored)."""
+    def _adherence_entry(self, picked, estimate: AdherenceEstimate | None, plan: str) -> DiagnosticEntry:
+        """Which adherence the plan used (``plan``: what bound it): OK with a fresh estimate or without any (the map
+        and mu then apply), WARN when an estimate was received but is now stale or was rejected (ignored)."""
         _, problem = picked
         monitor = self.inputs['estimate']
-        mu_min, source = result.adherence.lowest()
-        bound = result.adherence.binding_source(result.binding)
-        plan = f'plan bound by {bound} adherence' if bound != 'none' else 'no friction cone binds'
-        plan += f', lowest stage mu {mu_min:.3f} ({source.label})'
         threshold = self.cfg.adherence.min_confidence
         if estimate is not None:
             used = 'used' if estimate.confidence >= threshold else f'ignored (confidence below {threshold:g})'
